@@ -1,0 +1,1 @@
+//! Habitat ObjectNav metrics: DistanceToGoal, Success, SPL, DTS.

@@ -1,0 +1,3 @@
+//! Evaluation: Habitat's ObjectNav metrics and (later) the episode harness.
+
+pub mod metrics;

@@ -1,0 +1,16 @@
+//! gamap: zero-shot object-goal navigation with Geometric-part and Affordance Maps (GAMap).
+//!
+//! One step of an episode: the environment gives an [`Observation`] (RGB, depth, pose,
+//! intrinsics); perception scores it against the target's attributes; the scores are projected
+//! through depth onto the GAMap; the policy picks the frontier with the highest GA score and the
+//! planner moves toward it with the fast marching method.
+//!
+//! Modules:
+//! - [`geometry`]: frames, poses, the pinhole camera.
+//! - [`sim`]: the built-in simulator (houses, renderer, navigability, episodes).
+//! - [`eval`]: Habitat's metrics and the evaluation harness.
+
+pub mod eval;
+pub mod geometry;
+pub mod rng;
+pub mod sim;

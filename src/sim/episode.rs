@@ -1,0 +1,1 @@
+//! Habitat ObjectNav episode files: read, write, validate.

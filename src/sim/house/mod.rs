@@ -1,0 +1,1 @@
+//! Procedural houses: floor plans, rooms, doorways and furniture made of named parts.

@@ -1,0 +1,12 @@
+//! The built-in ObjectNav simulator: procedural houses of part-labelled furniture, a CPU RGB-D
+//! renderer, Habitat's agent and actions, navigability and geodesic distances, episodes.
+//!
+//! The agent-facing side is [`env`]: `reset`/`step` return an [`crate::Observation`] holding only
+//! what a robot has. Ground truth lives behind [`env::Privileged`], used by metrics and by
+//! components that say *privileged* in their names.
+
+pub mod episode;
+pub mod house;
+pub mod nav;
+pub mod render;
+pub mod scene;

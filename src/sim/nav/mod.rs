@@ -1,0 +1,1 @@
+//! Navigability for a cylindrical agent, geodesic distances and goal view points.

@@ -1,0 +1,1 @@
+//! CPU rasterizer: RGB with lighting and procedural textures, z-depth, instance and part labels.

@@ -1,0 +1,488 @@
+//! The simulator's world description: shapes with part labels and materials, grouped into
+//! object instances. The house generator writes it; the renderer, the navigability builder and
+//! the privileged ground truth read it.
+
+use std::fmt;
+use std::str::FromStr;
+
+use nalgebra::{Isometry3, Point2, Point3, Vector3};
+use serde::{Deserialize, Serialize};
+
+macro_rules! named_enum {
+    ($(#[$meta:meta])* $name:ident { $($(#[$vmeta:meta])* $variant:ident => $text:literal),+ $(,)? }) => {
+        $(#[$meta])*
+        #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+        #[serde(into = "String", try_from = "String")]
+        pub enum $name { $($(#[$vmeta])* $variant),+ }
+
+        impl $name {
+            /// Every value, in declaration order.
+            pub const ALL: &'static [$name] = &[$($name::$variant),+];
+
+            /// The stable text name used in files, prompts and labels.
+            pub fn name(self) -> &'static str {
+                match self { $($name::$variant => $text),+ }
+            }
+        }
+
+        impl fmt::Display for $name {
+            fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+                f.write_str(self.name())
+            }
+        }
+
+        impl From<$name> for String {
+            fn from(v: $name) -> String {
+                v.name().to_string()
+            }
+        }
+
+        impl TryFrom<String> for $name {
+            type Error = UnknownName;
+            fn try_from(s: String) -> Result<Self, UnknownName> {
+                s.parse()
+            }
+        }
+
+        impl FromStr for $name {
+            type Err = UnknownName;
+            fn from_str(s: &str) -> Result<Self, UnknownName> {
+                let wanted = s.trim().to_ascii_lowercase().replace([' ', '-'], "_");
+                $name::ALL
+                    .iter()
+                    .copied()
+                    .find(|v| v.name().replace(' ', "_") == wanted)
+                    .ok_or_else(|| UnknownName {
+                        kind: stringify!($name),
+                        given: s.to_string(),
+                        known: $name::ALL.iter().map(|v| v.name()).collect::<Vec<_>>().join(", "),
+                    })
+            }
+        }
+    };
+}
+
+/// A name that matches no value of an enumeration.
+#[derive(Debug, Clone, thiserror::Error)]
+#[error("unknown {kind} '{given}': use one of {known}")]
+pub struct UnknownName {
+    kind: &'static str,
+    given: String,
+    known: String,
+}
+
+named_enum! {
+    /// Object category of an instance: HM3D's six goal categories, distractors and structure.
+    Category {
+        Chair => "chair",
+        Bed => "bed",
+        Plant => "plant",
+        Toilet => "toilet",
+        TvMonitor => "tv_monitor",
+        Sofa => "sofa",
+        Table => "table",
+        Cabinet => "cabinet",
+        Sink => "sink",
+        Bathtub => "bathtub",
+        Shelf => "shelf",
+        Lamp => "lamp",
+        Counter => "counter",
+        Refrigerator => "refrigerator",
+        Stove => "stove",
+        Desk => "desk",
+        Nightstand => "nightstand",
+        Wardrobe => "wardrobe",
+        TvStand => "tv_stand",
+        Rug => "rug",
+        Wall => "wall",
+        Floor => "floor",
+        Ceiling => "ceiling",
+        DoorFrame => "door_frame",
+    }
+}
+
+impl Category {
+    /// HM3D ObjectNav's goal categories.
+    pub const GOALS: [Category; 6] = [
+        Category::Chair,
+        Category::Bed,
+        Category::Plant,
+        Category::Toilet,
+        Category::TvMonitor,
+        Category::Sofa,
+    ];
+
+    /// True for the six HM3D goal categories.
+    pub fn is_goal(self) -> bool {
+        Self::GOALS.contains(&self)
+    }
+
+    /// True for walls, floors, ceilings and door frames.
+    pub fn is_structure(self) -> bool {
+        matches!(
+            self,
+            Category::Wall | Category::Floor | Category::Ceiling | Category::DoorFrame
+        )
+    }
+}
+
+named_enum! {
+    /// Part label of a primitive. The part image stores `PartKind::id()`; 0 means "nothing".
+    /// Names are the words a person (or an attribute prompt) uses for the part.
+    PartKind {
+        // Structure.
+        Wall => "wall",
+        Floor => "floor",
+        Ceiling => "ceiling",
+        Lintel => "lintel",
+        Baseboard => "baseboard",
+        // Chair (and shared with other furniture where the word is the same).
+        Seat => "seat",
+        Backrest => "backrest",
+        Leg => "leg",
+        Armrest => "armrest",
+        // Sofa.
+        SofaBase => "base",
+        SeatCushion => "seat cushion",
+        BackCushion => "back cushion",
+        // Bed.
+        BedFrame => "frame",
+        Mattress => "mattress",
+        Headboard => "headboard",
+        Footboard => "footboard",
+        Pillow => "pillow",
+        Blanket => "blanket",
+        // Toilet.
+        Bowl => "bowl",
+        ToiletSeat => "toilet seat",
+        Lid => "lid",
+        Tank => "tank",
+        // TV / monitor.
+        Screen => "screen",
+        Bezel => "bezel",
+        Stand => "stand",
+        // Plant.
+        Pot => "pot",
+        Soil => "soil",
+        Stem => "stem",
+        Leaves => "leaves",
+        // Distractors.
+        Tabletop => "tabletop",
+        Body => "body",
+        Door => "door",
+        Drawer => "drawer",
+        Handle => "handle",
+        Basin => "basin",
+        Faucet => "faucet",
+        Countertop => "countertop",
+        Tub => "tub",
+        ShelfBoard => "shelf board",
+        SidePanel => "side panel",
+        LampBase => "lamp base",
+        Pole => "pole",
+        Shade => "shade",
+        Burner => "burner",
+        RugSurface => "rug",
+    }
+}
+
+impl PartKind {
+    /// The label stored in part images (1-based; 0 = no surface).
+    pub fn id(self) -> u16 {
+        PartKind::ALL.iter().position(|p| *p == self).unwrap_or(0) as u16 + 1
+    }
+
+    /// The part for a label from a part image, `None` for 0 or an unknown label.
+    pub fn from_id(id: u16) -> Option<PartKind> {
+        PartKind::ALL.get(usize::from(id).checked_sub(1)?).copied()
+    }
+}
+
+/// Procedural surface pattern; the renderer turns it into texels from surface coordinates.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum Texture {
+    /// Uniform colour with faint noise.
+    Plain,
+    /// Painted plaster: soft low-frequency mottling.
+    Paint,
+    /// Wood grain along the primitive's longest local axis.
+    Wood,
+    /// Woven fabric: fine thread cross-hatch.
+    Fabric,
+    /// Smooth leather with creases.
+    Leather,
+    /// Square tiles with grout lines (`scale` = tile size).
+    Tiles,
+    /// Planks (floors): wood grain in boards of width `scale`.
+    Planks,
+    /// Carpet / rug: high-frequency speckle.
+    Carpet,
+    /// Glazed ceramic: smooth with a soft highlight.
+    Ceramic,
+    /// Brushed metal.
+    Metal,
+    /// Matte plastic.
+    Plastic,
+    /// Dark glossy display.
+    Screen,
+    /// Leaf: veins along the long axis.
+    Leaf,
+    /// Potting soil.
+    Soil,
+}
+
+/// What a primitive's surface looks like.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Material {
+    /// Pattern.
+    pub texture: Texture,
+    /// Main colour, sRGB in [0, 1].
+    pub color: [f32; 3],
+    /// Second colour of the pattern (grout, grain, thread), sRGB in [0, 1].
+    pub accent: [f32; 3],
+    /// Pattern size in metres (tile size, plank width, grain spacing).
+    pub scale: f32,
+    /// Per-instance seed so no two surfaces share the same noise.
+    pub seed: u32,
+}
+
+impl Material {
+    /// A material with `accent` = a darker `color`, and a 0.1 m pattern scale.
+    pub fn new(texture: Texture, color: [f32; 3], seed: u32) -> Self {
+        Self {
+            texture,
+            color,
+            accent: [color[0] * 0.7, color[1] * 0.7, color[2] * 0.7],
+            scale: 0.1,
+            seed,
+        }
+    }
+}
+
+/// Solid shapes, each in its own local frame and centred at the local origin.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub enum Shape {
+    /// Box with the given half extents along local x, y, z.
+    Box {
+        /// Half extents in metres.
+        half_extents: Vector3<f64>,
+    },
+    /// Truncated cone around local z (a cylinder when the radii are equal), spanning
+    /// `z ∈ [-half_height, half_height]`; tessellated as a 16-sided prism.
+    Cylinder {
+        /// Radius at `z = -half_height`.
+        radius_bottom: f64,
+        /// Radius at `z = +half_height`.
+        radius_top: f64,
+        /// Half the height.
+        half_height: f64,
+    },
+    /// Ellipsoid with semi-axes along local x, y, z.
+    Ellipsoid {
+        /// Semi-axes in metres.
+        radii: Vector3<f64>,
+    },
+}
+
+impl Shape {
+    /// Half extents of the shape's local bounding box.
+    pub fn local_half_extents(&self) -> Vector3<f64> {
+        match *self {
+            Shape::Box { half_extents } => half_extents,
+            Shape::Cylinder {
+                radius_bottom,
+                radius_top,
+                half_height,
+            } => {
+                let r = radius_bottom.max(radius_top);
+                Vector3::new(r, r, half_height)
+            }
+            Shape::Ellipsoid { radii } => radii,
+        }
+    }
+}
+
+/// One labelled solid of the scene.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Primitive {
+    /// Geometry in the local frame.
+    pub shape: Shape,
+    /// World-from-local transform.
+    pub pose: Isometry3<f64>,
+    /// Instance this primitive belongs to (an index into `Scene::instances`, plus one).
+    pub instance: InstanceId,
+    /// Which part of the instance it is.
+    pub part: PartKind,
+    /// Surface appearance.
+    pub material: Material,
+}
+
+impl Primitive {
+    /// The eight corners of the primitive's local bounding box in world coordinates.
+    pub fn world_box_corners(&self) -> [Point3<f64>; 8] {
+        let h = self.shape.local_half_extents();
+        let mut out = [Point3::origin(); 8];
+        for (i, c) in out.iter_mut().enumerate() {
+            let sx = if i & 1 == 0 { -1.0 } else { 1.0 };
+            let sy = if i & 2 == 0 { -1.0 } else { 1.0 };
+            let sz = if i & 4 == 0 { -1.0 } else { 1.0 };
+            *c = self.pose * Point3::new(sx * h.x, sy * h.y, sz * h.z);
+        }
+        out
+    }
+
+    /// World-space axis-aligned bounds `(min, max)` of the primitive's bounding box.
+    pub fn world_aabb(&self) -> (Point3<f64>, Point3<f64>) {
+        let corners = self.world_box_corners();
+        let mut lo = corners[0];
+        let mut hi = corners[0];
+        for c in &corners[1..] {
+            lo = lo.inf(c);
+            hi = hi.sup(c);
+        }
+        (lo, hi)
+    }
+}
+
+/// Instance identifier as stored in instance images: 1-based, 0 = no surface.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+pub struct InstanceId(pub u16);
+
+impl InstanceId {
+    /// Index into `Scene::instances`.
+    pub fn index(self) -> usize {
+        usize::from(self.0).saturating_sub(1)
+    }
+}
+
+/// An object (or a piece of structure) made of primitives.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Instance {
+    /// Its id (position in `Scene::instances` plus one).
+    pub id: InstanceId,
+    /// Its category.
+    pub category: Category,
+    /// The room it stands in, if any (structure spanning rooms has none).
+    pub room: Option<usize>,
+    /// Placement on the floor: centre of the footprint and facing direction.
+    pub position: Point2<f64>,
+    /// Facing direction in radians (the object's front points along `(cos, sin)`).
+    pub yaw: f64,
+}
+
+/// Everything the renderer and the navigability builder need.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Scene {
+    /// All solids.
+    pub primitives: Vec<Primitive>,
+    /// All instances; `instances[i].id == InstanceId(i + 1)`.
+    pub instances: Vec<Instance>,
+    /// Lower-left corner of the house's floor-plan bounds (world XY).
+    pub bounds_min: Point2<f64>,
+    /// Upper-right corner of the house's floor-plan bounds (world XY).
+    pub bounds_max: Point2<f64>,
+    /// Ceiling height in metres.
+    pub ceiling_height: f64,
+}
+
+impl Scene {
+    /// An empty scene with the given bounds.
+    pub fn new(bounds_min: Point2<f64>, bounds_max: Point2<f64>, ceiling_height: f64) -> Self {
+        Self {
+            primitives: Vec::new(),
+            instances: Vec::new(),
+            bounds_min,
+            bounds_max,
+            ceiling_height,
+        }
+    }
+
+    /// Adds an instance and returns its id.
+    pub fn add_instance(
+        &mut self,
+        category: Category,
+        room: Option<usize>,
+        position: Point2<f64>,
+        yaw: f64,
+    ) -> InstanceId {
+        let id = InstanceId(self.instances.len() as u16 + 1);
+        self.instances.push(Instance {
+            id,
+            category,
+            room,
+            position,
+            yaw,
+        });
+        id
+    }
+
+    /// Adds a primitive.
+    pub fn add_primitive(
+        &mut self,
+        instance: InstanceId,
+        part: PartKind,
+        shape: Shape,
+        pose: Isometry3<f64>,
+        material: Material,
+    ) {
+        self.primitives.push(Primitive {
+            shape,
+            pose,
+            instance,
+            part,
+            material,
+        });
+    }
+
+    /// The instance with this id.
+    pub fn instance(&self, id: InstanceId) -> Option<&Instance> {
+        self.instances.get(id.index()).filter(|i| i.id == id)
+    }
+
+    /// Ids of all instances of a category.
+    pub fn instances_of(&self, category: Category) -> Vec<InstanceId> {
+        self.instances
+            .iter()
+            .filter(|i| i.category == category)
+            .map(|i| i.id)
+            .collect()
+    }
+
+    /// Primitives of one instance.
+    pub fn primitives_of(&self, id: InstanceId) -> impl Iterator<Item = &Primitive> {
+        self.primitives.iter().filter(move |p| p.instance == id)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_round_trip_and_unknown_names_explain_themselves() {
+        for c in Category::ALL {
+            assert_eq!(c.name().parse::<Category>().unwrap(), *c);
+        }
+        assert_eq!(
+            "TV monitor".parse::<Category>().unwrap(),
+            Category::TvMonitor
+        );
+        let err = "spaceship".parse::<Category>().unwrap_err().to_string();
+        assert!(
+            err.contains("spaceship") && err.contains("tv_monitor"),
+            "{err}"
+        );
+        for p in PartKind::ALL {
+            assert_eq!(PartKind::from_id(p.id()), Some(*p));
+        }
+        assert_eq!(PartKind::from_id(0), None);
+    }
+
+    #[test]
+    fn serde_uses_names() {
+        let json = serde_json::to_string(&Category::TvMonitor).unwrap();
+        assert_eq!(json, "\"tv_monitor\"");
+        let back: Category = serde_json::from_str(&json).unwrap();
+        assert_eq!(back, Category::TvMonitor);
+    }
+}
