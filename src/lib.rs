@@ -12,5 +12,8 @@
 
 pub mod eval;
 pub mod geometry;
+pub mod observation;
 pub mod rng;
 pub mod sim;
+
+pub use observation::{Action, Observation};

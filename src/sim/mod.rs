@@ -1,12 +1,15 @@
 //! The built-in ObjectNav simulator: procedural houses of part-labelled furniture, a CPU RGB-D
 //! renderer, Habitat's agent and actions, navigability and geodesic distances, episodes.
 //!
-//! The agent-facing side is [`env`]: `reset`/`step` return an [`crate::Observation`] holding only
-//! what a robot has. Ground truth lives behind [`env::Privileged`], used by metrics and by
-//! components that say *privileged* in their names.
+//! The agent-facing side is [`env::Simulator`]: `reset`/`step` return an [`crate::Observation`]
+//! holding only what a robot has. Ground truth lives behind [`env::Privileged`], used by metrics,
+//! episode generation and components that say *privileged* in their names.
 
+pub mod env;
 pub mod episode;
+pub mod generate;
 pub mod house;
 pub mod nav;
 pub mod render;
 pub mod scene;
+pub mod shortest_path;
