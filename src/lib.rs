@@ -13,6 +13,7 @@
 pub mod eval;
 pub mod geometry;
 pub mod observation;
+pub mod perception;
 pub mod rng;
 pub mod sim;
 
