@@ -10,6 +10,7 @@
 //! - [`sim`]: the built-in simulator (houses, renderer, navigability, episodes).
 //! - [`eval`]: Habitat's metrics and the evaluation harness.
 
+pub mod attributes;
 pub mod eval;
 pub mod geometry;
 pub mod observation;
