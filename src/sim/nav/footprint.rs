@@ -140,19 +140,18 @@ impl Footprint {
                 Point2::new(center.x - radius, center.y - radius),
                 Point2::new(center.x + radius, center.y + radius),
             ),
-            Footprint::Polygon(v) => {
-                let mut lo = v[0];
-                let mut hi = v[0];
-                for p in &v[1..] {
-                    lo = lo.inf(p);
-                    hi = hi.sup(p);
-                }
-                (lo, hi)
-            }
+            // An empty polygon (never built here) gets an inverted box that meets nothing.
+            Footprint::Polygon(v) => v.iter().fold(
+                (
+                    Point2::new(f64::INFINITY, f64::INFINITY),
+                    Point2::new(f64::NEG_INFINITY, f64::NEG_INFINITY),
+                ),
+                |(lo, hi), p| (lo.inf(p), hi.sup(p)),
+            ),
         }
     }
 
-    /// Euclidean distance from `p` to the footprint (0 inside).
+    /// Euclidean distance from `p` to the footprint (0 inside; infinite for an empty polygon).
     pub fn distance_to_point(&self, p: Point2<f64>) -> f64 {
         match self {
             Footprint::Disc { center, radius } => ((p - center).norm() - radius).max(0.0),

@@ -168,7 +168,7 @@ pub(crate) struct Inner {
     blocked: Vec<bool>,
     /// Bit k: the straight move to the neighbour at `DIRS[k]` is free (main component only).
     pub(crate) edges: Vec<u32>,
-    /// Ray-parameter-free step lengths per direction, metres.
+    /// Step length per direction, metres.
     pub(crate) step_len: [f64; 32],
     /// Index offsets per direction.
     pub(crate) step_offset: [isize; 32],
