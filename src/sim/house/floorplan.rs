@@ -366,12 +366,7 @@ fn assign_kinds(rng: &mut SimRng, cells: &[Rect], corridor: Option<usize>) -> Ve
     let mut kinds = vec![RoomKind::Corridor; cells.len()];
     let mut order: Vec<usize> = (0..cells.len()).filter(|i| Some(*i) != corridor).collect();
     // Stable sort with index tiebreak: deterministic.
-    order.sort_by(|&a, &b| {
-        cells[b]
-            .area()
-            .total_cmp(&cells[a].area())
-            .then(a.cmp(&b))
-    });
+    order.sort_by(|&a, &b| cells[b].area().total_cmp(&cells[a].area()).then(a.cmp(&b)));
     let n = order.len();
     kinds[order[0]] = RoomKind::LivingRoom;
     kinds[order[n - 1]] = RoomKind::Bathroom;
@@ -502,9 +497,9 @@ fn make_doorways(rng: &mut SimRng, cells: &[Rect], kinds: &[RoomKind]) -> Option
         .filter(|s| s.hi - s.lo - 2.0 * (half + JAMB) >= MIN_DOOR_WIDTH)
         .map(|s| {
             let bath = kinds[s.a] == RoomKind::Bathroom || kinds[s.b] == RoomKind::Bathroom;
-            let hub = [s.a, s.b].iter().any(|&i| {
-                matches!(kinds[i], RoomKind::Corridor | RoomKind::LivingRoom)
-            });
+            let hub = [s.a, s.b]
+                .iter()
+                .any(|&i| matches!(kinds[i], RoomKind::Corridor | RoomKind::LivingRoom));
             let w = rng.unit() + if bath { 1.0 } else { 0.0 } - if hub { 0.5 } else { 0.0 };
             (w, s)
         })
@@ -558,7 +553,11 @@ fn make_doorways(rng: &mut SimRng, cells: &[Rect], kinds: &[RoomKind]) -> Option
     (joined + 1 == cells.len()).then_some(doors)
 }
 
-fn floor_material(rng: &mut SimRng, mats: &mut Mats, kind: RoomKind) -> crate::sim::scene::Material {
+fn floor_material(
+    rng: &mut SimRng,
+    mats: &mut Mats,
+    kind: RoomKind,
+) -> crate::sim::scene::Material {
     match kind {
         RoomKind::Bathroom | RoomKind::Kitchen => {
             let c = palette::tile(rng);
@@ -686,9 +685,23 @@ pub(crate) fn build_structure(
             let m = mats.make(Texture::Paint, color);
             let c = 0.5 * (a + b);
             let (s, p) = if seg.vertical {
-                boxed(seg.coord, c, height / 2.0, half_t, (b - a) / 2.0, height / 2.0)
+                boxed(
+                    seg.coord,
+                    c,
+                    height / 2.0,
+                    half_t,
+                    (b - a) / 2.0,
+                    height / 2.0,
+                )
             } else {
-                boxed(c, seg.coord, height / 2.0, (b - a) / 2.0, half_t, height / 2.0)
+                boxed(
+                    c,
+                    seg.coord,
+                    height / 2.0,
+                    (b - a) / 2.0,
+                    half_t,
+                    height / 2.0,
+                )
             };
             scene.add_primitive(id, PartKind::Wall, s, p, m);
         }

@@ -88,7 +88,11 @@ pub(crate) mod palette {
         match r.below(4) {
             0 => hsv(45.0, r.range(0.35, 0.6), r.range(0.55, 0.8)),
             1 => hsv(0.0, 0.0, r.range(0.05, 0.2)),
-            _ => hsv(r.range(180.0, 230.0), r.range(0.0, 0.08), r.range(0.45, 0.9)),
+            _ => hsv(
+                r.range(180.0, 230.0),
+                r.range(0.0, 0.08),
+                r.range(0.45, 0.9),
+            ),
         }
     }
     pub fn plastic(r: &mut SimRng) -> [f32; 3] {
@@ -96,13 +100,21 @@ pub(crate) mod palette {
     }
     pub fn ceramic(r: &mut SimRng) -> [f32; 3] {
         if r.chance(0.8) {
-            hsv(r.range(30.0, 220.0), r.range(0.0, 0.08), r.range(0.85, 0.97))
+            hsv(
+                r.range(30.0, 220.0),
+                r.range(0.0, 0.08),
+                r.range(0.85, 0.97),
+            )
         } else {
             hsv(r.range(0.0, 360.0), r.range(0.0, 0.3), r.range(0.15, 0.8))
         }
     }
     pub fn paint(r: &mut SimRng) -> [f32; 3] {
-        hsv(r.range(0.0, 360.0), r.range(0.02, 0.25), r.range(0.72, 0.95))
+        hsv(
+            r.range(0.0, 360.0),
+            r.range(0.02, 0.25),
+            r.range(0.72, 0.95),
+        )
     }
     pub fn tile(r: &mut SimRng) -> [f32; 3] {
         hsv(r.range(0.0, 360.0), r.range(0.0, 0.35), r.range(0.35, 0.95))
@@ -228,6 +240,7 @@ impl Model {
     }
 
     /// Vertical cylinder standing on `z0`, `height` tall.
+    #[allow(clippy::too_many_arguments)]
     fn add_post(
         &mut self,
         kind: PartKind,
@@ -287,6 +300,7 @@ fn corners(d: f64, w: f64, inset: f64) -> [(f64, f64); 4] {
     [(x, y), (x, -y), (-x, y), (-x, -y)]
 }
 
+#[allow(clippy::too_many_arguments)]
 fn add_legs(
     m: &mut Model,
     r: &mut SimRng,
@@ -486,7 +500,12 @@ pub(crate) fn sofa(r: &mut SimRng, mats: &mut Mats, seats: usize) -> Model {
         let mm = again(mats, &up);
         let y0 = s * inner / 2.0;
         let y1 = s * half_w;
-        m.add_span(PartKind::Armrest, [-d / 2.0, y0, lh], [d / 2.0, y1, arm_top], mm);
+        m.add_span(
+            PartKind::Armrest,
+            [-d / 2.0, y0, lh],
+            [d / 2.0, y1, arm_top],
+            mm,
+        );
     }
     let ct = r.range(0.1, 0.17);
     let bct = r.range(0.12, 0.2);
@@ -503,7 +522,11 @@ pub(crate) fn sofa(r: &mut SimRng, mats: &mut Mats, seats: usize) -> Model {
             mm,
         );
         let mm = again(mats, &up);
-        let pivot = Vector3::new(-d / 2.0 + bd + bct / 2.0 + 0.01, 0.5 * (y0 + y1), base_top + ct);
+        let pivot = Vector3::new(
+            -d / 2.0 + bd + bct / 2.0 + 0.01,
+            0.5 * (y0 + y1),
+            base_top + ct,
+        );
         m.add(
             PartKind::BackCushion,
             bx([bct / 2.0, (y1 - y0) / 2.0, back_h / 2.0]),
@@ -546,7 +569,16 @@ pub(crate) fn bed(r: &mut SimRng, mats: &mut Mats, width: f64) -> Model {
         mm,
     );
     if legs {
-        add_legs(&mut m, r, x1 - x0, 2.0 * fw, frame_bottom, 0.05, frame, mats);
+        add_legs(
+            &mut m,
+            r,
+            x1 - x0,
+            2.0 * fw,
+            frame_bottom,
+            0.05,
+            frame,
+            mats,
+        );
     }
     let mt = r.range(0.18, 0.28);
     let mattress = mats.make(Texture::Fabric, palette::bedding(r));
@@ -577,7 +609,11 @@ pub(crate) fn bed(r: &mut SimRng, mats: &mut Mats, width: f64) -> Model {
     }
     let bedding = palette::bedding(r);
     let pillows = if bw < 1.5 && r.chance(0.5) { 1 } else { 2 };
-    let pr = [r.range(0.17, 0.24), r.range(0.26, 0.36), r.range(0.05, 0.09)];
+    let pr = [
+        r.range(0.17, 0.24),
+        r.range(0.26, 0.36),
+        r.range(0.05, 0.09),
+    ];
     for k in 0..pillows {
         let y = if pillows == 1 {
             0.0
@@ -598,7 +634,11 @@ pub(crate) fn bed(r: &mut SimRng, mats: &mut Mats, width: f64) -> Model {
         let bm = mats.make(Texture::Fabric, palette::fabric(r));
         m.add_span(
             PartKind::Blanket,
-            [bl / 2.0 - frac * bl, -bw / 2.0 - 0.02, top - r.range(0.08, 0.15)],
+            [
+                bl / 2.0 - frac * bl,
+                -bw / 2.0 - 0.02,
+                top - r.range(0.08, 0.15),
+            ],
             [bl / 2.0 + 0.02, bw / 2.0 + 0.02, top + 0.025],
             bm,
         );
@@ -637,7 +677,16 @@ pub(crate) fn toilet(r: &mut SimRng, mats: &mut Mats) -> Model {
         );
     } else {
         let rt = bw / 2.0;
-        m.add_post(PartKind::Bowl, bx_c, 0.0, 0.0, bh, rt * r.range(0.6, 0.8), rt, mm);
+        m.add_post(
+            PartKind::Bowl,
+            bx_c,
+            0.0,
+            0.0,
+            bh,
+            rt * r.range(0.6, 0.8),
+            rt,
+            mm,
+        );
     }
     // Pedestal linking bowl and tank so the toilet reads as one object.
     let mm = again(mats, &ceramic);
@@ -696,8 +745,16 @@ pub(crate) fn tv_monitor(
     let mm = again(mats, &body);
     m.add_span(
         PartKind::Bezel,
-        [-bd / 2.0, -screen_w / 2.0 - margin, center_z - sh / 2.0 - margin],
-        [bd / 2.0, screen_w / 2.0 + margin, center_z + sh / 2.0 + margin],
+        [
+            -bd / 2.0,
+            -screen_w / 2.0 - margin,
+            center_z - sh / 2.0 - margin,
+        ],
+        [
+            bd / 2.0,
+            screen_w / 2.0 + margin,
+            center_z + sh / 2.0 + margin,
+        ],
         mm,
     );
     let sc = mats.make(Texture::Screen, palette::screen(r));
@@ -917,7 +974,12 @@ pub(crate) fn desk(r: &mut SimRng, mats: &mut Mats) -> Model {
         let y0 = s * (w / 2.0 - 0.03);
         let y1 = y0 - s * uw;
         let mm = again(mats, &top);
-        m.add_span(PartKind::Body, [-d / 2.0 + 0.03, y0, 0.05], [d / 2.0 - 0.03, y1, h - tt], mm);
+        m.add_span(
+            PartKind::Body,
+            [-d / 2.0 + 0.03, y0, 0.05],
+            [d / 2.0 - 0.03, y1, h - tt],
+            mm,
+        );
         let n = r.int_inclusive(2, 3);
         let dh = (h - tt - 0.07) / n as f64;
         let hm = mats.make(Texture::Metal, palette::metal(r));
@@ -966,7 +1028,12 @@ fn case(
     handle: Material,
 ) {
     let mm = again(mats, &body);
-    m.add_span(PartKind::Body, [-d / 2.0, -w / 2.0, z0], [d / 2.0, w / 2.0, z0 + h], mm);
+    m.add_span(
+        PartKind::Body,
+        [-d / 2.0, -w / 2.0, z0],
+        [d / 2.0, w / 2.0, z0 + h],
+        mm,
+    );
     let gap = 0.005;
     let ft = 0.018;
     let hl = r.range(0.06, 0.18);
@@ -1001,12 +1068,7 @@ fn case(
                     ([0.006, hl / 2.0, 0.01], [0.0; 3])
                 };
                 let _ = b;
-                m.add(
-                    PartKind::Handle,
-                    bx(a),
-                    at(d / 2.0 + ft + a[0], hy, hz),
-                    hm,
-                );
+                m.add(PartKind::Handle, bx(a), at(d / 2.0 + ft + a[0], hy, hz), hm);
             }
         }
         Front::Drawers(n) => {
@@ -1093,7 +1155,13 @@ pub(crate) fn cabinet_like(r: &mut SimRng, mats: &mut Mats, category: Category) 
 }
 
 /// Kitchen counter unit: body, doors or drawers, handles and a countertop.
-pub(crate) fn counter(r: &mut SimRng, mats: &mut Mats, w: f64, body: Material, top: Material) -> Model {
+pub(crate) fn counter(
+    r: &mut SimRng,
+    mats: &mut Mats,
+    w: f64,
+    body: Material,
+    top: Material,
+) -> Model {
     let mut m = Model::new(Category::Counter);
     let d = 0.58;
     let h = 0.86;
@@ -1160,7 +1228,18 @@ pub(crate) fn bathroom_sink(r: &mut SimRng, mats: &mut Mats) -> Model {
     let metal = mats.make(Texture::Metal, palette::metal(r));
     if r.chance(0.6) {
         let body = case_body_material(r, mats);
-        case(&mut m, r, mats, d, w, 0.0, h - 0.03, Front::Doors(if w > 0.65 { 2 } else { 1 }), body, metal);
+        case(
+            &mut m,
+            r,
+            mats,
+            d,
+            w,
+            0.0,
+            h - 0.03,
+            Front::Doors(if w > 0.65 { 2 } else { 1 }),
+            body,
+            metal,
+        );
         let top = mats.make(Texture::Ceramic, palette::tile(r));
         m.add_span(
             PartKind::Countertop,
@@ -1203,13 +1282,34 @@ pub(crate) fn bathtub(r: &mut SimRng, mats: &mut Mats, length: f64) -> Model {
         m.add_span(PartKind::Tub, lo, hi, mm);
     };
     part(&mut m, [-w / 2.0, -l / 2.0, 0.0], [w / 2.0, l / 2.0, 0.12]);
-    part(&mut m, [-w / 2.0, -l / 2.0, 0.12], [-w / 2.0 + t, l / 2.0, h]);
+    part(
+        &mut m,
+        [-w / 2.0, -l / 2.0, 0.12],
+        [-w / 2.0 + t, l / 2.0, h],
+    );
     part(&mut m, [w / 2.0 - t, -l / 2.0, 0.12], [w / 2.0, l / 2.0, h]);
-    part(&mut m, [-w / 2.0 + t, -l / 2.0, 0.12], [w / 2.0 - t, -l / 2.0 + t, h]);
-    part(&mut m, [-w / 2.0 + t, l / 2.0 - t, 0.12], [w / 2.0 - t, l / 2.0, h]);
+    part(
+        &mut m,
+        [-w / 2.0 + t, -l / 2.0, 0.12],
+        [w / 2.0 - t, -l / 2.0 + t, h],
+    );
+    part(
+        &mut m,
+        [-w / 2.0 + t, l / 2.0 - t, 0.12],
+        [w / 2.0 - t, l / 2.0, h],
+    );
     let metal = mats.make(Texture::Metal, palette::metal(r));
     let fm = again(mats, &metal);
-    m.add_post(PartKind::Faucet, -w / 2.0 + t / 2.0, -l / 2.0 + t / 2.0 + 0.1, h, 0.12, 0.015, 0.015, fm);
+    m.add_post(
+        PartKind::Faucet,
+        -w / 2.0 + t / 2.0,
+        -l / 2.0 + t / 2.0 + 0.1,
+        h,
+        0.12,
+        0.015,
+        0.015,
+        fm,
+    );
     m.centered()
 }
 
@@ -1265,12 +1365,39 @@ pub(crate) fn lamp(r: &mut SimRng, mats: &mut Mats, floor: bool, base_z: f64) ->
         mats.make(Texture::Ceramic, palette::ceramic(r))
     };
     let bh = if floor { 0.03 } else { r.range(0.03, 0.12) };
-    m.add_post(PartKind::LampBase, 0.0, 0.0, base_z, bh, br, br * r.range(0.7, 1.0), metal);
+    m.add_post(
+        PartKind::LampBase,
+        0.0,
+        0.0,
+        base_z,
+        bh,
+        br,
+        br * r.range(0.7, 1.0),
+        metal,
+    );
     let sh = sr * r.range(0.9, 1.3);
     let pm = again(mats, &metal);
-    m.add_post(PartKind::Pole, 0.0, 0.0, base_z + bh, h - bh - sh * 0.5, 0.012, 0.012, pm);
+    m.add_post(
+        PartKind::Pole,
+        0.0,
+        0.0,
+        base_z + bh,
+        h - bh - sh * 0.5,
+        0.012,
+        0.012,
+        pm,
+    );
     let shade = mats.make(Texture::Fabric, palette::bedding(r));
-    m.add_post(PartKind::Shade, 0.0, 0.0, base_z + h - sh, sh, sr, sr * r.range(0.55, 0.85), shade);
+    m.add_post(
+        PartKind::Shade,
+        0.0,
+        0.0,
+        base_z + h - sh,
+        sh,
+        sr,
+        sr * r.range(0.55, 0.85),
+        shade,
+    );
     m.centered()
 }
 
@@ -1287,16 +1414,34 @@ pub(crate) fn refrigerator(r: &mut SimRng, mats: &mut Mats) -> Model {
     };
     let handle = mats.make(Texture::Metal, palette::metal(r));
     let mm = again(mats, &body);
-    m.add_span(PartKind::Body, [-d / 2.0, -w / 2.0, 0.0], [d / 2.0, w / 2.0, h], mm);
+    m.add_span(
+        PartKind::Body,
+        [-d / 2.0, -w / 2.0, 0.0],
+        [d / 2.0, w / 2.0, h],
+        mm,
+    );
     let split = h * r.range(0.3, 0.4);
     let freezer_top = r.chance(0.5);
-    let (lo_h, hi_h) = if freezer_top { (h - split, split) } else { (split, h - split) };
+    let (lo_h, hi_h) = if freezer_top {
+        (h - split, split)
+    } else {
+        (split, h - split)
+    };
     let _ = hi_h;
     for (z0, z1) in [(0.01, lo_h - 0.005), (lo_h + 0.005, h - 0.01)] {
         let mm = again(mats, &body);
-        m.add_span(PartKind::Door, [d / 2.0, -w / 2.0 + 0.005, z0], [d / 2.0 + 0.03, w / 2.0 - 0.005, z1], mm);
+        m.add_span(
+            PartKind::Door,
+            [d / 2.0, -w / 2.0 + 0.005, z0],
+            [d / 2.0 + 0.03, w / 2.0 - 0.005, z1],
+            mm,
+        );
         let hl = ((z1 - z0) * 0.5).min(0.5);
-        let zc = if z1 > h * 0.6 { z0 + (z1 - z0) * 0.3 } else { z1 - hl / 2.0 - 0.05 };
+        let zc = if z1 > h * 0.6 {
+            z0 + (z1 - z0) * 0.3
+        } else {
+            z1 - hl / 2.0 - 0.05
+        };
         let zc = zc.max(z0 + hl / 2.0);
         let hm = again(mats, &handle);
         m.add_span(
@@ -1322,11 +1467,26 @@ pub(crate) fn stove(r: &mut SimRng, mats: &mut Mats, top: Material) -> Model {
     };
     let handle = mats.make(Texture::Metal, palette::metal(r));
     let mm = again(mats, &body);
-    m.add_span(PartKind::Body, [-d / 2.0, -w / 2.0, 0.0], [d / 2.0, w / 2.0, h], mm);
+    m.add_span(
+        PartKind::Body,
+        [-d / 2.0, -w / 2.0, 0.0],
+        [d / 2.0, w / 2.0, h],
+        mm,
+    );
     let dm = again(mats, &body);
-    m.add_span(PartKind::Door, [d / 2.0, -w / 2.0 + 0.03, 0.1], [d / 2.0 + 0.02, w / 2.0 - 0.03, h - 0.2], dm);
+    m.add_span(
+        PartKind::Door,
+        [d / 2.0, -w / 2.0 + 0.03, 0.1],
+        [d / 2.0 + 0.02, w / 2.0 - 0.03, h - 0.2],
+        dm,
+    );
     let hm = again(mats, &handle);
-    m.add_span(PartKind::Handle, [d / 2.0 + 0.02, -w / 2.0 + 0.08, h - 0.24], [d / 2.0 + 0.045, w / 2.0 - 0.08, h - 0.22], hm);
+    m.add_span(
+        PartKind::Handle,
+        [d / 2.0 + 0.02, -w / 2.0 + 0.08, h - 0.24],
+        [d / 2.0 + 0.045, w / 2.0 - 0.08, h - 0.22],
+        hm,
+    );
     let _ = top;
     let bm = mats.make(Texture::Metal, palette::shade(palette::metal(r), 0.4));
     for (x, y) in corners(d * 0.55, w * 0.6, 0.0) {
@@ -1341,6 +1501,11 @@ pub(crate) fn stove(r: &mut SimRng, mats: &mut Mats, top: Material) -> Model {
 pub(crate) fn rug(r: &mut SimRng, mats: &mut Mats, d: f64, w: f64) -> Model {
     let mut m = Model::new(Category::Rug);
     let mm = mats.make(Texture::Carpet, palette::fabric(r));
-    m.add_span(PartKind::RugSurface, [-d / 2.0, -w / 2.0, 0.0], [d / 2.0, w / 2.0, 0.012], mm);
+    m.add_span(
+        PartKind::RugSurface,
+        [-d / 2.0, -w / 2.0, 0.0],
+        [d / 2.0, w / 2.0, 0.012],
+        mm,
+    );
     m.centered()
 }

@@ -216,14 +216,7 @@ pub fn generate_house(seed: u64) -> House {
     // Furniture first fixes the final room kinds (a bedroom too small for a bed becomes an
     // office), then structure picks floors by kind.
     let furniture_scene = placement::furnish(seed, &mut rooms, &plan.doorways, &mut mats);
-    floorplan::build_structure(
-        &mut rng,
-        &mut scene,
-        &plan,
-        &rooms,
-        door_height,
-        &mut mats,
-    );
+    floorplan::build_structure(&mut rng, &mut scene, &plan, &rooms, door_height, &mut mats);
     // Append furniture after structure, renumbering its instance ids.
     let offset = scene.instances.len() as u16;
     for inst in furniture_scene.instances {
@@ -291,7 +284,13 @@ impl House {
             let list: Vec<String> = names
                 .iter()
                 .zip(&counts)
-                .map(|(n, c)| if *c > 1 { format!("{c} x {n}") } else { n.to_string() })
+                .map(|(n, c)| {
+                    if *c > 1 {
+                        format!("{c} x {n}")
+                    } else {
+                        n.to_string()
+                    }
+                })
                 .collect();
             let _ = writeln!(
                 out,

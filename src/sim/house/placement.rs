@@ -21,8 +21,8 @@ use crate::sim::scene::{Category, Scene, Texture};
 const CELL: f64 = 0.1;
 /// Half the narrowest passage kept free: agent centres stay this far from obstacles.
 const HALF_PASSAGE: f64 = 0.3;
-/// Largest unreachable walkable pocket tolerated, in cells (0.3 m²).
-const MAX_POCKET: usize = 30;
+/// Largest unreachable walkable pocket tolerated, in cells (0.06 m²): grid artefacts only.
+const MAX_POCKET: usize = 6;
 /// Gap between furniture backs and walls, metres.
 const WALL_GAP: f64 = 0.02;
 
@@ -132,8 +132,12 @@ impl Grid {
 
     /// Blocks every cell whose centre is closer than `HALF_PASSAGE` to `r`.
     fn mark(&mut self, r: &Rect) {
-        let i0 = (((r.min.x - HALF_PASSAGE - self.origin.x) / CELL).floor().max(0.0)) as usize;
-        let j0 = (((r.min.y - HALF_PASSAGE - self.origin.y) / CELL).floor().max(0.0)) as usize;
+        let i0 = (((r.min.x - HALF_PASSAGE - self.origin.x) / CELL)
+            .floor()
+            .max(0.0)) as usize;
+        let j0 = (((r.min.y - HALF_PASSAGE - self.origin.y) / CELL)
+            .floor()
+            .max(0.0)) as usize;
         let i1 = ((((r.max.x + HALF_PASSAGE - self.origin.x) / CELL).ceil()) as usize).min(self.nx);
         let j1 = ((((r.max.y + HALF_PASSAGE - self.origin.y) / CELL).ceil()) as usize).min(self.ny);
         for j in j0..j1 {
@@ -218,9 +222,20 @@ fn chair_tucks(a: Category, b: Category) -> bool {
 
 impl Ctx<'_> {
     /// Places `model` at `pos` facing `yaw` if every rule allows; returns its placed index.
-    fn try_place(&mut self, model: &Model, pos: Point2<f64>, yaw: f64, mode: Mode) -> Option<usize> {
+    fn try_place(
+        &mut self,
+        model: &Model,
+        pos: Point2<f64>,
+        yaw: f64,
+        mode: Mode,
+    ) -> Option<usize> {
         let iso = Isometry3::from_parts(Translation3::new(pos.x, pos.y, 0.0), rotation(yaw));
-        let mut rect = Rect::new(f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY);
+        let mut rect = Rect::new(
+            f64::INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NEG_INFINITY,
+        );
         rect.min = Point2::new(f64::INFINITY, f64::INFINITY);
         rect.max = Point2::new(f64::NEG_INFINITY, f64::NEG_INFINITY);
         for p in &model.parts {
@@ -308,7 +323,12 @@ impl Ctx<'_> {
     }
 
     /// Back to a wall from `sides`, at random positions (corners favoured).
-    fn place_wall(&mut self, model: &Model, sides: &[Side], attempts: usize) -> Option<(usize, Side)> {
+    fn place_wall(
+        &mut self,
+        model: &Model,
+        sides: &[Side],
+        attempts: usize,
+    ) -> Option<(usize, Side)> {
         if sides.is_empty() {
             return None;
         }
@@ -343,7 +363,11 @@ impl Ctx<'_> {
             if hi < lo {
                 continue;
             }
-            let along = if self.rng.chance(0.5) { lo + 0.02 } else { hi - 0.02 };
+            let along = if self.rng.chance(0.5) {
+                lo + 0.02
+            } else {
+                hi - 0.02
+            };
             let pos = self.wall_pos(side, d + 0.02, along);
             if let Some(k) = self.try_place(model, pos, side.yaw(), Mode::Floor) {
                 return Some(k);
@@ -376,7 +400,8 @@ impl Ctx<'_> {
     /// A plant in a corner (or against a wall when no corner is free).
     fn add_plant(&mut self) -> Option<usize> {
         let m = f::plant(&mut self.rng, self.mats, 1.0, 0.0);
-        self.place_corner(&m).or_else(|| self.place_wall(&m, &SIDES, 6).map(|x| x.0))
+        self.place_corner(&m)
+            .or_else(|| self.place_wall(&m, &SIDES, 6).map(|x| x.0))
     }
 
     fn add_floor_lamp(&mut self) -> Option<usize> {
@@ -388,7 +413,12 @@ impl Ctx<'_> {
     fn place_on(&mut self, model: &Model, support: usize, forward_offset: f64) -> Option<usize> {
         let s = self.placed[support].clone();
         let dir = Vector2::new(s.yaw.cos(), s.yaw.sin());
-        self.try_place(model, s.position + dir * forward_offset, s.yaw, Mode::On(support))
+        self.try_place(
+            model,
+            s.position + dir * forward_offset,
+            s.yaw,
+            Mode::On(support),
+        )
     }
 
     /// Chairs around the table `table`, facing it; each is optional.
@@ -404,9 +434,15 @@ impl Ctx<'_> {
             let a = -long / 2.0 + long * (k as f64 + 0.5) / per_side as f64;
             for s in [-1.0, 1.0] {
                 if long_is_x {
-                    slots.push((Point2::new(c.x + a, c.y + s * ty / 2.0), Vector2::new(0.0, s)));
+                    slots.push((
+                        Point2::new(c.x + a, c.y + s * ty / 2.0),
+                        Vector2::new(0.0, s),
+                    ));
                 } else {
-                    slots.push((Point2::new(c.x + s * tx / 2.0, c.y + a), Vector2::new(s, 0.0)));
+                    slots.push((
+                        Point2::new(c.x + s * tx / 2.0, c.y + a),
+                        Vector2::new(s, 0.0),
+                    ));
                 }
             }
         }
@@ -508,7 +544,11 @@ impl Ctx<'_> {
             return false;
         };
         let b = self.placed[bed].clone();
-        let along_bed = if side.runs_along_y() { b.position.y } else { b.position.x };
+        let along_bed = if side.runs_along_y() {
+            b.position.y
+        } else {
+            b.position.x
+        };
         for s in [-1.0, 1.0] {
             if !self.rng.chance(0.8) {
                 continue;
@@ -582,7 +622,7 @@ impl Ctx<'_> {
                         break;
                     }
                 }
-                if done {
+                if done || self.place_wall(&tub, &sides, 8).is_some() {
                     break;
                 }
             }
@@ -615,13 +655,21 @@ impl Ctx<'_> {
         }
         if let Some((k, side)) = sofa {
             let s = self.placed[k].clone();
-            let along = if side.runs_along_y() { s.position.y } else { s.position.x };
+            let along = if side.runs_along_y() {
+                s.position.y
+            } else {
+                s.position.x
+            };
             let stand = f::cabinet_like(&mut self.rng, self.mats, Category::TvStand);
             let opp = side.opposite();
             let placed_stand = self
                 .try_wall_at(&stand, opp, along)
                 .or_else(|| self.place_wall(&stand, &[opp], 10).map(|x| x.0))
-                .or_else(|| self.place_wall(&stand, &SIDES, 16).map(|x| x.0));
+                .or_else(|| {
+                    // Never on the sofa's own wall: the screen must face the sofa.
+                    let others: Vec<Side> = SIDES.iter().copied().filter(|s| *s != side).collect();
+                    self.place_wall(&stand, &others, 16).map(|x| x.0)
+                });
             if let Some(st) = placed_stand {
                 let sd = self.placed[st].clone();
                 let sw = self.rng.range(0.8, 1.4).min(sd.size.1);
@@ -650,7 +698,8 @@ impl Ctx<'_> {
                     // Armchair beside the coffee table, facing it.
                     let chair = f::chair(&mut self.rng, self.mats);
                     let (d, _) = chair.size();
-                    let side_dir = Vector2::new(-dir.y, dir.x) * if self.rng.chance(0.5) { 1.0 } else { -1.0 };
+                    let side_dir =
+                        Vector2::new(-dir.y, dir.x) * if self.rng.chance(0.5) { 1.0 } else { -1.0 };
                     let tp = self.placed[t].position;
                     let pos = tp + side_dir * (cw / 2.0 + 0.35 + d / 2.0);
                     let yaw = (-side_dir.y).atan2(-side_dir.x) + self.rng.range(-0.15, 0.15);
@@ -677,9 +726,13 @@ impl Ctx<'_> {
     fn kitchen(&mut self) {
         let body = match self.rng.below(3) {
             0 => self.mats.make(Texture::Wood, palette::wood(&mut self.rng)),
-            _ => self.mats.make(Texture::Plastic, palette::plastic(&mut self.rng)),
+            _ => self
+                .mats
+                .make(Texture::Plastic, palette::plastic(&mut self.rng)),
         };
-        let top = self.mats.make(Texture::Ceramic, palette::tile(&mut self.rng));
+        let top = self
+            .mats
+            .make(Texture::Ceramic, palette::tile(&mut self.rng));
         #[derive(Clone, Copy, PartialEq)]
         enum Item {
             Fridge,
@@ -756,7 +809,11 @@ impl Ctx<'_> {
         let c = self.interior.center();
         let (d, w) = model.size();
         let room_long_x = self.interior.w() >= self.interior.h();
-        let yaw = if (w >= d) == room_long_x { FRAC_PI_2 } else { 0.0 };
+        let yaw = if (w >= d) == room_long_x {
+            FRAC_PI_2
+        } else {
+            0.0
+        };
         for k in 0..10 {
             let spread = 0.1 * k as f64;
             let pos = Point2::new(
@@ -778,7 +835,13 @@ impl Ctx<'_> {
         let h = self.rng.range(0.72, 0.76);
         let mut done = false;
         for scale in [1.0f64, 0.8, 0.65] {
-            let t = f::table(&mut self.rng, self.mats, d * scale.max(0.85), len * scale, h);
+            let t = f::table(
+                &mut self.rng,
+                self.mats,
+                d * scale.max(0.85),
+                len * scale,
+                h,
+            );
             if let Some(k) = self.place_center(&t) {
                 let max = 4 + self.rng.below(3);
                 self.chairs_around(k, max);
@@ -819,12 +882,17 @@ impl Ctx<'_> {
 /// Furnishes every room; rooms whose defining furniture does not fit change kind (a bedroom
 /// without room for a bed becomes an office, and so on) so the kind always matches the contents.
 /// Returns a scene holding only the furniture (instance ids start at 1).
-pub(crate) fn furnish(seed: u64, rooms: &mut [Room], doorways: &[Doorway], mats: &mut Mats) -> Scene {
+pub(crate) fn furnish(
+    seed: u64,
+    rooms: &mut [Room],
+    doorways: &[Doorway],
+    mats: &mut Mats,
+) -> Scene {
     let mut scene = Scene::new(Point2::origin(), Point2::origin(), 0.0);
-    for i in 0..rooms.len() {
+    for (i, room) in rooms.iter_mut().enumerate() {
         let interior = Rect {
-            min: rooms[i].min,
-            max: rooms[i].max,
+            min: room.min,
+            max: room.max,
         };
         let mut approach = Vec::new();
         let mut clear = Vec::new();
@@ -833,16 +901,24 @@ pub(crate) fn furnish(seed: u64, rooms: &mut [Room], doorways: &[Doorway], mats:
             clear.push(Rect { min: lo, max: hi });
             let inset = WALL_THICKNESS / 2.0 + 0.4;
             let p = if d.normal_along_x {
-                let s = if interior.center().x > d.center.x { 1.0 } else { -1.0 };
+                let s = if interior.center().x > d.center.x {
+                    1.0
+                } else {
+                    -1.0
+                };
                 Point2::new(d.center.x + s * inset, d.center.y)
             } else {
-                let s = if interior.center().y > d.center.y { 1.0 } else { -1.0 };
+                let s = if interior.center().y > d.center.y {
+                    1.0
+                } else {
+                    -1.0
+                };
                 Point2::new(d.center.x, d.center.y + s * inset)
             };
             approach.push(p);
         }
         let grid = Grid::new(&interior, &approach);
-        let mut kind = rooms[i].kind;
+        let mut kind = room.kind;
         // Each try starts from the same empty room so a failed kind leaves nothing behind.
         let start_prims = scene.primitives.len();
         let start_insts = scene.instances.len();
@@ -888,7 +964,7 @@ pub(crate) fn furnish(seed: u64, rooms: &mut [Room], doorways: &[Doorway], mats:
                 _ => RoomKind::Corridor,
             };
         }
-        rooms[i].kind = kind;
+        room.kind = kind;
     }
     scene
 }

@@ -143,7 +143,11 @@ fn floor_area_and_room_count_stay_in_range_and_vary() {
             .map(|r| (r.max.x - r.min.x) * (r.max.y - r.min.y))
             .sum();
         assert!((a - again).abs() < 1e-9);
-        assert!((3..=9).contains(&h.rooms.len()), "seed {seed}: {} rooms", h.rooms.len());
+        assert!(
+            (3..=9).contains(&h.rooms.len()),
+            "seed {seed}: {} rooms",
+            h.rooms.len()
+        );
         for (i, r) in h.rooms.iter().enumerate() {
             assert_eq!(r.index, i);
         }
@@ -153,7 +157,10 @@ fn floor_area_and_room_count_stay_in_range_and_vary() {
     let min = areas.iter().copied().fold(f64::INFINITY, f64::min);
     let max = areas.iter().copied().fold(0.0, f64::max);
     assert!(min < 65.0 && max > 115.0, "areas not varied: {min}..{max}");
-    assert!(room_counts.len() >= 4, "room counts not varied: {room_counts:?}");
+    assert!(
+        room_counts.len() >= 4,
+        "room counts not varied: {room_counts:?}"
+    );
 }
 
 #[test]
@@ -168,10 +175,14 @@ fn rooms_are_connected_by_real_openings() {
             for &r in &d.rooms {
                 let room = &h.rooms[r];
                 let (across, lo, hi, along) = if d.normal_along_x {
-                    let gap = (room.min.x - d.center.x).abs().min((room.max.x - d.center.x).abs());
+                    let gap = (room.min.x - d.center.x)
+                        .abs()
+                        .min((room.max.x - d.center.x).abs());
                     (gap, room.min.y, room.max.y, d.center.y)
                 } else {
-                    let gap = (room.min.y - d.center.y).abs().min((room.max.y - d.center.y).abs());
+                    let gap = (room.min.y - d.center.y)
+                        .abs()
+                        .min((room.max.y - d.center.y).abs());
                     (gap, room.min.x, room.max.x, d.center.x)
                 };
                 assert!((across - 0.05).abs() < 1e-6, "seed {seed}: door off wall");
@@ -223,7 +234,11 @@ fn structure_has_walls_floors_and_ceilings_of_the_right_size() {
         }
         for r in 0..h.rooms.len() {
             for cat in [Category::Floor, Category::Ceiling] {
-                assert_eq!(h.objects_in_room_any(r, cat), 1, "seed {seed} room {r} {cat}");
+                assert_eq!(
+                    h.objects_in_room_any(r, cat),
+                    1,
+                    "seed {seed} room {r} {cat}"
+                );
             }
         }
         // Exterior walls close the house: sample points just outside every room boundary that
@@ -246,8 +261,14 @@ fn structure_has_walls_floors_and_ceilings_of_the_right_size() {
             let t = k as f64 / steps as f64;
             let x = bmin.x + t * (bmax.x - bmin.x);
             let y = bmin.y + t * (bmax.y - bmin.y);
-            assert!(covered(x, bmin.y + 0.01) && covered(x, bmax.y - 0.01), "seed {seed}");
-            assert!(covered(bmin.x + 0.01, y) && covered(bmax.x - 0.01, y), "seed {seed}");
+            assert!(
+                covered(x, bmin.y + 0.01) && covered(x, bmax.y - 0.01),
+                "seed {seed}"
+            );
+            assert!(
+                covered(bmin.x + 0.01, y) && covered(bmax.x - 0.01, y),
+                "seed {seed}"
+            );
         }
     }
 }
@@ -287,16 +308,29 @@ fn goal_categories_are_common_and_rooms_hold_their_defining_furniture() {
         }
         for r in &h.rooms {
             match r.kind {
-                RoomKind::Bedroom => assert!(h.objects_in_room(r.index, Category::Bed) >= 1, "seed {seed}"),
+                RoomKind::Bedroom => assert!(
+                    h.objects_in_room(r.index, Category::Bed) >= 1,
+                    "seed {seed}"
+                ),
                 RoomKind::Bathroom => {
-                    assert!(h.objects_in_room(r.index, Category::Toilet) >= 1, "seed {seed}")
+                    assert!(
+                        h.objects_in_room(r.index, Category::Toilet) >= 1,
+                        "seed {seed}"
+                    )
                 }
-                RoomKind::Office => assert!(h.objects_in_room(r.index, Category::Desk) >= 1, "seed {seed}"),
+                RoomKind::Office => assert!(
+                    h.objects_in_room(r.index, Category::Desk) >= 1,
+                    "seed {seed}"
+                ),
                 _ => {}
             }
         }
         prims += h.scene.primitives.len();
-        assert!(h.scene.primitives.len() < 650, "seed {seed}: {} primitives", h.scene.primitives.len());
+        assert!(
+            h.scene.primitives.len() < 650,
+            "seed {seed}: {} primitives",
+            h.scene.primitives.len()
+        );
     }
     for (k, c) in Category::GOALS.iter().enumerate() {
         assert!(
@@ -305,7 +339,11 @@ fn goal_categories_are_common_and_rooms_hold_their_defining_furniture() {
             counts[k]
         );
     }
-    assert!(prims as f64 / n as f64 <= 400.0, "mean primitives {}", prims as f64 / n as f64);
+    assert!(
+        prims as f64 / n as f64 <= 400.0,
+        "mean primitives {}",
+        prims as f64 / n as f64
+    );
 }
 
 fn parts_of(h: &House, id: InstanceId) -> Vec<PartKind> {
@@ -354,7 +392,11 @@ fn goal_objects_have_their_named_parts() {
                 Category::Plant => {
                     assert!(has(P::Pot) && has(P::Soil) && has(P::Stem));
                     assert!(count(&parts, P::Leaves) >= 4);
-                    for p in h.scene.primitives_of(inst.id).filter(|p| p.part == P::Leaves) {
+                    for p in h
+                        .scene
+                        .primitives_of(inst.id)
+                        .filter(|p| p.part == P::Leaves)
+                    {
                         let up = p.pose.rotation * nalgebra::Vector3::z();
                         if up.z < 0.999 {
                             seen_tilted_leaf = true;
@@ -365,7 +407,9 @@ fn goal_objects_have_their_named_parts() {
                 Category::Rug => assert_eq!(parts, vec![P::RugSurface]),
                 Category::Lamp => assert!(has(P::LampBase) && has(P::Pole) && has(P::Shade)),
                 Category::Bathtub => assert!(count(&parts, P::Tub) == 5),
-                Category::Shelf => assert!(count(&parts, P::SidePanel) == 2 && count(&parts, P::ShelfBoard) >= 3),
+                Category::Shelf => {
+                    assert!(count(&parts, P::SidePanel) == 2 && count(&parts, P::ShelfBoard) >= 3)
+                }
                 Category::Stove => assert_eq!(count(&parts, P::Burner), 4),
                 Category::Sink => assert!(has(P::Basin) && has(P::Faucet)),
                 Category::Wardrobe | Category::Refrigerator => {
@@ -424,7 +468,11 @@ fn dimensions_are_realistic() {
                 _ => {}
             }
             assert!(fp.zmin >= -1e-9, "{} below the floor", inst.category);
-            assert!(fp.zmax < h.scene.ceiling_height, "{} above the ceiling", inst.category);
+            assert!(
+                fp.zmax < h.scene.ceiling_height,
+                "{} above the ceiling",
+                inst.category
+            );
         }
     }
 }
@@ -435,7 +483,10 @@ fn objects_face_into_their_rooms_and_materials_are_distinct() {
         let h = generate_house(seed);
         for inst in h.objects() {
             let r = &h.rooms[inst.room.unwrap_or(0)];
-            if matches!(inst.category, Category::Bed | Category::Sofa | Category::Toilet | Category::Wardrobe) {
+            if matches!(
+                inst.category,
+                Category::Bed | Category::Sofa | Category::Toilet | Category::Wardrobe
+            ) {
                 // Back to a wall: one step forward from the centre stays inside the room, and
                 // the footprint touches the wall behind.
                 let fwd = Point2::new(inst.yaw.cos(), inst.yaw.sin());
@@ -449,12 +500,16 @@ fn objects_face_into_their_rooms_and_materials_are_distinct() {
                 } else {
                     r.max.y - fp.hi.y
                 };
-                assert!((0.0..0.1).contains(&back_gap), "{} back gap {back_gap}", inst.category);
-                let c = Point2::new(
-                    0.5 * (fp.lo.x + fp.hi.x),
-                    0.5 * (fp.lo.y + fp.hi.y),
+                assert!(
+                    (0.0..0.1).contains(&back_gap),
+                    "{} back gap {back_gap}",
+                    inst.category
                 );
-                assert!((c - inst.position).norm() < 1e-6, "position is not the footprint centre");
+                let c = Point2::new(0.5 * (fp.lo.x + fp.hi.x), 0.5 * (fp.lo.y + fp.hi.y));
+                assert!(
+                    (c - inst.position).norm() < 1e-6,
+                    "position is not the footprint centre"
+                );
             }
         }
         let mut seeds: Vec<u32> = h.scene.primitives.iter().map(|p| p.material.seed).collect();
@@ -481,7 +536,7 @@ fn chairs_differ_and_parts_share_their_objects_palette() {
                 .primitives_of(id)
                 .find(|p| p.part == PartKind::Backrest)
                 .map(|p| p.material.color);
-            let (sig, color) = seat.map(|(e, c)| (e, c)).unwrap_or_default();
+            let (sig, color) = seat.unwrap_or_default();
             assert_eq!(back, Some(color), "seat and backrest colours differ");
             signatures.push(sig);
         }
@@ -501,7 +556,10 @@ fn instance_ids_are_consistent() {
         let h = generate_house(seed);
         for (i, inst) in h.scene.instances.iter().enumerate() {
             assert_eq!(inst.id, InstanceId(i as u16 + 1));
-            assert!(h.scene.primitives_of(inst.id).next().is_some(), "empty instance");
+            assert!(
+                h.scene.primitives_of(inst.id).next().is_some(),
+                "empty instance"
+            );
         }
         for p in &h.scene.primitives {
             assert!(h.scene.instance(p.instance).is_some());
@@ -510,12 +568,14 @@ fn instance_ids_are_consistent() {
     }
 }
 
-/// Agent-radius free space over the whole house at 5 cm, from walls and object footprints.
+/// Free space for the generator's 0.6 m passages over the whole house at 5 cm, from walls and
+/// object footprints: one component holds nearly all of every room's walkable floor. Centres
+/// keep 0.27 m from obstacles, so a 0.6 m gap always holds a cell centre at this resolution.
 #[test]
 fn an_agent_reaches_every_room_and_most_of_its_floor() {
-    let radius = 0.18;
+    let radius = 0.27;
     let cell = 0.05;
-    for seed in 0..15u64 {
+    for seed in 0..40u64 {
         let h = generate_house(seed);
         let (bmin, bmax) = (h.scene.bounds_min, h.scene.bounds_max);
         let nx = ((bmax.x - bmin.x) / cell) as usize;
@@ -535,16 +595,20 @@ fn an_agent_reaches_every_room_and_most_of_its_floor() {
             obstacles.push((fp.lo, fp.hi));
         }
         let centre = |i: usize, j: usize| {
-            Point2::new(bmin.x + (i as f64 + 0.5) * cell, bmin.y + (j as f64 + 0.5) * cell)
+            Point2::new(
+                bmin.x + (i as f64 + 0.5) * cell,
+                bmin.y + (j as f64 + 0.5) * cell,
+            )
         };
         let mut free = vec![false; nx * ny];
         for j in 0..ny {
             for i in 0..nx {
                 let c = centre(i, j);
-                let inside = h.room_at(c).is_some() || h.doorways.iter().any(|d| {
-                    let (lo, hi) = d.clearance_zone();
-                    lo.x <= c.x && c.x <= hi.x && lo.y <= c.y && c.y <= hi.y
-                });
+                let inside = h.room_at(c).is_some()
+                    || h.doorways.iter().any(|d| {
+                        let (lo, hi) = d.clearance_zone();
+                        lo.x <= c.x && c.x <= hi.x && lo.y <= c.y && c.y <= hi.y
+                    });
                 free[j * nx + i] = inside
                     && obstacles.iter().all(|(lo, hi)| {
                         let dx = (lo.x - c.x).max(0.0).max(c.x - hi.x);
@@ -563,10 +627,18 @@ fn an_agent_reaches_every_room_and_most_of_its_floor() {
         while let Some(k) = queue.pop_front() {
             let (i, j) = (k % nx, k / nx);
             let mut nb = Vec::new();
-            if i > 0 { nb.push(k - 1) }
-            if i + 1 < nx { nb.push(k + 1) }
-            if j > 0 { nb.push(k - nx) }
-            if j + 1 < ny { nb.push(k + nx) }
+            if i > 0 {
+                nb.push(k - 1)
+            }
+            if i + 1 < nx {
+                nb.push(k + 1)
+            }
+            if j > 0 {
+                nb.push(k - nx)
+            }
+            if j + 1 < ny {
+                nb.push(k + nx)
+            }
             for n in nb {
                 if free[n] && !seen[n] {
                     seen[n] = true;
@@ -586,6 +658,27 @@ fn an_agent_reaches_every_room_and_most_of_its_floor() {
                 }
             }
             assert!(total > 0, "seed {seed}: room {} has no free floor", r.index);
+            if (reached as f64) < 0.9 * total as f64 {
+                for j in 0..ny {
+                    let row: String = (0..nx)
+                        .map(|i| {
+                            let k = j * nx + i;
+                            if !r.contains(centre(i, j)) {
+                                ' '
+                            } else if seen[k] {
+                                'o'
+                            } else if free[k] {
+                                'X'
+                            } else {
+                                '.'
+                            }
+                        })
+                        .collect();
+                    if !row.trim().is_empty() {
+                        eprintln!("{row}");
+                    }
+                }
+            }
             assert!(
                 reached as f64 >= 0.9 * total as f64,
                 "seed {seed}: room {} only {reached}/{total} reachable\n{}",
@@ -615,12 +708,25 @@ fn top_down_image_is_north_up_and_shows_rooms_and_objects() {
     let fp = footprint(&h, bed);
     let c = Point2::new(0.5 * (fp.lo.x + fp.hi.x), 0.5 * (fp.lo.y + fp.hi.y));
     let (u, v) = map.pixel_of(c).expect("bed inside the image");
-    assert_eq!(img.get_pixel(u, v).0, topdown::category_color(Category::Bed));
+    assert_eq!(
+        img.get_pixel(u, v).0,
+        topdown::category_color(Category::Bed)
+    );
     // A wall piece's centre is dark.
-    let wall = h.scene.primitives.iter().find(|p| p.part == PartKind::Wall).expect("walls");
+    let wall = h
+        .scene
+        .primitives
+        .iter()
+        .find(|p| p.part == PartKind::Wall)
+        .expect("walls");
     let (a, b) = wall.world_aabb();
-    let (u, v) = map.pixel_of(nalgebra::center(&a, &b).xy()).expect("wall inside");
-    assert_eq!(img.get_pixel(u, v).0, topdown::category_color(Category::Wall));
+    let (u, v) = map
+        .pixel_of(nalgebra::center(&a, &b).xy())
+        .expect("wall inside");
+    assert_eq!(
+        img.get_pixel(u, v).0,
+        topdown::category_color(Category::Wall)
+    );
     // Nonsense resolutions are clamped, not a panic.
     let tiny = h.top_down_image(f64::NAN);
     assert!(tiny.width() > 0);
@@ -638,7 +744,13 @@ fn summary_lists_every_room_and_kind_names_round_trip() {
         let json = serde_json::to_string(k).unwrap();
         assert_eq!(json, format!("\"{}\"", k.name()));
     }
-    assert!("garage".parse::<RoomKind>().unwrap_err().to_string().contains("living_room"));
+    assert!(
+        "garage"
+            .parse::<RoomKind>()
+            .unwrap_err()
+            .to_string()
+            .contains("living_room")
+    );
     let json = serde_json::to_string(&h.rooms).unwrap();
     let back: Vec<Room> = serde_json::from_str(&json).unwrap();
     for (a, b) in back.iter().zip(&h.rooms) {
@@ -661,4 +773,71 @@ proptest! {
         prop_assert!(check_layout(&h).is_ok(), "{:?}", check_layout(&h));
         prop_assert_eq!(&h, &generate_house(seed));
     }
+}
+
+#[test]
+#[ignore]
+fn stats() {
+    let t = std::time::Instant::now();
+    let n = 300u64;
+    let mut counts = [0usize; 6];
+    let mut tubs = 0;
+    let mut prims = Vec::new();
+    for seed in 0..n {
+        let h = generate_house(seed);
+        for (k, c) in Category::GOALS.iter().enumerate() {
+            if !h.scene.instances_of(*c).is_empty() {
+                counts[k] += 1;
+            }
+        }
+        prims.push(h.scene.primitives.len());
+        tubs += usize::from(!h.scene.instances_of(Category::Bathtub).is_empty());
+        if let Err(e) = check_layout(&h) {
+            println!("{e}");
+        }
+    }
+    prims.sort();
+    println!(
+        "{:?} tubs {tubs} per house {:?}",
+        counts,
+        t.elapsed() / n as u32
+    );
+    println!(
+        "prims median {} max {} mean {}",
+        prims[prims.len() / 2],
+        prims[prims.len() - 1],
+        prims.iter().sum::<usize>() / prims.len()
+    );
+    for seed in [3u64, 4] {
+        let h = generate_house(seed);
+        h.top_down_image(40.0)
+            .save(format!("/tmp/house_{seed}.png"))
+            .unwrap();
+        println!("{}", h.summary());
+    }
+}
+
+#[test]
+fn living_room_tv_and_sofa_face_each_other() {
+    let mut pairs = 0;
+    for seed in 0..40u64 {
+        let h = generate_house(seed);
+        for r in h.rooms.iter().filter(|r| r.kind == RoomKind::LivingRoom) {
+            let find = |c: Category| {
+                h.objects()
+                    .find(|i| i.room == Some(r.index) && i.category == c)
+            };
+            if let (Some(sofa), Some(tv)) = (find(Category::Sofa), find(Category::TvMonitor)) {
+                let to_tv = tv.position - sofa.position;
+                let sofa_fwd = nalgebra::Vector2::new(sofa.yaw.cos(), sofa.yaw.sin());
+                let tv_fwd = nalgebra::Vector2::new(tv.yaw.cos(), tv.yaw.sin());
+                assert!(
+                    sofa_fwd.dot(&to_tv) > 0.0 && tv_fwd.dot(&-to_tv) > 0.0,
+                    "seed {seed}"
+                );
+                pairs += 1;
+            }
+        }
+    }
+    assert!(pairs >= 30, "only {pairs} sofa/TV pairs");
 }
