@@ -234,7 +234,6 @@ fn try_plan(rng: &mut SimRng) -> Option<Plan> {
     let mut segments = Vec::new();
     let mut corridor = None;
     let (long, short) = if w >= h { (w, h) } else { (h, w) };
-    let _ = long;
     if n_target >= 5 && rng.chance(0.4) && short >= 2.0 * MIN_CELL + 1.2 {
         // A corridor along the long axis with rooms on both sides.
         let cw = snap(rng.range(1.2, 1.5));

@@ -1062,12 +1062,11 @@ fn case(
                 };
                 let hz = z0 + h * if h > 1.2 { 0.5 } else { 0.8 };
                 let hm = again(mats, &handle);
-                let (a, b) = if vertical_handles {
-                    ([0.006, 0.01, hl / 2.0], [0.0; 3])
+                let a = if vertical_handles {
+                    [0.006, 0.01, hl / 2.0]
                 } else {
-                    ([0.006, hl / 2.0, 0.01], [0.0; 3])
+                    [0.006, hl / 2.0, 0.01]
                 };
-                let _ = b;
                 m.add(PartKind::Handle, bx(a), at(d / 2.0 + ft + a[0], hy, hz), hm);
             }
         }
@@ -1422,12 +1421,8 @@ pub(crate) fn refrigerator(r: &mut SimRng, mats: &mut Mats) -> Model {
     );
     let split = h * r.range(0.3, 0.4);
     let freezer_top = r.chance(0.5);
-    let (lo_h, hi_h) = if freezer_top {
-        (h - split, split)
-    } else {
-        (split, h - split)
-    };
-    let _ = hi_h;
+    // Height of the split between the two doors.
+    let lo_h = if freezer_top { h - split } else { split };
     for (z0, z1) in [(0.01, lo_h - 0.005), (lo_h + 0.005, h - 0.01)] {
         let mm = again(mats, &body);
         m.add_span(
@@ -1455,7 +1450,7 @@ pub(crate) fn refrigerator(r: &mut SimRng, mats: &mut Mats) -> Model {
 }
 
 /// Stove: body with oven door and handle, four burners on top.
-pub(crate) fn stove(r: &mut SimRng, mats: &mut Mats, top: Material) -> Model {
+pub(crate) fn stove(r: &mut SimRng, mats: &mut Mats) -> Model {
     let mut m = Model::new(Category::Stove);
     let d = 0.6;
     let w = r.range(0.58, 0.76);
@@ -1487,7 +1482,6 @@ pub(crate) fn stove(r: &mut SimRng, mats: &mut Mats, top: Material) -> Model {
         [d / 2.0 + 0.045, w / 2.0 - 0.08, h - 0.22],
         hm,
     );
-    let _ = top;
     let bm = mats.make(Texture::Metal, palette::shade(palette::metal(r), 0.4));
     for (x, y) in corners(d * 0.55, w * 0.6, 0.0) {
         let rr = r.range(0.06, 0.1);

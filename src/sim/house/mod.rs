@@ -28,7 +28,7 @@ use serde::{Deserialize, Serialize};
 use crate::rng::SimRng;
 use crate::sim::scene::{Category, Scene};
 
-pub use topdown::TopDownMap;
+pub use topdown::{TopDownMap, category_color, room_color};
 
 /// Version of the generator's output; bump whenever the same seed would give a different house.
 pub const HOUSE_GENERATOR_VERSION: u32 = 1;

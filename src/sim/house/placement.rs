@@ -772,7 +772,7 @@ impl Ctx<'_> {
                         let w = self.rng.range(0.8, 1.0);
                         f::kitchen_sink(&mut self.rng, self.mats, w, body, top)
                     }
-                    Item::Stove => f::stove(&mut self.rng, self.mats, top),
+                    Item::Stove => f::stove(&mut self.rng, self.mats),
                 };
                 let (_, w) = model.size();
                 let mut ok = false;
@@ -833,7 +833,6 @@ impl Ctx<'_> {
         let len = self.rng.range(1.0, long.max(1.01));
         let d = self.rng.range(0.8, 1.0);
         let h = self.rng.range(0.72, 0.76);
-        let mut done = false;
         for scale in [1.0f64, 0.8, 0.65] {
             let t = f::table(
                 &mut self.rng,
@@ -845,11 +844,9 @@ impl Ctx<'_> {
             if let Some(k) = self.place_center(&t) {
                 let max = 4 + self.rng.below(3);
                 self.chairs_around(k, max);
-                done = true;
                 break;
             }
         }
-        let _ = done;
         self.optional_wall(Category::Cabinet, 0.5);
         self.optional_wall(Category::Shelf, 0.3);
         self.plants(&[0.6, 0.3]);

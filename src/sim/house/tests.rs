@@ -811,7 +811,7 @@ fn stats() {
     for seed in [3u64, 4] {
         let h = generate_house(seed);
         h.top_down_image(40.0)
-            .save(format!("/tmp/house_{seed}.png"))
+            .save(std::env::temp_dir().join(format!("house_{seed}.png")))
             .unwrap();
         println!("{}", h.summary());
     }
