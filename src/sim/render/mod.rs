@@ -1,1 +1,350 @@
 //! CPU rasterizer: RGB with lighting and procedural textures, z-depth, instance and part labels.
+//!
+//! Two passes per frame, single-threaded (the harness parallelises across episodes):
+//! 1. Visibility ([`raster`]): the scene is tessellated once in [`Renderer::new`]; each frame
+//!    culls primitives by bounding sphere, transforms their vertices to the camera, clips
+//!    against the near plane and a guard band, and rasterizes with exact integer edge
+//!    functions at pixel centres, keeping `1/z` (affine in screen space, so the stored z-depth
+//!    is exact for the triangle's plane) and the triangle id.
+//! 2. Deferred shading ([`shade`]): each pixel is shaded once from its world point, the
+//!    primitive's procedural material in its local frame and a fixed light rig.
+
+mod mesh;
+mod raster;
+mod shade;
+#[cfg(test)]
+mod tests;
+
+use std::fmt;
+
+use image::{ImageBuffer, Luma, RgbImage};
+use nalgebra::{Isometry3, Point3};
+
+use crate::geometry::Intrinsics;
+use crate::sim::scene::Scene;
+
+use mesh::Mesh;
+use raster::{CamVert, NO_TRI, View};
+use shade::{PrimShade, SrgbLut};
+
+/// Valid z-depth interval of the depth sensor; surfaces outside read 0.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DepthRange {
+    /// Nearest valid depth, metres.
+    pub min: f32,
+    /// Farthest valid depth, metres.
+    pub max: f32,
+}
+
+impl Default for DepthRange {
+    /// Habitat's ObjectNav depth sensor: 0.5–5.0 m.
+    fn default() -> Self {
+        Self { min: 0.5, max: 5.0 }
+    }
+}
+
+/// One rendered observation plus its exact label buffers. All buffers are row-major,
+/// `width × height` pixels.
+#[derive(Clone)]
+pub struct Frame {
+    /// Width in pixels.
+    pub width: u32,
+    /// Height in pixels.
+    pub height: u32,
+    /// RGB8, 3 bytes per pixel.
+    pub rgb: Vec<u8>,
+    /// Z-depth in metres; 0 where no surface or outside the [`DepthRange`].
+    pub depth: Vec<f32>,
+    /// `InstanceId.0` of the visible surface; 0 = none. Ignores the depth range.
+    pub instance: Vec<u16>,
+    /// `PartKind::id()` of the visible surface; 0 = none. Ignores the depth range.
+    pub part: Vec<u16>,
+    /// Per-pixel visible triangle between the two passes (kept to avoid reallocating).
+    tri: Vec<u32>,
+    /// Camera-frame vertices of the last render (kept to avoid reallocating).
+    verts: Vec<CamVert>,
+}
+
+impl fmt::Debug for Frame {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("Frame")
+            .field("width", &self.width)
+            .field("height", &self.height)
+            .finish_non_exhaustive()
+    }
+}
+
+impl PartialEq for Frame {
+    /// Frames are equal when their images and labels are (depth compared bitwise).
+    fn eq(&self, other: &Self) -> bool {
+        self.width == other.width
+            && self.height == other.height
+            && self.rgb == other.rgb
+            && self.instance == other.instance
+            && self.part == other.part
+            && self.depth.len() == other.depth.len()
+            && self
+                .depth
+                .iter()
+                .zip(&other.depth)
+                .all(|(a, b)| a.to_bits() == b.to_bits())
+    }
+}
+
+fn pixel_count(width: u32, height: u32) -> usize {
+    width as usize * height as usize
+}
+
+impl Frame {
+    /// A black frame with no surfaces.
+    pub fn new(width: u32, height: u32) -> Frame {
+        let n = pixel_count(width, height);
+        Frame {
+            width,
+            height,
+            rgb: vec![0; 3 * n],
+            depth: vec![0.0; n],
+            instance: vec![0; n],
+            part: vec![0; n],
+            tri: vec![NO_TRI; n],
+            verts: Vec::new(),
+        }
+    }
+
+    /// Resizes every buffer to `width × height` (contents unspecified until rendered).
+    fn resize(&mut self, width: u32, height: u32) {
+        let n = pixel_count(width, height);
+        self.width = width;
+        self.height = height;
+        self.rgb.resize(3 * n, 0);
+        self.depth.resize(n, 0.0);
+        self.instance.resize(n, 0);
+        self.part.resize(n, 0);
+        self.tri.resize(n, NO_TRI);
+    }
+
+    /// Blanks the frame: black, no depth, no labels.
+    fn clear(&mut self) {
+        self.rgb.fill(0);
+        self.depth.fill(0.0);
+        self.instance.fill(0);
+        self.part.fill(0);
+        self.tri.fill(NO_TRI);
+    }
+
+    fn gray16(&self, data: Vec<u16>) -> ImageBuffer<Luma<u16>, Vec<u16>> {
+        ImageBuffer::from_raw(self.width, self.height, data)
+            .unwrap_or_else(|| ImageBuffer::new(self.width, self.height))
+    }
+
+    /// The colour image.
+    pub fn rgb_image(&self) -> RgbImage {
+        RgbImage::from_raw(self.width, self.height, self.rgb.clone())
+            .unwrap_or_else(|| RgbImage::new(self.width, self.height))
+    }
+
+    /// Depth in millimetres (rounded, saturating at 65535), 0 = invalid.
+    pub fn depth_mm_image(&self) -> ImageBuffer<Luma<u16>, Vec<u16>> {
+        self.gray16(
+            self.depth
+                .iter()
+                .map(|d| (d * 1000.0).round().clamp(0.0, 65535.0) as u16)
+                .collect(),
+        )
+    }
+
+    /// Instance labels as a 16-bit image.
+    pub fn instance_image(&self) -> ImageBuffer<Luma<u16>, Vec<u16>> {
+        self.gray16(self.instance.clone())
+    }
+
+    /// Part labels as a 16-bit image.
+    pub fn part_image(&self) -> ImageBuffer<Luma<u16>, Vec<u16>> {
+        self.gray16(self.part.clone())
+    }
+
+    /// Depth for viewing: near bright yellow through orange and purple to dark blue at the
+    /// farthest valid depth in the frame; invalid pixels black.
+    pub fn depth_colormap_image(&self) -> RgbImage {
+        let far = self.depth.iter().copied().fold(0.0f32, f32::max).max(1e-3);
+        const STOPS: [[f32; 3]; 5] = [
+            [252.0, 255.0, 164.0],
+            [249.0, 142.0, 9.0],
+            [188.0, 55.0, 84.0],
+            [87.0, 16.0, 110.0],
+            [20.0, 11.0, 52.0],
+        ];
+        let mut img = RgbImage::new(self.width, self.height);
+        for (px, d) in img.pixels_mut().zip(&self.depth) {
+            if *d > 0.0 {
+                let t = (d / far).clamp(0.0, 1.0) * 3.999;
+                let k = t as usize;
+                let f = t - k as f32;
+                let c = [0, 1, 2].map(|i| {
+                    (STOPS[k][i] + (STOPS[k + 1][i] - STOPS[k][i]) * f).round() as u8
+                });
+                px.0 = c;
+            }
+        }
+        img
+    }
+
+    /// Label buffer for viewing: a distinct hashed colour per id, 0 black. Returns a black
+    /// image when `labels` does not hold `width × height` values.
+    pub fn label_colormap_image(labels: &[u16], width: u32, height: u32) -> RgbImage {
+        let mut img = RgbImage::new(width, height);
+        if labels.len() != pixel_count(width, height) {
+            return img;
+        }
+        for (px, l) in img.pixels_mut().zip(labels) {
+            if *l != 0 {
+                let mut h = u32::from(*l).wrapping_mul(0x9E37_79B9);
+                h ^= h >> 16;
+                h = h.wrapping_mul(0x85EB_CA6B);
+                h ^= h >> 13;
+                // Keep every channel above 48 so no label looks like "nothing".
+                px.0 = [0, 8, 16].map(|s| 48 + ((h >> s) & 0xFF) as u8 % 208);
+            }
+        }
+        img
+    }
+}
+
+/// A scene tessellated once, ready to render from any camera.
+pub struct Renderer {
+    mesh: Mesh,
+    shade: Vec<PrimShade>,
+    lut: SrgbLut,
+}
+
+impl fmt::Debug for Renderer {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("Renderer")
+            .field("primitives", &self.shade.len())
+            .field("triangles", &self.mesh.tris.len())
+            .finish_non_exhaustive()
+    }
+}
+
+impl Renderer {
+    /// Tessellates every primitive of `scene` (boxes 12 triangles, cylinders a 16-sided
+    /// prism, ellipsoids a 12×8 UV sphere). Primitives with non-finite or negative sizes or
+    /// poses are skipped.
+    pub fn new(scene: &Scene) -> Renderer {
+        Renderer {
+            mesh: Mesh::build(scene),
+            shade: scene.primitives.iter().map(PrimShade::new).collect(),
+            lut: SrgbLut::new(),
+        }
+    }
+
+    /// Number of triangles of the tessellated scene.
+    pub fn triangle_count(&self) -> usize {
+        self.mesh.tris.len()
+    }
+
+    /// Renders the view of a camera at `world_from_camera` (OpenCV axes) into `frame`,
+    /// resizing it to the intrinsics' size. Invalid intrinsics (non-positive or non-finite
+    /// focal lengths) or a non-finite pose give a blank frame.
+    pub fn render(
+        &self,
+        intrinsics: &Intrinsics,
+        world_from_camera: &Isometry3<f64>,
+        depth_range: DepthRange,
+        frame: &mut Frame,
+    ) {
+        if frame.width != intrinsics.width || frame.height != intrinsics.height {
+            frame.resize(intrinsics.width, intrinsics.height);
+        }
+        frame.clear();
+        let k = intrinsics;
+        let valid_k = [k.fx, k.fy, k.cx, k.cy].iter().all(|v| v.is_finite()) && k.fx > 0.0 && k.fy > 0.0;
+        let valid_pose = world_from_camera.translation.vector.iter().all(|v| v.is_finite())
+            && world_from_camera.rotation.coords.iter().all(|v| v.is_finite());
+        if !valid_k || !valid_pose || frame.tri.is_empty() {
+            return;
+        }
+        let view = View {
+            fx: k.fx,
+            fy: k.fy,
+            cx: k.cx,
+            cy: k.cy,
+            width: k.width as usize,
+            height: k.height as usize,
+            camera_from_world: world_from_camera.inverse(),
+            centre: Point3::from(world_from_camera.translation.vector),
+        };
+        // The depth buffer holds 1/z during rasterization (0 = nothing yet).
+        raster::rasterize(&self.mesh, &view, &mut frame.verts, &mut frame.depth, &mut frame.tri);
+        self.shade_pass(&view, world_from_camera, depth_range, frame);
+    }
+
+    fn shade_pass(
+        &self,
+        view: &View,
+        world_from_camera: &Isometry3<f64>,
+        range: DepthRange,
+        frame: &mut Frame,
+    ) {
+        let r = world_from_camera.rotation.to_rotation_matrix();
+        let m = r.matrix();
+        let col = |j: usize| [m[(0, j)] as f32, m[(1, j)] as f32, m[(2, j)] as f32];
+        let (rx, ry, rz) = (col(0), col(1), col(2));
+        let c = [
+            view.centre.x as f32,
+            view.centre.y as f32,
+            view.centre.z as f32,
+        ];
+        let (fx, fy) = (view.fx as f32, view.fy as f32);
+        let (cx, cy) = (view.cx as f32, view.cy as f32);
+        let inv_f = 1.0 / fx.min(fy);
+        let w = view.width;
+        for y in 0..view.height {
+            let yn = (y as f32 - cy) / fy;
+            // World ray direction at x = 0 and its per-pixel step (z-component 1 in camera).
+            let d0 = [0, 1, 2].map(|i| rz[i] + ry[i] * yn - rx[i] * cx / fx);
+            let dx = [rx[0] / fx, rx[1] / fx, rx[2] / fx];
+            let row = y * w;
+            for x in 0..w {
+                let i = row + x;
+                let t = frame.tri[i];
+                if t == NO_TRI {
+                    continue;
+                }
+                let iz = frame.depth[i];
+                let z = 1.0 / iz;
+                frame.depth[i] = if z >= range.min && z <= range.max { z } else { 0.0 };
+                let tri = &self.mesh.tris[t as usize];
+                let ps = &self.shade[tri.prim as usize];
+                frame.instance[i] = ps.instance;
+                frame.part[i] = ps.part;
+                let xf = x as f32;
+                let d = [d0[0] + dx[0] * xf, d0[1] + dx[1] * xf, d0[2] + dx[2] * xf];
+                let p = [c[0] + z * d[0], c[1] + z * d[1], c[2] + z * d[2]];
+                let q = ps.to_local(p);
+                let (nl, nw) = if tri.smooth {
+                    let nl = normalize(ps.smooth_normal(q, tri.local_normal));
+                    (nl, ps.to_world(nl))
+                } else {
+                    let n = &tri.normal;
+                    (tri.local_normal, [n.x as f32, n.y as f32, n.z as f32])
+                };
+                let surf = shade::texture(ps, q, nl, z * inv_f);
+                let v = normalize(d);
+                let px = shade::light(&self.lut, &surf, nw, v, z);
+                frame.rgb[3 * i..3 * i + 3].copy_from_slice(&px);
+            }
+        }
+    }
+}
+
+#[inline]
+fn normalize(v: [f32; 3]) -> [f32; 3] {
+    let l2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
+    if l2 > 0.0 {
+        let s = 1.0 / l2.sqrt();
+        [v[0] * s, v[1] * s, v[2] * s]
+    } else {
+        [0.0, 0.0, 1.0]
+    }
+}
