@@ -259,6 +259,17 @@ impl Simulator {
     }
 }
 
+/// Ground-truth labels of one observation. Only *privileged* components may read it.
+#[derive(Clone, Copy)]
+pub struct FrameTruth<'a> {
+    /// Instance id per pixel (`InstanceId.0`, 0 = none).
+    pub instance_mask: &'a [u16],
+    /// Part id per pixel (`PartKind::id`, 0 = none).
+    pub part_mask: &'a [u16],
+    /// The scene the ids refer to.
+    pub scene: &'a crate::sim::scene::Scene,
+}
+
 /// The simulator's ground truth. Only metrics, episode generation and components named
 /// *privileged* may read it; the agent never does.
 pub struct Privileged<'a> {
@@ -347,6 +358,15 @@ impl<'a> Privileged<'a> {
             .as_ref()
             .map(|a| a.labels.part.as_slice())
             .unwrap_or(&[])
+    }
+
+    /// The last observation's ground-truth labels, for privileged scorers and detectors.
+    pub fn frame_truth(&self) -> FrameTruth<'a> {
+        FrameTruth {
+            instance_mask: self.instance_mask(),
+            part_mask: self.part_mask(),
+            scene: &self.sim.house.scene,
+        }
     }
 
     /// How many pixels of the last observation show a goal instance.

@@ -5,8 +5,11 @@
 //! holding only what a robot has. Ground truth lives behind [`env::Privileged`], used by metrics,
 //! episode generation and components that say *privileged* in their names.
 
+pub mod env;
 pub mod episode;
+pub mod generate;
 pub mod house;
 pub mod nav;
 pub mod render;
 pub mod scene;
+pub mod shortest_path;

@@ -31,7 +31,8 @@ pub use raycast::{RayCaster, RayHit, ray_cast};
 pub use viewpoints::{ViewPointParams, view_points};
 
 /// Agent and grid parameters of the navigability ground truth.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
 pub struct NavParams {
     /// Grid cell side in metres.
     pub cell_size: f64,
