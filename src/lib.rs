@@ -7,11 +7,13 @@
 //!
 //! Modules:
 //! - [`geometry`]: frames, poses, the pinhole camera.
+//! - [`mapping`]: the agent's obstacle, explored and GAMap grids, and frontiers.
 //! - [`sim`]: the built-in simulator (houses, renderer, navigability, episodes).
 //! - [`eval`]: Habitat's metrics and the evaluation harness.
 
 pub mod eval;
 pub mod geometry;
+pub mod mapping;
 pub mod observation;
 pub mod perception;
 pub mod rng;

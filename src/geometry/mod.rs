@@ -9,8 +9,13 @@
 //!   so a pixel's ray is `K⁻¹ [u, v, 1]ᵀ` with no half-pixel offsets anywhere.
 
 mod camera;
+pub mod projection;
 
 pub use camera::{Intrinsics, camera_from_agent};
+pub use projection::{
+    DepthClass, DepthStats, PointCloud, ProjectionError, ProjectionParams, backproject_depth,
+    depth_stats, for_each_point,
+};
 
 use nalgebra::{Point2, Vector2};
 use serde::{Deserialize, Serialize};
