@@ -220,6 +220,7 @@ pub fn for_each_point(
     let ry = m.column(1).into_owned();
     let rz = m.column(2).into_owned();
     let t = world_from_camera.translation.vector;
+    let (lo, hi) = (params.min_depth, params.max_depth);
     let mut stats = DepthStats::default();
     for v in (0..h).step_by(s) {
         let b = (v as f64 - k.cy) / k.fy;
@@ -227,16 +228,20 @@ pub fn for_each_point(
         for u in (0..w).step_by(s) {
             let i = v * w + u;
             let d = depth[i];
-            let class = params.classify(d);
-            stats.record(class);
-            if class != DepthClass::Valid {
+            let df = f64::from(d);
+            // Fast path for the common case; the same test as `classify` returning Valid.
+            if !(d > 0.0 && d.is_finite() && df >= lo && df <= hi) {
+                stats.record(params.classify(d));
                 continue;
             }
+            stats.valid += 1;
             let a = (u as f64 - k.cx) / k.fx;
-            let p = t + (row_dir + rx * a) * f64::from(d);
+            let p = t + (row_dir + rx * a) * df;
             f(i, u, v, Point3::from(p));
         }
     }
+    // `record` counted only the invalid pixels.
+    stats.sampled = h.div_ceil(s) * w.div_ceil(s);
     Ok(stats)
 }
 

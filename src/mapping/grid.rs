@@ -46,6 +46,16 @@ pub enum GridError {
     Origin(f64, f64),
 }
 
+/// `floor` as an integer without a libm call; NaN gives `i64::MIN` and huge values saturate.
+#[inline]
+fn floor_i64(v: f64) -> i64 {
+    if v.is_nan() {
+        return i64::MIN;
+    }
+    let t = v as i64; // truncates toward zero, saturating
+    if (t as f64) > v { t - 1 } else { t }
+}
+
 /// Largest grid accepted (8192²): keeps allocation failures out of reach of a typo'd size.
 pub const MAX_CELLS: usize = 8192 * 8192;
 
@@ -138,18 +148,26 @@ impl GridSpec {
     /// Signed `(row, col)` of the cell containing world `p`, possibly outside the grid
     /// (NaN maps to a far-away negative cell, so it is never inside).
     pub fn world_to_cell_signed(&self, p: Point2<f64>) -> (i64, i64) {
-        let col = ((p.x - self.origin.x) / self.resolution).floor();
-        let row = ((p.y - self.origin.y) / self.resolution).floor();
-        // `as` saturates and maps NaN to 0; send NaN outside explicitly.
-        let fix = |v: f64| if v.is_nan() { i64::MIN } else { v as i64 };
-        (fix(row), fix(col))
+        self.locator().world_to_cell_signed(p)
     }
 
     /// The cell containing world `p`, or `None` outside the grid.
+    #[inline]
     pub fn world_to_cell(&self, p: Point2<f64>) -> Option<Cell> {
-        let (r, c) = self.world_to_cell_signed(p);
-        self.contains_signed(r, c)
-            .then(|| Cell::new(r as usize, c as usize))
+        self.locator().world_to_cell(p)
+    }
+
+    /// The world → cell conversion with `1 / resolution` precomputed, for loops over many
+    /// points. [`GridSpec::world_to_cell`] is defined through it, so both agree exactly.
+    #[inline]
+    pub fn locator(&self) -> CellLocator {
+        CellLocator {
+            origin: self.origin,
+            inv_resolution: 1.0 / self.resolution,
+            rows: self.rows as f64,
+            cols: self.cols as f64,
+            grid_cols: self.cols,
+        }
     }
 
     /// World XY of the centre of signed cell `(row, col)`.
@@ -163,6 +181,49 @@ impl GridSpec {
     /// World XY of the centre of `cell`.
     pub fn cell_center(&self, cell: Cell) -> Point2<f64> {
         self.cell_center_signed(cell.row as i64, cell.col as i64)
+    }
+}
+
+/// [`GridSpec`]'s world → cell conversion, ready for a hot loop (see [`GridSpec::locator`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CellLocator {
+    origin: Point2<f64>,
+    inv_resolution: f64,
+    rows: f64,
+    cols: f64,
+    grid_cols: usize,
+}
+
+impl CellLocator {
+    /// Signed `(row, col)` of the cell containing `p` (see [`GridSpec::world_to_cell_signed`]).
+    #[inline]
+    pub fn world_to_cell_signed(&self, p: Point2<f64>) -> (i64, i64) {
+        (
+            floor_i64((p.y - self.origin.y) * self.inv_resolution),
+            floor_i64((p.x - self.origin.x) * self.inv_resolution),
+        )
+    }
+
+    /// The cell containing `p`, or `None` outside the grid. Avoids libm's `floor`: inside the
+    /// grid the scaled coordinate is non-negative, where truncation equals `floor`, so this
+    /// agrees with [`CellLocator::world_to_cell_signed`].
+    #[inline]
+    pub fn world_to_cell(&self, p: Point2<f64>) -> Option<Cell> {
+        let c = (p.x - self.origin.x) * self.inv_resolution;
+        let r = (p.y - self.origin.y) * self.inv_resolution;
+        // Written so NaN fails every comparison.
+        if c >= 0.0 && r >= 0.0 && c < self.cols && r < self.rows {
+            Some(Cell::new(r as usize, c as usize))
+        } else {
+            None
+        }
+    }
+
+    /// Row-major index of the cell containing `p`, or `None` outside the grid.
+    #[inline]
+    pub fn world_to_index(&self, p: Point2<f64>) -> Option<usize> {
+        self.world_to_cell(p)
+            .map(|c| c.row * self.grid_cols + c.col)
     }
 }
 
@@ -296,6 +357,25 @@ mod tests {
             let g = GridSpec::new(res, Point2::new(ox, oy), rows, cols).unwrap();
             let cell = Cell::new(((rows as f64 * fr) as usize).min(rows - 1), ((cols as f64 * fc) as usize).min(cols - 1));
             prop_assert_eq!(g.world_to_cell(g.cell_center(cell)), Some(cell));
+        }
+
+        #[test]
+        fn bounded_and_signed_conversions_agree(
+            x in -30.0f64..30.0,
+            y in -30.0f64..30.0,
+            res in 0.01f64..0.5,
+        ) {
+            let g = GridSpec::centered(Point2::new(0.3, -0.2), 40.0, res).unwrap();
+            let p = Point2::new(x, y);
+            let (r, c) = g.world_to_cell_signed(p);
+            prop_assert_eq!(r, ((y - g.origin.y) * (1.0 / res)).floor() as i64);
+            prop_assert_eq!(c, ((x - g.origin.x) * (1.0 / res)).floor() as i64);
+            let bounded = g.world_to_cell(p);
+            if g.contains_signed(r, c) {
+                prop_assert_eq!(bounded, Some(Cell::new(r as usize, c as usize)));
+            } else {
+                prop_assert_eq!(bounded, None);
+            }
         }
 
         #[test]

@@ -344,10 +344,9 @@ impl Maps {
         }
         self.frames = self.frames.wrapping_add(1).max(1);
         let frame = self.frames;
-        let stride = self.params.projection.effective_stride();
-        let n_slots = (k.width as usize).div_ceil(stride);
+        // Indexed by pixel column (unsampled columns stay empty), so no division per point.
         self.columns.clear();
-        self.columns.resize(n_slots, NO_COLUMN_END);
+        self.columns.resize(k.width as usize, NO_COLUMN_END);
         self.touched_cells.clear();
 
         let cam = obs.world_from_camera.translation.vector;
@@ -359,6 +358,7 @@ impl Maps {
         let min_hits = p.min_obstacle_hits.max(1);
         let every = p.trace_point_every;
         let grid = self.grid;
+        let locator = grid.locator();
         let ch = self.channels;
         let npix = k.width as usize * k.height as usize;
 
@@ -388,7 +388,7 @@ impl Maps {
                 let is_obstacle = height >= h_min && height <= h_max;
                 let xy = Point2::new(w.x, w.y);
                 let d2 = (xy - cam_xy).norm_squared();
-                let col = &mut columns[u / stride];
+                let col = &mut columns[u];
                 if is_obstacle && d2 < col.obstacle_d2 {
                     col.obstacle_d2 = d2;
                     col.obstacle = xy;
@@ -397,7 +397,7 @@ impl Maps {
                     col.far_d2 = d2;
                     col.far = xy;
                 }
-                if every > 0 && sampled_valid % every == 0 {
+                if every > 0 && sampled_valid.is_multiple_of(every) {
                     let ga = match scores {
                         Some(s) if ch > 0 => {
                             (0..ch).map(|c| s.data[c * npix + i]).sum::<f32>() / ch as f32
@@ -409,7 +409,7 @@ impl Maps {
                         ga,
                     });
                 }
-                let Some(cell) = grid.world_to_cell(xy) else {
+                let Some(cell) = locator.world_to_cell(xy) else {
                     return;
                 };
                 report.points_in_grid += 1;

@@ -16,5 +16,5 @@ pub mod maps;
 mod tests;
 
 pub use frontier::{Adjacency, Frontier, FrontierParams, detect_frontiers, is_frontier_cell};
-pub use grid::{Cell, CellBox, GridError, GridSpec};
+pub use grid::{Cell, CellBox, CellLocator, GridError, GridSpec};
 pub use maps::{MapError, MapParams, Maps, TemporalFusion, TracePoint, UpdateReport};

@@ -146,7 +146,7 @@ fn floor_only_view_explores_the_expected_wedge_and_marks_no_obstacle() {
         // forward = +Y, lateral = X.
         let (f, l) = (p.y, p.x);
         let inside = f > 0.1 && f < 4.7 && l.abs() < 0.9 * f * half;
-        let outside = f < -0.1 || f > 5.1 || l.abs() > f * half + 0.1;
+        let outside = !(-0.1..=5.1).contains(&f) || l.abs() > f * half + 0.1;
         if inside {
             assert!(e, "cell at ({l:.2}, {f:.2}) should be explored");
         }
