@@ -510,3 +510,23 @@ fn trace_points_are_subsampled_and_carry_the_ga_mean() {
     let got = Point3::from(r.trace_points[0].world).cast::<f64>();
     assert!((got - w).norm() < 1e-5, "{got}");
 }
+
+#[test]
+fn min_obstacle_hits_filters_single_returns() {
+    // One obstacle-height point per frame in the same cell: with a threshold of 2 hits the
+    // first frame leaves the cell free, the second makes it an obstacle.
+    let (obs, _) = two_pixel_frame([0.0; 2], [0.0; 2]);
+    let mut depth = vec![0.0f32; 640 * 480];
+    depth[240 * 640 + 320] = 2.02;
+    let obs = Observation { depth, ..obs };
+    let grid = GridSpec::centered(Point2::new(1.0, 2.0), 10.0, 0.05).unwrap();
+    let mut p = stride_one(TemporalFusion::Max);
+    p.min_obstacle_hits = 2;
+    let mut maps = Maps::new(grid, p).unwrap();
+    let i = grid.index(Cell::new(99, 140));
+    assert_eq!(maps.update(&obs, None).unwrap().newly_obstacle, 0);
+    assert_eq!((maps.obstacle_hits()[i], maps.obstacles()[i]), (1, false));
+    assert_eq!(maps.update(&obs, None).unwrap().newly_obstacle, 1);
+    assert_eq!((maps.obstacle_hits()[i], maps.obstacles()[i]), (2, true));
+    assert_eq!(maps.obstacles().iter().filter(|&&o| o).count(), 1);
+}
