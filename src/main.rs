@@ -1,13 +1,335 @@
-//! The gamap command line.
+//! The gamap command line: parse, load, call the library, print.
 
-use clap::Parser;
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, Parser, Subcommand};
+
+use gamap::geometry::{Pose2, camera_from_agent};
+use gamap::rng::SimRng;
+use gamap::sim::env::{SimConfig, Simulator};
+use gamap::sim::episode::{EpisodeSet, load_split, split_path};
+use gamap::sim::generate::{SplitSpec, generate_split};
+use gamap::sim::house::generate_house;
+use gamap::sim::map_image::episode_map;
+use gamap::sim::nav::{NavGrid, NavParams};
+use gamap::sim::render::{Frame, Renderer};
+use gamap::sim::shortest_path::PrivilegedShortestPathAgent;
 
 /// Zero-shot object-goal navigation with Geometric-part and Affordance Maps.
 #[derive(Parser)]
 #[command(name = "gamap", version, about)]
-struct Cli {}
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
 
-fn main() -> anyhow::Result<()> {
-    let _cli = Cli::parse();
+#[derive(Subcommand)]
+enum Command {
+    /// The main job on the built-in default: one val-mini episode, its views and map.
+    Demo {
+        /// Where to write the demo's images.
+        #[arg(long, default_value = "recordings/demo")]
+        out: PathBuf,
+    },
+    /// The built-in simulator.
+    #[command(subcommand)]
+    Sim(SimCommand),
+    /// Benchmarks (release build; one core).
+    #[command(subcommand)]
+    Bench(BenchCommand),
+}
+
+#[derive(Subcommand)]
+enum SimCommand {
+    /// Render one view of a house: rgb.png, depth.png (16-bit mm), instance.png, part.png.
+    Render(RenderArgs),
+    /// List the episodes of a split.
+    Episodes {
+        /// Split name (val-mini, val) or episode file path.
+        #[arg(long, default_value = "val-mini")]
+        split: String,
+    },
+    /// Top-down map of an episode's house with its start, goals and view points.
+    Map {
+        /// Split name or episode file path.
+        #[arg(long, default_value = "val-mini")]
+        split: String,
+        /// Episode id (default: the split's first).
+        #[arg(long)]
+        episode: Option<String>,
+        /// Output PNG.
+        #[arg(long, default_value = "map.png")]
+        out: PathBuf,
+    },
+    /// Describe a generated house.
+    House {
+        /// House seed.
+        #[arg(long)]
+        seed: u64,
+    },
+    /// Regenerate a committed split (val, val-mini) into data/episodes/.
+    Split {
+        /// Split name.
+        #[arg(long)]
+        name: String,
+        /// Output file (default: data/episodes/NAME.json.gz).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Run the privileged shortest-path agent over a split: the ceiling SR/SPL.
+    Oracle {
+        /// Split name or episode file path.
+        #[arg(long, default_value = "val-mini")]
+        split: String,
+    },
+}
+
+#[derive(Args)]
+struct RenderArgs {
+    /// House seed.
+    #[arg(long, default_value_t = 1000)]
+    house: u64,
+    /// Agent X in metres (default: a navigable point drawn from the house seed).
+    #[arg(long, allow_hyphen_values = true)]
+    x: Option<f64>,
+    /// Agent Y in metres.
+    #[arg(long, allow_hyphen_values = true)]
+    y: Option<f64>,
+    /// Heading in degrees, counter-clockwise from +X.
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    yaw_deg: f64,
+    /// Image width.
+    #[arg(long, default_value_t = 640)]
+    width: u32,
+    /// Image height.
+    #[arg(long, default_value_t = 480)]
+    height: u32,
+    /// Horizontal field of view in degrees.
+    #[arg(long, default_value_t = 79.0)]
+    hfov: f64,
+    /// Output folder.
+    #[arg(long, default_value = "render")]
+    out: PathBuf,
+}
+
+#[derive(Subcommand)]
+enum BenchCommand {
+    /// Rendered 640×480 RGB-D frames per second on one core.
+    Render {
+        /// House seed.
+        #[arg(long, default_value_t = 1000)]
+        house: u64,
+        /// Frames to render.
+        #[arg(long, default_value_t = 300)]
+        frames: usize,
+    },
+}
+
+fn main() -> Result<()> {
+    match Cli::parse().command {
+        Command::Demo { out } => demo(&out),
+        Command::Sim(cmd) => sim(cmd),
+        Command::Bench(BenchCommand::Render { house, frames }) => bench_render(house, frames),
+    }
+}
+
+fn sim(cmd: SimCommand) -> Result<()> {
+    match cmd {
+        SimCommand::Render(args) => render(&args),
+        SimCommand::Episodes { split } => {
+            let set = load_split(&split)?;
+            println!("{:<10} {:<18} {:<11} {:>9} {:>9}", "episode", "scene", "target", "geodesic", "euclid");
+            for e in &set.episodes {
+                println!(
+                    "{:<10} {:<18} {:<11} {:>8.2}m {:>8.2}m",
+                    e.episode_id, e.scene_id, e.object_category, e.info.geodesic_distance, e.info.euclidean_distance
+                );
+            }
+            println!("{} episodes in {}", set.episodes.len(), split_path(&split)?.display());
+            Ok(())
+        }
+        SimCommand::Map { split, episode, out } => {
+            let set = load_split(&split)?;
+            let episode = match episode {
+                Some(id) => set.episode(&id)?.clone(),
+                None => set.episodes.first().context("the split has no episodes")?.clone(),
+            };
+            let sim = Simulator::for_scene(&episode.scene_id, SimConfig::default())?;
+            let truth = sim.privileged();
+            let image = episode_map(truth.house(), truth.nav(), &set, &episode, 40.0);
+            save(&image, &out)?;
+            println!("wrote {} (episode {}, target {})", out.display(), episode.episode_id, episode.object_category);
+            Ok(())
+        }
+        SimCommand::House { seed } => {
+            let house = generate_house(seed);
+            println!("{}", house.summary());
+            Ok(())
+        }
+        SimCommand::Split { name, out } => {
+            let spec = SplitSpec::named(&name)
+                .with_context(|| format!("unknown split '{name}': use val or val-mini"))?;
+            let t = Instant::now();
+            let set = generate_split(&spec);
+            let out = out.unwrap_or_else(|| PathBuf::from(format!("data/episodes/{name}.json.gz")));
+            set.save(&out)?;
+            println!(
+                "wrote {} episodes over {} houses to {} in {:.1} s",
+                set.episodes.len(),
+                spec.house_seeds.len(),
+                out.display(),
+                t.elapsed().as_secs_f64()
+            );
+            Ok(())
+        }
+        SimCommand::Oracle { split } => {
+            let set = load_split(&split)?;
+            let (mut success, mut spl, mut n) = (0usize, 0.0, 0usize);
+            for episode in &set.episodes {
+                let m = run_shortest_path(&set, episode)?;
+                n += 1;
+                success += usize::from(m.success);
+                spl += m.spl;
+                println!("{:<10} success={} spl={:.3} steps={}", episode.episode_id, m.success, m.spl, m.steps);
+            }
+            println!("SR {:.3}  SPL {:.3}  over {n} episodes", success as f64 / n as f64, spl / n as f64);
+            Ok(())
+        }
+    }
+}
+
+fn run_shortest_path(
+    set: &EpisodeSet,
+    episode: &gamap::sim::episode::Episode,
+) -> Result<gamap::eval::metrics::EpisodeMetrics> {
+    let mut sim = Simulator::for_scene(&episode.scene_id, SimConfig::default())?;
+    sim.reset(set, episode)?;
+    let agent = PrivilegedShortestPathAgent;
+    while !sim.is_done() {
+        let action = agent.act(&sim.privileged());
+        sim.step(action)?;
+    }
+    sim.privileged().metrics().context("episode finished without metrics")
+}
+
+fn render(args: &RenderArgs) -> Result<()> {
+    let house = generate_house(args.house);
+    let nav = NavGrid::build(&house.scene, NavParams::default());
+    let (x, y) = match (args.x, args.y) {
+        (Some(x), Some(y)) => (x, y),
+        (None, None) => {
+            let p = nav
+                .sample_navigable(&mut SimRng::stream(args.house, "render-pose"))
+                .context("the house has no navigable floor")?;
+            (p.x, p.y)
+        }
+        _ => bail!("give both --x and --y, or neither for a navigable point drawn from the house seed"),
+    };
+    let (lo, hi) = (house.scene.bounds_min, house.scene.bounds_max);
+    if !(lo.x..=hi.x).contains(&x) || !(lo.y..=hi.y).contains(&y) {
+        bail!(
+            "pose ({x:.2}, {y:.2}) is outside house {}: its floor spans x {:.2}..{:.2}, y {:.2}..{:.2}",
+            args.house, lo.x, hi.x, lo.y, hi.y
+        );
+    }
+    if !(args.width > 0 && args.height > 0 && args.hfov > 1.0 && args.hfov < 179.0) {
+        bail!("image size must be positive and --hfov between 1 and 179 degrees");
+    }
+    let config = SimConfig { width: args.width, height: args.height, hfov_deg: args.hfov, ..SimConfig::default() };
+    let pose = Pose2::new(x, y, args.yaw_deg.to_radians());
+    let renderer = Renderer::new(&house.scene);
+    let intrinsics = config.intrinsics();
+    let mut frame = Frame::new(args.width, args.height);
+    renderer.render(&intrinsics, &camera_from_agent(&pose, config.camera_height, 0.0), config.depth_range(), &mut frame);
+    std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
+    save(&frame.rgb_image(), &args.out.join("rgb.png"))?;
+    save(&frame.depth_mm_image(), &args.out.join("depth.png"))?;
+    save(&frame.instance_image(), &args.out.join("instance.png"))?;
+    save(&frame.part_image(), &args.out.join("part.png"))?;
+    save(&frame.depth_colormap_image(), &args.out.join("depth_vis.png"))?;
+    save(&Frame::label_colormap_image(&frame.part, frame.width, frame.height), &args.out.join("part_vis.png"))?;
+    std::fs::write(args.out.join("intrinsics.json"), serde_json::to_string_pretty(&intrinsics)?)?;
+    println!(
+        "house {} at ({x:.2}, {y:.2}) yaw {:.0}°: wrote rgb, depth (16-bit mm), instance, part PNGs and intrinsics.json to {}",
+        args.house, args.yaw_deg, args.out.display()
+    );
+    if !nav.is_navigable(pose.position()) {
+        println!("note: the agent could not stand at this point (wall or furniture)");
+    }
     Ok(())
 }
+
+fn demo(out: &std::path::Path) -> Result<()> {
+    let set = load_split("val-mini")?;
+    let episode = set.episodes.first().context("val-mini has no episodes")?;
+    let mut sim = Simulator::for_scene(&episode.scene_id, SimConfig::default())?;
+    let obs = sim.reset(&set, episode)?;
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    let rgb = image::RgbImage::from_raw(obs.intrinsics.width, obs.intrinsics.height, obs.rgb.clone())
+        .context("observation has the wrong size")?;
+    save(&rgb, &out.join("start_rgb.png"))?;
+    {
+        let truth = sim.privileged();
+        save(&episode_map(truth.house(), truth.nav(), &set, episode, 40.0), &out.join("map.png"))?;
+    }
+    let agent = PrivilegedShortestPathAgent;
+    while !sim.is_done() {
+        let action = agent.act(&sim.privileged());
+        sim.step(action)?;
+    }
+    let m = sim.privileged().metrics().context("episode finished without metrics")?;
+    println!(
+        "episode {} in house {}: find a {} ({:.2} m away)",
+        episode.episode_id, episode.scene_id, episode.object_category, episode.info.geodesic_distance
+    );
+    println!(
+        "privileged shortest-path agent: success={} SPL={:.3} steps={} path={:.2} m",
+        m.success, m.spl, m.steps, m.path_length
+    );
+    println!("wrote {}/start_rgb.png and {}/map.png", out.display(), out.display());
+    println!("(the GAMap agent and its Rerun recording arrive with the navigation and Rerun issues)");
+    Ok(())
+}
+
+fn bench_render(house_seed: u64, frames: usize) -> Result<()> {
+    let house = generate_house(house_seed);
+    let nav = NavGrid::build(&house.scene, NavParams::default());
+    let config = SimConfig::default();
+    let renderer = Renderer::new(&house.scene);
+    let intrinsics = config.intrinsics();
+    let mut rng = SimRng::stream(house_seed, "bench-poses");
+    let poses: Vec<Pose2> = (0..frames.max(1))
+        .map(|_| {
+            let p = nav.sample_navigable(&mut rng).unwrap_or(house.scene.bounds_min);
+            Pose2::new(p.x, p.y, rng.range(-3.14159, 3.14159))
+        })
+        .collect();
+    let mut frame = Frame::new(intrinsics.width, intrinsics.height);
+    // Warm-up, then time.
+    for pose in poses.iter().take(10) {
+        renderer.render(&intrinsics, &camera_from_agent(pose, config.camera_height, 0.0), config.depth_range(), &mut frame);
+    }
+    let t = Instant::now();
+    for pose in &poses {
+        renderer.render(&intrinsics, &camera_from_agent(pose, config.camera_height, 0.0), config.depth_range(), &mut frame);
+    }
+    let secs = t.elapsed().as_secs_f64();
+    println!(
+        "render: house {house_seed} ({} primitives), {} frames {}x{} in {:.3} s on one thread: {:.1} frames/s ({:.2} ms/frame)",
+        house.scene.primitives.len(), poses.len(), intrinsics.width, intrinsics.height, secs,
+        poses.len() as f64 / secs, secs * 1000.0 / poses.len() as f64
+    );
+    Ok(())
+}
+
+fn save<P, C>(image: &image::ImageBuffer<P, C>, path: &std::path::Path) -> Result<()>
+where
+    P: image::PixelWithColorType,
+    [P::Subpixel]: image::EncodableLayout,
+    C: std::ops::Deref<Target = [P::Subpixel]>,
+{
+    image.save(path).with_context(|| format!("cannot write {}", path.display()))
+}
+

@@ -9,6 +9,7 @@ pub mod env;
 pub mod episode;
 pub mod generate;
 pub mod house;
+pub mod map_image;
 pub mod nav;
 pub mod render;
 pub mod scene;
