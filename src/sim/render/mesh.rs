@@ -23,6 +23,8 @@ pub(super) struct Tri {
     pub normal: Vector3<f64>,
     /// Plane offset `normal · vertex`.
     pub offset: f64,
+    /// `normal` in `f32` for shading.
+    pub normal32: [f32; 3],
     /// Outward unit normal in the primitive's local frame (texture axis choice, flat shading).
     pub local_normal: [f32; 3],
     /// Index of the primitive.
@@ -55,9 +57,12 @@ pub(super) struct Mesh {
     pub prims: Vec<PrimMesh>,
 }
 
+/// Local-frame vertices, and triangles as `(vertex indices, smooth)`.
+type LocalMesh = (Vec<Vector3<f64>>, Vec<([usize; 3], bool)>);
+
 /// Local-frame vertices and triangles `(indices, smooth)` of a shape; `None` for a shape with
 /// non-finite or negative dimensions (it is not drawn rather than crashing the renderer).
-pub(super) fn local_mesh(shape: &Shape) -> Option<(Vec<Vector3<f64>>, Vec<([usize; 3], bool)>)> {
+pub(super) fn local_mesh(shape: &Shape) -> Option<LocalMesh> {
     let h = shape.local_half_extents();
     if !h.iter().all(|v| v.is_finite() && *v >= 0.0) {
         return None;
@@ -179,6 +184,7 @@ impl Mesh {
                 self.tris.push(Tri {
                     idx: idx.map(|i| (v0 + i) as u32),
                     normal: wn,
+                    normal32: [wn.x as f32, wn.y as f32, wn.z as f32],
                     offset: wn.dot(&wa.coords),
                     local_normal: [ln.x as f32, ln.y as f32, ln.z as f32],
                     prim: pi as u32,

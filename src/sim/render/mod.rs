@@ -180,9 +180,8 @@ impl Frame {
                 let t = (d / far).clamp(0.0, 1.0) * 3.999;
                 let k = t as usize;
                 let f = t - k as f32;
-                let c = [0, 1, 2].map(|i| {
-                    (STOPS[k][i] + (STOPS[k + 1][i] - STOPS[k][i]) * f).round() as u8
-                });
+                let c = [0, 1, 2]
+                    .map(|i| (STOPS[k][i] + (STOPS[k + 1][i] - STOPS[k][i]) * f).round() as u8);
                 px.0 = c;
             }
         }
@@ -257,14 +256,41 @@ impl Renderer {
             frame.resize(intrinsics.width, intrinsics.height);
         }
         frame.clear();
-        let k = intrinsics;
-        let valid_k = [k.fx, k.fy, k.cx, k.cy].iter().all(|v| v.is_finite()) && k.fx > 0.0 && k.fy > 0.0;
-        let valid_pose = world_from_camera.translation.vector.iter().all(|v| v.is_finite())
-            && world_from_camera.rotation.coords.iter().all(|v| v.is_finite());
-        if !valid_k || !valid_pose || frame.tri.is_empty() {
+        let Some(view) = self.view(intrinsics, world_from_camera) else {
+            return;
+        };
+        if frame.tri.is_empty() {
             return;
         }
-        let view = View {
+        // The depth buffer holds 1/z during rasterization (0 = nothing yet).
+        raster::rasterize(
+            &self.mesh,
+            &view,
+            &mut frame.verts,
+            &mut frame.depth,
+            &mut frame.tri,
+        );
+        self.shade_pass(&view, world_from_camera, depth_range, frame);
+    }
+
+    /// The raster pass's camera, or `None` for unusable intrinsics or pose.
+    fn view(&self, k: &Intrinsics, world_from_camera: &Isometry3<f64>) -> Option<View> {
+        let valid_k =
+            [k.fx, k.fy, k.cx, k.cy].iter().all(|v| v.is_finite()) && k.fx > 0.0 && k.fy > 0.0;
+        let valid_pose = world_from_camera
+            .translation
+            .vector
+            .iter()
+            .all(|v| v.is_finite())
+            && world_from_camera
+                .rotation
+                .coords
+                .iter()
+                .all(|v| v.is_finite());
+        if !valid_k || !valid_pose {
+            return None;
+        }
+        Some(View {
             fx: k.fx,
             fy: k.fy,
             cx: k.cx,
@@ -273,10 +299,7 @@ impl Renderer {
             height: k.height as usize,
             camera_from_world: world_from_camera.inverse(),
             centre: Point3::from(world_from_camera.translation.vector),
-        };
-        // The depth buffer holds 1/z during rasterization (0 = nothing yet).
-        raster::rasterize(&self.mesh, &view, &mut frame.verts, &mut frame.depth, &mut frame.tri);
-        self.shade_pass(&view, world_from_camera, depth_range, frame);
+        })
     }
 
     fn shade_pass(
@@ -304,21 +327,32 @@ impl Renderer {
             // World ray direction at x = 0 and its per-pixel step (z-component 1 in camera).
             let d0 = [0, 1, 2].map(|i| rz[i] + ry[i] * yn - rx[i] * cx / fx);
             let dx = [rx[0] / fx, rx[1] / fx, rx[2] / fx];
-            let row = y * w;
-            for x in 0..w {
-                let i = row + x;
-                let t = frame.tri[i];
-                if t == NO_TRI {
-                    continue;
-                }
-                let iz = frame.depth[i];
-                let z = 1.0 / iz;
-                frame.depth[i] = if z >= range.min && z <= range.max { z } else { 0.0 };
-                let tri = &self.mesh.tris[t as usize];
+            let row = y * w..(y + 1) * w;
+            let tris = &frame.tri[row.clone()];
+            let depth = &mut frame.depth[row.clone()];
+            let inst = &mut frame.instance[row.clone()];
+            let part = &mut frame.part[row.clone()];
+            let rgb = &mut frame.rgb[3 * row.start..3 * row.end];
+            let pixels = tris
+                .iter()
+                .zip(depth.iter_mut())
+                .zip(inst.iter_mut().zip(part.iter_mut()))
+                .zip(rgb.chunks_exact_mut(3));
+            let mut xf = -1.0f32;
+            for (((t, dz), (inst, part)), rgb) in pixels {
+                xf += 1.0;
+                let Some(tri) = self.mesh.tris.get(*t as usize) else {
+                    continue; // NO_TRI
+                };
+                let z = 1.0 / *dz;
+                *dz = if z >= range.min && z <= range.max {
+                    z
+                } else {
+                    0.0
+                };
                 let ps = &self.shade[tri.prim as usize];
-                frame.instance[i] = ps.instance;
-                frame.part[i] = ps.part;
-                let xf = x as f32;
+                *inst = ps.instance;
+                *part = ps.part;
                 let d = [d0[0] + dx[0] * xf, d0[1] + dx[1] * xf, d0[2] + dx[2] * xf];
                 let p = [c[0] + z * d[0], c[1] + z * d[1], c[2] + z * d[2]];
                 let q = ps.to_local(p);
@@ -326,13 +360,11 @@ impl Renderer {
                     let nl = normalize(ps.smooth_normal(q, tri.local_normal));
                     (nl, ps.to_world(nl))
                 } else {
-                    let n = &tri.normal;
-                    (tri.local_normal, [n.x as f32, n.y as f32, n.z as f32])
+                    (tri.local_normal, tri.normal32)
                 };
                 let surf = shade::texture(ps, q, nl, z * inv_f);
                 let v = normalize(d);
-                let px = shade::light(&self.lut, &surf, nw, v, z);
-                frame.rgb[3 * i..3 * i + 3].copy_from_slice(&px);
+                rgb.copy_from_slice(&shade::light(&self.lut, &surf, nw, v, z));
             }
         }
     }

@@ -71,10 +71,22 @@ impl View {
     fn snap(&self, p: &[f64; 3]) -> (i64, i64) {
         let u = self.fx * p[0] / p[2] + self.cx;
         let v = self.fy * p[1] / p[2] + self.cy;
-        (
-            (u * ONE as f64).round() as i64,
-            (v * ONE as f64).round() as i64,
-        )
+        (round_fixed(u * ONE as f64), round_fixed(v * ONE as f64))
+    }
+}
+
+/// Nearest integer (ties away from zero) without a libm call; inputs are bounded by the guard
+/// band, so the cast never saturates.
+#[inline]
+fn round_fixed(x: f64) -> i64 {
+    let t = x as i64;
+    let f = x - t as f64;
+    if f >= 0.5 {
+        t + 1
+    } else if f <= -0.5 {
+        t - 1
+    } else {
+        t
     }
 }
 
@@ -175,11 +187,9 @@ fn clip(view: &View, tri: [[f64; 3]; 3], out: &mut [[f64; 3]; MAX_POLY]) -> usiz
             let q = src[(i + 1) % n];
             let dp = view.plane_dists(&p)[plane];
             let dq = view.plane_dists(&q)[plane];
-            if dp >= 0.0 {
-                if m < MAX_POLY {
-                    dst[m] = p;
-                    m += 1;
-                }
+            if dp >= 0.0 && m < MAX_POLY {
+                dst[m] = p;
+                m += 1;
             }
             if (dp >= 0.0) != (dq >= 0.0) {
                 let (inside, outside, di, dout) = if dp >= 0.0 {
@@ -210,7 +220,8 @@ fn clip(view: &View, tri: [[f64; 3]; 3], out: &mut [[f64; 3]; MAX_POLY]) -> usiz
 
 /// Smallest `x` in `[lo, hi + 1]` with `a·x + c ≥ 0`, for `a > 0`.
 fn first_inside(a: i64, c: i64, lo: i64, hi: i64) -> i64 {
-    let est = (-(c as f64) / a as f64).ceil();
+    // Truncating estimate; the exact integer loops below fix the last step.
+    let est = -(c as f64) / a as f64;
     let mut x = est.clamp(lo as f64, (hi + 1) as f64) as i64;
     while x > lo && a * (x - 1) + c >= 0 {
         x -= 1;
@@ -223,7 +234,7 @@ fn first_inside(a: i64, c: i64, lo: i64, hi: i64) -> i64 {
 
 /// Largest `x` in `[lo - 1, hi]` with `a·x + c ≥ 0`, for `a < 0`.
 fn last_inside(a: i64, c: i64, lo: i64, hi: i64) -> i64 {
-    let est = (c as f64 / -(a as f64)).floor();
+    let est = c as f64 / -(a as f64);
     let mut x = est.clamp((lo - 1) as f64, hi as f64) as i64;
     while x < hi && a * (x + 1) + c >= 0 {
         x += 1;

@@ -36,9 +36,13 @@ pub(super) struct PrimShade {
 pub(super) enum ShapeParams {
     Box,
     /// `slope` = −(r_top − r_bottom) / height, the z component of the unnormalised side normal.
-    Cylinder { slope: f32 },
+    Cylinder {
+        slope: f32,
+    },
     /// `1 / radius²` per axis.
-    Ellipsoid { inv_r2: [f32; 3] },
+    Ellipsoid {
+        inv_r2: [f32; 3],
+    },
 }
 
 fn srgb_to_linear(c: f32) -> f32 {
@@ -59,22 +63,23 @@ fn linear_to_srgb(c: f32) -> f32 {
 }
 
 /// Linear [0, 1] → sRGB byte, tabulated (4096 steps keep dark tones free of banding).
-pub(super) struct SrgbLut(Vec<u8>);
+pub(super) struct SrgbLut(Box<[u8; 4096]>);
 
 impl SrgbLut {
     pub(super) fn new() -> Self {
-        Self(
-            (0..4096)
-                .map(|i| (linear_to_srgb(i as f32 / 4095.0) * 255.0 + 0.5) as u8)
-                .collect(),
-        )
+        let mut t = Box::new([0u8; 4096]);
+        for (i, v) in t.iter_mut().enumerate() {
+            *v = (linear_to_srgb(i as f32 / 4095.0) * 255.0 + 0.5) as u8;
+        }
+        Self(t)
     }
 
     #[inline]
     fn get(&self, c: f32) -> u8 {
-        // NaN maps to 0 through the saturating cast.
-        let i = (c.clamp(0.0, 1.0) * 4095.0 + 0.5) as usize;
-        self.0[i.min(4095)]
+        // Magic-number rounding instead of a saturating cast; NaN fails `>` and maps to 0.
+        let c = if c > 0.0 { c.min(1.0) } else { 0.0 };
+        let i = (c * 4095.0 + MAGIC).to_bits() & 0xFFF;
+        self.0[i as usize]
     }
 }
 
@@ -181,6 +186,33 @@ impl PrimShade {
     }
 }
 
+const MAGIC: f32 = 12_582_912.0; // 1.5 · 2²³: adding it leaves round(x) in the low mantissa bits.
+
+/// `floor(x)` as wrapping integer bits and as a float, without libm calls or Rust's saturating
+/// float-to-int casts (both are slow on the baseline x86-64 target, and this runs several times
+/// per pixel). Exact for |x| < 2²²; larger inputs give a meaningless value, never a panic.
+#[inline]
+fn floor_i(x: f32) -> (u32, f32) {
+    let m = x + MAGIC;
+    let r = m - MAGIC;
+    let bits = m.to_bits().wrapping_sub(MAGIC.to_bits());
+    // Branch-free: the rounding direction is data-dependent and would mispredict.
+    let down = u32::from(r > x);
+    (bits.wrapping_sub(down), r - down as f32)
+}
+
+/// `floor(x)` as a float (see [`floor_i`]).
+#[inline]
+fn ffloor(x: f32) -> f32 {
+    floor_i(x).1
+}
+
+/// `floor(x)` as a wrapping integer (see [`floor_i`]).
+#[inline]
+fn ifloor(x: f32) -> i32 {
+    floor_i(x).0 as i32
+}
+
 #[inline]
 fn hash3(x: i32, y: i32, seed: u32) -> u32 {
     let mut h = (x as u32).wrapping_mul(0x8DA6_B343)
@@ -199,20 +231,47 @@ fn cell(x: i32, y: i32, seed: u32) -> f32 {
     (hash3(x, y, seed) >> 8) as f32 * (1.0 / 16_777_216.0)
 }
 
-/// 2-D value noise in [0, 1) with smoothstep interpolation (cheap and good enough for mottling).
+const fn table_hash(i: u32) -> u32 {
+    let mut h = i.wrapping_mul(0x9E37_79B9) ^ 0x85EB_CA6B;
+    h ^= h >> 16;
+    h = h.wrapping_mul(0x7FEB_352D);
+    h ^= h >> 15;
+    h = h.wrapping_mul(0x846C_A68B);
+    h ^ (h >> 16)
+}
+
+const fn build_noise_table() -> [u8; 65536] {
+    let mut t = [0u8; 65536];
+    let mut i = 0;
+    while i < 65536 {
+        t[i] = (table_hash(i as u32) >> 24) as u8;
+        i += 1;
+    }
+    t
+}
+
+/// Random lattice values for value noise, built at compile time. A table lookup is several
+/// times cheaper than hashing four lattice corners per sample; each seed reads the table at
+/// its own offset, and the 256-cell period is metres to tens of metres at the frequencies used.
+static NOISE_TABLE: [u8; 65536] = build_noise_table();
+
+/// 2-D value noise in [0, 1] with smoothstep interpolation (cheap and good enough for mottling).
 #[inline]
 fn noise(x: f32, y: f32, seed: u32) -> f32 {
-    let (fx, fy) = (x.floor(), y.floor());
-    let (ix, iy) = (fx as i32, fy as i32);
+    let h = seed.wrapping_mul(0x9E37_79B9);
+    let ((ix, fx), (iy, fy)) = (floor_i(x), floor_i(y));
+    let ix = ix.wrapping_add(h >> 24);
+    let iy = iy.wrapping_add(h >> 16);
     let (tx, ty) = (x - fx, y - fy);
     let (sx, sy) = (tx * tx * (3.0 - 2.0 * tx), ty * ty * (3.0 - 2.0 * ty));
-    let a = cell(ix, iy, seed);
-    let b = cell(ix + 1, iy, seed);
-    let c = cell(ix, iy + 1, seed);
-    let d = cell(ix + 1, iy + 1, seed);
+    let at = |i: u32, j: u32| f32::from(NOISE_TABLE[((j & 255) << 8 | (i & 255)) as usize]);
+    let a = at(ix, iy);
+    let b = at(ix.wrapping_add(1), iy);
+    let c = at(ix, iy.wrapping_add(1));
+    let d = at(ix.wrapping_add(1), iy.wrapping_add(1));
     let top = a + (b - a) * sx;
     let bot = c + (d - c) * sx;
-    top + (bot - top) * sy
+    (top + (bot - top) * sy) * (1.0 / 255.0)
 }
 
 /// Two octaves of value noise.
@@ -244,7 +303,7 @@ fn smoothstep(e0: f32, e1: f32, x: f32) -> f32 {
 /// Triangle wave in [0, 1] with period 1 (0 at integers): a cheap `sin` stand-in for stripes.
 #[inline]
 fn tri_wave(x: f32) -> f32 {
-    (x - x.floor() - 0.5).abs() * 2.0
+    (x - ffloor(x) - 0.5).abs() * 2.0
 }
 
 /// How much of a pattern with period `period` metres survives at this pixel footprint: high
@@ -293,9 +352,10 @@ pub(super) fn texture(ps: &PrimShade, q: [f32; 3], n: [f32; 3], footprint: f32) 
         Texture::Plain => plain(0.03, 3, 0.08),
         Texture::Plastic => plain(0.12, 4, 0.05),
         Texture::Paint => {
-            let m = fbm(s * 2.2, t * 2.2, seed);
-            let fine = noise(s * 60.0, t * 60.0, seed ^ 77) - 0.5;
-            let f = 0.9 + 0.17 * m + 0.05 * fine * lod(1.0 / 60.0, footprint);
+            // Broad mottling plus a fine plaster grain (two lookups: walls cover most pixels).
+            let m = noise(s * 2.2, t * 2.2, seed);
+            let fine = noise(s * 40.0, t * 40.0, seed ^ 77) - 0.5;
+            let f = 0.9 + 0.17 * m + 0.06 * fine * lod(1.0 / 40.0, footprint);
             Surface {
                 albedo: scale3(col, f),
                 spec: 0.02,
@@ -315,8 +375,8 @@ pub(super) fn texture(ps: &PrimShade, q: [f32; 3], n: [f32; 3], footprint: f32) 
             let warp = 0.9 * noise(along * 1.3, across * 4.0, seed);
             let g = tri_wave(across / sc * 2.0 + warp);
             let ring = g * g * g;
-            let fibre = (noise(along * 4.0, across * 180.0, seed ^ 13) - 0.5)
-                * lod(1.0 / 180.0, footprint);
+            let fibre =
+                (noise(along * 4.0, across * 180.0, seed ^ 13) - 0.5) * lod(1.0 / 180.0, footprint);
             let base = mix3(col, acc, 0.75 * ring);
             Surface {
                 albedo: scale3(base, 1.0 + 0.25 * fibre),
@@ -327,7 +387,7 @@ pub(super) fn texture(ps: &PrimShade, q: [f32; 3], n: [f32; 3], footprint: f32) 
         Texture::Fabric => {
             let p = (sc * 0.05).max(0.002);
             let (us, ut) = (s / p, t / p);
-            let over = ((us.floor() as i32 + ut.floor() as i32) & 1) == 0;
+            let over = (ifloor(us).wrapping_add(ifloor(ut)) & 1) == 0;
             let thread = if over { tri_wave(ut) } else { tri_wave(us) };
             let weave = (1.0 - thread) * lod(p, footprint);
             let mottle = fbm(s * 14.0, t * 14.0, seed);
@@ -344,18 +404,23 @@ pub(super) fn texture(ps: &PrimShade, q: [f32; 3], n: [f32; 3], footprint: f32) 
             let pores = (noise(s * 160.0, t * 160.0, seed ^ 5) - 0.5) * lod(1.0 / 160.0, footprint);
             let base = mix3(col, acc, 0.45 * crease * lod(1.0 / 22.0, footprint));
             Surface {
-                albedo: scale3(base, 0.92 + 0.12 * fbm(s * 3.0, t * 3.0, seed) + 0.1 * pores),
+                albedo: scale3(
+                    base,
+                    0.92 + 0.12 * fbm(s * 3.0, t * 3.0, seed) + 0.1 * pores,
+                ),
                 spec: 0.12,
                 sharp: 3,
             }
         }
         Texture::Tiles => {
             let (fs, ft) = (s / sc, t / sc);
-            let (cs, ct) = (fs.floor(), ft.floor());
-            let edge = (fs - cs).min(1.0 - (fs - cs)).min((ft - ct).min(1.0 - (ft - ct)));
+            let (cs, ct) = (ffloor(fs), ffloor(ft));
+            let edge = (fs - cs)
+                .min(1.0 - (fs - cs))
+                .min((ft - ct).min(1.0 - (ft - ct)));
             let aa = (footprint / sc).max(1e-4);
             let grout = 1.0 - smoothstep(0.03, 0.03 + aa, edge);
-            let tint = 0.94 + 0.12 * cell(cs as i32, ct as i32, seed);
+            let tint = 0.94 + 0.12 * cell(ifloor(fs), ifloor(ft), seed);
             let tile = scale3(col, tint * (0.97 + 0.06 * noise(s * 7.0, t * 7.0, seed)));
             Surface {
                 albedo: mix3(tile, acc, grout),
@@ -370,17 +435,18 @@ pub(super) fn texture(ps: &PrimShade, q: [f32; 3], n: [f32; 3], footprint: f32) 
             } else {
                 (t, s)
             };
-            let row = (across / sc).floor();
+            let row = ffloor(across / sc);
             let len = 1.2_f32;
-            let off = cell(row as i32, 17, seed) * len;
-            let seg = ((along + off) / len).floor();
+            let irow = ifloor(across / sc);
+            let off = cell(irow, 17, seed) * len;
+            let seg = ffloor((along + off) / len);
             let fa = (along + off) / len - seg;
             let fb = across / sc - row;
             let seam_b = (fb.min(1.0 - fb) * sc).max(0.0);
             let seam_a = (fa.min(1.0 - fa) * len).max(0.0);
             let aa = footprint.max(1e-4);
             let seam = 1.0 - smoothstep(0.0015, 0.0015 + aa, seam_b.min(seam_a));
-            let tint = 0.85 + 0.3 * cell(row as i32, seg as i32, seed ^ 9);
+            let tint = 0.85 + 0.3 * cell(irow, ifloor((along + off) / len), seed ^ 9);
             let warp = 0.7 * noise(along * 1.5, across * 6.0, seed);
             let g = tri_wave(across / sc * 3.0 + warp + row * 0.37);
             let grain = g * g * g;
@@ -393,8 +459,7 @@ pub(super) fn texture(ps: &PrimShade, q: [f32; 3], n: [f32; 3], footprint: f32) 
         }
         Texture::Carpet => {
             let p = 0.004_f32;
-            let speck = (cell((s / p).floor() as i32, (t / p).floor() as i32, seed) - 0.5)
-                * lod(p, footprint);
+            let speck = (cell(ifloor(s / p), ifloor(t / p), seed) - 0.5) * lod(p, footprint);
             let mid = noise(s * 40.0, t * 40.0, seed ^ 21);
             let low = noise(s * 3.0, t * 3.0, seed ^ 22);
             let base = mix3(col, acc, (0.35 * mid + 0.4 * speck + 0.15).clamp(0.0, 1.0));
@@ -416,7 +481,8 @@ pub(super) fn texture(ps: &PrimShade, q: [f32; 3], n: [f32; 3], footprint: f32) 
             } else {
                 (t, s)
             };
-            let streak = (noise(along * 4.0, across * 500.0, seed) - 0.5) * lod(1.0 / 500.0, footprint);
+            let streak =
+                (noise(along * 4.0, across * 500.0, seed) - 0.5) * lod(1.0 / 500.0, footprint);
             let broad = noise(along * 2.0, across * 30.0, seed ^ 4);
             Surface {
                 albedo: scale3(col, 0.85 + 0.2 * broad + 0.3 * streak),
@@ -450,7 +516,12 @@ pub(super) fn texture(ps: &PrimShade, q: [f32; 3], n: [f32; 3], footprint: f32) 
             let (a, b) = (q[la], q[wa].abs());
             let mid = 1.0 - smoothstep(0.02 * w, 0.06 * w + footprint, b);
             let spacing = (0.35 * w).max(0.004);
-            let side = 1.0 - smoothstep(0.0, 0.08 + footprint / spacing, tri_wave((a - 0.8 * b) / spacing));
+            let side = 1.0
+                - smoothstep(
+                    0.0,
+                    0.08 + footprint / spacing,
+                    tri_wave((a - 0.8 * b) / spacing),
+                );
             let vein = mid.max(0.6 * side * lod(spacing, footprint));
             let base = scale3(col, 0.9 + 0.2 * noise(q[la] * 30.0, q[wa] * 30.0, seed));
             Surface {
@@ -462,8 +533,7 @@ pub(super) fn texture(ps: &PrimShade, q: [f32; 3], n: [f32; 3], footprint: f32) 
         Texture::Soil => {
             let clumps = fbm(s * 25.0, t * 25.0, seed);
             let p = 0.004_f32;
-            let grit = (cell((s / p).floor() as i32, (t / p).floor() as i32, seed ^ 8) - 0.5)
-                * lod(p, footprint);
+            let grit = (cell(ifloor(s / p), ifloor(t / p), seed ^ 8) - 0.5) * lod(p, footprint);
             Surface {
                 albedo: scale3(mix3(col, acc, clumps), 0.85 + 0.3 * grit),
                 spec: 0.0,
@@ -493,11 +563,15 @@ pub(super) fn light(lut: &SrgbLut, surf: &Surface, n: [f32; 3], view: [f32; 3], 
     // Blinn–Phong highlight of the key light.
     let h = [KEY[0] - view[0], KEY[1] - view[1], KEY[2] - view[2]];
     let hl = (h[0] * h[0] + h[1] * h[1] + h[2] * h[2]).max(1e-12);
-    let mut s = ((n[0] * h[0] + n[1] * h[1] + n[2] * h[2]).max(0.0)) / hl.sqrt();
-    for _ in 0..surf.sharp {
-        s *= s;
-    }
-    let spec = surf.spec * (s + 0.3 * ndv.max(0.0).powi(8));
+    let spec = if surf.spec > 0.0 {
+        let s = ((n[0] * h[0] + n[1] * h[1] + n[2] * h[2]).max(0.0)) / hl.sqrt();
+        // Schlick's rational stand-in for s^e: one division instead of a power.
+        let e = f32::from(1u16 << surf.sharp);
+        let v = ndv.max(0.0);
+        surf.spec * (s / (e - e * s + s) + 0.3 * v / (8.0 - 8.0 * v + v))
+    } else {
+        0.0
+    };
     // Gentle fall-off with distance, like light from ceiling fixtures in one room.
     let fall = 1.0 / (1.0 + 0.015 * z * z);
     let mut out = [0u8; 3];

@@ -194,7 +194,15 @@ fn backprojected_depth_lands_on_the_labelled_instance() {
     ];
     for (pi, p) in poses.iter().enumerate() {
         let cam = camera_from_agent(p, 0.88, -0.3 + 0.2 * pi as f64);
-        r.render(&k, &cam, DepthRange { min: 0.0, max: 100.0 }, &mut f);
+        r.render(
+            &k,
+            &cam,
+            DepthRange {
+                min: 0.0,
+                max: 100.0,
+            },
+            &mut f,
+        );
         let mut valid = 0;
         for v in 0..k.height {
             for u in 0..k.width {
@@ -211,10 +219,17 @@ fn backprojected_depth_lands_on_the_labelled_instance() {
                     .primitives_of(id)
                     .filter(|q| q.part.id() == f.part[i])
                     .any(|q| on_surface(q, &w, 0.005));
-                assert!(ok, "pose {pi} pixel ({u},{v}) depth {d} -> {w} not on {id:?}");
+                assert!(
+                    ok,
+                    "pose {pi} pixel ({u},{v}) depth {d} -> {w} not on {id:?}"
+                );
             }
         }
-        assert_eq!(valid, (k.width * k.height) as usize, "closed room: all pixels hit");
+        assert_eq!(
+            valid,
+            (k.width * k.height) as usize,
+            "closed room: all pixels hit"
+        );
     }
 }
 
@@ -271,7 +286,15 @@ fn depth_range_blanks_depth_but_keeps_labels() {
         assert!(f.part.iter().all(|p| *p == PartKind::Wall.id()));
         assert!(f.rgb.iter().any(|c| *c > 0), "still shaded");
         // A wider range accepts it.
-        let f = render(&s, &k, &cam, DepthRange { min: 0.1, max: 10.0 });
+        let f = render(
+            &s,
+            &k,
+            &cam,
+            DepthRange {
+                min: 0.1,
+                max: 10.0,
+            },
+        );
         assert!(f.depth.iter().all(|z| (f64::from(*z) - d).abs() < 1e-4));
     }
 }
@@ -360,7 +383,12 @@ fn same_inputs_give_identical_frames() {
     r.render(&k, &cam, DepthRange::default(), &mut a);
     // Re-render into a used frame after another view, and with a fresh renderer.
     let mut b = a.clone();
-    r.render(&k, &camera_from_agent(&Pose2::new(4.0, 3.0, 2.0), 0.88, 0.0), DepthRange::default(), &mut b);
+    r.render(
+        &k,
+        &camera_from_agent(&Pose2::new(4.0, 3.0, 2.0), 0.88, 0.0),
+        DepthRange::default(),
+        &mut b,
+    );
     assert_ne!(a, b);
     r.render(&k, &cam, DepthRange::default(), &mut b);
     assert!(a == b);
@@ -393,9 +421,22 @@ fn part_and_instance_ids_match_primitives() {
     let c = cam.inverse() * Point3::new(2.0, 2.0, 0.76);
     let (u, v) = k.project(&c).expect("table in view");
     let i = (v.round() as u32 * k.width + u.round() as u32) as usize;
-    assert_eq!((f.instance[i], f.part[i]), (top.instance.0, PartKind::Tabletop.id()));
-    for part in [PartKind::Floor, PartKind::Wall, PartKind::Tabletop, PartKind::Leg, PartKind::Pot, PartKind::Leaves] {
-        assert!(seen.iter().any(|(_, p)| *p == part.id()), "{part} not visible");
+    assert_eq!(
+        (f.instance[i], f.part[i]),
+        (top.instance.0, PartKind::Tabletop.id())
+    );
+    for part in [
+        PartKind::Floor,
+        PartKind::Wall,
+        PartKind::Tabletop,
+        PartKind::Leg,
+        PartKind::Pot,
+        PartKind::Leaves,
+    ] {
+        assert!(
+            seen.iter().any(|(_, p)| *p == part.id()),
+            "{part} not visible"
+        );
     }
 }
 
@@ -412,9 +453,17 @@ fn camera_touching_walls_renders_without_nan() {
         (Pose2::new(0.01, 0.01, -3.0 * PI / 4.0), 0.5, -0.3, false),
         (Pose2::new(3.0, 2.5, 1.0), 0.01, -1.2, false),
     ] {
-        r.render(&k, &camera_from_agent(&p, h, pitch), DepthRange::default(), &mut f);
+        r.render(
+            &k,
+            &camera_from_agent(&p, h, pitch),
+            DepthRange::default(),
+            &mut f,
+        );
         assert!(f.depth.iter().all(|d| d.is_finite() && *d >= 0.0));
-        assert!(f.instance.iter().all(|i| *i != 0), "closed room: no holes at {p:?}");
+        assert!(
+            f.instance.iter().all(|i| *i != 0),
+            "closed room: no holes at {p:?}"
+        );
         if facing_wall {
             assert!(f.depth.iter().all(|d| *d == 0.0));
             assert!(f.instance.iter().all(|i| *i == wall.0));
@@ -428,19 +477,41 @@ fn any_resolution_and_fov_works() {
     let cam = camera_from_agent(&Pose2::new(0.0, 0.0, 0.0), 0.88, 0.0);
     let r = Renderer::new(&s);
     let mut f = Frame::new(640, 480);
-    for (w, h, fov) in [(200u32, 100u32, 100.0f64), (33, 7, 30.0), (1, 1, 60.0), (0, 0, 79.0)] {
+    for (w, h, fov) in [
+        (200u32, 100u32, 100.0f64),
+        (33, 7, 30.0),
+        (1, 1, 60.0),
+        (0, 0, 79.0),
+    ] {
         let k = Intrinsics::from_hfov(w, h, fov.to_radians());
         r.render(&k, &cam, DepthRange::default(), &mut f);
         assert_eq!((f.width, f.height), (w, h));
         let n = (w * h) as usize;
-        assert_eq!((f.rgb.len(), f.depth.len(), f.instance.len()), (3 * n, n, n));
+        assert_eq!(
+            (f.rgb.len(), f.depth.len(), f.instance.len()),
+            (3 * n, n, n)
+        );
         assert!(f.depth.iter().all(|d| (d - 2.0).abs() < 1e-4));
         assert!(f.instance.iter().all(|i| *i == wall.0));
         assert_eq!(f.rgb_image().dimensions(), (w, h));
-        assert_eq!(f.depth_mm_image().as_raw().iter().filter(|d| **d == 2000).count(), n);
+        assert_eq!(
+            f.depth_mm_image()
+                .as_raw()
+                .iter()
+                .filter(|d| **d == 2000)
+                .count(),
+            n
+        );
     }
     // Non-square pixels and an off-centre principal point.
-    let k = Intrinsics { width: 120, height: 90, fx: 80.0, fy: 120.0, cx: 30.0, cy: 70.0 };
+    let k = Intrinsics {
+        width: 120,
+        height: 90,
+        fx: 80.0,
+        fy: 120.0,
+        cx: 30.0,
+        cy: 70.0,
+    };
     r.render(&k, &cam, DepthRange::default(), &mut f);
     assert!(f.depth.iter().all(|d| (d - 2.0).abs() < 1e-4));
     // Invalid intrinsics give a blank frame instead of a panic.
@@ -458,7 +529,9 @@ fn ellipsoid_has_no_cracks() {
     s.add_primitive(
         ball,
         PartKind::Leaves,
-        Shape::Ellipsoid { radii: Vector3::new(radius, radius, radius) },
+        Shape::Ellipsoid {
+            radii: Vector3::new(radius, radius, radius),
+        },
         Isometry3::from_parts(
             Translation3::from(centre.coords),
             UnitQuaternion::from_euler_angles(0.3, 0.7, 0.2),
@@ -472,7 +545,10 @@ fn ellipsoid_has_no_cracks() {
     let mut inner = 0;
     for v in 0..k.height {
         for u in 0..k.width {
-            let ray = k.backproject(f64::from(u), f64::from(v), 1.0).coords.normalize();
+            let ray = k
+                .backproject(f64::from(u), f64::from(v), 1.0)
+                .coords
+                .normalize();
             let dist = (c.coords - ray * c.coords.dot(&ray)).norm();
             let i = (v * k.width + u) as usize;
             // Rays through the inscribed ball certainly hit; rays missing the sphere cannot.
@@ -508,15 +584,30 @@ fn perf_scene() -> Scene {
     let (mut s, _) = room();
     let mut rng = SimRng::new(42);
     let textures = [
-        Texture::Plain, Texture::Paint, Texture::Wood, Texture::Fabric, Texture::Leather,
-        Texture::Tiles, Texture::Planks, Texture::Carpet, Texture::Ceramic, Texture::Metal,
-        Texture::Plastic, Texture::Screen, Texture::Leaf, Texture::Soil,
+        Texture::Plain,
+        Texture::Paint,
+        Texture::Wood,
+        Texture::Fabric,
+        Texture::Leather,
+        Texture::Tiles,
+        Texture::Planks,
+        Texture::Carpet,
+        Texture::Ceramic,
+        Texture::Metal,
+        Texture::Plastic,
+        Texture::Screen,
+        Texture::Leaf,
+        Texture::Soil,
     ];
     for n in 0..300 {
         let id = s.add_instance(Category::Cabinet, Some(0), Point2::new(0.0, 0.0), 0.0);
         let kind = rng.unit();
         let shape = if kind < 0.5 {
-            cuboid(rng.range(0.02, 0.5), rng.range(0.02, 0.4), rng.range(0.02, 0.4))
+            cuboid(
+                rng.range(0.02, 0.5),
+                rng.range(0.02, 0.4),
+                rng.range(0.02, 0.4),
+            )
         } else if kind < 0.8 {
             Shape::Cylinder {
                 radius_bottom: rng.range(0.02, 0.25),
@@ -525,7 +616,11 @@ fn perf_scene() -> Scene {
             }
         } else {
             Shape::Ellipsoid {
-                radii: Vector3::new(rng.range(0.05, 0.3), rng.range(0.05, 0.3), rng.range(0.05, 0.3)),
+                radii: Vector3::new(
+                    rng.range(0.05, 0.3),
+                    rng.range(0.05, 0.3),
+                    rng.range(0.05, 0.3),
+                ),
             }
         };
         let color = [rng.unit() as f32, rng.unit() as f32, rng.unit() as f32];
@@ -533,8 +628,16 @@ fn perf_scene() -> Scene {
         let mut m = Material::new(texture, color, n as u32);
         m.scale = rng.range(0.05, 0.3) as f32;
         let p = Isometry3::from_parts(
-            Translation3::new(rng.range(0.3, 5.7), rng.range(0.3, 4.7), rng.range(0.0, 2.2)),
-            UnitQuaternion::from_euler_angles(rng.range(-0.3, 0.3), rng.range(-0.3, 0.3), rng.range(-PI, PI)),
+            Translation3::new(
+                rng.range(0.3, 5.7),
+                rng.range(0.3, 4.7),
+                rng.range(0.0, 2.2),
+            ),
+            UnitQuaternion::from_euler_angles(
+                rng.range(-0.3, 0.3),
+                rng.range(-0.3, 0.3),
+                rng.range(-PI, PI),
+            ),
         );
         s.add_primitive(id, PartKind::Body, shape, p, m);
     }
@@ -550,7 +653,10 @@ fn perf_frames_per_second() {
     let r = Renderer::new(&scene);
     let k = Intrinsics::habitat_default();
     let mut f = Frame::new(640, 480);
-    let frames = 240;
+    let frames: usize = std::env::var("GAMAP_PERF_FRAMES")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(240);
     let mut views = Vec::new();
     for i in 0..frames {
         let a = i as f64 / frames as f64 * 2.0 * PI;
@@ -559,11 +665,37 @@ fn perf_frames_per_second() {
     }
     // Warm up.
     r.render(&k, &views[0], DepthRange::default(), &mut f);
+    // Best single frame as well as the mean: the build machine is shared, and the minimum is
+    // the least disturbed by other processes.
+    let mut best = f64::MAX;
     let t = std::time::Instant::now();
     for v in &views {
+        let t1 = std::time::Instant::now();
         r.render(&k, v, DepthRange::default(), &mut f);
+        best = best.min(t1.elapsed().as_secs_f64());
     }
     let dt = t.elapsed().as_secs_f64();
+    println!(
+        "best frame {:.2} ms ({:.1} frames/s)",
+        best * 1000.0,
+        1.0 / best
+    );
+    let (mut best_raster, mut best_shade) = (f64::MAX, f64::MAX);
+    for v in &views {
+        let t1 = std::time::Instant::now();
+        let view = r.view(&k, v).expect("valid camera");
+        f.clear();
+        raster::rasterize(&r.mesh, &view, &mut f.verts, &mut f.depth, &mut f.tri);
+        let t2 = std::time::Instant::now();
+        r.shade_pass(&view, v, DepthRange::default(), &mut f);
+        best_raster = best_raster.min((t2 - t1).as_secs_f64());
+        best_shade = best_shade.min(t2.elapsed().as_secs_f64());
+    }
+    println!(
+        "best clear+raster {:.2} ms, best shading {:.2} ms",
+        best_raster * 1e3,
+        best_shade * 1e3
+    );
     println!(
         "perf scene: {} primitives, {} triangles, 640x480: {:.1} frames/s ({:.2} ms/frame)",
         scene.primitives.len(),
@@ -583,9 +715,18 @@ fn dump_sample_images() {
         ("furnished", furnished(), Pose2::new(0.5, 0.5, 0.6)),
         ("perf", perf_scene(), Pose2::new(0.5, 2.5, 0.0)),
     ] {
-        let f = render(&scene, &k, &camera_from_agent(&pose, 0.88, -0.1), DepthRange::default());
-        f.rgb_image().save(format!("{dir}/render_{name}_rgb.png")).expect("write");
-        f.depth_colormap_image().save(format!("{dir}/render_{name}_depth.png")).expect("write");
+        let f = render(
+            &scene,
+            &k,
+            &camera_from_agent(&pose, 0.88, -0.1),
+            DepthRange::default(),
+        );
+        f.rgb_image()
+            .save(format!("{dir}/render_{name}_rgb.png"))
+            .expect("write");
+        f.depth_colormap_image()
+            .save(format!("{dir}/render_{name}_depth.png"))
+            .expect("write");
         Frame::label_colormap_image(&f.instance, f.width, f.height)
             .save(format!("{dir}/render_{name}_instance.png"))
             .expect("write");
