@@ -1,3 +1,8 @@
-//! Evaluation: Habitat's ObjectNav metrics and (later) the episode harness.
+//! Evaluation: Habitat's ObjectNav metrics, failure types, the per-episode results file, the
+//! resumable parallel episode harness, and SR/SPL summary tables.
 
+pub mod failure;
+pub mod harness;
 pub mod metrics;
+pub mod results;
+pub mod summary;
