@@ -8,12 +8,14 @@
 //! Modules:
 //! - [`geometry`]: frames, poses, the pinhole camera.
 //! - [`sim`]: the built-in simulator (houses, renderer, navigability, episodes).
+//! - [`planning`]: the fast marching method and the planner that picks each action.
 //! - [`eval`]: Habitat's metrics and the evaluation harness.
 
 pub mod eval;
 pub mod geometry;
 pub mod observation;
 pub mod perception;
+pub mod planning;
 pub mod rng;
 pub mod sim;
 

@@ -1,0 +1,731 @@
+//! First-order fast marching method (FMM) on the 5 cm planning grid.
+//!
+//! Solves `|∇T| = 1` (T in metres) from a set of goal cells over the traversible cells, the way
+//! SemExp and L3MVN do with scikit-fmm, so the planner can walk the field downhill.
+//!
+//! Why our own solver rather than the `eikonal` crate (0.1.0, measured on this machine against
+//! the scikit-fmm fixtures in `tests/fixtures/fmm/`): its FMM is the same first-order upwind
+//! scheme and matched scikit-fmm just as well, and it has multi-source starts and impassable
+//! cells, but (1) early termination exists only for a single source (`solve_to`), and our goal
+//! sets are always multi-cell (dilated goals, frontiers); (2) it allocates a fresh `f64` field,
+//! a `Vec<Option<usize>>` of predecessors and a state vector per call, with no window
+//! restriction, so a 480×480 solve took ~2.3× longer than this one (see `benches/fmm.rs`);
+//! (3) it errors on a goal cell that is an obstacle, which SemExp-style goal masks routinely
+//! contain; and (4) it would pull in `ndarray`. This solver is ~200 lines.
+//!
+//! Scheme: Dijkstra-like front propagation with a binary heap (lazy deletion; keys are the
+//! f32 bit patterns, which order like the values because they are non-negative); a cell's value
+//! comes only from accepted 4-neighbours, using the standard two-direction upwind quadratic
+//! `(a + b + sqrt(2h² − (a − b)²)) / 2` when `|a − b| < h`, else `min(a, b) + h`. Goal cells
+//! start accepted at 0. Cells outside the grid (or the solve window) and non-traversible cells
+//! are never entered.
+
+use std::cmp::Reverse;
+use std::collections::BinaryHeap;
+
+/// Default extra distance (metres) accepted past the `stop_at` cell's own value before the
+/// front stops, so the ring of candidate waypoints (≈ 0.25 m) and the cells the path follows
+/// downhill all have final values. 0.5 m = 10 cells covers the ring with room for the
+/// first-order scheme's anisotropy.
+pub const DEFAULT_STOP_MARGIN_M: f64 = 0.5;
+
+/// A rectangular sub-grid `[row0, row0 + rows) × [col0, col0 + cols)` of the full grid.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Window {
+    /// First row of the window.
+    pub row0: usize,
+    /// First column of the window.
+    pub col0: usize,
+    /// Number of rows.
+    pub rows: usize,
+    /// Number of columns.
+    pub cols: usize,
+}
+
+impl Window {
+    /// The window covering a whole `rows × cols` grid.
+    pub fn full(rows: usize, cols: usize) -> Self {
+        Self {
+            row0: 0,
+            col0: 0,
+            rows,
+            cols,
+        }
+    }
+
+    /// Whether the cell lies inside the window.
+    pub fn contains(&self, row: usize, col: usize) -> bool {
+        row >= self.row0
+            && col >= self.col0
+            && row < self.row0 + self.rows
+            && col < self.col0 + self.cols
+    }
+
+    /// The smallest window holding every cell of `cells`, grown by `margin` cells on each side
+    /// and clipped to a `rows × cols` grid; `None` when `cells` yields nothing.
+    pub fn bounding(
+        cells: impl IntoIterator<Item = (usize, usize)>,
+        margin: usize,
+        rows: usize,
+        cols: usize,
+    ) -> Option<Self> {
+        let mut it = cells.into_iter();
+        let (r, c) = it.next()?;
+        let (mut r0, mut r1, mut c0, mut c1) = (r, r, c, c);
+        for (r, c) in it {
+            r0 = r0.min(r);
+            r1 = r1.max(r);
+            c0 = c0.min(c);
+            c1 = c1.max(c);
+        }
+        let row0 = r0.saturating_sub(margin);
+        let col0 = c0.saturating_sub(margin);
+        let row1 = (r1 + margin + 1).min(rows);
+        let col1 = (c1 + margin + 1).min(cols);
+        (row1 > row0 && col1 > col0).then_some(Self {
+            row0,
+            col0,
+            rows: row1 - row0,
+            cols: col1 - col0,
+        })
+    }
+}
+
+/// Geodesic distance (metres) from the goal set, over one window of the grid.
+#[derive(Clone, Debug)]
+pub struct DistanceField {
+    grid_rows: usize,
+    grid_cols: usize,
+    window: Window,
+    cell_size: f64,
+    values: Vec<f32>,
+    accepted: usize,
+}
+
+impl DistanceField {
+    /// The distance at a cell of the full grid; `f32::INFINITY` where unreachable, outside the
+    /// solved window, not reached before early termination, or outside the grid.
+    pub fn get(&self, row: usize, col: usize) -> f32 {
+        if !self.window.contains(row, col) {
+            return f32::INFINITY;
+        }
+        self.values[(row - self.window.row0) * self.window.cols + (col - self.window.col0)]
+    }
+
+    /// Rows of the full grid.
+    pub fn rows(&self) -> usize {
+        self.grid_rows
+    }
+
+    /// Columns of the full grid.
+    pub fn cols(&self) -> usize {
+        self.grid_cols
+    }
+
+    /// Cell size in metres.
+    pub fn cell_size(&self) -> f64 {
+        self.cell_size
+    }
+
+    /// The window the values cover.
+    pub fn window(&self) -> Window {
+        self.window
+    }
+
+    /// The window's values, row-major `window.rows × window.cols`.
+    pub fn values(&self) -> &[f32] {
+        &self.values
+    }
+
+    /// How many cells the front accepted (goal cells included): the work the solve did.
+    pub fn accepted(&self) -> usize {
+        self.accepted
+    }
+
+    /// The field expanded to the full grid (row-major, infinity outside the window).
+    pub fn to_full_grid(&self) -> Vec<f32> {
+        let mut out = vec![f32::INFINITY; self.grid_rows * self.grid_cols];
+        let w = self.window;
+        for r in 0..w.rows {
+            let dst = (w.row0 + r) * self.grid_cols + w.col0;
+            out[dst..dst + w.cols].copy_from_slice(&self.values[r * w.cols..(r + 1) * w.cols]);
+        }
+        out
+    }
+}
+
+/// Why a distance field could not be computed.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum FmmError {
+    /// The traversible mask does not have `rows × cols` cells.
+    #[error(
+        "traversible mask has {len} cells but the grid is {rows}x{cols}; pass a row-major mask of rows*cols cells"
+    )]
+    SizeMismatch {
+        /// Mask length.
+        len: usize,
+        /// Grid rows.
+        rows: usize,
+        /// Grid columns.
+        cols: usize,
+    },
+    /// The cell size is not a positive finite number.
+    #[error("cell size {0} is not a positive finite number of metres; pass the grid resolution")]
+    BadCellSize(f64),
+    /// A goal (or `stop_at`) cell lies outside the grid.
+    #[error("cell ({row}, {col}) lies outside the {rows}x{cols} grid; clip goal cells to the grid")]
+    OutOfGrid {
+        /// Row of the offending cell.
+        row: usize,
+        /// Column of the offending cell.
+        col: usize,
+        /// Grid rows.
+        rows: usize,
+        /// Grid columns.
+        cols: usize,
+    },
+    /// The solve window does not fit inside the grid.
+    #[error("solve window {0:?} does not fit inside the grid; clip it with Window::bounding")]
+    BadWindow(Window),
+    /// The grid is larger than the solver's 32-bit cell indices allow.
+    #[error("grid of {0} cells is too large for the FMM solver (limit 2^32 - 1 cells)")]
+    TooLarge(usize),
+}
+
+/// Options beyond the goal set.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FmmOptions {
+    /// Stop once this cell, and every cell within `stop_margin_m` of its value, is accepted.
+    pub stop_at: Option<(usize, usize)>,
+    /// Extra distance (metres) accepted past the `stop_at` cell's value.
+    pub stop_margin_m: f64,
+    /// Solve only inside this window (everything outside is treated as unreachable).
+    pub window: Option<Window>,
+}
+
+impl Default for FmmOptions {
+    fn default() -> Self {
+        Self {
+            stop_at: None,
+            stop_margin_m: DEFAULT_STOP_MARGIN_M,
+            window: None,
+        }
+    }
+}
+
+const FAR: u8 = 0;
+const TRIAL: u8 = 1;
+const ACCEPTED: u8 = 2;
+const BLOCKED: u8 = 3;
+
+/// Reusable FMM workspace: keeps its buffers between solves so a per-step replan allocates
+/// nothing once warmed up.
+#[derive(Debug, Default)]
+pub struct FmmSolver {
+    /// Final values of accepted cells (infinity elsewhere), on the window padded by one cell.
+    known: Vec<f32>,
+    /// Best tentative value of trial cells.
+    tentative: Vec<f32>,
+    flags: Vec<u8>,
+    heap: BinaryHeap<Reverse<u64>>,
+}
+
+impl FmmSolver {
+    /// An empty workspace.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Distance (metres) from `goals` over the `traversible` cells of a row-major
+    /// `rows × cols` grid with square cells of `cell_size` metres.
+    ///
+    /// Goal cells are sources at 0 even when not traversible (as with SemExp's goal masks,
+    /// where the goal is often an object's footprint); goals outside `opts.window` are ignored.
+    pub fn solve(
+        &mut self,
+        traversible: &[bool],
+        rows: usize,
+        cols: usize,
+        goals: &[(usize, usize)],
+        cell_size: f64,
+        opts: &FmmOptions,
+    ) -> Result<DistanceField, FmmError> {
+        if traversible.len() != rows * cols {
+            return Err(FmmError::SizeMismatch {
+                len: traversible.len(),
+                rows,
+                cols,
+            });
+        }
+        if !(cell_size.is_finite() && cell_size > 0.0) {
+            return Err(FmmError::BadCellSize(cell_size));
+        }
+        let out_of_grid = |&(row, col): &(usize, usize)| row >= rows || col >= cols;
+        if let Some(&(row, col)) = goals
+            .iter()
+            .chain(opts.stop_at.iter())
+            .find(|c| out_of_grid(c))
+        {
+            return Err(FmmError::OutOfGrid {
+                row,
+                col,
+                rows,
+                cols,
+            });
+        }
+        let win = opts.window.unwrap_or(Window::full(rows, cols));
+        if win.row0 + win.rows > rows || win.col0 + win.cols > cols {
+            return Err(FmmError::BadWindow(win));
+        }
+        let pw = win.cols + 2;
+        let ph = win.rows + 2;
+        let padded = pw * ph;
+        if padded > u32::MAX as usize {
+            return Err(FmmError::TooLarge(padded));
+        }
+
+        self.known.clear();
+        self.known.resize(padded, f32::INFINITY);
+        self.tentative.clear();
+        self.tentative.resize(padded, f32::INFINITY);
+        self.flags.clear();
+        self.flags.resize(padded, BLOCKED);
+        self.heap.clear();
+        for r in 0..win.rows {
+            let src = &traversible[(win.row0 + r) * cols + win.col0..][..win.cols];
+            let dst = &mut self.flags[(r + 1) * pw + 1..][..win.cols];
+            for (d, &t) in dst.iter_mut().zip(src) {
+                *d = if t { FAR } else { BLOCKED };
+            }
+        }
+        let pidx = |row: usize, col: usize| (row - win.row0 + 1) * pw + (col - win.col0 + 1);
+
+        let h = cell_size as f32;
+        let mut accepted = 0usize;
+        let mut sources = Vec::with_capacity(goals.len());
+        for &(row, col) in goals {
+            if !win.contains(row, col) {
+                continue;
+            }
+            let i = pidx(row, col);
+            if self.flags[i] != ACCEPTED {
+                self.flags[i] = ACCEPTED;
+                self.known[i] = 0.0;
+                accepted += 1;
+                sources.push(i);
+            }
+        }
+        let stop = opts
+            .stop_at
+            .filter(|&(r, c)| win.contains(r, c))
+            .map(|(r, c)| pidx(r, c));
+        let margin = opts.stop_margin_m.max(0.0) as f32;
+        let mut threshold = f32::INFINITY;
+        if let Some(s) = stop
+            && self.flags[s] == ACCEPTED
+        {
+            threshold = margin;
+        }
+
+        for &i in &sources {
+            self.relax_neighbours(i, pw, h);
+        }
+        while let Some(Reverse(key)) = self.heap.pop() {
+            let i = (key & 0xffff_ffff) as usize;
+            if self.flags[i] == ACCEPTED {
+                continue; // stale entry: a smaller value was accepted earlier
+            }
+            let v = f32::from_bits((key >> 32) as u32);
+            if v > threshold {
+                break;
+            }
+            self.flags[i] = ACCEPTED;
+            self.known[i] = v;
+            accepted += 1;
+            if Some(i) == stop {
+                threshold = v + margin;
+            }
+            self.relax_neighbours(i, pw, h);
+        }
+
+        let mut values = Vec::with_capacity(win.rows * win.cols);
+        for r in 0..win.rows {
+            values.extend_from_slice(&self.known[(r + 1) * pw + 1..][..win.cols]);
+        }
+        Ok(DistanceField {
+            grid_rows: rows,
+            grid_cols: cols,
+            window: win,
+            cell_size,
+            values,
+            accepted,
+        })
+    }
+
+    /// Recomputes the tentative value of each not-yet-accepted 4-neighbour of `i`.
+    #[inline]
+    fn relax_neighbours(&mut self, i: usize, pw: usize, h: f32) {
+        for n in [i - 1, i + 1, i - pw, i + pw] {
+            if self.flags[n] >= ACCEPTED {
+                continue;
+            }
+            let a = self.known[n - 1].min(self.known[n + 1]);
+            let b = self.known[n - pw].min(self.known[n + pw]);
+            let v = upwind(a, b, h);
+            if v < self.tentative[n] {
+                self.tentative[n] = v;
+                self.flags[n] = TRIAL;
+                self.heap
+                    .push(Reverse(((v.to_bits() as u64) << 32) | n as u64));
+            }
+        }
+    }
+}
+
+/// The first-order upwind solution of `((T − a)⁺)² + ((T − b)⁺)² = h²` given the smallest
+/// accepted neighbour values along each axis (infinity where none).
+#[inline]
+fn upwind(a: f32, b: f32, h: f32) -> f32 {
+    let (lo, hi) = if a <= b { (a, b) } else { (b, a) };
+    let diff = hi - lo;
+    if diff >= h {
+        // Also covers hi = ∞: only one axis has an accepted neighbour.
+        lo + h
+    } else {
+        0.5 * (lo + hi + (2.0 * h * h - diff * diff).sqrt())
+    }
+}
+
+/// Distance (metres) from `goals` over the `traversible` cells of a row-major `rows × cols`
+/// grid, `f32::INFINITY` where unreachable.
+///
+/// With `stop_at` (the agent's cell), the front stops once that cell and every cell up to
+/// [`DEFAULT_STOP_MARGIN_M`] beyond its value are accepted; cells farther from the goals are
+/// left at infinity. Allocates a fresh workspace; per-step callers should keep an
+/// [`FmmSolver`].
+pub fn distance_field(
+    traversible: &[bool],
+    rows: usize,
+    cols: usize,
+    goals: &[(usize, usize)],
+    cell_size: f64,
+    stop_at: Option<(usize, usize)>,
+) -> Result<DistanceField, FmmError> {
+    FmmSolver::new().solve(
+        traversible,
+        rows,
+        cols,
+        goals,
+        cell_size,
+        &FmmOptions {
+            stop_at,
+            ..FmmOptions::default()
+        },
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::planning::fixture::FmmCase;
+    use proptest::prelude::*;
+
+    const H: f64 = 0.05;
+
+    fn full(rows: usize, cols: usize, goals: &[(usize, usize)]) -> DistanceField {
+        distance_field(&vec![true; rows * cols], rows, cols, goals, H, None).expect("valid input")
+    }
+
+    /// Max |FMM − Euclidean| (in cells) from a point source in the middle of an empty
+    /// 201×201 grid.
+    fn point_source_error() -> f64 {
+        let f = full(201, 201, &[(100, 100)]);
+        let mut worst = 0.0f64;
+        for r in 0..201 {
+            for c in 0..201 {
+                let e = ((r as f64 - 100.0).hypot(c as f64 - 100.0)) * H;
+                worst = worst.max((f.get(r, c) as f64 - e).abs() / H);
+            }
+        }
+        worst
+    }
+
+    #[test]
+    fn point_source_matches_euclidean_within_first_order_bound() {
+        // Measured: 1.55 cells worst, at the grid corners (r ≈ 141 cells, the diagonals, where
+        // first-order FMM overestimates most; the error grows like log r). Within 50 cells of
+        // the source it is 1.20 cells.
+        let worst = point_source_error();
+        assert!(worst <= 1.6, "worst error {worst} cells");
+        let f = full(201, 201, &[(100, 100)]);
+        let mut near = 0.0f64;
+        for r in 50..=150 {
+            for c in 50..=150 {
+                let e = ((r as f64 - 100.0).hypot(c as f64 - 100.0)) * H;
+                if e <= 50.0 * H {
+                    near = near.max((f.get(r, c) as f64 - e).abs() / H);
+                }
+            }
+        }
+        assert!(near <= 1.25, "worst error within 50 cells: {near} cells");
+        // Along the axes the scheme is exact.
+        for k in 0..=100 {
+            assert!((f.get(100, 100 + k) as f64 - k as f64 * H).abs() < 1e-4);
+            assert!((f.get(100 - k, 100) as f64 - k as f64 * H).abs() < 1e-4);
+        }
+    }
+
+    #[test]
+    fn line_source_is_exact() {
+        let goals: Vec<_> = (0..80).map(|r| (r, 30)).collect();
+        let f = full(80, 120, &goals);
+        for r in 0..80 {
+            for c in 0..120 {
+                let e = (c as f64 - 30.0).abs() * H;
+                assert!((f.get(r, c) as f64 - e).abs() < 1e-4, "({r},{c})");
+            }
+        }
+        // A diagonal line source (every cell with r == c) is a plane wave at 45°; first-order
+        // FMM gets it to within a fraction of a cell.
+        let goals: Vec<_> = (0..100).map(|k| (k, k)).collect();
+        let f = full(100, 100, &goals);
+        for r in 0..100 {
+            for c in 0..100 {
+                let e = (r as f64 - c as f64).abs() / 2f64.sqrt() * H;
+                assert!((f.get(r, c) as f64 - e).abs() <= 0.5 * H, "({r},{c})");
+            }
+        }
+    }
+
+    /// Max |ours − reference| and max |ours − reference| − `rel`·reference over the cells
+    /// skfmm reaches; also checks both solvers reach the same cells.
+    fn compare(case: &FmmCase, f: &DistanceField, reference: &[f32], rel: f32) -> (f32, f32) {
+        assert_eq!(
+            reference.len(),
+            case.rows * case.cols,
+            "{}: reference missing",
+            case.name
+        );
+        let (mut worst, mut worst_rel, mut compared) = (0.0f32, f32::NEG_INFINITY, 0);
+        for (i, &r) in reference.iter().enumerate() {
+            let ours = f.get(i / case.cols, i % case.cols);
+            // skfmm masks obstacles and cells it never reached.
+            assert_eq!(
+                r.is_nan(),
+                !ours.is_finite(),
+                "{}: reachability differs at {i}",
+                case.name
+            );
+            if r.is_finite() {
+                worst = worst.max((ours - r).abs());
+                worst_rel = worst_rel.max((ours - r).abs() - rel * r);
+                compared += 1;
+            }
+        }
+        assert!(
+            compared > 10_000,
+            "{}: only {compared} cells compared",
+            case.name
+        );
+        (worst, worst_rel)
+    }
+
+    #[test]
+    fn matches_scikit_fmm_fixtures() {
+        let cases = FmmCase::load_all(&FmmCase::fixture_dir()).expect("fixtures load");
+        assert_eq!(cases.len(), 4, "expected the four committed fixtures");
+        for case in &cases {
+            let f = distance_field(
+                &case.traversible(),
+                case.rows,
+                case.cols,
+                &case.goals,
+                case.cell_size,
+                None,
+            )
+            .expect("valid fixture");
+            // Same scheme as skfmm order=1: the bound is one cell; measured ≤ 1.3e-4 m
+            // (f32 rounding over 700 cells of corridor).
+            let (first, _) = compare(case, &f, &case.reference_order1, 0.0);
+            assert!(
+                first as f64 <= case.cell_size,
+                "{}: {first} m vs order 1",
+                case.name
+            );
+            assert!(
+                first < 1e-3,
+                "{}: {first} m vs order 1 (same scheme)",
+                case.name
+            );
+            // skfmm's default second order (what SemExp calls): first-order FMM overestimates
+            // by up to ~4.8 % of the distance (measured: 0.19 m at 35 m in the maze, the same
+            // gap as skfmm's own order 1 vs order 2), so the bound is 5 % plus one cell.
+            let (second, excess) = compare(case, &f, &case.reference, 0.05);
+            assert!(
+                excess as f64 <= case.cell_size,
+                "{}: {second} m vs order 2",
+                case.name
+            );
+            eprintln!(
+                "{}: max |diff| {first:.2e} m (order 1), {second:.3} m (order 2)",
+                case.name
+            );
+        }
+    }
+
+    #[test]
+    fn early_termination_keeps_values_near_the_stop_cell() {
+        let case = FmmCase::load(&FmmCase::fixture_dir(), "maze_point").expect("fixture");
+        let t = case.traversible();
+        let whole = distance_field(&t, case.rows, case.cols, &case.goals, H, None).expect("ok");
+        let stop = (70, 40);
+        assert!(t[stop.0 * case.cols + stop.1]);
+        let part =
+            distance_field(&t, case.rows, case.cols, &case.goals, H, Some(stop)).expect("ok");
+        assert!(part.accepted() < whole.accepted());
+        let d = whole.get(stop.0, stop.1);
+        assert_eq!(part.get(stop.0, stop.1), d);
+        for r in 0..case.rows {
+            for c in 0..case.cols {
+                let w = whole.get(r, c);
+                let p = part.get(r, c);
+                if w <= d + DEFAULT_STOP_MARGIN_M as f32 {
+                    assert_eq!(p, w, "({r},{c}) within the margin must be final");
+                } else {
+                    assert!(
+                        p == f32::INFINITY,
+                        "({r},{c}) beyond the margin stays infinite"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn window_restricts_the_solve() {
+        let t = vec![true; 50 * 60];
+        let win = Window {
+            row0: 10,
+            col0: 5,
+            rows: 20,
+            cols: 30,
+        };
+        let mut solver = FmmSolver::new();
+        let opts = FmmOptions {
+            window: Some(win),
+            ..FmmOptions::default()
+        };
+        let f = solver
+            .solve(&t, 50, 60, &[(15, 10), (0, 0)], H, &opts)
+            .expect("ok");
+        assert_eq!(f.get(15, 10), 0.0);
+        assert_eq!(
+            f.get(0, 0),
+            f32::INFINITY,
+            "goal outside the window is ignored"
+        );
+        assert!((f.get(15, 34) as f64 - 24.0 * H).abs() < 1e-4);
+        assert_eq!(f.get(15, 35), f32::INFINITY);
+        assert_eq!(f.get(9, 10), f32::INFINITY);
+        let grid = f.to_full_grid();
+        assert_eq!(grid.len(), 3000);
+        assert_eq!(grid[15 * 60 + 11], f.get(15, 11));
+    }
+
+    #[test]
+    fn goal_on_obstacle_is_a_source_and_walls_block() {
+        // Column 5 is a wall; the goal sits on it; the right side is reachable only from it.
+        let (rows, cols) = (10, 11);
+        let mut t = vec![true; rows * cols];
+        for r in 0..rows {
+            t[r * cols + 5] = false;
+        }
+        let f = distance_field(&t, rows, cols, &[(4, 5)], H, None).expect("ok");
+        assert_eq!(f.get(4, 5), 0.0);
+        assert_eq!(f.get(3, 5), f32::INFINITY, "other wall cells stay blocked");
+        assert!((f.get(4, 9) as f64 - 4.0 * H).abs() < 1e-5);
+        assert!((f.get(4, 1) as f64 - 4.0 * H).abs() < 1e-5);
+        // No goals: nothing is reachable.
+        let f = distance_field(&t, rows, cols, &[], H, None).expect("ok");
+        assert!(f.values().iter().all(|v| v.is_infinite()));
+    }
+
+    #[test]
+    fn bad_inputs_are_errors() {
+        let t = vec![true; 12];
+        assert!(matches!(
+            distance_field(&t, 3, 5, &[(0, 0)], H, None),
+            Err(FmmError::SizeMismatch { len: 12, .. })
+        ));
+        assert!(matches!(
+            distance_field(&t, 3, 4, &[(3, 0)], H, None),
+            Err(FmmError::OutOfGrid { row: 3, .. })
+        ));
+        assert!(matches!(
+            distance_field(&t, 3, 4, &[(0, 0)], H, Some((0, 4))),
+            Err(FmmError::OutOfGrid { col: 4, .. })
+        ));
+        assert!(matches!(
+            distance_field(&t, 3, 4, &[(0, 0)], 0.0, None),
+            Err(FmmError::BadCellSize(_))
+        ));
+        let opts = FmmOptions {
+            window: Some(Window {
+                row0: 2,
+                col0: 0,
+                rows: 2,
+                cols: 4,
+            }),
+            ..FmmOptions::default()
+        };
+        assert!(matches!(
+            FmmSolver::new().solve(&t, 3, 4, &[(0, 0)], H, &opts),
+            Err(FmmError::BadWindow(_))
+        ));
+    }
+
+    #[test]
+    fn bounding_window_clips_to_the_grid() {
+        let w = Window::bounding([(2, 3), (5, 1)], 2, 7, 10).expect("non-empty");
+        assert_eq!(
+            w,
+            Window {
+                row0: 0,
+                col0: 0,
+                rows: 7,
+                cols: 6
+            }
+        );
+        assert_eq!(Window::bounding(std::iter::empty(), 2, 7, 10), None);
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(48))]
+        #[test]
+        fn field_bounds_euclidean_and_is_zero_at_goals(
+            seed in any::<u64>(),
+            goals in proptest::collection::vec((0usize..40, 0usize..50), 1..4),
+        ) {
+            let (rows, cols) = (40, 50);
+            let mut rng = crate::rng::SimRng::new(seed);
+            let t: Vec<bool> = (0..rows * cols).map(|_| !rng.chance(0.25)).collect();
+            let f = distance_field(&t, rows, cols, &goals, H, None).expect("valid");
+            for &(gr, gc) in &goals {
+                prop_assert_eq!(f.get(gr, gc), 0.0);
+            }
+            for r in 0..rows {
+                for c in 0..cols {
+                    let v = f.get(r, c);
+                    let e = goals
+                        .iter()
+                        .map(|&(gr, gc)| (r as f64 - gr as f64).hypot(c as f64 - gc as f64) * H)
+                        .fold(f64::INFINITY, f64::min);
+                    prop_assert!(v as f64 >= e - H, "({},{}) {} < {}", r, c, v, e);
+                    if !t[r * cols + c] && !goals.contains(&(r, c)) {
+                        prop_assert_eq!(v, f32::INFINITY);
+                    }
+                }
+            }
+        }
+    }
+}
