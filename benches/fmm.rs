@@ -1,1 +1,210 @@
-fn main() {}
+//! FMM and planner timings, with scikit-fmm timed on the same grids in the same run.
+//!
+//! `cargo bench --bench fmm`. When `python3` can import scikit-fmm, `scripts/fmm_bench.py`
+//! times `skfmm.distance` on identical grids and the ratio is printed; otherwise only our
+//! numbers are shown.
+
+use std::path::Path;
+use std::process::Command;
+use std::time::Instant;
+
+use gamap::geometry::Pose2;
+use gamap::planning::fixture::FmmCase;
+use gamap::planning::{FmmOptions, FmmSolver, PlanGrid, Planner, PlannerParams, Window};
+use gamap::rng::SimRng;
+
+/// Median wall time (ms) of `reps` calls.
+fn median_ms(reps: usize, mut f: impl FnMut()) -> f64 {
+    let mut t: Vec<f64> = (0..reps)
+        .map(|_| {
+            let s = Instant::now();
+            f();
+            s.elapsed().as_secs_f64() * 1e3
+        })
+        .collect();
+    t.sort_by(f64::total_cmp);
+    t[reps / 2]
+}
+
+/// A 480×480 (24 m) house-like grid: outer walls, a 4×4 grid of rooms with doorways, and
+/// random furniture blocks; deterministic.
+fn house_480() -> Vec<bool> {
+    let n = 480;
+    let mut o = vec![false; n * n];
+    let mut set = |r: usize, c: usize| o[r * n + c] = true;
+    for k in 0..n {
+        for w in 0..3 {
+            set(w, k);
+            set(n - 1 - w, k);
+            set(k, w);
+            set(k, n - 1 - w);
+        }
+    }
+    for wall in [120, 240, 360] {
+        for k in 0..n {
+            let in_door = (k % 120) >= 50 && (k % 120) < 70;
+            if !in_door {
+                for w in 0..3 {
+                    set(wall + w, k);
+                    set(k, wall + w);
+                }
+            }
+        }
+    }
+    let mut rng = SimRng::new(7);
+    for _ in 0..60 {
+        let (h, w) = (rng.below(15) + 5, rng.below(15) + 5);
+        let (r, c) = (rng.below(n - h - 10) + 5, rng.below(n - w - 10) + 5);
+        for rr in r..r + h {
+            for cc in c..c + w {
+                set(rr, cc);
+            }
+        }
+    }
+    o
+}
+
+fn main() -> anyhow::Result<()> {
+    let mut cases = FmmCase::load_all(&FmmCase::fixture_dir())?;
+    let n = 480;
+    let mut house = house_480();
+    let goal = (420, 420);
+    let agent = (60, 60);
+    for (r, c) in [goal, agent] {
+        house[r * n + c] = false;
+    }
+    cases.push(FmmCase::from_mask(
+        "house_480",
+        &house,
+        n,
+        n,
+        0.05,
+        vec![goal],
+    ));
+
+    let mut solver = FmmSolver::new();
+    let mut ours = Vec::new();
+    println!("{:<24} {:>10} {:>10}", "case", "cells", "ours ms");
+    for case in &cases {
+        let t = case.traversible();
+        let reps = if case.rows * case.cols > 100_000 {
+            21
+        } else {
+            101
+        };
+        let ms = median_ms(reps, || {
+            let f = solver
+                .solve(
+                    &t,
+                    case.rows,
+                    case.cols,
+                    &case.goals,
+                    case.cell_size,
+                    &FmmOptions::default(),
+                )
+                .expect("valid case");
+            std::hint::black_box(f);
+        });
+        println!(
+            "{:<24} {:>10} {:>10.3}",
+            case.name,
+            case.rows * case.cols,
+            ms
+        );
+        ours.push(ms);
+    }
+
+    // The planner's own use: stop at the agent, solve only a window.
+    let t = cases.last().expect("house case").traversible();
+    for (label, stop, window) in [
+        ("house_480 stop_at far", Some(agent), None),
+        ("house_480 stop_at 3 m", Some((goal.0 - 60, goal.1)), None),
+        (
+            "house_480 window 12 m",
+            Some((goal.0 - 60, goal.1)),
+            Some(Window {
+                row0: 240,
+                col0: 240,
+                rows: 240,
+                cols: 240,
+            }),
+        ),
+    ] {
+        let opts = FmmOptions {
+            stop_at: stop,
+            window,
+            ..FmmOptions::default()
+        };
+        let ms = median_ms(21, || {
+            let f = solver.solve(&t, n, n, &[goal], 0.05, &opts).expect("valid");
+            std::hint::black_box(f);
+        });
+        println!("{label:<24} {:>10} {:>10.3}", "", ms);
+    }
+
+    // One planner step on the 480×480 house (incremental dilation warmed up), goal 3 m away.
+    let grid = PlanGrid {
+        rows: n,
+        cols: n,
+        resolution: 0.05,
+        origin_x: 0.0,
+        origin_y: 0.0,
+    };
+    let mut planner = Planner::new(PlannerParams::default());
+    let (ax, ay) = grid.centre(goal.0 - 60, goal.1);
+    let pose = Pose2::new(ax, ay, 0.0);
+    let ms = median_ms(21, || {
+        planner.reset();
+        let p = planner
+            .plan(&house, None, &grid, pose, &[goal])
+            .expect("valid");
+        std::hint::black_box(p);
+    });
+    println!("{:<24} {:>10} {:>10.3}", "planner step 3 m", "", ms);
+    let (ax, ay) = grid.centre(agent.0, agent.1);
+    let pose = Pose2::new(ax, ay, 0.0);
+    let ms = median_ms(21, || {
+        planner.reset();
+        let p = planner
+            .plan(&house, None, &grid, pose, &[goal])
+            .expect("valid");
+        std::hint::black_box(p);
+    });
+    println!("{:<24} {:>10} {:>10.3}", "planner step far", "", ms);
+
+    // scikit-fmm on the same grids.
+    let tmp = std::env::temp_dir().join(format!("gamap-fmm-bench-{}", std::process::id()));
+    std::fs::create_dir_all(&tmp)?;
+    let mut paths = Vec::new();
+    for case in &cases {
+        paths.push(case.save_header(&tmp)?);
+    }
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/fmm_bench.py");
+    let output = Command::new("python3").arg(script).args(&paths).output();
+    std::fs::remove_dir_all(&tmp)?;
+    let output = match output {
+        Ok(o) if o.status.success() => o,
+        _ => {
+            println!("scikit-fmm not importable by python3; skipping the comparison");
+            return Ok(());
+        }
+    };
+    let sk: serde_json::Value = serde_json::from_slice(&output.stdout)?;
+    println!(
+        "\n{:<24} {:>10} {:>10} {:>10} {:>12}",
+        "case", "ours ms", "skfmm o2", "skfmm o1", "o2/ours"
+    );
+    for (case, ms) in cases.iter().zip(&ours) {
+        let o2 = sk[&case.name]["order2_ms"].as_f64().unwrap_or(f64::NAN);
+        let o1 = sk[&case.name]["order1_ms"].as_f64().unwrap_or(f64::NAN);
+        println!(
+            "{:<24} {:>10.3} {:>10.3} {:>10.3} {:>11.1}x",
+            case.name,
+            ms,
+            o2,
+            o1,
+            o2 / ms
+        );
+    }
+    Ok(())
+}

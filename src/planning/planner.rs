@@ -458,11 +458,12 @@ impl Planner {
         )?;
         let distance = field.get(agent.0, agent.1);
 
-        let waypoint_cell = if distance.is_finite() {
+        let waypoint = if distance.is_finite() {
             self.pick_waypoint(&field, grid, pose, agent)
         } else {
             None
         };
+        let waypoint_cell = waypoint.and_then(|(x, y)| grid.cell_of(x, y));
         let path = if distance.is_finite() {
             downhill_path(&field, agent, rows, cols)
         } else {
@@ -504,12 +505,11 @@ impl Planner {
         let action = if let Some(a) = self.escape.pop_front() {
             status = PlanStatus::Recovering;
             a
-        } else if let Some((wr, wc)) = waypoint_cell {
-            let (wx, wy) = grid.centre(wr, wc);
+        } else if let Some((wx, wy)) = waypoint {
             let err = wrap_angle((wy - pose.y).atan2(wx - pose.x) - pose.yaw);
             let threshold = self.params.turn_threshold_deg.to_radians();
             // A waypoint in the agent's own cell (goal underfoot) gives no heading: go forward.
-            if (wr, wc) == agent || err.abs() <= threshold {
+            if waypoint_cell == Some(agent) || err.abs() <= threshold {
                 Action::MoveForward
             } else if err > 0.0 {
                 Action::TurnLeft
@@ -527,7 +527,7 @@ impl Planner {
             action,
             status,
             collided,
-            waypoint: waypoint_cell.map(|(r, c)| grid.centre(r, c)),
+            waypoint,
             waypoint_cell,
             field: Arc::new(field),
             path,
@@ -559,17 +559,30 @@ impl Planner {
         }
     }
 
-    /// The lowest-field cell within the waypoint disc that a straight traversible segment
-    /// reaches; falls back to the lowest 8-neighbour when every segment is blocked.
+    /// The next waypoint (world XY): the point `waypoint_radius_m` down the field's gradient
+    /// when that straight segment is traversible (sub-cell heading accuracy in the open), else
+    /// the centre of the lowest-field cell within the disc that a straight traversible segment
+    /// reaches, else the lowest 8-neighbour.
     fn pick_waypoint(
         &self,
         field: &DistanceField,
         grid: &PlanGrid,
         pose: Pose2,
         agent: (usize, usize),
-    ) -> Option<(usize, usize)> {
+    ) -> Option<(f64, f64)> {
         let res = grid.resolution;
         let radius = self.params.waypoint_radius_m.max(res);
+        let here = (pose.x, pose.y);
+        if let Some((gx, gy)) = descent_direction(field, agent) {
+            let p = (pose.x + radius * gx, pose.y + radius * gy);
+            // Only when it actually leads downhill (it may not at a ridge of the field).
+            let downhill = grid
+                .cell_of(p.0, p.1)
+                .is_some_and(|(r, c)| field.get(r, c) < field.get(agent.0, agent.1));
+            if downhill && self.segment_traversible(grid, here, p) {
+                return Some(p);
+            }
+        }
         let mut best: Option<((usize, usize), f32)> = None;
         for (dr, dc) in disk_offsets(radius / res) {
             let Some(cell) = offset_cell(agent, dr, dc, grid.rows, grid.cols) else {
@@ -579,8 +592,7 @@ impl Planner {
             if !v.is_finite() || best.is_some_and(|(_, b)| b <= v) {
                 continue;
             }
-            let (x, y) = grid.centre(cell.0, cell.1);
-            if self.segment_traversible(grid, (pose.x, pose.y), (x, y)) {
+            if self.segment_traversible(grid, here, grid.centre(cell.0, cell.1)) {
                 best = Some((cell, v));
             }
         }
@@ -594,7 +606,7 @@ impl Planner {
                 }
             }
         }
-        best.map(|(c, _)| c)
+        best.map(|((r, c), _)| grid.centre(r, c))
     }
 
     fn segment_traversible(&self, grid: &PlanGrid, from: (f64, f64), to: (f64, f64)) -> bool {
@@ -667,6 +679,32 @@ fn offset_cell(
         .then_some((nr as usize, nc as usize))
 }
 
+/// Unit vector (world x, y) of steepest descent of the field at `cell`: central differences
+/// where both neighbours are finite, one-sided toward the finite one otherwise; `None` at a
+/// flat spot (inside the goal set) or where the gradient is undefined.
+fn descent_direction(field: &DistanceField, (r, c): (usize, usize)) -> Option<(f64, f64)> {
+    let v = field.get(r, c) as f64;
+    let at = |dr: isize, dc: isize| {
+        let (nr, nc) = (r as isize + dr, c as isize + dc);
+        if nr < 0 || nc < 0 {
+            f64::INFINITY
+        } else {
+            field.get(nr as usize, nc as usize) as f64
+        }
+    };
+    let diff = |lo: f64, hi: f64| match (lo.is_finite(), hi.is_finite()) {
+        (true, true) => 0.5 * (hi - lo),
+        (true, false) => v - lo,
+        (false, true) => hi - v,
+        (false, false) => 0.0,
+    };
+    // +x is +col, +y is +row.
+    let gx = diff(at(0, -1), at(0, 1));
+    let gy = diff(at(-1, 0), at(1, 0));
+    let norm = gx.hypot(gy);
+    (v.is_finite() && v > 0.0 && norm > 1e-9).then(|| (-gx / norm, -gy / norm))
+}
+
 /// Follows the field downhill (8-connected, steepest descent per metre) from `start` until a
 /// goal cell (value 0) or a cell with no lower neighbour.
 fn downhill_path(
@@ -708,4 +746,512 @@ fn downhill_path(
         v = nv;
     }
     path
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::SimRng;
+    use proptest::prelude::*;
+
+    const RES: f64 = 0.05;
+
+    fn grid(rows: usize, cols: usize) -> PlanGrid {
+        PlanGrid {
+            rows,
+            cols,
+            resolution: RES,
+            origin_x: 0.0,
+            origin_y: 0.0,
+        }
+    }
+
+    /// The agent at a cell centre facing `yaw_deg`.
+    fn pose_at(g: &PlanGrid, (r, c): (usize, usize), yaw_deg: f64) -> Pose2 {
+        let (x, y) = g.centre(r, c);
+        Pose2::new(x, y, yaw_deg.to_radians())
+    }
+
+    fn plan_once(
+        obstacles: &[bool],
+        g: &PlanGrid,
+        pose: Pose2,
+        goal: (usize, usize),
+        params: PlannerParams,
+    ) -> Plan {
+        Planner::new(params)
+            .plan(obstacles, None, g, pose, &[goal])
+            .expect("valid input")
+    }
+
+    #[test]
+    fn open_grid_actions_follow_the_heading_error() {
+        let g = grid(200, 200);
+        let free = vec![false; 200 * 200];
+        let agent = (100, 100);
+        let p = PlannerParams::default();
+        // Goal 2.5 m straight ahead (+X).
+        let plan = plan_once(&free, &g, pose_at(&g, agent, 0.0), (100, 150), p.clone());
+        assert_eq!(plan.action, Action::MoveForward);
+        assert_eq!(plan.status, PlanStatus::Moving);
+        let (wx, wy) = plan.waypoint.expect("waypoint");
+        let (ax, ay) = g.centre(agent.0, agent.1);
+        assert!((wx - ax - 0.25).abs() < 0.02 && (wy - ay).abs() < 0.02);
+        // Goal 2 m behind and 1 m to the left (+Y is left when facing +X).
+        let plan = plan_once(&free, &g, pose_at(&g, agent, 0.0), (120, 60), p.clone());
+        assert_eq!(plan.action, Action::TurnLeft);
+        let plan = plan_once(&free, &g, pose_at(&g, agent, 0.0), (80, 60), p.clone());
+        assert_eq!(plan.action, Action::TurnRight);
+        // Heading error 10° → forward; 20° either side → turn toward the goal.
+        for (yaw, expect) in [
+            (-10.0, Action::MoveForward),
+            (10.0, Action::MoveForward),
+            (-20.0, Action::TurnLeft),
+            (20.0, Action::TurnRight),
+        ] {
+            let plan = plan_once(&free, &g, pose_at(&g, agent, yaw), (100, 160), p.clone());
+            assert_eq!(plan.action, expect, "yaw {yaw}");
+        }
+        // Distance: 3 m to the goal centre minus the 0.5 m goal dilation.
+        let plan = plan_once(&free, &g, pose_at(&g, agent, 0.0), (100, 160), p);
+        assert!((plan.distance_m - 2.5).abs() < 0.03, "{}", plan.distance_m);
+    }
+
+    #[test]
+    fn arrives_inside_the_dilated_goal() {
+        let g = grid(100, 100);
+        let free = vec![false; 100 * 100];
+        let agent = (50, 50);
+        // 0.6 m away with a 0.5 m dilation: 0.1 m from the goal set.
+        let plan = plan_once(
+            &free,
+            &g,
+            pose_at(&g, agent, 0.0),
+            (50, 62),
+            PlannerParams::default(),
+        );
+        assert_eq!(plan.status, PlanStatus::Reached);
+        // 1 m away: not yet.
+        let plan = plan_once(
+            &free,
+            &g,
+            pose_at(&g, agent, 0.0),
+            (50, 70),
+            PlannerParams::default(),
+        );
+        assert_eq!(plan.status, PlanStatus::Moving);
+    }
+
+    /// A 6 m × 6 m grid with a wall across rows 60..63 except a doorway at cols 90..110.
+    fn wall_with_door() -> Vec<bool> {
+        let n = 120;
+        let mut o = vec![false; n * n];
+        for r in 60..63 {
+            for c in 0..n {
+                if !(90..110).contains(&c) {
+                    o[r * n + c] = true;
+                }
+            }
+        }
+        o
+    }
+
+    #[test]
+    fn path_goes_around_the_wall_through_the_door() {
+        let g = grid(120, 120);
+        let o = wall_with_door();
+        let params = PlannerParams {
+            goal_dilation_m: 0.0,
+            ..PlannerParams::default()
+        };
+        let mut planner = Planner::new(params);
+        let (agent, goal) = ((20, 60), (100, 60));
+        let plan = planner
+            .plan(&o, None, &g, pose_at(&g, agent, 90.0), &[goal])
+            .expect("valid");
+        assert_eq!(plan.path.first(), Some(&agent));
+        assert_eq!(plan.path.last(), Some(&goal));
+        let t = planner.traversible();
+        assert!(
+            plan.path.iter().all(|&(r, c)| t[r * 120 + c]),
+            "path leaves free space"
+        );
+        // It crosses the wall rows only inside the doorway, clear of the dilated jambs
+        // (obstacle cols ≤ 89 and ≥ 110, dilated by 0.21 m = 4.2 cells).
+        let crossing: Vec<_> = plan
+            .path
+            .iter()
+            .filter(|&&(r, _)| (60..63).contains(&r))
+            .collect();
+        assert!(!crossing.is_empty());
+        assert!(
+            crossing.iter().all(|&&(_, c)| (94..=105).contains(&c)),
+            "{crossing:?}"
+        );
+        for w in plan.path.windows(2) {
+            assert!(plan.field.get(w[1].0, w[1].1) < plan.field.get(w[0].0, w[0].1));
+        }
+        // Hand-computed detour (cells): the taut string from A = (20, 60) around the dilated
+        // jamb (a 4.2-cell disc around obstacle cells (60, 89) and (62, 89)) to B = (100, 60):
+        // tangents sqrt(|AC1|² − ρ²) + sqrt(|BC2|² − ρ²), the 2-cell side, and an arc ρ·θ with
+        // θ = the 73.3° between the legs + the tangent offsets asin(ρ/|·|). The straight line
+        // would be 4.0 m.
+        let rho = 4.2f64;
+        let (ac1, bc2) = (40f64.hypot(29.0), 38f64.hypot(29.0));
+        let theta =
+            (29f64 / 40.0).atan() + (29f64 / 38.0).atan() + (rho / ac1).asin() + (rho / bc2).asin();
+        let tangents = (ac1 * ac1 - rho * rho).sqrt() + (bc2 * bc2 - rho * rho).sqrt();
+        let detour = (tangents + 2.0 + rho * theta) * RES;
+        assert!((detour - 5.248).abs() < 0.005, "hand value {detour}");
+        let d = plan.distance_m as f64;
+        // Measured: the field is 4.2 % longer (first-order FMM around the staircase corner).
+        assert!(
+            d >= detour * 0.99 && d <= detour * 1.05,
+            "field {d} vs detour {detour}"
+        );
+    }
+
+    #[test]
+    fn unreachable_goal_reports_no_path() {
+        let g = grid(100, 100);
+        let mut o = vec![false; 100 * 100];
+        // A closed box around the goal.
+        for k in 60..=90 {
+            for (r, c) in [(60, k), (90, k), (k, 60), (k, 90)] {
+                o[r * 100 + c] = true;
+            }
+        }
+        let plan = plan_once(
+            &o,
+            &g,
+            pose_at(&g, (20, 20), 0.0),
+            (75, 75),
+            PlannerParams::default(),
+        );
+        assert_eq!(plan.status, PlanStatus::NoPath);
+        assert!(plan.distance_m.is_infinite());
+        assert!(plan.path.is_empty());
+        assert!(plan.waypoint.is_none());
+    }
+
+    #[test]
+    fn bad_input_is_an_error() {
+        let g = grid(10, 10);
+        let mut p = Planner::new(PlannerParams::default());
+        let pose = pose_at(&g, (5, 5), 0.0);
+        assert!(matches!(
+            p.plan(&[false; 99], None, &g, pose, &[(1, 1)]),
+            Err(PlanError::SizeMismatch {
+                what: "obstacle",
+                ..
+            })
+        ));
+        assert!(matches!(
+            p.plan(&[false; 100], Some(&[false; 3]), &g, pose, &[(1, 1)]),
+            Err(PlanError::SizeMismatch {
+                what: "explored",
+                ..
+            })
+        ));
+        assert!(matches!(
+            p.plan(
+                &[false; 100],
+                None,
+                &g,
+                Pose2::new(-1.0, 0.2, 0.0),
+                &[(1, 1)]
+            ),
+            Err(PlanError::AgentOutsideGrid { .. })
+        ));
+        assert!(matches!(
+            p.plan(&[false; 100], None, &g, pose, &[(10, 1)]),
+            Err(PlanError::Fmm(FmmError::OutOfGrid { .. }))
+        ));
+    }
+
+    #[test]
+    fn blocked_forward_is_not_repeated_forever() {
+        // The map shows nothing ahead, but every forward step is blocked (an unmapped
+        // obstacle): the planner must switch to a different action within a few steps.
+        let g = grid(120, 120);
+        let free = vec![false; 120 * 120];
+        let mut planner = Planner::new(PlannerParams::default());
+        let pose = pose_at(&g, (60, 30), 0.0);
+        let mut actions = Vec::new();
+        let mut collided = false;
+        for _ in 0..4 {
+            let plan = planner
+                .plan(&free, None, &g, pose, &[(60, 100)])
+                .expect("valid");
+            collided |= plan.collided;
+            actions.push(plan.action);
+            if plan.action != Action::MoveForward {
+                break;
+            }
+            // The pose stays put: a collision.
+        }
+        assert!(collided, "collision not detected: {actions:?}");
+        assert!(
+            actions.iter().any(|&a| a != Action::MoveForward),
+            "{actions:?}"
+        );
+    }
+
+    #[test]
+    fn collision_streak_starts_an_escape() {
+        // A planner whose patches cannot steer it (zero-width patches): after
+        // `escape_after_collisions` bumps it must run the escape manoeuvre.
+        let g = grid(120, 120);
+        let free = vec![false; 120 * 120];
+        let params = PlannerParams {
+            collision_patch_width_m: 0.0,
+            collision_patch_growth_m: 0.0,
+            collision_patch_depth_m: 0.0,
+            collision_patch_ahead_m: 5.0, // far away: no influence on the waypoint
+            ..PlannerParams::default()
+        };
+        let mut planner = Planner::new(params.clone());
+        let pose = pose_at(&g, (60, 30), 0.0);
+        let mut statuses = Vec::new();
+        for _ in 0..(params.escape_after_collisions + 2) {
+            let plan = planner
+                .plan(&free, None, &g, pose, &[(60, 100)])
+                .expect("valid");
+            statuses.push((plan.status, plan.action));
+        }
+        let first_recovery = statuses
+            .iter()
+            .position(|&(s, _)| s == PlanStatus::Recovering)
+            .expect("no escape started");
+        assert_eq!(
+            first_recovery, params.escape_after_collisions,
+            "{statuses:?}"
+        );
+        assert_ne!(
+            statuses[first_recovery].1,
+            Action::MoveForward,
+            "escape turns first"
+        );
+    }
+
+    /// Habitat-like point agent: forward 0.25 m unless the 0.18 m disc would touch an obstacle
+    /// cell somewhere along the move (then it stays put); turns of 30°.
+    fn step(o: &[bool], g: &PlanGrid, pose: Pose2, action: Action) -> Pose2 {
+        match action {
+            Action::TurnLeft => Pose2::new(pose.x, pose.y, pose.yaw + 30f64.to_radians()),
+            Action::TurnRight => Pose2::new(pose.x, pose.y, pose.yaw - 30f64.to_radians()),
+            Action::Stop => pose,
+            Action::MoveForward => {
+                let (nx, ny) = (
+                    pose.x + 0.25 * pose.yaw.cos(),
+                    pose.y + 0.25 * pose.yaw.sin(),
+                );
+                let blocked = (0..=5).any(|i| {
+                    let t = i as f64 / 5.0;
+                    disc_hits(o, g, pose.x + t * (nx - pose.x), pose.y + t * (ny - pose.y))
+                });
+                if blocked {
+                    pose
+                } else {
+                    Pose2::new(nx, ny, pose.yaw)
+                }
+            }
+        }
+    }
+
+    fn disc_hits(o: &[bool], g: &PlanGrid, x: f64, y: f64) -> bool {
+        let r = 0.18;
+        let (c0, c1) = (
+            ((x - r) / RES).floor() as isize,
+            ((x + r) / RES).floor() as isize,
+        );
+        let (r0, r1) = (
+            ((y - r) / RES).floor() as isize,
+            ((y + r) / RES).floor() as isize,
+        );
+        for row in r0..=r1 {
+            for col in c0..=c1 {
+                if row < 0 || col < 0 || row >= g.rows as isize || col >= g.cols as isize {
+                    return true; // leaving the map counts as a wall
+                }
+                if !o[row as usize * g.cols + col as usize] {
+                    continue;
+                }
+                // Distance from the disc centre to the cell's square.
+                let dx = (x - x.clamp(col as f64 * RES, (col + 1) as f64 * RES)).abs();
+                let dy = (y - y.clamp(row as f64 * RES, (row + 1) as f64 * RES)).abs();
+                if dx.hypot(dy) < r {
+                    return true;
+                }
+            }
+        }
+        false
+    }
+
+    /// Drives from `start` to `goal`; returns the steps taken to reach, or `None`.
+    fn drive(
+        o: &[bool],
+        g: &PlanGrid,
+        start: Pose2,
+        goal: (usize, usize),
+        budget: usize,
+    ) -> Option<usize> {
+        let mut planner = Planner::new(PlannerParams::default());
+        let mut pose = start;
+        for k in 0..budget {
+            let plan = planner.plan(o, None, g, pose, &[goal]).expect("valid");
+            if plan.status == PlanStatus::Reached {
+                let (gx, gy) = g.centre(goal.0, goal.1);
+                assert!(
+                    (pose.x - gx).hypot(pose.y - gy) < 0.8,
+                    "reached too far away"
+                );
+                return Some(k);
+            }
+            assert!(!disc_hits(o, g, pose.x, pose.y), "agent inside an obstacle");
+            pose = step(o, g, pose, plan.action);
+        }
+        None
+    }
+
+    fn room_walls(n: usize) -> Vec<bool> {
+        let mut o = vec![false; n * n];
+        for k in 0..n {
+            for w in 0..2 {
+                for (r, c) in [(w, k), (n - 1 - w, k), (k, w), (k, n - 1 - w)] {
+                    o[r * n + c] = true;
+                }
+            }
+        }
+        o
+    }
+
+    #[test]
+    fn drives_a_point_agent_to_the_goal_on_synthetic_maps() {
+        let n = 120;
+        let g = grid(n, n);
+        // Empty room, start facing away from the goal.
+        let room = room_walls(n);
+        let steps = drive(&room, &g, pose_at(&g, (15, 15), 180.0), (105, 105), 200);
+        assert!(steps.is_some(), "empty room");
+        // Wall with a doorway.
+        let mut door = wall_with_door();
+        for (i, v) in room.iter().enumerate() {
+            door[i] |= v;
+        }
+        let steps = drive(&door, &g, pose_at(&g, (20, 30), 0.0), (100, 30), 250);
+        assert!(steps.is_some(), "doorway");
+        // Serpentine: two staggered walls.
+        let mut serp = room.clone();
+        for c in 0..85 {
+            for r in 40..43 {
+                serp[r * n + c] = true;
+            }
+        }
+        for c in 35..n {
+            for r in 80..83 {
+                serp[r * n + c] = true;
+            }
+        }
+        let steps = drive(&serp, &g, pose_at(&g, (15, 15), 90.0), (105, 105), 400);
+        assert!(steps.is_some(), "serpentine");
+        // Clutter: random boxes, start and goal cleared.
+        let mut rng = SimRng::new(11);
+        let mut clutter = room.clone();
+        for _ in 0..14 {
+            let (h, w) = (rng.below(10) + 4, rng.below(10) + 4);
+            let (r, c) = (rng.below(n - h - 30) + 15, rng.below(n - w - 30) + 15);
+            for rr in r..r + h {
+                for cc in c..c + w {
+                    clutter[rr * n + cc] = true;
+                }
+            }
+        }
+        for (cr, cc) in [(10usize, 10usize), (108, 108)] {
+            for r in cr - 8..cr + 8 {
+                for c in cc - 8..cc + 8 {
+                    clutter[r * n + c] = false;
+                }
+            }
+            for k in 0..n {
+                for w in 0..2 {
+                    for (r, c) in [(w, k), (n - 1 - w, k), (k, w), (k, n - 1 - w)] {
+                        clutter[r * n + c] = true;
+                    }
+                }
+            }
+        }
+        let steps = drive(&clutter, &g, pose_at(&g, (10, 10), 45.0), (108, 108), 400);
+        assert!(steps.is_some(), "clutter");
+    }
+
+    #[test]
+    fn explored_window_gives_the_same_plan_inside_it() {
+        let g = grid(200, 200);
+        let o = vec![false; 200 * 200];
+        let mut explored = vec![false; 200 * 200];
+        for r in 40..80 {
+            for c in 40..80 {
+                explored[r * 200 + c] = true;
+            }
+        }
+        let pose = pose_at(&g, (50, 50), 0.0);
+        let full = Planner::new(PlannerParams::default())
+            .plan(&o, None, &g, pose, &[(60, 75)])
+            .expect("valid");
+        let win = Planner::new(PlannerParams::default())
+            .plan(&o, Some(&explored), &g, pose, &[(60, 75)])
+            .expect("valid");
+        assert_eq!(full.action, win.action);
+        assert_eq!(full.distance_m, win.distance_m);
+        // Bounding box of the explored cells (40..80)², the dilated goal (rows 50..71,
+        // cols 65..86) and the agent, grown by the 1 m = 20-cell margin.
+        assert_eq!(
+            win.field.window(),
+            Window {
+                row0: 20,
+                col0: 20,
+                rows: 80,
+                cols: 86
+            }
+        );
+        assert!(win.field.get(19, 50).is_infinite());
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(24))]
+        #[test]
+        fn path_is_monotone_and_traversible(seed in any::<u64>()) {
+            let n = 60;
+            let g = grid(n, n);
+            let mut rng = SimRng::new(seed);
+            let mut o = vec![false; n * n];
+            for _ in 0..6 {
+                let (h, w) = (rng.below(8) + 2, rng.below(8) + 2);
+                let (r, c) = (rng.below(n - h), rng.below(n - w));
+                for rr in r..r + h {
+                    for cc in c..c + w {
+                        o[rr * n + cc] = true;
+                    }
+                }
+            }
+            let agent = (rng.below(n), rng.below(n));
+            let goal = (rng.below(n), rng.below(n));
+            let mut planner = Planner::new(PlannerParams::default());
+            let plan = planner.plan(&o, None, &g, pose_at(&g, agent, 0.0), &[goal]).expect("valid");
+            if plan.distance_m.is_finite() {
+                prop_assert_eq!(plan.path[0], agent);
+                let end = *plan.path.last().expect("non-empty");
+                prop_assert_eq!(plan.field.get(end.0, end.1), 0.0);
+                let t = planner.traversible();
+                for w in plan.path.windows(2) {
+                    prop_assert!(plan.field.get(w[1].0, w[1].1) < plan.field.get(w[0].0, w[0].1));
+                    prop_assert!(t[w[1].0 * n + w[1].1] || plan.field.get(w[1].0, w[1].1) == 0.0);
+                    prop_assert!(w[0].0.abs_diff(w[1].0) <= 1 && w[0].1.abs_diff(w[1].1) <= 1);
+                }
+            } else {
+                prop_assert_eq!(plan.status, PlanStatus::NoPath);
+            }
+        }
+    }
 }
