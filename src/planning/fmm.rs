@@ -5,13 +5,15 @@
 //!
 //! Why our own solver rather than the `eikonal` crate (0.1.0, measured on this machine against
 //! the scikit-fmm fixtures in `tests/fixtures/fmm/`): its FMM is the same first-order upwind
-//! scheme and matched scikit-fmm just as well, and it has multi-source starts and impassable
-//! cells, but (1) early termination exists only for a single source (`solve_to`), and our goal
-//! sets are always multi-cell (dilated goals, frontiers); (2) it allocates a fresh `f64` field,
-//! a `Vec<Option<usize>>` of predecessors and a state vector per call, with no window
-//! restriction, so a 480×480 solve took ~2.3× longer than this one (see `benches/fmm.rs`);
-//! (3) it errors on a goal cell that is an obstacle, which SemExp-style goal masks routinely
-//! contain; and (4) it would pull in `ndarray`. This solver is ~200 lines.
+//! scheme and just as accurate (max 1.9e-6 m from skfmm `order=1` in f64, ours 1.3e-4 m in
+//! f32; both 0.13–0.19 m from skfmm's default second order), and it has multi-source starts
+//! and impassable cells, but (1) early termination exists only for a single source
+//! (`solve_to`), while our goal sets are always multi-cell (dilated goals, frontiers); (2) it
+//! allocates a fresh `f64` field, a `Vec<Option<usize>>` of predecessors and a state vector per
+//! call and cannot be restricted to a window: on the 120×160 fixtures it took 3.0–4.0 ms per
+//! solve against 1.1–1.2 ms here (same machine, same period); (3) it errors on a goal cell that
+//! is an obstacle, which SemExp-style goal masks routinely contain; and (4) it would pull in
+//! `ndarray`. This solver is ~250 lines.
 //!
 //! Scheme: Dijkstra-like front propagation with a binary heap (lazy deletion; keys are the
 //! f32 bit patterns, which order like the values because they are non-negative); a cell's value

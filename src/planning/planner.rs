@@ -223,12 +223,11 @@ impl Dilation {
             self.prev = vec![false; rows * cols];
             self.count = vec![0; rows * cols];
         }
-        for i in 0..obstacles.len() {
-            if obstacles[i] == self.prev[i] {
+        for (i, (&add, prev)) in obstacles.iter().zip(self.prev.iter_mut()).enumerate() {
+            if add == *prev {
                 continue;
             }
-            let add = obstacles[i];
-            self.prev[i] = add;
+            *prev = add;
             let (r, c) = ((i / cols) as isize, (i % cols) as isize);
             for &(dr, dc) in &self.offsets {
                 let (nr, nc) = (r + dr, c + dc);
@@ -735,7 +734,12 @@ fn downhill_path(
             if nv >= v {
                 continue;
             }
-            let slope = (v - nv) / if dr != 0 && dc != 0 { 1.414_213_5 } else { 1.0 };
+            let slope = (v - nv)
+                / if dr != 0 && dc != 0 {
+                    std::f32::consts::SQRT_2
+                } else {
+                    1.0
+                };
             if next.is_none_or(|(_, _, s)| slope > s) {
                 next = Some((k, nv, slope));
             }
@@ -1088,7 +1092,8 @@ mod tests {
         false
     }
 
-    /// Drives from `start` to `goal`; returns the steps taken to reach, or `None`.
+    /// Drives from `start` to `goal`; returns the steps taken to reach, or `None`. (Measured:
+    /// 50, 38, 77 and 36 steps on the four maps below; budgets are about twice that.)
     fn drive(
         o: &[bool],
         g: &PlanGrid,
@@ -1132,14 +1137,14 @@ mod tests {
         let g = grid(n, n);
         // Empty room, start facing away from the goal.
         let room = room_walls(n);
-        let steps = drive(&room, &g, pose_at(&g, (15, 15), 180.0), (105, 105), 200);
+        let steps = drive(&room, &g, pose_at(&g, (15, 15), 180.0), (105, 105), 120);
         assert!(steps.is_some(), "empty room");
         // Wall with a doorway.
         let mut door = wall_with_door();
         for (i, v) in room.iter().enumerate() {
             door[i] |= v;
         }
-        let steps = drive(&door, &g, pose_at(&g, (20, 30), 0.0), (100, 30), 250);
+        let steps = drive(&door, &g, pose_at(&g, (20, 30), 0.0), (100, 30), 100);
         assert!(steps.is_some(), "doorway");
         // Serpentine: two staggered walls.
         let mut serp = room.clone();
@@ -1153,7 +1158,7 @@ mod tests {
                 serp[r * n + c] = true;
             }
         }
-        let steps = drive(&serp, &g, pose_at(&g, (15, 15), 90.0), (105, 105), 400);
+        let steps = drive(&serp, &g, pose_at(&g, (15, 15), 90.0), (105, 105), 180);
         assert!(steps.is_some(), "serpentine");
         // Clutter: random boxes, start and goal cleared.
         let mut rng = SimRng::new(11);
@@ -1181,7 +1186,7 @@ mod tests {
                 }
             }
         }
-        let steps = drive(&clutter, &g, pose_at(&g, (10, 10), 45.0), (108, 108), 400);
+        let steps = drive(&clutter, &g, pose_at(&g, (10, 10), 45.0), (108, 108), 120);
         assert!(steps.is_some(), "clutter");
     }
 
