@@ -9,6 +9,7 @@
 //! - [`geometry`]: frames, poses, the pinhole camera.
 //! - [`mapping`]: the agent's obstacle, explored and GAMap grids, and frontiers.
 //! - [`sim`]: the built-in simulator (houses, renderer, navigability, episodes).
+//! - [`planning`]: the fast marching method and the planner that picks each action.
 //! - [`eval`]: Habitat's metrics and the evaluation harness.
 
 pub mod attributes;
@@ -17,6 +18,7 @@ pub mod geometry;
 pub mod mapping;
 pub mod observation;
 pub mod perception;
+pub mod planning;
 pub mod rng;
 pub mod sim;
 
