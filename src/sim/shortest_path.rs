@@ -1,51 +1,187 @@
-//! A *privileged* agent that follows the true geodesic to the goal and stops on arrival.
+//! A *privileged* agent that plans with the true geodesic distance and stops on arrival.
 //!
 //! It reads ground truth, so it is no navigation method: it checks that every episode can be
 //! solved with Habitat's action set, and gives the ceiling SR/SPL that the metrics allow.
 
+use std::cmp::Ordering;
+use std::collections::{BinaryHeap, HashMap};
+
 use crate::Action;
-use crate::geometry::Pose2;
+use crate::geometry::{Pose2, wrap_angle};
 use crate::sim::env::Privileged;
 
-/// Greedy descent of the goal's geodesic distance field over the twelve 30° headings.
+/// Cost of a turn relative to a forward step: turns add no path length, but are not free steps.
+const TURN_COST: f64 = 0.2;
+/// Search effort bound per plan.
+const MAX_EXPANSIONS: usize = 400_000;
+
+/// A* over Habitat's discrete action lattice (position × 30° heading), guided by the goal's
+/// geodesic distance field; replans whenever the agent is not where the plan expected.
 #[derive(Clone, Debug, Default)]
-pub struct PrivilegedShortestPathAgent;
+pub struct PrivilegedShortestPathAgent {
+    plan: Vec<Action>,
+    expected: Vec<Pose2>,
+}
+
+#[derive(PartialEq)]
+struct Open {
+    f: f64,
+    g: f64,
+    node: usize,
+}
+
+impl Eq for Open {}
+
+impl Ord for Open {
+    fn cmp(&self, other: &Self) -> Ordering {
+        other
+            .f
+            .total_cmp(&self.f)
+            .then_with(|| self.g.total_cmp(&other.g))
+            .then_with(|| other.node.cmp(&self.node))
+    }
+}
+
+impl PartialOrd for Open {
+    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
+        Some(self.cmp(other))
+    }
+}
 
 impl PrivilegedShortestPathAgent {
+    /// A new agent with no plan.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
     /// The next action, from the simulator's ground truth.
-    pub fn act(&self, truth: &Privileged<'_>) -> Action {
-        let (Some(pose), Some(field), Some(here)) =
-            (truth.pose(), truth.goal_field(), truth.distance_to_goal())
-        else {
+    pub fn act(&mut self, truth: &Privileged<'_>) -> Action {
+        let (Some(pose), Some(here)) = (truth.pose(), truth.distance_to_goal()) else {
             return Action::Stop;
         };
-        let config = truth.config();
         // Stop a little inside the success radius so rounding cannot turn success into failure.
-        if here < config.success_distance * 0.9 {
+        let arrive = truth.config().success_distance * 0.9;
+        if here < arrive {
             return Action::Stop;
         }
+        let on_plan = self.expected.first().is_some_and(|p| {
+            (p.position() - pose.position()).norm() < 1e-6
+                && wrap_angle(p.yaw - pose.yaw).abs() < 1e-6
+        });
+        if !on_plan {
+            self.replan(truth, pose, arrive);
+        }
+        if self.plan.is_empty() {
+            return Action::TurnLeft;
+        }
+        self.expected.remove(0);
+        self.plan.remove(0)
+    }
+
+    fn replan(&mut self, truth: &Privileged<'_>, start: Pose2, arrive: f64) {
+        self.plan.clear();
+        self.expected.clear();
+        let Some(field) = truth.goal_field() else {
+            return;
+        };
+        let config = truth.config();
+        let nav = truth.nav();
         let turn = config.turn_angle_deg.to_radians();
-        let turns = (std::f64::consts::TAU / turn).round() as usize;
-        let mut best: Option<(usize, f64)> = None;
-        for j in 0..turns {
-            let heading = Pose2::new(pose.x, pose.y, pose.yaw + j as f64 * turn);
-            let next = heading.position() + heading.forward() * config.forward_step;
-            if !truth.nav().move_is_free(pose.position(), next) {
+        let headings = (std::f64::consts::TAU / turn).round() as i64;
+        let step = config.forward_step;
+        let key = |p: &Pose2, h: i64| {
+            (
+                (p.x * 100.0).round() as i64,
+                (p.y * 100.0).round() as i64,
+                h,
+            )
+        };
+        let heuristic = |p: &Pose2| {
+            field
+                .distance(p.position())
+                .map(|d| (d - arrive).max(0.0) / step)
+        };
+
+        let mut poses = vec![start];
+        let mut heading_of = vec![0i64];
+        let mut parent: Vec<Option<(usize, Action)>> = vec![None];
+        let mut best_g = vec![0.0];
+        let mut index = HashMap::new();
+        index.insert(key(&start, 0), 0usize);
+        let mut open = BinaryHeap::new();
+        open.push(Open {
+            f: heuristic(&start).unwrap_or(f64::INFINITY),
+            g: 0.0,
+            node: 0,
+        });
+        let mut expansions = 0;
+        let mut found = None;
+        while let Some(Open { g, node, .. }) = open.pop() {
+            if g > best_g[node] {
                 continue;
             }
-            if let Some(d) = field.distance(next) {
-                // Prefer fewer turns among equally good moves.
-                let cost = d + 1e-6 * j.min(turns - j) as f64;
-                if best.is_none_or(|(_, b)| cost < b) {
-                    best = Some((j, cost));
+            let pose = poses[node];
+            if field.distance(pose.position()).is_some_and(|d| d < arrive) {
+                found = Some(node);
+                break;
+            }
+            expansions += 1;
+            if expansions > MAX_EXPANSIONS {
+                break;
+            }
+            let h = heading_of[node];
+            let mut successors = Vec::with_capacity(3);
+            let ahead = pose.position() + pose.forward() * step;
+            if nav.move_is_free(pose.position(), ahead) {
+                successors.push((
+                    Action::MoveForward,
+                    Pose2::new(ahead.x, ahead.y, pose.yaw),
+                    h,
+                    1.0,
+                ));
+            }
+            successors.push((
+                Action::TurnLeft,
+                Pose2::new(pose.x, pose.y, wrap_angle(pose.yaw + turn)),
+                (h + 1).rem_euclid(headings),
+                TURN_COST,
+            ));
+            successors.push((
+                Action::TurnRight,
+                Pose2::new(pose.x, pose.y, wrap_angle(pose.yaw - turn)),
+                (h - 1).rem_euclid(headings),
+                TURN_COST,
+            ));
+            for (action, next, nh, cost) in successors {
+                let Some(hn) = heuristic(&next) else { continue };
+                let ng = g + cost;
+                let k = key(&next, nh);
+                let id = *index.entry(k).or_insert_with(|| {
+                    poses.push(next);
+                    heading_of.push(nh);
+                    parent.push(None);
+                    best_g.push(f64::INFINITY);
+                    poses.len() - 1
+                });
+                if ng < best_g[id] {
+                    best_g[id] = ng;
+                    parent[id] = Some((node, action));
+                    poses[id] = next;
+                    open.push(Open {
+                        f: ng + hn,
+                        g: ng,
+                        node: id,
+                    });
                 }
             }
         }
-        match best {
-            Some((0, _)) => Action::MoveForward,
-            Some((j, _)) if j <= turns / 2 => Action::TurnLeft,
-            Some(_) => Action::TurnRight,
-            None => Action::TurnLeft,
+        let Some(mut node) = found else { return };
+        while let Some((prev, action)) = parent[node] {
+            self.plan.push(action);
+            self.expected.push(poses[prev]);
+            node = prev;
         }
+        self.plan.reverse();
+        self.expected.reverse();
     }
 }
