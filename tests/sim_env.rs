@@ -7,7 +7,7 @@ use gamap::geometry::{Pose2, camera_from_agent};
 use gamap::rng::SimRng;
 use gamap::sim::env::{SimConfig, Simulator};
 use gamap::sim::episode::{EpisodeSet, load_split};
-use gamap::sim::generate::{SplitSpec, generate_split, house_episodes};
+use gamap::sim::generate::{SplitSpec, generate_split};
 use gamap::sim::house::generate_house;
 use gamap::sim::nav::{NavGrid, NavParams, ray_cast};
 use gamap::sim::render::{Frame, Renderer};
@@ -269,4 +269,23 @@ fn simulator_rejects_bad_requests_with_sentences() {
     assert!(err.contains("unknown Category 'unicorn'"), "{err}");
     assert!(Simulator::for_scene("hm3d/val/x.glb", SimConfig::default()).is_err());
     let _ = Arc::new(EpisodeSet::default());
+}
+
+#[test]
+fn episode_ends_at_the_step_limit() {
+    let set = generate_split(&small_spec());
+    let config = SimConfig {
+        max_steps: 5,
+        ..SimConfig::default()
+    };
+    let mut sim = Simulator::for_scene(&set.episodes[0].scene_id, config).unwrap();
+    sim.reset(&set, &set.episodes[0]).unwrap();
+    for _ in 0..5 {
+        assert!(!sim.is_done());
+        sim.step(Action::TurnLeft).unwrap();
+    }
+    assert!(sim.is_done());
+    let m = sim.privileged().metrics().unwrap();
+    assert!(!m.called_stop && !m.success && m.steps == 5 && m.path_length == 0.0);
+    assert!(sim.step(Action::TurnLeft).is_err());
 }
