@@ -13,6 +13,7 @@
 //! - [`eval`]: Habitat's metrics and the evaluation harness.
 
 pub mod attributes;
+pub mod config;
 pub mod eval;
 pub mod geometry;
 pub mod mapping;

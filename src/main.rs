@@ -382,7 +382,11 @@ fn bench_render(house_seed: u64, frames: usize) -> Result<()> {
             let p = nav
                 .sample_navigable(&mut rng)
                 .unwrap_or(house.scene.bounds_min);
-            Pose2::new(p.x, p.y, rng.range(-std::f64::consts::PI, std::f64::consts::PI))
+            Pose2::new(
+                p.x,
+                p.y,
+                rng.range(-std::f64::consts::PI, std::f64::consts::PI),
+            )
         })
         .collect();
     let mut frame = Frame::new(intrinsics.width, intrinsics.height);

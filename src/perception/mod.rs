@@ -3,6 +3,12 @@
 //! Every scorer returns a [`ScoreImage`]: one channel per attribute, one value per pixel,
 //! registered with the depth image so mapping can project each pixel's scores.
 
+pub mod oracle;
+pub mod scorer;
+
+pub use oracle::PrivilegedOracleScorer;
+pub use scorer::{PerceptionError, ScoreOutput, Scorer};
+
 /// Per-pixel attribute scores, `channels × height × width`, channel-major.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ScoreImage {

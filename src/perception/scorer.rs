@@ -9,10 +9,14 @@ use crate::sim::env::FrameTruth;
 #[derive(Debug, thiserror::Error)]
 pub enum PerceptionError {
     /// `score` before `set_attributes`.
-    #[error("the scorer has no attributes yet: call set_attributes with the target's attribute set first")]
+    #[error(
+        "the scorer has no attributes yet: call set_attributes with the target's attribute set first"
+    )]
     NoAttributes,
     /// A privileged scorer was run without ground truth.
-    #[error("scorer '{0}' is privileged and needs the simulator's ground truth, which only the built-in simulator provides")]
+    #[error(
+        "scorer '{0}' is privileged and needs the simulator's ground truth, which only the built-in simulator provides"
+    )]
     NeedsGroundTruth(String),
     /// The frame cannot be scored (zero size, wrong buffer length).
     #[error("cannot score this frame: {0}")]

@@ -1,0 +1,311 @@
+//! The one configuration of a run, read from TOML; defaults reproduce the paper's settings.
+//!
+//! The CLI, the evaluation harness and the UI all read and write this type, so a config saved
+//! anywhere runs unchanged with `gamap run --config FILE`.
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use crate::mapping::{FrontierParams, MapParams};
+use crate::planning::PlannerParams;
+use crate::sim::env::SimConfig;
+
+/// Exploration method (policy).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Method {
+    /// GAMap: go to the frontier whose neighbourhood has the highest GA score.
+    Gamap,
+    /// Frontier-based exploration: the nearest frontier (FbE).
+    NearestFrontier,
+    /// Random actions until the target is detected.
+    Random,
+    /// CoW-style: nearest frontier until the target's name is detected.
+    Categorical,
+    /// VLFM-style: one target score per frame painted over the view cone; best frontier by it.
+    ValueMap,
+}
+
+impl Method {
+    /// All methods.
+    pub const ALL: [Method; 5] = [
+        Method::Gamap,
+        Method::NearestFrontier,
+        Method::Random,
+        Method::Categorical,
+        Method::ValueMap,
+    ];
+
+    /// The name used on the command line and in result files.
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Gamap => "gamap",
+            Method::NearestFrontier => "nearest-frontier",
+            Method::Random => "random",
+            Method::Categorical => "categorical",
+            Method::ValueMap => "value-map",
+        }
+    }
+}
+
+impl std::str::FromStr for Method {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        let s = s.trim().to_ascii_lowercase();
+        let alias = match s.as_str() {
+            "fbe" => "nearest-frontier",
+            "vlfm" => "value-map",
+            "cow" => "categorical",
+            other => other,
+        };
+        Method::ALL
+            .into_iter()
+            .find(|m| m.name() == alias)
+            .ok_or_else(|| {
+                format!(
+                    "unknown method '{s}': use one of gamap, nearest-frontier (fbe), random, categorical (cow), value-map (vlfm)"
+                )
+            })
+    }
+}
+
+/// Where per-pixel attribute scores come from.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PerceptionBackend {
+    /// *Privileged* perfect perception from the simulator's part labels (ablation / stand-in).
+    Oracle,
+}
+
+/// How a frame's pixels get their scores.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PerceptionConfig {
+    /// The scoring backend.
+    pub backend: PerceptionBackend,
+    /// Pyramid levels L (level k has 4^(k-1) patches); used by patch scorers.
+    pub levels: usize,
+}
+
+impl Default for PerceptionConfig {
+    fn default() -> Self {
+        Self {
+            backend: PerceptionBackend::Oracle,
+            levels: 3,
+        }
+    }
+}
+
+/// How many attributes of each kind to use.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct AttributesConfig {
+    /// N_a: affordance attributes.
+    pub affordances: usize,
+    /// N_g: geometric-part attributes.
+    pub geometric: usize,
+}
+
+impl Default for AttributesConfig {
+    fn default() -> Self {
+        Self {
+            affordances: 1,
+            geometric: 3,
+        }
+    }
+}
+
+/// How frontier neighbourhoods are summarised into one value.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Aggregate {
+    /// The highest cell value in the window.
+    Max,
+    /// The mean of scored cells in the window.
+    Mean,
+    /// The median of scored cells in the window (VLFM).
+    Median,
+}
+
+/// Exploration policy settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PolicyConfig {
+    /// The method.
+    pub method: Method,
+    /// Radius of the window around frontier cells whose map values score the frontier, metres.
+    pub window_m: f64,
+    /// How window values combine.
+    pub aggregate: Aggregate,
+    /// A new frontier must beat the current goal's value by this fraction of the spread of all
+    /// frontier values before the goal switches (0 = switch whenever another ranks first).
+    pub hysteresis: f64,
+    /// Random policy: probability of MOVE_FORWARD (the rest splits between turns).
+    pub random_forward: f64,
+}
+
+impl Default for PolicyConfig {
+    fn default() -> Self {
+        Self {
+            method: Method::Gamap,
+            window_m: 0.5,
+            aggregate: Aggregate::Max,
+            hysteresis: 0.2,
+            random_forward: 0.6,
+        }
+    }
+}
+
+/// Which detector decides that the target is in view.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum DetectorKind {
+    /// *Privileged*: ground-truth visible target pixels.
+    Oracle,
+    /// Zero-shot: the perception backend's score of the target's name, thresholded.
+    ZeroShot,
+}
+
+/// Target detection and stopping.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DetectorConfig {
+    /// The detector.
+    pub kind: DetectorKind,
+    /// Fewest target pixels (with valid depth) that count as a detection.
+    pub min_pixels: usize,
+    /// Zero-shot detector: a pixel is on the target when its score is at least this.
+    pub threshold: f32,
+    /// STOP when the agent is this close (horizontally) to a detected target point, metres.
+    /// Success needs a view point within 0.1 m, and view points reach 1 m from the object.
+    pub stop_distance_m: f64,
+}
+
+impl Default for DetectorConfig {
+    fn default() -> Self {
+        Self {
+            kind: DetectorKind::Oracle,
+            min_pixels: 200,
+            threshold: 0.5,
+            stop_distance_m: 0.8,
+        }
+    }
+}
+
+/// Everything one run needs.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Config {
+    /// Seed of every random choice of the agent (the episode's own seed is in the episode).
+    pub seed: u64,
+    /// The simulator (Habitat defaults).
+    pub sim: SimConfig,
+    /// Attribute counts.
+    pub attributes: AttributesConfig,
+    /// Perception.
+    pub perception: PerceptionConfig,
+    /// Mapping.
+    pub mapping: MapParams,
+    /// Frontier detection.
+    pub frontier: FrontierParams,
+    /// Path planning.
+    pub planner: PlannerParams,
+    /// Exploration policy.
+    pub policy: PolicyConfig,
+    /// Target detection.
+    pub detector: DetectorConfig,
+}
+
+/// A config file that cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// Unreadable file.
+    #[error("cannot read config {path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// Not valid TOML or wrong fields.
+    #[error("config {path} is not valid: {message}; compare with `gamap config --default`")]
+    Invalid {
+        /// The file.
+        path: String,
+        /// What is wrong.
+        message: String,
+    },
+}
+
+impl Config {
+    /// Reads a TOML config; missing fields take their defaults, unknown fields are errors.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
+            path: path.display().to_string(),
+            source,
+        })?;
+        Self::from_toml(&text).map_err(|message| ConfigError::Invalid {
+            path: path.display().to_string(),
+            message,
+        })
+    }
+
+    /// Parses TOML text.
+    pub fn from_toml(text: &str) -> Result<Self, String> {
+        toml::from_str(text).map_err(|e| e.to_string().trim().replace('\n', " "))
+    }
+
+    /// The config as TOML text.
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(self).expect("configs always serialise to TOML")
+    }
+
+    /// A short stable hash of the config (FNV-1a over its canonical JSON), recorded with every
+    /// result so runs of different configs never mix.
+    pub fn hash(&self) -> String {
+        let json = serde_json::to_string(self).expect("configs always serialise");
+        let mut h: u64 = 0xCBF2_9CE4_8422_2325;
+        for b in json.bytes() {
+            h ^= u64::from(b);
+            h = h.wrapping_mul(0x0000_0100_0000_01B3);
+        }
+        format!("{h:016x}")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_the_papers() {
+        let c = Config::default();
+        assert_eq!((c.attributes.affordances, c.attributes.geometric), (1, 3));
+        assert_eq!(c.perception.levels, 3);
+        assert_eq!(c.policy.method, Method::Gamap);
+        assert_eq!(c.mapping.fusion, crate::mapping::TemporalFusion::Max);
+        assert_eq!(c.sim.max_steps, 500);
+    }
+
+    #[test]
+    fn toml_round_trips_and_partial_files_fill_defaults() {
+        let c = Config::default();
+        assert_eq!(Config::from_toml(&c.to_toml()).unwrap(), c);
+        let partial = Config::from_toml("[policy]\nmethod = \"value-map\"\n").unwrap();
+        assert_eq!(partial.policy.method, Method::ValueMap);
+        assert_eq!(partial.sim, SimConfig::default());
+        assert_ne!(partial.hash(), c.hash());
+        assert_eq!(c.hash(), Config::default().hash());
+    }
+
+    #[test]
+    fn malformed_configs_explain_themselves() {
+        let err = Config::from_toml("[policy]\nmethod = \"teleport\"\n").unwrap_err();
+        assert!(err.contains("teleport"), "{err}");
+        let err = Config::from_toml("[policy]\nwindoww_m = 3\n").unwrap_err();
+        assert!(err.contains("windoww_m"), "{err}");
+        assert_eq!("fbe".parse::<Method>().unwrap(), Method::NearestFrontier);
+        assert!("teleport".parse::<Method>().unwrap_err().contains("gamap"));
+    }
+}
