@@ -143,6 +143,9 @@ pub struct PolicyConfig {
     pub hysteresis: f64,
     /// Random policy: probability of MOVE_FORWARD (the rest splits between turns).
     pub random_forward: f64,
+    /// Frontier policies first turn in place this many steps (12 × 30° = one full look around)
+    /// so the first choice is made on a panorama rather than on one view.
+    pub initial_turns: usize,
 }
 
 impl Default for PolicyConfig {
@@ -153,6 +156,7 @@ impl Default for PolicyConfig {
             aggregate: Aggregate::Max,
             hysteresis: 0.2,
             random_forward: 0.6,
+            initial_turns: 12,
         }
     }
 }

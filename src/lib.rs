@@ -12,6 +12,7 @@
 //! - [`planning`]: the fast marching method and the planner that picks each action.
 //! - [`eval`]: Habitat's metrics and the evaluation harness.
 
+pub mod agent;
 pub mod attributes;
 pub mod config;
 pub mod eval;

@@ -6,6 +6,11 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand};
 
+use gamap::config::{Config, DetectorKind, Method, PerceptionBackend};
+use gamap::eval::harness::{Progress, RunOptions, Shard, merge, run_episodes_with};
+use gamap::eval::results::ResultsFile;
+use gamap::eval::runner::run_episode;
+use gamap::eval::summary::write_summary;
 use gamap::geometry::{Pose2, camera_from_agent};
 use gamap::rng::SimRng;
 use gamap::sim::env::{SimConfig, Simulator};
@@ -36,9 +41,117 @@ enum Command {
     /// The built-in simulator.
     #[command(subcommand)]
     Sim(SimCommand),
+    /// Run one episode and print its outcome.
+    Run(RunArgs),
+    /// Evaluate a method on a split: resumable, parallel, with SR/SPL/DTS tables.
+    Eval(EvalArgs),
+    /// Print the default configuration as TOML (edit it and pass it with --config).
+    Config,
     /// Benchmarks (release build; one core).
     #[command(subcommand)]
     Bench(BenchCommand),
+}
+
+/// Choices shared by `run` and `eval`; each overrides the config file's value.
+#[derive(Args, Clone)]
+struct MethodArgs {
+    /// Config file (TOML; `gamap config` prints the defaults).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Method: gamap, nearest-frontier (fbe), random, categorical (cow), value-map (vlfm).
+    #[arg(long)]
+    method: Option<String>,
+    /// Perception backend: oracle (privileged perfect perception).
+    #[arg(long)]
+    perception: Option<String>,
+    /// Detector: oracle (privileged) or zero-shot.
+    #[arg(long)]
+    detector: Option<String>,
+    /// Agent seed.
+    #[arg(long)]
+    seed: Option<u64>,
+}
+
+impl MethodArgs {
+    fn config(&self) -> Result<Config> {
+        let mut config = match &self.config {
+            Some(path) => Config::load(path)?,
+            None => Config::default(),
+        };
+        if let Some(m) = &self.method {
+            config.policy.method = m.parse::<Method>().map_err(anyhow::Error::msg)?;
+        }
+        if let Some(p) = &self.perception {
+            config.perception.backend = match p.as_str() {
+                "oracle" => PerceptionBackend::Oracle,
+                other => bail!(
+                    "unknown perception backend '{other}': use oracle (CLIP arrives with the perception issue)"
+                ),
+            };
+        }
+        if let Some(d) = &self.detector {
+            config.detector.kind = match d.as_str() {
+                "oracle" => DetectorKind::Oracle,
+                "zero-shot" => DetectorKind::ZeroShot,
+                other => bail!("unknown detector '{other}': use oracle or zero-shot"),
+            };
+        }
+        if let Some(seed) = self.seed {
+            config.seed = seed;
+        }
+        Ok(config)
+    }
+}
+
+#[derive(Args)]
+struct RunArgs {
+    /// Split name or episode file path.
+    #[arg(long, default_value = "val-mini")]
+    split: String,
+    /// Episode id.
+    #[arg(long)]
+    episode: String,
+    #[command(flatten)]
+    method: MethodArgs,
+}
+
+#[derive(Args)]
+struct EvalArgs {
+    #[command(subcommand)]
+    action: Option<EvalAction>,
+    /// Split name or episode file path.
+    #[arg(long, default_value = "val-mini")]
+    split: String,
+    /// Output folder (episodes.jsonl, summary.md, summary.json); rerun to resume.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// Run only shard k of N (1-based, e.g. 2/4), for array jobs; combine with `eval merge`.
+    #[arg(long)]
+    shard: Option<String>,
+    /// Run only the first N episodes of the split.
+    #[arg(long)]
+    limit: Option<usize>,
+    /// No progress line.
+    #[arg(long)]
+    quiet: bool,
+    #[command(flatten)]
+    method: MethodArgs,
+}
+
+#[derive(Subcommand)]
+enum EvalAction {
+    /// Combine shard folders into one and summarise.
+    Merge {
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// Shard folders.
+        #[arg(required = true)]
+        dirs: Vec<PathBuf>,
+    },
 }
 
 #[derive(Subcommand)]
@@ -131,6 +244,12 @@ fn main() -> Result<()> {
     match Cli::parse().command {
         Command::Demo { out } => demo(&out),
         Command::Sim(cmd) => sim(cmd),
+        Command::Run(args) => run(&args),
+        Command::Eval(args) => eval(args),
+        Command::Config => {
+            print!("{}", Config::default().to_toml());
+            Ok(())
+        }
         Command::Bench(BenchCommand::Render { house, frames }) => bench_render(house, frames),
     }
 }
@@ -229,6 +348,105 @@ fn sim(cmd: SimCommand) -> Result<()> {
             Ok(())
         }
     }
+}
+
+fn run(args: &RunArgs) -> Result<()> {
+    let config = args.method.config()?;
+    let set = load_split(&args.split)?;
+    let episode = set.episode(&args.episode)?;
+    let run = run_episode(&config, &set, episode, None)?;
+    let r = &run.record;
+    println!(
+        "episode {} ({} in {}): method {} -> success={} SPL={:.3} SoftSPL={:.3} DTS={:.2} m steps={} path={:.2} m failure={}",
+        r.episode_id,
+        r.category,
+        r.scene_id,
+        r.method,
+        r.success,
+        r.spl,
+        r.soft_spl,
+        r.dts,
+        r.steps,
+        r.path_length,
+        r.failure.map_or("none".to_string(), |f| f.to_string())
+    );
+    Ok(())
+}
+
+fn eval(args: EvalArgs) -> Result<()> {
+    if let Some(EvalAction::Merge { out, dirs }) = args.action {
+        let report = merge(&dirs, &out)?;
+        let summary = write_summary(&out)?;
+        println!("{}", summary.to_markdown());
+        println!(
+            "merged {} records ({} duplicates) into {}",
+            report.written,
+            report.duplicates,
+            out.display()
+        );
+        return Ok(());
+    }
+    let config = args.method.config()?;
+    let set = load_split(&args.split)?;
+    let out = args.out.unwrap_or_else(|| {
+        PathBuf::from(format!(
+            "results/{}-{}-{}",
+            args.split.replace(['/', '.'], "_"),
+            config.policy.method.name(),
+            config.hash()
+        ))
+    });
+    let shard = args
+        .shard
+        .as_deref()
+        .map(str::parse::<Shard>)
+        .transpose()
+        .map_err(anyhow::Error::msg)?;
+    let episodes: Vec<_> = set
+        .episodes
+        .iter()
+        .take(args.limit.unwrap_or(usize::MAX))
+        .cloned()
+        .collect();
+    let results = ResultsFile::open(&out)?;
+    std::fs::write(out.join("config.toml"), config.to_toml())
+        .with_context(|| format!("cannot write {}", out.join("config.toml").display()))?;
+    let hash = config.hash();
+    let options = RunOptions {
+        shard,
+        jobs: args
+            .jobs
+            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
+        config_hash: &hash,
+        progress: if args.quiet {
+            Progress::Quiet
+        } else {
+            Progress::Auto
+        },
+    };
+    let report = run_episodes_with(&episodes, &options, &results, |episode| {
+        run_episode(&config, &set, episode, None).map(|run| run.record)
+    })?;
+    for failure in &report.failed {
+        eprintln!("episode {} failed: {}", failure.episode_id, failure.error);
+    }
+    let summary = write_summary(&out)?;
+    println!("{}", summary.to_markdown());
+    println!(
+        "{} episodes: {} run now, {} already done, {} failed; results in {}",
+        report.total,
+        report.completed,
+        report.skipped,
+        report.failed.len(),
+        out.display()
+    );
+    if !report.failed.is_empty() {
+        bail!(
+            "{} episodes failed; rerun the same command to retry them",
+            report.failed.len()
+        );
+    }
+    Ok(())
 }
 
 fn run_shortest_path(

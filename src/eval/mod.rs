@@ -5,4 +5,5 @@ pub mod failure;
 pub mod harness;
 pub mod metrics;
 pub mod results;
+pub mod runner;
 pub mod summary;

@@ -50,3 +50,10 @@ impl ScoreImage {
         self.data[c * self.width * self.height + i]
     }
 }
+
+/// The scorer a config asks for.
+pub fn scorer_from_config(config: &crate::config::PerceptionConfig) -> Box<dyn Scorer> {
+    match config.backend {
+        crate::config::PerceptionBackend::Oracle => Box::new(PrivilegedOracleScorer::default()),
+    }
+}

@@ -1,0 +1,559 @@
+//! The GAMap agent and its baselines: perception → mapping → detection → policy → planner,
+//! one [`StepTrace`] per step. The agent sees only [`Observation`]s; privileged components
+//! (oracle scorer/detector) additionally receive the frame's ground truth, and say so.
+
+pub mod detector;
+pub mod policy;
+
+use std::time::Instant;
+
+use nalgebra::Point2;
+use serde::Serialize;
+
+use crate::attributes::AttributeSet;
+use crate::config::{Config, DetectorKind, Method};
+use crate::geometry::Pose2;
+use crate::mapping::{Frontier, GridSpec, MapError, Maps, UpdateReport};
+use crate::observation::{Action, Observation};
+use crate::perception::{PerceptionError, ScoreOutput, Scorer, scorer_from_config};
+use crate::planning::{
+    FmmOptions, FmmSolver, Plan, PlanError, PlanGrid, PlanStatus, Planner, Window,
+};
+use crate::sim::env::FrameTruth;
+use crate::sim::scene::Category;
+
+pub use detector::{
+    Detection, Detector, PrivilegedOracleDetector, ZeroShotDetector, category_attribute,
+};
+pub use policy::{Policy, PolicyContext, select_frontier};
+
+/// Why the agent could not take a step.
+#[derive(Debug, thiserror::Error)]
+pub enum AgentError {
+    /// Perception failed.
+    #[error(transparent)]
+    Perception(#[from] PerceptionError),
+    /// The frame could not be mapped (e.g. all-NaN depth).
+    #[error(transparent)]
+    Map(#[from] MapError),
+    /// The planner rejected its input.
+    #[error(transparent)]
+    Plan(#[from] PlanError),
+}
+
+/// What the agent is doing.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Mode {
+    /// Turning in place at the start to see all around.
+    LookAround,
+    /// Exploring toward a frontier (or randomly).
+    Explore,
+    /// Heading for the detected target.
+    Approach,
+    /// Called STOP.
+    Stop,
+}
+
+/// A frontier with what the policy made of it.
+#[derive(Clone, Debug)]
+pub struct ScoredFrontier {
+    /// The frontier.
+    pub frontier: Frontier,
+    /// The policy's value (`None` = nothing known there).
+    pub value: Option<f32>,
+    /// Geodesic distance from the agent on the known map, metres (∞ = unreachable).
+    pub distance_m: f32,
+}
+
+/// Wall time of each stage of a step, seconds.
+#[derive(Clone, Copy, Debug, Default, Serialize)]
+pub struct StepTimings {
+    /// Scoring (attributes and target name) and detection.
+    pub perception_s: f64,
+    /// Map update.
+    pub mapping_s: f64,
+    /// Frontiers, policy and planning.
+    pub decision_s: f64,
+    /// The whole step.
+    pub total_s: f64,
+}
+
+/// Everything one step produced, for the recorder, the UI and the failure analysis.
+#[derive(Clone, Debug)]
+pub struct StepTrace {
+    /// Step index (0 = the observation after reset).
+    pub step: usize,
+    /// The pose the step started from.
+    pub pose: Pose2,
+    /// The chosen action.
+    pub action: Action,
+    /// What the agent was doing.
+    pub mode: Mode,
+    /// Whether the previous MOVE_FORWARD was blocked.
+    pub collided: bool,
+    /// Per-attribute scores of this frame (GAMap's channels), when computed.
+    pub scores: Option<ScoreOutput>,
+    /// Scores of the target's name (value map), when computed.
+    pub target_scores: Option<ScoreOutput>,
+    /// What the map update did.
+    pub map_update: UpdateReport,
+    /// The detection this frame, if any.
+    pub detection: Option<Detection>,
+    /// The frontiers with their values, when exploring.
+    pub frontiers: Vec<ScoredFrontier>,
+    /// Index into `frontiers` of the chosen one.
+    pub chosen_frontier: Option<usize>,
+    /// The world point being headed for.
+    pub goal: Option<Point2<f64>>,
+    /// The planner's output, when it ran.
+    pub plan: Option<Plan>,
+    /// Detected target points on the floor plane so far (world XY).
+    pub target_points: Vec<Point2<f64>>,
+    /// Stage timings.
+    pub timings: StepTimings,
+}
+
+/// Distance within which a frontier counts as the same as a remembered point, metres.
+const SAME_PLACE_M: f64 = 0.5;
+/// Most target points kept from one detection.
+const TARGET_POINTS_PER_FRAME: usize = 300;
+/// Steps the approach may fail to find a path before the detection is abandoned.
+const APPROACH_PATIENCE: usize = 8;
+
+/// One episode's agent.
+pub struct Agent {
+    config: Config,
+    attributes: AttributeSet,
+    scorer: Option<Box<dyn Scorer>>,
+    target_scorer: Option<Box<dyn Scorer>>,
+    detector: Box<dyn Detector>,
+    policy: Box<dyn Policy>,
+    maps: Maps,
+    planner: Planner,
+    fmm: FmmSolver,
+    current_goal: Option<Point2<f64>>,
+    blacklist: Vec<Point2<f64>>,
+    target_points: Vec<Point2<f64>>,
+    approach_failures: usize,
+    last: Option<(Pose2, Action)>,
+    steps: usize,
+    spins_without_frontier: usize,
+}
+
+fn pass<'a>(privileged: bool, truth: Option<&'a FrameTruth<'a>>) -> Option<&'a FrameTruth<'a>> {
+    if privileged { truth } else { None }
+}
+
+fn plan_grid(grid: &GridSpec) -> PlanGrid {
+    PlanGrid {
+        rows: grid.rows,
+        cols: grid.cols,
+        resolution: grid.resolution,
+        origin_x: grid.origin.x,
+        origin_y: grid.origin.y,
+    }
+}
+
+impl Agent {
+    /// An agent for `target` with these attributes, starting its map around `start`.
+    pub fn new(
+        config: &Config,
+        target: Category,
+        attributes: AttributeSet,
+        start: Pose2,
+    ) -> Result<Self, AgentError> {
+        let method = config.policy.method;
+        let scorer = if method == Method::Gamap {
+            let mut s = scorer_from_config(&config.perception);
+            s.set_attributes(&attributes)?;
+            Some(s)
+        } else {
+            None
+        };
+        let target_scorer = if method == Method::ValueMap {
+            let mut s = scorer_from_config(&config.perception);
+            s.set_attributes(&category_attribute(target))?;
+            Some(s)
+        } else {
+            None
+        };
+        let detector: Box<dyn Detector> = match config.detector.kind {
+            DetectorKind::Oracle => Box::new(PrivilegedOracleDetector::new(
+                target,
+                config.detector.min_pixels,
+            )),
+            DetectorKind::ZeroShot => Box::new(ZeroShotDetector::new(
+                scorer_from_config(&config.perception),
+                target,
+                config.detector.threshold,
+                config.detector.min_pixels,
+            )?),
+        };
+        let policy: Box<dyn Policy> = match method {
+            Method::Gamap => Box::new(policy::GamapPolicy::new(&config.policy)),
+            Method::NearestFrontier => {
+                Box::new(policy::NearestFrontierPolicy::named("nearest-frontier"))
+            }
+            Method::Categorical => Box::new(policy::NearestFrontierPolicy::named("categorical")),
+            Method::Random => Box::new(policy::RandomPolicy::new(
+                config.seed,
+                config.policy.random_forward,
+            )),
+            Method::ValueMap => Box::new(policy::ValueMapPolicy::new(&config.policy)),
+        };
+        let maps = Maps::centered(start.position(), config.mapping.clone())?;
+        Ok(Self {
+            config: config.clone(),
+            attributes,
+            scorer,
+            target_scorer,
+            detector,
+            policy,
+            maps,
+            planner: Planner::new(config.planner.clone()),
+            fmm: FmmSolver::new(),
+            current_goal: None,
+            blacklist: Vec::new(),
+            target_points: Vec::new(),
+            approach_failures: 0,
+            last: None,
+            steps: 0,
+            spins_without_frontier: 0,
+        })
+    }
+
+    /// The attribute channels.
+    pub fn attributes(&self) -> &AttributeSet {
+        &self.attributes
+    }
+
+    /// The maps (obstacle, explored, GAMap channels).
+    pub fn maps(&self) -> &Maps {
+        &self.maps
+    }
+
+    /// Whether any component reads ground truth (then results are an ablation, not zero-shot).
+    pub fn is_privileged(&self) -> bool {
+        self.detector.is_privileged()
+            || self.scorer.as_ref().is_some_and(|s| s.is_privileged())
+            || self
+                .target_scorer
+                .as_ref()
+                .is_some_and(|s| s.is_privileged())
+    }
+
+    /// One step: integrates `observation` and returns the action with its trace.
+    /// `truth` reaches only privileged components.
+    pub fn step(
+        &mut self,
+        observation: &Observation,
+        truth: Option<&FrameTruth<'_>>,
+    ) -> Result<StepTrace, AgentError> {
+        let t0 = Instant::now();
+        let pose = observation.pose;
+        let forward = self.config.sim.forward_step;
+        let collided = matches!(self.last, Some((p, Action::MoveForward))
+            if (pose.position() - p.position()).norm() < self.config.planner.collision_threshold_m);
+        if collided && let Some((p, _)) = self.last {
+            self.maps.mark_collision(&p, forward);
+        }
+
+        let scores = match self.scorer.as_mut() {
+            Some(s) => Some(s.score(observation, pass(s.is_privileged(), truth))?),
+            None => None,
+        };
+        let target_scores = match self.target_scorer.as_mut() {
+            Some(s) => Some(s.score(observation, pass(s.is_privileged(), truth))?),
+            None => None,
+        };
+        let detection = self
+            .detector
+            .detect(observation, pass(self.detector.is_privileged(), truth))?;
+        let t_perception = t0.elapsed().as_secs_f64();
+
+        let map_update = self
+            .maps
+            .update(observation, scores.as_ref().map(|s| &s.image))?;
+        let t_mapping = t0.elapsed().as_secs_f64() - t_perception;
+
+        if let Some(d) = &detection {
+            self.add_target_points(observation, d);
+        }
+        let frame_target_score = target_scores.as_ref().map(|s| {
+            s.pyramid
+                .as_ref()
+                .and_then(|p| {
+                    p.first()
+                        .and_then(|l| l.first())
+                        .and_then(|c| c.first().copied())
+                })
+                .unwrap_or_else(|| {
+                    let ch = s.image.channel(0);
+                    ch.iter().sum::<f32>() / ch.len().max(1) as f32
+                })
+        });
+        let ctx = PolicyContext {
+            pose,
+            maps: &self.maps,
+            hfov: observation.intrinsics.hfov(),
+            max_depth: self.config.mapping.projection.max_depth,
+            frame_target_score,
+        };
+        self.policy.observe(&ctx);
+
+        let mut trace = StepTrace {
+            step: self.steps,
+            pose,
+            action: Action::TurnLeft,
+            mode: Mode::Explore,
+            collided,
+            scores,
+            target_scores,
+            map_update,
+            detection,
+            frontiers: Vec::new(),
+            chosen_frontier: None,
+            goal: None,
+            plan: None,
+            target_points: Vec::new(),
+            timings: StepTimings::default(),
+        };
+        self.decide(&mut trace)?;
+        trace.target_points = self.target_points.clone();
+        self.last = Some((pose, trace.action));
+        self.steps += 1;
+        let total = t0.elapsed().as_secs_f64();
+        trace.timings = StepTimings {
+            perception_s: t_perception,
+            mapping_s: t_mapping,
+            decision_s: total - t_perception - t_mapping,
+            total_s: total,
+        };
+        Ok(trace)
+    }
+
+    fn add_target_points(&mut self, obs: &Observation, detection: &Detection) {
+        let k = &obs.intrinsics;
+        let stride = (detection.pixels.len() / TARGET_POINTS_PER_FRAME).max(1);
+        for &i in detection.pixels.iter().step_by(stride) {
+            let (u, v) = (i % k.width, i / k.width);
+            let d = f64::from(obs.depth[i as usize]);
+            if !(d.is_finite() && d > 0.0) {
+                continue;
+            }
+            let p = obs.world_from_camera * k.backproject(f64::from(u), f64::from(v), d);
+            self.target_points.push(p.xy());
+        }
+    }
+
+    fn distance_to_target(&self, pose: &Pose2) -> Option<f64> {
+        self.target_points
+            .iter()
+            .map(|p| (p - pose.position()).norm())
+            .fold(None, |m, d| Some(m.map_or(d, |m: f64| m.min(d))))
+    }
+
+    fn cells_of(&self, points: &[Point2<f64>]) -> Vec<(usize, usize)> {
+        let grid = self.maps.grid();
+        let mut cells: Vec<(usize, usize)> = points
+            .iter()
+            .filter_map(|p| grid.world_to_cell(*p))
+            .map(|c| (c.row, c.col))
+            .collect();
+        cells.sort_unstable();
+        cells.dedup();
+        cells
+    }
+
+    fn plan_to(&mut self, pose: Pose2, goals: &[(usize, usize)]) -> Result<Plan, AgentError> {
+        let grid = plan_grid(self.maps.grid());
+        Ok(self.planner.plan(
+            self.maps.obstacles(),
+            Some(self.maps.explored()),
+            &grid,
+            pose,
+            goals,
+        )?)
+    }
+
+    fn decide(&mut self, trace: &mut StepTrace) -> Result<(), AgentError> {
+        let pose = trace.pose;
+        // Approach a detected target; STOP when close enough.
+        if !self.target_points.is_empty() {
+            trace.mode = Mode::Approach;
+            if self
+                .distance_to_target(&pose)
+                .is_some_and(|d| d <= self.config.detector.stop_distance_m)
+            {
+                trace.mode = Mode::Stop;
+                trace.action = Action::Stop;
+                return Ok(());
+            }
+            let goals = self.cells_of(&self.target_points);
+            let plan = self.plan_to(pose, &goals)?;
+            trace.goal = self.target_points.first().copied();
+            match plan.status {
+                PlanStatus::Reached => {
+                    // As close as the map allows: stopping here is the best remaining bet.
+                    trace.mode = Mode::Stop;
+                    trace.action = Action::Stop;
+                    trace.plan = Some(plan);
+                    return Ok(());
+                }
+                PlanStatus::NoPath => {
+                    self.approach_failures += 1;
+                    if self.approach_failures > APPROACH_PATIENCE {
+                        // Unreachable as seen: forget it and explore on.
+                        self.blacklist
+                            .extend(self.target_points.drain(..).step_by(25));
+                        self.approach_failures = 0;
+                    }
+                }
+                _ => self.approach_failures = 0,
+            }
+            trace.action = plan.action;
+            trace.plan = Some(plan);
+            return Ok(());
+        }
+
+        if let Some(action) = self.policy.direct_action() {
+            trace.action = action;
+            return Ok(());
+        }
+        if self.steps < self.config.policy.initial_turns {
+            trace.mode = Mode::LookAround;
+            trace.action = Action::TurnRight;
+            return Ok(());
+        }
+
+        let frontiers: Vec<Frontier> = self
+            .maps
+            .frontiers(&self.config.frontier)
+            .into_iter()
+            .filter(|f| {
+                self.blacklist
+                    .iter()
+                    .all(|b| (f.goal - b).norm() > SAME_PLACE_M)
+            })
+            .collect();
+        let distances = self.frontier_distances(pose, &frontiers);
+        let ctx = PolicyContext {
+            pose,
+            maps: &self.maps,
+            hfov: 0.0,
+            max_depth: 0.0,
+            frame_target_score: None,
+        };
+        let values = self.policy.frontier_values(&ctx, &frontiers);
+        trace.frontiers = frontiers
+            .into_iter()
+            .zip(values.iter().copied().zip(distances.iter().copied()))
+            .map(|(frontier, (value, distance_m))| ScoredFrontier {
+                frontier,
+                value,
+                distance_m,
+            })
+            .collect();
+        let mut distances = distances;
+        for _attempt in 0..3 {
+            let current = self.current_goal.and_then(|g| {
+                trace
+                    .frontiers
+                    .iter()
+                    .position(|f| (f.frontier.goal - g).norm() <= SAME_PLACE_M)
+            });
+            let Some(i) =
+                select_frontier(&values, &distances, current, self.config.policy.hysteresis)
+            else {
+                break;
+            };
+            let f = &trace.frontiers[i].frontier;
+            let goal = f.goal;
+            let goals: Vec<(usize, usize)> = f.cells.iter().map(|c| (c.row, c.col)).collect();
+            let plan = self.plan_to(pose, &goals)?;
+            match plan.status {
+                PlanStatus::NoPath => {
+                    self.blacklist.push(goal);
+                    distances[i] = f32::INFINITY;
+                    self.current_goal = None;
+                    continue;
+                }
+                PlanStatus::Reached => {
+                    // Standing on a frontier that did not dissolve: do not come back to it.
+                    self.blacklist.push(goal);
+                    self.current_goal = None;
+                }
+                _ => self.current_goal = Some(goal),
+            }
+            self.spins_without_frontier = 0;
+            trace.chosen_frontier = Some(i);
+            trace.goal = Some(goal);
+            trace.action = plan.action;
+            trace.plan = Some(plan);
+            return Ok(());
+        }
+        // Nothing left to explore: look around once more, then give up.
+        self.spins_without_frontier += 1;
+        if self.spins_without_frontier > 12 {
+            trace.mode = Mode::Stop;
+            trace.action = Action::Stop;
+        } else {
+            trace.action = Action::TurnRight;
+        }
+        Ok(())
+    }
+
+    /// Geodesic distance from the agent to each frontier over the known traversible map.
+    fn frontier_distances(&mut self, pose: Pose2, frontiers: &[Frontier]) -> Vec<f32> {
+        if frontiers.is_empty() {
+            return Vec::new();
+        }
+        let grid = *self.maps.grid();
+        let Some(agent) = grid.world_to_cell(pose.position()) else {
+            return vec![f32::INFINITY; frontiers.len()];
+        };
+        let mut traversible: Vec<bool> = if self.planner.traversible().len() == grid.len() {
+            self.planner.traversible().to_vec()
+        } else {
+            self.maps.obstacles().iter().map(|o| !o).collect()
+        };
+        traversible[grid.index(agent)] = true;
+        let margin = (self.config.planner.window_margin_m / grid.resolution).ceil() as usize;
+        let window = self.maps.explored_box().map(|b| {
+            Window::bounding(
+                [
+                    (b.row_min, b.col_min),
+                    (b.row_max, b.col_max),
+                    (agent.row, agent.col),
+                ],
+                margin,
+                grid.rows,
+                grid.cols,
+            )
+        });
+        let opts = FmmOptions {
+            window: window.flatten(),
+            ..FmmOptions::default()
+        };
+        let Ok(field) = self.fmm.solve(
+            &traversible,
+            grid.rows,
+            grid.cols,
+            &[(agent.row, agent.col)],
+            grid.resolution,
+            &opts,
+        ) else {
+            return vec![f32::INFINITY; frontiers.len()];
+        };
+        frontiers
+            .iter()
+            .map(|f| {
+                f.cells
+                    .iter()
+                    .map(|c| field.get(c.row, c.col))
+                    .fold(f32::INFINITY, f32::min)
+            })
+            .collect()
+    }
+}

@@ -1,0 +1,160 @@
+//! Runs one episode: simulator + agent, step by step, with ground-truth bookkeeping for the
+//! metrics and the failure analysis. Observers (recorders, the UI) see every step.
+
+use std::time::Instant;
+
+use crate::agent::{Agent, AgentError, StepTrace};
+use crate::attributes::{AttributeError, AttributeSet};
+use crate::config::Config;
+use crate::eval::failure::{EpisodeFacts, classify};
+use crate::eval::results::EpisodeRecord;
+use crate::observation::{Action, Observation};
+use crate::sim::env::{Privileged, SimError, Simulator};
+use crate::sim::episode::{Episode, EpisodeSet};
+
+/// Why an episode could not be run.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// The simulator refused.
+    #[error(transparent)]
+    Sim(#[from] SimError),
+    /// The agent failed.
+    #[error(transparent)]
+    Agent(#[from] AgentError),
+    /// No attribute set for the target.
+    #[error(transparent)]
+    Attributes(#[from] AttributeError),
+}
+
+/// Sees every step of an episode (Rerun recorder, UI).
+pub trait StepObserver {
+    /// Called after the agent chose its action, before the simulator applies it.
+    fn on_step(
+        &mut self,
+        observation: &Observation,
+        trace: &StepTrace,
+        agent: &Agent,
+        truth: &Privileged<'_>,
+    );
+    /// Called once when the episode ends.
+    fn on_end(&mut self, _record: &EpisodeRecord, _facts: &EpisodeFacts) {}
+}
+
+/// An episode's result and the ground-truth facts behind its failure type.
+#[derive(Clone, Debug)]
+pub struct EpisodeRun {
+    /// The result line.
+    pub record: EpisodeRecord,
+    /// What happened, from ground truth.
+    pub facts: EpisodeFacts,
+}
+
+/// Steps with fewer than this many goal pixels (with valid depth) do not count as the target
+/// being visible; matches the default detector's minimum so "visible" means "detectable".
+const VISIBLE_PIXELS: usize = 200;
+/// Without this much progress (metres) over `STUCK_WINDOW` steps, the agent counts as stuck.
+const STUCK_PROGRESS_M: f64 = 0.5;
+const STUCK_WINDOW: usize = 60;
+
+/// The attribute set the config asks for (curated offline lists until an LLM is configured).
+pub fn attributes_for(config: &Config, episode: &Episode) -> Result<AttributeSet, RunError> {
+    let category = episode.category().map_err(SimError::from)?;
+    Ok(AttributeSet::curated(
+        category,
+        config.attributes.affordances,
+        config.attributes.geometric,
+    )?)
+}
+
+/// Runs `episode` (goals in `set`) to the end under `config`.
+pub fn run_episode(
+    config: &Config,
+    set: &EpisodeSet,
+    episode: &Episode,
+    observer: Option<&mut dyn StepObserver>,
+) -> Result<EpisodeRun, RunError> {
+    let attributes = attributes_for(config, episode)?;
+    run_episode_with(config, set, episode, attributes, observer)
+}
+
+/// Runs `episode` with an explicit attribute set (edited in the UI, or from an LLM).
+pub fn run_episode_with(
+    config: &Config,
+    set: &EpisodeSet,
+    episode: &Episode,
+    attributes: AttributeSet,
+    mut observer: Option<&mut dyn StepObserver>,
+) -> Result<EpisodeRun, RunError> {
+    let started = Instant::now();
+    let mut sim = Simulator::for_scene(&episode.scene_id, config.sim.clone())?;
+    let mut observation = sim.reset(set, episode)?;
+    let target = episode.category().map_err(SimError::from)?;
+    let mut agent = Agent::new(config, target, attributes, observation.pose)?;
+    let goal_ids: Vec<u16> = set
+        .goals(episode)
+        .iter()
+        .map(|g| g.object_id as u16)
+        .collect();
+
+    let mut facts = EpisodeFacts::default();
+    let mut last_detection_true = None;
+    let mut positions = Vec::new();
+    loop {
+        let truth_frame = sim.privileged().frame_truth();
+        let trace = agent.step(&observation, Some(&truth_frame))?;
+        {
+            let truth = sim.privileged();
+            let visible = truth
+                .instance_mask()
+                .iter()
+                .zip(&observation.depth)
+                .filter(|(id, d)| goal_ids.contains(id) && **d > 0.0)
+                .count();
+            facts.target_ever_visible |= visible >= VISIBLE_PIXELS;
+            if let Some(d) = &trace.detection {
+                let on_goal = d
+                    .pixels
+                    .iter()
+                    .filter(|&&i| goal_ids.contains(&truth.instance_mask()[i as usize]))
+                    .count();
+                let true_detection = 2 * on_goal >= d.pixels.len();
+                facts.target_ever_detected |= true_detection;
+                last_detection_true = Some(true_detection);
+            }
+            if let Some(obs) = observer.as_deref_mut() {
+                obs.on_step(&observation, &trace, &agent, &truth);
+            }
+        }
+        positions.push(observation.pose.position());
+        if trace.action == Action::Stop {
+            facts.stopped_on_false_detection = last_detection_true == Some(false);
+        }
+        observation = sim.step(trace.action)?;
+        if sim.is_done() {
+            break;
+        }
+    }
+    let truth = sim.privileged();
+    let metrics = truth.metrics().expect("an episode that ran has metrics");
+    facts.success = metrics.success;
+    facts.called_stop = metrics.called_stop;
+    facts.stuck = positions.len() > STUCK_WINDOW
+        && positions
+            .windows(STUCK_WINDOW)
+            .last()
+            .is_some_and(|w| w.iter().all(|p| (p - w[0]).norm() < STUCK_PROGRESS_M));
+    let failure = classify(&facts);
+    let record = EpisodeRecord::new(
+        episode,
+        config.policy.method.name(),
+        &config.hash(),
+        config.seed,
+        &metrics,
+        failure,
+        started.elapsed().as_secs_f64(),
+    );
+    if let Some(obs) = observer {
+        obs.on_end(&record, &facts);
+    }
+    Ok(EpisodeRun { record, facts })
+}
