@@ -86,6 +86,18 @@ pub struct PerceptionConfig {
     pub backend: PerceptionBackend,
     /// Pyramid levels L (level k has 4^(k-1) patches); used by patch scorers.
     pub levels: usize,
+    /// How a pixel's per-level patch scores combine.
+    pub level_aggregation: LevelAggregation,
+}
+
+/// Combination of a pixel's patch scores over pyramid levels.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LevelAggregation {
+    /// The paper's: average over levels.
+    Average,
+    /// Ablation: max over levels.
+    Max,
 }
 
 impl Default for PerceptionConfig {
@@ -93,6 +105,7 @@ impl Default for PerceptionConfig {
         Self {
             backend: PerceptionBackend::Oracle,
             levels: 3,
+            level_aggregation: LevelAggregation::Average,
         }
     }
 }

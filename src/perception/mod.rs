@@ -54,6 +54,9 @@ impl ScoreImage {
 /// The scorer a config asks for.
 pub fn scorer_from_config(config: &crate::config::PerceptionConfig) -> Box<dyn Scorer> {
     match config.backend {
-        crate::config::PerceptionBackend::Oracle => Box::new(PrivilegedOracleScorer::default()),
+        crate::config::PerceptionBackend::Oracle => Box::new(PrivilegedOracleScorer::new(
+            config.levels,
+            config.level_aggregation == crate::config::LevelAggregation::Max,
+        )),
     }
 }

@@ -115,10 +115,42 @@ impl AttributeMatcher {
     }
 }
 
-/// Perfect perception: score 1 on pixels whose ground-truth surface the attribute denotes, else 0.
-#[derive(Clone, Debug, Default)]
+/// Perfect perception run through the paper's patch pyramid: at level k the frame is cut into
+/// 4^(k-1) equal patches, a patch scores `min(1, coverage / SATURATION)` where `coverage` is the
+/// share of its pixels whose ground-truth surface the attribute denotes, and a pixel's score is
+/// the average (or max) over levels of its patches' scores. So a glimpse of a backrest lights
+/// its whole neighbourhood, as CLIP's patch scores do, but without CLIP's mistakes.
+#[derive(Clone, Debug)]
 pub struct PrivilegedOracleScorer {
     matchers: Vec<AttributeMatcher>,
+    levels: usize,
+    max_over_levels: bool,
+}
+
+/// Patch coverage at which the oracle's patch score saturates at 1.
+pub const SATURATION: f32 = 0.1;
+
+impl Default for PrivilegedOracleScorer {
+    fn default() -> Self {
+        Self::new(3, false)
+    }
+}
+
+impl PrivilegedOracleScorer {
+    /// An oracle over `levels` pyramid levels (at least 1), averaging levels unless
+    /// `max_over_levels`.
+    pub fn new(levels: usize, max_over_levels: bool) -> Self {
+        Self {
+            matchers: Vec::new(),
+            levels: levels.max(1),
+            max_over_levels,
+        }
+    }
+}
+
+/// Patch `(row, col)` bounds at a level with `n × n` patches: `[r0, r1) × [c0, c1)`.
+pub fn patch_bounds(width: usize, height: usize, n: usize, row: usize, col: usize) -> (usize, usize, usize, usize) {
+    (row * height / n, (row + 1) * height / n, col * width / n, (col + 1) * width / n)
 }
 
 impl Scorer for PrivilegedOracleScorer {
@@ -161,27 +193,55 @@ impl Scorer for PrivilegedOracleScorer {
         }
         // Decide each (instance, part) pair once per frame, not per pixel.
         let categories: Vec<Category> = truth.scene.instances.iter().map(|i| i.category).collect();
-        let mut image = ScoreImage::zeros(self.matchers.len(), w, h);
+        let channels = self.matchers.len();
+        let mut image = ScoreImage::zeros(channels, w, h);
+        let mut pyramid = vec![Vec::new(); self.levels];
+        let mut mask = vec![false; w * h];
         for (c, matcher) in self.matchers.iter().enumerate() {
             let mut memo: std::collections::HashMap<(u16, u16), bool> = Default::default();
-            let channel = image.channel_mut(c);
             for (i, (&inst, &part)) in truth.instance_mask.iter().zip(truth.part_mask).enumerate() {
-                if inst == 0 {
-                    continue;
+                mask[i] = inst != 0
+                    && *memo.entry((inst, part)).or_insert_with(|| {
+                        categories
+                            .get(usize::from(inst) - 1)
+                            .is_some_and(|cat| matcher.matches(*cat, PartKind::from_id(part)))
+                    });
+            }
+            let channel = image.channel_mut(c);
+            for (k, level) in pyramid.iter_mut().enumerate() {
+                let n = 1usize << k;
+                if level.is_empty() {
+                    *level = vec![vec![0.0; channels]; n * n];
                 }
-                let hit = *memo.entry((inst, part)).or_insert_with(|| {
-                    categories
-                        .get(usize::from(inst) - 1)
-                        .is_some_and(|cat| matcher.matches(*cat, PartKind::from_id(part)))
-                });
-                if hit {
-                    channel[i] = 1.0;
+                for row in 0..n {
+                    for col in 0..n {
+                        let (r0, r1, c0, c1) = patch_bounds(w, h, n, row, col);
+                        let area = (r1 - r0) * (c1 - c0);
+                        let hits = (r0..r1)
+                            .map(|v| mask[v * w + c0..v * w + c1].iter().filter(|m| **m).count())
+                            .sum::<usize>();
+                        let score = if area == 0 {
+                            0.0
+                        } else {
+                            (hits as f32 / area as f32 / SATURATION).min(1.0)
+                        };
+                        level[row * n + col][c] = score;
+                        for v in r0..r1 {
+                            for px in &mut channel[v * w + c0..v * w + c1] {
+                                if self.max_over_levels {
+                                    *px = px.max(score);
+                                } else {
+                                    *px += score / self.levels as f32;
+                                }
+                            }
+                        }
+                    }
                 }
             }
         }
         Ok(ScoreOutput {
             image,
-            pyramid: None,
+            pyramid: Some(pyramid),
         })
     }
 }
@@ -190,6 +250,62 @@ impl Scorer for PrivilegedOracleScorer {
 mod tests {
     use super::*;
     use Category::*;
+
+    #[test]
+    fn patch_pyramid_averages_levels_as_the_paper_does() {
+        use crate::geometry::{Intrinsics, Pose2};
+        use crate::sim::scene::{Material, Scene, Shape, Texture};
+        use nalgebra::{Isometry3, Point2, Vector3};
+        // A 8×8 frame whose top-left 2×2 pixels show a chair backrest.
+        let mut scene = Scene::new(Point2::new(0.0, 0.0), Point2::new(1.0, 1.0), 2.5);
+        let id = scene.add_instance(Chair, None, Point2::new(0.5, 0.5), 0.0);
+        scene.add_primitive(
+            id,
+            PartKind::Backrest,
+            Shape::Box { half_extents: Vector3::new(0.1, 0.1, 0.1) },
+            Isometry3::identity(),
+            Material::new(Texture::Wood, [0.5, 0.4, 0.3], 1),
+        );
+        let (w, h) = (8usize, 8usize);
+        let mut instance = vec![0u16; w * h];
+        let mut part = vec![0u16; w * h];
+        for v in 0..2 {
+            for u in 0..2 {
+                instance[v * w + u] = id.0;
+                part[v * w + u] = PartKind::Backrest.id();
+            }
+        }
+        let truth = FrameTruth { instance_mask: &instance, part_mask: &part, scene: &scene };
+        let obs = Observation {
+            step: 0,
+            rgb: vec![0; w * h * 3],
+            depth: vec![1.0; w * h],
+            intrinsics: Intrinsics::from_hfov(8, 8, 1.0),
+            pose: Pose2::new(0.0, 0.0, 0.0),
+            world_from_camera: Isometry3::identity(),
+        };
+        let mut oracle = PrivilegedOracleScorer::new(3, false);
+        let attrs = AttributeSet::curated(Chair, 0, 2).unwrap(); // chair backrest, chair seat
+        oracle.set_attributes(&attrs).unwrap();
+        let out = oracle.score(&obs, Some(&truth)).unwrap();
+        // Coverage: level 1: 4/64 → 0.625; level 2 (4×4 patches): 4/16 → 1; level 3 (2×2): 1.
+        let expect_tl = (0.625 + 1.0 + 1.0) / 3.0;
+        assert!((out.image.at(0, 0) - expect_tl).abs() < 1e-6);
+        // A pixel in the top-left level-2 patch but outside the level-3 patch: (0.625 + 1) / 3.
+        assert!((out.image.at(0, 2 * w + 2) - (0.625 + 1.0) / 3.0).abs() < 1e-6);
+        // Far corner: only level 1 contributes.
+        assert!((out.image.at(0, w * h - 1) - 0.625 / 3.0).abs() < 1e-6);
+        // The seat channel sees nothing.
+        assert!(out.image.channel(1).iter().all(|s| *s == 0.0));
+        let pyramid = out.pyramid.unwrap();
+        assert_eq!(pyramid.iter().map(Vec::len).collect::<Vec<_>>(), vec![1, 4, 16]);
+        // Max over levels instead of the average.
+        let mut max = PrivilegedOracleScorer::new(3, true);
+        max.set_attributes(&attrs).unwrap();
+        let out = max.score(&obs, Some(&truth)).unwrap();
+        assert_eq!(out.image.at(0, w * h - 1), 0.625);
+        assert_eq!(out.image.at(0, 0), 1.0);
+    }
 
     #[test]
     fn phrases_select_the_surfaces_a_person_would() {
