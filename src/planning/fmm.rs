@@ -102,6 +102,11 @@ pub struct DistanceField {
     cell_size: f64,
     values: Vec<f32>,
     accepted: usize,
+    /// Every cell whose full-solve value is at most this is final in `values` (the rest are
+    /// infinite): the early-termination threshold, or infinity for a complete solve.
+    complete_up_to: f32,
+    /// Whether the front popped values in nondecreasing order (always, barring float rounding).
+    monotone: bool,
 }
 
 impl DistanceField {
@@ -142,6 +147,39 @@ impl DistanceField {
     /// How many cells the front accepted (goal cells included): the work the solve did.
     pub fn accepted(&self) -> usize {
         self.accepted
+    }
+
+    /// Values up to which the field is complete: every cell whose exact (unterminated) value
+    /// is at most this holds it; infinity when the solve ran to the end.
+    pub fn complete_up_to(&self) -> f32 {
+        self.complete_up_to
+    }
+
+    /// The field a solve stopped at `limit` would give (values above it become infinite),
+    /// when this one is complete that far and its front was monotone; else `None`.
+    pub fn truncated(&self, limit: f32) -> Option<DistanceField> {
+        if !self.monotone || limit > self.complete_up_to {
+            return None;
+        }
+        let mut accepted = 0;
+        let values = self
+            .values
+            .iter()
+            .map(|&v| {
+                if v <= limit {
+                    accepted += 1;
+                    v
+                } else {
+                    f32::INFINITY
+                }
+            })
+            .collect();
+        Some(DistanceField {
+            values,
+            accepted,
+            complete_up_to: limit,
+            ..*self
+        })
     }
 
     /// The field expanded to the full grid (row-major, infinity outside the window).
@@ -220,16 +258,142 @@ const TRIAL: u8 = 1;
 const ACCEPTED: u8 = 2;
 const BLOCKED: u8 = 3;
 
+/// Buckets per cell size in [`BucketQueue`]: narrow enough that a bucket holds about one
+/// front cell, so its heap is trivial; the occupancy bitmap skips the empty ones.
+const BUCKETS_PER_CELL: f32 = 64.0;
+/// Ring length of [`BucketQueue`] (a power of two, a multiple of 64): a push is at most one
+/// cell size (plus rounding) above the last pop, i.e. at most `BUCKETS_PER_CELL + 1` buckets
+/// ahead, well inside the ring.
+const RING: usize = 256;
+
+/// Dial-style bucket queue for the FMM front that pops keys in exactly the order of a binary
+/// heap. Keys are `(f32 bits << 32) | cell`; the bucket of a key is `⌊value / width⌋`, which is
+/// monotone in the key, and the current bucket is a small binary heap, so pops come out by
+/// value, then cell index — the reference solver's order, which keeps fields bit-identical.
+///
+/// Pushes are mathematically never below the last pop; one that float rounding puts there
+/// still pops in exact key order (it joins the current heap, below every other bucket, or is
+/// simply the next key) and [`BucketQueue::underflowed`] records that the pops were not
+/// monotone. A push beyond the ring (impossible for the FMM's bounded steps, handled anyway)
+/// waits in an overflow heap.
+#[derive(Debug, Default)]
+struct BucketQueue {
+    inv_width: f32,
+    /// Absolute number of the bucket `heap` holds.
+    cur: u64,
+    heap: BinaryHeap<Reverse<u64>>,
+    ring: Vec<Vec<u64>>,
+    /// Bit `s` set when ring slot `s` is non-empty.
+    occupied: [u64; RING / 64],
+    in_ring: usize,
+    overflow: BinaryHeap<Reverse<u64>>,
+    last_pop: u64,
+    underflowed: bool,
+}
+
+impl BucketQueue {
+    fn reset(&mut self, cell_size: f32) {
+        self.inv_width = BUCKETS_PER_CELL / cell_size;
+        self.cur = 0;
+        self.heap.clear();
+        self.ring.resize_with(RING, Vec::new);
+        for b in &mut self.ring {
+            b.clear();
+        }
+        self.occupied = [0; RING / 64];
+        self.in_ring = 0;
+        self.overflow.clear();
+        self.last_pop = 0;
+        self.underflowed = false;
+    }
+
+    #[inline]
+    fn bucket_of(&self, key: u64) -> u64 {
+        // Saturating float → int conversion; values are non-negative and finite.
+        (f32::from_bits((key >> 32) as u32) * self.inv_width) as u64
+    }
+
+    #[inline]
+    fn push(&mut self, key: u64) {
+        self.underflowed |= key < self.last_pop;
+        let b = self.bucket_of(key);
+        if b <= self.cur {
+            self.heap.push(Reverse(key));
+        } else if b - self.cur < RING as u64 {
+            let slot = (b % RING as u64) as usize;
+            self.ring[slot].push(key);
+            self.occupied[slot / 64] |= 1 << (slot % 64);
+            self.in_ring += 1;
+        } else {
+            self.overflow.push(Reverse(key));
+        }
+    }
+
+    /// Distance (1..RING) from the current bucket to the next occupied ring slot; needs
+    /// `in_ring > 0`.
+    #[inline]
+    fn next_occupied(&self) -> u64 {
+        let from = (self.cur % RING as u64) as usize;
+        let start = (from + 1) % RING;
+        let mut w = start / 64;
+        let mut bits = self.occupied[w] & (!0u64 << (start % 64));
+        loop {
+            if bits != 0 {
+                let slot = w * 64 + bits.trailing_zeros() as usize;
+                return ((slot + RING - from) % RING) as u64;
+            }
+            w = (w + 1) % (RING / 64);
+            bits = self.occupied[w];
+        }
+    }
+
+    #[inline]
+    fn pop(&mut self) -> Option<u64> {
+        loop {
+            if let Some(Reverse(k)) = self.heap.pop() {
+                self.last_pop = k;
+                return Some(k);
+            }
+            if self.in_ring == 0 {
+                // Only overflow keys remain (or nothing): jump to the first of them.
+                let &Reverse(k) = self.overflow.peek()?;
+                self.cur = self.bucket_of(k);
+            } else {
+                self.cur += self.next_occupied();
+            }
+            let slot = (self.cur % RING as u64) as usize;
+            self.in_ring -= self.ring[slot].len();
+            self.occupied[slot / 64] &= !(1 << (slot % 64));
+            // One push each: `BinaryHeap::extend` rebuilds, which costs more for a few keys.
+            for &k in &self.ring[slot] {
+                self.heap.push(Reverse(k));
+            }
+            self.ring[slot].clear();
+            while let Some(&Reverse(k)) = self.overflow.peek() {
+                if self.bucket_of(k) > self.cur {
+                    break;
+                }
+                self.overflow.pop();
+                self.heap.push(Reverse(k));
+            }
+        }
+    }
+}
+
+/// Padding (cells) around the solve window: the front never enters it, and the neighbours of
+/// its inner ring are still in the buffers, so the hot loop needs no bounds checks.
+const PAD: usize = 2;
+
 /// Reusable FMM workspace: keeps its buffers between solves so a per-step replan allocates
-/// nothing once warmed up.
+/// only the output field once warmed up.
 #[derive(Debug, Default)]
 pub struct FmmSolver {
-    /// Final values of accepted cells (infinity elsewhere), on the window padded by one cell.
+    /// Final values of accepted cells, infinity elsewhere, on the window padded by [`PAD`].
     known: Vec<f32>,
-    /// Best tentative value of trial cells.
+    /// Best tentative value of trial cells; `-∞` on accepted and blocked cells (so the one
+    /// "improves?" comparison also rejects them), `+∞` on cells not reached yet.
     tentative: Vec<f32>,
-    flags: Vec<u8>,
-    heap: BinaryHeap<Reverse<u64>>,
+    heap: BucketQueue,
 }
 
 impl FmmSolver {
@@ -279,8 +443,8 @@ impl FmmSolver {
         if win.row0 + win.rows > rows || win.col0 + win.cols > cols {
             return Err(FmmError::BadWindow(win));
         }
-        let pw = win.cols + 2;
-        let ph = win.rows + 2;
+        let pw = win.cols + 2 * PAD;
+        let ph = win.rows + 2 * PAD;
         let padded = pw * ph;
         if padded > u32::MAX as usize {
             return Err(FmmError::TooLarge(padded));
@@ -289,18 +453,16 @@ impl FmmSolver {
         self.known.clear();
         self.known.resize(padded, f32::INFINITY);
         self.tentative.clear();
-        self.tentative.resize(padded, f32::INFINITY);
-        self.flags.clear();
-        self.flags.resize(padded, BLOCKED);
-        self.heap.clear();
+        self.tentative.resize(padded, f32::NEG_INFINITY);
         for r in 0..win.rows {
             let src = &traversible[(win.row0 + r) * cols + win.col0..][..win.cols];
-            let dst = &mut self.flags[(r + 1) * pw + 1..][..win.cols];
+            let dst = &mut self.tentative[(r + PAD) * pw + PAD..][..win.cols];
             for (d, &t) in dst.iter_mut().zip(src) {
-                *d = if t { FAR } else { BLOCKED };
+                *d = if t { f32::INFINITY } else { f32::NEG_INFINITY };
             }
         }
-        let pidx = |row: usize, col: usize| (row - win.row0 + 1) * pw + (col - win.col0 + 1);
+        self.heap.reset(cell_size as f32);
+        let pidx = |row: usize, col: usize| (row - win.row0 + PAD) * pw + (col - win.col0 + PAD);
 
         let h = cell_size as f32;
         let mut accepted = 0usize;
@@ -310,9 +472,9 @@ impl FmmSolver {
                 continue;
             }
             let i = pidx(row, col);
-            if self.flags[i] != ACCEPTED {
-                self.flags[i] = ACCEPTED;
+            if self.known[i] != 0.0 {
                 self.known[i] = 0.0;
+                self.tentative[i] = f32::NEG_INFINITY;
                 accepted += 1;
                 sources.push(i);
             }
@@ -324,25 +486,27 @@ impl FmmSolver {
         let margin = opts.stop_margin_m.max(0.0) as f32;
         let mut threshold = f32::INFINITY;
         if let Some(s) = stop
-            && self.flags[s] == ACCEPTED
+            && self.known[s] == 0.0
         {
             threshold = margin;
         }
 
+        let mut stopped_early = false;
         for &i in &sources {
             self.relax_neighbours(i, pw, h);
         }
-        while let Some(Reverse(key)) = self.heap.pop() {
+        while let Some(key) = self.heap.pop() {
             let i = (key & 0xffff_ffff) as usize;
-            if self.flags[i] == ACCEPTED {
+            if self.known[i] != f32::INFINITY {
                 continue; // stale entry: a smaller value was accepted earlier
             }
             let v = f32::from_bits((key >> 32) as u32);
             if v > threshold {
+                stopped_early = true;
                 break;
             }
-            self.flags[i] = ACCEPTED;
             self.known[i] = v;
+            self.tentative[i] = f32::NEG_INFINITY;
             accepted += 1;
             if Some(i) == stop {
                 threshold = v + margin;
@@ -352,7 +516,7 @@ impl FmmSolver {
 
         let mut values = Vec::with_capacity(win.rows * win.cols);
         for r in 0..win.rows {
-            values.extend_from_slice(&self.known[(r + 1) * pw + 1..][..win.cols]);
+            values.extend_from_slice(&self.known[(r + PAD) * pw + PAD..][..win.cols]);
         }
         Ok(DistanceField {
             grid_rows: rows,
@@ -361,41 +525,72 @@ impl FmmSolver {
             cell_size,
             values,
             accepted,
+            complete_up_to: if stopped_early {
+                threshold
+            } else {
+                f32::INFINITY
+            },
+            monotone: !self.heap.underflowed,
         })
     }
 
-    /// Recomputes the tentative value of each not-yet-accepted 4-neighbour of `i`.
-    #[inline]
+    /// Recomputes the tentative value of each 4-neighbour of `i`; accepted and blocked
+    /// neighbours hold `-∞` and so are never updated.
+    #[inline(always)]
     fn relax_neighbours(&mut self, i: usize, pw: usize, h: f32) {
-        for n in [i - 1, i + 1, i - pw, i + pw] {
-            if self.flags[n] >= ACCEPTED {
-                continue;
+        let len = self.known.len();
+        // `i` is a window cell, at least PAD cells from the buffer edge, so its neighbours are
+        // at least PAD - 1 = 1 cell in and their own neighbours are inside the buffers.
+        assert!(i >= 2 * pw + 2 && i + 2 * pw + 2 < len && self.tentative.len() == len);
+        let known = &self.known[..];
+        let tentative = &mut self.tentative[..];
+        let nbrs = [i - 1, i + 1, i - pw, i + pw];
+        // The four upwind solves side by side (one vector sqrt), then the branchy updates.
+        let mut a = [0f32; 4];
+        let mut b = [0f32; 4];
+        for k in 0..4 {
+            let n = nbrs[k];
+            // SAFETY: by the assertion above, n ± 1 and n ± pw lie in [0, len).
+            unsafe {
+                a[k] = fmin(*known.get_unchecked(n - 1), *known.get_unchecked(n + 1));
+                b[k] = fmin(*known.get_unchecked(n - pw), *known.get_unchecked(n + pw));
             }
-            let a = self.known[n - 1].min(self.known[n + 1]);
-            let b = self.known[n - pw].min(self.known[n + pw]);
-            let v = upwind(a, b, h);
-            if v < self.tentative[n] {
-                self.tentative[n] = v;
-                self.flags[n] = TRIAL;
-                self.heap
-                    .push(Reverse(((v.to_bits() as u64) << 32) | n as u64));
+        }
+        let mut v = [0f32; 4];
+        for k in 0..4 {
+            v[k] = upwind(a[k], b[k], h);
+        }
+        for k in 0..4 {
+            let n = nbrs[k];
+            // SAFETY: n is a 4-neighbour of i, inside the buffers by the assertion above.
+            let t = unsafe { tentative.get_unchecked_mut(n) };
+            if v[k] < *t {
+                *t = v[k];
+                self.heap.push(((v[k].to_bits() as u64) << 32) | n as u64);
             }
         }
     }
 }
 
+/// `min` for values that are never NaN (field values): one instruction, where `f32::min`'s
+/// NaN handling costs several.
+#[inline(always)]
+fn fmin(a: f32, b: f32) -> f32 {
+    if a < b { a } else { b }
+}
+
 /// The first-order upwind solution of `((T − a)⁺)² + ((T − b)⁺)² = h²` given the smallest
-/// accepted neighbour values along each axis (infinity where none).
-#[inline]
+/// accepted neighbour values along each axis (infinity where none). Both branches are computed
+/// and one is selected, so the hot loop has no data-dependent branch here; the selected
+/// branch's arithmetic is the reference's, so results are bit-identical.
+#[inline(always)]
 fn upwind(a: f32, b: f32, h: f32) -> f32 {
-    let (lo, hi) = if a <= b { (a, b) } else { (b, a) };
+    let lo = fmin(a, b);
+    let hi = if a < b { b } else { a };
     let diff = hi - lo;
-    if diff >= h {
-        // Also covers hi = ∞: only one axis has an accepted neighbour.
-        lo + h
-    } else {
-        0.5 * (lo + hi + (2.0 * h * h - diff * diff).sqrt())
-    }
+    let quad = 0.5 * (lo + hi + (2.0 * h * h - diff * diff).sqrt());
+    // `diff >= h` also covers hi = ∞: only one axis has an accepted neighbour.
+    if diff >= h { lo + h } else { quad }
 }
 
 /// Distance (metres) from `goals` over the `traversible` cells of a row-major `rows × cols`
@@ -701,6 +896,198 @@ mod tests {
         assert_eq!(Window::bounding(std::iter::empty(), 2, 7, 10), None);
     }
 
+    /// Our solve and the reference binary-heap solve, compared bit for bit.
+    fn assert_matches_reference(
+        solver: &mut FmmSolver,
+        t: &[bool],
+        rows: usize,
+        cols: usize,
+        goals: &[(usize, usize)],
+        opts: &FmmOptions,
+    ) -> DistanceField {
+        let f = solver.solve(t, rows, cols, goals, H, opts).expect("valid");
+        let (values, accepted) = crate::planning::fmm_reference::ReferenceSolver::default()
+            .solve(t, rows, cols, goals, H, opts)
+            .expect("valid");
+        assert_eq!(f.accepted(), accepted);
+        assert_eq!(f.values().len(), values.len());
+        for (k, (a, b)) in f.values().iter().zip(&values).enumerate() {
+            assert_eq!(
+                a.to_bits(),
+                b.to_bits(),
+                "cell {k} of the window: {a} vs {b}"
+            );
+        }
+        f
+    }
+
+    #[test]
+    fn bucket_queue_pops_in_key_order_with_underflow_and_overflow() {
+        let mut q = BucketQueue::default();
+        q.reset(0.05);
+        let mut rng = crate::rng::SimRng::new(3);
+        let mut reference = BinaryHeap::new();
+        let mut last = 0.0f32;
+        let key = |v: f32, cell: u64| ((v.to_bits() as u64) << 32) | cell;
+        for round in 0..4000u64 {
+            // Mostly within one cell above the last pop; sometimes below it (the rounding
+            // case) or far beyond the ring.
+            let v = match round % 101 {
+                0 => (last - 0.01).max(0.0),
+                50 => last + 0.5 + rng.below(100) as f32 * 0.01,
+                _ => last + rng.below(1000) as f32 * 0.05e-3,
+            };
+            let k = key(v, rng.below(1 << 20) as u64);
+            q.push(k);
+            reference.push(Reverse(k));
+            if rng.chance(0.45) {
+                let got = q.pop();
+                assert_eq!(got, reference.pop().map(|Reverse(k)| k));
+                last = f32::from_bits((got.expect("non-empty") >> 32) as u32);
+            }
+        }
+        while let Some(Reverse(k)) = reference.pop() {
+            assert_eq!(q.pop(), Some(k));
+        }
+        assert_eq!(q.pop(), None);
+        assert!(q.underflowed);
+    }
+
+    /// Not a test: `cargo test --release --lib timing_vs_reference -- --ignored --nocapture`
+    /// prints interleaved timings of both solvers (so machine load hits both alike).
+    #[test]
+    #[ignore]
+    fn timing_vs_reference() {
+        let case = FmmCase::load(&FmmCase::fixture_dir(), "maze_point").expect("fixture");
+        let n = 480;
+        let mut rng = crate::rng::SimRng::new(5);
+        let mut t = vec![true; n * n];
+        for _ in 0..80 {
+            let (h, w) = (rng.below(15) + 5, rng.below(15) + 5);
+            let (r, c) = (rng.below(n - h), rng.below(n - w));
+            for rr in r..r + h {
+                for cc in c..c + w {
+                    t[rr * n + cc] = false;
+                }
+            }
+        }
+        t[420 * n + 420] = true;
+        let mut ours = FmmSolver::new();
+        let mut reference = crate::planning::fmm_reference::ReferenceSolver::default();
+        for (name, t, rows, cols, goals) in [
+            (
+                "maze",
+                case.traversible(),
+                case.rows,
+                case.cols,
+                case.goals.clone(),
+            ),
+            ("480", t, n, n, vec![(420, 420)]),
+        ] {
+            let opts = FmmOptions::default();
+            let (mut a, mut b) = (Vec::new(), Vec::new());
+            for _ in 0..15 {
+                let only = std::env::var("FMM_ONLY").unwrap_or_default();
+                let s = std::time::Instant::now();
+                if only != "reference" {
+                    std::hint::black_box(ours.solve(&t, rows, cols, &goals, H, &opts).expect("ok"));
+                }
+                a.push(s.elapsed().as_secs_f64() * 1e3);
+                let s = std::time::Instant::now();
+                if only != "ours" {
+                    std::hint::black_box(
+                        reference
+                            .solve(&t, rows, cols, &goals, H, &opts)
+                            .expect("ok"),
+                    );
+                }
+                b.push(s.elapsed().as_secs_f64() * 1e3);
+            }
+            a.sort_by(f64::total_cmp);
+            b.sort_by(f64::total_cmp);
+            eprintln!(
+                "{name}: ours {:.3} ms, reference {:.3} ms (min {:.3} / {:.3})",
+                a[7], b[7], a[0], b[0]
+            );
+        }
+    }
+
+    #[test]
+    fn fixtures_match_the_reference_solver_exactly() {
+        let cases = FmmCase::load_all(&FmmCase::fixture_dir()).expect("fixtures load");
+        let mut solver = FmmSolver::new();
+        for case in &cases {
+            let t = case.traversible();
+            let (rows, cols) = (case.rows, case.cols);
+            for opts in [
+                FmmOptions::default(),
+                FmmOptions {
+                    stop_at: Some((rows / 2, cols / 3)),
+                    ..FmmOptions::default()
+                },
+                FmmOptions {
+                    window: Some(Window {
+                        row0: 7,
+                        col0: 11,
+                        rows: rows - 20,
+                        cols: cols - 30,
+                    }),
+                    stop_at: Some((rows / 2, cols / 2)),
+                    stop_margin_m: 0.2,
+                },
+            ] {
+                let f = assert_matches_reference(&mut solver, &t, rows, cols, &case.goals, &opts);
+                assert!(f.monotone);
+            }
+        }
+    }
+
+    #[test]
+    fn truncated_field_equals_an_early_stopped_solve() {
+        let case = FmmCase::load(&FmmCase::fixture_dir(), "maze_point").expect("fixture");
+        let t = case.traversible();
+        let mut solver = FmmSolver::new();
+        let (rows, cols) = (case.rows, case.cols);
+        let far = FmmOptions {
+            stop_at: Some((70, 40)),
+            ..FmmOptions::default()
+        };
+        let big = solver
+            .solve(&t, rows, cols, &case.goals, H, &far)
+            .expect("ok");
+        let d_far = big.get(70, 40);
+        assert!(d_far.is_finite());
+        assert_eq!(big.complete_up_to(), d_far + DEFAULT_STOP_MARGIN_M as f32);
+        // A nearer stop cell: the truncated big field is exactly the fresh early-stopped solve.
+        let mut checked = 0;
+        for r in (0..rows).step_by(9) {
+            for c in (0..cols).step_by(13) {
+                let d = big.get(r, c);
+                if !d.is_finite() {
+                    continue;
+                }
+                let opts = FmmOptions {
+                    stop_at: Some((r, c)),
+                    ..FmmOptions::default()
+                };
+                let limit = d + DEFAULT_STOP_MARGIN_M as f32;
+                let fresh = solver
+                    .solve(&t, rows, cols, &case.goals, H, &opts)
+                    .expect("ok");
+                match big.truncated(limit) {
+                    Some(cut) => {
+                        assert_eq!(cut.values(), fresh.values(), "stop ({r},{c})");
+                        assert_eq!(cut.accepted(), fresh.accepted());
+                        checked += 1;
+                    }
+                    None => assert!(limit > big.complete_up_to()),
+                }
+            }
+        }
+        assert!(checked > 20, "only {checked} stop cells compared");
+        assert!(big.truncated(big.complete_up_to() + 0.01).is_none());
+    }
+
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(48))]
         #[test]
@@ -712,6 +1099,15 @@ mod tests {
             let mut rng = crate::rng::SimRng::new(seed);
             let t: Vec<bool> = (0..rows * cols).map(|_| !rng.chance(0.25)).collect();
             let f = distance_field(&t, rows, cols, &goals, H, None).expect("valid");
+            let stop = (seed as usize % rows, (seed >> 8) as usize % cols);
+            let w = Window::bounding([stop, goals[0]], 6, rows, cols).expect("non-empty");
+            let mut solver = FmmSolver::new();
+            for opts in [
+                FmmOptions::default(),
+                FmmOptions { stop_at: Some(stop), stop_margin_m: 0.1, window: Some(w) },
+            ] {
+                assert_matches_reference(&mut solver, &t, rows, cols, &goals, &opts);
+            }
             for &(gr, gc) in &goals {
                 prop_assert_eq!(f.get(gr, gc), 0.0);
             }

@@ -3,6 +3,8 @@
 
 pub mod fixture;
 pub mod fmm;
+#[cfg(test)]
+mod fmm_reference;
 pub mod planner;
 
 pub use fmm::{DistanceField, FmmError, FmmOptions, FmmSolver, Window, distance_field};
