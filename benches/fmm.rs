@@ -9,9 +9,11 @@ use std::process::Command;
 use std::time::Instant;
 
 use gamap::geometry::Pose2;
+use gamap::mapping::grid::{Cell, GridSpec};
 use gamap::planning::fixture::FmmCase;
-use gamap::planning::{FmmOptions, FmmSolver, PlanGrid, Planner, PlannerParams, Window};
+use gamap::planning::{FmmOptions, FmmSolver, Planner, PlannerParams, Window};
 use gamap::rng::SimRng;
+use nalgebra::Point2;
 
 /// Median wall time (ms) of `reps` calls.
 fn median_ms(reps: usize, mut f: impl FnMut()) -> f64 {
@@ -143,15 +145,13 @@ fn main() -> anyhow::Result<()> {
     }
 
     // One planner step on the 480×480 house (incremental dilation warmed up), goal 3 m away.
-    let grid = PlanGrid {
-        rows: n,
-        cols: n,
-        resolution: 0.05,
-        origin_x: 0.0,
-        origin_y: 0.0,
+    let grid = GridSpec::new(0.05, Point2::origin(), n, n)?;
+    let centre = |r: usize, c: usize| {
+        let p = grid.cell_center(Cell::new(r, c));
+        (p.x, p.y)
     };
     let mut planner = Planner::new(PlannerParams::default());
-    let (ax, ay) = grid.centre(goal.0 - 60, goal.1);
+    let (ax, ay) = centre(goal.0 - 60, goal.1);
     let pose = Pose2::new(ax, ay, 0.0);
     let ms = median_ms(21, || {
         planner.reset();
@@ -161,7 +161,7 @@ fn main() -> anyhow::Result<()> {
         std::hint::black_box(p);
     });
     println!("{:<24} {:>10} {:>10.3}", "planner step 3 m", "", ms);
-    let (ax, ay) = grid.centre(agent.0, agent.1);
+    let (ax, ay) = centre(agent.0, agent.1);
     let pose = Pose2::new(ax, ay, 0.0);
     let ms = median_ms(21, || {
         planner.reset();

@@ -167,7 +167,7 @@ impl DistanceField {
             .iter()
             .map(|&v| {
                 if v <= limit {
-                    accepted += 1;
+                    accepted += v.is_finite() as usize;
                     v
                 } else {
                     f32::INFINITY
@@ -252,11 +252,6 @@ impl Default for FmmOptions {
         }
     }
 }
-
-const FAR: u8 = 0;
-const TRIAL: u8 = 1;
-const ACCEPTED: u8 = 2;
-const BLOCKED: u8 = 3;
 
 /// Buckets per cell size in [`BucketQueue`]: narrow enough that a bucket holds about one
 /// front cell, so its heap is trivial; the occupancy bitmap skips the empty ones.
@@ -1085,6 +1080,12 @@ mod tests {
             }
         }
         assert!(checked > 20, "only {checked} stop cells compared");
+        let whole = solver
+            .solve(&t, rows, cols, &case.goals, H, &FmmOptions::default())
+            .expect("ok");
+        let same = whole.truncated(f32::INFINITY).expect("complete field");
+        assert_eq!(same.accepted(), whole.accepted());
+        assert_eq!(same.values(), whole.values());
         assert!(big.truncated(big.complete_up_to() + 0.01).is_none());
     }
 

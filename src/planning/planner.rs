@@ -20,9 +20,11 @@ use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
-use super::fmm::{DistanceField, FmmError, FmmOptions, FmmSolver, Window};
+use super::fmm::{DEFAULT_STOP_MARGIN_M, DistanceField, FmmError, FmmOptions, FmmSolver, Window};
 use crate::Action;
 use crate::geometry::{Pose2, wrap_angle};
+use crate::mapping::grid::{Cell, GridSpec};
+use nalgebra::Point2;
 
 /// Planner settings; the defaults are the peers' (SemExp / L3MVN) values at 5 cm cells.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -68,6 +70,13 @@ pub struct PlannerParams {
     pub forward_step_m: f64,
     /// Turn angle (Habitat: 30°), used by the escape manoeuvre.
     pub turn_angle_deg: f64,
+    /// Reuse the previous step's distance field when its inputs (solve window, goal cells,
+    /// traversible cells in the window) are unchanged and it already reaches far enough past
+    /// the agent. The plan is bit-identical to a fresh solve either way; this only saves time.
+    pub reuse_field: bool,
+    /// Extra distance (metres) a fresh solve runs past the agent's own stop margin, so later
+    /// steps that move away from the goal by up to this much can still reuse the field.
+    pub reuse_slack_m: f64,
 }
 
 impl Default for PlannerParams {
@@ -91,46 +100,30 @@ impl Default for PlannerParams {
             window_margin_m: 1.0,
             forward_step_m: 0.25,
             turn_angle_deg: 30.0,
+            reuse_field: true,
+            reuse_slack_m: 1.0,
         }
     }
 }
 
-/// Geometry of the planning grid: row-major `rows × cols` square cells of `resolution`
-/// metres; cell `(row, col)` covers world `x ∈ [origin_x + col·res, origin_x + (col+1)·res)`
-/// and `y ∈ [origin_y + row·res, …)`, so rows grow with +Y and columns with +X.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub struct PlanGrid {
-    /// Number of rows (along +Y).
-    pub rows: usize,
-    /// Number of columns (along +X).
-    pub cols: usize,
-    /// Cell size in metres.
-    pub resolution: f64,
-    /// World X of the grid's min-X edge.
-    pub origin_x: f64,
-    /// World Y of the grid's min-Y edge.
-    pub origin_y: f64,
+/// World ↔ cell conversions on tuple cells, through [`GridSpec`]'s own conversion (the one
+/// pair in the crate), so the planner and the mapper always agree on which cell a point is in.
+trait GridXy {
+    /// The cell holding world point `(x, y)`, or `None` outside the grid.
+    fn cell_at(&self, x: f64, y: f64) -> Option<(usize, usize)>;
+    /// World `(x, y)` of a cell's centre.
+    fn centre(&self, row: usize, col: usize) -> (f64, f64);
 }
 
-impl PlanGrid {
-    /// The cell holding world point `(x, y)`, or `None` outside the grid.
-    pub fn cell_of(&self, x: f64, y: f64) -> Option<(usize, usize)> {
-        let c = ((x - self.origin_x) / self.resolution).floor();
-        let r = ((y - self.origin_y) / self.resolution).floor();
-        (r >= 0.0 && c >= 0.0 && r < self.rows as f64 && c < self.cols as f64)
-            .then_some((r as usize, c as usize))
+impl GridXy for GridSpec {
+    fn cell_at(&self, x: f64, y: f64) -> Option<(usize, usize)> {
+        self.world_to_cell(Point2::new(x, y))
+            .map(|c| (c.row, c.col))
     }
 
-    /// World `(x, y)` of a cell's centre.
-    pub fn centre(&self, row: usize, col: usize) -> (f64, f64) {
-        (
-            self.origin_x + (col as f64 + 0.5) * self.resolution,
-            self.origin_y + (row as f64 + 0.5) * self.resolution,
-        )
-    }
-
-    fn cells(&self) -> usize {
-        self.rows * self.cols
+    fn centre(&self, row: usize, col: usize) -> (f64, f64) {
+        let p = self.cell_center(Cell::new(row, col));
+        (p.x, p.y)
     }
 }
 
@@ -167,6 +160,8 @@ pub struct Plan {
     /// The field at the agent's cell: the geodesic distance to the dilated goal set, metres
     /// (infinity without a path).
     pub distance_m: f32,
+    /// Whether the field came from the previous solve (see [`PlannerParams::reuse_field`]).
+    pub reused_field: bool,
 }
 
 /// Why a plan could not be made.
@@ -277,6 +272,38 @@ pub struct Planner {
     best_distance: f32,
     steps_without_progress: usize,
     escape: VecDeque<Action>,
+    cache: Option<FieldCache>,
+}
+
+/// The last fresh solve and its inputs, for [`PlannerParams::reuse_field`].
+#[derive(Debug)]
+struct FieldCache {
+    field: DistanceField,
+    goal_cells: Vec<(usize, usize)>,
+    traversible: Vec<bool>,
+}
+
+impl FieldCache {
+    /// Whether a solve with these inputs would accept exactly the same cells in the same order.
+    fn same_inputs(
+        &self,
+        window: Window,
+        goal_cells: &[(usize, usize)],
+        traversible: &[bool],
+    ) -> bool {
+        let f = &self.field;
+        if f.window() != window
+            || self.goal_cells != goal_cells
+            || self.traversible.len() != traversible.len()
+        {
+            return false;
+        }
+        let cols = f.cols();
+        (window.row0..window.row0 + window.rows).all(|r| {
+            let k = r * cols + window.col0;
+            self.traversible[k..k + window.cols] == traversible[k..k + window.cols]
+        })
+    }
 }
 
 impl Planner {
@@ -296,6 +323,7 @@ impl Planner {
             best_distance: f32::INFINITY,
             steps_without_progress: 0,
             escape: VecDeque::new(),
+            cache: None,
         }
     }
 
@@ -314,6 +342,7 @@ impl Planner {
         self.best_distance = f32::INFINITY;
         self.steps_without_progress = 0;
         self.escape.clear();
+        self.cache = None;
     }
 
     /// The traversible mask used by the last plan (row-major, full grid).
@@ -331,12 +360,12 @@ impl Planner {
         &mut self,
         obstacles: &[bool],
         explored: Option<&[bool]>,
-        grid: &PlanGrid,
+        grid: &GridSpec,
         pose: Pose2,
         goals: &[(usize, usize)],
     ) -> Result<Plan, PlanError> {
         let (rows, cols, res) = (grid.rows, grid.cols, grid.resolution);
-        let n = grid.cells();
+        let n = grid.len();
         if !(res.is_finite() && res > 0.0) {
             return Err(PlanError::BadResolution(res));
         }
@@ -363,7 +392,7 @@ impl Planner {
             .into());
         }
         let agent = grid
-            .cell_of(pose.x, pose.y)
+            .cell_at(pose.x, pose.y)
             .ok_or(PlanError::AgentOutsideGrid {
                 x: pose.x,
                 y: pose.y,
@@ -443,18 +472,9 @@ impl Planner {
                 cols,
             )
         });
-        let field = self.solver.solve(
-            &self.traversible,
-            rows,
-            cols,
-            &goal_cells,
-            res,
-            &FmmOptions {
-                stop_at: Some(agent),
-                window,
-                ..FmmOptions::default()
-            },
-        )?;
+        let window = window.unwrap_or(Window::full(rows, cols));
+        let (field, reused_field) =
+            self.distance_field((rows, cols), window, &goal_cells, agent, res)?;
         let distance = field.get(agent.0, agent.1);
 
         let waypoint = if distance.is_finite() {
@@ -462,7 +482,7 @@ impl Planner {
         } else {
             None
         };
-        let waypoint_cell = waypoint.and_then(|(x, y)| grid.cell_of(x, y));
+        let waypoint_cell = waypoint.and_then(|(x, y)| grid.cell_at(x, y));
         let path = if distance.is_finite() {
             downhill_path(&field, agent, rows, cols)
         } else {
@@ -531,11 +551,83 @@ impl Planner {
             field: Arc::new(field),
             path,
             distance_m: distance,
+            reused_field,
         })
     }
 
+    /// The field a fresh solve stopped at the agent would give: the cached one truncated when
+    /// its inputs are unchanged and it reaches far enough, else a new solve (run
+    /// `reuse_slack_m` further than needed, then truncated, so later steps can reuse it).
+    fn distance_field(
+        &mut self,
+        (rows, cols): (usize, usize),
+        window: Window,
+        goal_cells: &[(usize, usize)],
+        agent: (usize, usize),
+        res: f64,
+    ) -> Result<(DistanceField, bool), PlanError> {
+        let margin = DEFAULT_STOP_MARGIN_M;
+        // What a fresh solve with `stop_at: agent` keeps: everything up to the agent's value
+        // plus the margin, or the whole field when the agent is unreachable.
+        let limit = |f: &DistanceField| {
+            let d = f.get(agent.0, agent.1);
+            if d.is_finite() {
+                d + margin as f32
+            } else {
+                f32::INFINITY
+            }
+        };
+        if self.params.reuse_field
+            && let Some(c) = &self.cache
+            && c.same_inputs(window, goal_cells, &self.traversible)
+            && let Some(f) = c.field.truncated(limit(&c.field))
+        {
+            return Ok((f, true));
+        }
+        let mut opts = FmmOptions {
+            stop_at: Some(agent),
+            window: Some(window),
+            stop_margin_m: margin,
+        };
+        if !self.params.reuse_field {
+            let f = self
+                .solver
+                .solve(&self.traversible, rows, cols, goal_cells, res, &opts)?;
+            return Ok((f, false));
+        }
+        opts.stop_margin_m = margin + self.params.reuse_slack_m.max(0.0);
+        let big = self
+            .solver
+            .solve(&self.traversible, rows, cols, goal_cells, res, &opts)?;
+        let Some(field) = big.truncated(limit(&big)) else {
+            // Float rounding made the front non-monotone (never seen): solve plainly.
+            self.cache = None;
+            opts.stop_margin_m = margin;
+            let f = self
+                .solver
+                .solve(&self.traversible, rows, cols, goal_cells, res, &opts)?;
+            return Ok((f, false));
+        };
+        match &mut self.cache {
+            Some(c) => {
+                c.field = big;
+                c.goal_cells.clear();
+                c.goal_cells.extend_from_slice(goal_cells);
+                c.traversible.clone_from(&self.traversible);
+            }
+            None => {
+                self.cache = Some(FieldCache {
+                    field: big,
+                    goal_cells: goal_cells.to_vec(),
+                    traversible: self.traversible.clone(),
+                })
+            }
+        }
+        Ok((field, false))
+    }
+
     /// Marks a patch ahead of the agent as blocked, wider with each consecutive collision.
-    fn mark_collision(&mut self, grid: &PlanGrid, pose: Pose2) {
+    fn mark_collision(&mut self, grid: &GridSpec, pose: Pose2) {
         let p = &self.params;
         let width = (p.collision_patch_width_m
             + p.collision_patch_growth_m * (self.consecutive_collisions.saturating_sub(1)) as f64)
@@ -550,7 +642,7 @@ impl Planner {
             for j in 0..=across {
                 let s = -0.5 * width + width * j as f64 / across as f64;
                 if let Some((r, c)) =
-                    grid.cell_of(pose.x + a * fx + s * lx, pose.y + a * fy + s * ly)
+                    grid.cell_at(pose.x + a * fx + s * lx, pose.y + a * fy + s * ly)
                 {
                     self.collision[r * grid.cols + c] = true;
                 }
@@ -565,7 +657,7 @@ impl Planner {
     fn pick_waypoint(
         &self,
         field: &DistanceField,
-        grid: &PlanGrid,
+        grid: &GridSpec,
         pose: Pose2,
         agent: (usize, usize),
     ) -> Option<(f64, f64)> {
@@ -576,7 +668,7 @@ impl Planner {
             let p = (pose.x + radius * gx, pose.y + radius * gy);
             // Only when it actually leads downhill (it may not at a ridge of the field).
             let downhill = grid
-                .cell_of(p.0, p.1)
+                .cell_at(p.0, p.1)
                 .is_some_and(|(r, c)| field.get(r, c) < field.get(agent.0, agent.1));
             if downhill && self.segment_traversible(grid, here, p) {
                 return Some(p);
@@ -608,19 +700,19 @@ impl Planner {
         best.map(|((r, c), _)| grid.centre(r, c))
     }
 
-    fn segment_traversible(&self, grid: &PlanGrid, from: (f64, f64), to: (f64, f64)) -> bool {
+    fn segment_traversible(&self, grid: &GridSpec, from: (f64, f64), to: (f64, f64)) -> bool {
         let len = (to.0 - from.0).hypot(to.1 - from.1);
         let steps = (len / (grid.resolution * 0.5)).ceil().max(1.0) as usize;
         (0..=steps).all(|i| {
             let t = i as f64 / steps as f64;
-            grid.cell_of(from.0 + t * (to.0 - from.0), from.1 + t * (to.1 - from.1))
+            grid.cell_at(from.0 + t * (to.0 - from.0), from.1 + t * (to.1 - from.1))
                 .is_some_and(|(r, c)| self.traversible[r * grid.cols + c])
         })
     }
 
     /// Queues turns toward the most open heading (the longest traversible straight run, the
     /// current heading excluded after a collision), then up to two forward steps.
-    fn start_escape(&mut self, grid: &PlanGrid, pose: Pose2) {
+    fn start_escape(&mut self, grid: &GridSpec, pose: Pose2) {
         let turn = self.params.turn_angle_deg.to_radians();
         let turns = ((std::f64::consts::TAU / turn).round() as usize).max(1);
         let step = self.params.forward_step_m;
@@ -760,25 +852,19 @@ mod tests {
 
     const RES: f64 = 0.05;
 
-    fn grid(rows: usize, cols: usize) -> PlanGrid {
-        PlanGrid {
-            rows,
-            cols,
-            resolution: RES,
-            origin_x: 0.0,
-            origin_y: 0.0,
-        }
+    fn grid(rows: usize, cols: usize) -> GridSpec {
+        GridSpec::new(RES, Point2::origin(), rows, cols).expect("valid grid")
     }
 
     /// The agent at a cell centre facing `yaw_deg`.
-    fn pose_at(g: &PlanGrid, (r, c): (usize, usize), yaw_deg: f64) -> Pose2 {
+    fn pose_at(g: &GridSpec, (r, c): (usize, usize), yaw_deg: f64) -> Pose2 {
         let (x, y) = g.centre(r, c);
         Pose2::new(x, y, yaw_deg.to_radians())
     }
 
     fn plan_once(
         obstacles: &[bool],
-        g: &PlanGrid,
+        g: &GridSpec,
         pose: Pose2,
         goal: (usize, usize),
         params: PlannerParams,
@@ -1040,7 +1126,7 @@ mod tests {
 
     /// Habitat-like point agent: forward 0.25 m unless the 0.18 m disc would touch an obstacle
     /// cell somewhere along the move (then it stays put); turns of 30°.
-    fn step(o: &[bool], g: &PlanGrid, pose: Pose2, action: Action) -> Pose2 {
+    fn step(o: &[bool], g: &GridSpec, pose: Pose2, action: Action) -> Pose2 {
         match action {
             Action::TurnLeft => Pose2::new(pose.x, pose.y, pose.yaw + 30f64.to_radians()),
             Action::TurnRight => Pose2::new(pose.x, pose.y, pose.yaw - 30f64.to_radians()),
@@ -1063,7 +1149,7 @@ mod tests {
         }
     }
 
-    fn disc_hits(o: &[bool], g: &PlanGrid, x: f64, y: f64) -> bool {
+    fn disc_hits(o: &[bool], g: &GridSpec, x: f64, y: f64) -> bool {
         let r = 0.18;
         let (c0, c1) = (
             ((x - r) / RES).floor() as isize,
@@ -1096,7 +1182,7 @@ mod tests {
     /// 50, 38, 77 and 36 steps on the four maps below; budgets are about twice that.)
     fn drive(
         o: &[bool],
-        g: &PlanGrid,
+        g: &GridSpec,
         start: Pose2,
         goal: (usize, usize),
         budget: usize,
@@ -1221,6 +1307,91 @@ mod tests {
             }
         );
         assert!(win.field.get(19, 50).is_infinite());
+    }
+
+    #[test]
+    fn reused_fields_give_exactly_the_fresh_plan() {
+        // Two planners in lockstep on the same inputs, one reusing fields, one always solving
+        // afresh: every plan must agree bit for bit while the map, goals and pose change.
+        let n = 120;
+        let g = grid(n, n);
+        let mut o = wall_with_door();
+        for (i, v) in room_walls(n).iter().enumerate() {
+            o[i] |= v;
+        }
+        let mut explored = vec![false; n * n];
+        for r in 5..115 {
+            for c in 5..70 {
+                explored[r * n + c] = true;
+            }
+        }
+        let fresh_params = PlannerParams {
+            reuse_field: false,
+            ..PlannerParams::default()
+        };
+        let mut cached = Planner::new(PlannerParams::default());
+        let mut fresh = Planner::new(fresh_params);
+        let mut pose = pose_at(&g, (20, 30), 0.0);
+        let mut goal = (100, 30);
+        let (mut reused, mut steps) = (0, 0);
+        for k in 0..90 {
+            if k == 25 {
+                // A new obstacle inside the window invalidates the cache.
+                for r in 30..34 {
+                    for c in 40..44 {
+                        o[r * n + c] = true;
+                    }
+                }
+            }
+            if k == 45 {
+                goal = (25, 100); // a new goal
+            }
+            if k == 60 {
+                // Exploring grows the window.
+                for r in 5..115 {
+                    for c in 70..110 {
+                        explored[r * n + c] = true;
+                    }
+                }
+            }
+            let e = (k % 2 == 0).then_some(&explored[..]);
+            let a = cached.plan(&o, e, &g, pose, &[goal]).expect("valid");
+            let b = fresh.plan(&o, e, &g, pose, &[goal]).expect("valid");
+            assert!(!b.reused_field);
+            assert_eq!(a.action, b.action, "step {k}");
+            assert_eq!(a.status, b.status, "step {k}");
+            assert_eq!(a.waypoint, b.waypoint, "step {k}");
+            assert_eq!(a.path, b.path, "step {k}");
+            assert_eq!(a.distance_m.to_bits(), b.distance_m.to_bits(), "step {k}");
+            assert_eq!(a.field.window(), b.field.window(), "step {k}");
+            assert_eq!(a.field.accepted(), b.field.accepted(), "step {k}");
+            assert!(
+                a.field
+                    .values()
+                    .iter()
+                    .zip(b.field.values())
+                    .all(|(x, y)| x.to_bits() == y.to_bits()),
+                "step {k}: fields differ"
+            );
+            reused += a.reused_field as usize;
+            steps += 1;
+            // Alternate between walking (the agent moves, usually toward the goal) and turning
+            // in place away from it (pose unchanged cell-wise: the cache should serve).
+            let action = if k % 3 == 2 {
+                Action::TurnLeft
+            } else {
+                a.action
+            };
+            pose = step(&o, &g, pose, action);
+        }
+        assert!(
+            reused >= 10,
+            "only {reused} of {steps} steps reused the field"
+        );
+        assert!(
+            reused < steps,
+            "every step reused: the invalidations never fired"
+        );
     }
 
     proptest! {
