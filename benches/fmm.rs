@@ -191,19 +191,20 @@ fn main() -> anyhow::Result<()> {
     };
     let sk: serde_json::Value = serde_json::from_slice(&output.stdout)?;
     println!(
-        "\n{:<24} {:>10} {:>10} {:>10} {:>12}",
-        "case", "ours ms", "skfmm o2", "skfmm o1", "o2/ours"
+        "\n{:<24} {:>10} {:>10} {:>10} {:>9} {:>9}",
+        "case", "ours ms", "skfmm o2", "skfmm o1", "o2/ours", "o1/ours"
     );
     for (case, ms) in cases.iter().zip(&ours) {
         let o2 = sk[&case.name]["order2_ms"].as_f64().unwrap_or(f64::NAN);
         let o1 = sk[&case.name]["order1_ms"].as_f64().unwrap_or(f64::NAN);
         println!(
-            "{:<24} {:>10.3} {:>10.3} {:>10.3} {:>11.1}x",
+            "{:<24} {:>10.3} {:>10.3} {:>10.3} {:>8.1}x {:>8.1}x",
             case.name,
             ms,
             o2,
             o1,
-            o2 / ms
+            o2 / ms,
+            o1 / ms
         );
     }
     Ok(())
