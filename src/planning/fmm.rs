@@ -15,8 +15,15 @@
 //! is an obstacle, which SemExp-style goal masks routinely contain; and (4) it would pull in
 //! `ndarray`. This solver is ~250 lines.
 //!
-//! Scheme: Dijkstra-like front propagation with a binary heap (lazy deletion; keys are the
-//! f32 bit patterns, which order like the values because they are non-negative); a cell's value
+//! Scheme: Dijkstra-like front propagation with lazy deletion; keys are `(f32 bits << 32) |
+//! cell` (non-negative f32 bit patterns order like the values). The queue is a Dial bucket
+//! queue (64 buckets per cell size, occupancy bitmap, a small binary heap for the current
+//! bucket) that pops in exactly the binary heap's order, so fields are bit-identical to the
+//! original binary-heap solver, which the tests keep as a reference (`fmm_reference.rs`).
+//! Measured here (2 shared cores, heavy load): the queue and the branch-free upwind are only
+//! ~0–10 % faster than the binary heap — the per-cell cost is the four upwind updates, not the
+//! queue. Accepted and blocked cells hold `-∞` as tentative value so one comparison rejects
+//! them; the window is padded by two cells so the hot loop has no bounds checks. A cell's value
 //! comes only from accepted 4-neighbours, using the standard two-direction upwind quadratic
 //! `(a + b + sqrt(2h² − (a − b)²)) / 2` when `|a − b| < h`, else `min(a, b) + h`. Goal cells
 //! start accepted at 0. Cells outside the grid (or the solve window) and non-traversible cells
@@ -948,8 +955,9 @@ mod tests {
         assert!(q.underflowed);
     }
 
-    /// Not a test: `cargo test --release --lib timing_vs_reference -- --ignored --nocapture`
-    /// prints interleaved timings of both solvers (so machine load hits both alike).
+    /// Timing aid (ignored by default), checking equality on a 480×480 grid as it goes:
+    /// `cargo test --release --lib timing_vs_reference -- --ignored --nocapture` prints
+    /// interleaved timings of both solvers (so machine load hits both alike).
     #[test]
     #[ignore]
     fn timing_vs_reference() {
@@ -997,6 +1005,13 @@ mod tests {
                     );
                 }
                 b.push(s.elapsed().as_secs_f64() * 1e3);
+            }
+            if std::env::var("FMM_ONLY").is_err() {
+                let (values, accepted) = reference
+                    .solve(&t, rows, cols, &goals, H, &opts)
+                    .expect("ok");
+                let f = ours.solve(&t, rows, cols, &goals, H, &opts).expect("ok");
+                assert_eq!((f.values(), f.accepted()), (&values[..], accepted));
             }
             a.sort_by(f64::total_cmp);
             b.sort_by(f64::total_cmp);
