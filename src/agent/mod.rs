@@ -13,12 +13,10 @@ use serde::Serialize;
 use crate::attributes::AttributeSet;
 use crate::config::{Config, DetectorKind, Method};
 use crate::geometry::Pose2;
-use crate::mapping::{Frontier, GridSpec, MapError, Maps, UpdateReport};
+use crate::mapping::{Frontier, MapError, Maps, UpdateReport};
 use crate::observation::{Action, Observation};
 use crate::perception::{PerceptionError, ScoreOutput, Scorer, scorer_from_config};
-use crate::planning::{
-    FmmOptions, FmmSolver, Plan, PlanError, PlanGrid, PlanStatus, Planner, Window,
-};
+use crate::planning::{FmmOptions, FmmSolver, Plan, PlanError, PlanStatus, Planner, Window};
 use crate::sim::env::FrameTruth;
 use crate::sim::scene::Category;
 
@@ -143,16 +141,6 @@ pub struct Agent {
 
 fn pass<'a>(privileged: bool, truth: Option<&'a FrameTruth<'a>>) -> Option<&'a FrameTruth<'a>> {
     if privileged { truth } else { None }
-}
-
-fn plan_grid(grid: &GridSpec) -> PlanGrid {
-    PlanGrid {
-        rows: grid.rows,
-        cols: grid.cols,
-        resolution: grid.resolution,
-        origin_x: grid.origin.x,
-        origin_y: grid.origin.y,
-    }
 }
 
 impl Agent {
@@ -367,7 +355,7 @@ impl Agent {
     }
 
     fn plan_to(&mut self, pose: Pose2, goals: &[(usize, usize)]) -> Result<Plan, AgentError> {
-        let grid = plan_grid(self.maps.grid());
+        let grid = *self.maps.grid();
         Ok(self.planner.plan(
             self.maps.obstacles(),
             Some(self.maps.explored()),

@@ -149,8 +149,19 @@ impl PrivilegedOracleScorer {
 }
 
 /// Patch `(row, col)` bounds at a level with `n × n` patches: `[r0, r1) × [c0, c1)`.
-pub fn patch_bounds(width: usize, height: usize, n: usize, row: usize, col: usize) -> (usize, usize, usize, usize) {
-    (row * height / n, (row + 1) * height / n, col * width / n, (col + 1) * width / n)
+pub fn patch_bounds(
+    width: usize,
+    height: usize,
+    n: usize,
+    row: usize,
+    col: usize,
+) -> (usize, usize, usize, usize) {
+    (
+        row * height / n,
+        (row + 1) * height / n,
+        col * width / n,
+        (col + 1) * width / n,
+    )
 }
 
 impl Scorer for PrivilegedOracleScorer {
@@ -262,7 +273,9 @@ mod tests {
         scene.add_primitive(
             id,
             PartKind::Backrest,
-            Shape::Box { half_extents: Vector3::new(0.1, 0.1, 0.1) },
+            Shape::Box {
+                half_extents: Vector3::new(0.1, 0.1, 0.1),
+            },
             Isometry3::identity(),
             Material::new(Texture::Wood, [0.5, 0.4, 0.3], 1),
         );
@@ -275,7 +288,11 @@ mod tests {
                 part[v * w + u] = PartKind::Backrest.id();
             }
         }
-        let truth = FrameTruth { instance_mask: &instance, part_mask: &part, scene: &scene };
+        let truth = FrameTruth {
+            instance_mask: &instance,
+            part_mask: &part,
+            scene: &scene,
+        };
         let obs = Observation {
             step: 0,
             rgb: vec![0; w * h * 3],
@@ -298,7 +315,10 @@ mod tests {
         // The seat channel sees nothing.
         assert!(out.image.channel(1).iter().all(|s| *s == 0.0));
         let pyramid = out.pyramid.unwrap();
-        assert_eq!(pyramid.iter().map(Vec::len).collect::<Vec<_>>(), vec![1, 4, 16]);
+        assert_eq!(
+            pyramid.iter().map(Vec::len).collect::<Vec<_>>(),
+            vec![1, 4, 16]
+        );
         // Max over levels instead of the average.
         let mut max = PrivilegedOracleScorer::new(3, true);
         max.set_attributes(&attrs).unwrap();
