@@ -159,6 +159,9 @@ pub struct PolicyConfig {
     /// Frontier policies first turn in place this many steps (12 × 30° = one full look around)
     /// so the first choice is made on a panorama rather than on one view.
     pub initial_turns: usize,
+    /// Goal dilation when heading for a frontier, metres (objects use the planner's
+    /// `goal_dilation_m`): small, so a frontier counts as reached only where one can see past it.
+    pub frontier_goal_dilation_m: f64,
 }
 
 impl Default for PolicyConfig {
@@ -170,6 +173,7 @@ impl Default for PolicyConfig {
             hysteresis: 0.2,
             random_forward: 0.6,
             initial_turns: 12,
+            frontier_goal_dilation_m: 0.1,
         }
     }
 }

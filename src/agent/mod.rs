@@ -240,12 +240,11 @@ impl Agent {
     ) -> Result<StepTrace, AgentError> {
         let t0 = Instant::now();
         let pose = observation.pose;
-        let forward = self.config.sim.forward_step;
+        // Blocked forward steps are remembered by the planner (its collision patches grow with
+        // repeats and are forgotten on recovery); marking them in the obstacle map as well would
+        // wall the agent in for good after a few bumps at a tight start.
         let collided = matches!(self.last, Some((p, Action::MoveForward))
             if (pose.position() - p.position()).norm() < self.config.planner.collision_threshold_m);
-        if collided && let Some((p, _)) = self.last {
-            self.maps.mark_collision(&p, forward);
-        }
 
         let scores = match self.scorer.as_mut() {
             Some(s) => Some(s.score(observation, pass(s.is_privileged(), truth))?),
@@ -354,14 +353,20 @@ impl Agent {
         cells
     }
 
-    fn plan_to(&mut self, pose: Pose2, goals: &[(usize, usize)]) -> Result<Plan, AgentError> {
+    fn plan_to(
+        &mut self,
+        pose: Pose2,
+        goals: &[(usize, usize)],
+        goal_dilation_m: f64,
+    ) -> Result<Plan, AgentError> {
         let grid = *self.maps.grid();
-        Ok(self.planner.plan(
+        Ok(self.planner.plan_with_dilation(
             self.maps.obstacles(),
             Some(self.maps.explored()),
             &grid,
             pose,
             goals,
+            goal_dilation_m,
         )?)
     }
 
@@ -379,7 +384,8 @@ impl Agent {
                 return Ok(());
             }
             let goals = self.cells_of(&self.target_points);
-            let plan = self.plan_to(pose, &goals)?;
+            let dilation = self.config.planner.goal_dilation_m;
+            let plan = self.plan_to(pose, &goals, dilation)?;
             trace.goal = self.target_points.first().copied();
             match plan.status {
                 PlanStatus::Reached => {
@@ -459,7 +465,8 @@ impl Agent {
             let f = &trace.frontiers[i].frontier;
             let goal = f.goal;
             let goals: Vec<(usize, usize)> = f.cells.iter().map(|c| (c.row, c.col)).collect();
-            let plan = self.plan_to(pose, &goals)?;
+            let dilation = self.config.policy.frontier_goal_dilation_m;
+            let plan = self.plan_to(pose, &goals, dilation)?;
             match plan.status {
                 PlanStatus::NoPath => {
                     self.blacklist.push(goal);
@@ -481,8 +488,15 @@ impl Agent {
             trace.plan = Some(plan);
             return Ok(());
         }
-        // Nothing left to explore: look around once more, then give up.
+        // No reachable frontier. First suspect our own memory: collision patches and given-up
+        // places can wall in an agent at a tight spot, so forget them once and look again.
         self.spins_without_frontier += 1;
+        if self.spins_without_frontier == 1 {
+            self.planner.reset();
+            self.blacklist.clear();
+            self.current_goal = None;
+        }
+        // Then look around once more, and give up only when nothing is left to explore.
         if self.spins_without_frontier > 12 {
             trace.mode = Mode::Stop;
             trace.action = Action::Stop;
@@ -506,6 +520,19 @@ impl Agent {
         } else {
             self.maps.obstacles().iter().map(|o| !o).collect()
         };
+        // The agent may stand inside the widened obstacles (it only needs its true radius of
+        // clearance): open the free cells it can reach in one step, as it did to get here.
+        let reach = (self.config.sim.forward_step / grid.resolution).ceil() as i64;
+        let obstacles = self.maps.obstacles();
+        for dr in -reach..=reach {
+            for dc in -reach..=reach {
+                let (r, c) = (agent.row as i64 + dr, agent.col as i64 + dc);
+                if dr * dr + dc * dc <= reach * reach && grid.contains_signed(r, c) {
+                    let i = grid.index(crate::mapping::Cell::new(r as usize, c as usize));
+                    traversible[i] |= !obstacles[i];
+                }
+            }
+        }
         traversible[grid.index(agent)] = true;
         let margin = (self.config.planner.window_margin_m / grid.resolution).ceil() as usize;
         let window = self.maps.explored_box().map(|b| {

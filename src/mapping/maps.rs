@@ -75,6 +75,11 @@ pub struct MapParams {
     pub collision_depth: f64,
     /// Keep every n-th projected point in the update report for visualisation (0 = none).
     pub trace_point_every: usize,
+    /// Floor within this radius of the agent counts as explored (metres; 0 = off). The camera
+    /// at 0.88 m with a 63° vertical view cannot see the floor nearer than ~1.4 m, nor anything
+    /// nearer than the 0.5 m minimum depth, so frontiers at the agent's feet would never
+    /// dissolve; the agent's own surroundings are known to it by having stood there.
+    pub visited_radius_m: f64,
 }
 
 impl Default for MapParams {
@@ -96,6 +101,7 @@ impl Default for MapParams {
             collision_width: 0.36,
             collision_depth: 0.15,
             trace_point_every: 0,
+            visited_radius_m: 0.5,
         }
     }
 }
@@ -464,8 +470,37 @@ impl Maps {
         }
 
         report.cells_scored = self.fuse_frame();
+        let visited = self.mark_explored_disc(obs.pose.position(), self.params.visited_radius_m);
+        report.newly_explored += visited;
         report.touched = touched;
         Ok(report)
+    }
+
+    /// Marks the cells whose centres lie within `radius` of `center` as explored; returns how
+    /// many were new. Obstacles are untouched (explored only ever grows).
+    pub fn mark_explored_disc(&mut self, center: Point2<f64>, radius: f64) -> usize {
+        if !(radius > 0.0 && center.x.is_finite() && center.y.is_finite()) {
+            return 0;
+        }
+        let g = self.grid;
+        let (lo_r, lo_c) = g.world_to_cell_signed(center - Vector2::new(radius, radius));
+        let (hi_r, hi_c) = g.world_to_cell_signed(center + Vector2::new(radius, radius));
+        let mut new = 0;
+        for r in lo_r.max(0)..=hi_r.min(g.rows as i64 - 1) {
+            for c in lo_c.max(0)..=hi_c.min(g.cols as i64 - 1) {
+                if (g.cell_center_signed(r, c) - center).norm() > radius {
+                    continue;
+                }
+                let cell = Cell::new(r as usize, c as usize);
+                let idx = g.index(cell);
+                if !self.explored[idx] {
+                    self.explored[idx] = true;
+                    CellBox::include_opt(&mut self.explored_box, cell);
+                    new += 1;
+                }
+            }
+        }
+        new
     }
 
     fn prepare_scores(&mut self, s: &ScoreImage, width: u32, height: u32) -> Result<(), MapError> {

@@ -364,6 +364,22 @@ impl Planner {
         pose: Pose2,
         goals: &[(usize, usize)],
     ) -> Result<Plan, PlanError> {
+        let dilation = self.params.goal_dilation_m;
+        self.plan_with_dilation(obstacles, explored, grid, pose, goals, dilation)
+    }
+
+    /// [`Planner::plan`] with this goal's own dilation radius (metres): an object seen on the
+    /// map needs the default 0.5 m to reach free space around it, while a frontier, which lies
+    /// in free space, wants little, or "reached" would fire before its far side can be seen.
+    pub fn plan_with_dilation(
+        &mut self,
+        obstacles: &[bool],
+        explored: Option<&[bool]>,
+        grid: &GridSpec,
+        pose: Pose2,
+        goals: &[(usize, usize)],
+        goal_dilation_m: f64,
+    ) -> Result<Plan, PlanError> {
         let (rows, cols, res) = (grid.rows, grid.cols, grid.resolution);
         let n = grid.len();
         if !(res.is_finite() && res > 0.0) {
@@ -442,7 +458,7 @@ impl Planner {
         // Goal set.
         self.goal_mask.clear();
         self.goal_mask.resize(n, false);
-        let goal_offsets = disk_offsets(self.params.goal_dilation_m / res);
+        let goal_offsets = disk_offsets(goal_dilation_m.max(0.0) / res);
         let mut goal_cells = Vec::new();
         for &g in goals {
             for &(dr, dc) in &goal_offsets {
