@@ -140,27 +140,51 @@ fn sim(cmd: SimCommand) -> Result<()> {
         SimCommand::Render(args) => render(&args),
         SimCommand::Episodes { split } => {
             let set = load_split(&split)?;
-            println!("{:<10} {:<18} {:<11} {:>9} {:>9}", "episode", "scene", "target", "geodesic", "euclid");
+            println!(
+                "{:<10} {:<18} {:<11} {:>9} {:>9}",
+                "episode", "scene", "target", "geodesic", "euclid"
+            );
             for e in &set.episodes {
                 println!(
                     "{:<10} {:<18} {:<11} {:>8.2}m {:>8.2}m",
-                    e.episode_id, e.scene_id, e.object_category, e.info.geodesic_distance, e.info.euclidean_distance
+                    e.episode_id,
+                    e.scene_id,
+                    e.object_category,
+                    e.info.geodesic_distance,
+                    e.info.euclidean_distance
                 );
             }
-            println!("{} episodes in {}", set.episodes.len(), split_path(&split)?.display());
+            println!(
+                "{} episodes in {}",
+                set.episodes.len(),
+                split_path(&split)?.display()
+            );
             Ok(())
         }
-        SimCommand::Map { split, episode, out } => {
+        SimCommand::Map {
+            split,
+            episode,
+            out,
+        } => {
             let set = load_split(&split)?;
             let episode = match episode {
                 Some(id) => set.episode(&id)?.clone(),
-                None => set.episodes.first().context("the split has no episodes")?.clone(),
+                None => set
+                    .episodes
+                    .first()
+                    .context("the split has no episodes")?
+                    .clone(),
             };
             let sim = Simulator::for_scene(&episode.scene_id, SimConfig::default())?;
             let truth = sim.privileged();
             let image = episode_map(truth.house(), truth.nav(), &set, &episode, 40.0);
             save(&image, &out)?;
-            println!("wrote {} (episode {}, target {})", out.display(), episode.episode_id, episode.object_category);
+            println!(
+                "wrote {} (episode {}, target {})",
+                out.display(),
+                episode.episode_id,
+                episode.object_category
+            );
             Ok(())
         }
         SimCommand::House { seed } => {
@@ -192,9 +216,16 @@ fn sim(cmd: SimCommand) -> Result<()> {
                 n += 1;
                 success += usize::from(m.success);
                 spl += m.spl;
-                println!("{:<10} success={} spl={:.3} steps={}", episode.episode_id, m.success, m.spl, m.steps);
+                println!(
+                    "{:<10} success={} spl={:.3} steps={}",
+                    episode.episode_id, m.success, m.spl, m.steps
+                );
             }
-            println!("SR {:.3}  SPL {:.3}  over {n} episodes", success as f64 / n as f64, spl / n as f64);
+            println!(
+                "SR {:.3}  SPL {:.3}  over {n} episodes",
+                success as f64 / n as f64,
+                spl / n as f64
+            );
             Ok(())
         }
     }
@@ -211,7 +242,9 @@ fn run_shortest_path(
         let action = agent.act(&sim.privileged());
         sim.step(action)?;
     }
-    sim.privileged().metrics().context("episode finished without metrics")
+    sim.privileged()
+        .metrics()
+        .context("episode finished without metrics")
 }
 
 fn render(args: &RenderArgs) -> Result<()> {
@@ -225,35 +258,63 @@ fn render(args: &RenderArgs) -> Result<()> {
                 .context("the house has no navigable floor")?;
             (p.x, p.y)
         }
-        _ => bail!("give both --x and --y, or neither for a navigable point drawn from the house seed"),
+        _ => bail!(
+            "give both --x and --y, or neither for a navigable point drawn from the house seed"
+        ),
     };
     let (lo, hi) = (house.scene.bounds_min, house.scene.bounds_max);
     if !(lo.x..=hi.x).contains(&x) || !(lo.y..=hi.y).contains(&y) {
         bail!(
             "pose ({x:.2}, {y:.2}) is outside house {}: its floor spans x {:.2}..{:.2}, y {:.2}..{:.2}",
-            args.house, lo.x, hi.x, lo.y, hi.y
+            args.house,
+            lo.x,
+            hi.x,
+            lo.y,
+            hi.y
         );
     }
     if !(args.width > 0 && args.height > 0 && args.hfov > 1.0 && args.hfov < 179.0) {
         bail!("image size must be positive and --hfov between 1 and 179 degrees");
     }
-    let config = SimConfig { width: args.width, height: args.height, hfov_deg: args.hfov, ..SimConfig::default() };
+    let config = SimConfig {
+        width: args.width,
+        height: args.height,
+        hfov_deg: args.hfov,
+        ..SimConfig::default()
+    };
     let pose = Pose2::new(x, y, args.yaw_deg.to_radians());
     let renderer = Renderer::new(&house.scene);
     let intrinsics = config.intrinsics();
     let mut frame = Frame::new(args.width, args.height);
-    renderer.render(&intrinsics, &camera_from_agent(&pose, config.camera_height, 0.0), config.depth_range(), &mut frame);
-    std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
+    renderer.render(
+        &intrinsics,
+        &camera_from_agent(&pose, config.camera_height, 0.0),
+        config.depth_range(),
+        &mut frame,
+    );
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("cannot create {}", args.out.display()))?;
     save(&frame.rgb_image(), &args.out.join("rgb.png"))?;
     save(&frame.depth_mm_image(), &args.out.join("depth.png"))?;
     save(&frame.instance_image(), &args.out.join("instance.png"))?;
     save(&frame.part_image(), &args.out.join("part.png"))?;
-    save(&frame.depth_colormap_image(), &args.out.join("depth_vis.png"))?;
-    save(&Frame::label_colormap_image(&frame.part, frame.width, frame.height), &args.out.join("part_vis.png"))?;
-    std::fs::write(args.out.join("intrinsics.json"), serde_json::to_string_pretty(&intrinsics)?)?;
+    save(
+        &frame.depth_colormap_image(),
+        &args.out.join("depth_vis.png"),
+    )?;
+    save(
+        &Frame::label_colormap_image(&frame.part, frame.width, frame.height),
+        &args.out.join("part_vis.png"),
+    )?;
+    std::fs::write(
+        args.out.join("intrinsics.json"),
+        serde_json::to_string_pretty(&intrinsics)?,
+    )?;
     println!(
         "house {} at ({x:.2}, {y:.2}) yaw {:.0}°: wrote rgb, depth (16-bit mm), instance, part PNGs and intrinsics.json to {}",
-        args.house, args.yaw_deg, args.out.display()
+        args.house,
+        args.yaw_deg,
+        args.out.display()
     );
     if !nav.is_navigable(pose.position()) {
         println!("note: the agent could not stand at this point (wall or furniture)");
@@ -267,29 +328,45 @@ fn demo(out: &std::path::Path) -> Result<()> {
     let mut sim = Simulator::for_scene(&episode.scene_id, SimConfig::default())?;
     let obs = sim.reset(&set, episode)?;
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
-    let rgb = image::RgbImage::from_raw(obs.intrinsics.width, obs.intrinsics.height, obs.rgb.clone())
-        .context("observation has the wrong size")?;
+    let rgb =
+        image::RgbImage::from_raw(obs.intrinsics.width, obs.intrinsics.height, obs.rgb.clone())
+            .context("observation has the wrong size")?;
     save(&rgb, &out.join("start_rgb.png"))?;
     {
         let truth = sim.privileged();
-        save(&episode_map(truth.house(), truth.nav(), &set, episode, 40.0), &out.join("map.png"))?;
+        save(
+            &episode_map(truth.house(), truth.nav(), &set, episode, 40.0),
+            &out.join("map.png"),
+        )?;
     }
     let agent = PrivilegedShortestPathAgent;
     while !sim.is_done() {
         let action = agent.act(&sim.privileged());
         sim.step(action)?;
     }
-    let m = sim.privileged().metrics().context("episode finished without metrics")?;
+    let m = sim
+        .privileged()
+        .metrics()
+        .context("episode finished without metrics")?;
     println!(
         "episode {} in house {}: find a {} ({:.2} m away)",
-        episode.episode_id, episode.scene_id, episode.object_category, episode.info.geodesic_distance
+        episode.episode_id,
+        episode.scene_id,
+        episode.object_category,
+        episode.info.geodesic_distance
     );
     println!(
         "privileged shortest-path agent: success={} SPL={:.3} steps={} path={:.2} m",
         m.success, m.spl, m.steps, m.path_length
     );
-    println!("wrote {}/start_rgb.png and {}/map.png", out.display(), out.display());
-    println!("(the GAMap agent and its Rerun recording arrive with the navigation and Rerun issues)");
+    println!(
+        "wrote {}/start_rgb.png and {}/map.png",
+        out.display(),
+        out.display()
+    );
+    println!(
+        "(the GAMap agent and its Rerun recording arrive with the navigation and Rerun issues)"
+    );
     Ok(())
 }
 
@@ -302,24 +379,41 @@ fn bench_render(house_seed: u64, frames: usize) -> Result<()> {
     let mut rng = SimRng::stream(house_seed, "bench-poses");
     let poses: Vec<Pose2> = (0..frames.max(1))
         .map(|_| {
-            let p = nav.sample_navigable(&mut rng).unwrap_or(house.scene.bounds_min);
+            let p = nav
+                .sample_navigable(&mut rng)
+                .unwrap_or(house.scene.bounds_min);
             Pose2::new(p.x, p.y, rng.range(-3.14159, 3.14159))
         })
         .collect();
     let mut frame = Frame::new(intrinsics.width, intrinsics.height);
     // Warm-up, then time.
     for pose in poses.iter().take(10) {
-        renderer.render(&intrinsics, &camera_from_agent(pose, config.camera_height, 0.0), config.depth_range(), &mut frame);
+        renderer.render(
+            &intrinsics,
+            &camera_from_agent(pose, config.camera_height, 0.0),
+            config.depth_range(),
+            &mut frame,
+        );
     }
     let t = Instant::now();
     for pose in &poses {
-        renderer.render(&intrinsics, &camera_from_agent(pose, config.camera_height, 0.0), config.depth_range(), &mut frame);
+        renderer.render(
+            &intrinsics,
+            &camera_from_agent(pose, config.camera_height, 0.0),
+            config.depth_range(),
+            &mut frame,
+        );
     }
     let secs = t.elapsed().as_secs_f64();
     println!(
         "render: house {house_seed} ({} primitives), {} frames {}x{} in {:.3} s on one thread: {:.1} frames/s ({:.2} ms/frame)",
-        house.scene.primitives.len(), poses.len(), intrinsics.width, intrinsics.height, secs,
-        poses.len() as f64 / secs, secs * 1000.0 / poses.len() as f64
+        house.scene.primitives.len(),
+        poses.len(),
+        intrinsics.width,
+        intrinsics.height,
+        secs,
+        poses.len() as f64 / secs,
+        secs * 1000.0 / poses.len() as f64
     );
     Ok(())
 }
@@ -330,6 +424,7 @@ where
     [P::Subpixel]: image::EncodableLayout,
     C: std::ops::Deref<Target = [P::Subpixel]>,
 {
-    image.save(path).with_context(|| format!("cannot write {}", path.display()))
+    image
+        .save(path)
+        .with_context(|| format!("cannot write {}", path.display()))
 }
-

@@ -79,10 +79,14 @@ impl SimConfig {
 #[derive(Debug, thiserror::Error)]
 pub enum SimError {
     /// The scene is not a gamap house.
-    #[error("scene '{0}' is not a built-in gamap house (expected gamap/house-<seed>); real HM3D scenes need habitat-sim")]
+    #[error(
+        "scene '{0}' is not a built-in gamap house (expected gamap/house-<seed>); real HM3D scenes need habitat-sim"
+    )]
     UnknownScene(String),
     /// A start pose the agent cannot stand on.
-    #[error("pose ({x:.2}, {y:.2}) is not a navigable floor position of house {seed}; pick a point inside a room, away from furniture")]
+    #[error(
+        "pose ({x:.2}, {y:.2}) is not a navigable floor position of house {seed}; pick a point inside a room, away from furniture"
+    )]
     NotNavigable {
         /// House seed.
         seed: u64,
@@ -98,7 +102,9 @@ pub enum SimError {
     #[error("episode '{0}' has no reachable view point in its house; regenerate the split")]
     Unreachable(String),
     /// `step` before `reset` or after the episode ended.
-    #[error("no episode is running: call reset first (an episode ends at STOP or after the step limit)")]
+    #[error(
+        "no episode is running: call reset first (an episode ends at STOP or after the step limit)"
+    )]
     NotRunning,
 }
 
@@ -170,8 +176,11 @@ impl Simulator {
         let start_distance = goal_field
             .distance(pose.position())
             .ok_or_else(|| SimError::Unreachable(episode.episode_id.clone()))?;
-        let tracker =
-            MetricTracker::new(pose.position(), start_distance, self.config.success_distance);
+        let tracker = MetricTracker::new(
+            pose.position(),
+            start_distance,
+            self.config.success_distance,
+        );
         let (obs, labels) = self.observe(pose, 0);
         self.active = Some(Active {
             episode_id: episode.episode_id.clone(),
@@ -208,8 +217,12 @@ impl Simulator {
                     pose.y = target.y;
                 }
             }
-            Action::TurnLeft => pose.yaw = wrap_angle(pose.yaw + config.turn_angle_deg.to_radians()),
-            Action::TurnRight => pose.yaw = wrap_angle(pose.yaw - config.turn_angle_deg.to_radians()),
+            Action::TurnLeft => {
+                pose.yaw = wrap_angle(pose.yaw + config.turn_angle_deg.to_radians())
+            }
+            Action::TurnRight => {
+                pose.yaw = wrap_angle(pose.yaw - config.turn_angle_deg.to_radians())
+            }
         }
         active.pose = pose;
         let distance = active
@@ -316,7 +329,11 @@ impl<'a> Privileged<'a> {
     /// DistanceToGoal); infinite if the agent stands off the navigable set.
     pub fn distance_to_goal(&self) -> Option<f64> {
         let a = self.sim.active.as_ref()?;
-        Some(a.goal_field.distance(a.pose.position()).unwrap_or(f64::INFINITY))
+        Some(
+            a.goal_field
+                .distance(a.pose.position())
+                .unwrap_or(f64::INFINITY),
+        )
     }
 
     /// The geodesic distance field to the goal view points.

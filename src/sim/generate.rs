@@ -7,8 +7,8 @@ use rayon::prelude::*;
 
 use crate::rng::SimRng;
 use crate::sim::episode::{
-    AgentState, Episode, EpisodeInfo, EpisodeSet, ObjectGoal, ViewPoint, goal_key,
-    house_scene_id, world_to_habitat, yaw_to_habitat_rotation,
+    AgentState, Episode, EpisodeInfo, EpisodeSet, ObjectGoal, ViewPoint, goal_key, house_scene_id,
+    world_to_habitat, yaw_to_habitat_rotation,
 };
 use crate::sim::house::{House, generate_house};
 use crate::sim::nav::{NavGrid, NavParams, ViewPointParams, view_points};
@@ -140,8 +140,10 @@ pub fn house_episodes(house: &House, nav: &NavGrid, count: usize, seed: u64) -> 
     let fields: BTreeMap<Category, _> = goals
         .iter()
         .map(|(c, list)| {
-            let points: Vec<Point2<f64>> =
-                list.iter().flat_map(ObjectGoal::view_points_world).collect();
+            let points: Vec<Point2<f64>> = list
+                .iter()
+                .flat_map(ObjectGoal::view_points_world)
+                .collect();
             (*c, nav.distance_field(&points))
         })
         .collect();
@@ -167,7 +169,10 @@ pub fn house_episodes(house: &House, nav: &NavGrid, count: usize, seed: u64) -> 
                 let c = crate::sim::episode::habitat_to_world(g.position);
                 (g.object_id, (c.xy() - start).norm())
             })
-            .fold((0, f64::INFINITY), |best, x| if x.1 < best.1 { x } else { best });
+            .fold(
+                (0, f64::INFINITY),
+                |best, x| if x.1 < best.1 { x } else { best },
+            );
         let episode_id = format!("{}-{}", house.seed, set.episodes.len());
         set.episodes.push(Episode {
             episode_id,

@@ -64,13 +64,34 @@ pub fn episode_map(
     }
     for v in set.view_points(episode) {
         let p = map.world_to_pixel(v);
-        disc(&mut img, p, (pixels_per_metre * 0.03).max(1.0), [230, 40, 200]);
+        disc(
+            &mut img,
+            p,
+            (pixels_per_metre * 0.03).max(1.0),
+            [230, 40, 200],
+        );
     }
     let start = episode.start_pose();
     let p = map.world_to_pixel(start.position());
     let tip = map.world_to_pixel(start.position() + start.forward() * 0.6);
-    line(&mut img, p, tip, (pixels_per_metre * 0.06).max(2.0), [20, 20, 20]);
-    disc(&mut img, p, (pixels_per_metre * 0.15).max(3.0), [255, 140, 0]);
-    disc(&mut img, p, (pixels_per_metre * 0.08).max(1.5), [20, 20, 20]);
+    line(
+        &mut img,
+        p,
+        tip,
+        (pixels_per_metre * 0.06).max(2.0),
+        [20, 20, 20],
+    );
+    disc(
+        &mut img,
+        p,
+        (pixels_per_metre * 0.15).max(3.0),
+        [255, 140, 0],
+    );
+    disc(
+        &mut img,
+        p,
+        (pixels_per_metre * 0.08).max(1.5),
+        [20, 20, 20],
+    );
     img
 }

@@ -322,51 +322,160 @@ impl Renderer {
         let (cx, cy) = (view.cx as f32, view.cy as f32);
         let inv_f = 1.0 / fx.min(fy);
         let w = view.width;
+        let dx = [rx[0] / fx, rx[1] / fx, rx[2] / fx];
         for y in 0..view.height {
             let yn = (y as f32 - cy) / fy;
-            // World ray direction at x = 0 and its per-pixel step (z-component 1 in camera).
+            // World ray direction at x = 0 (z-component 1 in camera); `dx` is its step.
             let d0 = [0, 1, 2].map(|i| rz[i] + ry[i] * yn - rx[i] * cx / fx);
-            let dx = [rx[0] / fx, rx[1] / fx, rx[2] / fx];
             let row = y * w..(y + 1) * w;
-            let tris = &frame.tri[row.clone()];
-            let depth = &mut frame.depth[row.clone()];
-            let inst = &mut frame.instance[row.clone()];
-            let part = &mut frame.part[row.clone()];
-            let rgb = &mut frame.rgb[3 * row.start..3 * row.end];
-            let pixels = tris
-                .iter()
-                .zip(depth.iter_mut())
-                .zip(inst.iter_mut().zip(part.iter_mut()))
-                .zip(rgb.chunks_exact_mut(3));
-            let mut xf = -1.0f32;
-            for (((t, dz), (inst, part)), rgb) in pixels {
-                xf += 1.0;
-                let Some(tri) = self.mesh.tris.get(*t as usize) else {
-                    continue; // NO_TRI
-                };
-                let z = 1.0 / *dz;
-                *dz = if z >= range.min && z <= range.max {
-                    z
-                } else {
-                    0.0
-                };
-                let ps = &self.shade[tri.prim as usize];
-                *inst = ps.instance;
-                *part = ps.part;
-                let d = [d0[0] + dx[0] * xf, d0[1] + dx[1] * xf, d0[2] + dx[2] * xf];
-                let p = [c[0] + z * d[0], c[1] + z * d[1], c[2] + z * d[2]];
-                let q = ps.to_local(p);
-                let (nl, nw) = if tri.smooth {
-                    let nl = normalize(ps.smooth_normal(q, tri.local_normal));
-                    (nl, ps.to_world(nl))
-                } else {
-                    (tri.local_normal, tri.normal32)
-                };
-                let surf = shade::texture(ps, q, nl, z * inv_f);
-                let v = normalize(d);
-                rgb.copy_from_slice(&shade::light(&self.lut, &surf, nw, v, z));
+            let rows = Rows {
+                tri: &frame.tri[row.clone()],
+                depth: &mut frame.depth[row.clone()],
+                inst: &mut frame.instance[row.clone()],
+                part: &mut frame.part[row.clone()],
+                rgb: &mut frame.rgb[3 * row.start..3 * row.end],
+            };
+            let ray = RowRay { c, d0, dx, inv_f };
+            self.shade_row(&ray, range, rows);
+        }
+    }
+
+    /// Shades one image row in runs of pixels that see the same triangle, so everything that
+    /// depends only on the triangle (material, frame, flat normal, key light) is set up once
+    /// per run rather than per pixel.
+    fn shade_row(&self, ray: &RowRay, range: DepthRange, rows: Rows<'_>) {
+        let Rows {
+            tri,
+            depth,
+            inst,
+            part,
+            rgb,
+        } = rows;
+        let w = tri.len();
+        let mut x0 = 0;
+        while x0 < w {
+            let t = tri[x0];
+            let mut x1 = x0 + 1;
+            while x1 < w && tri[x1] == t {
+                x1 += 1;
+            }
+            let run = x0..x1;
+            x0 = x1;
+            let Some(tr) = self.mesh.tris.get(t as usize) else {
+                continue; // NO_TRI: the cleared frame is already black and unlabelled.
+            };
+            let Some(ps) = self.shade.get(tr.prim as usize) else {
+                continue;
+            };
+            inst[run.clone()].fill(ps.instance);
+            part[run.clone()].fill(ps.part);
+            let rgb = &mut rgb[3 * run.start..3 * run.end];
+            let depth = &mut depth[run.clone()];
+            // Ray at the run's first pixel and its step, world and local frames.
+            let xs = run.start as f32;
+            let d = [0, 1, 2].map(|i| ray.d0[i] + ray.dx[i] * xs);
+            let ld = ps.rot_to_local(d);
+            let ldx = ps.rot_to_local(ray.dx);
+            let lc = ps.to_local(ray.c);
+            let run_shade = RunRay {
+                d,
+                dx: ray.dx,
+                ld,
+                ldx,
+                lc,
+                inv_f: ray.inv_f,
+            };
+            if tr.smooth {
+                shade_smooth_run(&self.lut, ps, tr, &run_shade, range, depth, rgb);
+            } else {
+                shade_flat_run(&self.lut, ps, tr, &run_shade, range, depth, rgb);
             }
         }
+    }
+}
+
+/// The world ray of one image row: camera centre, direction at x = 0 and per-pixel step.
+struct RowRay {
+    c: [f32; 3],
+    d0: [f32; 3],
+    dx: [f32; 3],
+    inv_f: f32,
+}
+
+/// One row of every frame buffer.
+struct Rows<'a> {
+    tri: &'a [u32],
+    depth: &'a mut [f32],
+    inst: &'a mut [u16],
+    part: &'a mut [u16],
+    rgb: &'a mut [u8],
+}
+
+/// The ray of a run's first pixel and its per-pixel step, in world and primitive-local frames
+/// (`lc` = camera centre in the local frame).
+struct RunRay {
+    d: [f32; 3],
+    dx: [f32; 3],
+    ld: [f32; 3],
+    ldx: [f32; 3],
+    lc: [f32; 3],
+    inv_f: f32,
+}
+
+/// Replaces 1/z by z-depth (0 outside the valid range) and returns z.
+#[inline(always)]
+fn take_depth(dz: &mut f32, range: DepthRange) -> f32 {
+    let z = 1.0 / *dz;
+    *dz = if z >= range.min && z <= range.max {
+        z
+    } else {
+        0.0
+    };
+    z
+}
+
+/// A run on a flat face: one normal, one texture projection, one key-light term.
+fn shade_flat_run(
+    lut: &SrgbLut,
+    ps: &PrimShade,
+    tr: &mesh::Tri,
+    ray: &RunRay,
+    range: DepthRange,
+    depth: &mut [f32],
+    rgb: &mut [u8],
+) {
+    let axes = shade::Axes::of(tr.local_normal);
+    let light = shade::FlatLight::new(tr.normal32, ray.d, ray.dx);
+    let mut xf = 0.0f32;
+    for (dz, px) in depth.iter_mut().zip(rgb.chunks_exact_mut(3)) {
+        let z = take_depth(dz, range);
+        let q = [0, 1, 2].map(|i| ray.lc[i] + z * (ray.ld[i] + ray.ldx[i] * xf));
+        let surf = shade::texture(ps, q, axes, z * ray.inv_f);
+        px.copy_from_slice(&light.shade(lut, &surf, xf, z));
+        xf += 1.0;
+    }
+}
+
+/// A run on a curved surface: analytic normal per pixel.
+fn shade_smooth_run(
+    lut: &SrgbLut,
+    ps: &PrimShade,
+    tr: &mesh::Tri,
+    ray: &RunRay,
+    range: DepthRange,
+    depth: &mut [f32],
+    rgb: &mut [u8],
+) {
+    let mut xf = 0.0f32;
+    for (dz, px) in depth.iter_mut().zip(rgb.chunks_exact_mut(3)) {
+        let z = take_depth(dz, range);
+        let q = [0, 1, 2].map(|i| ray.lc[i] + z * (ray.ld[i] + ray.ldx[i] * xf));
+        let nl = normalize(ps.smooth_normal(q, tr.local_normal));
+        let nw = ps.to_world(nl);
+        let surf = shade::texture(ps, q, shade::Axes::of(nl), z * ray.inv_f);
+        let d = [0, 1, 2].map(|i| ray.d[i] + ray.dx[i] * xf);
+        px.copy_from_slice(&shade::light(lut, &surf, nw, normalize(d), z));
+        xf += 1.0;
     }
 }
 

@@ -170,6 +170,17 @@ impl PrimShade {
         ]
     }
 
+    /// Local-from-world applied to a vector.
+    #[inline]
+    pub(super) fn rot_to_local(&self, d: [f32; 3]) -> [f32; 3] {
+        let r = &self.rot_lw;
+        [
+            r[0][0] * d[0] + r[0][1] * d[1] + r[0][2] * d[2],
+            r[1][0] * d[0] + r[1][1] * d[1] + r[1][2] * d[2],
+            r[2][0] * d[0] + r[2][1] * d[1] + r[2][2] * d[2],
+        ]
+    }
+
     /// Analytic outward normal (unnormalised) of the curved surface at local point `q`.
     #[inline]
     pub(super) fn smooth_normal(&self, q: [f32; 3], flat: [f32; 3]) -> [f32; 3] {
@@ -321,23 +332,47 @@ pub(super) struct Surface {
     pub sharp: u8,
 }
 
-/// Evaluates the primitive's texture at local point `q` with local normal `n`.
+/// Box/triplanar mapping: the local axis closest to the normal, and the two in-plane axes
+/// the texture is projected onto.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct Axes {
+    axis: usize,
+    ia: usize,
+    ib: usize,
+}
+
+impl Axes {
+    /// Axes for local normal `n`.
+    #[inline]
+    pub(super) fn of(n: [f32; 3]) -> Axes {
+        let (an, bn, cn) = (n[0].abs(), n[1].abs(), n[2].abs());
+        if an >= bn && an >= cn {
+            Axes {
+                axis: 0,
+                ia: 1,
+                ib: 2,
+            }
+        } else if bn >= cn {
+            Axes {
+                axis: 1,
+                ia: 0,
+                ib: 2,
+            }
+        } else {
+            Axes {
+                axis: 2,
+                ia: 0,
+                ib: 1,
+            }
+        }
+    }
+}
+
+/// Evaluates the primitive's texture at local point `q`, projected along `axes`.
 /// `footprint` is the approximate pixel size in metres at this depth.
-pub(super) fn texture(ps: &PrimShade, q: [f32; 3], n: [f32; 3], footprint: f32) -> Surface {
-    // Box/triplanar mapping: project onto the plane orthogonal to the dominant normal axis.
-    let (an, bn, cn) = (n[0].abs(), n[1].abs(), n[2].abs());
-    let axis = if an >= bn && an >= cn {
-        0
-    } else if bn >= cn {
-        1
-    } else {
-        2
-    };
-    let (ia, ib) = match axis {
-        0 => (1, 2),
-        1 => (0, 2),
-        _ => (0, 1),
-    };
+#[inline(always)]
+pub(super) fn texture(ps: &PrimShade, q: [f32; 3], axes: Axes, footprint: f32) -> Surface {
+    let Axes { axis, ia, ib } = axes;
     let (s, t) = (q[ia], q[ib]);
     let seed = ps.seed.wrapping_mul(0x9E37_79B9).wrapping_add(axis as u32);
     let col = ps.color;
@@ -551,34 +586,102 @@ const SKY: [f32; 3] = [0.40, 0.41, 0.43];
 const GROUND: [f32; 3] = [0.24, 0.22, 0.20];
 const HEADLIGHT: f32 = 0.22;
 
-/// Lights a surface and writes the sRGB pixel.
-/// `n` = unit world normal, `view` = unit direction from camera to the point, `z` = depth.
-#[inline]
-pub(super) fn light(lut: &SrgbLut, surf: &Surface, n: [f32; 3], view: [f32; 3], z: f32) -> [u8; 3] {
+/// Ambient plus key-light diffuse per channel for world normal `n`.
+#[inline(always)]
+fn ambient_key(n: [f32; 3]) -> [f32; 3] {
     let ndl = (n[0] * KEY[0] + n[1] * KEY[1] + n[2] * KEY[2]).max(0.0);
     let hemi = 0.5 + 0.5 * n[2];
-    let ndv = -(n[0] * view[0] + n[1] * view[1] + n[2] * view[2]);
-    let head = HEADLIGHT * ndv.max(0.0);
-    let diffuse = KEY_POWER * ndl + head;
-    // Blinn–Phong highlight of the key light.
-    let h = [KEY[0] - view[0], KEY[1] - view[1], KEY[2] - view[2]];
-    let hl = (h[0] * h[0] + h[1] * h[1] + h[2] * h[2]).max(1e-12);
-    let spec = if surf.spec > 0.0 {
-        let s = ((n[0] * h[0] + n[1] * h[1] + n[2] * h[2]).max(0.0)) / hl.sqrt();
+    [0, 1, 2].map(|c| GROUND[c] + (SKY[c] - GROUND[c]) * hemi + KEY_POWER * ndl)
+}
+
+/// Blinn–Phong highlight of the key light from `n·h` (h unnormalised) and `|h|²`, plus a
+/// soft view-facing sheen.
+#[inline(always)]
+fn specular(surf: &Surface, nh: f32, hl2: f32, ndv: f32) -> f32 {
+    if surf.spec > 0.0 {
+        let s = nh.max(0.0) / hl2.max(1e-12).sqrt();
         // Schlick's rational stand-in for s^e: one division instead of a power.
         let e = f32::from(1u16 << surf.sharp);
         let v = ndv.max(0.0);
         surf.spec * (s / (e - e * s + s) + 0.3 * v / (8.0 - 8.0 * v + v))
     } else {
         0.0
-    };
-    // Gentle fall-off with distance, like light from ceiling fixtures in one room.
-    let fall = 1.0 / (1.0 + 0.015 * z * z);
-    let mut out = [0u8; 3];
-    for c in 0..3 {
-        let amb = GROUND[c] + (SKY[c] - GROUND[c]) * hemi;
-        let v = (surf.albedo[c] * (amb + diffuse) + spec) * fall * 1.08;
-        out[c] = lut.get(v);
     }
-    out
+}
+
+/// Combines the light terms into the sRGB pixel.
+#[inline(always)]
+fn finish(
+    lut: &SrgbLut,
+    surf: &Surface,
+    amb_key: [f32; 3],
+    head: f32,
+    spec: f32,
+    z: f32,
+) -> [u8; 3] {
+    // Gentle fall-off with distance, like light from ceiling fixtures in one room.
+    let fall = 1.08 / (1.0 + 0.015 * z * z);
+    [0, 1, 2].map(|c| lut.get((surf.albedo[c] * (amb_key[c] + head) + spec) * fall))
+}
+
+/// Lights a surface and writes the sRGB pixel.
+/// `n` = unit world normal, `view` = unit direction from camera to the point, `z` = depth.
+#[inline]
+pub(super) fn light(lut: &SrgbLut, surf: &Surface, n: [f32; 3], view: [f32; 3], z: f32) -> [u8; 3] {
+    let ndv = -(n[0] * view[0] + n[1] * view[1] + n[2] * view[2]);
+    let head = HEADLIGHT * ndv.max(0.0);
+    let h = [KEY[0] - view[0], KEY[1] - view[1], KEY[2] - view[2]];
+    let hl2 = h[0] * h[0] + h[1] * h[1] + h[2] * h[2];
+    let nh = n[0] * h[0] + n[1] * h[1] + n[2] * h[2];
+    finish(
+        lut,
+        surf,
+        ambient_key(n),
+        head,
+        specular(surf, nh, hl2, ndv),
+        z,
+    )
+}
+
+/// Lighting of a flat face along one pixel run: the ray is `d + dx·x` (not unit), so every
+/// dot product with it is linear in x and its squared length quadratic; only the view
+/// normalisation and the highlight stay per pixel.
+pub(super) struct FlatLight {
+    amb_key: [f32; 3],
+    nk: f32,
+    nd: [f32; 2],
+    kd: [f32; 2],
+    dd: [f32; 3],
+}
+
+#[inline(always)]
+fn dot(a: [f32; 3], b: [f32; 3]) -> f32 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+impl FlatLight {
+    /// Set-up for unit world normal `n` and the run's ray `d` at x = 0 with step `dx`.
+    #[inline]
+    pub(super) fn new(n: [f32; 3], d: [f32; 3], dx: [f32; 3]) -> FlatLight {
+        FlatLight {
+            amb_key: ambient_key(n),
+            nk: dot(n, KEY),
+            nd: [dot(n, d), dot(n, dx)],
+            kd: [dot(KEY, d), dot(KEY, dx)],
+            dd: [dot(d, d), 2.0 * dot(d, dx), dot(dx, dx)],
+        }
+    }
+
+    /// The pixel `x` steps into the run, at depth `z`.
+    #[inline(always)]
+    pub(super) fn shade(&self, lut: &SrgbLut, surf: &Surface, x: f32, z: f32) -> [u8; 3] {
+        let len2 = self.dd[0] + x * (self.dd[1] + x * self.dd[2]);
+        let il = 1.0 / len2.max(1e-20).sqrt();
+        let ndv = -(self.nd[0] + self.nd[1] * x) * il;
+        let head = HEADLIGHT * ndv.max(0.0);
+        // h = KEY − view with |KEY| = |view| = 1: |h|² = 2 − 2 KEY·view, n·h = n·KEY + ndv.
+        let kv = (self.kd[0] + self.kd[1] * x) * il;
+        let spec = specular(surf, self.nk + ndv, 2.0 - 2.0 * kv, ndv);
+        finish(lut, surf, self.amb_key, head, spec, z)
+    }
 }
