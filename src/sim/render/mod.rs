@@ -255,13 +255,17 @@ impl Renderer {
         if frame.width != intrinsics.width || frame.height != intrinsics.height {
             frame.resize(intrinsics.width, intrinsics.height);
         }
-        frame.clear();
         let Some(view) = self.view(intrinsics, world_from_camera) else {
+            frame.clear();
             return;
         };
         if frame.tri.is_empty() {
             return;
         }
+        // Only the raster pass's inputs need clearing: the shading pass writes every pixel of
+        // the colour and label buffers.
+        frame.depth.fill(0.0);
+        frame.tri.fill(NO_TRI);
         // The depth buffer holds 1/z during rasterization (0 = nothing yet).
         raster::rasterize(
             &self.mesh,
@@ -361,10 +365,16 @@ impl Renderer {
             }
             let run = x0..x1;
             x0 = x1;
-            let Some(tr) = self.mesh.tris.get(t as usize) else {
-                continue; // NO_TRI: the cleared frame is already black and unlabelled.
-            };
-            let Some(ps) = self.shade.get(tr.prim as usize) else {
+            let found = self
+                .mesh
+                .tris
+                .get(t as usize)
+                .and_then(|tr| Some((tr, self.shade.get(tr.prim as usize)?)));
+            let Some((tr, ps)) = found else {
+                // NO_TRI: black and unlabelled (depth is already 0).
+                inst[run.clone()].fill(0);
+                part[run.clone()].fill(0);
+                rgb[3 * run.start..3 * run.end].fill(0);
                 continue;
             };
             inst[run.clone()].fill(ps.instance);
@@ -422,6 +432,17 @@ struct RunRay {
     inv_f: f32,
 }
 
+/// Local point of the pixel `xf` steps into the run at depth `z`.
+#[inline(always)]
+fn local_point(ray: &RunRay, z: f32, xf: f32) -> [f32; 3] {
+    let (c, d, s) = (&ray.lc, &ray.ld, &ray.ldx);
+    [
+        c[0] + z * (d[0] + s[0] * xf),
+        c[1] + z * (d[1] + s[1] * xf),
+        c[2] + z * (d[2] + s[2] * xf),
+    ]
+}
+
 /// Replaces 1/z by z-depth (0 outside the valid range) and returns z.
 #[inline(always)]
 fn take_depth(dz: &mut f32, range: DepthRange) -> f32 {
@@ -449,7 +470,7 @@ fn shade_flat_run(
     let mut xf = 0.0f32;
     for (dz, px) in depth.iter_mut().zip(rgb.chunks_exact_mut(3)) {
         let z = take_depth(dz, range);
-        let q = [0, 1, 2].map(|i| ray.lc[i] + z * (ray.ld[i] + ray.ldx[i] * xf));
+        let q = local_point(ray, z, xf);
         let surf = shade::texture(ps, q, axes, z * ray.inv_f);
         px.copy_from_slice(&light.shade(lut, &surf, xf, z));
         xf += 1.0;
@@ -469,11 +490,15 @@ fn shade_smooth_run(
     let mut xf = 0.0f32;
     for (dz, px) in depth.iter_mut().zip(rgb.chunks_exact_mut(3)) {
         let z = take_depth(dz, range);
-        let q = [0, 1, 2].map(|i| ray.lc[i] + z * (ray.ld[i] + ray.ldx[i] * xf));
+        let q = local_point(ray, z, xf);
         let nl = normalize(ps.smooth_normal(q, tr.local_normal));
         let nw = ps.to_world(nl);
         let surf = shade::texture(ps, q, shade::Axes::of(nl), z * ray.inv_f);
-        let d = [0, 1, 2].map(|i| ray.d[i] + ray.dx[i] * xf);
+        let d = [
+            ray.d[0] + ray.dx[0] * xf,
+            ray.d[1] + ray.dx[1] * xf,
+            ray.d[2] + ray.dx[2] * xf,
+        ];
         px.copy_from_slice(&shade::light(lut, &surf, nw, normalize(d), z));
         xf += 1.0;
     }

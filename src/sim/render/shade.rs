@@ -266,23 +266,47 @@ const fn build_noise_table() -> [u8; 65536] {
 /// its own offset, and the 256-cell period is metres to tens of metres at the frequencies used.
 static NOISE_TABLE: [u8; 65536] = build_noise_table();
 
+/// `round(x · 256)` as a wrapping integer: 8 fractional bits of fixed point in two float
+/// operations. Exact for |x| < 2¹⁴; larger inputs give a meaningless value, never a panic.
+#[inline(always)]
+fn fixed8(x: f32) -> i32 {
+    (x * 256.0 + MAGIC).to_bits().wrapping_sub(MAGIC.to_bits()) as i32
+}
+
+const fn build_smooth_table() -> [i32; 256] {
+    let mut t = [0i32; 256];
+    let mut i = 0;
+    while i < 256 {
+        // smoothstep(i / 256) · 256, rounded; integer arithmetic keeps this a const fn.
+        let x = i as i64;
+        t[i] = ((x * x * (3 * 256 - 2 * x) + (1 << 15)) >> 16) as i32;
+        i += 1;
+    }
+    t
+}
+
+/// Smoothstep of the 8-bit cell fraction, in 1/256 steps (sub-millimetre even for the
+/// finest pattern).
+static SMOOTH: [i32; 256] = build_smooth_table();
+
 /// 2-D value noise in [0, 1] with smoothstep interpolation (cheap and good enough for mottling).
-#[inline]
+/// Interpolates in fixed point: no float floor, no per-corner int-to-float conversions.
+#[inline(always)]
 fn noise(x: f32, y: f32, seed: u32) -> f32 {
     let h = seed.wrapping_mul(0x9E37_79B9);
-    let ((ix, fx), (iy, fy)) = (floor_i(x), floor_i(y));
-    let ix = ix.wrapping_add(h >> 24);
-    let iy = iy.wrapping_add(h >> 16);
-    let (tx, ty) = (x - fx, y - fy);
-    let (sx, sy) = (tx * tx * (3.0 - 2.0 * tx), ty * ty * (3.0 - 2.0 * ty));
-    let at = |i: u32, j: u32| f32::from(NOISE_TABLE[((j & 255) << 8 | (i & 255)) as usize]);
+    let (xi, yi) = (fixed8(x), fixed8(y));
+    let ix = ((xi >> 8) as u32).wrapping_add(h >> 24);
+    let iy = ((yi >> 8) as u32).wrapping_add(h >> 16);
+    let sx = SMOOTH[(xi & 255) as usize];
+    let sy = SMOOTH[(yi & 255) as usize];
+    let at = |i: u32, j: u32| i32::from(NOISE_TABLE[((j & 255) << 8 | (i & 255)) as usize]);
     let a = at(ix, iy);
     let b = at(ix.wrapping_add(1), iy);
     let c = at(ix, iy.wrapping_add(1));
     let d = at(ix.wrapping_add(1), iy.wrapping_add(1));
-    let top = a + (b - a) * sx;
-    let bot = c + (d - c) * sx;
-    (top + (bot - top) * sy) * (1.0 / 255.0)
+    let top = (a << 8) + (b - a) * sx;
+    let bot = (c << 8) + (d - c) * sx;
+    ((top << 8) + (bot - top) * sy) as f32 * (1.0 / (255.0 * 65536.0))
 }
 
 /// Two octaves of value noise.
@@ -621,7 +645,13 @@ fn finish(
 ) -> [u8; 3] {
     // Gentle fall-off with distance, like light from ceiling fixtures in one room.
     let fall = 1.08 / (1.0 + 0.015 * z * z);
-    [0, 1, 2].map(|c| lut.get((surf.albedo[c] * (amb_key[c] + head) + spec) * fall))
+    // Written out: `array::map` here is not inlined and costs dozens of instructions a pixel.
+    let a = &surf.albedo;
+    [
+        lut.get((a[0] * (amb_key[0] + head) + spec) * fall),
+        lut.get((a[1] * (amb_key[1] + head) + spec) * fall),
+        lut.get((a[2] * (amb_key[2] + head) + spec) * fall),
+    ]
 }
 
 /// Lights a surface and writes the sRGB pixel.
