@@ -21,7 +21,7 @@ use image::{ImageBuffer, Luma, RgbImage};
 use nalgebra::{Isometry3, Point3};
 
 use crate::geometry::Intrinsics;
-use crate::sim::scene::Scene;
+use crate::sim::scene::{Scene, Texture};
 
 use mesh::Mesh;
 use raster::{CamVert, NO_TRI, View};
@@ -455,6 +455,29 @@ fn take_depth(dz: &mut f32, range: DepthRange) -> f32 {
     z
 }
 
+/// Calls `$run` with the primitive's texture as a constant, so each pattern gets its own
+/// specialised pixel loop (no per-pixel dispatch, constant specular terms).
+macro_rules! per_texture {
+    ($tex:expr, $run:ident ( $($arg:expr),* )) => {
+        match $tex {
+            Texture::Plain => $run($($arg,)* Texture::Plain),
+            Texture::Paint => $run($($arg,)* Texture::Paint),
+            Texture::Wood => $run($($arg,)* Texture::Wood),
+            Texture::Fabric => $run($($arg,)* Texture::Fabric),
+            Texture::Leather => $run($($arg,)* Texture::Leather),
+            Texture::Tiles => $run($($arg,)* Texture::Tiles),
+            Texture::Planks => $run($($arg,)* Texture::Planks),
+            Texture::Carpet => $run($($arg,)* Texture::Carpet),
+            Texture::Ceramic => $run($($arg,)* Texture::Ceramic),
+            Texture::Metal => $run($($arg,)* Texture::Metal),
+            Texture::Plastic => $run($($arg,)* Texture::Plastic),
+            Texture::Screen => $run($($arg,)* Texture::Screen),
+            Texture::Leaf => $run($($arg,)* Texture::Leaf),
+            Texture::Soil => $run($($arg,)* Texture::Soil),
+        }
+    };
+}
+
 /// A run on a flat face: one normal, one texture projection, one key-light term.
 fn shade_flat_run(
     lut: &SrgbLut,
@@ -465,13 +488,28 @@ fn shade_flat_run(
     depth: &mut [f32],
     rgb: &mut [u8],
 ) {
+    per_texture!(ps.texture, flat_loop(lut, ps, tr, ray, range, depth, rgb));
+}
+
+#[inline(always)]
+#[allow(clippy::too_many_arguments)] // the run's buffers plus the constant texture
+fn flat_loop(
+    lut: &SrgbLut,
+    ps: &PrimShade,
+    tr: &mesh::Tri,
+    ray: &RunRay,
+    range: DepthRange,
+    depth: &mut [f32],
+    rgb: &mut [u8],
+    tex: Texture,
+) {
     let axes = shade::Axes::of(tr.local_normal);
     let light = shade::FlatLight::new(tr.normal32, ray.d, ray.dx);
     let mut xf = 0.0f32;
     for (dz, px) in depth.iter_mut().zip(rgb.chunks_exact_mut(3)) {
         let z = take_depth(dz, range);
         let q = local_point(ray, z, xf);
-        let surf = shade::texture(ps, q, axes, z * ray.inv_f);
+        let surf = shade::texture(ps, tex, q, axes, z * ray.inv_f);
         px.copy_from_slice(&light.shade(lut, &surf, xf, z));
         xf += 1.0;
     }
@@ -493,7 +531,7 @@ fn shade_smooth_run(
         let q = local_point(ray, z, xf);
         let nl = normalize(ps.smooth_normal(q, tr.local_normal));
         let nw = ps.to_world(nl);
-        let surf = shade::texture(ps, q, shade::Axes::of(nl), z * ray.inv_f);
+        let surf = shade::texture(ps, ps.texture, q, shade::Axes::of(nl), z * ray.inv_f);
         let d = [
             ray.d[0] + ray.dx[0] * xf,
             ray.d[1] + ray.dx[1] * xf,

@@ -395,7 +395,15 @@ impl Axes {
 /// Evaluates the primitive's texture at local point `q`, projected along `axes`.
 /// `footprint` is the approximate pixel size in metres at this depth.
 #[inline(always)]
-pub(super) fn texture(ps: &PrimShade, q: [f32; 3], axes: Axes, footprint: f32) -> Surface {
+/// `texture` is normally `ps.texture`; passing it separately lets a caller that matches on it
+/// once per run get one specialised copy of its pixel loop per pattern.
+pub(super) fn texture(
+    ps: &PrimShade,
+    texture: Texture,
+    q: [f32; 3],
+    axes: Axes,
+    footprint: f32,
+) -> Surface {
     let Axes { axis, ia, ib } = axes;
     let (s, t) = (q[ia], q[ib]);
     let seed = ps.seed.wrapping_mul(0x9E37_79B9).wrapping_add(axis as u32);
@@ -407,7 +415,7 @@ pub(super) fn texture(ps: &PrimShade, q: [f32; 3], axes: Axes, footprint: f32) -
         spec,
         sharp,
     };
-    match ps.texture {
+    match texture {
         Texture::Plain => plain(0.03, 3, 0.08),
         Texture::Plastic => plain(0.12, 4, 0.05),
         Texture::Paint => {
