@@ -422,7 +422,7 @@ pub(super) fn texture(
             // Broad mottling plus a fine plaster grain (two lookups: walls cover most pixels).
             let m = noise(s * 2.2, t * 2.2, seed);
             let fine = noise(s * 40.0, t * 40.0, seed ^ 77) - 0.5;
-            let f = 0.9 + 0.17 * m + 0.06 * fine * lod(1.0 / 40.0, footprint);
+            let f = 0.88 + 0.22 * m + 0.06 * fine * lod(1.0 / 40.0, footprint);
             Surface {
                 albedo: scale3(col, f),
                 spec: 0.02,
@@ -615,7 +615,7 @@ pub(super) fn texture(
 const KEY: [f32; 3] = [0.338_3, 0.225_5, 0.913_6];
 const KEY_POWER: f32 = 0.62;
 const SKY: [f32; 3] = [0.40, 0.41, 0.43];
-const GROUND: [f32; 3] = [0.24, 0.22, 0.20];
+const GROUND: [f32; 3] = [0.31, 0.295, 0.28];
 const HEADLIGHT: f32 = 0.22;
 
 /// Ambient plus key-light diffuse per channel for world normal `n`.
