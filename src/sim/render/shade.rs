@@ -299,11 +299,13 @@ fn noise(x: f32, y: f32, seed: u32) -> f32 {
     let iy = ((yi >> 8) as u32).wrapping_add(h >> 16);
     let sx = SMOOTH[(xi & 255) as usize];
     let sy = SMOOTH[(yi & 255) as usize];
-    let at = |i: u32, j: u32| i32::from(NOISE_TABLE[((j & 255) << 8 | (i & 255)) as usize]);
-    let a = at(ix, iy);
-    let b = at(ix.wrapping_add(1), iy);
-    let c = at(ix, iy.wrapping_add(1));
-    let d = at(ix.wrapping_add(1), iy.wrapping_add(1));
+    let (c0, c1) = (ix & 255, ix.wrapping_add(1) & 255);
+    let (r0, r1) = ((iy & 255) << 8, (iy.wrapping_add(1) & 255) << 8);
+    let at = |k: u32| i32::from(NOISE_TABLE[(k & 0xFFFF) as usize]);
+    let a = at(r0 | c0);
+    let b = at(r0 | c1);
+    let c = at(r1 | c0);
+    let d = at(r1 | c1);
     let top = (a << 8) + (b - a) * sx;
     let bot = (c << 8) + (d - c) * sx;
     ((top << 8) + (bot - top) * sy) as f32 * (1.0 / (255.0 * 65536.0))
