@@ -488,7 +488,66 @@ fn shade_flat_run(
     depth: &mut [f32],
     rgb: &mut [u8],
 ) {
-    per_texture!(ps.texture, flat_loop(lut, ps, tr, ray, range, depth, rgb));
+    if ps.texture == Texture::Paint {
+        // Walls and ceilings: most pixels of a frame.
+        paint_loop(lut, ps, tr, ray, range, depth, rgb);
+    } else {
+        per_texture!(ps.texture, flat_loop(lut, ps, tr, ray, range, depth, rgb));
+    }
+}
+
+/// Pixels between two evaluations of the broad paint mottling (linearly interpolated).
+const PAINT_STEP: usize = 8;
+
+/// [`flat_loop`] for paint, evaluating the broad mottling only every [`PAINT_STEP`] pixels
+/// (it varies over tens of centimetres, many pixels) and interpolating in between.
+fn paint_loop(
+    lut: &SrgbLut,
+    ps: &PrimShade,
+    tr: &mesh::Tri,
+    ray: &RunRay,
+    range: DepthRange,
+    depth: &mut [f32],
+    rgb: &mut [u8],
+) {
+    let axes = shade::Axes::of(tr.local_normal);
+    let (ia, ib) = axes.plane();
+    let seed = shade::face_seed(ps, axes);
+    let light = shade::FlatLight::new(tr.normal32, ray.d, ray.dx);
+    let n = depth.len().min(rgb.len() / 3);
+    // Mottling at pixel k from its still-unconverted 1/z.
+    let broad_at = |k: usize, inv_z: f32| {
+        let q = local_point(ray, 1.0 / inv_z, k as f32);
+        shade::paint_broad(q[ia], q[ib], seed)
+    };
+    let Some(&first) = depth.first() else {
+        return;
+    };
+    let (mut k0, mut m0) = (0, broad_at(0, first));
+    while k0 < n {
+        let k1 = (k0 + PAINT_STEP).min(n - 1);
+        let m1 = if k1 > k0 { broad_at(k1, depth[k1]) } else { m0 };
+        let end = if k1 == n - 1 { n } else { k1 };
+        let dm = if k1 > k0 {
+            (m1 - m0) / (k1 - k0) as f32
+        } else {
+            0.0
+        };
+        let span = depth[k0..end]
+            .iter_mut()
+            .zip(rgb[3 * k0..3 * end].chunks_exact_mut(3));
+        let mut m = m0;
+        let mut xf = k0 as f32;
+        for (dz, px) in span {
+            let z = take_depth(dz, range);
+            let q = local_point(ray, z, xf);
+            let surf = shade::paint(ps.color, q[ia], q[ib], seed, m, z * ray.inv_f);
+            px.copy_from_slice(&light.shade(lut, &surf, xf, z));
+            xf += 1.0;
+            m += dm;
+        }
+        (k0, m0) = (end, m1);
+    }
 }
 
 #[inline(always)]

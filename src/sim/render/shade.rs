@@ -394,6 +394,49 @@ impl Axes {
     }
 }
 
+impl Axes {
+    /// The two in-plane local axes the texture is projected onto.
+    #[inline]
+    pub(super) fn plane(self) -> (usize, usize) {
+        (self.ia, self.ib)
+    }
+}
+
+/// Pattern seed of a primitive's faces projected along `axes`.
+#[inline]
+pub(super) fn face_seed(ps: &PrimShade, axes: Axes) -> u32 {
+    ps.seed
+        .wrapping_mul(0x9E37_79B9)
+        .wrapping_add(axes.axis as u32)
+}
+
+/// Broad mottling of paint at in-plane coordinates `(s, t)`: smooth over tens of
+/// centimetres, so a run may interpolate it between pixels a few apart.
+#[inline(always)]
+pub(super) fn paint_broad(s: f32, t: f32, seed: u32) -> f32 {
+    noise(s * 2.2, t * 2.2, seed)
+}
+
+/// Painted plaster of colour `col`: the broad mottling `broad` (from [`paint_broad`]) plus a
+/// fine plaster grain that fades out with the pixel footprint.
+#[inline(always)]
+pub(super) fn paint(
+    col: [f32; 3],
+    s: f32,
+    t: f32,
+    seed: u32,
+    broad: f32,
+    footprint: f32,
+) -> Surface {
+    let fine = noise(s * 40.0, t * 40.0, seed ^ 77) - 0.5;
+    let f = 0.88 + 0.22 * broad + 0.06 * fine * lod(1.0 / 40.0, footprint);
+    Surface {
+        albedo: scale3(col, f),
+        spec: 0.02,
+        sharp: 2,
+    }
+}
+
 /// Evaluates the primitive's texture at local point `q`, projected along `axes`.
 /// `footprint` is the approximate pixel size in metres at this depth.
 #[inline(always)]
@@ -408,7 +451,7 @@ pub(super) fn texture(
 ) -> Surface {
     let Axes { axis, ia, ib } = axes;
     let (s, t) = (q[ia], q[ib]);
-    let seed = ps.seed.wrapping_mul(0x9E37_79B9).wrapping_add(axis as u32);
+    let seed = face_seed(ps, axes);
     let col = ps.color;
     let acc = ps.accent;
     let sc = ps.scale;
@@ -420,17 +463,7 @@ pub(super) fn texture(
     match texture {
         Texture::Plain => plain(0.03, 3, 0.08),
         Texture::Plastic => plain(0.12, 4, 0.05),
-        Texture::Paint => {
-            // Broad mottling plus a fine plaster grain (two lookups: walls cover most pixels).
-            let m = noise(s * 2.2, t * 2.2, seed);
-            let fine = noise(s * 40.0, t * 40.0, seed ^ 77) - 0.5;
-            let f = 0.88 + 0.22 * m + 0.06 * fine * lod(1.0 / 40.0, footprint);
-            Surface {
-                albedo: scale3(col, f),
-                spec: 0.02,
-                sharp: 2,
-            }
-        }
+        Texture::Paint => paint(col, s, t, seed, paint_broad(s, t, seed), footprint),
         Texture::Wood => {
             // Grain runs along the longest axis; on the end grain the rings are circular.
             let la = ps.long_axis;
