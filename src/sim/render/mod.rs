@@ -274,7 +274,7 @@ impl Renderer {
             &mut frame.depth,
             &mut frame.tri,
         );
-        self.shade_pass(&view, world_from_camera, depth_range, frame);
+        self.shade_pass(&view, world_from_camera, depth_range, true, frame);
     }
 
     /// The raster pass's camera, or `None` for unusable intrinsics or pose.
@@ -306,11 +306,14 @@ impl Renderer {
         })
     }
 
+    /// The shading pass. `paint_step` = interpolate paint's broad mottling between pixels a
+    /// few apart (always on when rendering; off gives the per-pixel reference for tests).
     fn shade_pass(
         &self,
         view: &View,
         world_from_camera: &Isometry3<f64>,
         range: DepthRange,
+        paint_step: bool,
         frame: &mut Frame,
     ) {
         let r = world_from_camera.rotation.to_rotation_matrix();
@@ -340,14 +343,14 @@ impl Renderer {
                 rgb: &mut frame.rgb[3 * row.start..3 * row.end],
             };
             let ray = RowRay { c, d0, dx, inv_f };
-            self.shade_row(&ray, range, rows);
+            self.shade_row(&ray, range, paint_step, rows);
         }
     }
 
     /// Shades one image row in runs of pixels that see the same triangle, so everything that
     /// depends only on the triangle (material, frame, flat normal, key light) is set up once
     /// per run rather than per pixel.
-    fn shade_row(&self, ray: &RowRay, range: DepthRange, rows: Rows<'_>) {
+    fn shade_row(&self, ray: &RowRay, range: DepthRange, paint_step: bool, rows: Rows<'_>) {
         let Rows {
             tri,
             depth,
@@ -397,6 +400,9 @@ impl Renderer {
             };
             if tr.smooth {
                 shade_smooth_run(&self.lut, ps, tr, &run_shade, range, depth, rgb);
+            } else if paint_step && ps.texture == Texture::Paint {
+                // Walls and ceilings: most pixels of a frame.
+                paint_loop(&self.lut, ps, tr, &run_shade, range, depth, rgb);
             } else {
                 shade_flat_run(&self.lut, ps, tr, &run_shade, range, depth, rgb);
             }
@@ -488,12 +494,7 @@ fn shade_flat_run(
     depth: &mut [f32],
     rgb: &mut [u8],
 ) {
-    if ps.texture == Texture::Paint {
-        // Walls and ceilings: most pixels of a frame.
-        paint_loop(lut, ps, tr, ray, range, depth, rgb);
-    } else {
-        per_texture!(ps.texture, flat_loop(lut, ps, tr, ray, range, depth, rgb));
-    }
+    per_texture!(ps.texture, flat_loop(lut, ps, tr, ray, range, depth, rgb));
 }
 
 /// Pixels between two evaluations of the broad paint mottling (linearly interpolated).
@@ -515,10 +516,10 @@ fn paint_loop(
     let seed = shade::face_seed(ps, axes);
     let light = shade::FlatLight::new(tr.normal32, ray.d, ray.dx);
     let n = depth.len().min(rgb.len() / 3);
-    // Mottling at pixel k from its still-unconverted 1/z.
+    // Mottling and plane coordinates at pixel k from its still-unconverted 1/z.
     let broad_at = |k: usize, inv_z: f32| {
         let q = local_point(ray, 1.0 / inv_z, k as f32);
-        shade::paint_broad(q[ia], q[ib], seed)
+        (shade::paint_broad(q[ia], q[ib], seed), q[ia], q[ib])
     };
     let Some(&first) = depth.first() else {
         return;
@@ -528,20 +529,30 @@ fn paint_loop(
         let k1 = (k0 + PAINT_STEP).min(n - 1);
         let m1 = if k1 > k0 { broad_at(k1, depth[k1]) } else { m0 };
         let end = if k1 == n - 1 { n } else { k1 };
-        let dm = if k1 > k0 {
-            (m1 - m0) / (k1 - k0) as f32
+        // Interpolate only where the span covers a small part of a noise cell (grazing or
+        // distant walls do not), so the linear error stays well below one grey level.
+        let reach = ((m1.1 - m0.1).abs() + (m1.2 - m0.2).abs()) * shade::PAINT_BROAD_FREQ;
+        let lerp = k1 > k0 && reach <= 0.15;
+        let dm = if lerp {
+            (m1.0 - m0.0) / (k1 - k0) as f32
         } else {
             0.0
         };
         let span = depth[k0..end]
             .iter_mut()
             .zip(rgb[3 * k0..3 * end].chunks_exact_mut(3));
-        let mut m = m0;
+        let mut m = m0.0;
         let mut xf = k0 as f32;
         for (dz, px) in span {
             let z = take_depth(dz, range);
             let q = local_point(ray, z, xf);
-            let surf = shade::paint(ps.color, q[ia], q[ib], seed, m, z * ray.inv_f);
+            let (s, t) = (q[ia], q[ib]);
+            let broad = if lerp {
+                m
+            } else {
+                shade::paint_broad(s, t, seed)
+            };
+            let surf = shade::paint(ps.color, s, t, seed, broad, z * ray.inv_f);
             px.copy_from_slice(&light.shade(lut, &surf, xf, z));
             xf += 1.0;
             m += dm;

@@ -414,8 +414,11 @@ pub(super) fn face_seed(ps: &PrimShade, axes: Axes) -> u32 {
 /// centimetres, so a run may interpolate it between pixels a few apart.
 #[inline(always)]
 pub(super) fn paint_broad(s: f32, t: f32, seed: u32) -> f32 {
-    noise(s * 2.2, t * 2.2, seed)
+    noise(s * PAINT_BROAD_FREQ, t * PAINT_BROAD_FREQ, seed)
 }
+
+/// Noise cells per metre of [`paint_broad`].
+pub(super) const PAINT_BROAD_FREQ: f32 = 2.2;
 
 /// Painted plaster of colour `col`: the broad mottling `broad` (from [`paint_broad`]) plus a
 /// fine plaster grain that fades out with the pixel footprint.

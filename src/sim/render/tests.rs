@@ -578,6 +578,52 @@ proptest! {
     }
 }
 
+/// Paint's broad mottling is interpolated between pixels a few apart; the result must stay
+/// within a couple of grey levels of evaluating it at every pixel, with identical labels.
+#[test]
+fn interpolated_paint_matches_per_pixel_paint() {
+    let (scene, _) = room();
+    let r = Renderer::new(&scene);
+    let k = Intrinsics::habitat_default();
+    let mut worst = 0u8;
+    let mut total = 0u64;
+    let mut compared = 0u64;
+    for (x, y, yaw, pitch) in [
+        (0.4, 0.4, 0.6, 0.3),
+        (3.0, 2.5, 2.0, -0.2),
+        (5.5, 4.5, -2.4, 0.6),
+    ] {
+        let cam = camera_from_agent(&Pose2::new(x, y, yaw), 0.88, pitch);
+        let fast = render(&scene, &k, &cam, DepthRange::default());
+        let mut slow = Frame::new(k.width, k.height);
+        let view = r.view(&k, &cam).expect("valid camera");
+        raster::rasterize(
+            &r.mesh,
+            &view,
+            &mut slow.verts,
+            &mut slow.depth,
+            &mut slow.tri,
+        );
+        r.shade_pass(&view, &cam, DepthRange::default(), false, &mut slow);
+        assert_eq!(fast.instance, slow.instance);
+        assert!(
+            fast.depth
+                .iter()
+                .zip(&slow.depth)
+                .all(|(a, b)| a.to_bits() == b.to_bits())
+        );
+        for (a, b) in fast.rgb.iter().zip(&slow.rgb) {
+            let d = a.abs_diff(*b);
+            worst = worst.max(d);
+            total += u64::from(d);
+            compared += 1;
+        }
+    }
+    let mean = total as f64 / compared as f64;
+    assert!(worst <= 4, "largest difference {worst}");
+    assert!(mean < 0.1, "mean difference {mean}");
+}
+
 /// ~300 random primitives (half boxes, 30 % cylinders, 20 % ellipsoids, some rotated) in the
 /// 6 × 5 m room, every texture represented.
 fn perf_scene() -> Scene {
@@ -687,7 +733,7 @@ fn perf_frames_per_second() {
         f.clear();
         raster::rasterize(&r.mesh, &view, &mut f.verts, &mut f.depth, &mut f.tri);
         let t2 = std::time::Instant::now();
-        r.shade_pass(&view, v, DepthRange::default(), &mut f);
+        r.shade_pass(&view, v, DepthRange::default(), true, &mut f);
         best_raster = best_raster.min((t2 - t1).as_secs_f64());
         best_shade = best_shade.min(t2.elapsed().as_secs_f64());
     }
