@@ -532,7 +532,7 @@ fn paint_loop(
         // Interpolate only where the span covers a small part of a noise cell (grazing or
         // distant walls do not), so the linear error stays well below one grey level.
         let reach = ((m1.1 - m0.1).abs() + (m1.2 - m0.2).abs()) * shade::PAINT_BROAD_FREQ;
-        let lerp = k1 > k0 && reach <= 0.15;
+        let lerp = k1 > k0 && reach <= 0.5;
         let dm = if lerp {
             (m1.0 - m0.0) / (k1 - k0) as f32
         } else {
