@@ -529,7 +529,7 @@ fn paint_loop(
         let k1 = (k0 + PAINT_STEP).min(n - 1);
         let m1 = if k1 > k0 { broad_at(k1, depth[k1]) } else { m0 };
         let end = if k1 == n - 1 { n } else { k1 };
-        // Interpolate only where the span covers a small part of a noise cell (grazing or
+        // Interpolate only where the span covers at most half a noise cell (grazing or
         // distant walls do not), so the linear error stays well below one grey level.
         let reach = ((m1.1 - m0.1).abs() + (m1.2 - m0.2).abs()) * shade::PAINT_BROAD_FREQ;
         let lerp = k1 > k0 && reach <= 0.5;
