@@ -347,7 +347,8 @@ fn tri_wave(x: f32) -> f32 {
 /// frequencies fade out instead of aliasing into shimmering noise.
 #[inline]
 fn lod(period: f32, footprint: f32) -> f32 {
-    (2.0 - 2.0 * footprint / period).clamp(0.0, 1.0)
+    // Multiplying by 2 / period folds to one constant for the literal periods used.
+    (2.0 - footprint * (2.0 / period)).clamp(0.0, 1.0)
 }
 
 /// Surface reflectance at a point: albedo (linear RGB), specular strength and sharpness.
