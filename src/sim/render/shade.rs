@@ -669,7 +669,15 @@ fn ambient_key(n: [f32; 3]) -> [f32; 3] {
 /// soft view-facing sheen.
 #[inline(always)]
 fn specular(surf: &Surface, nh: f32, hl2: f32, ndv: f32) -> f32 {
-    if surf.spec > 0.0 {
+    if surf.sharp <= 2 && surf.spec > 0.0 {
+        // Broad, faint highlights (paint): s⁴ = (n·h)⁴ / |h|⁴ exactly, and v⁴ for the sheen;
+        // no square root and one division. `sharp` is a constant in the specialised loops.
+        let nh = nh.max(0.0);
+        let s2 = nh * nh / hl2.max(1e-12);
+        let v = ndv.max(0.0);
+        let v2 = v * v;
+        surf.spec * (s2 * s2 + 0.3 * v2 * v2)
+    } else if surf.spec > 0.0 {
         let s = nh.max(0.0) / hl2.max(1e-12).sqrt();
         // Schlick's rational stand-in for s^e: one division instead of a power.
         let e = f32::from(1u16 << surf.sharp);
