@@ -21,7 +21,7 @@ use image::{ImageBuffer, Luma, RgbImage};
 use nalgebra::{Isometry3, Point3};
 
 use crate::geometry::Intrinsics;
-use crate::sim::scene::Scene;
+use crate::sim::scene::{Scene, Texture};
 
 use mesh::Mesh;
 use raster::{CamVert, NO_TRI, View};
@@ -255,13 +255,17 @@ impl Renderer {
         if frame.width != intrinsics.width || frame.height != intrinsics.height {
             frame.resize(intrinsics.width, intrinsics.height);
         }
-        frame.clear();
         let Some(view) = self.view(intrinsics, world_from_camera) else {
+            frame.clear();
             return;
         };
         if frame.tri.is_empty() {
             return;
         }
+        // Only the raster pass's inputs need clearing: the shading pass writes every pixel of
+        // the colour and label buffers.
+        frame.depth.fill(0.0);
+        frame.tri.fill(NO_TRI);
         // The depth buffer holds 1/z during rasterization (0 = nothing yet).
         raster::rasterize(
             &self.mesh,
@@ -270,7 +274,7 @@ impl Renderer {
             &mut frame.depth,
             &mut frame.tri,
         );
-        self.shade_pass(&view, world_from_camera, depth_range, frame);
+        self.shade_pass(&view, world_from_camera, depth_range, true, frame);
     }
 
     /// The raster pass's camera, or `None` for unusable intrinsics or pose.
@@ -302,11 +306,14 @@ impl Renderer {
         })
     }
 
+    /// The shading pass. `paint_step` = interpolate paint's broad mottling between pixels a
+    /// few apart (always on when rendering; off gives the per-pixel reference for tests).
     fn shade_pass(
         &self,
         view: &View,
         world_from_camera: &Isometry3<f64>,
         range: DepthRange,
+        paint_step: bool,
         frame: &mut Frame,
     ) {
         let r = world_from_camera.rotation.to_rotation_matrix();
@@ -322,51 +329,286 @@ impl Renderer {
         let (cx, cy) = (view.cx as f32, view.cy as f32);
         let inv_f = 1.0 / fx.min(fy);
         let w = view.width;
+        let dx = [rx[0] / fx, rx[1] / fx, rx[2] / fx];
         for y in 0..view.height {
             let yn = (y as f32 - cy) / fy;
-            // World ray direction at x = 0 and its per-pixel step (z-component 1 in camera).
+            // World ray direction at x = 0 (z-component 1 in camera); `dx` is its step.
             let d0 = [0, 1, 2].map(|i| rz[i] + ry[i] * yn - rx[i] * cx / fx);
-            let dx = [rx[0] / fx, rx[1] / fx, rx[2] / fx];
             let row = y * w..(y + 1) * w;
-            let tris = &frame.tri[row.clone()];
-            let depth = &mut frame.depth[row.clone()];
-            let inst = &mut frame.instance[row.clone()];
-            let part = &mut frame.part[row.clone()];
-            let rgb = &mut frame.rgb[3 * row.start..3 * row.end];
-            let pixels = tris
-                .iter()
-                .zip(depth.iter_mut())
-                .zip(inst.iter_mut().zip(part.iter_mut()))
-                .zip(rgb.chunks_exact_mut(3));
-            let mut xf = -1.0f32;
-            for (((t, dz), (inst, part)), rgb) in pixels {
-                xf += 1.0;
-                let Some(tri) = self.mesh.tris.get(*t as usize) else {
-                    continue; // NO_TRI
-                };
-                let z = 1.0 / *dz;
-                *dz = if z >= range.min && z <= range.max {
-                    z
-                } else {
-                    0.0
-                };
-                let ps = &self.shade[tri.prim as usize];
-                *inst = ps.instance;
-                *part = ps.part;
-                let d = [d0[0] + dx[0] * xf, d0[1] + dx[1] * xf, d0[2] + dx[2] * xf];
-                let p = [c[0] + z * d[0], c[1] + z * d[1], c[2] + z * d[2]];
-                let q = ps.to_local(p);
-                let (nl, nw) = if tri.smooth {
-                    let nl = normalize(ps.smooth_normal(q, tri.local_normal));
-                    (nl, ps.to_world(nl))
-                } else {
-                    (tri.local_normal, tri.normal32)
-                };
-                let surf = shade::texture(ps, q, nl, z * inv_f);
-                let v = normalize(d);
-                rgb.copy_from_slice(&shade::light(&self.lut, &surf, nw, v, z));
+            let rows = Rows {
+                tri: &frame.tri[row.clone()],
+                depth: &mut frame.depth[row.clone()],
+                inst: &mut frame.instance[row.clone()],
+                part: &mut frame.part[row.clone()],
+                rgb: &mut frame.rgb[3 * row.start..3 * row.end],
+            };
+            let ray = RowRay { c, d0, dx, inv_f };
+            self.shade_row(&ray, range, paint_step, rows);
+        }
+    }
+
+    /// Shades one image row in runs of pixels that see the same triangle, so everything that
+    /// depends only on the triangle (material, frame, flat normal, key light) is set up once
+    /// per run rather than per pixel.
+    fn shade_row(&self, ray: &RowRay, range: DepthRange, paint_step: bool, rows: Rows<'_>) {
+        let Rows {
+            tri,
+            depth,
+            inst,
+            part,
+            rgb,
+        } = rows;
+        let w = tri.len();
+        let mut x0 = 0;
+        while x0 < w {
+            let t = tri[x0];
+            let mut x1 = x0 + 1;
+            while x1 < w && tri[x1] == t {
+                x1 += 1;
+            }
+            let run = x0..x1;
+            x0 = x1;
+            let found = self
+                .mesh
+                .tris
+                .get(t as usize)
+                .and_then(|tr| Some((tr, self.shade.get(tr.prim as usize)?)));
+            let Some((tr, ps)) = found else {
+                // NO_TRI: black and unlabelled (depth is already 0).
+                inst[run.clone()].fill(0);
+                part[run.clone()].fill(0);
+                rgb[3 * run.start..3 * run.end].fill(0);
+                continue;
+            };
+            inst[run.clone()].fill(ps.instance);
+            part[run.clone()].fill(ps.part);
+            let rgb = &mut rgb[3 * run.start..3 * run.end];
+            let depth = &mut depth[run.clone()];
+            // Ray at the run's first pixel and its step, world and local frames.
+            let xs = run.start as f32;
+            let d = [0, 1, 2].map(|i| ray.d0[i] + ray.dx[i] * xs);
+            let ld = ps.rot_to_local(d);
+            let ldx = ps.rot_to_local(ray.dx);
+            let lc = ps.to_local(ray.c);
+            let run_shade = RunRay {
+                d,
+                dx: ray.dx,
+                ld,
+                ldx,
+                lc,
+                inv_f: ray.inv_f,
+            };
+            if tr.smooth {
+                shade_smooth_run(&self.lut, ps, tr, &run_shade, range, depth, rgb);
+            } else if paint_step && ps.texture == Texture::Paint {
+                // Walls and ceilings: most pixels of a frame.
+                paint_loop(&self.lut, ps, tr, &run_shade, range, depth, rgb);
+            } else {
+                shade_flat_run(&self.lut, ps, tr, &run_shade, range, depth, rgb);
             }
         }
+    }
+}
+
+/// The world ray of one image row: camera centre, direction at x = 0 and per-pixel step.
+struct RowRay {
+    c: [f32; 3],
+    d0: [f32; 3],
+    dx: [f32; 3],
+    inv_f: f32,
+}
+
+/// One row of every frame buffer.
+struct Rows<'a> {
+    tri: &'a [u32],
+    depth: &'a mut [f32],
+    inst: &'a mut [u16],
+    part: &'a mut [u16],
+    rgb: &'a mut [u8],
+}
+
+/// The ray of a run's first pixel and its per-pixel step, in world and primitive-local frames
+/// (`lc` = camera centre in the local frame).
+struct RunRay {
+    d: [f32; 3],
+    dx: [f32; 3],
+    ld: [f32; 3],
+    ldx: [f32; 3],
+    lc: [f32; 3],
+    inv_f: f32,
+}
+
+/// Local point of the pixel `xf` steps into the run at depth `z`.
+#[inline(always)]
+fn local_point(ray: &RunRay, z: f32, xf: f32) -> [f32; 3] {
+    let (c, d, s) = (&ray.lc, &ray.ld, &ray.ldx);
+    [
+        c[0] + z * (d[0] + s[0] * xf),
+        c[1] + z * (d[1] + s[1] * xf),
+        c[2] + z * (d[2] + s[2] * xf),
+    ]
+}
+
+/// Replaces 1/z by z-depth (0 outside the valid range) and returns z.
+#[inline(always)]
+fn take_depth(dz: &mut f32, range: DepthRange) -> f32 {
+    let z = 1.0 / *dz;
+    *dz = if z >= range.min && z <= range.max {
+        z
+    } else {
+        0.0
+    };
+    z
+}
+
+/// Calls `$run` with the primitive's texture as a constant, so each pattern gets its own
+/// specialised pixel loop (no per-pixel dispatch, constant specular terms).
+macro_rules! per_texture {
+    ($tex:expr, $run:ident ( $($arg:expr),* )) => {
+        match $tex {
+            Texture::Plain => $run($($arg,)* Texture::Plain),
+            Texture::Paint => $run($($arg,)* Texture::Paint),
+            Texture::Wood => $run($($arg,)* Texture::Wood),
+            Texture::Fabric => $run($($arg,)* Texture::Fabric),
+            Texture::Leather => $run($($arg,)* Texture::Leather),
+            Texture::Tiles => $run($($arg,)* Texture::Tiles),
+            Texture::Planks => $run($($arg,)* Texture::Planks),
+            Texture::Carpet => $run($($arg,)* Texture::Carpet),
+            Texture::Ceramic => $run($($arg,)* Texture::Ceramic),
+            Texture::Metal => $run($($arg,)* Texture::Metal),
+            Texture::Plastic => $run($($arg,)* Texture::Plastic),
+            Texture::Screen => $run($($arg,)* Texture::Screen),
+            Texture::Leaf => $run($($arg,)* Texture::Leaf),
+            Texture::Soil => $run($($arg,)* Texture::Soil),
+        }
+    };
+}
+
+/// A run on a flat face: one normal, one texture projection, one key-light term.
+fn shade_flat_run(
+    lut: &SrgbLut,
+    ps: &PrimShade,
+    tr: &mesh::Tri,
+    ray: &RunRay,
+    range: DepthRange,
+    depth: &mut [f32],
+    rgb: &mut [u8],
+) {
+    per_texture!(ps.texture, flat_loop(lut, ps, tr, ray, range, depth, rgb));
+}
+
+/// Pixels between two evaluations of the broad paint mottling (linearly interpolated).
+const PAINT_STEP: usize = 8;
+
+/// [`flat_loop`] for paint, evaluating the broad mottling only every [`PAINT_STEP`] pixels
+/// (it varies over tens of centimetres, many pixels) and interpolating in between.
+fn paint_loop(
+    lut: &SrgbLut,
+    ps: &PrimShade,
+    tr: &mesh::Tri,
+    ray: &RunRay,
+    range: DepthRange,
+    depth: &mut [f32],
+    rgb: &mut [u8],
+) {
+    let axes = shade::Axes::of(tr.local_normal);
+    let (ia, ib) = axes.plane();
+    let seed = shade::face_seed(ps, axes);
+    let light = shade::FlatLight::new(tr.normal32, ray.d, ray.dx);
+    let n = depth.len().min(rgb.len() / 3);
+    // Mottling and plane coordinates at pixel k from its still-unconverted 1/z.
+    let broad_at = |k: usize, inv_z: f32| {
+        let q = local_point(ray, 1.0 / inv_z, k as f32);
+        (shade::paint_broad(q[ia], q[ib], seed), q[ia], q[ib])
+    };
+    let Some(&first) = depth.first() else {
+        return;
+    };
+    let (mut k0, mut m0) = (0, broad_at(0, first));
+    while k0 < n {
+        let k1 = (k0 + PAINT_STEP).min(n - 1);
+        let m1 = if k1 > k0 { broad_at(k1, depth[k1]) } else { m0 };
+        let end = if k1 == n - 1 { n } else { k1 };
+        // Interpolate only where the span covers at most half a noise cell (grazing or
+        // distant walls do not), so the linear error stays well below one grey level.
+        let reach = ((m1.1 - m0.1).abs() + (m1.2 - m0.2).abs()) * shade::PAINT_BROAD_FREQ;
+        let lerp = k1 > k0 && reach <= 0.5;
+        let dm = if lerp {
+            (m1.0 - m0.0) / (k1 - k0) as f32
+        } else {
+            0.0
+        };
+        let span = depth[k0..end]
+            .iter_mut()
+            .zip(rgb[3 * k0..3 * end].chunks_exact_mut(3));
+        let mut m = m0.0;
+        let mut xf = k0 as f32;
+        for (dz, px) in span {
+            let z = take_depth(dz, range);
+            let q = local_point(ray, z, xf);
+            let (s, t) = (q[ia], q[ib]);
+            let broad = if lerp {
+                m
+            } else {
+                shade::paint_broad(s, t, seed)
+            };
+            let surf = shade::paint(ps.color, s, t, seed, broad, z * ray.inv_f);
+            px.copy_from_slice(&light.shade(lut, &surf, xf, z));
+            xf += 1.0;
+            m += dm;
+        }
+        (k0, m0) = (end, m1);
+    }
+}
+
+#[inline(always)]
+#[allow(clippy::too_many_arguments)] // the run's buffers plus the constant texture
+fn flat_loop(
+    lut: &SrgbLut,
+    ps: &PrimShade,
+    tr: &mesh::Tri,
+    ray: &RunRay,
+    range: DepthRange,
+    depth: &mut [f32],
+    rgb: &mut [u8],
+    tex: Texture,
+) {
+    let axes = shade::Axes::of(tr.local_normal);
+    let light = shade::FlatLight::new(tr.normal32, ray.d, ray.dx);
+    let mut xf = 0.0f32;
+    for (dz, px) in depth.iter_mut().zip(rgb.chunks_exact_mut(3)) {
+        let z = take_depth(dz, range);
+        let q = local_point(ray, z, xf);
+        let surf = shade::texture(ps, tex, q, axes, z * ray.inv_f);
+        px.copy_from_slice(&light.shade(lut, &surf, xf, z));
+        xf += 1.0;
+    }
+}
+
+/// A run on a curved surface: analytic normal per pixel.
+fn shade_smooth_run(
+    lut: &SrgbLut,
+    ps: &PrimShade,
+    tr: &mesh::Tri,
+    ray: &RunRay,
+    range: DepthRange,
+    depth: &mut [f32],
+    rgb: &mut [u8],
+) {
+    let mut xf = 0.0f32;
+    for (dz, px) in depth.iter_mut().zip(rgb.chunks_exact_mut(3)) {
+        let z = take_depth(dz, range);
+        let q = local_point(ray, z, xf);
+        let nl = normalize(ps.smooth_normal(q, tr.local_normal));
+        let nw = ps.to_world(nl);
+        let surf = shade::texture(ps, ps.texture, q, shade::Axes::of(nl), z * ray.inv_f);
+        let d = [
+            ray.d[0] + ray.dx[0] * xf,
+            ray.d[1] + ray.dx[1] * xf,
+            ray.d[2] + ray.dx[2] * xf,
+        ];
+        px.copy_from_slice(&shade::light(lut, &surf, nw, normalize(d), z));
+        xf += 1.0;
     }
 }
 

@@ -170,6 +170,17 @@ impl PrimShade {
         ]
     }
 
+    /// Local-from-world applied to a vector.
+    #[inline]
+    pub(super) fn rot_to_local(&self, d: [f32; 3]) -> [f32; 3] {
+        let r = &self.rot_lw;
+        [
+            r[0][0] * d[0] + r[0][1] * d[1] + r[0][2] * d[2],
+            r[1][0] * d[0] + r[1][1] * d[1] + r[1][2] * d[2],
+            r[2][0] * d[0] + r[2][1] * d[1] + r[2][2] * d[2],
+        ]
+    }
+
     /// Analytic outward normal (unnormalised) of the curved surface at local point `q`.
     #[inline]
     pub(super) fn smooth_normal(&self, q: [f32; 3], flat: [f32; 3]) -> [f32; 3] {
@@ -255,23 +266,49 @@ const fn build_noise_table() -> [u8; 65536] {
 /// its own offset, and the 256-cell period is metres to tens of metres at the frequencies used.
 static NOISE_TABLE: [u8; 65536] = build_noise_table();
 
+/// `round(x · 256)` as a wrapping integer: 8 fractional bits of fixed point in two float
+/// operations. Exact for |x| < 2¹⁴; larger inputs give a meaningless value, never a panic.
+#[inline(always)]
+fn fixed8(x: f32) -> i32 {
+    (x * 256.0 + MAGIC).to_bits().wrapping_sub(MAGIC.to_bits()) as i32
+}
+
+const fn build_smooth_table() -> [i32; 256] {
+    let mut t = [0i32; 256];
+    let mut i = 0;
+    while i < 256 {
+        // smoothstep(i / 256) · 256, rounded; integer arithmetic keeps this a const fn.
+        let x = i as i64;
+        t[i] = ((x * x * (3 * 256 - 2 * x) + (1 << 15)) >> 16) as i32;
+        i += 1;
+    }
+    t
+}
+
+/// Smoothstep of the 8-bit cell fraction, in 1/256 steps (sub-millimetre even for the
+/// finest pattern).
+static SMOOTH: [i32; 256] = build_smooth_table();
+
 /// 2-D value noise in [0, 1] with smoothstep interpolation (cheap and good enough for mottling).
-#[inline]
+/// Interpolates in fixed point: no float floor, no per-corner int-to-float conversions.
+#[inline(always)]
 fn noise(x: f32, y: f32, seed: u32) -> f32 {
     let h = seed.wrapping_mul(0x9E37_79B9);
-    let ((ix, fx), (iy, fy)) = (floor_i(x), floor_i(y));
-    let ix = ix.wrapping_add(h >> 24);
-    let iy = iy.wrapping_add(h >> 16);
-    let (tx, ty) = (x - fx, y - fy);
-    let (sx, sy) = (tx * tx * (3.0 - 2.0 * tx), ty * ty * (3.0 - 2.0 * ty));
-    let at = |i: u32, j: u32| f32::from(NOISE_TABLE[((j & 255) << 8 | (i & 255)) as usize]);
-    let a = at(ix, iy);
-    let b = at(ix.wrapping_add(1), iy);
-    let c = at(ix, iy.wrapping_add(1));
-    let d = at(ix.wrapping_add(1), iy.wrapping_add(1));
-    let top = a + (b - a) * sx;
-    let bot = c + (d - c) * sx;
-    (top + (bot - top) * sy) * (1.0 / 255.0)
+    let (xi, yi) = (fixed8(x), fixed8(y));
+    let ix = ((xi >> 8) as u32).wrapping_add(h >> 24);
+    let iy = ((yi >> 8) as u32).wrapping_add(h >> 16);
+    let sx = SMOOTH[(xi & 255) as usize];
+    let sy = SMOOTH[(yi & 255) as usize];
+    let (c0, c1) = (ix & 255, ix.wrapping_add(1) & 255);
+    let (r0, r1) = ((iy & 255) << 8, (iy.wrapping_add(1) & 255) << 8);
+    let at = |k: u32| i32::from(NOISE_TABLE[(k & 0xFFFF) as usize]);
+    let a = at(r0 | c0);
+    let b = at(r0 | c1);
+    let c = at(r1 | c0);
+    let d = at(r1 | c1);
+    let top = (a << 8) + (b - a) * sx;
+    let bot = (c << 8) + (d - c) * sx;
+    ((top << 8) + (bot - top) * sy) as f32 * (1.0 / (255.0 * 65536.0))
 }
 
 /// Two octaves of value noise.
@@ -310,7 +347,8 @@ fn tri_wave(x: f32) -> f32 {
 /// frequencies fade out instead of aliasing into shimmering noise.
 #[inline]
 fn lod(period: f32, footprint: f32) -> f32 {
-    (2.0 - 2.0 * footprint / period).clamp(0.0, 1.0)
+    // Multiplying by 2 / period folds to one constant for the literal periods used.
+    (2.0 - footprint * (2.0 / period)).clamp(0.0, 1.0)
 }
 
 /// Surface reflectance at a point: albedo (linear RGB), specular strength and sharpness.
@@ -321,25 +359,103 @@ pub(super) struct Surface {
     pub sharp: u8,
 }
 
-/// Evaluates the primitive's texture at local point `q` with local normal `n`.
+/// Box/triplanar mapping: the local axis closest to the normal, and the two in-plane axes
+/// the texture is projected onto.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct Axes {
+    axis: usize,
+    ia: usize,
+    ib: usize,
+}
+
+impl Axes {
+    /// Axes for local normal `n`.
+    #[inline]
+    pub(super) fn of(n: [f32; 3]) -> Axes {
+        let (an, bn, cn) = (n[0].abs(), n[1].abs(), n[2].abs());
+        if an >= bn && an >= cn {
+            Axes {
+                axis: 0,
+                ia: 1,
+                ib: 2,
+            }
+        } else if bn >= cn {
+            Axes {
+                axis: 1,
+                ia: 0,
+                ib: 2,
+            }
+        } else {
+            Axes {
+                axis: 2,
+                ia: 0,
+                ib: 1,
+            }
+        }
+    }
+}
+
+impl Axes {
+    /// The two in-plane local axes the texture is projected onto.
+    #[inline]
+    pub(super) fn plane(self) -> (usize, usize) {
+        (self.ia, self.ib)
+    }
+}
+
+/// Pattern seed of a primitive's faces projected along `axes`.
+#[inline]
+pub(super) fn face_seed(ps: &PrimShade, axes: Axes) -> u32 {
+    ps.seed
+        .wrapping_mul(0x9E37_79B9)
+        .wrapping_add(axes.axis as u32)
+}
+
+/// Broad mottling of paint at in-plane coordinates `(s, t)`: smooth over tens of
+/// centimetres, so a run may interpolate it between pixels a few apart.
+#[inline(always)]
+pub(super) fn paint_broad(s: f32, t: f32, seed: u32) -> f32 {
+    noise(s * PAINT_BROAD_FREQ, t * PAINT_BROAD_FREQ, seed)
+}
+
+/// Noise cells per metre of [`paint_broad`].
+pub(super) const PAINT_BROAD_FREQ: f32 = 2.2;
+
+/// Painted plaster of colour `col`: the broad mottling `broad` (from [`paint_broad`]) plus a
+/// fine plaster grain that fades out with the pixel footprint.
+#[inline(always)]
+pub(super) fn paint(
+    col: [f32; 3],
+    s: f32,
+    t: f32,
+    seed: u32,
+    broad: f32,
+    footprint: f32,
+) -> Surface {
+    let fine = noise(s * 40.0, t * 40.0, seed ^ 77) - 0.5;
+    let f = 0.88 + 0.22 * broad + 0.06 * fine * lod(1.0 / 40.0, footprint);
+    Surface {
+        albedo: scale3(col, f),
+        spec: 0.02,
+        sharp: 2,
+    }
+}
+
+/// Evaluates the primitive's texture at local point `q`, projected along `axes`.
 /// `footprint` is the approximate pixel size in metres at this depth.
-pub(super) fn texture(ps: &PrimShade, q: [f32; 3], n: [f32; 3], footprint: f32) -> Surface {
-    // Box/triplanar mapping: project onto the plane orthogonal to the dominant normal axis.
-    let (an, bn, cn) = (n[0].abs(), n[1].abs(), n[2].abs());
-    let axis = if an >= bn && an >= cn {
-        0
-    } else if bn >= cn {
-        1
-    } else {
-        2
-    };
-    let (ia, ib) = match axis {
-        0 => (1, 2),
-        1 => (0, 2),
-        _ => (0, 1),
-    };
+#[inline(always)]
+/// `texture` is normally `ps.texture`; passing it separately lets a caller that matches on it
+/// once per run get one specialised copy of its pixel loop per pattern.
+pub(super) fn texture(
+    ps: &PrimShade,
+    texture: Texture,
+    q: [f32; 3],
+    axes: Axes,
+    footprint: f32,
+) -> Surface {
+    let Axes { axis, ia, ib } = axes;
     let (s, t) = (q[ia], q[ib]);
-    let seed = ps.seed.wrapping_mul(0x9E37_79B9).wrapping_add(axis as u32);
+    let seed = face_seed(ps, axes);
     let col = ps.color;
     let acc = ps.accent;
     let sc = ps.scale;
@@ -348,20 +464,10 @@ pub(super) fn texture(ps: &PrimShade, q: [f32; 3], n: [f32; 3], footprint: f32) 
         spec,
         sharp,
     };
-    match ps.texture {
+    match texture {
         Texture::Plain => plain(0.03, 3, 0.08),
         Texture::Plastic => plain(0.12, 4, 0.05),
-        Texture::Paint => {
-            // Broad mottling plus a fine plaster grain (two lookups: walls cover most pixels).
-            let m = noise(s * 2.2, t * 2.2, seed);
-            let fine = noise(s * 40.0, t * 40.0, seed ^ 77) - 0.5;
-            let f = 0.9 + 0.17 * m + 0.06 * fine * lod(1.0 / 40.0, footprint);
-            Surface {
-                albedo: scale3(col, f),
-                spec: 0.02,
-                sharp: 2,
-            }
-        }
+        Texture::Paint => paint(col, s, t, seed, paint_broad(s, t, seed), footprint),
         Texture::Wood => {
             // Grain runs along the longest axis; on the end grain the rings are circular.
             let la = ps.long_axis;
@@ -548,37 +654,119 @@ pub(super) fn texture(ps: &PrimShade, q: [f32; 3], n: [f32; 3], footprint: f32) 
 const KEY: [f32; 3] = [0.338_3, 0.225_5, 0.913_6];
 const KEY_POWER: f32 = 0.62;
 const SKY: [f32; 3] = [0.40, 0.41, 0.43];
-const GROUND: [f32; 3] = [0.24, 0.22, 0.20];
+const GROUND: [f32; 3] = [0.31, 0.295, 0.28];
 const HEADLIGHT: f32 = 0.22;
 
-/// Lights a surface and writes the sRGB pixel.
-/// `n` = unit world normal, `view` = unit direction from camera to the point, `z` = depth.
-#[inline]
-pub(super) fn light(lut: &SrgbLut, surf: &Surface, n: [f32; 3], view: [f32; 3], z: f32) -> [u8; 3] {
+/// Ambient plus key-light diffuse per channel for world normal `n`.
+#[inline(always)]
+fn ambient_key(n: [f32; 3]) -> [f32; 3] {
     let ndl = (n[0] * KEY[0] + n[1] * KEY[1] + n[2] * KEY[2]).max(0.0);
     let hemi = 0.5 + 0.5 * n[2];
-    let ndv = -(n[0] * view[0] + n[1] * view[1] + n[2] * view[2]);
-    let head = HEADLIGHT * ndv.max(0.0);
-    let diffuse = KEY_POWER * ndl + head;
-    // Blinn–Phong highlight of the key light.
-    let h = [KEY[0] - view[0], KEY[1] - view[1], KEY[2] - view[2]];
-    let hl = (h[0] * h[0] + h[1] * h[1] + h[2] * h[2]).max(1e-12);
-    let spec = if surf.spec > 0.0 {
-        let s = ((n[0] * h[0] + n[1] * h[1] + n[2] * h[2]).max(0.0)) / hl.sqrt();
+    [0, 1, 2].map(|c| GROUND[c] + (SKY[c] - GROUND[c]) * hemi + KEY_POWER * ndl)
+}
+
+/// Blinn–Phong highlight of the key light from `n·h` (h unnormalised) and `|h|²`, plus a
+/// soft view-facing sheen.
+#[inline(always)]
+fn specular(surf: &Surface, nh: f32, hl2: f32, ndv: f32) -> f32 {
+    if surf.sharp <= 2 && surf.spec > 0.0 {
+        // Broad, faint highlights (paint): s⁴ = (n·h)⁴ / |h|⁴ exactly, and v⁴ for the sheen;
+        // no square root and one division. `sharp` is a constant in the specialised loops.
+        let nh = nh.max(0.0);
+        let s2 = nh * nh / hl2.max(1e-12);
+        let v = ndv.max(0.0);
+        let v2 = v * v;
+        surf.spec * (s2 * s2 + 0.3 * v2 * v2)
+    } else if surf.spec > 0.0 {
+        let s = nh.max(0.0) / hl2.max(1e-12).sqrt();
         // Schlick's rational stand-in for s^e: one division instead of a power.
         let e = f32::from(1u16 << surf.sharp);
         let v = ndv.max(0.0);
         surf.spec * (s / (e - e * s + s) + 0.3 * v / (8.0 - 8.0 * v + v))
     } else {
         0.0
-    };
-    // Gentle fall-off with distance, like light from ceiling fixtures in one room.
-    let fall = 1.0 / (1.0 + 0.015 * z * z);
-    let mut out = [0u8; 3];
-    for c in 0..3 {
-        let amb = GROUND[c] + (SKY[c] - GROUND[c]) * hemi;
-        let v = (surf.albedo[c] * (amb + diffuse) + spec) * fall * 1.08;
-        out[c] = lut.get(v);
     }
-    out
+}
+
+/// Combines the light terms into the sRGB pixel.
+#[inline(always)]
+fn finish(
+    lut: &SrgbLut,
+    surf: &Surface,
+    amb_key: [f32; 3],
+    head: f32,
+    spec: f32,
+    z: f32,
+) -> [u8; 3] {
+    // Gentle fall-off with distance, like light from ceiling fixtures in one room.
+    let fall = 1.08 / (1.0 + 0.015 * z * z);
+    // Written out: `array::map` here is not inlined and costs dozens of instructions a pixel.
+    let a = &surf.albedo;
+    [
+        lut.get((a[0] * (amb_key[0] + head) + spec) * fall),
+        lut.get((a[1] * (amb_key[1] + head) + spec) * fall),
+        lut.get((a[2] * (amb_key[2] + head) + spec) * fall),
+    ]
+}
+
+/// Lights a surface and writes the sRGB pixel.
+/// `n` = unit world normal, `view` = unit direction from camera to the point, `z` = depth.
+#[inline]
+pub(super) fn light(lut: &SrgbLut, surf: &Surface, n: [f32; 3], view: [f32; 3], z: f32) -> [u8; 3] {
+    let ndv = -(n[0] * view[0] + n[1] * view[1] + n[2] * view[2]);
+    let head = HEADLIGHT * ndv.max(0.0);
+    let h = [KEY[0] - view[0], KEY[1] - view[1], KEY[2] - view[2]];
+    let hl2 = h[0] * h[0] + h[1] * h[1] + h[2] * h[2];
+    let nh = n[0] * h[0] + n[1] * h[1] + n[2] * h[2];
+    finish(
+        lut,
+        surf,
+        ambient_key(n),
+        head,
+        specular(surf, nh, hl2, ndv),
+        z,
+    )
+}
+
+/// Lighting of a flat face along one pixel run: the ray is `d + dx·x` (not unit), so every
+/// dot product with it is linear in x and its squared length quadratic; only the view
+/// normalisation and the highlight stay per pixel.
+pub(super) struct FlatLight {
+    amb_key: [f32; 3],
+    nk: f32,
+    nd: [f32; 2],
+    kd: [f32; 2],
+    dd: [f32; 3],
+}
+
+#[inline(always)]
+fn dot(a: [f32; 3], b: [f32; 3]) -> f32 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+impl FlatLight {
+    /// Set-up for unit world normal `n` and the run's ray `d` at x = 0 with step `dx`.
+    #[inline]
+    pub(super) fn new(n: [f32; 3], d: [f32; 3], dx: [f32; 3]) -> FlatLight {
+        FlatLight {
+            amb_key: ambient_key(n),
+            nk: dot(n, KEY),
+            nd: [dot(n, d), dot(n, dx)],
+            kd: [dot(KEY, d), dot(KEY, dx)],
+            dd: [dot(d, d), 2.0 * dot(d, dx), dot(dx, dx)],
+        }
+    }
+
+    /// The pixel `x` steps into the run, at depth `z`.
+    #[inline(always)]
+    pub(super) fn shade(&self, lut: &SrgbLut, surf: &Surface, x: f32, z: f32) -> [u8; 3] {
+        let len2 = self.dd[0] + x * (self.dd[1] + x * self.dd[2]);
+        let il = 1.0 / len2.max(1e-20).sqrt();
+        let ndv = -(self.nd[0] + self.nd[1] * x) * il;
+        let head = HEADLIGHT * ndv.max(0.0);
+        // h = KEY − view with |KEY| = |view| = 1: |h|² = 2 − 2 KEY·view, n·h = n·KEY + ndv.
+        let kv = (self.kd[0] + self.kd[1] * x) * il;
+        let spec = specular(surf, self.nk + ndv, 2.0 - 2.0 * kv, ndv);
+        finish(lut, surf, self.amb_key, head, spec, z)
+    }
 }
