@@ -520,10 +520,15 @@ fn render(args: &RenderArgs) -> Result<()> {
         &frame.depth_colormap_image(),
         &args.out.join("depth_vis.png"),
     )?;
-    save(
-        &Frame::label_colormap_image(&frame.part, frame.width, frame.height),
-        &args.out.join("part_vis.png"),
-    )?;
+    let part_vis = Frame::label_colormap_image(&frame.part, frame.width, frame.height);
+    save(&part_vis, &args.out.join("part_vis.png"))?;
+    // RGB | depth | parts side by side, for docs and quick looks.
+    let (w, h) = (frame.width, frame.height);
+    let mut strip = image::RgbImage::new(w * 3, h);
+    image::imageops::replace(&mut strip, &frame.rgb_image(), 0, 0);
+    image::imageops::replace(&mut strip, &frame.depth_colormap_image(), i64::from(w), 0);
+    image::imageops::replace(&mut strip, &part_vis, 2 * i64::from(w), 0);
+    save(&strip, &args.out.join("strip.png"))?;
     std::fs::write(
         args.out.join("intrinsics.json"),
         serde_json::to_string_pretty(&intrinsics)?,
