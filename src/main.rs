@@ -6,18 +6,22 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand};
 
+use gamap::agent::{Agent, StepTrace};
 use gamap::config::{Config, DetectorKind, Method, PerceptionBackend};
 use gamap::eval::harness::{Progress, RunOptions, Shard, merge, run_episodes_with};
 use gamap::eval::results::ResultsFile;
+use gamap::eval::runner::StepObserver;
 use gamap::eval::runner::run_episode;
 use gamap::eval::summary::write_summary;
 use gamap::geometry::{Pose2, camera_from_agent};
+use gamap::observation::{Action, Observation};
 use gamap::rng::SimRng;
+use gamap::sim::env::Privileged;
 use gamap::sim::env::{SimConfig, Simulator};
 use gamap::sim::episode::{EpisodeSet, load_split, split_path};
 use gamap::sim::generate::{SplitSpec, generate_split};
 use gamap::sim::house::generate_house;
-use gamap::sim::map_image::episode_map;
+use gamap::sim::map_image::{episode_map, episode_map_with_path};
 use gamap::sim::nav::{NavGrid, NavParams};
 use gamap::sim::render::{Frame, Renderer};
 use gamap::sim::shortest_path::PrivilegedShortestPathAgent;
@@ -545,51 +549,114 @@ fn render(args: &RenderArgs) -> Result<()> {
     Ok(())
 }
 
+/// Collects what the demo shows: the trajectory, the first view, the view at detection and
+/// the final GA map.
+#[derive(Default)]
+struct DemoObserver {
+    path: Vec<nalgebra::Point2<f64>>,
+    first_view: Option<image::RgbImage>,
+    detection_view: Option<image::RgbImage>,
+    ga_map: Option<image::RgbImage>,
+}
+
+impl StepObserver for DemoObserver {
+    fn on_step(
+        &mut self,
+        obs: &Observation,
+        trace: &StepTrace,
+        agent: &Agent,
+        _truth: &Privileged<'_>,
+    ) {
+        self.path.push(obs.pose.position());
+        let rgb = || {
+            image::RgbImage::from_raw(obs.intrinsics.width, obs.intrinsics.height, obs.rgb.clone())
+        };
+        if self.first_view.is_none() {
+            self.first_view = rgb();
+        }
+        if self.detection_view.is_none() && trace.detection.is_some() {
+            self.detection_view = rgb();
+        }
+        if trace.action == Action::Stop || self.path.len() % 25 == 0 {
+            self.ga_map = Some(ga_map_image(agent));
+        }
+    }
+}
+
+/// The GAMap's GA score (mean over channels) over the explored area, north up: dark blue = low,
+/// yellow = high, grey = explored but never scored, black = unknown.
+fn ga_map_image(agent: &Agent) -> image::RgbImage {
+    let maps = agent.maps();
+    let grid = maps.grid();
+    let Some(b) = maps.explored_box() else {
+        return image::RgbImage::new(1, 1);
+    };
+    let (h, w) = (
+        (b.row_max - b.row_min + 1) as u32,
+        (b.col_max - b.col_min + 1) as u32,
+    );
+    let ga = maps.ga_scores();
+    let mut img = image::RgbImage::new(w, h);
+    for (x, y, px) in img.enumerate_pixels_mut() {
+        let cell = gamap::mapping::Cell::new(b.row_max - y as usize, b.col_min + x as usize);
+        let i = grid.index(cell);
+        px.0 = if maps.obstacles()[i] {
+            [255, 255, 255]
+        } else if !maps.explored()[i] {
+            [0, 0, 0]
+        } else if ga[i].is_finite() {
+            let t = ga[i].clamp(0.0, 1.0);
+            [
+                (40.0 + 215.0 * t) as u8,
+                (40.0 + 190.0 * t) as u8,
+                (120.0 - 90.0 * t) as u8,
+            ]
+        } else {
+            [90, 90, 90]
+        };
+    }
+    image::imageops::resize(&img, w * 2, h * 2, image::imageops::FilterType::Nearest)
+}
+
 fn demo(out: &std::path::Path) -> Result<()> {
     let set = load_split("val-mini")?;
-    let episode = set.episodes.first().context("val-mini has no episodes")?;
-    let mut sim = Simulator::for_scene(&episode.scene_id, SimConfig::default())?;
-    let obs = sim.reset(&set, episode)?;
+    // An episode whose target starts out of sight, so the map has to guide the search.
+    let episode = set.episode("1004-0")?;
+    let config = Config::default();
+    let mut seen = DemoObserver::default();
+    let run = run_episode(&config, &set, episode, Some(&mut seen))?;
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
-    let rgb =
-        image::RgbImage::from_raw(obs.intrinsics.width, obs.intrinsics.height, obs.rgb.clone())
-            .context("observation has the wrong size")?;
-    save(&rgb, &out.join("start_rgb.png"))?;
-    {
-        let truth = sim.privileged();
-        save(
-            &episode_map(truth.house(), truth.nav(), &set, episode, 40.0),
-            &out.join("map.png"),
-        )?;
+    let sim = Simulator::for_scene(&episode.scene_id, SimConfig::default())?;
+    let truth = sim.privileged();
+    let map = episode_map_with_path(truth.house(), truth.nav(), &set, episode, &seen.path, 40.0);
+    save(&map, &out.join("map.png"))?;
+    for (name, img) in [
+        ("first_view.png", &seen.first_view),
+        ("detection_view.png", &seen.detection_view),
+        ("gamap.png", &seen.ga_map),
+    ] {
+        if let Some(img) = img {
+            save(img, &out.join(name))?;
+        }
     }
-    let mut agent = PrivilegedShortestPathAgent::new();
-    while !sim.is_done() {
-        let action = agent.act(&sim.privileged());
-        sim.step(action)?;
-    }
-    let m = sim
-        .privileged()
-        .metrics()
-        .context("episode finished without metrics")?;
+    let r = &run.record;
     println!(
-        "episode {} in house {}: find a {} ({:.2} m away)",
-        episode.episode_id,
-        episode.scene_id,
-        episode.object_category,
-        episode.info.geodesic_distance
+        "episode {} in {}: find a {} ({:.2} m away along the floor)",
+        r.episode_id, r.scene_id, r.category, r.start_distance
     );
     println!(
-        "privileged shortest-path agent: success={} SPL={:.3} steps={} path={:.2} m",
-        m.success, m.spl, m.steps, m.path_length
+        "GAMap (N_a=1, N_g=3, L=3, privileged oracle perception and detection): success={} SPL={:.3} steps={} path={:.2} m failure={}",
+        r.success,
+        r.spl,
+        r.steps,
+        r.path_length,
+        r.failure.map_or("none".into(), |f| f.to_string())
     );
     println!(
-        "wrote {}/start_rgb.png and {}/map.png",
-        out.display(),
+        "wrote {0}/map.png (trajectory), {0}/gamap.png (GA score map), {0}/first_view.png, {0}/detection_view.png",
         out.display()
     );
-    println!(
-        "(the GAMap agent and its Rerun recording arrive with the navigation and Rerun issues)"
-    );
+    println!("(the Rerun recording of every stage arrives with the Rerun issue)");
     Ok(())
 }
 

@@ -95,3 +95,35 @@ pub fn episode_map(
     );
     img
 }
+
+/// [`episode_map`] with the agent's trajectory drawn over it.
+pub fn episode_map_with_path(
+    house: &House,
+    nav: &NavGrid,
+    set: &EpisodeSet,
+    episode: &Episode,
+    path: &[Point2<f64>],
+    pixels_per_metre: f64,
+) -> RgbImage {
+    let mut img = episode_map(house, nav, set, episode, pixels_per_metre);
+    let map = house.top_down_map(pixels_per_metre);
+    let width = (pixels_per_metre * 0.05).max(1.5);
+    for pair in path.windows(2) {
+        line(
+            &mut img,
+            map.world_to_pixel(pair[0]),
+            map.world_to_pixel(pair[1]),
+            width,
+            [30, 60, 230],
+        );
+    }
+    if let Some(end) = path.last() {
+        disc(
+            &mut img,
+            map.world_to_pixel(*end),
+            (pixels_per_metre * 0.1).max(2.5),
+            [30, 60, 230],
+        );
+    }
+    img
+}
