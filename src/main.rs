@@ -577,7 +577,7 @@ impl StepObserver for DemoObserver {
         if self.detection_view.is_none() && trace.detection.is_some() {
             self.detection_view = rgb();
         }
-        if trace.action == Action::Stop || self.path.len() % 25 == 0 {
+        if trace.action == Action::Stop || self.path.len().is_multiple_of(25) {
             self.ga_map = Some(ga_map_image(agent));
         }
     }
