@@ -97,7 +97,7 @@ fn wall_two_metres_ahead_lands_in_one_column_band() {
     }
     let obs = observation(k, pose, 0.0, depth);
     let grid = GridSpec::centered(Point2::new(1.0, 2.0), 10.0, 0.05).unwrap();
-    let mut maps = Maps::new(grid, MapParams::default()).unwrap();
+    let mut maps = Maps::new(grid, projection_only()).unwrap();
     let report = maps.update(&obs, None).unwrap();
     assert_eq!(report.depth.valid, report.depth.sampled);
 
@@ -125,6 +125,36 @@ fn wall_two_metres_ahead_lands_in_one_column_band() {
     assert_eq!((b.col_min, b.col_max), (100, 140));
 }
 
+/// Exploration from the camera's view alone (no disc around the agent's own position).
+fn projection_only() -> MapParams {
+    MapParams {
+        visited_radius_m: 0.0,
+        ..MapParams::default()
+    }
+}
+
+#[test]
+fn the_floor_the_agent_stands_on_counts_as_explored() {
+    // A frame with no valid depth at all still explores the disc around the agent.
+    let k = Intrinsics::habitat_default();
+    let pose = Pose2::new(0.0, 0.0, 0.0);
+    let obs = observation(k, pose, 0.0, vec![0.0; (k.width * k.height) as usize]);
+    let mut maps = Maps::centered(Point2::origin(), MapParams::default()).unwrap();
+    let report = maps.update(&obs, None).unwrap();
+    let g = *maps.grid();
+    for (i, &e) in maps.explored().iter().enumerate() {
+        let d = g.cell_center(g.cell_of(i)).coords.norm();
+        assert_eq!(e, d <= 0.5, "cell {d:.3} m from the agent");
+    }
+    // π r² / cell² ≈ 314 cells for r = 0.5 m at 5 cm.
+    assert!(
+        (300..330).contains(&report.newly_explored),
+        "{}",
+        report.newly_explored
+    );
+    assert!(maps.obstacles().iter().all(|o| !o));
+}
+
 #[test]
 fn floor_only_view_explores_the_expected_wedge_and_marks_no_obstacle() {
     // Camera at the origin facing +Y; only the floor, visible up to z-depth 5 m.
@@ -134,7 +164,7 @@ fn floor_only_view_explores_the_expected_wedge_and_marks_no_obstacle() {
         let wfc = camera_from_agent(&pose, CAM_H, 0.0);
         render(&k, &wfc, &[FLOOR])
     });
-    let mut maps = Maps::centered(Point2::origin(), MapParams::default()).unwrap();
+    let mut maps = Maps::centered(Point2::origin(), projection_only()).unwrap();
     let report = maps.update(&obs, None).unwrap();
     assert!(report.depth.valid > 10_000);
     assert!(maps.obstacles().iter().all(|&o| !o));
