@@ -85,6 +85,31 @@ fn main() -> anyhow::Result<()> {
     ));
 
     let mut solver = FmmSolver::new();
+    // `FMM_BENCH_ONCE=1`: one solve per grid and nothing else, for instruction counts under
+    // `valgrind --tool=callgrind` (repeatable where wall times on a shared machine are not).
+    // A value other than `1` names the one case to solve.
+    if let Ok(only) = std::env::var("FMM_BENCH_ONCE") {
+        for case in cases.iter().filter(|c| only == "1" || c.name == only) {
+            let t = case.traversible();
+            let s = Instant::now();
+            let f = solver.solve(
+                &t,
+                case.rows,
+                case.cols,
+                &case.goals,
+                case.cell_size,
+                &FmmOptions::default(),
+            )?;
+            let ms = s.elapsed().as_secs_f64() * 1e3;
+            println!(
+                "{:<24} accepted {:>7}  {ms:.3} ms ({:.1} ns per accepted cell)",
+                case.name,
+                f.accepted(),
+                ms * 1e6 / f.accepted() as f64
+            );
+        }
+        return Ok(());
+    }
     let mut ours = Vec::new();
     println!("{:<24} {:>10} {:>10}", "case", "cells", "ours ms");
     for case in &cases {

@@ -17,17 +17,22 @@
 //!
 //! Scheme: Dijkstra-like front propagation with lazy deletion; keys are `(f32 bits << 32) |
 //! cell` (non-negative f32 bit patterns order like the values). The queue is a Dial bucket
-//! queue (64 buckets per cell size, occupancy bitmap, a small binary heap for the current
-//! bucket) that pops in exactly the binary heap's order, so fields are bit-identical to the
-//! original binary-heap solver, which the tests keep as a reference (`fmm_reference.rs`).
-//! Measured here (2 shared cores, heavy load): the queue and the branch-free upwind are only
-//! ~0–10 % faster than the binary heap — the per-cell cost is the four upwind updates, not the
-//! queue. Accepted and blocked cells hold `-∞` as tentative value so one comparison rejects
-//! them; the window is padded by two cells so the hot loop has no bounds checks. A cell's value
-//! comes only from accepted 4-neighbours, using the standard two-direction upwind quadratic
+//! queue (256 buckets per cell size, occupancy bitmap, the current bucket scanned for its
+//! smallest key) that pops in exactly the binary heap's order, so fields are bit-identical to
+//! the original binary-heap solver, which the tests keep as a reference (`fmm_reference.rs`).
+//! One sign-coded `f32` per cell holds both the final value (≥ 0) and minus the tentative
+//! value (< 0), so one comparison both rejects accepted/blocked neighbours and tests for an
+//! improvement, and the working set is one array. Relaxing a just-accepted cell loads only
+//! the eight cells around its four neighbours and solves the four upwind updates in one SSE2
+//! vector (one sqrt, a mask instead of the one-/two-sided branch). The window is padded by
+//! two cells so the hot loop has no bounds checks. A cell's value comes only from accepted
+//! 4-neighbours, using the standard two-direction upwind quadratic
 //! `(a + b + sqrt(2h² − (a − b)²)) / 2` when `|a − b| < h`, else `min(a, b) + h`. Goal cells
 //! start accepted at 0. Cells outside the grid (or the solve window) and non-traversible cells
-//! are never entered.
+//! are never entered. Measured (callgrind, the four fixtures plus the 480×480 house, one solve
+//! each): 94 M instructions and 1.09 M branch mispredictions, against 129 M and 1.35 M for the
+//! previous bucket queue with two arrays; what remains is mostly the unpredictable branches
+//! (stale pops, improvement tests, bucket changes) and, on 480×480 grids, cache misses.
 
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
@@ -262,28 +267,30 @@ impl Default for FmmOptions {
 
 /// Buckets per cell size in [`BucketQueue`]: narrow enough that a bucket holds about one
 /// front cell, so its heap is trivial; the occupancy bitmap skips the empty ones.
-const BUCKETS_PER_CELL: f32 = 64.0;
+const BUCKETS_PER_CELL: f32 = 256.0;
 /// Ring length of [`BucketQueue`] (a power of two, a multiple of 64): a push is at most one
 /// cell size (plus rounding) above the last pop, i.e. at most `BUCKETS_PER_CELL + 1` buckets
 /// ahead, well inside the ring.
-const RING: usize = 256;
+const RING: usize = 512;
 
 /// Dial-style bucket queue for the FMM front that pops keys in exactly the order of a binary
 /// heap. Keys are `(f32 bits << 32) | cell`; the bucket of a key is `⌊value / width⌋`, which is
-/// monotone in the key, and the current bucket is a small binary heap, so pops come out by
-/// value, then cell index — the reference solver's order, which keeps fields bit-identical.
+/// monotone in the key, and the current bucket is kept sorted, so pops come out by value, then
+/// cell index — the reference solver's order, which keeps fields bit-identical.
 ///
 /// Pushes are mathematically never below the last pop; one that float rounding puts there
-/// still pops in exact key order (it joins the current heap, below every other bucket, or is
-/// simply the next key) and [`BucketQueue::underflowed`] records that the pops were not
-/// monotone. A push beyond the ring (impossible for the FMM's bounded steps, handled anyway)
-/// waits in an overflow heap.
+/// still pops in exact key order (its bucket is at most the current one, so it is inserted in
+/// order into the current bucket, below every other bucket) and [`BucketQueue::underflowed`]
+/// records that the pops were not monotone. A push beyond the ring (impossible for the FMM's
+/// bounded steps, handled anyway) waits in an overflow heap.
 #[derive(Debug, Default)]
 struct BucketQueue {
     inv_width: f32,
-    /// Absolute number of the bucket `heap` holds.
+    /// Absolute number of the bucket `current` holds.
     cur: u64,
-    heap: BinaryHeap<Reverse<u64>>,
+    /// Keys of buckets up to `cur`, unordered (a bucket holds a few keys; finding the
+    /// smallest by a scan of selects beats sorting, whose comparisons mispredict).
+    current: Vec<u64>,
     ring: Vec<Vec<u64>>,
     /// Bit `s` set when ring slot `s` is non-empty.
     occupied: [u64; RING / 64],
@@ -297,7 +304,7 @@ impl BucketQueue {
     fn reset(&mut self, cell_size: f32) {
         self.inv_width = BUCKETS_PER_CELL / cell_size;
         self.cur = 0;
-        self.heap.clear();
+        self.current.clear();
         self.ring.resize_with(RING, Vec::new);
         for b in &mut self.ring {
             b.clear();
@@ -309,23 +316,43 @@ impl BucketQueue {
         self.underflowed = false;
     }
 
-    #[inline]
-    fn bucket_of(&self, key: u64) -> u64 {
-        // Saturating float → int conversion; values are non-negative and finite.
-        (f32::from_bits((key >> 32) as u32) * self.inv_width) as u64
+    /// The bucket of a key whose value is `v` (non-negative, finite).
+    #[inline(always)]
+    fn bucket_of(&self, v: f32) -> u64 {
+        // Clamped so the conversion is in range (no saturation code); buckets that far out
+        // never occur (2^31 buckets = 33.5 million cells of distance).
+        let x = fmin(v * self.inv_width, 2_147_483_520.0);
+        // SAFETY: x is finite (v is, and the clamp bounds it), non-negative and below 2^31.
+        unsafe { x.to_int_unchecked::<u32>() as u64 }
     }
 
-    #[inline]
-    fn push(&mut self, key: u64) {
-        self.underflowed |= key < self.last_pop;
-        let b = self.bucket_of(key);
-        if b <= self.cur {
-            self.heap.push(Reverse(key));
-        } else if b - self.cur < RING as u64 {
+    #[inline(always)]
+    fn key_bucket(&self, key: u64) -> u64 {
+        self.bucket_of(f32::from_bits((key >> 32) as u32))
+    }
+
+    /// Pushes `key`, whose value is `v`.
+    #[inline(always)]
+    fn push(&mut self, key: u64, v: f32) {
+        let b = self.bucket_of(v);
+        if b > self.cur && b - self.cur < RING as u64 {
             let slot = (b % RING as u64) as usize;
-            self.ring[slot].push(key);
+            // SAFETY: slot < RING == ring.len() (set by reset).
+            unsafe { self.ring.get_unchecked_mut(slot) }.push(key);
             self.occupied[slot / 64] |= 1 << (slot % 64);
             self.in_ring += 1;
+        } else {
+            self.push_slow(key, b);
+        }
+    }
+
+    /// A push into the current bucket (kept sorted) or beyond the ring.
+    #[cold]
+    #[inline(never)]
+    fn push_slow(&mut self, key: u64, b: u64) {
+        self.underflowed |= key < self.last_pop;
+        if b <= self.cur {
+            self.current.push(key);
         } else {
             self.overflow.push(Reverse(key));
         }
@@ -349,35 +376,47 @@ impl BucketQueue {
         }
     }
 
-    #[inline]
+    #[inline(always)]
     fn pop(&mut self) -> Option<u64> {
-        loop {
-            if let Some(Reverse(k)) = self.heap.pop() {
-                self.last_pop = k;
-                return Some(k);
-            }
-            if self.in_ring == 0 {
-                // Only overflow keys remain (or nothing): jump to the first of them.
-                let &Reverse(k) = self.overflow.peek()?;
-                self.cur = self.bucket_of(k);
-            } else {
-                self.cur += self.next_occupied();
-            }
+        if self.current.is_empty() {
+            self.refill();
+        }
+        let c = &self.current[..];
+        let first = *c.first()?;
+        let (mut best, mut at) = (first, 0);
+        for (j, &k) in c.iter().enumerate().skip(1) {
+            let less = k < best;
+            best = if less { k } else { best };
+            at = if less { j } else { at };
+        }
+        self.current.swap_remove(at);
+        self.last_pop = best;
+        Some(best)
+    }
+
+    /// Moves to the next non-empty bucket (leaves `current` empty when the queue is).
+    #[inline(never)]
+    fn refill(&mut self) {
+        if self.in_ring == 0 {
+            // Only overflow keys remain (or nothing): jump to the first of them.
+            let Some(&Reverse(k)) = self.overflow.peek() else {
+                return;
+            };
+            self.cur = self.key_bucket(k);
+        } else {
+            self.cur += self.next_occupied();
             let slot = (self.cur % RING as u64) as usize;
-            self.in_ring -= self.ring[slot].len();
             self.occupied[slot / 64] &= !(1 << (slot % 64));
-            // One push each: `BinaryHeap::extend` rebuilds, which costs more for a few keys.
-            for &k in &self.ring[slot] {
-                self.heap.push(Reverse(k));
+            // `current` is empty: swap buffers so both keep their capacity.
+            std::mem::swap(&mut self.current, &mut self.ring[slot]);
+            self.in_ring -= self.current.len();
+        }
+        while let Some(&Reverse(k)) = self.overflow.peek() {
+            if self.key_bucket(k) > self.cur {
+                break;
             }
-            self.ring[slot].clear();
-            while let Some(&Reverse(k)) = self.overflow.peek() {
-                if self.bucket_of(k) > self.cur {
-                    break;
-                }
-                self.overflow.pop();
-                self.heap.push(Reverse(k));
-            }
+            self.overflow.pop();
+            self.current.push(k);
         }
     }
 }
@@ -390,11 +429,13 @@ const PAD: usize = 2;
 /// only the output field once warmed up.
 #[derive(Debug, Default)]
 pub struct FmmSolver {
-    /// Final values of accepted cells, infinity elsewhere, on the window padded by [`PAD`].
-    known: Vec<f32>,
-    /// Best tentative value of trial cells; `-∞` on accepted and blocked cells (so the one
-    /// "improves?" comparison also rejects them), `+∞` on cells not reached yet.
-    tentative: Vec<f32>,
+    /// One value per cell of the window padded by [`PAD`], sign-coded so one buffer (half
+    /// the cache footprint of separate final and tentative arrays) serves both uses: the
+    /// final value (≥ 0) on accepted cells, `+∞` on blocked and padding cells, and minus the
+    /// best tentative value on the rest (`−∞` where not reached yet). So "is a final
+    /// neighbour value" is `≥ 0` (negative reads as `+∞`), and "does `t` improve cell `n`"
+    /// is the one comparison `state[n] < −t`, false on accepted and blocked cells.
+    state: Vec<f32>,
     heap: BucketQueue,
 }
 
@@ -452,15 +493,13 @@ impl FmmSolver {
             return Err(FmmError::TooLarge(padded));
         }
 
-        self.known.clear();
-        self.known.resize(padded, f32::INFINITY);
-        self.tentative.clear();
-        self.tentative.resize(padded, f32::NEG_INFINITY);
+        self.state.clear();
+        self.state.resize(padded, f32::INFINITY);
         for r in 0..win.rows {
             let src = &traversible[(win.row0 + r) * cols + win.col0..][..win.cols];
-            let dst = &mut self.tentative[(r + PAD) * pw + PAD..][..win.cols];
+            let dst = &mut self.state[(r + PAD) * pw + PAD..][..win.cols];
             for (d, &t) in dst.iter_mut().zip(src) {
-                *d = if t { f32::INFINITY } else { f32::NEG_INFINITY };
+                *d = if t { f32::NEG_INFINITY } else { f32::INFINITY };
             }
         }
         self.heap.reset(cell_size as f32);
@@ -474,9 +513,8 @@ impl FmmSolver {
                 continue;
             }
             let i = pidx(row, col);
-            if self.known[i] != 0.0 {
-                self.known[i] = 0.0;
-                self.tentative[i] = f32::NEG_INFINITY;
+            if self.state[i] != 0.0 {
+                self.state[i] = 0.0;
                 accepted += 1;
                 sources.push(i);
             }
@@ -488,18 +526,18 @@ impl FmmSolver {
         let margin = opts.stop_margin_m.max(0.0) as f32;
         let mut threshold = f32::INFINITY;
         if let Some(s) = stop
-            && self.known[s] == 0.0
+            && self.state[s] == 0.0
         {
             threshold = margin;
         }
 
         let mut stopped_early = false;
         for &i in &sources {
-            self.relax_neighbours(i, pw, h);
+            self.relax_neighbours(i, 0.0, pw, h);
         }
         while let Some(key) = self.heap.pop() {
             let i = (key & 0xffff_ffff) as usize;
-            if self.known[i] != f32::INFINITY {
+            if self.state[i] >= 0.0 {
                 continue; // stale entry: a smaller value was accepted earlier
             }
             let v = f32::from_bits((key >> 32) as u32);
@@ -507,18 +545,18 @@ impl FmmSolver {
                 stopped_early = true;
                 break;
             }
-            self.known[i] = v;
-            self.tentative[i] = f32::NEG_INFINITY;
+            self.state[i] = v;
             accepted += 1;
             if Some(i) == stop {
                 threshold = v + margin;
             }
-            self.relax_neighbours(i, pw, h);
+            self.relax_neighbours(i, v, pw, h);
         }
 
         let mut values = Vec::with_capacity(win.rows * win.cols);
         for r in 0..win.rows {
-            values.extend_from_slice(&self.known[(r + PAD) * pw + PAD..][..win.cols]);
+            let row = &self.state[(r + PAD) * pw + PAD..][..win.cols];
+            values.extend(row.iter().map(|&x| final_value(x)));
         }
         Ok(DistanceField {
             grid_rows: rows,
@@ -536,42 +574,45 @@ impl FmmSolver {
         })
     }
 
-    /// Recomputes the tentative value of each 4-neighbour of `i`; accepted and blocked
-    /// neighbours hold `-∞` and so are never updated.
+    /// Recomputes the tentative value of each 4-neighbour of `i` (just accepted at `v`);
+    /// accepted and blocked neighbours hold `-∞` and so are never updated.
+    ///
+    /// The four neighbours need only eight loads besides `v`: each one's far cell along the
+    /// axis towards `i`, and the four diagonal cells of `i`, each shared by two neighbours
+    /// (e.g. the up-left cell is the left neighbour's upper and the upper neighbour's left
+    /// cell). `fmin(v, far)` equals the reference's `fmin(known[n − 1], known[n + 1])` bit for
+    /// bit, as `known[i]` is `v`. The four solves run side by side (one vector sqrt).
     #[inline(always)]
-    fn relax_neighbours(&mut self, i: usize, pw: usize, h: f32) {
-        let len = self.known.len();
-        // `i` is a window cell, at least PAD cells from the buffer edge, so its neighbours are
-        // at least PAD - 1 = 1 cell in and their own neighbours are inside the buffers.
-        assert!(i >= 2 * pw + 2 && i + 2 * pw + 2 < len && self.tentative.len() == len);
-        let known = &self.known[..];
-        let tentative = &mut self.tentative[..];
+    fn relax_neighbours(&mut self, i: usize, v: f32, pw: usize, h: f32) {
+        let len = self.state.len();
+        // `i` is a window cell, at least PAD cells from the buffer edge, so every cell within
+        // two rows / columns of it lies inside the buffer.
+        assert!(i >= 2 * pw + 2 && i + 2 * pw + 2 < len);
+        let state = &mut self.state[..];
+        // SAFETY: by the assertion above, every index below lies in [0, len).
+        let k = |j: usize| unsafe { *state.get_unchecked(j) };
+        let (ul, ur, dl, dr) = (k(i - pw - 1), k(i - pw + 1), k(i + pw - 1), k(i + pw + 1));
+        let along = [k(i - 2), k(i + 2), k(i - 2 * pw), k(i + 2 * pw)];
+        let t = upwind4(v, along, [ul, ur, ul, dl], [dl, dr, ur, dr], h);
         let nbrs = [i - 1, i + 1, i - pw, i + pw];
-        // The four upwind solves side by side (one vector sqrt), then the branchy updates.
-        let mut a = [0f32; 4];
-        let mut b = [0f32; 4];
-        for k in 0..4 {
-            let n = nbrs[k];
-            // SAFETY: by the assertion above, n ± 1 and n ± pw lie in [0, len).
-            unsafe {
-                a[k] = fmin(*known.get_unchecked(n - 1), *known.get_unchecked(n + 1));
-                b[k] = fmin(*known.get_unchecked(n - pw), *known.get_unchecked(n + pw));
-            }
-        }
-        let mut v = [0f32; 4];
-        for k in 0..4 {
-            v[k] = upwind(a[k], b[k], h);
-        }
-        for k in 0..4 {
-            let n = nbrs[k];
-            // SAFETY: n is a 4-neighbour of i, inside the buffers by the assertion above.
-            let t = unsafe { tentative.get_unchecked_mut(n) };
-            if v[k] < *t {
-                *t = v[k];
-                self.heap.push(((v[k].to_bits() as u64) << 32) | n as u64);
+        for j in 0..4 {
+            let n = nbrs[j];
+            // SAFETY: n is a 4-neighbour of i, inside the buffer by the assertion above.
+            let cur = unsafe { state.get_unchecked_mut(n) };
+            if *cur < -t[j] {
+                *cur = -t[j];
+                self.heap
+                    .push(((t[j].to_bits() as u64) << 32) | n as u64, t[j]);
             }
         }
     }
+}
+
+/// The final value a [`FmmSolver::state`] entry stands for: itself when accepted (≥ 0),
+/// infinity on trial, unreached and blocked cells.
+#[inline(always)]
+fn final_value(x: f32) -> f32 {
+    if x < 0.0 { f32::INFINITY } else { x }
 }
 
 /// `min` for values that are never NaN (field values): one instruction, where `f32::min`'s
@@ -585,14 +626,72 @@ fn fmin(a: f32, b: f32) -> f32 {
 /// accepted neighbour values along each axis (infinity where none). Both branches are computed
 /// and one is selected, so the hot loop has no data-dependent branch here; the selected
 /// branch's arithmetic is the reference's, so results are bit-identical.
+#[cfg(any(test, not(target_arch = "x86_64")))]
 #[inline(always)]
 fn upwind(a: f32, b: f32, h: f32) -> f32 {
     let lo = fmin(a, b);
     let hi = if a < b { b } else { a };
     let diff = hi - lo;
     let quad = 0.5 * (lo + hi + (2.0 * h * h - diff * diff).sqrt());
-    // `diff >= h` also covers hi = ∞: only one axis has an accepted neighbour.
-    if diff >= h { lo + h } else { quad }
+    // `diff >= h` also covers hi = ∞: only one axis has an accepted neighbour. Selected with a
+    // bit mask: as a branch it is mispredicted about once per accepted cell.
+    let one_sided = 0u32.wrapping_sub((diff >= h) as u32);
+    f32::from_bits(((lo + h).to_bits() & one_sided) | (quad.to_bits() & !one_sided))
+}
+
+/// [`upwind`] for four neighbours at once, given the just-accepted value `v` and the raw
+/// states ([`final_value`] is applied here) of each neighbour's far cell along the axis
+/// towards it and of its two cells across that axis:
+/// `upwind(fmin(v, along), fmin(across0, across1), h)` lane by lane, bit for bit.
+///
+/// On x86-64 this is SSE2 (always present there): the compiler's own vectorisation turns the
+/// one-sided/two-sided select back into per-lane branches, about one misprediction per
+/// accepted cell.
+#[inline(always)]
+fn upwind4(v: f32, along: [f32; 4], across0: [f32; 4], across1: [f32; 4], h: f32) -> [f32; 4] {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::*;
+        // SAFETY: SSE2 is part of the x86-64 baseline; the loads and stores are of local
+        // arrays of four f32 (unaligned intrinsics).
+        unsafe {
+            let zero = _mm_setzero_ps();
+            let inf = _mm_set1_ps(f32::INFINITY);
+            // final_value: negative (not final) reads as +∞.
+            let fin = |x: __m128| {
+                let open = _mm_cmplt_ps(x, zero);
+                _mm_or_ps(_mm_and_ps(open, inf), _mm_andnot_ps(open, x))
+            };
+            let along = fin(_mm_loadu_ps(along.as_ptr()));
+            let a = _mm_min_ps(_mm_set1_ps(v), along);
+            let b = _mm_min_ps(
+                fin(_mm_loadu_ps(across0.as_ptr())),
+                fin(_mm_loadu_ps(across1.as_ptr())),
+            );
+            // Operands ordered as in `fmin` (`if x < y { x } else { y }` is `minps(x, y)` for
+            // non-NaN values; equal values have equal bits as no value is −0).
+            let lo = _mm_min_ps(a, b);
+            let hi = _mm_max_ps(a, b);
+            let diff = _mm_sub_ps(hi, lo);
+            let hv = _mm_set1_ps(h);
+            let two_h2 = _mm_set1_ps(2.0 * h * h);
+            let root = _mm_sqrt_ps(_mm_sub_ps(two_h2, _mm_mul_ps(diff, diff)));
+            let quad = _mm_mul_ps(_mm_set1_ps(0.5), _mm_add_ps(_mm_add_ps(lo, hi), root));
+            let one_sided = _mm_cmpge_ps(diff, hv);
+            let r = _mm_or_ps(
+                _mm_and_ps(one_sided, _mm_add_ps(lo, hv)),
+                _mm_andnot_ps(one_sided, quad),
+            );
+            let mut out = [0f32; 4];
+            _mm_storeu_ps(out.as_mut_ptr(), r);
+            out
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        let f = final_value;
+        std::array::from_fn(|j| upwind(fmin(v, f(along[j])), fmin(f(across0[j]), f(across1[j])), h))
+    }
 }
 
 /// Distance (metres) from `goals` over the `traversible` cells of a row-major `rows × cols`
@@ -924,6 +1023,37 @@ mod tests {
     }
 
     #[test]
+    fn upwind4_matches_the_scalar_upwind_bit_for_bit() {
+        let mut rng = crate::rng::SimRng::new(11);
+        let h = H as f32;
+        let val = |rng: &mut crate::rng::SimRng| match rng.below(8) {
+            0 => f32::INFINITY,
+            // Trial and unreached cells (negative states), which read as +∞.
+            6 => -(rng.below(1000) as f32) * 1e-3 - 1e-3,
+            7 => f32::NEG_INFINITY,
+            // Near-ties and exact one-cell gaps, where the two branches meet.
+            1 => 1.0 + h * rng.below(3) as f32,
+            _ => rng.below(100_000) as f32 * 1e-4,
+        };
+        for _ in 0..20_000 {
+            let v = rng.below(100_000) as f32 * 1e-4;
+            let along: [f32; 4] = std::array::from_fn(|_| val(&mut rng));
+            let x0: [f32; 4] = std::array::from_fn(|_| val(&mut rng));
+            let x1: [f32; 4] = std::array::from_fn(|_| val(&mut rng));
+            let got = upwind4(v, along, x0, x1, h);
+            for j in 0..4 {
+                let f = final_value;
+                let want = upwind(fmin(v, f(along[j])), fmin(f(x0[j]), f(x1[j])), h);
+                assert_eq!(
+                    got[j].to_bits(),
+                    want.to_bits(),
+                    "{v} {along:?} {x0:?} {x1:?}"
+                );
+            }
+        }
+    }
+
+    #[test]
     fn bucket_queue_pops_in_key_order_with_underflow_and_overflow() {
         let mut q = BucketQueue::default();
         q.reset(0.05);
@@ -940,7 +1070,7 @@ mod tests {
                 _ => last + rng.below(1000) as f32 * 0.05e-3,
             };
             let k = key(v, rng.below(1 << 20) as u64);
-            q.push(k);
+            q.push(k, v);
             reference.push(Reverse(k));
             if rng.chance(0.45) {
                 let got = q.pop();
