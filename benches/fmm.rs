@@ -2,7 +2,8 @@
 //!
 //! `cargo bench --bench fmm`. When `python3` can import scikit-fmm, `scripts/fmm_bench.py`
 //! times `skfmm.distance` on identical grids and the ratio is printed; otherwise only our
-//! numbers are shown.
+//! numbers are shown. The comparison runs `FMM_BENCH_ROUNDS` (default 5) rounds, each timing
+//! scikit-fmm and then ours, and reports per-round ratios' medians (the machine is shared).
 
 use std::path::Path;
 use std::process::Command;
@@ -110,35 +111,15 @@ fn main() -> anyhow::Result<()> {
         }
         return Ok(());
     }
-    let mut ours = Vec::new();
     println!("{:<24} {:>10} {:>10}", "case", "cells", "ours ms");
-    for case in &cases {
-        let t = case.traversible();
-        let reps = if case.rows * case.cols > 100_000 {
-            21
-        } else {
-            101
-        };
-        let ms = median_ms(reps, || {
-            let f = solver
-                .solve(
-                    &t,
-                    case.rows,
-                    case.cols,
-                    &case.goals,
-                    case.cell_size,
-                    &FmmOptions::default(),
-                )
-                .expect("valid case");
-            std::hint::black_box(f);
-        });
+    let ours = time_ours(&mut solver, &cases);
+    for (case, ms) in cases.iter().zip(&ours) {
         println!(
             "{:<24} {:>10} {:>10.3}",
             case.name,
             case.rows * case.cols,
             ms
         );
-        ours.push(ms);
     }
 
     // The planner's own use: stop at the agent, solve only a window.
@@ -197,7 +178,13 @@ fn main() -> anyhow::Result<()> {
     });
     println!("{:<24} {:>10} {:>10.3}", "planner step far", "", ms);
 
-    // scikit-fmm on the same grids.
+    // scikit-fmm on the same grids, interleaved with ours round by round so machine load
+    // hits both alike; ratios are per round, then the median over rounds.
+    let rounds = std::env::var("FMM_BENCH_ROUNDS")
+        .ok()
+        .and_then(|v| v.parse::<usize>().ok())
+        .unwrap_or(5)
+        .max(1);
     let tmp = std::env::temp_dir().join(format!("gamap-fmm-bench-{}", std::process::id()));
     std::fs::create_dir_all(&tmp)?;
     let mut paths = Vec::new();
@@ -205,32 +192,79 @@ fn main() -> anyhow::Result<()> {
         paths.push(case.save_header(&tmp)?);
     }
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/fmm_bench.py");
-    let output = Command::new("python3").arg(script).args(&paths).output();
-    std::fs::remove_dir_all(&tmp)?;
-    let output = match output {
-        Ok(o) if o.status.success() => o,
-        _ => {
-            println!("scikit-fmm not importable by python3; skipping the comparison");
-            return Ok(());
+    // Per case: (ours, o2, o1, o2/ours, o1/ours) of each round.
+    let mut per_case = vec![Vec::new(); cases.len()];
+    for _ in 0..rounds {
+        let output = Command::new("python3").arg(&script).args(&paths).output();
+        let output = match output {
+            Ok(o) if o.status.success() => o,
+            _ => {
+                std::fs::remove_dir_all(&tmp)?;
+                println!("scikit-fmm not importable by python3; skipping the comparison");
+                return Ok(());
+            }
+        };
+        let ours = time_ours(&mut solver, &cases);
+        let sk: serde_json::Value = serde_json::from_slice(&output.stdout)?;
+        for ((case, ms), rows) in cases.iter().zip(&ours).zip(&mut per_case) {
+            let o2 = sk[&case.name]["order2_ms"].as_f64().unwrap_or(f64::NAN);
+            let o1 = sk[&case.name]["order1_ms"].as_f64().unwrap_or(f64::NAN);
+            rows.push([*ms, o2, o1, o2 / ms, o1 / ms]);
         }
-    };
-    let sk: serde_json::Value = serde_json::from_slice(&output.stdout)?;
+    }
+    std::fs::remove_dir_all(&tmp)?;
+    println!("\nmedians of {rounds} interleaved rounds (ratios per round; min ratio in brackets)");
     println!(
-        "\n{:<24} {:>10} {:>10} {:>10} {:>9} {:>9}",
+        "{:<24} {:>10} {:>10} {:>10} {:>15} {:>15}",
         "case", "ours ms", "skfmm o2", "skfmm o1", "o2/ours", "o1/ours"
     );
-    for (case, ms) in cases.iter().zip(&ours) {
-        let o2 = sk[&case.name]["order2_ms"].as_f64().unwrap_or(f64::NAN);
-        let o1 = sk[&case.name]["order1_ms"].as_f64().unwrap_or(f64::NAN);
+    for (case, rows) in cases.iter().zip(&per_case) {
+        let col = |k: usize| {
+            let mut v: Vec<f64> = rows.iter().map(|r| r[k]).collect();
+            v.sort_by(f64::total_cmp);
+            (v[v.len() / 2], v[0])
+        };
+        let (r2, r2min) = col(3);
+        let (r1, r1min) = col(4);
         println!(
-            "{:<24} {:>10.3} {:>10.3} {:>10.3} {:>8.1}x {:>8.1}x",
+            "{:<24} {:>10.3} {:>10.3} {:>10.3} {:>7.1}x ({:.1}x) {:>7.1}x ({:.1}x)",
             case.name,
-            ms,
-            o2,
-            o1,
-            o2 / ms,
-            o1 / ms
+            col(0).0,
+            col(1).0,
+            col(2).0,
+            r2,
+            r2min,
+            r1,
+            r1min
         );
     }
     Ok(())
+}
+
+/// Median time (ms) of our full solve on each case.
+fn time_ours(solver: &mut FmmSolver, cases: &[FmmCase]) -> Vec<f64> {
+    cases
+        .iter()
+        .map(|case| {
+            let t = case.traversible();
+            let reps = if case.rows * case.cols > 100_000 {
+                21
+            } else {
+                101
+            };
+            median_ms(reps, || {
+                let f = solver
+                    .solve(
+                        &t,
+                        case.rows,
+                        case.cols,
+                        &case.goals,
+                        case.cell_size,
+                        &FmmOptions::default(),
+                    )
+                    .expect("valid case");
+                std::hint::black_box(f);
+            })
+        })
+        .collect()
 }
