@@ -19,8 +19,11 @@ impl StepObserver for Printer {
             .count();
         let explored = agent.maps().explored().iter().filter(|e| **e).count();
         println!(
-            "{:>3} {:?} {:?} pose=({:.2},{:.2},{:.0}°) frontiers={} reachable={} chosen={:?} plan={:?} explored_cells={} d_goal={:.2} collided={}",
+            "{:>3} {:.2}ms {:.2}ms {:.2}ms {:?} {:?} pose=({:.2},{:.2},{:.0}°) frontiers={} reachable={} chosen={:?} plan={:?} explored_cells={} d_goal={:.2} collided={}",
             t.step,
+            t.timings.perception_s * 1e3,
+            t.timings.mapping_s * 1e3,
+            t.timings.decision_s * 1e3,
             t.mode,
             t.action,
             t.pose.x,

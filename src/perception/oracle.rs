@@ -202,51 +202,89 @@ impl Scorer for PrivilegedOracleScorer {
                 w * h
             )));
         }
-        // Decide each (instance, part) pair once per frame, not per pixel.
-        let categories: Vec<Category> = truth.scene.instances.iter().map(|i| i.category).collect();
+        // Decide each (instance, part) pair once per frame, through a lookup table, not per pixel.
+        let parts = PartKind::ALL.len() + 1;
+        let instances = truth.scene.instances.len() + 1;
         let channels = self.matchers.len();
         let mut image = ScoreImage::zeros(channels, w, h);
-        let mut pyramid = vec![Vec::new(); self.levels];
-        let mut mask = vec![false; w * h];
-        for (c, matcher) in self.matchers.iter().enumerate() {
-            let mut memo: std::collections::HashMap<(u16, u16), bool> = Default::default();
-            for (i, (&inst, &part)) in truth.instance_mask.iter().zip(truth.part_mask).enumerate() {
-                mask[i] = inst != 0
-                    && *memo.entry((inst, part)).or_insert_with(|| {
-                        categories
-                            .get(usize::from(inst) - 1)
-                            .is_some_and(|cat| matcher.matches(*cat, PartKind::from_id(part)))
-                    });
+        let mut pyramid: Vec<Vec<Vec<f32>>> = (0..self.levels)
+            .map(|k| vec![vec![0.0; channels]; 1 << (2 * k)])
+            .collect();
+        let mut table = vec![false; instances * parts];
+        // Integral image of the match mask: any patch's hit count in four lookups.
+        let mut integral = vec![0u32; (w + 1) * (h + 1)];
+        // Pixel column / row → patch column / row at each level, from the same bounds the
+        // patch scores use.
+        let mut col_of = vec![vec![0usize; w]; self.levels];
+        let mut row_of = vec![vec![0usize; h]; self.levels];
+        for k in 0..self.levels {
+            let n = 1usize << k;
+            for p in 0..n {
+                let (r0, r1, c0, c1) = patch_bounds(w, h, n, p, p);
+                col_of[k][c0..c1].fill(p);
+                row_of[k][r0..r1].fill(p);
             }
-            let channel = image.channel_mut(c);
+        }
+        for (c, matcher) in self.matchers.iter().enumerate() {
+            for (idx, inst) in truth.scene.instances.iter().enumerate() {
+                for p in 0..parts {
+                    table[(idx + 1) * parts + p] = matcher.matches(
+                        inst.category,
+                        u16::try_from(p).ok().and_then(PartKind::from_id),
+                    );
+                }
+            }
+            for v in 0..h {
+                let mut row_sum = 0u32;
+                for u in 0..w {
+                    let i = v * w + u;
+                    let (inst, part) = (
+                        usize::from(truth.instance_mask[i]),
+                        usize::from(truth.part_mask[i]),
+                    );
+                    let hit =
+                        inst != 0 && inst < instances && part < parts && table[inst * parts + part];
+                    row_sum += u32::from(hit);
+                    integral[(v + 1) * (w + 1) + u + 1] = integral[v * (w + 1) + u + 1] + row_sum;
+                }
+            }
+            let count = |r0: usize, r1: usize, c0: usize, c1: usize| {
+                integral[r1 * (w + 1) + c1] + integral[r0 * (w + 1) + c0]
+                    - integral[r0 * (w + 1) + c1]
+                    - integral[r1 * (w + 1) + c0]
+            };
             for (k, level) in pyramid.iter_mut().enumerate() {
                 let n = 1usize << k;
-                if level.is_empty() {
-                    *level = vec![vec![0.0; channels]; n * n];
-                }
                 for row in 0..n {
                     for col in 0..n {
                         let (r0, r1, c0, c1) = patch_bounds(w, h, n, row, col);
                         let area = (r1 - r0) * (c1 - c0);
-                        let hits = (r0..r1)
-                            .map(|v| mask[v * w + c0..v * w + c1].iter().filter(|m| **m).count())
-                            .sum::<usize>();
-                        let score = if area == 0 {
+                        level[row * n + col][c] = if area == 0 {
                             0.0
                         } else {
-                            (hits as f32 / area as f32 / SATURATION).min(1.0)
+                            (count(r0, r1, c0, c1) as f32 / area as f32 / SATURATION).min(1.0)
                         };
-                        level[row * n + col][c] = score;
-                        for v in r0..r1 {
-                            for px in &mut channel[v * w + c0..v * w + c1] {
-                                if self.max_over_levels {
-                                    *px = px.max(score);
-                                } else {
-                                    *px += score / self.levels as f32;
-                                }
-                            }
-                        }
                     }
+                }
+            }
+            let channel = image.channel_mut(c);
+            for v in 0..h {
+                for (u, px) in channel[v * w..(v + 1) * w].iter_mut().enumerate() {
+                    let mut acc = 0.0f32;
+                    for (k, level) in pyramid.iter().enumerate() {
+                        let n = 1usize << k;
+                        let s = level[row_of[k][v] * n + col_of[k][u]][c];
+                        acc = if self.max_over_levels {
+                            acc.max(s)
+                        } else {
+                            acc + s
+                        };
+                    }
+                    *px = if self.max_over_levels {
+                        acc
+                    } else {
+                        acc / self.levels as f32
+                    };
                 }
             }
         }
@@ -325,6 +363,75 @@ mod tests {
         let out = max.score(&obs, Some(&truth)).unwrap();
         assert_eq!(out.image.at(0, w * h - 1), 0.625);
         assert_eq!(out.image.at(0, 0), 1.0);
+    }
+
+    #[test]
+    fn odd_frame_sizes_match_a_brute_force_pyramid() {
+        use crate::geometry::{Intrinsics, Pose2};
+        use crate::rng::SimRng;
+        use crate::sim::scene::{Material, Scene, Shape, Texture};
+        use nalgebra::{Isometry3, Point2, Vector3};
+        let mut scene = Scene::new(Point2::new(0.0, 0.0), Point2::new(1.0, 1.0), 2.5);
+        let id = scene.add_instance(Chair, None, Point2::new(0.5, 0.5), 0.0);
+        scene.add_primitive(
+            id,
+            PartKind::Seat,
+            Shape::Box {
+                half_extents: Vector3::new(0.1, 0.1, 0.1),
+            },
+            Isometry3::identity(),
+            Material::new(Texture::Wood, [0.5, 0.4, 0.3], 1),
+        );
+        let (w, h) = (13usize, 7usize);
+        let mut rng = SimRng::new(4);
+        let hits: Vec<bool> = (0..w * h).map(|_| rng.chance(0.3)).collect();
+        let instance: Vec<u16> = hits.iter().map(|&b| if b { id.0 } else { 0 }).collect();
+        let part: Vec<u16> = hits
+            .iter()
+            .map(|&b| if b { PartKind::Seat.id() } else { 0 })
+            .collect();
+        let truth = FrameTruth {
+            instance_mask: &instance,
+            part_mask: &part,
+            scene: &scene,
+        };
+        let obs = Observation {
+            step: 0,
+            rgb: vec![0; w * h * 3],
+            depth: vec![1.0; w * h],
+            intrinsics: Intrinsics::from_hfov(w as u32, h as u32, 1.0),
+            pose: Pose2::new(0.0, 0.0, 0.0),
+            world_from_camera: Isometry3::identity(),
+        };
+        let mut oracle = PrivilegedOracleScorer::new(4, false);
+        oracle
+            .set_attributes(&AttributeSet::curated(Chair, 0, 2).unwrap())
+            .unwrap();
+        let out = oracle.score(&obs, Some(&truth)).unwrap();
+        for v in 0..h {
+            for u in 0..w {
+                let mut sum = 0.0;
+                for k in 0..4 {
+                    let n = 1usize << k;
+                    let (r0, r1, c0, c1) = (0..n)
+                        .flat_map(|r| (0..n).map(move |c| (r, c)))
+                        .map(|(r, c)| patch_bounds(w, h, n, r, c))
+                        .find(|&(r0, r1, c0, c1)| (r0..r1).contains(&v) && (c0..c1).contains(&u))
+                        .unwrap();
+                    let count = (r0..r1)
+                        .flat_map(|y| (c0..c1).map(move |x| (y, x)))
+                        .filter(|&(y, x)| hits[y * w + x])
+                        .count();
+                    let area = (r1 - r0) * (c1 - c0);
+                    sum += (count as f32 / area as f32 / SATURATION).min(1.0);
+                }
+                // Channel 1 is "chair seat".
+                assert!(
+                    (out.image.at(1, v * w + u) - sum / 4.0).abs() < 1e-6,
+                    "pixel ({u},{v})"
+                );
+            }
+        }
     }
 
     #[test]
