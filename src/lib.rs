@@ -23,5 +23,6 @@ pub mod perception;
 pub mod planning;
 pub mod rng;
 pub mod sim;
+pub mod viz;
 
 pub use observation::{Action, Observation};

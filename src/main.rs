@@ -25,6 +25,7 @@ use gamap::sim::map_image::{episode_map, episode_map_with_path};
 use gamap::sim::nav::{NavGrid, NavParams};
 use gamap::sim::render::{Frame, Renderer};
 use gamap::sim::shortest_path::PrivilegedShortestPathAgent;
+use gamap::viz::{RecorderOptions, RerunRecorder, Sink};
 
 /// Zero-shot object-goal navigation with Geometric-part and Affordance Maps.
 #[derive(Parser)]
@@ -41,6 +42,9 @@ enum Command {
         /// Where to write the demo's images.
         #[arg(long, default_value = "recordings/demo")]
         out: PathBuf,
+        /// Where the demo's Rerun recording goes (default: --record recordings/demo.rrd).
+        #[command(flatten)]
+        record: RecordArgs,
     },
     /// The built-in simulator.
     #[command(subcommand)]
@@ -117,6 +121,103 @@ struct RunArgs {
     episode: String,
     #[command(flatten)]
     method: MethodArgs,
+    #[command(flatten)]
+    record: RecordArgs,
+}
+
+/// Rerun sinks (at most one); without any, nothing is recorded and nothing is paid.
+#[derive(Args, Clone, Default)]
+struct RecordArgs {
+    /// Save a Rerun recording of every step to this file (open it with `rerun FILE.rrd`).
+    #[arg(long, value_name = "FILE.rrd", conflicts_with_all = ["spawn", "connect"])]
+    record: Option<PathBuf>,
+    /// Spawn the Rerun viewer (`rerun` on PATH, from `pip install rerun-sdk==0.36.3`) and stream to it.
+    #[arg(long, conflicts_with = "connect")]
+    spawn: bool,
+    /// Stream to a running Rerun viewer or server, e.g. rerun+http://127.0.0.1:9876/proxy.
+    #[arg(long, value_name = "URL")]
+    connect: Option<String>,
+    /// Log the map layers every N steps (frontiers, goal and path are logged every step).
+    #[arg(long, value_name = "N", default_value_t = 1)]
+    map_every: usize,
+}
+
+impl RecordArgs {
+    /// The sink asked for, if any.
+    fn sink(&self) -> Option<Sink> {
+        if let Some(path) = &self.record {
+            Some(Sink::File(path.clone()))
+        } else if self.spawn {
+            Some(Sink::Spawn)
+        } else {
+            self.connect.clone().map(Sink::Connect)
+        }
+    }
+
+    /// A recorder for the sink asked for; `None` when recording is off.
+    fn recorder(&self, name: &str, config: &Config) -> Result<Option<RerunRecorder>> {
+        let Some(sink) = self.sink() else {
+            return Ok(None);
+        };
+        let options = RecorderOptions {
+            map_every: self.map_every.max(1),
+            ..RecorderOptions::default()
+        };
+        Ok(Some(RerunRecorder::new(&sink, name, config, options)?))
+    }
+}
+
+/// Passes every step to several observers (the demo's picture collector and the recorder).
+struct Fanout<'a>(Vec<&'a mut dyn StepObserver>);
+
+impl StepObserver for Fanout<'_> {
+    fn on_step(
+        &mut self,
+        observation: &Observation,
+        trace: &StepTrace,
+        agent: &Agent,
+        truth: &Privileged<'_>,
+    ) {
+        for o in &mut self.0 {
+            o.on_step(observation, trace, agent, truth);
+        }
+    }
+
+    fn on_end(
+        &mut self,
+        record: &gamap::eval::results::EpisodeRecord,
+        facts: &gamap::eval::failure::EpisodeFacts,
+    ) {
+        for o in &mut self.0 {
+            o.on_end(record, facts);
+        }
+    }
+}
+
+/// Flushes a recorder and says where its recording went.
+fn finish_recording(recorder: Option<RerunRecorder>, sink: Option<Sink>) -> Result<()> {
+    let (Some(recorder), Some(sink)) = (recorder, sink) else {
+        return Ok(());
+    };
+    let stats = recorder.finish()?;
+    let cost = format!(
+        "{} steps, {:.1} ms per step of logging",
+        stats.steps,
+        stats.ms_per_step()
+    );
+    match sink {
+        Sink::File(path) => {
+            let mb = std::fs::metadata(&path).map_or(0.0, |m| m.len() as f64 / 1e6);
+            println!(
+                "recorded {} ({mb:.1} MB, {cost}); open it with: rerun {}",
+                path.display(),
+                path.display()
+            );
+        }
+        Sink::Spawn => println!("streamed to the spawned Rerun viewer ({cost})"),
+        Sink::Connect(url) => println!("streamed to {url} ({cost})"),
+    }
+    Ok(())
 }
 
 #[derive(Args)]
@@ -246,7 +347,7 @@ enum BenchCommand {
 
 fn main() -> Result<()> {
     match Cli::parse().command {
-        Command::Demo { out } => demo(&out),
+        Command::Demo { out, record } => demo(&out, record),
         Command::Sim(cmd) => sim(cmd),
         Command::Run(args) => run(&args),
         Command::Eval(args) => eval(args),
@@ -358,7 +459,9 @@ fn run(args: &RunArgs) -> Result<()> {
     let config = args.method.config()?;
     let set = load_split(&args.split)?;
     let episode = set.episode(&args.episode)?;
-    let run = run_episode(&config, &set, episode, None)?;
+    let mut recorder = args.record.recorder(&episode.episode_id, &config)?;
+    let observer = recorder.as_mut().map(|r| r as &mut dyn StepObserver);
+    let run = run_episode(&config, &set, episode, observer)?;
     let r = &run.record;
     println!(
         "episode {} ({} in {}): method {} -> success={} SPL={:.3} SoftSPL={:.3} DTS={:.2} m steps={} path={:.2} m failure={}",
@@ -374,7 +477,7 @@ fn run(args: &RunArgs) -> Result<()> {
         r.path_length,
         r.failure.map_or("none".to_string(), |f| f.to_string())
     );
-    Ok(())
+    finish_recording(recorder, args.record.sink())
 }
 
 fn eval(args: EvalArgs) -> Result<()> {
@@ -618,13 +721,21 @@ fn ga_map_image(agent: &Agent) -> image::RgbImage {
     image::imageops::resize(&img, w * 2, h * 2, image::imageops::FilterType::Nearest)
 }
 
-fn demo(out: &std::path::Path) -> Result<()> {
+fn demo(out: &std::path::Path, mut record: RecordArgs) -> Result<()> {
     let set = load_split("val-mini")?;
     // An episode whose target starts out of sight, so the map has to guide the search.
     let episode = set.episode("1004-0")?;
     let config = Config::default();
+    if record.sink().is_none() {
+        record.record = Some(PathBuf::from("recordings/demo.rrd"));
+    }
+    let mut recorder = record.recorder(&episode.episode_id, &config)?;
     let mut seen = DemoObserver::default();
-    let run = run_episode(&config, &set, episode, Some(&mut seen))?;
+    let mut observers: Vec<&mut dyn StepObserver> = vec![&mut seen];
+    if let Some(r) = recorder.as_mut() {
+        observers.push(r);
+    }
+    let run = run_episode(&config, &set, episode, Some(&mut Fanout(observers)))?;
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     let sim = Simulator::for_scene(&episode.scene_id, SimConfig::default())?;
     let truth = sim.privileged();
@@ -656,8 +767,7 @@ fn demo(out: &std::path::Path) -> Result<()> {
         "wrote {0}/map.png (trajectory), {0}/gamap.png (GA score map), {0}/first_view.png, {0}/detection_view.png",
         out.display()
     );
-    println!("(the Rerun recording of every stage arrives with the Rerun issue)");
-    Ok(())
+    finish_recording(recorder, record.sink())
 }
 
 fn bench_render(house_seed: u64, frames: usize) -> Result<()> {

@@ -1,0 +1,144 @@
+//! Every Rerun entity path the recorder writes, defined once (DESIGN.md, "Rerun").
+//!
+//! Fixed paths are constants; paths with a variable part (an attribute, a pyramid level, a
+//! scoring method) are built by the functions below, which sanitise the variable part so that
+//! attribute phrases such as `"a backrest (to lean on)"` become one path segment.
+
+/// The step timeline (a sequence: step 0 is the observation after reset).
+pub const STEP_TIMELINE: &str = "step";
+
+/// The agent's pose in the world (transform).
+pub const AGENT: &str = "world/agent";
+/// The camera: agent-from-camera transform and pinhole.
+pub const CAMERA: &str = "world/agent/camera";
+/// The RGB frame.
+pub const RGB: &str = "world/agent/camera/rgb";
+/// The depth frame (z-depth, metres).
+pub const DEPTH: &str = "world/agent/camera/depth";
+/// Back-projected points of this frame, coloured by GA score.
+pub const POINTS: &str = "world/points";
+/// The agent's path so far (3D line).
+pub const TRAJECTORY: &str = "world/trajectory";
+
+/// Obstacle grid image.
+pub const MAP_OBSTACLE: &str = "map/obstacle";
+/// Explored grid image.
+pub const MAP_EXPLORED: &str = "map/explored";
+/// Parent of the per-attribute GAMap channels.
+pub const MAP_GAMAP: &str = "map/gamap";
+/// GA score (mean over the channels).
+pub const MAP_GAMAP_MEAN: &str = "map/gamap/mean";
+/// Frontiers with their values and distances as labels.
+pub const MAP_FRONTIERS: &str = "map/frontiers";
+/// The chosen goal.
+pub const MAP_GOAL: &str = "map/goal";
+/// The planned path.
+pub const MAP_PATH: &str = "map/path";
+/// The planner's distance field (FMM), over its window.
+pub const MAP_FMM: &str = "map/fmm";
+/// The agent on the map (position and heading).
+pub const MAP_AGENT: &str = "map/agent";
+
+/// Parent of the patch-pyramid levels.
+pub const SCORING_PYRAMID: &str = "scoring/pyramid";
+
+/// Best frontier value per step.
+pub const PLOT_BEST_FRONTIER: &str = "plots/best_frontier_value";
+/// Geodesic distance to the goal (privileged), metres.
+pub const PLOT_DISTANCE_TO_GOAL: &str = "plots/distance_to_goal";
+/// Agent step wall time, milliseconds.
+pub const PLOT_STEP_TIME: &str = "plots/step_time_ms";
+/// The recorder's own cost for the previous step, milliseconds.
+pub const PLOT_RECORD_TIME: &str = "plots/record_time_ms";
+
+/// The config as TOML (static).
+pub const EPISODE_CONFIG: &str = "episode/config";
+/// The attribute channels (static).
+pub const EPISODE_ATTRIBUTES: &str = "episode/attributes";
+/// The outcome (success, SPL, failure type), at the last step.
+pub const EPISODE_OUTCOME: &str = "episode/outcome";
+
+/// Ground-truth instance ids of the frame (privileged).
+pub const GT_INSTANCE: &str = "gt/instance";
+/// Ground-truth part ids of the frame (privileged).
+pub const GT_PART: &str = "gt/part";
+/// The goal view points (privileged, static).
+pub const GT_VIEW_POINTS: &str = "gt/view_points";
+
+/// One path segment from free text: lower case ASCII letters, digits and `_`, runs of anything
+/// else collapsed to one `_`, no leading or trailing `_`; `"_"` for text with nothing usable.
+pub fn sanitize(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    let mut gap = false;
+    for ch in text.chars() {
+        if ch.is_ascii_alphanumeric() {
+            if gap && !out.is_empty() {
+                out.push('_');
+            }
+            gap = false;
+            out.push(ch.to_ascii_lowercase());
+        } else {
+            gap = true;
+        }
+    }
+    if out.is_empty() { "_".into() } else { out }
+}
+
+/// Segments for a list of attribute phrases, unique even where two phrases sanitise alike
+/// (the later ones get `_2`, `_3`, ...), so no channel overwrites another.
+pub fn attribute_segments<S: AsRef<str>>(attributes: &[S]) -> Vec<String> {
+    let mut out: Vec<String> = Vec::with_capacity(attributes.len());
+    for a in attributes {
+        let base = sanitize(a.as_ref());
+        let mut name = base.clone();
+        let mut k = 2;
+        while out.contains(&name) || name == "mean" {
+            name = format!("{base}_{k}");
+            k += 1;
+        }
+        out.push(name);
+    }
+    out
+}
+
+/// `map/gamap/<attribute>` for a sanitised attribute segment.
+pub fn map_gamap(segment: &str) -> String {
+    format!("{MAP_GAMAP}/{segment}")
+}
+
+/// `scoring/pyramid/level_<k>`.
+pub fn pyramid_level(k: usize) -> String {
+    format!("{SCORING_PYRAMID}/level_{k}")
+}
+
+/// `scoring/<method>/<attribute>` for a scorer name and a sanitised attribute segment.
+pub fn scoring(method: &str, segment: &str) -> String {
+    format!("scoring/{}/{segment}", sanitize(method))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sanitize_makes_one_lowercase_segment() {
+        assert_eq!(sanitize("a backrest (to lean on)"), "a_backrest_to_lean_on");
+        assert_eq!(sanitize("  Sit-on / Chair!! "), "sit_on_chair");
+        assert_eq!(sanitize("four legs"), "four_legs");
+        assert_eq!(sanitize("///"), "_");
+        assert_eq!(sanitize("é"), "_");
+    }
+
+    #[test]
+    fn attribute_segments_are_unique_and_never_mean() {
+        let s = attribute_segments(&["legs", "Legs!", "legs", "mean"]);
+        assert_eq!(s, ["legs", "legs_2", "legs_3", "mean_2"]);
+    }
+
+    #[test]
+    fn variable_paths() {
+        assert_eq!(map_gamap("legs"), "map/gamap/legs");
+        assert_eq!(pyramid_level(2), "scoring/pyramid/level_2");
+        assert_eq!(scoring("Oracle", "legs"), "scoring/oracle/legs");
+    }
+}

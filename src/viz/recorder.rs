@@ -1,0 +1,694 @@
+//! [`RerunRecorder`]: a [`StepObserver`] that logs every stage of every step to Rerun.
+//!
+//! Map layers live in one 2D space, `map/`, in *grid pixel* coordinates, north up: cell
+//! `(row, col)` covers `[col, col + 1] × [rows - 1 - row, rows - row]`. Each layer image is
+//! cropped (to the explored box, or the FMM window) and placed by a translation, so the layers
+//! and the frontier, goal and path overlays line up at every step while each frame stays small.
+//! Scores use one fixed colour scale (0 → dark purple, 1 → yellow, viridis) so frames compare.
+
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use nalgebra::Point2;
+use rerun::{
+    Arrows2D, Boxes2D, ChannelDatatype, Clear, Color, DepthImage, Image, ImageFormat,
+    LineStrips2D, LineStrips3D, MediaType, Pinhole, Points2D, Points3D, Quaternion,
+    RecordingStream, RecordingStreamBuilder, Scalars, SegmentationImage, TextDocument,
+    Transform3D,
+};
+
+use crate::agent::{Agent, StepTrace};
+use crate::config::Config;
+use crate::eval::failure::EpisodeFacts;
+use crate::eval::results::EpisodeRecord;
+use crate::eval::runner::StepObserver;
+use crate::mapping::{CellBox, GridSpec, Maps};
+use crate::observation::Observation;
+use crate::perception::scorer_from_config;
+use crate::sim::env::Privileged;
+use crate::viz::paths;
+
+/// Where a recording goes.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Sink {
+    /// Save to an `.rrd` file (parent folders are created).
+    File(PathBuf),
+    /// Spawn the `rerun` viewer found on `PATH` and stream to it.
+    Spawn,
+    /// Stream to a running viewer or server at this URL, e.g. `rerun+http://127.0.0.1:9876/proxy`.
+    Connect(String),
+}
+
+/// What the recorder logs and how often.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RecorderOptions {
+    /// Log the map layers (obstacle, explored, GAMap channels, FMM) every this many steps
+    /// (1 = every step); overlays (frontiers, goal, path, agent) are logged every step.
+    pub map_every: usize,
+    /// Per-pixel score images are downsampled by this factor (1 = full resolution).
+    pub score_stride: usize,
+    /// Every this many pixels (both directions) of the depth image become a 3D point.
+    pub point_stride: usize,
+    /// Log the privileged ground truth under `gt/`.
+    pub ground_truth: bool,
+    /// Cells around the explored box that the map images keep.
+    pub map_margin_cells: usize,
+    /// Distance that maps to the top of the FMM colour scale, metres.
+    pub fmm_max_m: f32,
+}
+
+impl Default for RecorderOptions {
+    fn default() -> Self {
+        Self {
+            map_every: 1,
+            score_stride: 4,
+            point_stride: 8,
+            ground_truth: true,
+            map_margin_cells: 10,
+            fmm_max_m: 20.0,
+        }
+    }
+}
+
+/// Why a recording could not be made.
+#[derive(Debug, thiserror::Error)]
+pub enum VizError {
+    /// `--spawn` without a viewer on `PATH`.
+    #[error(
+        "the Rerun viewer `rerun` is not on PATH: install it with `pip install rerun-sdk==0.36.3` (the crate's version), or record to a file with --record FILE.rrd"
+    )]
+    ViewerNotFound,
+    /// The output file or folder could not be created.
+    #[error("cannot create the recording {path}: {source}; check that the folder is writable")]
+    File {
+        /// The path asked for.
+        path: PathBuf,
+        /// What the OS said.
+        source: std::io::Error,
+    },
+    /// The Rerun SDK refused (bad URL, sink failure, a log call that failed).
+    #[error("Rerun: {0}")]
+    Rerun(String),
+}
+
+/// What recording cost, for reports and benchmarks.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct RecorderStats {
+    /// Steps logged.
+    pub steps: usize,
+    /// Wall time spent in the recorder's `on_step` calls (building and handing over the data;
+    /// compression and writing happen on Rerun's threads).
+    pub log_time: Duration,
+}
+
+impl RecorderStats {
+    /// Mean recorder time per step, milliseconds.
+    pub fn ms_per_step(&self) -> f64 {
+        if self.steps == 0 {
+            0.0
+        } else {
+            self.log_time.as_secs_f64() * 1000.0 / self.steps as f64
+        }
+    }
+}
+
+/// Logs each [`StepTrace`] (and the episode's outcome) to Rerun on the `step` timeline.
+/// Create one only when recording: without it a run pays nothing.
+pub struct RerunRecorder {
+    rec: RecordingStream,
+    options: RecorderOptions,
+    method: String,
+    segments: Vec<String>,
+    trajectory: Vec<[f32; 3]>,
+    started: bool,
+    stats: RecorderStats,
+    last_step_ms: Option<f64>,
+    error: Option<String>,
+}
+
+impl RerunRecorder {
+    /// A recorder writing to `sink`, named `recording_name` (e.g. the episode id); logs the
+    /// config under `episode/config`. The scoring method's name comes from the configured scorer.
+    pub fn new(
+        sink: &Sink,
+        recording_name: &str,
+        config: &Config,
+        options: RecorderOptions,
+    ) -> Result<Self, VizError> {
+        let builder = RecordingStreamBuilder::new("gamap").recording_name(recording_name);
+        let rerun_err = |e: rerun::RecordingStreamError| VizError::Rerun(e.to_string());
+        let rec = match sink {
+            Sink::File(path) => {
+                if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+                    std::fs::create_dir_all(dir).map_err(|source| VizError::File {
+                        path: path.clone(),
+                        source,
+                    })?;
+                }
+                // Fail here with the OS's reason rather than later inside the file sink.
+                std::fs::File::create(path).map_err(|source| VizError::File {
+                    path: path.clone(),
+                    source,
+                })?;
+                builder.save(path).map_err(rerun_err)?
+            }
+            Sink::Spawn => {
+                if find_on_path("rerun").is_none() {
+                    return Err(VizError::ViewerNotFound);
+                }
+                builder.spawn().map_err(rerun_err)?
+            }
+            Sink::Connect(url) => builder.connect_grpc_opts(url.clone()).map_err(rerun_err)?,
+        };
+        let method = scorer_from_config(&config.perception).name().to_string();
+        let mut recorder = Self {
+            rec,
+            options: RecorderOptions {
+                map_every: options.map_every.max(1),
+                score_stride: options.score_stride.max(1),
+                point_stride: options.point_stride.max(1),
+                ..options
+            },
+            method,
+            segments: Vec::new(),
+            trajectory: Vec::new(),
+            started: false,
+            stats: RecorderStats::default(),
+            last_step_ms: None,
+            error: None,
+        };
+        let text = format!("```toml\n{}```\n", config.to_toml());
+        let r = recorder.rec.log_static(
+            paths::EPISODE_CONFIG,
+            &TextDocument::new(text).with_media_type(MediaType::markdown()),
+        );
+        recorder.note(r);
+        Ok(recorder)
+    }
+
+    /// The scoring method's name used under `scoring/<method>/`.
+    pub fn method(&self) -> &str {
+        &self.method
+    }
+
+    /// Costs so far.
+    pub fn stats(&self) -> RecorderStats {
+        self.stats
+    }
+
+    /// Flushes everything to the sink and reports the first logging error, if any.
+    pub fn finish(self) -> Result<RecorderStats, VizError> {
+        self.rec
+            .flush_blocking()
+            .map_err(|e| VizError::Rerun(format!("could not flush the recording: {e}")))?;
+        match self.error {
+            Some(e) => Err(VizError::Rerun(e)),
+            None => Ok(self.stats),
+        }
+    }
+
+    fn note<E: std::fmt::Display>(&mut self, r: Result<(), E>) {
+        if let Err(e) = r
+            && self.error.is_none()
+        {
+            self.error = Some(e.to_string());
+        }
+    }
+
+    fn log(&mut self, path: impl Into<String>, data: &impl rerun::AsComponents) {
+        let r = self.rec.log(path.into(), data);
+        self.note(r);
+    }
+
+    fn log_first_step(&mut self, agent: &Agent, truth: &Privileged<'_>) {
+        let channels = agent.attributes().channels();
+        self.segments = paths::attribute_segments(&channels);
+        let mut text = String::from("| channel | attribute | path |\n|---|---|---|\n");
+        for (c, (a, s)) in channels.iter().zip(&self.segments).enumerate() {
+            text.push_str(&format!("| {c} | {a} | {} |\n", paths::map_gamap(s)));
+        }
+        let r = self.rec.log_static(
+            paths::EPISODE_ATTRIBUTES,
+            &TextDocument::new(text).with_media_type(MediaType::markdown()),
+        );
+        self.note(r);
+        if self.options.ground_truth {
+            let pts: Vec<[f32; 3]> = truth
+                .view_points()
+                .iter()
+                .map(|p| [p.x as f32, p.y as f32, 0.02])
+                .collect();
+            let r = self.rec.log_static(
+                paths::GT_VIEW_POINTS,
+                &Points3D::new(pts)
+                    .with_colors([Color::from_rgb(0, 200, 80)])
+                    .with_radii([0.05]),
+            );
+            self.note(r);
+        }
+    }
+
+    fn log_camera(&mut self, obs: &Observation, trace: &StepTrace) {
+        let pose = obs.pose;
+        let half = (pose.yaw / 2.0) as f32;
+        self.log(
+            paths::AGENT,
+            &Transform3D::from_translation_rotation(
+                [pose.x as f32, pose.y as f32, 0.0],
+                Quaternion::from_xyzw([0.0, 0.0, half.sin(), half.cos()]),
+            ),
+        );
+        // agent_from_camera = world_from_agent⁻¹ · world_from_camera.
+        let world_from_agent = nalgebra::Isometry3::new(
+            nalgebra::Vector3::new(pose.x, pose.y, 0.0),
+            nalgebra::Vector3::z() * pose.yaw,
+        );
+        let a_c = world_from_agent.inverse() * obs.world_from_camera;
+        let q = a_c.rotation.coords;
+        let t = a_c.translation.vector;
+        self.log(
+            paths::CAMERA,
+            &Transform3D::from_translation_rotation(
+                [t.x as f32, t.y as f32, t.z as f32],
+                Quaternion::from_xyzw([q.x as f32, q.y as f32, q.z as f32, q.w as f32]),
+            ),
+        );
+        let k = &obs.intrinsics;
+        let (w, h) = (k.width, k.height);
+        // Rerun puts pixel centres at +0.5; ours are at the integer coordinates.
+        self.log(
+            paths::CAMERA,
+            &Pinhole::from_focal_length_and_resolution(
+                [k.fx as f32, k.fy as f32],
+                [w as f32, h as f32],
+            )
+                .with_principal_point([k.cx as f32 + 0.5, k.cy as f32 + 0.5])
+                .with_image_plane_distance(0.5),
+        );
+        self.log(paths::RGB, &Image::from_rgb24(obs.rgb.clone(), [w, h]));
+        let bytes: Vec<u8> = obs.depth.iter().flat_map(|d| d.to_le_bytes()).collect();
+        self.log(
+            paths::DEPTH,
+            &DepthImage::from_data_type_and_bytes(bytes, [w, h], ChannelDatatype::F32)
+                .with_meter(1.0),
+        );
+
+        // Back-projected points, coloured by this frame's GA score (mean over channels), or by
+        // their RGB before anything is scored.
+        let s = self.options.point_stride;
+        let mut positions = Vec::new();
+        let mut colors = Vec::new();
+        for v in (s / 2..h as usize).step_by(s) {
+            for u in (s / 2..w as usize).step_by(s) {
+                let i = v * w as usize + u;
+                let d = obs.depth.get(i).copied().unwrap_or(0.0);
+                if !(d.is_finite() && d > 0.0) {
+                    continue;
+                }
+                let p = obs.world_from_camera * k.backproject(u as f64, v as f64, f64::from(d));
+                positions.push([p.x as f32, p.y as f32, p.z as f32]);
+                let color = match &trace.scores {
+                    Some(out) if out.image.channels > 0 && i < out.image.width * out.image.height => {
+                        let img = &out.image;
+                        let mean = (0..img.channels).map(|c| img.at(c, i)).sum::<f32>()
+                            / img.channels as f32;
+                        score_color(mean)
+                    }
+                    _ => [
+                        obs.rgb.get(3 * i).copied().unwrap_or(0),
+                        obs.rgb.get(3 * i + 1).copied().unwrap_or(0),
+                        obs.rgb.get(3 * i + 2).copied().unwrap_or(0),
+                    ],
+                };
+                colors.push(Color::from_rgb(color[0], color[1], color[2]));
+            }
+        }
+        self.log(
+            paths::POINTS,
+            &Points3D::new(positions)
+                .with_colors(colors)
+                .with_radii([0.02]),
+        );
+        self.trajectory
+            .push([pose.x as f32, pose.y as f32, 0.05]);
+        self.log(
+            paths::TRAJECTORY,
+            &LineStrips3D::new([self.trajectory.clone()])
+                .with_colors([Color::from_rgb(255, 120, 0)])
+                .with_radii([0.02]),
+        );
+    }
+
+    fn log_scores(&mut self, trace: &StepTrace, width: u32, height: u32) {
+        let Some(out) = &trace.scores else { return };
+        let img = &out.image;
+        let s = self.options.score_stride;
+        let (sw, sh) = (img.width.div_ceil(s), img.height.div_ceil(s));
+        for c in 0..img.channels {
+            let channel = img.channel(c);
+            let mut rgb = Vec::with_capacity(sw * sh * 3);
+            for y in 0..sh {
+                for x in 0..sw {
+                    let v = channel.get(y * s * img.width + x * s).copied().unwrap_or(f32::NAN);
+                    rgb.extend_from_slice(&score_color(v));
+                }
+            }
+            let segment = self.segment(c);
+            let path = paths::scoring(&self.method, &segment);
+            // Scaled back to the camera's pixel size, so hovering reads camera pixels and the
+            // pyramid boxes line up.
+            self.log(
+                path.clone(),
+                &Transform3D::from_scale([s as f32, s as f32, 1.0]),
+            );
+            self.log(path, &Image::from_rgb24(rgb, [sw as u32, sh as u32]));
+        }
+        let Some(pyramid) = &out.pyramid else { return };
+        for (k, level) in pyramid.iter().enumerate() {
+            let n = 1usize << k;
+            let mut mins = Vec::with_capacity(level.len());
+            let mut sizes = Vec::with_capacity(level.len());
+            let mut labels = Vec::with_capacity(level.len());
+            let mut colors = Vec::with_capacity(level.len());
+            for (p, scores) in level.iter().enumerate() {
+                let (row, col) = (p / n, p % n);
+                let (r0, r1, c0, c1) = crate::perception::oracle::patch_bounds(
+                    width as usize,
+                    height as usize,
+                    n,
+                    row,
+                    col,
+                );
+                mins.push([c0 as f32, r0 as f32]);
+                sizes.push([(c1 - c0) as f32, (r1 - r0) as f32]);
+                let label: Vec<String> = scores.iter().map(|v| format!("{v:.2}")).collect();
+                labels.push(label.join(" "));
+                let mean = if scores.is_empty() {
+                    f32::NAN
+                } else {
+                    scores.iter().sum::<f32>() / scores.len() as f32
+                };
+                let [r, g, b] = score_color(mean);
+                colors.push(Color::from_rgb(r, g, b));
+            }
+            self.log(
+                paths::pyramid_level(k),
+                &Boxes2D::from_mins_and_sizes(mins, sizes)
+                    .with_labels(labels)
+                    .with_colors(colors),
+            );
+        }
+    }
+
+    fn segment(&self, c: usize) -> String {
+        self.segments
+            .get(c)
+            .cloned()
+            .unwrap_or_else(|| format!("channel_{c}"))
+    }
+
+    fn log_map_layers(&mut self, trace: &StepTrace, maps: &Maps) {
+        let grid = *maps.grid();
+        if let Some(b) = maps.explored_box() {
+            let b = grow(b, self.options.map_margin_cells, &grid);
+            let (w, h) = (b.width(), b.height());
+            let at = map_translation(&grid, b.row_max, b.col_min);
+            let mask_image = |mask: &[bool], on: u8| -> Vec<u8> {
+                let mut out = Vec::with_capacity(w * h);
+                for row in (b.row_min..=b.row_max).rev() {
+                    let line = &mask[row * grid.cols + b.col_min..=row * grid.cols + b.col_max];
+                    out.extend(line.iter().map(|&m| if m { on } else { 0 }));
+                }
+                out
+            };
+            let obstacle = mask_image(maps.obstacles(), 255);
+            let explored = mask_image(maps.explored(), 160);
+            let size = [w as u32, h as u32];
+            for (path, data) in [
+                (paths::MAP_OBSTACLE, obstacle),
+                (paths::MAP_EXPLORED, explored),
+            ] {
+                self.log(path, &Transform3D::from_translation(at));
+                self.log(path, &Image::new(data, ImageFormat::l8(size)));
+            }
+            let score_image = |values: &[f32]| -> Vec<u8> {
+                let mut out = Vec::with_capacity(w * h * 4);
+                for row in (b.row_min..=b.row_max).rev() {
+                    for &v in &values[row * grid.cols + b.col_min..=row * grid.cols + b.col_max] {
+                        // Never scored: transparent, so the layers beneath show through.
+                        if v.is_finite() {
+                            let [cr, cg, cb] = score_color(v);
+                            out.extend_from_slice(&[cr, cg, cb, 255]);
+                        } else {
+                            out.extend_from_slice(&[0, 0, 0, 0]);
+                        }
+                    }
+                }
+                out
+            };
+            for c in 0..maps.channels() {
+                let Some(values) = maps.channel(c) else { continue };
+                let data = score_image(values);
+                let path = paths::map_gamap(&self.segment(c));
+                self.log(path.clone(), &Transform3D::from_translation(at));
+                self.log(path, &Image::from_rgba32(data, size));
+            }
+            let data = score_image(maps.ga_scores());
+            self.log(paths::MAP_GAMAP_MEAN, &Transform3D::from_translation(at));
+            self.log(paths::MAP_GAMAP_MEAN, &Image::from_rgba32(data, size));
+        }
+        match &trace.plan {
+            Some(plan) => {
+                let field = &plan.field;
+                let win = field.window();
+                let values = field.values();
+                let max = self.options.fmm_max_m;
+                let mut data = Vec::with_capacity(win.rows * win.cols * 4);
+                for r in (0..win.rows).rev() {
+                    for &v in values.get(r * win.cols..(r + 1) * win.cols).unwrap_or(&[]) {
+                        if v.is_finite() {
+                            // Near the goal is bright, far is dark.
+                            let [cr, cg, cb] = score_color(1.0 - (v / max).clamp(0.0, 1.0));
+                            data.extend_from_slice(&[cr, cg, cb, 255]);
+                        } else {
+                            data.extend_from_slice(&[0, 0, 0, 0]);
+                        }
+                    }
+                }
+                if data.len() == win.rows * win.cols * 4 && !data.is_empty() {
+                    let at = map_translation(&grid, win.row0 + win.rows - 1, win.col0);
+                    self.log(paths::MAP_FMM, &Transform3D::from_translation(at));
+                    self.log(
+                        paths::MAP_FMM,
+                        &Image::from_rgba32(data, [win.cols as u32, win.rows as u32]),
+                    );
+                }
+            }
+            None => self.log(paths::MAP_FMM, &Clear::flat()),
+        }
+    }
+
+    fn log_overlays(&mut self, obs: &Observation, trace: &StepTrace, grid: &GridSpec) {
+        let mut positions = Vec::with_capacity(trace.frontiers.len());
+        let mut labels = Vec::with_capacity(trace.frontiers.len());
+        let mut colors = Vec::with_capacity(trace.frontiers.len());
+        let mut radii = Vec::with_capacity(trace.frontiers.len());
+        for (i, f) in trace.frontiers.iter().enumerate() {
+            positions.push(map_point(grid, f.frontier.goal));
+            labels.push(match f.value {
+                Some(v) => format!("v={v:.2} d={:.1}m", f.distance_m),
+                None => format!("v=? d={:.1}m", f.distance_m),
+            });
+            let [r, g, b] = f.value.map_or([200, 200, 200], score_color);
+            colors.push(Color::from_rgb(r, g, b));
+            radii.push(if Some(i) == trace.chosen_frontier { 4.0 } else { 2.0 });
+        }
+        self.log(
+            paths::MAP_FRONTIERS,
+            &Points2D::new(positions)
+                .with_labels(labels)
+                .with_colors(colors)
+                .with_radii(radii),
+        );
+        let goal: Vec<[f32; 2]> = trace.goal.iter().map(|&g| map_point(grid, g)).collect();
+        self.log(
+            paths::MAP_GOAL,
+            &Points2D::new(goal)
+                .with_colors([Color::from_rgb(255, 0, 255)])
+                .with_radii([5.0]),
+        );
+        let path: Vec<[f32; 2]> = trace
+            .plan
+            .iter()
+            .flat_map(|p| p.path.iter())
+            .map(|&(r, c)| [c as f32 + 0.5, (grid.rows - r) as f32 - 0.5])
+            .collect();
+        let strips: Vec<Vec<[f32; 2]>> = if path.len() >= 2 { vec![path] } else { Vec::new() };
+        self.log(
+            paths::MAP_PATH,
+            &LineStrips2D::new(strips)
+                .with_colors([Color::from_rgb(255, 0, 255)])
+                .with_radii([0.6]),
+        );
+        let me = map_point(grid, obs.pose.position());
+        let heading = [
+            (obs.pose.yaw.cos() * 8.0) as f32,
+            -(obs.pose.yaw.sin() * 8.0) as f32,
+        ];
+        self.log(
+            paths::MAP_AGENT,
+            &Arrows2D::from_vectors([heading])
+                .with_origins([me])
+                .with_colors([Color::from_rgb(255, 120, 0)]),
+        );
+    }
+
+    fn log_ground_truth(&mut self, obs: &Observation, truth: &Privileged<'_>) {
+        let size = [obs.intrinsics.width, obs.intrinsics.height];
+        for (path, mask) in [
+            (paths::GT_INSTANCE, truth.instance_mask()),
+            (paths::GT_PART, truth.part_mask()),
+        ] {
+            if mask.len() != (size[0] * size[1]) as usize {
+                continue;
+            }
+            let bytes: Vec<u8> = mask.iter().flat_map(|v| v.to_le_bytes()).collect();
+            self.log(
+                path,
+                &SegmentationImage::new(
+                    bytes,
+                    ImageFormat::segmentation(size, ChannelDatatype::U16),
+                ),
+            );
+        }
+    }
+}
+
+impl StepObserver for RerunRecorder {
+    fn on_step(
+        &mut self,
+        observation: &Observation,
+        trace: &StepTrace,
+        agent: &Agent,
+        truth: &Privileged<'_>,
+    ) {
+        let t0 = Instant::now();
+        self.rec
+            .set_time_sequence(paths::STEP_TIMELINE, trace.step as i64);
+        if !self.started {
+            self.started = true;
+            self.log_first_step(agent, truth);
+        }
+        self.log_camera(observation, trace);
+        self.log_scores(
+            trace,
+            observation.intrinsics.width,
+            observation.intrinsics.height,
+        );
+        let maps = agent.maps();
+        if self.stats.steps.is_multiple_of(self.options.map_every) {
+            self.log_map_layers(trace, maps);
+        }
+        self.log_overlays(observation, trace, maps.grid());
+        if self.options.ground_truth {
+            self.log_ground_truth(observation, truth);
+        }
+        let best = trace
+            .frontiers
+            .iter()
+            .filter_map(|f| f.value)
+            .fold(f32::NEG_INFINITY, f32::max);
+        if best.is_finite() {
+            self.log(paths::PLOT_BEST_FRONTIER, &Scalars::single(f64::from(best)));
+        }
+        if let Some(d) = truth.distance_to_goal().filter(|d| d.is_finite()) {
+            self.log(paths::PLOT_DISTANCE_TO_GOAL, &Scalars::single(d));
+        }
+        self.log(
+            paths::PLOT_STEP_TIME,
+            &Scalars::single(trace.timings.total_s * 1000.0),
+        );
+        if let Some(ms) = self.last_step_ms {
+            self.log(paths::PLOT_RECORD_TIME, &Scalars::single(ms));
+        }
+        let spent = t0.elapsed();
+        self.stats.steps += 1;
+        self.stats.log_time += spent;
+        self.last_step_ms = Some(spent.as_secs_f64() * 1000.0);
+    }
+
+    fn on_end(&mut self, record: &EpisodeRecord, facts: &EpisodeFacts) {
+        let text = format!(
+            "## Episode {} ({} in {})\n\n| | |\n|---|---|\n| method | {} |\n| success | {} |\n| SPL | {:.3} |\n| SoftSPL | {:.3} |\n| DTS | {:.2} m |\n| steps | {} |\n| path length | {:.2} m |\n| failure | {} |\n| target ever visible | {} |\n| target ever detected | {} |\n| called STOP | {} |\n",
+            record.episode_id,
+            record.category,
+            record.scene_id,
+            record.method,
+            record.success,
+            record.spl,
+            record.soft_spl,
+            record.dts,
+            record.steps,
+            record.path_length,
+            record
+                .failure
+                .map_or_else(|| "none".to_string(), |f| f.to_string()),
+            facts.target_ever_visible,
+            facts.target_ever_detected,
+            record.called_stop,
+        );
+        self.log(
+            paths::EPISODE_OUTCOME,
+            &TextDocument::new(text).with_media_type(MediaType::markdown()),
+        );
+    }
+}
+
+/// The fixed score colour scale: viridis over `[0, 1]` (clamped); NaN is mid grey.
+pub fn score_color(v: f32) -> [u8; 3] {
+    const STOPS: [[f32; 3]; 5] = [
+        [68.0, 1.0, 84.0],
+        [59.0, 82.0, 139.0],
+        [33.0, 145.0, 140.0],
+        [94.0, 201.0, 98.0],
+        [253.0, 231.0, 37.0],
+    ];
+    if v.is_nan() {
+        return [128, 128, 128];
+    }
+    let t = v.clamp(0.0, 1.0) * 4.0;
+    let i = (t.floor() as usize).min(3);
+    let f = t - i as f32;
+    let (a, b) = (STOPS[i], STOPS[i + 1]);
+    [0, 1, 2].map(|k| (a[k] + (b[k] - a[k]) * f).round() as u8)
+}
+
+/// Map-space position (grid pixels, north up) of a world point.
+pub fn map_point(grid: &GridSpec, p: Point2<f64>) -> [f32; 2] {
+    [
+        ((p.x - grid.origin.x) / grid.resolution) as f32,
+        (grid.rows as f64 - (p.y - grid.origin.y) / grid.resolution) as f32,
+    ]
+}
+
+/// Translation placing an image whose top row is grid row `top_row` and whose left column is
+/// grid column `left_col`.
+fn map_translation(grid: &GridSpec, top_row: usize, left_col: usize) -> [f32; 3] {
+    [left_col as f32, (grid.rows - 1 - top_row) as f32, 0.0]
+}
+
+fn grow(b: CellBox, margin: usize, grid: &GridSpec) -> CellBox {
+    CellBox {
+        row_min: b.row_min.saturating_sub(margin),
+        row_max: (b.row_max + margin).min(grid.rows - 1),
+        col_min: b.col_min.saturating_sub(margin),
+        col_max: (b.col_max + margin).min(grid.cols - 1),
+    }
+}
+
+fn find_on_path(name: &str) -> Option<PathBuf> {
+    let path = std::env::var_os("PATH")?;
+    std::env::split_paths(&path)
+        .map(|dir| dir.join(name))
+        .find(|p| p.is_file())
+}
