@@ -11,10 +11,9 @@ use std::time::{Duration, Instant};
 
 use nalgebra::Point2;
 use rerun::{
-    Arrows2D, Boxes2D, ChannelDatatype, Clear, Color, DepthImage, Image, ImageFormat,
+    Arrows2D, Boxes2D, ChannelDatatype, Clear, Color, DepthImage, EncodedImage, Image, ImageFormat,
     LineStrips2D, LineStrips3D, MediaType, Pinhole, Points2D, Points3D, Quaternion,
-    RecordingStream, RecordingStreamBuilder, Scalars, SegmentationImage, TextDocument,
-    Transform3D,
+    RecordingStream, RecordingStreamBuilder, Scalars, SegmentationImage, TextDocument, Transform3D,
 };
 
 use crate::agent::{Agent, StepTrace};
@@ -55,6 +54,9 @@ pub struct RecorderOptions {
     pub map_margin_cells: usize,
     /// Distance that maps to the top of the FMM colour scale, metres.
     pub fmm_max_m: f32,
+    /// Store RGB frames PNG-encoded (lossless, about half the size of the raw frame after
+    /// Rerun's LZ4; costs a few ms per frame) instead of raw.
+    pub rgb_png: bool,
 }
 
 impl Default for RecorderOptions {
@@ -66,6 +68,7 @@ impl Default for RecorderOptions {
             ground_truth: true,
             map_margin_cells: 10,
             fmm_max_m: 20.0,
+            rgb_png: true,
         }
     }
 }
@@ -282,10 +285,21 @@ impl RerunRecorder {
                 [k.fx as f32, k.fy as f32],
                 [w as f32, h as f32],
             )
-                .with_principal_point([k.cx as f32 + 0.5, k.cy as f32 + 0.5])
-                .with_image_plane_distance(0.5),
+            .with_principal_point([k.cx as f32 + 0.5, k.cy as f32 + 0.5])
+            .with_image_plane_distance(0.5),
         );
-        self.log(paths::RGB, &Image::from_rgb24(obs.rgb.clone(), [w, h]));
+        match self
+            .options
+            .rgb_png
+            .then(|| png_rgb(&obs.rgb, w, h))
+            .flatten()
+        {
+            Some(png) => self.log(
+                paths::RGB,
+                &EncodedImage::new(png).with_media_type(MediaType::png()),
+            ),
+            None => self.log(paths::RGB, &Image::from_rgb24(obs.rgb.clone(), [w, h])),
+        }
         let bytes: Vec<u8> = obs.depth.iter().flat_map(|d| d.to_le_bytes()).collect();
         self.log(
             paths::DEPTH,
@@ -308,7 +322,9 @@ impl RerunRecorder {
                 let p = obs.world_from_camera * k.backproject(u as f64, v as f64, f64::from(d));
                 positions.push([p.x as f32, p.y as f32, p.z as f32]);
                 let color = match &trace.scores {
-                    Some(out) if out.image.channels > 0 && i < out.image.width * out.image.height => {
+                    Some(out)
+                        if out.image.channels > 0 && i < out.image.width * out.image.height =>
+                    {
                         let img = &out.image;
                         let mean = (0..img.channels).map(|c| img.at(c, i)).sum::<f32>()
                             / img.channels as f32;
@@ -329,8 +345,7 @@ impl RerunRecorder {
                 .with_colors(colors)
                 .with_radii([0.02]),
         );
-        self.trajectory
-            .push([pose.x as f32, pose.y as f32, 0.05]);
+        self.trajectory.push([pose.x as f32, pose.y as f32, 0.05]);
         self.log(
             paths::TRAJECTORY,
             &LineStrips3D::new([self.trajectory.clone()])
@@ -349,7 +364,10 @@ impl RerunRecorder {
             let mut rgb = Vec::with_capacity(sw * sh * 3);
             for y in 0..sh {
                 for x in 0..sw {
-                    let v = channel.get(y * s * img.width + x * s).copied().unwrap_or(f32::NAN);
+                    let v = channel
+                        .get(y * s * img.width + x * s)
+                        .copied()
+                        .unwrap_or(f32::NAN);
                     rgb.extend_from_slice(&score_color(v));
                 }
             }
@@ -447,7 +465,9 @@ impl RerunRecorder {
                 out
             };
             for c in 0..maps.channels() {
-                let Some(values) = maps.channel(c) else { continue };
+                let Some(values) = maps.channel(c) else {
+                    continue;
+                };
                 let data = score_image(values);
                 let path = paths::map_gamap(&self.segment(c));
                 self.log(path.clone(), &Transform3D::from_translation(at));
@@ -501,7 +521,11 @@ impl RerunRecorder {
             });
             let [r, g, b] = f.value.map_or([200, 200, 200], score_color);
             colors.push(Color::from_rgb(r, g, b));
-            radii.push(if Some(i) == trace.chosen_frontier { 4.0 } else { 2.0 });
+            radii.push(if Some(i) == trace.chosen_frontier {
+                4.0
+            } else {
+                2.0
+            });
         }
         self.log(
             paths::MAP_FRONTIERS,
@@ -523,7 +547,11 @@ impl RerunRecorder {
             .flat_map(|p| p.path.iter())
             .map(|&(r, c)| [c as f32 + 0.5, (grid.rows - r) as f32 - 0.5])
             .collect();
-        let strips: Vec<Vec<[f32; 2]>> = if path.len() >= 2 { vec![path] } else { Vec::new() };
+        let strips: Vec<Vec<[f32; 2]>> = if path.len() >= 2 {
+            vec![path]
+        } else {
+            Vec::new()
+        };
         self.log(
             paths::MAP_PATH,
             &LineStrips2D::new(strips)
@@ -684,6 +712,21 @@ fn grow(b: CellBox, margin: usize, grid: &GridSpec) -> CellBox {
         col_min: b.col_min.saturating_sub(margin),
         col_max: (b.col_max + margin).min(grid.cols - 1),
     }
+}
+
+/// The frame as a PNG (fast compression: the recorder runs every step); `None` if the buffer does
+/// not match the size, which then goes raw.
+fn png_rgb(rgb: &[u8], w: u32, h: u32) -> Option<Vec<u8>> {
+    use image::ImageEncoder as _;
+    use image::codecs::png::{CompressionType, FilterType, PngEncoder};
+    if rgb.len() != (w * h * 3) as usize {
+        return None;
+    }
+    let mut out = Vec::with_capacity(rgb.len() / 3);
+    PngEncoder::new_with_quality(&mut out, CompressionType::Fast, FilterType::Adaptive)
+        .write_image(rgb, w, h, image::ExtendedColorType::Rgb8)
+        .ok()?;
+    Some(out)
 }
 
 fn find_on_path(name: &str) -> Option<PathBuf> {

@@ -32,7 +32,11 @@ fn read_back(path: &Path) -> BTreeMap<String, Entity> {
             continue;
         };
         let chunk = Chunk::from_arrow_msg(&arrow).expect("every message is a chunk");
-        let entity = out.entry(chunk.entity_path().to_string()).or_default();
+        // EntityPath prints with a leading `/`; the paths module writes them without.
+        let name = chunk.entity_path().to_string();
+        let entity = out
+            .entry(name.trim_start_matches('/').to_string())
+            .or_default();
         if chunk.is_static() {
             entity.static_rows += chunk.num_rows();
             continue;
@@ -128,7 +132,10 @@ fn short_episode_recording_holds_every_entity_per_step() {
 
     let attributes = crate::eval::runner::attributes_for(&config, episode).expect("curated");
     let segments = paths::attribute_segments(&attributes.channels());
-    assert_eq!(segments.len(), config.attributes.affordances + config.attributes.geometric);
+    assert_eq!(
+        segments.len(),
+        config.attributes.affordances + config.attributes.geometric
+    );
 
     // Logged once per step: exactly one row at each step.
     let mut once: Vec<String> = [
@@ -180,7 +187,11 @@ fn short_episode_recording_holds_every_entity_per_step() {
     }
     assert_eq!(steps_of(paths::PLOT_RECORD_TIME).len(), n - 1);
     // Static, once.
-    for p in [paths::EPISODE_CONFIG, paths::EPISODE_ATTRIBUTES, paths::GT_VIEW_POINTS] {
+    for p in [
+        paths::EPISODE_CONFIG,
+        paths::EPISODE_ATTRIBUTES,
+        paths::GT_VIEW_POINTS,
+    ] {
         assert_eq!(entities.get(p).map(|e| e.static_rows), Some(1), "{p}");
     }
     // The outcome, once, at the last step.
