@@ -85,6 +85,29 @@ fn bad_input_gets_one_clear_sentence() {
     );
     let (ok, _, err) = gamap(&["sim", "map", "--episode", "nope"]);
     assert!(!ok && err.contains("no episode 'nope'"), "{err}");
+    let config = dir.join("bad.toml");
+    std::fs::write(&config, "[policy]\nmethod = 3\n").unwrap();
+    let (ok, _, err) = gamap(&[
+        "run",
+        "--episode",
+        "1000-0",
+        "--config",
+        config.to_str().unwrap(),
+    ]);
+    assert!(
+        !ok && err.contains("is not valid") && err.contains("gamap config"),
+        "{err}"
+    );
+    let (ok, _, err) = gamap(&["run", "--episode", "1000-0", "--method", "teleport"]);
+    assert!(!ok && err.contains("unknown method 'teleport'"), "{err}");
+    let (ok, _, err) = gamap(&[
+        "eval",
+        "--shard",
+        "4/3",
+        "--out",
+        dir.join("x").to_str().unwrap(),
+    ]);
+    assert!(!ok && err.to_lowercase().contains("shard"), "{err}");
     // No panics anywhere.
     assert!(!err.contains("panicked"));
     std::fs::remove_dir_all(dir).ok();
