@@ -298,46 +298,56 @@ impl Scorer for PrivilegedOracleScorer {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::sim::scene::Scene;
     use Category::*;
 
-    #[test]
-    fn patch_pyramid_averages_levels_as_the_paper_does() {
+    /// A one-chair scene and a `w × h` frame whose pixels with `hits[i]` show that chair's `part`.
+    fn frame(
+        w: usize,
+        h: usize,
+        part: PartKind,
+        hits: &[bool],
+    ) -> (Scene, Vec<u16>, Vec<u16>, Observation) {
         use crate::geometry::{Intrinsics, Pose2};
-        use crate::sim::scene::{Material, Scene, Shape, Texture};
+        use crate::sim::scene::{Material, Shape, Texture};
         use nalgebra::{Isometry3, Point2, Vector3};
-        // A 8×8 frame whose top-left 2×2 pixels show a chair backrest.
         let mut scene = Scene::new(Point2::new(0.0, 0.0), Point2::new(1.0, 1.0), 2.5);
         let id = scene.add_instance(Chair, None, Point2::new(0.5, 0.5), 0.0);
         scene.add_primitive(
             id,
-            PartKind::Backrest,
+            part,
             Shape::Box {
                 half_extents: Vector3::new(0.1, 0.1, 0.1),
             },
             Isometry3::identity(),
             Material::new(Texture::Wood, [0.5, 0.4, 0.3], 1),
         );
-        let (w, h) = (8usize, 8usize);
-        let mut instance = vec![0u16; w * h];
-        let mut part = vec![0u16; w * h];
-        for v in 0..2 {
-            for u in 0..2 {
-                instance[v * w + u] = id.0;
-                part[v * w + u] = PartKind::Backrest.id();
-            }
-        }
-        let truth = FrameTruth {
-            instance_mask: &instance,
-            part_mask: &part,
-            scene: &scene,
-        };
+        let instance = hits.iter().map(|&b| if b { id.0 } else { 0 }).collect();
+        let parts = hits
+            .iter()
+            .map(|&b| if b { part.id() } else { 0 })
+            .collect();
         let obs = Observation {
             step: 0,
             rgb: vec![0; w * h * 3],
             depth: vec![1.0; w * h],
-            intrinsics: Intrinsics::from_hfov(8, 8, 1.0),
+            intrinsics: Intrinsics::from_hfov(w as u32, h as u32, 1.0),
             pose: Pose2::new(0.0, 0.0, 0.0),
             world_from_camera: Isometry3::identity(),
+        };
+        (scene, instance, parts, obs)
+    }
+
+    #[test]
+    fn patch_pyramid_averages_levels_as_the_paper_does() {
+        // A 8×8 frame whose top-left 2×2 pixels show a chair backrest.
+        let (w, h) = (8usize, 8usize);
+        let hits: Vec<bool> = (0..w * h).map(|i| i % w < 2 && i / w < 2).collect();
+        let (scene, instance, part, obs) = frame(w, h, PartKind::Backrest, &hits);
+        let truth = FrameTruth {
+            instance_mask: &instance,
+            part_mask: &part,
+            scene: &scene,
         };
         let mut oracle = PrivilegedOracleScorer::new(3, false);
         let attrs = AttributeSet::curated(Chair, 0, 2).unwrap(); // chair backrest, chair seat
@@ -367,41 +377,15 @@ mod tests {
 
     #[test]
     fn odd_frame_sizes_match_a_brute_force_pyramid() {
-        use crate::geometry::{Intrinsics, Pose2};
         use crate::rng::SimRng;
-        use crate::sim::scene::{Material, Scene, Shape, Texture};
-        use nalgebra::{Isometry3, Point2, Vector3};
-        let mut scene = Scene::new(Point2::new(0.0, 0.0), Point2::new(1.0, 1.0), 2.5);
-        let id = scene.add_instance(Chair, None, Point2::new(0.5, 0.5), 0.0);
-        scene.add_primitive(
-            id,
-            PartKind::Seat,
-            Shape::Box {
-                half_extents: Vector3::new(0.1, 0.1, 0.1),
-            },
-            Isometry3::identity(),
-            Material::new(Texture::Wood, [0.5, 0.4, 0.3], 1),
-        );
         let (w, h) = (13usize, 7usize);
         let mut rng = SimRng::new(4);
         let hits: Vec<bool> = (0..w * h).map(|_| rng.chance(0.3)).collect();
-        let instance: Vec<u16> = hits.iter().map(|&b| if b { id.0 } else { 0 }).collect();
-        let part: Vec<u16> = hits
-            .iter()
-            .map(|&b| if b { PartKind::Seat.id() } else { 0 })
-            .collect();
+        let (scene, instance, part, obs) = frame(w, h, PartKind::Seat, &hits);
         let truth = FrameTruth {
             instance_mask: &instance,
             part_mask: &part,
             scene: &scene,
-        };
-        let obs = Observation {
-            step: 0,
-            rgb: vec![0; w * h * 3],
-            depth: vec![1.0; w * h],
-            intrinsics: Intrinsics::from_hfov(w as u32, h as u32, 1.0),
-            pose: Pose2::new(0.0, 0.0, 0.0),
-            world_from_camera: Isometry3::identity(),
         };
         let mut oracle = PrivilegedOracleScorer::new(4, false);
         oracle
