@@ -6,6 +6,14 @@
 //! SplitMix64 is small, fast and well studied.
 
 /// A seeded xoshiro256** generator. The same seed always yields the same stream.
+///
+/// ```
+/// use gamap::rng::SimRng;
+/// let (mut a, mut b) = (SimRng::new(7), SimRng::new(7));
+/// assert_eq!(a.next_u64(), b.next_u64());
+/// let x = a.range(2.0, 3.0);
+/// assert!((2.0..3.0).contains(&x));
+/// ```
 #[derive(Clone, Debug)]
 pub struct SimRng {
     state: [u64; 4],

@@ -58,6 +58,17 @@ impl Intrinsics {
     }
 
     /// Camera-frame point of pixel `(u, v)` at z-depth `depth`: `depth · K⁻¹ [u, v, 1]ᵀ`.
+    ///
+    /// ```
+    /// use gamap::geometry::Intrinsics;
+    /// let k = Intrinsics::habitat_default(); // 640×480, HFOV 79°
+    /// // The principal point looks straight ahead; z-depth is kept as is.
+    /// let p = k.backproject(319.5, 239.5, 2.0);
+    /// assert_eq!((p.x, p.y, p.z), (0.0, 0.0, 2.0));
+    /// // The right image edge at 2 m is 2·tan(39.5°) to the right (pixel 639.5 is the edge).
+    /// let edge = k.backproject(639.5, 239.5, 2.0);
+    /// assert!((edge.x - 2.0 * 39.5f64.to_radians().tan()).abs() < 1e-9);
+    /// ```
     pub fn backproject(&self, u: f64, v: f64, depth: f64) -> Point3<f64> {
         Point3::new(
             (u - self.cx) / self.fx * depth,
