@@ -79,17 +79,7 @@ impl Frontier {
     }
 }
 
-const N4: [(i64, i64); 4] = [(-1, 0), (1, 0), (0, -1), (0, 1)];
-const N8: [(i64, i64); 8] = [
-    (-1, -1),
-    (-1, 0),
-    (-1, 1),
-    (0, -1),
-    (0, 1),
-    (1, -1),
-    (1, 0),
-    (1, 1),
-];
+use super::grid::{NEIGHBOURS_4 as N4, NEIGHBOURS_8 as N8};
 
 /// Whether `cell` is a frontier cell of the row-major `explored` / `obstacle` masks.
 pub fn is_frontier_cell(

@@ -9,6 +9,21 @@
 use nalgebra::Point2;
 use serde::{Deserialize, Serialize};
 
+/// Row/column offsets of a cell's 4-neighbours.
+pub const NEIGHBOURS_4: [(i64, i64); 4] = [(-1, 0), (1, 0), (0, -1), (0, 1)];
+
+/// Row/column offsets of a cell's 8-neighbours, row-major.
+pub const NEIGHBOURS_8: [(i64, i64); 8] = [
+    (-1, -1),
+    (-1, 0),
+    (-1, 1),
+    (0, -1),
+    (0, 1),
+    (1, -1),
+    (1, 0),
+    (1, 1),
+];
+
 /// A grid cell, `row` along +Y and `col` along +X.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
 pub struct Cell {

@@ -825,17 +825,8 @@ fn downhill_path(
     let mut v = field.get(cur.0, cur.1);
     while v > 0.0 && path.len() <= rows * cols {
         let mut next: Option<((usize, usize), f32, f32)> = None;
-        for (dr, dc) in [
-            (-1, -1),
-            (-1, 0),
-            (-1, 1),
-            (0, -1),
-            (0, 1),
-            (1, -1),
-            (1, 0),
-            (1, 1),
-        ] {
-            let Some(k) = offset_cell(cur, dr, dc, rows, cols) else {
+        for (dr, dc) in crate::mapping::grid::NEIGHBOURS_8 {
+            let Some(k) = offset_cell(cur, dr as isize, dc as isize, rows, cols) else {
                 continue;
             };
             let nv = field.get(k.0, k.1);
