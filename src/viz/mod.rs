@@ -1,10 +1,15 @@
 //! Rerun logging of [`StepTrace`](crate::agent::StepTrace)s: the entity paths (defined once, in
-//! [`paths`]) and [`RerunRecorder`], a [`StepObserver`](crate::eval::runner::StepObserver).
+//! [`paths`]), [`RerunRecorder`], a [`StepObserver`](crate::eval::runner::StepObserver), and the
+//! default viewer layout ([`blueprint`]) it sends with every recording.
 //! The pipeline never calls into this module; a run without a recorder pays nothing for it.
 
+pub mod blueprint;
+pub mod failures;
 pub mod paths;
 pub mod recorder;
 
+pub use blueprint::{LayoutSpec, default_blueprint};
+pub use failures::{FailureRecorder, recording_file_name};
 pub use recorder::{RecorderOptions, RecorderStats, RerunRecorder, Sink, VizError, score_color};
 
 #[cfg(test)]

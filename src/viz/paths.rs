@@ -7,6 +7,17 @@
 /// The step timeline (a sequence: step 0 is the observation after reset).
 pub const STEP_TIMELINE: &str = "step";
 
+/// The 3D world (Z up, metres): the agent, its camera, the points and the trajectory.
+pub const WORLD: &str = "world";
+/// The 2D map space (grid pixels, north up): every `map/` layer and overlay.
+pub const MAP: &str = "map";
+/// The camera-pixel space of the scoring images and the patch pyramid.
+pub const SCORING: &str = "scoring";
+/// Parent of the scalar plots.
+pub const PLOTS: &str = "plots";
+/// Parent of the privileged ground truth.
+pub const GT: &str = "gt";
+
 /// The agent's pose in the world (transform).
 pub const AGENT: &str = "world/agent";
 /// The camera: agent-from-camera transform and pinhole.
@@ -113,7 +124,7 @@ pub fn pyramid_level(k: usize) -> String {
 
 /// `scoring/<method>/<attribute>` for a scorer name and a sanitised attribute segment.
 pub fn scoring(method: &str, segment: &str) -> String {
-    format!("scoring/{}/{segment}", sanitize(method))
+    format!("{SCORING}/{}/{segment}", sanitize(method))
 }
 
 #[cfg(test)]
@@ -133,6 +144,37 @@ mod tests {
     fn attribute_segments_are_unique_and_never_mean() {
         let s = attribute_segments(&["legs", "Legs!", "legs", "mean"]);
         assert_eq!(s, ["legs", "legs_2", "legs_3", "mean_2"]);
+    }
+
+    #[test]
+    fn every_path_lies_under_its_space() {
+        for p in [AGENT, CAMERA, RGB, DEPTH, POINTS, TRAJECTORY] {
+            assert!(p.starts_with(&format!("{WORLD}/")), "{p}");
+        }
+        for p in [
+            MAP_OBSTACLE,
+            MAP_EXPLORED,
+            MAP_GAMAP,
+            MAP_FRONTIERS,
+            MAP_GOAL,
+            MAP_PATH,
+            MAP_FMM,
+            MAP_AGENT,
+        ] {
+            assert!(p.starts_with(&format!("{MAP}/")), "{p}");
+        }
+        assert!(SCORING_PYRAMID.starts_with(&format!("{SCORING}/")));
+        for p in [
+            PLOT_BEST_FRONTIER,
+            PLOT_DISTANCE_TO_GOAL,
+            PLOT_STEP_TIME,
+            PLOT_RECORD_TIME,
+        ] {
+            assert!(p.starts_with(&format!("{PLOTS}/")), "{p}");
+        }
+        for p in [GT_INSTANCE, GT_PART, GT_VIEW_POINTS] {
+            assert!(p.starts_with(&format!("{GT}/")), "{p}");
+        }
     }
 
     #[test]

@@ -14,6 +14,7 @@ use rerun::{
     Arrows2D, Boxes2D, ChannelDatatype, Clear, Color, DepthImage, EncodedImage, Image, ImageFormat,
     LineStrips2D, LineStrips3D, MediaType, Pinhole, Points2D, Points3D, Quaternion,
     RecordingStream, RecordingStreamBuilder, Scalars, SegmentationImage, TextDocument, Transform3D,
+    ViewCoordinates, blueprint::BlueprintActivation,
 };
 
 use crate::agent::{Agent, StepTrace};
@@ -25,6 +26,7 @@ use crate::mapping::{CellBox, GridSpec, Maps};
 use crate::observation::Observation;
 use crate::perception::scorer_from_config;
 use crate::sim::env::Privileged;
+use crate::viz::blueprint::{LayoutSpec, default_blueprint};
 use crate::viz::paths;
 
 /// Where a recording goes.
@@ -119,6 +121,7 @@ impl RecorderStats {
 /// Create one only when recording: without it a run pays nothing.
 pub struct RerunRecorder {
     rec: RecordingStream,
+    enabled: bool,
     options: RecorderOptions,
     method: String,
     segments: Vec<String>,
@@ -163,9 +166,17 @@ impl RerunRecorder {
             }
             Sink::Connect(url) => builder.connect_grpc_opts(url.clone()).map_err(rerun_err)?,
         };
+        Ok(Self::from_stream(rec, config, options))
+    }
+
+    /// A recorder on a stream made elsewhere (a memory sink, or [`RecordingStream::disabled`]).
+    /// On a disabled stream every call returns at once: nothing is encoded or coloured.
+    pub fn from_stream(rec: RecordingStream, config: &Config, options: RecorderOptions) -> Self {
+        let enabled = rec.is_enabled();
         let method = scorer_from_config(&config.perception).name().to_string();
         let mut recorder = Self {
             rec,
+            enabled,
             options: RecorderOptions {
                 map_every: options.map_every.max(1),
                 score_stride: options.score_stride.max(1),
@@ -180,13 +191,15 @@ impl RerunRecorder {
             last_step_ms: None,
             error: None,
         };
-        let text = format!("```toml\n{}```\n", config.to_toml());
-        let r = recorder.rec.log_static(
-            paths::EPISODE_CONFIG,
-            &TextDocument::new(text).with_media_type(MediaType::markdown()),
-        );
-        recorder.note(r);
-        Ok(recorder)
+        if enabled {
+            recorder.log_static_setup(config);
+        }
+        recorder
+    }
+
+    /// Whether this recorder logs anything (false on a disabled stream).
+    pub fn is_enabled(&self) -> bool {
+        self.enabled
     }
 
     /// The scoring method's name used under `scoring/<method>/`.
@@ -223,9 +236,53 @@ impl RerunRecorder {
         self.note(r);
     }
 
+    /// What never changes: the config text, the world's up axis, and the map layers' stacking
+    /// (explored at the bottom, score layers above it, obstacles on top; all opaque where drawn,
+    /// since the viewer would otherwise halve the opacity of stacked images).
+    fn log_static_setup(&mut self, config: &Config) {
+        let text = format!("```toml\n{}```\n", config.to_toml());
+        let r = self.rec.log_static(
+            paths::EPISODE_CONFIG,
+            &TextDocument::new(text).with_media_type(MediaType::markdown()),
+        );
+        self.note(r);
+        let r = self
+            .rec
+            .log_static(paths::WORLD, &ViewCoordinates::RIGHT_HAND_Z_UP());
+        self.note(r);
+        for (path, order) in [
+            (paths::MAP_EXPLORED, MAP_DRAW_ORDER_EXPLORED),
+            (paths::MAP_FMM, MAP_DRAW_ORDER_SCORES),
+            (paths::MAP_GAMAP_MEAN, MAP_DRAW_ORDER_SCORES),
+            (paths::MAP_OBSTACLE, MAP_DRAW_ORDER_OBSTACLE),
+        ] {
+            self.log_layer_style(path.to_string(), order);
+        }
+    }
+
+    fn log_layer_style(&mut self, path: String, order: f32) {
+        let r = self.rec.log_static(
+            path,
+            &Image::update_fields()
+                .with_opacity(1.0)
+                .with_draw_order(order),
+        );
+        self.note(r);
+    }
+
     fn log_first_step(&mut self, agent: &Agent, truth: &Privileged<'_>) {
         let channels = agent.attributes().channels();
         self.segments = paths::attribute_segments(&channels);
+        for s in self.segments.clone() {
+            self.log_layer_style(paths::map_gamap(&s), MAP_DRAW_ORDER_SCORES);
+        }
+        let blueprint = default_blueprint(&LayoutSpec {
+            method: &self.method,
+            segments: &self.segments,
+            ground_truth: self.options.ground_truth,
+        });
+        let r = blueprint.send(&self.rec, BlueprintActivation::default());
+        self.note(r);
         let mut text = String::from("| channel | attribute | path |\n|---|---|---|\n");
         for (c, (a, s)) in channels.iter().zip(&self.segments).enumerate() {
             text.push_str(&format!("| {c} | {a} | {} |\n", paths::map_gamap(s)));
@@ -431,24 +488,29 @@ impl RerunRecorder {
             let b = grow(b, self.options.map_margin_cells, &grid);
             let (w, h) = (b.width(), b.height());
             let at = map_translation(&grid, b.row_max, b.col_min);
-            let mask_image = |mask: &[bool], on: u8| -> Vec<u8> {
-                let mut out = Vec::with_capacity(w * h);
-                for row in (b.row_min..=b.row_max).rev() {
-                    let line = &mask[row * grid.cols + b.col_min..=row * grid.cols + b.col_max];
-                    out.extend(line.iter().map(|&m| if m { on } else { 0 }));
+            // Explored: grey on black (the bottom layer). Obstacles: white, transparent
+            // elsewhere, so they stay visible on top of any score layer.
+            let mut explored = Vec::with_capacity(w * h);
+            let mut obstacle = Vec::with_capacity(w * h * 4);
+            for row in (b.row_min..=b.row_max).rev() {
+                let cells = row * grid.cols + b.col_min..=row * grid.cols + b.col_max;
+                explored.extend(
+                    maps.explored()[cells.clone()]
+                        .iter()
+                        .map(|&e| if e { 160 } else { 0 }),
+                );
+                for &o in &maps.obstacles()[cells] {
+                    obstacle.extend_from_slice(if o { &[255; 4] } else { &[0; 4] });
                 }
-                out
-            };
-            let obstacle = mask_image(maps.obstacles(), 255);
-            let explored = mask_image(maps.explored(), 160);
-            let size = [w as u32, h as u32];
-            for (path, data) in [
-                (paths::MAP_OBSTACLE, obstacle),
-                (paths::MAP_EXPLORED, explored),
-            ] {
-                self.log(path, &Transform3D::from_translation(at));
-                self.log(path, &Image::new(data, ImageFormat::l8(size)));
             }
+            let size = [w as u32, h as u32];
+            self.log(paths::MAP_EXPLORED, &Transform3D::from_translation(at));
+            self.log(
+                paths::MAP_EXPLORED,
+                &Image::new(explored, ImageFormat::l8(size)),
+            );
+            self.log(paths::MAP_OBSTACLE, &Transform3D::from_translation(at));
+            self.log(paths::MAP_OBSTACLE, &Image::from_rgba32(obstacle, size));
             let score_image = |values: &[f32]| -> Vec<u8> {
                 let mut out = Vec::with_capacity(w * h * 4);
                 for row in (b.row_min..=b.row_max).rev() {
@@ -600,6 +662,9 @@ impl StepObserver for RerunRecorder {
         agent: &Agent,
         truth: &Privileged<'_>,
     ) {
+        if !self.enabled {
+            return;
+        }
         let t0 = Instant::now();
         self.rec
             .set_time_sequence(paths::STEP_TIMELINE, trace.step as i64);
@@ -646,6 +711,9 @@ impl StepObserver for RerunRecorder {
     }
 
     fn on_end(&mut self, record: &EpisodeRecord, facts: &EpisodeFacts) {
+        if !self.enabled {
+            return;
+        }
         let text = format!(
             "## Episode {} ({} in {})\n\n| | |\n|---|---|\n| method | {} |\n| success | {} |\n| SPL | {:.3} |\n| SoftSPL | {:.3} |\n| DTS | {:.2} m |\n| steps | {} |\n| path length | {:.2} m |\n| failure | {} |\n| target ever visible | {} |\n| target ever detected | {} |\n| called STOP | {} |\n",
             record.episode_id,
@@ -671,6 +739,13 @@ impl StepObserver for RerunRecorder {
         );
     }
 }
+
+/// Draw order of the explored layer (the viewer's default for images is -10).
+const MAP_DRAW_ORDER_EXPLORED: f32 = -12.0;
+/// Draw order of the score layers (GAMap channels, their mean, the FMM field).
+const MAP_DRAW_ORDER_SCORES: f32 = -11.0;
+/// Draw order of the obstacle layer, above the scores.
+const MAP_DRAW_ORDER_OBSTACLE: f32 = -10.0;
 
 /// The fixed score colour scale: viridis over `[0, 1]` (clamped); NaN is mid grey.
 pub fn score_color(v: f32) -> [u8; 3] {

@@ -4,6 +4,7 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
 use nalgebra::Point2;
+use rerun::StoreKind;
 use rerun::external::re_log_encoding::DecoderApp;
 use rerun::log::{Chunk, LogMsg};
 
@@ -21,16 +22,25 @@ struct Entity {
     static_rows: usize,
 }
 
-fn read_back(path: &Path) -> BTreeMap<String, Entity> {
+/// Every message of an `.rrd` file, decoded with Rerun's own decoder.
+fn messages(path: &Path) -> Vec<LogMsg> {
     let file = std::fs::File::open(path).expect("the recording was written");
+    DecoderApp::decode_eager(std::io::BufReader::new(file))
+        .expect("the file starts like an .rrd")
+        .map(|msg| msg.expect("every message decodes"))
+        .collect()
+}
+
+/// The recording store's entities (the blueprint store is read by [`read_blueprint`]).
+fn read_back(path: &Path) -> BTreeMap<String, Entity> {
     let mut out: BTreeMap<String, Entity> = BTreeMap::new();
-    let decoder = DecoderApp::decode_eager(std::io::BufReader::new(file))
-        .expect("the file starts like an .rrd");
-    for msg in decoder {
-        let msg = msg.expect("every message decodes");
-        let LogMsg::ArrowMsg(_, arrow) = msg else {
+    for msg in messages(path) {
+        let LogMsg::ArrowMsg(store, arrow) = msg else {
             continue;
         };
+        if store.kind() != StoreKind::Recording {
+            continue;
+        }
         let chunk = Chunk::from_arrow_msg(&arrow).expect("every message is a chunk");
         // EntityPath prints with a leading `/`; the paths module writes them without.
         let name = chunk.entity_path().to_string();
@@ -53,6 +63,82 @@ fn read_back(path: &Path) -> BTreeMap<String, Entity> {
         }
     }
     out
+}
+
+/// One view of a blueprint as written to the file.
+#[derive(Debug, Default)]
+struct ViewSpec {
+    class: String,
+    name: String,
+    origin: String,
+    queries: Vec<String>,
+}
+
+/// What a file's blueprint store holds.
+#[derive(Debug, Default)]
+struct BlueprintDump {
+    application_ids: BTreeSet<String>,
+    activated: bool,
+    views: Vec<ViewSpec>,
+}
+
+/// Reads the blueprint store: its application id, whether an activation command follows it,
+/// and every view's class, name, origin and content queries.
+fn read_blueprint(path: &Path) -> BlueprintDump {
+    let mut dump = BlueprintDump::default();
+    let mut views: BTreeMap<String, ViewSpec> = BTreeMap::new();
+    let strings = |chunk: &Chunk, component: &'static str| -> Vec<String> {
+        chunk
+            .iter_slices::<String>(component.into())
+            .flat_map(|batch| batch.into_iter().map(|s| s.to_string()))
+            .collect()
+    };
+    for msg in messages(path) {
+        match msg {
+            LogMsg::BlueprintActivationCommand(cmd) => {
+                dump.activated |=
+                    cmd.make_active && cmd.blueprint_id.kind() == StoreKind::Blueprint;
+            }
+            LogMsg::ArrowMsg(store, arrow) if store.kind() == StoreKind::Blueprint => {
+                dump.application_ids
+                    .insert(store.application_id().to_string());
+                let chunk = Chunk::from_arrow_msg(&arrow).expect("every message is a chunk");
+                let entity = chunk.entity_path().to_string();
+                let entity = entity.trim_start_matches('/');
+                if let Some(view) = entity.strip_suffix("/ViewContents") {
+                    let spec = views.entry(view.to_string()).or_default();
+                    spec.queries.extend(strings(&chunk, "ViewContents:query"));
+                } else if entity.starts_with("view/") && !entity["view/".len()..].contains('/') {
+                    let spec = views.entry(entity.to_string()).or_default();
+                    spec.class
+                        .extend(strings(&chunk, "ViewBlueprint:class_identifier"));
+                    spec.name
+                        .extend(strings(&chunk, "ViewBlueprint:display_name"));
+                    spec.origin
+                        .extend(strings(&chunk, "ViewBlueprint:space_origin"));
+                }
+            }
+            _ => {}
+        }
+    }
+    dump.views = views.into_values().collect();
+    dump
+}
+
+/// The entity paths a view's queries include (`+ a/b` or `+ a/b/**`), leading `/` dropped.
+fn included(view: &ViewSpec) -> Vec<(String, bool)> {
+    view.queries
+        .iter()
+        .flat_map(|q| q.lines())
+        .filter_map(|line| line.trim().strip_prefix('+'))
+        .map(|p| {
+            let p = p.trim().trim_start_matches('/');
+            match p.strip_suffix("/**") {
+                Some(root) => (root.to_string(), true),
+                None => (p.to_string(), false),
+            }
+        })
+        .collect()
 }
 
 /// The `rerun` CLI of the matching version: the project's `.venv` (`pip install
@@ -116,6 +202,7 @@ fn short_episode_recording_holds_every_entity_per_step() {
     assert_eq!(n, run.record.steps, "one on_step per action");
 
     let entities = read_back(&path);
+    let blueprint = read_blueprint(&path);
     viewer_verifies(&path);
     let _ = std::fs::remove_file(&path);
     let all_steps: BTreeSet<i64> = (0..n as i64).collect();
@@ -197,6 +284,125 @@ fn short_episode_recording_holds_every_entity_per_step() {
     // The outcome, once, at the last step.
     let outcome = steps_of(paths::EPISODE_OUTCOME);
     assert_eq!(outcome, BTreeSet::from([n as i64 - 1]));
+
+    check_blueprint(&blueprint, &entities, &segments, true, &[]);
+}
+
+/// The blueprint is the gamap app's, activated, and every view shows entities the recording has:
+/// the camera, each map layer with the overlays, each channel, each score image with the
+/// pyramid, a 3D world, the plots and the texts; ground truth only in views that say so.
+fn check_blueprint(
+    blueprint: &BlueprintDump,
+    entities: &BTreeMap<String, Entity>,
+    segments: &[String],
+    ground_truth: bool,
+    logged_when_defined: &[&str],
+) {
+    assert_eq!(
+        blueprint.application_ids,
+        BTreeSet::from(["gamap".to_string()]),
+        "one blueprint, for the recording's application"
+    );
+    assert!(blueprint.activated, "the blueprint is activated");
+    assert!(blueprint.views.len() >= 10, "{:?}", blueprint.views);
+    let exists = |p: &str, subtree: bool| {
+        entities.contains_key(p)
+            || logged_when_defined.contains(&p)
+            || (subtree && entities.keys().any(|e| e.starts_with(&format!("{p}/"))))
+    };
+    let mut shown: BTreeSet<String> = BTreeSet::new();
+    for view in &blueprint.views {
+        assert!(
+            ["2D", "3D", "TimeSeries", "TextDocument"].contains(&view.class.as_str()),
+            "{view:?}"
+        );
+        let origin = view.origin.trim_start_matches('/');
+        assert!(
+            origin.is_empty() || exists(origin, true),
+            "view {} has origin {origin}, which the recording does not have",
+            view.name
+        );
+        let inc = included(view);
+        assert!(!inc.is_empty(), "view {} shows nothing", view.name);
+        for (p, subtree) in inc {
+            assert!(
+                exists(&p, subtree),
+                "view {} includes {p}, which the recording does not have",
+                view.name
+            );
+            if p.starts_with(&format!("{}/", paths::GT)) {
+                assert!(view.name.contains("privileged"), "{view:?}");
+            }
+            if subtree {
+                shown.extend(
+                    entities
+                        .keys()
+                        .filter(|e| e.starts_with(&format!("{p}/")))
+                        .cloned(),
+                );
+            } else {
+                shown.insert(p);
+            }
+        }
+    }
+    let mut expected: Vec<String> = [
+        paths::RGB,
+        paths::DEPTH,
+        paths::POINTS,
+        paths::TRAJECTORY,
+        paths::MAP_OBSTACLE,
+        paths::MAP_EXPLORED,
+        paths::MAP_GAMAP_MEAN,
+        paths::MAP_FMM,
+        paths::MAP_FRONTIERS,
+        paths::MAP_GOAL,
+        paths::MAP_PATH,
+        paths::MAP_AGENT,
+        paths::PLOT_BEST_FRONTIER,
+        paths::PLOT_DISTANCE_TO_GOAL,
+        paths::PLOT_STEP_TIME,
+        paths::PLOT_RECORD_TIME,
+        paths::EPISODE_CONFIG,
+        paths::EPISODE_ATTRIBUTES,
+        paths::EPISODE_OUTCOME,
+    ]
+    .map(String::from)
+    .to_vec();
+    expected.extend((0..3).map(paths::pyramid_level));
+    expected.extend(segments.iter().map(|s| paths::map_gamap(s)));
+    expected.extend(segments.iter().map(|s| paths::scoring("oracle", s)));
+    if ground_truth {
+        expected
+            .extend([paths::GT_INSTANCE, paths::GT_PART, paths::GT_VIEW_POINTS].map(String::from));
+    }
+    for p in &expected {
+        assert!(
+            shown.contains(p) || logged_when_defined.contains(&p.as_str()),
+            "no view shows {p}"
+        );
+    }
+    let has_class = |c: &str| blueprint.views.iter().any(|v| v.class == c);
+    assert!(has_class("3D") && has_class("TimeSeries") && has_class("TextDocument"));
+    // Each map view draws the overlays on top of its layers.
+    for view in blueprint
+        .views
+        .iter()
+        .filter(|v| v.origin.trim_start_matches('/') == paths::MAP)
+    {
+        let inc: Vec<String> = included(view).into_iter().map(|(p, _)| p).collect();
+        for overlay in [
+            paths::MAP_FRONTIERS,
+            paths::MAP_GOAL,
+            paths::MAP_PATH,
+            paths::MAP_AGENT,
+        ] {
+            assert!(
+                inc.iter().any(|p| p == overlay),
+                "{} lacks {overlay}",
+                view.name
+            );
+        }
+    }
 }
 
 #[test]
@@ -216,7 +422,25 @@ fn map_every_thins_only_the_map_layers() {
     run_episode(&config, &set, episode, Some(&mut recorder)).expect("the episode runs");
     let n = recorder.finish().expect("no logging error").steps as i64;
     let entities = read_back(&path);
+    let blueprint = read_blueprint(&path);
     let _ = std::fs::remove_file(&path);
+    let attributes = crate::eval::runner::attributes_for(&config, episode).expect("curated");
+    let segments = paths::attribute_segments(&attributes.channels());
+    // Seven steps are too few for a frontier to have a value.
+    check_blueprint(
+        &blueprint,
+        &entities,
+        &segments,
+        false,
+        &[paths::PLOT_BEST_FRONTIER],
+    );
+    assert!(
+        blueprint
+            .views
+            .iter()
+            .all(|v| !v.name.contains("privileged")),
+        "no ground-truth views without ground truth"
+    );
     let steps = |p: &str| -> Vec<i64> {
         entities
             .get(p)
@@ -261,4 +485,24 @@ fn map_points_are_grid_pixels_north_up() {
     // The grid's top-right corner is pixel (cols, 0).
     let [x, y] = map_point(&grid, Point2::new(-1.0 + 80.0 * 0.05, 2.0 + 100.0 * 0.05));
     assert!((x - 80.0).abs() < 1e-4 && y.abs() < 1e-4, "{x} {y}");
+}
+
+#[test]
+fn a_disabled_recorder_does_no_work() {
+    let set = load_split("val-mini").expect("val-mini is committed");
+    let episode = set.episode("1004-0").expect("the demo episode exists");
+    let mut config = Config::default();
+    config.sim.max_steps = 5;
+    let mut off = RerunRecorder::from_stream(
+        rerun::RecordingStream::disabled(),
+        &config,
+        RecorderOptions::default(),
+    );
+    assert!(!off.is_enabled());
+    let run = run_episode(&config, &set, episode, Some(&mut off)).expect("the episode runs");
+    assert!(run.record.steps > 0);
+    // on_step returned before logging (and before timing) anything.
+    let stats = off.finish().expect("a disabled stream has nothing to flush");
+    assert_eq!(stats.steps, 0);
+    assert_eq!(stats.log_time, std::time::Duration::ZERO);
 }
