@@ -25,7 +25,7 @@ use gamap::sim::map_image::{episode_map, episode_map_with_path};
 use gamap::sim::nav::{NavGrid, NavParams};
 use gamap::sim::render::{Frame, Renderer};
 use gamap::sim::shortest_path::PrivilegedShortestPathAgent;
-use gamap::viz::{RecorderOptions, RerunRecorder, Sink};
+use gamap::viz::{FailureRecorder, RecorderOptions, RerunRecorder, Sink};
 
 /// Zero-shot object-goal navigation with Geometric-part and Affordance Maps.
 #[derive(Parser)]
@@ -242,6 +242,10 @@ struct EvalArgs {
     /// No progress line.
     #[arg(long)]
     quiet: bool,
+    /// Keep a Rerun recording of each failed episode run now, as DIR/<episode id>.rrd
+    /// (default DIR: OUT/recordings); successful episodes leave no file.
+    #[arg(long, value_name = "DIR", num_args = 0..=1)]
+    record_failures: Option<Option<PathBuf>>,
     #[command(flatten)]
     method: MethodArgs,
 }
@@ -531,8 +535,22 @@ fn eval(args: EvalArgs) -> Result<()> {
             Progress::Auto
         },
     };
-    let report = run_episodes_with(&episodes, &options, &results, |episode| {
-        run_episode(&config, &set, episode, None).map(|run| run.record)
+    let failures_dir = args
+        .record_failures
+        .map(|dir| dir.unwrap_or_else(|| out.join("recordings")));
+    let report = run_episodes_with(&episodes, &options, &results, |episode| -> Result<_> {
+        let Some(dir) = &failures_dir else {
+            return Ok(run_episode(&config, &set, episode, None)?.record);
+        };
+        let mut recording = FailureRecorder::start(
+            dir,
+            &episode.episode_id,
+            &config,
+            RecorderOptions::default(),
+        )?;
+        let run = run_episode(&config, &set, episode, Some(recording.recorder()))?;
+        recording.finish(!run.record.success)?;
+        Ok(run.record)
     })?;
     for failure in &report.failed {
         eprintln!("episode {} failed: {}", failure.episode_id, failure.error);
@@ -547,6 +565,13 @@ fn eval(args: EvalArgs) -> Result<()> {
         report.failed.len(),
         out.display()
     );
+    if let Some(dir) = &failures_dir {
+        println!(
+            "recordings of the failed episodes in {}; open one with: rerun {}/EPISODE.rrd",
+            dir.display(),
+            dir.display()
+        );
+    }
     if !report.failed.is_empty() {
         bail!(
             "{} episodes failed; rerun the same command to retry them",
