@@ -76,6 +76,20 @@ impl std::str::FromStr for Method {
 pub enum PerceptionBackend {
     /// *Privileged* perfect perception from the simulator's part labels (ablation / stand-in).
     Oracle,
+    /// CLIP on ONNX Runtime (`model` names the model directory).
+    Clip,
+}
+
+/// Which CLIP scorer fills the GAMap channels.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ScorerKind {
+    /// The paper's patch pyramid.
+    Patch,
+    /// Grad-CAM on the whole frame (needs a model with a `[gradient]` graph).
+    Gradient,
+    /// Patch drives the map; gradient runs too and is kept in each step's trace for comparison.
+    Both,
 }
 
 /// How a frame's pixels get their scores.
@@ -84,10 +98,18 @@ pub enum PerceptionBackend {
 pub struct PerceptionConfig {
     /// The scoring backend.
     pub backend: PerceptionBackend,
+    /// CLIP backend: the model directory (or a registry name, where a registry resolves it).
+    pub model: String,
+    /// CLIP backend: which scorer fills the GAMap channels.
+    pub scorer: ScorerKind,
+    /// CLIP backend: ONNX Runtime threads per model.
+    pub threads: usize,
     /// Pyramid levels L (level k has 4^(k-1) patches); used by patch scorers.
     pub levels: usize,
     /// How a pixel's per-level patch scores combine.
     pub level_aggregation: LevelAggregation,
+    /// CLIP backend: pyramid levels of the categorical (target-name) scorer; 1 = the whole frame.
+    pub categorical_levels: usize,
 }
 
 /// Combination of a pixel's patch scores over pyramid levels.
@@ -104,8 +126,12 @@ impl Default for PerceptionConfig {
     fn default() -> Self {
         Self {
             backend: PerceptionBackend::Oracle,
+            model: "clip-vit-b32".into(),
+            scorer: ScorerKind::Patch,
+            threads: 2,
             levels: 3,
             level_aggregation: LevelAggregation::Average,
+            categorical_levels: 1,
         }
     }
 }

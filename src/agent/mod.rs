@@ -15,7 +15,10 @@ use crate::config::{Config, DetectorKind, Method};
 use crate::geometry::Pose2;
 use crate::mapping::{Frontier, MapError, Maps, UpdateReport};
 use crate::observation::{Action, Observation};
-use crate::perception::{PerceptionError, ScoreOutput, Scorer, scorer_from_config};
+use crate::perception::{
+    NamedScores, PerceptionError, ScoreOutput, Scorer, compare_scorer_from_config,
+    scorer_from_config, target_scorer_from_config,
+};
 use crate::planning::{FmmOptions, FmmSolver, Plan, PlanError, PlanStatus, Planner, Window};
 use crate::sim::env::FrameTruth;
 use crate::sim::scene::Category;
@@ -94,6 +97,9 @@ pub struct StepTrace {
     pub scores: Option<ScoreOutput>,
     /// Scores of the target's name (value map), when computed.
     pub target_scores: Option<ScoreOutput>,
+    /// A second scorer's output on the same frame, for side-by-side viewing (`scorer = "both"`:
+    /// gradient beside patch); it does not touch the map.
+    pub compare_scores: Option<NamedScores>,
     /// What the map update did.
     pub map_update: UpdateReport,
     /// The detection this frame, if any.
@@ -124,6 +130,7 @@ pub struct Agent {
     config: Config,
     attributes: AttributeSet,
     scorer: Option<Box<dyn Scorer>>,
+    compare_scorer: Option<Box<dyn Scorer>>,
     target_scorer: Option<Box<dyn Scorer>>,
     detector: Box<dyn Detector>,
     policy: Box<dyn Policy>,
@@ -152,15 +159,19 @@ impl Agent {
         start: Pose2,
     ) -> Result<Self, AgentError> {
         let method = config.policy.method;
-        let scorer = if method == Method::Gamap {
-            let mut s = scorer_from_config(&config.perception);
+        let (scorer, compare_scorer) = if method == Method::Gamap {
+            let mut s = scorer_from_config(&config.perception)?;
             s.set_attributes(&attributes)?;
-            Some(s)
+            let mut compare = compare_scorer_from_config(&config.perception)?;
+            if let Some(c) = compare.as_mut() {
+                c.set_attributes(&attributes)?;
+            }
+            (Some(s), compare)
         } else {
-            None
+            (None, None)
         };
         let target_scorer = if method == Method::ValueMap {
-            let mut s = scorer_from_config(&config.perception);
+            let mut s = target_scorer_from_config(&config.perception)?;
             s.set_attributes(&category_attribute(target))?;
             Some(s)
         } else {
@@ -172,7 +183,7 @@ impl Agent {
                 config.detector.min_pixels,
             )),
             DetectorKind::ZeroShot => Box::new(ZeroShotDetector::new(
-                scorer_from_config(&config.perception),
+                target_scorer_from_config(&config.perception)?,
                 target,
                 config.detector.threshold,
                 config.detector.min_pixels,
@@ -195,6 +206,7 @@ impl Agent {
             config: config.clone(),
             attributes,
             scorer,
+            compare_scorer,
             target_scorer,
             detector,
             policy,
@@ -226,6 +238,10 @@ impl Agent {
         self.detector.is_privileged()
             || self.scorer.as_ref().is_some_and(|s| s.is_privileged())
             || self
+                .compare_scorer
+                .as_ref()
+                .is_some_and(|s| s.is_privileged())
+            || self
                 .target_scorer
                 .as_ref()
                 .is_some_and(|s| s.is_privileged())
@@ -248,6 +264,13 @@ impl Agent {
 
         let scores = match self.scorer.as_mut() {
             Some(s) => Some(s.score(observation, pass(s.is_privileged(), truth))?),
+            None => None,
+        };
+        let compare_scores = match self.compare_scorer.as_mut() {
+            Some(s) => Some(NamedScores {
+                scorer: s.name().to_string(),
+                output: s.score(observation, pass(s.is_privileged(), truth))?,
+            }),
             None => None,
         };
         let target_scores = match self.target_scorer.as_mut() {
@@ -297,6 +320,7 @@ impl Agent {
             collided,
             scores,
             target_scores,
+            compare_scores,
             map_update,
             detection,
             frontiers: Vec::new(),

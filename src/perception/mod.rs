@@ -3,11 +3,24 @@
 //! Every scorer returns a [`ScoreImage`]: one channel per attribute, one value per pixel,
 //! registered with the depth image so mapping can project each pixel's scores.
 
+pub mod clip;
+pub mod gradient;
 pub mod oracle;
+pub mod patch;
+pub mod preprocess;
+pub mod pyramid;
+pub mod runtime;
 pub mod scorer;
 
+use std::sync::Arc;
+
+pub use clip::{ClipModel, ModelError};
+pub use gradient::GradientScorer;
 pub use oracle::PrivilegedOracleScorer;
-pub use scorer::{PerceptionError, ScoreOutput, Scorer};
+pub use patch::{CategoricalScorer, PatchScorer};
+pub use scorer::{NamedScores, PerceptionError, ScoreOutput, Scorer};
+
+use crate::config::{LevelAggregation, PerceptionBackend, PerceptionConfig, ScorerKind};
 
 /// Per-pixel attribute scores, `channels × height × width`, channel-major.
 #[derive(Clone, Debug, PartialEq)]
@@ -51,12 +64,69 @@ impl ScoreImage {
     }
 }
 
-/// The scorer a config asks for.
-pub fn scorer_from_config(config: &crate::config::PerceptionConfig) -> Box<dyn Scorer> {
-    match config.backend {
-        crate::config::PerceptionBackend::Oracle => Box::new(PrivilegedOracleScorer::new(
-            config.levels,
-            config.level_aggregation == crate::config::LevelAggregation::Max,
-        )),
+/// The shared CLIP model a config names (loaded once per process).
+pub fn clip_model(config: &PerceptionConfig) -> Result<Arc<ClipModel>, PerceptionError> {
+    let dir = clip::resolve_model_dir(&config.model)?;
+    Ok(ClipModel::shared(&dir, config.threads)?)
+}
+
+/// The name of the scorer [`scorer_from_config`] builds, without loading anything.
+pub fn scorer_name(config: &PerceptionConfig) -> &'static str {
+    match (&config.backend, config.scorer) {
+        (PerceptionBackend::Oracle, _) => "oracle",
+        (PerceptionBackend::Clip, ScorerKind::Gradient) => "gradient",
+        (PerceptionBackend::Clip, _) => "patch",
     }
+}
+
+/// The scorer that fills the GAMap channels.
+pub fn scorer_from_config(config: &PerceptionConfig) -> Result<Box<dyn Scorer>, PerceptionError> {
+    Ok(match config.backend {
+        PerceptionBackend::Oracle => Box::new(PrivilegedOracleScorer::new(
+            config.levels,
+            config.level_aggregation == LevelAggregation::Max,
+        )),
+        PerceptionBackend::Clip => {
+            let model = clip_model(config)?;
+            match config.scorer {
+                ScorerKind::Gradient => Box::new(GradientScorer::new(model)?),
+                ScorerKind::Patch | ScorerKind::Both => Box::new(PatchScorer::new(
+                    model,
+                    config.levels,
+                    config.level_aggregation,
+                )),
+            }
+        }
+    })
+}
+
+/// The second scorer of `scorer = "both"` (gradient, run beside the patch scorer for
+/// comparison); `None` for every other setting.
+pub fn compare_scorer_from_config(
+    config: &PerceptionConfig,
+) -> Result<Option<Box<dyn Scorer>>, PerceptionError> {
+    match (&config.backend, config.scorer) {
+        (PerceptionBackend::Clip, ScorerKind::Both) => {
+            Ok(Some(Box::new(GradientScorer::new(clip_model(config)?)?)))
+        }
+        _ => Ok(None),
+    }
+}
+
+/// The scorer of the target's name (value map, zero-shot detection): the categorical prompt
+/// ensemble on CLIP, the oracle's patch pyramid otherwise.
+pub fn target_scorer_from_config(
+    config: &PerceptionConfig,
+) -> Result<Box<dyn Scorer>, PerceptionError> {
+    Ok(match config.backend {
+        PerceptionBackend::Oracle => Box::new(PrivilegedOracleScorer::new(
+            config.levels,
+            config.level_aggregation == LevelAggregation::Max,
+        )),
+        PerceptionBackend::Clip => Box::new(CategoricalScorer::new(
+            clip_model(config)?,
+            config.categorical_levels,
+            config.level_aggregation,
+        )),
+    })
 }

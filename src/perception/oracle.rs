@@ -4,10 +4,14 @@
 
 use crate::Observation;
 use crate::attributes::AttributeSet;
-use crate::perception::ScoreImage;
+use crate::config::LevelAggregation;
+use crate::perception::pyramid::Pyramid;
 use crate::perception::scorer::{PerceptionError, ScoreOutput, Scorer};
 use crate::sim::env::FrameTruth;
 use crate::sim::scene::{Category, PartKind};
+
+/// The pyramid geometry lives in [`crate::perception::pyramid`]; re-exported for older callers.
+pub use crate::perception::pyramid::patch_bounds;
 
 /// Which labelled surfaces an attribute phrase denotes.
 #[derive(Clone, Debug, PartialEq)]
@@ -148,22 +152,6 @@ impl PrivilegedOracleScorer {
     }
 }
 
-/// Patch `(row, col)` bounds at a level with `n × n` patches: `[r0, r1) × [c0, c1)`.
-pub fn patch_bounds(
-    width: usize,
-    height: usize,
-    n: usize,
-    row: usize,
-    col: usize,
-) -> (usize, usize, usize, usize) {
-    (
-        row * height / n,
-        (row + 1) * height / n,
-        col * width / n,
-        (col + 1) * width / n,
-    )
-}
-
 impl Scorer for PrivilegedOracleScorer {
     fn name(&self) -> &str {
         "oracle"
@@ -206,25 +194,12 @@ impl Scorer for PrivilegedOracleScorer {
         let parts = PartKind::ALL.len() + 1;
         let instances = truth.scene.instances.len() + 1;
         let channels = self.matchers.len();
-        let mut image = ScoreImage::zeros(channels, w, h);
         let mut pyramid: Vec<Vec<Vec<f32>>> = (0..self.levels)
             .map(|k| vec![vec![0.0; channels]; 1 << (2 * k)])
             .collect();
         let mut table = vec![false; instances * parts];
         // Integral image of the match mask: any patch's hit count in four lookups.
         let mut integral = vec![0u32; (w + 1) * (h + 1)];
-        // Pixel column / row → patch column / row at each level, from the same bounds the
-        // patch scores use.
-        let mut col_of = vec![vec![0usize; w]; self.levels];
-        let mut row_of = vec![vec![0usize; h]; self.levels];
-        for k in 0..self.levels {
-            let n = 1usize << k;
-            for p in 0..n {
-                let (r0, r1, c0, c1) = patch_bounds(w, h, n, p, p);
-                col_of[k][c0..c1].fill(p);
-                row_of[k][r0..r1].fill(p);
-            }
-        }
         for (c, matcher) in self.matchers.iter().enumerate() {
             for (idx, inst) in truth.scene.instances.iter().enumerate() {
                 for p in 0..parts {
@@ -267,27 +242,13 @@ impl Scorer for PrivilegedOracleScorer {
                     }
                 }
             }
-            let channel = image.channel_mut(c);
-            for v in 0..h {
-                for (u, px) in channel[v * w..(v + 1) * w].iter_mut().enumerate() {
-                    let mut acc = 0.0f32;
-                    for (k, level) in pyramid.iter().enumerate() {
-                        let n = 1usize << k;
-                        let s = level[row_of[k][v] * n + col_of[k][u]][c];
-                        acc = if self.max_over_levels {
-                            acc.max(s)
-                        } else {
-                            acc + s
-                        };
-                    }
-                    *px = if self.max_over_levels {
-                        acc
-                    } else {
-                        acc / self.levels as f32
-                    };
-                }
-            }
         }
+        let mode = if self.max_over_levels {
+            LevelAggregation::Max
+        } else {
+            LevelAggregation::Average
+        };
+        let image = Pyramid::new(w, h, self.levels).aggregate(&pyramid, channels, mode);
         Ok(ScoreOutput {
             image,
             pyramid: Some(pyramid),

@@ -24,6 +24,9 @@ pub enum PerceptionError {
     /// Anything the backend reports (model files, runtime).
     #[error("{0}")]
     Backend(String),
+    /// The CLIP model or ONNX Runtime failed.
+    #[error(transparent)]
+    Model(#[from] crate::perception::clip::ModelError),
 }
 
 /// What a scorer produces for one frame.
@@ -34,6 +37,15 @@ pub struct ScoreOutput {
     /// Per-level patch scores when the scorer works on a patch pyramid:
     /// `levels[k][patch][channel]`, patches row-major within a level.
     pub pyramid: Option<Vec<Vec<Vec<f32>>>>,
+}
+
+/// Scores with the name of the scorer that made them (the side-by-side comparison in traces).
+#[derive(Clone, Debug)]
+pub struct NamedScores {
+    /// The scorer's [`Scorer::name`].
+    pub scorer: String,
+    /// What it produced.
+    pub output: ScoreOutput,
 }
 
 /// Scores RGB frames against attribute channels.

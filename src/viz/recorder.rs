@@ -23,7 +23,7 @@ use crate::eval::results::EpisodeRecord;
 use crate::eval::runner::StepObserver;
 use crate::mapping::{CellBox, GridSpec, Maps};
 use crate::observation::Observation;
-use crate::perception::scorer_from_config;
+use crate::perception::scorer_name;
 use crate::sim::env::Privileged;
 use crate::viz::paths;
 
@@ -163,7 +163,7 @@ impl RerunRecorder {
             }
             Sink::Connect(url) => builder.connect_grpc_opts(url.clone()).map_err(rerun_err)?,
         };
-        let method = scorer_from_config(&config.perception).name().to_string();
+        let method = scorer_name(&config.perception).to_string();
         let mut recorder = Self {
             rec,
             options: RecorderOptions {

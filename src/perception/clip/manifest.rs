@@ -1,0 +1,228 @@
+//! `model.toml`: what a CLIP model directory holds and what its graphs are called.
+//!
+//! The same format describes OpenAI's CLIP ViT-B/32 exports, an int8 variant, the tiny test
+//! model and the project's own models, so one loader serves them all.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::perception::clip::ModelError;
+
+/// The manifest file's name inside a model directory.
+pub const MANIFEST_FILE: &str = "model.toml";
+
+/// A model directory's `model.toml`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Manifest {
+    /// Short name (a registry name for published models).
+    pub name: String,
+    /// One line for people.
+    #[serde(default)]
+    pub description: String,
+    /// Width of the shared image-text embedding space.
+    pub embedding_dim: usize,
+    /// The image encoder.
+    pub image: ImageSection,
+    /// The text encoder.
+    pub text: TextSection,
+    /// The optional Grad-CAM graph of the gradient scorer.
+    #[serde(default)]
+    pub gradient: Option<GradientSection>,
+    /// Who made the files and under which licence (free-form).
+    #[serde(default)]
+    pub provenance: BTreeMap<String, toml::Value>,
+}
+
+/// `[image]`: the image encoder graph.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ImageSection {
+    /// ONNX file, relative to the model directory.
+    pub file: String,
+    /// Input: float32 `[N, 3, size, size]`, CLIP-normalised.
+    pub input: String,
+    /// Output: float32 `[N, embedding_dim]`, projected, not normalised.
+    pub output: String,
+    /// Input side in pixels.
+    pub size: usize,
+    /// Per-channel mean subtracted after scaling to [0, 1].
+    pub mean: [f32; 3],
+    /// Per-channel standard deviation divided by.
+    pub std: [f32; 3],
+}
+
+/// `[text]`: the text encoder graph and its tokenizer.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TextSection {
+    /// ONNX file, relative to the model directory.
+    pub file: String,
+    /// Input: int64 (or int32) token ids `[N, context_length]`.
+    pub input: String,
+    /// Optional attention-mask input (ones on real tokens, zeros on padding), which some public
+    /// exports need.
+    #[serde(default)]
+    pub attention_mask: Option<String>,
+    /// Output: float32 `[N, embedding_dim]`, projected, not normalised.
+    pub output: String,
+    /// HuggingFace `tokenizer.json`, relative to the model directory.
+    pub tokenizer: String,
+    /// Token sequence length (77 for CLIP).
+    pub context_length: usize,
+}
+
+/// `[gradient]`: one graph giving cosines and Grad-CAM relevance for C texts at once.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GradientSection {
+    /// ONNX file, relative to the model directory.
+    pub file: String,
+    /// Input: float32 `[N, 3, size, size]`, as the image encoder's.
+    pub image_input: String,
+    /// Input: float32 `[C, embedding_dim]`, L2-normalised text embeddings.
+    pub text_input: String,
+    /// Output: float32 `[N, C]`, cosine of image and text embeddings.
+    pub cosine_output: String,
+    /// Output: float32 `[N, C, grid, grid]`, raw Grad-CAM (`ReLU(Σ_k α_k A_k)`) at the input of
+    /// the last transformer block.
+    pub relevance_output: String,
+    /// Side of the relevance grid (7 for ViT-B/32 at 224 px).
+    pub grid: usize,
+}
+
+impl Manifest {
+    /// Reads and checks `dir/model.toml`.
+    pub fn load(dir: &Path) -> Result<Self, ModelError> {
+        let path = dir.join(MANIFEST_FILE);
+        let text = std::fs::read_to_string(&path).map_err(|e| {
+            if e.kind() == std::io::ErrorKind::NotFound {
+                ModelError::MissingFile {
+                    path: path.clone(),
+                    name: dir_name(dir),
+                }
+            } else {
+                ModelError::Manifest {
+                    path: path.clone(),
+                    message: e.to_string(),
+                }
+            }
+        })?;
+        Self::parse(&text, &path)
+    }
+
+    /// Parses manifest text (`path` is only for messages).
+    pub fn parse(text: &str, path: &Path) -> Result<Self, ModelError> {
+        let manifest: Self = toml::from_str(text).map_err(|e| ModelError::Manifest {
+            path: path.to_path_buf(),
+            message: e.to_string().trim().replace('\n', " "),
+        })?;
+        let bad = |message: String| ModelError::Manifest {
+            path: path.to_path_buf(),
+            message,
+        };
+        if manifest.embedding_dim == 0 {
+            return Err(bad("embedding_dim must be positive".into()));
+        }
+        if manifest.image.size == 0 {
+            return Err(bad("[image] size must be positive".into()));
+        }
+        if manifest
+            .image
+            .std
+            .iter()
+            .any(|s| !(s.is_finite() && *s > 0.0))
+        {
+            return Err(bad("[image] std values must be positive".into()));
+        }
+        if manifest.text.context_length < 2 {
+            return Err(bad(
+                "[text] context_length must leave room for the start and end tokens".into(),
+            ));
+        }
+        if manifest.gradient.as_ref().is_some_and(|g| g.grid == 0) {
+            return Err(bad("[gradient] grid must be positive".into()));
+        }
+        Ok(manifest)
+    }
+}
+
+/// The directory's last component, used to suggest `gamap models fetch NAME`.
+pub(crate) fn dir_name(dir: &Path) -> String {
+    dir.file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| dir.display().to_string())
+}
+
+/// A file of the model directory that must exist.
+pub(crate) fn required(dir: &Path, file: &str) -> Result<PathBuf, ModelError> {
+    let path = dir.join(file);
+    if path.is_file() {
+        Ok(path)
+    } else {
+        Err(ModelError::MissingFile {
+            path,
+            name: dir_name(dir),
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const TINY: &str = r#"
+name = "clip-tiny-random"
+description = "random weights"
+embedding_dim = 64
+[image]
+file = "image.onnx"
+input = "pixel_values"
+output = "image_embeds"
+size = 224
+mean = [0.48145466, 0.4578275, 0.40821073]
+std = [0.26862954, 0.26130258, 0.27577711]
+[text]
+file = "text.onnx"
+input = "input_ids"
+output = "text_embeds"
+tokenizer = "tokenizer.json"
+context_length = 77
+[provenance]
+made_by = "scripts/clip/export_tiny.py"
+licence = "MIT"
+"#;
+
+    #[test]
+    fn the_documented_format_parses() {
+        let m = Manifest::parse(TINY, Path::new("model.toml")).unwrap();
+        assert_eq!(m.embedding_dim, 64);
+        assert_eq!(m.image.mean[2], 0.408_210_73);
+        assert_eq!(m.text.attention_mask, None);
+        assert!(m.gradient.is_none());
+        assert_eq!(m.provenance["licence"].as_str(), Some("MIT"));
+    }
+
+    #[test]
+    fn typos_and_bad_values_name_the_file_and_the_field() {
+        let typo = TINY.replace("context_length", "context_lenght");
+        let err = Manifest::parse(&typo, Path::new("/m/model.toml")).unwrap_err();
+        let text = err.to_string();
+        assert!(text.contains("/m/model.toml"), "{text}");
+        assert!(text.contains("context_lenght"), "{text}");
+        let zero = TINY.replace("embedding_dim = 64", "embedding_dim = 0");
+        let err = Manifest::parse(&zero, Path::new("model.toml")).unwrap_err();
+        assert!(err.to_string().contains("embedding_dim"), "{err}");
+    }
+
+    #[test]
+    fn a_missing_manifest_suggests_fetching_the_model() {
+        let dir = std::env::temp_dir().join(format!("gamap-no-model-{}", std::process::id()));
+        let err = Manifest::load(&dir).unwrap_err();
+        let text = err.to_string();
+        assert!(text.contains("model.toml"), "{text}");
+        assert!(text.contains("gamap models fetch"), "{text}");
+    }
+}
