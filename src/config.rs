@@ -92,6 +92,16 @@ pub enum ScorerKind {
     Both,
 }
 
+/// Which encoder weights of a CLIP model run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Precision {
+    /// The float32 graphs.
+    Fp32,
+    /// The model's `[int8]` graphs (about twice as fast on CPU).
+    Int8,
+}
+
 /// How a frame's pixels get their scores.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -102,6 +112,8 @@ pub struct PerceptionConfig {
     pub model: String,
     /// CLIP backend: which scorer fills the GAMap channels.
     pub scorer: ScorerKind,
+    /// CLIP backend: float32 or the model's int8 encoders.
+    pub precision: Precision,
     /// CLIP backend: ONNX Runtime threads per model.
     pub threads: usize,
     /// Pyramid levels L (level k has 4^(k-1) patches); used by patch scorers.
@@ -128,6 +140,7 @@ impl Default for PerceptionConfig {
             backend: PerceptionBackend::Oracle,
             model: "clip-vit-b32".into(),
             scorer: ScorerKind::Patch,
+            precision: Precision::Fp32,
             threads: 2,
             levels: 3,
             level_aggregation: LevelAggregation::Average,

@@ -67,7 +67,7 @@ impl ScoreImage {
 /// The shared CLIP model a config names (loaded once per process).
 pub fn clip_model(config: &PerceptionConfig) -> Result<Arc<ClipModel>, PerceptionError> {
     let dir = clip::resolve_model_dir(&config.model)?;
-    Ok(ClipModel::shared(&dir, config.threads)?)
+    Ok(ClipModel::shared(&dir, config.threads, config.precision)?)
 }
 
 /// The name of the scorer [`scorer_from_config`] builds, without loading anything.

@@ -551,6 +551,10 @@ mod tests {
         // x = 1: centre 0.75, taps at input centres 0.5 and 1.5: bicubic(−0.25) = 0.8672 and
         // bicubic(0.75) = 0.2266, normalised 0.7928 / 0.2072: 255 · 0.2072 = 52.8 → 53. Output
         // x = 0 has a negative lobe on the bright pixel and clips to 0.
+        let data = [0u8, 0, 0, 255, 255, 255];
+        let img = RgbRegion::full(&data, 2, 1).unwrap();
+        let out = resize_bicubic(&img, 4, 1).unwrap();
+        let reds: Vec<u8> = out.chunks(3).map(|p| p[0]).collect();
         assert_eq!(reds, vec![0, 53, 202, 255]);
     }
 

@@ -24,6 +24,9 @@ pub struct Manifest {
     pub description: String,
     /// Width of the shared image-text embedding space.
     pub embedding_dim: usize,
+    /// CLIP's learned multiplier of cosines before a softmax (`exp(logit_scale)`), if recorded.
+    #[serde(default)]
+    pub logit_scale: Option<f32>,
     /// The image encoder.
     pub image: ImageSection,
     /// The text encoder.
@@ -31,6 +34,9 @@ pub struct Manifest {
     /// The optional Grad-CAM graph of the gradient scorer.
     #[serde(default)]
     pub gradient: Option<GradientSection>,
+    /// Optional int8-quantised encoders (same inputs and outputs as the float ones).
+    #[serde(default)]
+    pub int8: Option<Int8Section>,
     /// Who made the files and under which licence (free-form).
     #[serde(default)]
     pub provenance: BTreeMap<String, toml::Value>,
@@ -91,6 +97,17 @@ pub struct GradientSection {
     pub relevance_output: String,
     /// Side of the relevance grid (7 for ViT-B/32 at 224 px).
     pub grid: usize,
+}
+
+/// `[int8]`: dynamically quantised encoder graphs, used with `precision = "int8"`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Int8Section {
+    /// Quantised image encoder, relative to the model directory.
+    pub image_file: String,
+    /// Quantised text encoder (the float one is used when absent).
+    #[serde(default)]
+    pub text_file: Option<String>,
 }
 
 impl Manifest {

@@ -7,7 +7,9 @@ pub mod tokenizer;
 
 use std::path::PathBuf;
 
-pub use manifest::{GradientSection, ImageSection, MANIFEST_FILE, Manifest, TextSection};
+pub use manifest::{
+    GradientSection, ImageSection, Int8Section, MANIFEST_FILE, Manifest, TextSection,
+};
 pub use model::{ClipModel, GradCam, resolve_model_dir};
 pub use tokenizer::ClipTokenizer;
 
@@ -74,6 +76,14 @@ pub enum ModelError {
         "model {name} has no [gradient] section in its model.toml, so it cannot run the gradient scorer: use scorer = \"patch\" or a model exported with a gradient graph"
     )]
     NoGradient {
+        /// The model's name.
+        name: String,
+    },
+    /// int8 encoders were asked for but the model has none.
+    #[error(
+        "model {name} has no [int8] section in its model.toml: use precision = \"fp32\" or export it with scripts/clip/export_clip.py --int8"
+    )]
+    NoInt8 {
         /// The model's name.
         name: String,
     },

@@ -8,6 +8,7 @@ use std::sync::{Arc, Mutex, OnceLock};
 use ort::session::{Session, SessionInputValue};
 use ort::value::{Outlet, TensorElementType, TensorRef};
 
+use crate::config::Precision;
 use crate::perception::clip::manifest::{Manifest, dir_name, required};
 use crate::perception::clip::{ClipTokenizer, ModelError};
 use crate::perception::preprocess::ClipPreprocessor;
@@ -189,30 +190,50 @@ fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
     m.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
 }
 
-static SHARED: OnceLock<Mutex<HashMap<(PathBuf, usize), Arc<ClipModel>>>> = OnceLock::new();
+/// Loaded models by (directory, threads, precision).
+type ModelCache = HashMap<(PathBuf, usize, Precision), Arc<ClipModel>>;
+static SHARED: OnceLock<Mutex<ModelCache>> = OnceLock::new();
 
 impl ClipModel {
     /// The process-wide instance of the model in `dir` with `threads` ONNX Runtime threads,
     /// loaded on first use; later calls (other scorers, episodes, threads) share it.
-    pub fn shared(dir: &Path, threads: usize) -> Result<Arc<Self>, ModelError> {
+    pub fn shared(
+        dir: &Path,
+        threads: usize,
+        precision: Precision,
+    ) -> Result<Arc<Self>, ModelError> {
         let key = (
             dir.canonicalize().unwrap_or_else(|_| dir.to_path_buf()),
             threads,
+            precision,
         );
         let mut models = lock(SHARED.get_or_init(Default::default));
         if let Some(m) = models.get(&key) {
             return Ok(m.clone());
         }
-        let model = Arc::new(Self::load(dir, threads)?);
+        let model = Arc::new(Self::load(dir, threads, precision)?);
         models.insert(key, model.clone());
         Ok(model)
     }
 
-    /// Loads the model in `dir`, checking `model.toml` against the graphs.
-    pub fn load(dir: &Path, threads: usize) -> Result<Self, ModelError> {
+    /// Loads the model in `dir` (its float32 or `[int8]` encoders), checking `model.toml`
+    /// against the graphs.
+    pub fn load(dir: &Path, threads: usize, precision: Precision) -> Result<Self, ModelError> {
         let manifest = Manifest::load(dir)?;
-        let image_path = required(dir, &manifest.image.file)?;
-        let text_path = required(dir, &manifest.text.file)?;
+        let (image_file, text_file) = match (precision, &manifest.int8) {
+            (Precision::Fp32, _) => (&manifest.image.file, &manifest.text.file),
+            (Precision::Int8, Some(q)) => (
+                &q.image_file,
+                q.text_file.as_ref().unwrap_or(&manifest.text.file),
+            ),
+            (Precision::Int8, None) => {
+                return Err(ModelError::NoInt8 {
+                    name: manifest.name.clone(),
+                });
+            }
+        };
+        let image_path = required(dir, image_file)?;
+        let text_path = required(dir, text_file)?;
         let tokenizer_path = required(dir, &manifest.text.tokenizer)?;
         let gradient_path = manifest
             .gradient
