@@ -7,7 +7,7 @@ use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand};
 
 use gamap::agent::{Agent, StepTrace};
-use gamap::config::{Config, DetectorKind, Method, PerceptionBackend};
+use gamap::config::{Config, DetectorKind, Method, PerceptionBackend, Precision, ScorerKind};
 use gamap::eval::harness::{Progress, RunOptions, Shard, merge, run_episodes_with};
 use gamap::eval::results::ResultsFile;
 use gamap::eval::runner::StepObserver;
@@ -55,9 +55,48 @@ enum Command {
     Eval(EvalArgs),
     /// Print the default configuration as TOML (edit it and pass it with --config).
     Config,
-    /// Benchmarks (release build; one core).
+    /// Score one image against a target's attributes with CLIP; write heat maps and the pyramid.
+    Score(ScoreArgs),
+    /// Benchmarks (release build).
     #[command(subcommand)]
     Bench(BenchCommand),
+}
+
+#[derive(Args)]
+struct ScoreArgs {
+    /// RGB image (PNG).
+    #[arg(long)]
+    image: PathBuf,
+    /// Target category (chair, sofa, bed, toilet, tv_monitor, plant).
+    #[arg(long)]
+    target: String,
+    /// Pyramid levels L (1 + 4 + 16 patches for 3).
+    #[arg(long, default_value_t = 3)]
+    levels: usize,
+    /// Scorer: patch, gradient or both.
+    #[arg(long, default_value = "patch")]
+    method: String,
+    /// Model directory (default: the config's `[perception] model`).
+    #[arg(long)]
+    model: Option<String>,
+    /// N_a: affordance attributes from the curated list.
+    #[arg(long, default_value_t = 1)]
+    affordances: usize,
+    /// N_g: geometric-part attributes from the curated list.
+    #[arg(long, default_value_t = 3)]
+    geometric: usize,
+    /// ONNX Runtime threads.
+    #[arg(long, default_value_t = 2)]
+    threads: usize,
+    /// Use the model's int8 encoders.
+    #[arg(long)]
+    int8: bool,
+    /// Fixed colour scale of the heat maps, MIN,MAX (raw CLIP cosines sit around 0.15-0.35).
+    #[arg(long, default_value = "0.15,0.35")]
+    scale: String,
+    /// Output folder.
+    #[arg(long)]
+    out: PathBuf,
 }
 
 /// Choices shared by `run` and `eval`; each overrides the config file's value.
@@ -69,9 +108,12 @@ struct MethodArgs {
     /// Method: gamap, nearest-frontier (fbe), random, categorical (cow), value-map (vlfm).
     #[arg(long)]
     method: Option<String>,
-    /// Perception backend: oracle (privileged perfect perception).
+    /// Perception backend: oracle (privileged perfect perception) or clip.
     #[arg(long)]
     perception: Option<String>,
+    /// CLIP model directory (with --perception clip).
+    #[arg(long)]
+    model: Option<String>,
     /// Detector: oracle (privileged) or zero-shot.
     #[arg(long)]
     detector: Option<String>,
@@ -92,10 +134,12 @@ impl MethodArgs {
         if let Some(p) = &self.perception {
             config.perception.backend = match p.as_str() {
                 "oracle" => PerceptionBackend::Oracle,
-                other => bail!(
-                    "unknown perception backend '{other}': use oracle (CLIP arrives with the perception issue)"
-                ),
+                "clip" => PerceptionBackend::Clip,
+                other => bail!("unknown perception backend '{other}': use oracle or clip"),
             };
+        }
+        if let Some(m) = &self.model {
+            config.perception.model = m.clone();
         }
         if let Some(d) = &self.detector {
             config.detector.kind = match d.as_str() {
@@ -343,6 +387,40 @@ enum BenchCommand {
         #[arg(long, default_value_t = 300)]
         frames: usize,
     },
+    /// The CLIP patch pyramid per frame (preprocessing + batched inference + aggregation),
+    /// beside the Python onnxruntime peer on the same model and image.
+    Perception(BenchPerceptionArgs),
+}
+
+#[derive(Args)]
+struct BenchPerceptionArgs {
+    /// Model directory.
+    #[arg(long)]
+    model: String,
+    /// RGB image (PNG), e.g. a 640×480 frame.
+    #[arg(long)]
+    image: PathBuf,
+    /// Pyramid levels.
+    #[arg(long, default_value_t = 3)]
+    levels: usize,
+    /// Timed frames.
+    #[arg(long, default_value_t = 20)]
+    reps: usize,
+    /// ONNX Runtime threads (both sides).
+    #[arg(long, default_value_t = 2)]
+    threads: usize,
+    /// Use the model's int8 encoders (both sides).
+    #[arg(long)]
+    int8: bool,
+    /// Python interpreter for the peer (default: .venv/bin/python if it has the packages, else python3).
+    #[arg(long)]
+    python: Option<PathBuf>,
+    /// The peer script.
+    #[arg(long, default_value = "scripts/clip/bench_ort.py")]
+    peer: PathBuf,
+    /// Skip the Python peer.
+    #[arg(long)]
+    no_peer: bool,
 }
 
 fn main() -> Result<()> {
@@ -355,7 +433,9 @@ fn main() -> Result<()> {
             print!("{}", Config::default().to_toml());
             Ok(())
         }
+        Command::Score(args) => score(&args),
         Command::Bench(BenchCommand::Render { house, frames }) => bench_render(house, frames),
+        Command::Bench(BenchCommand::Perception(args)) => bench_perception(&args),
     }
 }
 
@@ -818,6 +898,183 @@ fn bench_render(house_seed: u64, frames: usize) -> Result<()> {
         secs,
         poses.len() as f64 / secs,
         secs * 1000.0 / poses.len() as f64
+    );
+    Ok(())
+}
+
+/// An RGB8 PNG as (pixels, width, height).
+fn load_rgb(path: &std::path::Path) -> Result<(Vec<u8>, usize, usize)> {
+    let img = image::open(path)
+        .with_context(|| format!("cannot read image {}: give a PNG file", path.display()))?
+        .to_rgb8();
+    let (w, h) = (img.width() as usize, img.height() as usize);
+    Ok((img.into_raw(), w, h))
+}
+
+fn score(args: &ScoreArgs) -> Result<()> {
+    let category: gamap::sim::scene::Category = args.target.parse()?;
+    let attributes =
+        gamap::attributes::AttributeSet::curated(category, args.affordances, args.geometric)?;
+    let (lo, hi) = args
+        .scale
+        .split_once(',')
+        .and_then(|(a, b)| Some((a.trim().parse::<f32>().ok()?, b.trim().parse::<f32>().ok()?)))
+        .filter(|(a, b)| a < b)
+        .with_context(|| {
+            format!(
+                "--scale {} is not MIN,MAX with MIN < MAX, e.g. 0.15,0.35",
+                args.scale
+            )
+        })?;
+    let scorer = match args.method.as_str() {
+        "patch" => ScorerKind::Patch,
+        "gradient" => ScorerKind::Gradient,
+        "both" => ScorerKind::Both,
+        other => bail!("unknown method '{other}': use patch, gradient or both"),
+    };
+    let defaults = gamap::config::PerceptionConfig::default();
+    let config = gamap::config::PerceptionConfig {
+        backend: PerceptionBackend::Clip,
+        model: args.model.clone().unwrap_or(defaults.model.clone()),
+        scorer,
+        precision: if args.int8 {
+            Precision::Int8
+        } else {
+            Precision::Fp32
+        },
+        threads: args.threads,
+        levels: args.levels,
+        ..defaults
+    };
+    let (rgb, w, h) = load_rgb(&args.image)?;
+    let observation = Observation {
+        step: 0,
+        rgb: rgb.clone(),
+        depth: vec![0.0; w * h],
+        intrinsics: gamap::geometry::Intrinsics::from_hfov(w as u32, h as u32, 79f64.to_radians()),
+        pose: Pose2::new(0.0, 0.0, 0.0),
+        world_from_camera: nalgebra::Isometry3::identity(),
+    };
+    let mut scorers = vec![gamap::perception::scorer_from_config(&config)?];
+    if let Some(s) = gamap::perception::compare_scorer_from_config(&config)? {
+        scorers.push(s);
+    }
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("cannot create {}", args.out.display()))?;
+    let channels = attributes.channels();
+    for scorer in &mut scorers {
+        scorer.set_attributes(&attributes)?;
+        let t = Instant::now();
+        let out = scorer.score(&observation, None)?;
+        let ms = t.elapsed().as_secs_f64() * 1e3;
+        let files = gamap::perception::inspect::write_scores(
+            &args.out,
+            scorer.name(),
+            &channels,
+            &rgb,
+            w,
+            h,
+            &out,
+            (lo, hi),
+        )?;
+        println!(
+            "{} scorer ({ms:.0} ms): {}",
+            scorer.name(),
+            channels
+                .iter()
+                .enumerate()
+                .map(|(c, name)| {
+                    let ch = out.image.channel(c);
+                    let mean = ch.iter().sum::<f32>() / ch.len() as f32;
+                    let max = ch.iter().copied().fold(f32::MIN, f32::max);
+                    format!("{name} mean {mean:.3} max {max:.3}")
+                })
+                .collect::<Vec<_>>()
+                .join("; ")
+        );
+        for f in files {
+            println!("  wrote {}", f.display());
+        }
+    }
+    println!(
+        "{} channels of target {} (curated, N_a={}, N_g={}); heat maps on the fixed scale {lo}..{hi}",
+        channels.len(),
+        category,
+        args.affordances,
+        args.geometric
+    );
+    Ok(())
+}
+
+fn bench_perception(args: &BenchPerceptionArgs) -> Result<()> {
+    use gamap::perception::bench;
+    let dir = gamap::perception::clip::resolve_model_dir(&args.model)?;
+    let precision = if args.int8 {
+        Precision::Int8
+    } else {
+        Precision::Fp32
+    };
+    let model = gamap::perception::ClipModel::shared(&dir, args.threads, precision)?;
+    let (rgb, w, h) = load_rgb(&args.image)?;
+    let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
+    let report = bench::bench_patch_pyramid(model.clone(), &rgb, w, h, args.levels, args.reps)?;
+    println!(
+        "gamap  {} ({}), {w}x{h}, {} patches, {} threads, {} frames: frame median {:.1} ms, p90 {:.1} ms (preprocess {:.2} ms/patch, inference {:.1} ms, aggregate {:.1} ms)",
+        model.name(),
+        if args.int8 { "int8" } else { "fp32" },
+        report.patches,
+        args.threads,
+        args.reps,
+        report.frame_ms.median,
+        report.frame_ms.p90,
+        report.preprocess_ms_per_patch.median,
+        report.inference_ms.median,
+        report.aggregate_ms.median,
+    );
+    if !args.no_peer {
+        let peer = bench::peer_python(args.python.as_deref()).and_then(|python| {
+            bench::run_python_peer(
+                &python,
+                &args.peer,
+                &dir,
+                &args.image,
+                args.levels,
+                args.reps,
+                args.threads,
+                args.int8,
+            )
+        });
+        match peer {
+            Ok(p) => {
+                println!(
+                    "python onnxruntime ({}): frame median {:.1} ms (preprocess {:.2} ms/patch, inference {:.1} ms)",
+                    p.python.display(),
+                    p.frame_ms_median,
+                    p.preprocess_ms_per_patch_median,
+                    p.infer_ms_median
+                );
+                println!(
+                    "ratio gamap/python: frame {:.2} (goal <= 1.0), preprocessing per patch {:.2}, inference {:.2}",
+                    report.frame_ms.median / p.frame_ms_median,
+                    report.preprocess_ms_per_patch.median / p.preprocess_ms_per_patch_median,
+                    report.inference_ms.median / p.infer_ms_median
+                );
+            }
+            Err(e) => println!("python peer not run: {e}"),
+        }
+    }
+    let load_after = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
+    println!(
+        "machine load (1/5/15 min): before {}, after {}",
+        load.split_whitespace()
+            .take(3)
+            .collect::<Vec<_>>()
+            .join(" "),
+        load_after
+            .split_whitespace()
+            .take(3)
+            .collect::<Vec<_>>()
+            .join(" ")
     );
     Ok(())
 }

@@ -552,3 +552,60 @@ fn a_missing_onnxruntime_is_one_sentence_from_the_cli() {
     );
     assert!(!stderr.contains("panicked"), "{stderr}");
 }
+
+#[test]
+fn score_cli_writes_heat_maps_and_the_pyramid() {
+    let out_dir = scratch("score-cli");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_gamap"))
+        .args(["score", "--image"])
+        .arg(parity("images/render_640x480.png"))
+        .args(["--target", "chair", "--levels", "2", "--method", "both"])
+        .args(["--affordances", "1", "--geometric", "2", "--model"])
+        .arg(tiny_dir())
+        .arg("--out")
+        .arg(&out_dir)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for method in ["patch", "gradient"] {
+        for attr in ["sitting", "chair_backrest", "chair_seat"] {
+            for suffix in ["", "_blend"] {
+                let f = out_dir.join(format!("{method}_{attr}{suffix}.png"));
+                assert!(stdout.contains(&f.display().to_string()), "{stdout}");
+                let img = image::open(&f).unwrap();
+                assert_eq!((img.width(), img.height()), (640, 480));
+            }
+        }
+    }
+    // The pyramid (patch scorer only): 1 + 4 patches with the paper's boxes, 3 scores each,
+    // equal to the library's scores for the same attributes.
+    assert!(!out_dir.join("gradient_pyramid.json").exists());
+    let json: Value =
+        serde_json::from_str(&std::fs::read_to_string(out_dir.join("patch_pyramid.json")).unwrap())
+            .unwrap();
+    let patches = json["patches"].as_array().unwrap();
+    assert_eq!(patches.len(), 5);
+    assert_eq!(patches[0]["bbox"], serde_json::json!([0, 0, 640, 480]));
+    assert_eq!(patches[4]["bbox"], serde_json::json!([320, 240, 640, 480]));
+    let attrs = AttributeSet::curated(gamap::sim::scene::Category::Chair, 1, 2).unwrap();
+    let mut scorer = PatchScorer::new(model(), 2, LevelAggregation::Average);
+    scorer.set_attributes(&attrs).unwrap();
+    let (rgb, w, h) = load_rgb(&parity("images/render_640x480.png"));
+    let lib = scorer.score(&observation(rgb, w, h), None).unwrap();
+    let lib: Vec<f32> = lib
+        .pyramid
+        .unwrap()
+        .into_iter()
+        .flatten()
+        .flatten()
+        .collect();
+    let cli: Vec<f32> = patches.iter().flat_map(|p| floats(&p["scores"])).collect();
+    assert!(max_abs_diff(&lib, &cli) < 1e-6);
+    let grid = image::open(out_dir.join("patch_pyramid_chair_seat.png")).unwrap();
+    assert_eq!((grid.width(), grid.height()), (2 * 640 + 8, 480));
+}

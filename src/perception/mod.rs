@@ -3,8 +3,10 @@
 //! Every scorer returns a [`ScoreImage`]: one channel per attribute, one value per pixel,
 //! registered with the depth image so mapping can project each pixel's scores.
 
+pub mod bench;
 pub mod clip;
 pub mod gradient;
+pub mod inspect;
 pub mod oracle;
 pub mod patch;
 pub mod preprocess;

@@ -147,44 +147,46 @@ impl Pyramid {
         let (w, h) = (self.width, self.height);
         let levels = scores.len().min(self.levels);
         let mut image = ScoreImage::zeros(channels, w, h);
-        // Pixel column / row → patch column / row at each level, from the same bounds as the patches.
-        let mut col_of = vec![vec![0usize; w]; levels];
-        let mut row_of = vec![vec![0usize; h]; levels];
-        for k in 0..levels {
-            let n = 1usize << k;
-            for p in 0..n {
-                let (r0, r1, c0, c1) = patch_bounds(w, h, n, p, p);
-                col_of[k][c0..c1].fill(p);
-                row_of[k][r0..r1].fill(p);
-            }
+        if levels == 0 {
+            return image;
         }
-        let mut row_scores: Vec<&[Vec<f32>]> = Vec::with_capacity(levels);
+        // Patch edges nest (⌊r·H/n⌋ = ⌊2r·H/2n⌋), so all pixel rows inside one row band of the
+        // finest level are identical: compute each band's first row, copy it down the band.
+        let finest = levels - 1;
+        let bands = 1usize << finest;
         for c in 0..channels {
             let channel = image.channel_mut(c);
-            for v in 0..h {
-                row_scores.clear();
+            for band in 0..bands {
+                let (r0, r1, _, _) = patch_bounds(w, h, bands, band, 0);
+                if r0 == r1 {
+                    continue;
+                }
+                let (done, rest) = channel.split_at_mut((r0 + 1) * w);
+                let row = &mut done[r0 * w..];
+                row.fill(match mode {
+                    LevelAggregation::Average => 0.0,
+                    LevelAggregation::Max => f32::NEG_INFINITY,
+                });
                 for (k, level) in scores.iter().enumerate().take(levels) {
                     let n = 1usize << k;
-                    let r = row_of[k][v];
-                    row_scores.push(&level[r * n..(r + 1) * n]);
-                }
-                for (u, px) in channel[v * w..(v + 1) * w].iter_mut().enumerate() {
-                    let mut acc = match mode {
-                        LevelAggregation::Average => 0.0f32,
-                        LevelAggregation::Max => f32::NEG_INFINITY,
-                    };
-                    for (k, row) in row_scores.iter().enumerate() {
-                        let s = row[col_of[k][u]][c];
-                        acc = match mode {
-                            LevelAggregation::Average => acc + s,
-                            LevelAggregation::Max => acc.max(s),
-                        };
+                    let prow = band >> (finest - k);
+                    for col in 0..n {
+                        let (_, _, c0, c1) = patch_bounds(w, h, n, prow, col);
+                        let s = level[prow * n + col][c];
+                        for px in &mut row[c0..c1] {
+                            *px = match mode {
+                                LevelAggregation::Average => *px + s,
+                                LevelAggregation::Max => px.max(s),
+                            };
+                        }
                     }
-                    *px = match mode {
-                        LevelAggregation::Average => acc / levels.max(1) as f32,
-                        LevelAggregation::Max if levels == 0 => 0.0,
-                        LevelAggregation::Max => acc,
-                    };
+                }
+                if mode == LevelAggregation::Average {
+                    let inv = levels as f32;
+                    row.iter_mut().for_each(|px| *px /= inv);
+                }
+                for dst in rest[..(r1 - r0 - 1) * w].chunks_exact_mut(w) {
+                    dst.copy_from_slice(row);
                 }
             }
         }
