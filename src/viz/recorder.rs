@@ -24,7 +24,7 @@ use crate::eval::results::EpisodeRecord;
 use crate::eval::runner::StepObserver;
 use crate::mapping::{CellBox, GridSpec, Maps};
 use crate::observation::Observation;
-use crate::perception::scorer_from_config;
+use crate::perception::scorer_name;
 use crate::sim::env::Privileged;
 use crate::viz::blueprint::{LayoutSpec, default_blueprint};
 use crate::viz::paths;
@@ -173,7 +173,7 @@ impl RerunRecorder {
     /// On a disabled stream every call returns at once: nothing is encoded or coloured.
     pub fn from_stream(rec: RecordingStream, config: &Config, options: RecorderOptions) -> Self {
         let enabled = rec.is_enabled();
-        let method = scorer_from_config(&config.perception).name().to_string();
+        let method = scorer_name(&config.perception).to_string();
         let mut recorder = Self {
             rec,
             enabled,
