@@ -346,6 +346,19 @@ mod tests {
         assert_eq!(c.policy.method, Method::Gamap);
         assert_eq!(c.mapping.fusion, crate::mapping::TemporalFusion::Max);
         assert_eq!(c.sim.max_steps, 500);
+        // Oracle perception until the simulator-trained model lands; CLIP is one line away.
+        assert_eq!(c.perception.backend, PerceptionBackend::Oracle);
+        let clip = Config::from_toml(
+            "[perception]\nbackend = \"clip\"\nmodel = \"models/clip-b32\"\nscorer = \"both\"\nprecision = \"int8\"\n",
+        )
+        .unwrap();
+        assert_eq!(clip.perception.backend, PerceptionBackend::Clip);
+        assert_eq!(clip.perception.scorer, ScorerKind::Both);
+        assert_eq!(clip.perception.precision, Precision::Int8);
+        assert_eq!(
+            (clip.perception.threads, clip.perception.categorical_levels),
+            (2, 1)
+        );
     }
 
     #[test]

@@ -125,11 +125,9 @@ fn tokenizer_ids_equal_open_clip() {
 #[test]
 fn preprocessing_is_bit_exact_on_every_fixture_image() {
     let r = reference();
-    let pre = gamap::perception::preprocess::ClipPreprocessor::new(
-        224,
-        [0.481_454_66, 0.457_827_5, 0.408_210_73],
-        [0.268_629_54, 0.261_302_58, 0.275_777_11],
-    );
+    let stats = |k: &str| -> [f32; 3] { floats(&r["preprocessing"][k]).try_into().unwrap() };
+    let pre =
+        gamap::perception::preprocess::ClipPreprocessor::new(224, stats("mean"), stats("std"));
     let images = r["images"].as_object().unwrap();
     assert_eq!(images.len(), 6);
     for (name, info) in images {
@@ -608,4 +606,65 @@ fn score_cli_writes_heat_maps_and_the_pyramid() {
     assert!(max_abs_diff(&lib, &cli) < 1e-6);
     let grid = image::open(out_dir.join("patch_pyramid_chair_seat.png")).unwrap();
     assert_eq!((grid.width(), grid.height()), (2 * 640 + 8, 480));
+}
+
+/// Per step: patches scored, the comparison scorer and its channels, detected, channels.
+type StepSummary = (Option<usize>, Option<(String, usize)>, bool, usize);
+
+#[derive(Default)]
+struct Traces {
+    steps: Vec<StepSummary>,
+    privileged: bool,
+}
+
+impl gamap::eval::runner::StepObserver for Traces {
+    fn on_step(
+        &mut self,
+        _o: &Observation,
+        t: &gamap::agent::StepTrace,
+        agent: &gamap::agent::Agent,
+        _truth: &gamap::sim::env::Privileged<'_>,
+    ) {
+        self.steps.push((
+            t.scores
+                .as_ref()
+                .and_then(|s| s.pyramid.as_ref())
+                .map(|p| p.iter().map(Vec::len).sum()),
+            t.compare_scores
+                .as_ref()
+                .map(|c| (c.scorer.clone(), c.output.image.channels)),
+            t.detection.is_some(),
+            t.scores.as_ref().map_or(0, |s| s.image.channels),
+        ));
+        self.privileged |= agent.is_privileged();
+    }
+}
+
+#[test]
+fn the_agent_runs_on_clip_with_both_scorers_and_zero_shot_detection() {
+    use gamap::config::{Config, DetectorKind, PerceptionBackend, ScorerKind};
+    let set = gamap::sim::episode::load_split("val-mini").unwrap();
+    let episode = set.episode("1004-0").unwrap();
+    let mut config = Config::default();
+    config.perception.backend = PerceptionBackend::Clip;
+    config.perception.model = tiny_dir().display().to_string();
+    config.perception.scorer = ScorerKind::Both;
+    config.detector.kind = DetectorKind::ZeroShot;
+    // Cosines never reach 2: nothing is detected, so the episode explores for its few steps.
+    config.detector.threshold = 2.0;
+    config.sim.max_steps = 3;
+    let mut traces = Traces::default();
+    let run = gamap::eval::runner::run_episode(&config, &set, episode, Some(&mut traces)).unwrap();
+    assert!(!run.record.success);
+    assert!(
+        !traces.privileged,
+        "CLIP perception and zero-shot detection read no ground truth"
+    );
+    assert_eq!(traces.steps.len(), 3);
+    for (patches, compare, detected, channels) in &traces.steps {
+        assert_eq!(*patches, Some(21));
+        assert_eq!(*channels, 4);
+        assert_eq!(compare.as_ref(), Some(&("gradient".to_string(), 4)));
+        assert!(!detected);
+    }
 }

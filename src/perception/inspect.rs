@@ -56,8 +56,7 @@ pub fn pyramid_grid(
     let gap = 8;
     let total_w = levels.len() * width + (levels.len().saturating_sub(1)) * gap;
     let mut out = vec![255u8; total_w * height * 3];
-    let mut i = 0;
-    for p in pyramid.patches() {
+    for (i, p) in pyramid.patches().into_iter().enumerate() {
         let colour = heat_color(levels[p.level][i - first_of(p.level)][channel], lo, hi);
         let ox = p.level * (width + gap);
         for y in p.y0..p.y1 {
@@ -68,7 +67,6 @@ pub fn pyramid_grid(
                 out[o..o + 3].copy_from_slice(&px);
             }
         }
-        i += 1;
     }
     (out, total_w, height)
 }

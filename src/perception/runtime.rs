@@ -76,10 +76,11 @@ impl SearchContext {
         if let Ok(cwd) = std::env::current_dir() {
             roots.push(cwd);
         }
-        if let Ok(exe) = std::env::current_exe() {
-            if let Some(dir) = exe.parent() {
-                roots.push(dir.to_path_buf());
-            }
+        if let Some(dir) = std::env::current_exe()
+            .ok()
+            .and_then(|e| e.parent().map(Path::to_path_buf))
+        {
+            roots.push(dir);
         }
         Self {
             env_path,
