@@ -81,6 +81,15 @@ pub fn scorer_name(config: &PerceptionConfig) -> &'static str {
     }
 }
 
+/// The name of the second scorer that `scorer = "both"` runs for comparison, if any
+/// (the name its [`NamedScores`] carry).
+pub fn compare_scorer_name(config: &PerceptionConfig) -> Option<&'static str> {
+    match (&config.backend, config.scorer) {
+        (PerceptionBackend::Clip, ScorerKind::Both) => Some("gradient"),
+        _ => None,
+    }
+}
+
 /// The scorer that fills the GAMap channels.
 pub fn scorer_from_config(config: &PerceptionConfig) -> Result<Box<dyn Scorer>, PerceptionError> {
     Ok(match config.backend {

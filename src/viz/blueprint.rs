@@ -20,6 +20,9 @@ use crate::viz::paths;
 pub struct LayoutSpec<'a> {
     /// The scoring method, as in [`paths::scoring`].
     pub method: &'a str,
+    /// A second scoring method logged for comparison (`scorer = "both"`): its view of each
+    /// attribute sits beside the first method's.
+    pub compare_method: Option<&'a str>,
     /// One sanitised segment per attribute channel ([`paths::attribute_segments`]).
     pub segments: &'a [String],
     /// Whether `gt/` is recorded (its tab is left out otherwise).
@@ -147,13 +150,20 @@ pub fn default_blueprint(spec: &LayoutSpec<'_>) -> Blueprint {
 
     let mut scoring: Vec<ContainerLike> = vec![camera_view("Camera RGB", paths::RGB).into()];
     for segment in spec.segments {
-        let image = paths::scoring(spec.method, segment);
-        scoring.push(
-            Spatial2DView::new(format!("{}: {segment}", spec.method))
-                .with_origin(paths::SCORING)
-                .with_contents([entity(&image), subtree(paths::SCORING_PYRAMID)])
-                .into(),
-        );
+        for method in std::iter::once(spec.method).chain(spec.compare_method) {
+            let image = paths::scoring(method, segment);
+            let mut contents = vec![entity(&image)];
+            // The pyramid's boxes belong to the patch scores.
+            if method == spec.method {
+                contents.push(subtree(paths::SCORING_PYRAMID));
+            }
+            scoring.push(
+                Spatial2DView::new(format!("{method}: {segment}"))
+                    .with_origin(paths::SCORING)
+                    .with_contents(contents)
+                    .into(),
+            );
+        }
     }
 
     let plots = Grid::new([

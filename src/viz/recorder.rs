@@ -24,7 +24,7 @@ use crate::eval::results::EpisodeRecord;
 use crate::eval::runner::StepObserver;
 use crate::mapping::{CellBox, GridSpec, Maps};
 use crate::observation::Observation;
-use crate::perception::scorer_name;
+use crate::perception::{ScoreOutput, compare_scorer_name, scorer_name};
 use crate::sim::env::Privileged;
 use crate::viz::blueprint::{LayoutSpec, default_blueprint};
 use crate::viz::paths;
@@ -124,6 +124,8 @@ pub struct RerunRecorder {
     enabled: bool,
     options: RecorderOptions,
     method: String,
+    /// The comparison scorer's name (`scorer = "both"`), logged beside `method`.
+    compare_method: Option<String>,
     segments: Vec<String>,
     trajectory: Vec<[f32; 3]>,
     started: bool,
@@ -174,6 +176,7 @@ impl RerunRecorder {
     pub fn from_stream(rec: RecordingStream, config: &Config, options: RecorderOptions) -> Self {
         let enabled = rec.is_enabled();
         let method = scorer_name(&config.perception).to_string();
+        let compare_method = compare_scorer_name(&config.perception).map(str::to_string);
         let mut recorder = Self {
             rec,
             enabled,
@@ -184,6 +187,7 @@ impl RerunRecorder {
                 ..options
             },
             method,
+            compare_method,
             segments: Vec::new(),
             trajectory: Vec::new(),
             started: false,
@@ -278,6 +282,7 @@ impl RerunRecorder {
         }
         let blueprint = default_blueprint(&LayoutSpec {
             method: &self.method,
+            compare_method: self.compare_method.as_deref(),
             segments: &self.segments,
             ground_truth: self.options.ground_truth,
         });
@@ -412,32 +417,12 @@ impl RerunRecorder {
     }
 
     fn log_scores(&mut self, trace: &StepTrace, width: u32, height: u32) {
-        let Some(out) = &trace.scores else { return };
-        let img = &out.image;
-        let s = self.options.score_stride;
-        let (sw, sh) = (img.width.div_ceil(s), img.height.div_ceil(s));
-        for c in 0..img.channels {
-            let channel = img.channel(c);
-            let mut rgb = Vec::with_capacity(sw * sh * 3);
-            for y in 0..sh {
-                for x in 0..sw {
-                    let v = channel
-                        .get(y * s * img.width + x * s)
-                        .copied()
-                        .unwrap_or(f32::NAN);
-                    rgb.extend_from_slice(&score_color(v));
-                }
-            }
-            let segment = self.segment(c);
-            let path = paths::scoring(&self.method, &segment);
-            // Scaled back to the camera's pixel size, so hovering reads camera pixels and the
-            // pyramid boxes line up.
-            self.log(
-                path.clone(),
-                &Transform3D::from_scale([s as f32, s as f32, 1.0]),
-            );
-            self.log(path, &Image::from_rgb24(rgb, [sw as u32, sh as u32]));
+        if let Some(compare) = &trace.compare_scores {
+            self.log_score_images(&compare.scorer, &compare.output);
         }
+        let Some(out) = &trace.scores else { return };
+        let method = self.method.clone();
+        self.log_score_images(&method, out);
         let Some(pyramid) = &out.pyramid else { return };
         for (k, level) in pyramid.iter().enumerate() {
             let n = 1usize << k;
@@ -472,6 +457,35 @@ impl RerunRecorder {
                     .with_labels(labels)
                     .with_colors(colors),
             );
+        }
+    }
+
+    /// Per-attribute score images of one scoring method under `scoring/<method>/<attribute>`.
+    fn log_score_images(&mut self, method: &str, out: &ScoreOutput) {
+        let img = &out.image;
+        let s = self.options.score_stride;
+        let (sw, sh) = (img.width.div_ceil(s), img.height.div_ceil(s));
+        for c in 0..img.channels {
+            let channel = img.channel(c);
+            let mut rgb = Vec::with_capacity(sw * sh * 3);
+            for y in 0..sh {
+                for x in 0..sw {
+                    let v = channel
+                        .get(y * s * img.width + x * s)
+                        .copied()
+                        .unwrap_or(f32::NAN);
+                    rgb.extend_from_slice(&score_color(v));
+                }
+            }
+            let segment = self.segment(c);
+            let path = paths::scoring(method, &segment);
+            // Scaled back to the camera's pixel size, so hovering reads camera pixels and the
+            // pyramid boxes line up.
+            self.log(
+                path.clone(),
+                &Transform3D::from_scale([s as f32, s as f32, 1.0]),
+            );
+            self.log(path, &Image::from_rgb24(rgb, [sw as u32, sh as u32]));
         }
     }
 

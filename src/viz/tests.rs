@@ -502,7 +502,65 @@ fn a_disabled_recorder_does_no_work() {
     let run = run_episode(&config, &set, episode, Some(&mut off)).expect("the episode runs");
     assert!(run.record.steps > 0);
     // on_step returned before logging (and before timing) anything.
-    let stats = off.finish().expect("a disabled stream has nothing to flush");
+    let stats = off
+        .finish()
+        .expect("a disabled stream has nothing to flush");
     assert_eq!(stats.steps, 0);
     assert_eq!(stats.log_time, std::time::Duration::ZERO);
+}
+
+/// `scorer = "both"`: the gradient scores of every attribute are recorded beside the patch
+/// scores at every step, and the blueprint puts each attribute's two views side by side.
+#[test]
+fn both_scorers_are_recorded_side_by_side() {
+    use crate::config::{DetectorKind, PerceptionBackend, ScorerKind};
+    let set = load_split("val-mini").expect("val-mini is committed");
+    let episode = set.episode("1004-0").expect("the demo episode exists");
+    let mut config = Config::default();
+    config.perception.backend = PerceptionBackend::Clip;
+    config.perception.model = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fixtures/clip-tiny")
+        .display()
+        .to_string();
+    config.perception.scorer = ScorerKind::Both;
+    config.detector.kind = DetectorKind::ZeroShot;
+    // Cosines never reach 2: nothing is detected and the agent keeps looking around.
+    config.detector.threshold = 2.0;
+    config.sim.max_steps = 3;
+    let path = temp_rrd("both");
+    let mut recorder = RerunRecorder::new(
+        &Sink::File(path.clone()),
+        &episode.episode_id,
+        &config,
+        RecorderOptions::default(),
+    )
+    .expect("a temp file can be created");
+    assert_eq!(recorder.method(), "patch");
+    run_episode(&config, &set, episode, Some(&mut recorder)).expect("the episode runs");
+    let n = recorder.finish().expect("no logging error").steps as i64;
+    assert_eq!(n, 3);
+    let entities = read_back(&path);
+    let blueprint = read_blueprint(&path);
+    let _ = std::fs::remove_file(&path);
+
+    let attributes = crate::eval::runner::attributes_for(&config, episode).expect("curated");
+    let segments = paths::attribute_segments(&attributes.channels());
+    for segment in &segments {
+        for method in ["patch", "gradient"] {
+            let p = paths::scoring(method, segment);
+            let e = entities
+                .get(&p)
+                .unwrap_or_else(|| panic!("{p} missing; entities: {:?}", entities.keys()));
+            // A transform and an image at every step.
+            let expected: BTreeMap<i64, usize> = (0..n).map(|s| (s, 2)).collect();
+            assert_eq!(e.steps, expected, "{p}");
+            let title = format!("{method}: {segment}");
+            let view = blueprint
+                .views
+                .iter()
+                .find(|v| v.name == title)
+                .unwrap_or_else(|| panic!("no view '{title}'"));
+            assert!(included(view).contains(&(p.clone(), false)), "{title}");
+        }
+    }
 }
