@@ -11,9 +11,11 @@
 //! - [`sim`]: the built-in simulator (houses, renderer, navigability, episodes).
 //! - [`planning`]: the fast marching method and the planner that picks each action.
 //! - [`eval`]: Habitat's metrics and the evaluation harness.
+//! - [`attributes`]: the target's attribute lists (curated, or from an LLM with a cache).
 
 pub mod agent;
 pub mod attributes;
+pub mod cache_dir;
 pub mod config;
 pub mod eval;
 pub mod geometry;

@@ -58,6 +58,39 @@ enum Command {
     /// Benchmarks (release build; one core).
     #[command(subcommand)]
     Bench(BenchCommand),
+    /// The target's attribute lists: curated, cached, or asked of an LLM with the paper's prompts.
+    Attrs(AttrsArgs),
+}
+
+#[derive(Args)]
+struct AttrsArgs {
+    /// Target object (a goal category such as chair, or any object name when asking an LLM).
+    #[arg(long)]
+    target: String,
+    /// N_a: affordance attributes (default: the config's).
+    #[arg(long)]
+    na: Option<usize>,
+    /// N_g: geometric-part attributes (default: the config's).
+    #[arg(long)]
+    ng: Option<usize>,
+    /// Ask the OpenAI-compatible server at this base URL (e.g. http://127.0.0.1:11434/v1).
+    #[arg(long, value_name = "URL")]
+    llm: Option<String>,
+    /// Model name for the LLM (overrides [llm] model).
+    #[arg(long)]
+    model: Option<String>,
+    /// Folder with system.txt / affordance.txt / geometric.txt replacing the built-in prompts.
+    #[arg(long, value_name = "DIR")]
+    prompts: Option<PathBuf>,
+    /// Ask the LLM even if an answer is cached, and cache nothing.
+    #[arg(long)]
+    no_cache: bool,
+    /// Print JSON (the attribute set, its cache file and notes).
+    #[arg(long)]
+    json: bool,
+    /// Config file (TOML; its [attributes] and [llm] sections apply).
+    #[arg(long)]
+    config: Option<PathBuf>,
 }
 
 /// Choices shared by `run` and `eval`; each overrides the config file's value.
@@ -356,7 +389,74 @@ fn main() -> Result<()> {
             Ok(())
         }
         Command::Bench(BenchCommand::Render { house, frames }) => bench_render(house, frames),
+        Command::Attrs(args) => attrs(&args),
     }
+}
+
+fn attrs(args: &AttrsArgs) -> Result<()> {
+    use gamap::attributes::{CacheMode, Provenance, resolve};
+    use gamap::config::AttributeSource;
+    let mut config = match &args.config {
+        Some(path) => Config::load(path)?,
+        None => Config::default(),
+    };
+    if let Some(n) = args.na {
+        config.attributes.affordances = n;
+    }
+    if let Some(n) = args.ng {
+        config.attributes.geometric = n;
+    }
+    if let Some(url) = &args.llm {
+        config.attributes.source = AttributeSource::Llm;
+        config.llm.base_url = url.clone();
+    }
+    if let Some(model) = &args.model {
+        config.llm.model = model.clone();
+    }
+    if let Some(dir) = &args.prompts {
+        config.llm.prompts_dir = Some(dir.clone());
+    }
+    let mode = if args.no_cache {
+        CacheMode::Bypass
+    } else {
+        CacheMode::Use
+    };
+    let resolved = resolve(&config, &args.target, mode)?;
+    for note in &resolved.notes {
+        eprintln!("note: {note}");
+    }
+    let set = &resolved.set;
+    if args.json {
+        let json = serde_json::json!({
+            "attributes": set,
+            "cache_file": resolved.cache_file,
+            "notes": resolved.notes,
+        });
+        println!("{}", serde_json::to_string_pretty(&json)?);
+        return Ok(());
+    }
+    let origin = match &set.provenance {
+        Provenance::CuratedDefault => "curated offline lists".to_string(),
+        Provenance::Llm { model } => format!("LLM {model} at {}", config.llm.base_url),
+        Provenance::Cache { model } => format!("cached answer of LLM {model}"),
+        Provenance::Edited => "edited".to_string(),
+    };
+    println!("target: {}", set.target);
+    println!("source: {origin}");
+    println!(
+        "affordances ({}): {}",
+        set.affordances.len(),
+        set.affordances.join(", ")
+    );
+    println!(
+        "geometric parts ({}): {}",
+        set.geometric.len(),
+        set.geometric.join(", ")
+    );
+    if let Some(path) = &resolved.cache_file {
+        println!("cache file: {}", path.display());
+    }
+    Ok(())
 }
 
 fn sim(cmd: SimCommand) -> Result<()> {

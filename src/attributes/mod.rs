@@ -1,12 +1,27 @@
 //! The target's attributes: affordances ("sitting") and geometric parts ("backrest"), one GAMap
 //! channel each, affordances first.
 //!
-//! This module holds the attribute set and the curated offline defaults; the LLM client and its
-//! cache (perception issue) produce the same type.
+//! Two sources give the same [`AttributeSet`]: the curated offline lists (the default, so
+//! everything works offline) and an OpenAI-compatible LLM asked the paper's prompts
+//! ([`llm`], [`prompts`], [`parse`]), whose answers are kept in an on-disk [`cache`].
+//! [`resolve`] picks between them from the config.
+
+pub mod cache;
+pub mod llm;
+pub mod parse;
+pub mod prompts;
+
+use std::collections::HashMap;
+use std::path::PathBuf;
+use std::sync::{Mutex, OnceLock};
 
 use serde::{Deserialize, Serialize};
 
+use crate::config::{AttributeSource, Config};
 use crate::sim::scene::Category;
+use cache::{AttributeCache, CacheEntry, CacheKey, Lookup};
+use llm::{LlmClient, LlmError};
+use prompts::{PromptError, Prompts, spoken_target};
 
 /// Where an attribute set came from, shown wherever the set is shown.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -61,6 +76,23 @@ pub enum AttributeError {
     /// No channel at all.
     #[error("an attribute set needs at least one attribute (N_a + N_g >= 1)")]
     Empty,
+    /// A target the curated lists do not know.
+    #[error(
+        "there is no curated attribute list for '{target}' (curated: chair, bed, plant, toilet, tv_monitor, sofa); set [attributes] source = \"llm\" or pass --llm URL to ask an LLM"
+    )]
+    NoCuratedList {
+        /// The target asked for.
+        target: String,
+    },
+    /// The prompt templates cannot be used.
+    #[error(transparent)]
+    Prompt(#[from] PromptError),
+    /// The LLM gave no attributes.
+    #[error(transparent)]
+    Llm(#[from] LlmError),
+    /// The same request already failed earlier in this process (not asked again).
+    #[error("{0}")]
+    Earlier(String),
 }
 
 /// Curated affordance and geometric-part lists per goal category, most characteristic first.
@@ -158,6 +190,193 @@ impl AttributeSet {
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
+}
+
+/// Whether [`resolve`] reads and writes the on-disk LLM cache.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CacheMode {
+    /// Read a cached answer if there is one; store new answers.
+    Use,
+    /// Ask the LLM and store nothing (`--no-cache`).
+    Bypass,
+}
+
+/// An attribute set and how it was found.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Resolved {
+    /// The set.
+    pub set: AttributeSet,
+    /// The cache file read or written, if any.
+    pub cache_file: Option<PathBuf>,
+    /// One-line notes for the user (where the set came from, cache warnings).
+    pub notes: Vec<String>,
+}
+
+/// The attribute set `config` asks for, for `target`: the curated lists when
+/// `[attributes] source = "curated"`; otherwise the cached LLM answer, else a fresh one.
+pub fn resolve(
+    config: &Config,
+    target: &str,
+    cache: CacheMode,
+) -> Result<Resolved, AttributeError> {
+    let (n_a, n_g) = (config.attributes.affordances, config.attributes.geometric);
+    if n_a + n_g == 0 {
+        return Err(AttributeError::Empty);
+    }
+    match config.attributes.source {
+        AttributeSource::Curated => {
+            let category = target
+                .parse::<Category>()
+                .ok()
+                .filter(|c| !curated_lists(*c).0.is_empty())
+                .ok_or_else(|| AttributeError::NoCuratedList {
+                    target: target.trim().to_string(),
+                })?;
+            Ok(Resolved {
+                set: AttributeSet::curated(category, n_a, n_g)?,
+                cache_file: None,
+                notes: vec![
+                    "no LLM configured ([attributes] source = \"curated\"; set source = \"llm\" and [llm] base_url, or pass --llm URL): using the curated lists".into(),
+                ],
+            })
+        }
+        AttributeSource::Llm => resolve_llm(config, target, cache),
+    }
+}
+
+fn resolve_llm(config: &Config, target: &str, mode: CacheMode) -> Result<Resolved, AttributeError> {
+    let (n_a, n_g) = (config.attributes.affordances, config.attributes.geometric);
+    let llm = &config.llm;
+    // The set is named like a category when the target is one ("tv monitor" → tv_monitor).
+    let name = target
+        .parse::<Category>()
+        .map_or_else(|_| target.trim().to_lowercase(), |c| c.name().to_string());
+    let spoken = spoken_target(&name);
+    let rendered = Prompts::from_dir(llm.prompts_dir.as_deref())?.render(&spoken, n_a, n_g);
+    let key = CacheKey::new(
+        llm.model.trim(),
+        llm.temperature,
+        &rendered.system,
+        &rendered.affordance,
+        &rendered.geometric,
+        &spoken,
+        n_a,
+        n_g,
+    );
+    let mut notes = Vec::new();
+    let cache = match mode {
+        CacheMode::Bypass => None,
+        CacheMode::Use => {
+            let dir = llm.cache_dir.clone().or_else(AttributeCache::default_dir);
+            if dir.is_none() {
+                notes.push("no cache folder (set GAMAP_CACHE_DIR or [llm] cache_dir): LLM answers are not cached".into());
+            }
+            dir.map(AttributeCache::new)
+        }
+    };
+    if let Some(cache) = &cache {
+        match cache.get(&key) {
+            Lookup::Hit(entry) => {
+                return Ok(Resolved {
+                    set: AttributeSet {
+                        target: name,
+                        affordances: entry.affordances,
+                        geometric: entry.geometric,
+                        provenance: Provenance::Cache {
+                            model: entry.answered_by,
+                        },
+                    },
+                    cache_file: Some(cache.path(&key)),
+                    notes,
+                });
+            }
+            Lookup::Corrupt(warning) => notes.push(warning),
+            Lookup::Miss => {}
+        }
+    }
+    let client = LlmClient::new(llm)?;
+    let generated = client.generate(&rendered, n_a, n_g)?;
+    let mut cache_file = None;
+    if let Some(cache) = &cache {
+        let entry = CacheEntry {
+            key,
+            base_url: client.base_url().to_string(),
+            answered_by: generated.model.clone(),
+            raw_affordance: generated.raw_affordance,
+            raw_geometric: generated.raw_geometric,
+            affordances: generated.affordances.clone(),
+            geometric: generated.geometric.clone(),
+            created_unix: cache::now_unix(),
+        };
+        match cache.put(&entry) {
+            Ok(path) => cache_file = Some(path),
+            Err(e) => notes.push(format!(
+                "could not write the attribute cache in {} ({e}); the answer is not cached",
+                cache.dir().display()
+            )),
+        }
+    }
+    Ok(Resolved {
+        set: AttributeSet {
+            target: name,
+            affordances: generated.affordances,
+            geometric: generated.geometric,
+            provenance: Provenance::Llm {
+                model: generated.model,
+            },
+        },
+        cache_file,
+        notes,
+    })
+}
+
+/// [`resolve`] (with the cache) at most once per process for the same settings and target:
+/// an evaluation asks once per target, not once per episode, and parallel episodes do not race
+/// to the server. Failures are remembered too, so a dead server fails every episode at once.
+/// The first resolution's notes and the set's origin go to stderr, one line each.
+pub fn resolve_memoized(config: &Config, target: &str) -> Result<AttributeSet, AttributeError> {
+    static MEMO: OnceLock<Mutex<HashMap<String, Result<AttributeSet, String>>>> = OnceLock::new();
+    let key = serde_json::json!([config.attributes, config.llm, target]).to_string();
+    // Held while resolving, so concurrent lookups of one target wait for its single request.
+    let mut memo = MEMO
+        .get_or_init(Default::default)
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner());
+    if let Some(done) = memo.get(&key) {
+        return done.clone().map_err(AttributeError::Earlier);
+    }
+    let result = resolve(config, target, CacheMode::Use);
+    let stored = match &result {
+        Ok(r) => {
+            // Library code printing is unusual; these lines are the only trace of where an
+            // episode's channels came from when no recorder is on.
+            for note in &r.notes {
+                eprintln!("note: {note}");
+            }
+            eprintln!("{}", describe(&r.set, r.cache_file.as_deref()));
+            Ok(r.set.clone())
+        }
+        Err(e) => Err(e.to_string()),
+    };
+    memo.insert(key, stored);
+    result.map(|r| r.set)
+}
+
+/// One line: "attributes for chair (llm, model m): sitting | chair backrest, …".
+pub fn describe(set: &AttributeSet, cache_file: Option<&std::path::Path>) -> String {
+    let origin = match &set.provenance {
+        Provenance::CuratedDefault => "curated".to_string(),
+        Provenance::Llm { model } => format!("llm, model {model}"),
+        Provenance::Cache { model } => format!("cached llm answer, model {model}"),
+        Provenance::Edited => "edited".to_string(),
+    };
+    let file = cache_file.map_or(String::new(), |p| format!("; cache file {}", p.display()));
+    format!(
+        "attributes for {} ({origin}{file}): affordances [{}], geometric parts [{}]",
+        set.target,
+        set.affordances.join(", "),
+        set.geometric.join(", ")
+    )
 }
 
 #[cfg(test)]

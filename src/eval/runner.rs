@@ -4,8 +4,8 @@
 use std::time::Instant;
 
 use crate::agent::{Agent, AgentError, StepTrace};
-use crate::attributes::{AttributeError, AttributeSet};
-use crate::config::Config;
+use crate::attributes::{AttributeError, AttributeSet, resolve_memoized};
+use crate::config::{AttributeSource, Config};
 use crate::eval::failure::{EpisodeFacts, classify};
 use crate::eval::results::EpisodeRecord;
 use crate::observation::{Action, Observation};
@@ -56,14 +56,18 @@ const VISIBLE_PIXELS: usize = 200;
 const STUCK_PROGRESS_M: f64 = 0.5;
 const STUCK_WINDOW: usize = 60;
 
-/// The attribute set the config asks for (curated offline lists until an LLM is configured).
+/// The attribute set the config asks for: the curated offline lists, or (with
+/// `[attributes] source = "llm"`) the LLM's, asked once per target and process.
 pub fn attributes_for(config: &Config, episode: &Episode) -> Result<AttributeSet, RunError> {
     let category = episode.category().map_err(SimError::from)?;
-    Ok(AttributeSet::curated(
-        category,
-        config.attributes.affordances,
-        config.attributes.geometric,
-    )?)
+    Ok(match config.attributes.source {
+        AttributeSource::Curated => AttributeSet::curated(
+            category,
+            config.attributes.affordances,
+            config.attributes.geometric,
+        )?,
+        AttributeSource::Llm => resolve_memoized(config, category.name())?,
+    })
 }
 
 /// Runs `episode` (goals in `set`) to the end under `config`.
