@@ -12,6 +12,7 @@
 //! - [`planning`]: the fast marching method and the planner that picks each action.
 //! - [`eval`]: Habitat's metrics and the evaluation harness.
 //! - [`attributes`]: the target's attribute lists (curated, or from an LLM with a cache).
+//! - [`models`]: the model registry and `gamap models fetch`.
 
 pub mod agent;
 pub mod attributes;
@@ -20,6 +21,7 @@ pub mod config;
 pub mod eval;
 pub mod geometry;
 pub mod mapping;
+pub mod models;
 pub mod observation;
 pub mod perception;
 pub mod planning;

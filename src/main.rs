@@ -60,6 +60,28 @@ enum Command {
     Bench(BenchCommand),
     /// The target's attribute lists: curated, cached, or asked of an LLM with the paper's prompts.
     Attrs(AttrsArgs),
+    /// Downloadable ONNX models (CLIP): list, fetch, locate.
+    #[command(subcommand)]
+    Models(ModelsCommand),
+}
+
+#[derive(Subcommand)]
+enum ModelsCommand {
+    /// The registry's models and whether each is downloaded and verified.
+    List,
+    /// Download a model (resumable; verified against pinned sha256 digests).
+    Fetch {
+        /// Registry name (see `gamap models list`).
+        name: String,
+        /// Put the files in this folder instead of the user cache.
+        #[arg(long, value_name = "DIR")]
+        dir: Option<PathBuf>,
+    },
+    /// Print the folder of a downloaded, verified model.
+    Path {
+        /// Registry name or model folder.
+        name: String,
+    },
 }
 
 #[derive(Args)]
@@ -390,6 +412,82 @@ fn main() -> Result<()> {
         }
         Command::Bench(BenchCommand::Render { house, frames }) => bench_render(house, frames),
         Command::Attrs(args) => attrs(&args),
+        Command::Models(cmd) => models(cmd),
+    }
+}
+
+fn models(cmd: ModelsCommand) -> Result<()> {
+    use gamap::models::fetch::{FetchOptions, fetch};
+    use gamap::models::{
+        BASE_URL_ENV, ModelStatus, Registry, model_status, models_root, resolve_model_dir,
+    };
+    let registry = Registry::load()?;
+    match cmd {
+        ModelsCommand::List => {
+            let root = models_root();
+            for m in &registry.models {
+                let status = match root.as_ref().map(|r| model_status(m, &r.join(&m.name))) {
+                    Some(ModelStatus::Verified) => "verified".to_string(),
+                    Some(ModelStatus::Unverified(why)) => format!("downloaded, unverified ({why})"),
+                    Some(ModelStatus::Partial) => "partly downloaded".to_string(),
+                    Some(ModelStatus::Missing) | None => "not downloaded".to_string(),
+                };
+                println!("{:<20} {:<28} {}", m.name, status, m.description);
+            }
+            match root {
+                Some(r) => println!("models folder: {}", r.display()),
+                None => println!("models folder: none (set GAMAP_CACHE_DIR or HOME)"),
+            }
+            Ok(())
+        }
+        ModelsCommand::Fetch { name, dir } => {
+            let options = FetchOptions {
+                dir,
+                base_url: std::env::var(BASE_URL_ENV).ok(),
+                progress: true,
+                stall_timeout: None,
+            };
+            let started = Instant::now();
+            let report = fetch(&registry, &name, models_root().as_deref(), &options)?;
+            for f in &report.files {
+                let how = if f.already_present {
+                    "already there".to_string()
+                } else if f.resumed_from > 0 {
+                    format!(
+                        "resumed at {:.1} MB, {:.1} MB downloaded",
+                        f.resumed_from as f64 / 1e6,
+                        f.downloaded as f64 / 1e6
+                    )
+                } else {
+                    format!("{:.1} MB downloaded", f.downloaded as f64 / 1e6)
+                };
+                let check = if f.pinned {
+                    "verified"
+                } else {
+                    "NOT verified: no pinned digest"
+                };
+                println!("{:<16} {how}; sha256 {} ({check})", f.name, f.sha256);
+            }
+            if report.verified {
+                println!(
+                    "{} is ready in {} ({:.1} s)",
+                    report.model,
+                    report.dir.display(),
+                    started.elapsed().as_secs_f64()
+                );
+            } else {
+                eprintln!(
+                    "warning: {} is downloaded to {} but not verified: check the digests above against the files' pages on the source, pin them (sha256 = \"...\") in a copy of models/registry.toml named by GAMAP_MODELS_REGISTRY, and run this command again; until then use the folder path itself",
+                    report.model,
+                    report.dir.display()
+                );
+            }
+            Ok(())
+        }
+        ModelsCommand::Path { name } => {
+            println!("{}", resolve_model_dir(&name)?.display());
+            Ok(())
+        }
     }
 }
 
