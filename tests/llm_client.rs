@@ -624,3 +624,97 @@ fn the_cli_asks_the_llm_for_any_object_and_prints_json() {
     );
     assert_eq!(server.requests().len(), 1);
 }
+
+#[test]
+fn eval_with_an_llm_source_asks_once_per_target() {
+    let server = Server::start(paper_answers);
+    let dir = temp_dir("eval");
+    let mut c = config(&server, &dir.join("attributes"));
+    c.llm.retries = 0;
+    let config_file = dir.join("gamap.toml");
+    std::fs::write(&config_file, c.to_toml()).unwrap();
+    let cfg = config_file.to_str().unwrap();
+    let out = dir.join("results");
+    // The first 7 val-mini episodes: 5 targets, tv_monitor three times; two workers race.
+    let (ok, stdout, stderr) = gamap(
+        &[
+            "eval",
+            "--split",
+            "val-mini",
+            "--limit",
+            "7",
+            "--jobs",
+            "2",
+            "--quiet",
+            "--config",
+            cfg,
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        &[],
+    );
+    assert!(ok, "{stdout}{stderr}");
+    assert!(stdout.contains("7 episodes: 7 run now"), "{stdout}");
+    let requests = server.requests();
+    let mut asked: Vec<String> = requests
+        .iter()
+        .map(|r| {
+            let body: serde_json::Value = serde_json::from_slice(&r.body).unwrap();
+            let q = body["messages"][1]["content"].as_str().unwrap().to_string();
+            let target = q
+                .strip_prefix("For the target object ")
+                .and_then(|t| t.split(", please").next())
+                .or_else(|| {
+                    q.split("features of the ")
+                        .nth(1)
+                        .and_then(|t| t.split(" which").next())
+                })
+                .unwrap();
+            target.to_string()
+        })
+        .collect();
+    asked.sort();
+    assert_eq!(
+        asked,
+        [
+            "bed",
+            "bed",
+            "chair",
+            "chair",
+            "sofa",
+            "sofa",
+            "toilet",
+            "toilet",
+            "tv monitor",
+            "tv monitor"
+        ],
+        "two questions per target, once per target"
+    );
+    assert_eq!(
+        stderr
+            .matches("attributes for tv_monitor (llm, model test-model-0613")
+            .count(),
+        1,
+        "{stderr}"
+    );
+
+    // A later run finds the answers in the cache and asks nothing.
+    let (ok, stdout, stderr) = gamap(
+        &[
+            "run",
+            "--split",
+            "val-mini",
+            "--episode",
+            "1000-0",
+            "--config",
+            cfg,
+        ],
+        &[],
+    );
+    assert!(ok, "{stdout}{stderr}");
+    assert!(
+        stderr.contains("attributes for chair (cached llm answer"),
+        "{stderr}"
+    );
+    assert_eq!(server.requests().len(), 10);
+}
