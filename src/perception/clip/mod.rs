@@ -22,6 +22,9 @@ pub enum ModelError {
     /// ONNX Runtime is missing or unusable.
     #[error(transparent)]
     Runtime(#[from] RuntimeError),
+    /// The model spec is neither a model folder nor a downloaded registry model.
+    #[error("{0}")]
+    Unresolved(String),
     /// A file the model needs is not there.
     #[error(
         "model file {path} is missing: fetch the model with `gamap models fetch {name}` or export it with scripts/clip/ (see its README)"

@@ -15,9 +15,14 @@ use crate::perception::preprocess::ClipPreprocessor;
 use crate::perception::runtime;
 
 /// Turns a model spec from the config (`[perception] model`) into a model directory: a path to
-/// a directory with a `model.toml`. The model registry, where one exists, resolves names here.
+/// a directory with a `model.toml`, or a registry name (`clip-vit-b32`) resolved to its
+/// download folder by [`crate::models::resolve_model_dir`].
 pub fn resolve_model_dir(spec: &str) -> Result<PathBuf, ModelError> {
     let dir = PathBuf::from(spec);
+    if !dir.is_dir() {
+        return crate::models::resolve_model_dir(spec)
+            .map_err(|e| ModelError::Unresolved(e.to_string()));
+    }
     if dir.join(super::MANIFEST_FILE).is_file() {
         return Ok(dir);
     }
