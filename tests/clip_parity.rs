@@ -444,8 +444,16 @@ fn model_errors_name_the_file_and_say_what_to_do() {
         "{err}"
     );
     assert!(err.contains("gamap models fetch clip-missing"), "{err}");
-    // No directory at all, through the config's resolution.
+    // No directory at all, through the config's resolution: a path is a missing folder...
     let err = gamap::perception::clip::resolve_model_dir("/no/such/clip-vit-b32")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("/no/such/clip-vit-b32 does not exist") && err.contains("registry name"),
+        "{err}"
+    );
+    // ... and a registry name that was never fetched says how to fetch it.
+    let err = gamap::perception::clip::resolve_model_dir("clip-vit-b32")
         .unwrap_err()
         .to_string();
     assert!(err.contains("gamap models fetch clip-vit-b32"), "{err}");
