@@ -302,6 +302,37 @@ enum SimCommand {
         #[arg(long, default_value = "val-mini")]
         split: String,
     },
+    /// Training patches for the project's own image-text model: views cut into the pyramid,
+    /// square PNGs at the model's input size, ground-truth part/category fractions as JSONL.
+    Dataset(DatasetArgs),
+}
+
+#[derive(Args)]
+struct DatasetArgs {
+    /// House seeds as START..END (end exclusive); the evaluation houses 1000..1050 are refused.
+    #[arg(long, default_value = "0..300")]
+    houses: String,
+    /// Views rendered per house.
+    #[arg(long, default_value_t = 8)]
+    views_per_house: usize,
+    /// Pyramid levels (level k has 4^(k-1) patches).
+    #[arg(long, default_value_t = 3)]
+    levels: usize,
+    /// Side of the saved square patches (the model's input size).
+    #[arg(long, default_value_t = 64)]
+    size: u32,
+    /// Seed of the view poses.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Share of views aimed at an object (1-3 m away); the rest face a random direction.
+    #[arg(long, default_value_t = 0.5)]
+    aimed: f64,
+    /// Allow houses of the evaluation splits (for evaluation-only data).
+    #[arg(long)]
+    allow_eval_houses: bool,
+    /// Output folder (keep it outside the repository).
+    #[arg(long)]
+    out: PathBuf,
 }
 
 #[derive(Args)]
@@ -432,6 +463,7 @@ fn sim(cmd: SimCommand) -> Result<()> {
             );
             Ok(())
         }
+        SimCommand::Dataset(args) => dataset(&args),
         SimCommand::Oracle { split } => {
             let set = load_split(&split)?;
             let (mut success, mut spl, mut n) = (0usize, 0.0, 0usize);
@@ -570,6 +602,66 @@ fn run_shortest_path(
     sim.privileged()
         .metrics()
         .context("episode finished without metrics")
+}
+
+fn dataset(args: &DatasetArgs) -> Result<()> {
+    use gamap::sim::dataset::{DatasetSpec, write_dataset};
+    let (a, b) = args
+        .houses
+        .split_once("..")
+        .context("--houses takes START..END, e.g. 0..300")?;
+    let (a, b): (u64, u64) = (
+        a.trim().parse().context("--houses START")?,
+        b.trim().parse().context("--houses END")?,
+    );
+    if b <= a {
+        bail!("--houses {a}..{b} is empty");
+    }
+    let mut spec = DatasetSpec::new(
+        (a..b).collect(),
+        args.views_per_house,
+        args.levels,
+        args.size,
+        args.seed,
+    );
+    spec.aimed_fraction = args.aimed;
+    let command = format!(
+        "gamap sim dataset --houses {a}..{b} --views-per-house {} --levels {} --size {} --seed {} --aimed {}{} --out {}",
+        args.views_per_house,
+        args.levels,
+        args.size,
+        args.seed,
+        args.aimed,
+        if args.allow_eval_houses {
+            " --allow-eval-houses"
+        } else {
+            ""
+        },
+        args.out.display()
+    );
+    let t = Instant::now();
+    let total = spec.houses.len();
+    let progress = move |done: usize| {
+        if done % 10 == 0 || done == total {
+            eprintln!("{done}/{total} houses, {:.0} s", t.elapsed().as_secs_f64());
+        }
+    };
+    let summary = write_dataset(
+        &spec,
+        &args.out,
+        &command,
+        args.allow_eval_houses,
+        &progress,
+    )?;
+    println!(
+        "wrote {} patches from {} views of {} houses to {} in {:.1} s",
+        summary.patches,
+        summary.views,
+        summary.houses,
+        args.out.display(),
+        t.elapsed().as_secs_f64()
+    );
+    Ok(())
 }
 
 fn render(args: &RenderArgs) -> Result<()> {

@@ -5,6 +5,7 @@
 //! holding only what a robot has. Ground truth lives behind [`env::Privileged`], used by metrics,
 //! episode generation and components that say *privileged* in their names.
 
+pub mod dataset;
 pub mod env;
 pub mod episode;
 pub mod generate;
