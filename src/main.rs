@@ -642,7 +642,7 @@ fn dataset(args: &DatasetArgs) -> Result<()> {
     let t = Instant::now();
     let total = spec.houses.len();
     let progress = move |done: usize| {
-        if done % 10 == 0 || done == total {
+        if done.is_multiple_of(10) || done == total {
             eprintln!("{done}/{total} houses, {:.0} s", t.elapsed().as_secs_f64());
         }
     };
