@@ -532,22 +532,9 @@ pub fn make_view(
     }
 }
 
-/// Patch `(row, col)` bounds at a level with `n × n` patches: `[r0, r1) × [c0, c1)`, the same
-/// formula as the perception pyramid (`perception::oracle::patch_bounds`).
-pub fn patch_bounds(
-    width: usize,
-    height: usize,
-    n: usize,
-    row: usize,
-    col: usize,
-) -> (usize, usize, usize, usize) {
-    (
-        row * height / n,
-        (row + 1) * height / n,
-        col * width / n,
-        (col + 1) * width / n,
-    )
-}
+/// Patch `(row, col)` bounds at a level with `n × n` patches: `[r0, r1) × [c0, c1)`, the
+/// perception pyramid's own geometry, so training patches are cut exactly as scored patches.
+pub use crate::perception::pyramid::patch_bounds;
 
 /// Relative PNG path of a patch.
 pub fn patch_file(house: u64, view: usize, level: usize, patch: usize) -> String {
