@@ -140,6 +140,10 @@ struct RecordArgs {
     /// Log the map layers every N steps (frontiers, goal and path are logged every step).
     #[arg(long, value_name = "N", default_value_t = 1)]
     map_every: usize,
+    /// Record only steps 0..=STEP (the episode still runs to its end): a smaller file, e.g. for
+    /// the web viewer, whose memory budget a whole long episode can exceed.
+    #[arg(long, value_name = "STEP")]
+    record_until: Option<usize>,
 }
 
 impl RecordArgs {
@@ -161,6 +165,7 @@ impl RecordArgs {
         };
         let options = RecorderOptions {
             map_every: self.map_every.max(1),
+            last_step: self.record_until,
             ..RecorderOptions::default()
         };
         Ok(Some(RerunRecorder::new(&sink, name, config, options)?))

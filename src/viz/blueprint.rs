@@ -95,12 +95,6 @@ fn share_grid(views: Vec<ContainerLike>, name: &str) -> Grid {
 
 /// The default layout for a recording with these channels.
 pub fn default_blueprint(spec: &LayoutSpec<'_>) -> Blueprint {
-    let search_plot = || {
-        plot(
-            "Search",
-            &[paths::PLOT_BEST_FRONTIER, paths::PLOT_DISTANCE_TO_GOAL],
-        )
-    };
     let overview = Horizontal::new([
         Vertical::new([
             camera_view("Camera RGB", paths::RGB).into(),
@@ -108,11 +102,7 @@ pub fn default_blueprint(spec: &LayoutSpec<'_>) -> Blueprint {
         ])
         .into(),
         Vertical::new([
-            map_view(
-                "Occupancy, frontiers, path",
-                &[paths::MAP_EXPLORED, paths::MAP_FMM],
-            )
-            .into(),
+            map_view("Occupancy, frontiers, goal, path", &[paths::MAP_EXPLORED]).into(),
             map_view(
                 "GA score map",
                 &[paths::MAP_EXPLORED, paths::MAP_GAMAP_MEAN],
@@ -120,7 +110,17 @@ pub fn default_blueprint(spec: &LayoutSpec<'_>) -> Blueprint {
             .into(),
         ])
         .into(),
-        Vertical::new([world_view("World", false).into(), search_plot().into()]).into(),
+        Vertical::new([
+            world_view("World", false).into(),
+            plot(
+                "Distance to goal (m, privileged)",
+                &[paths::PLOT_DISTANCE_TO_GOAL],
+            )
+            .into(),
+            plot("Best frontier value", &[paths::PLOT_BEST_FRONTIER]).into(),
+        ])
+        .with_row_shares([2.0, 1.0, 1.0])
+        .into(),
     ])
     .with_name("Overview")
     .with_column_shares([1.0, 1.0, 1.0]);
@@ -157,9 +157,12 @@ pub fn default_blueprint(spec: &LayoutSpec<'_>) -> Blueprint {
     }
 
     let plots = Grid::new([
-        search_plot().into(),
         plot("Best frontier value", &[paths::PLOT_BEST_FRONTIER]).into(),
-        plot("Distance to goal (m)", &[paths::PLOT_DISTANCE_TO_GOAL]).into(),
+        plot(
+            "Distance to goal (m, privileged)",
+            &[paths::PLOT_DISTANCE_TO_GOAL],
+        )
+        .into(),
         plot(
             "Step and recording time (ms)",
             &[paths::PLOT_STEP_TIME, paths::PLOT_RECORD_TIME],
@@ -207,8 +210,9 @@ pub fn default_blueprint(spec: &LayoutSpec<'_>) -> Blueprint {
         .with_blueprint_panel(BlueprintPanel::new().with_state(PanelState::Collapsed))
         .with_selection_panel(SelectionPanel::new().with_state(PanelState::Collapsed))
         .with_time_panel(
+            // Collapsed: the step slider and play controls, without the stream tree.
             TimePanel::new()
                 .with_timeline(paths::STEP_TIMELINE)
-                .with_state(PanelState::Expanded),
+                .with_state(PanelState::Collapsed),
         )
 }

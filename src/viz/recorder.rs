@@ -59,6 +59,9 @@ pub struct RecorderOptions {
     /// Store RGB frames PNG-encoded (lossless, about half the size of the raw frame after
     /// Rerun's LZ4; costs a few ms per frame) instead of raw.
     pub rgb_png: bool,
+    /// Log only the steps up to and including this one (`None`: all). The episode still runs to
+    /// its end, and its outcome is logged at the last recorded step.
+    pub last_step: Option<usize>,
 }
 
 impl Default for RecorderOptions {
@@ -71,6 +74,7 @@ impl Default for RecorderOptions {
             map_margin_cells: 10,
             fmm_max_m: 20.0,
             rgb_png: true,
+            last_step: None,
         }
     }
 }
@@ -236,9 +240,9 @@ impl RerunRecorder {
         self.note(r);
     }
 
-    /// What never changes: the config text, the world's up axis, and the map layers' stacking
-    /// (explored at the bottom, score layers above it, obstacles on top; all opaque where drawn,
-    /// since the viewer would otherwise halve the opacity of stacked images).
+    /// What never changes: the config text, the world's up axis, the depth colour scale, and the
+    /// map layers' stacking (explored at the bottom, score layers above it, obstacles on top; all
+    /// opaque where drawn, since the viewer would otherwise halve the opacity of stacked images).
     fn log_static_setup(&mut self, config: &Config) {
         let text = format!("```toml\n{}```\n", config.to_toml());
         let r = self.rec.log_static(
@@ -249,6 +253,18 @@ impl RerunRecorder {
         let r = self
             .rec
             .log_static(paths::WORLD, &ViewCoordinates::RIGHT_HAND_Z_UP());
+        self.note(r);
+        // One depth colour scale for every frame: the sensor's range, not each frame's own.
+        let range = config.sim.depth_range();
+        let r = self.rec.log_static(
+            paths::DEPTH,
+            &DepthImage::update_fields()
+                .with_depth_range(rerun::components::ValueRange::new(
+                    f64::from(depth_mm(range.min)),
+                    f64::from(depth_mm(range.max)),
+                ))
+                .with_colormap(rerun::components::Colormap::Turbo),
+        );
         self.note(r);
         for (path, order) in [
             (paths::MAP_EXPLORED, MAP_DRAW_ORDER_EXPLORED),
@@ -357,11 +373,16 @@ impl RerunRecorder {
             ),
             None => self.log(paths::RGB, &Image::from_rgb24(obs.rgb.clone(), [w, h])),
         }
-        let bytes: Vec<u8> = obs.depth.iter().flat_map(|d| d.to_le_bytes()).collect();
+        // Millimetres in 16 bits: half the size of f32 metres, finer than the sensor's noise.
+        let bytes: Vec<u8> = obs
+            .depth
+            .iter()
+            .flat_map(|&d| depth_mm(d).to_le_bytes())
+            .collect();
         self.log(
             paths::DEPTH,
-            &DepthImage::from_data_type_and_bytes(bytes, [w, h], ChannelDatatype::F32)
-                .with_meter(1.0),
+            &DepthImage::from_data_type_and_bytes(bytes, [w, h], ChannelDatatype::U16)
+                .with_meter(1000.0),
         );
 
         // Back-projected points, coloured by this frame's GA score (mean over channels), or by
@@ -482,6 +503,25 @@ impl RerunRecorder {
             .unwrap_or_else(|| format!("channel_{c}"))
     }
 
+    /// One map layer: its placement and its pixels (`rgba`, else grey levels). Raw, not PNG:
+    /// the viewer sizes a 2D view from its images' sizes, which it does not know for encoded
+    /// images before decoding them (a PNG map then sits in a corner of an oversized view).
+    fn log_map_image(
+        &mut self,
+        path: String,
+        at: [f32; 3],
+        data: Vec<u8>,
+        size: [u32; 2],
+        rgba: bool,
+    ) {
+        self.log(path.clone(), &Transform3D::from_translation(at));
+        if rgba {
+            self.log(path, &Image::from_rgba32(data, size));
+        } else {
+            self.log(path, &Image::new(data, ImageFormat::l8(size)));
+        }
+    }
+
     fn log_map_layers(&mut self, trace: &StepTrace, maps: &Maps) {
         let grid = *maps.grid();
         if let Some(b) = maps.explored_box() {
@@ -504,13 +544,8 @@ impl RerunRecorder {
                 }
             }
             let size = [w as u32, h as u32];
-            self.log(paths::MAP_EXPLORED, &Transform3D::from_translation(at));
-            self.log(
-                paths::MAP_EXPLORED,
-                &Image::new(explored, ImageFormat::l8(size)),
-            );
-            self.log(paths::MAP_OBSTACLE, &Transform3D::from_translation(at));
-            self.log(paths::MAP_OBSTACLE, &Image::from_rgba32(obstacle, size));
+            self.log_map_image(paths::MAP_EXPLORED.into(), at, explored, size, false);
+            self.log_map_image(paths::MAP_OBSTACLE.into(), at, obstacle, size, true);
             let score_image = |values: &[f32]| -> Vec<u8> {
                 let mut out = Vec::with_capacity(w * h * 4);
                 for row in (b.row_min..=b.row_max).rev() {
@@ -532,12 +567,10 @@ impl RerunRecorder {
                 };
                 let data = score_image(values);
                 let path = paths::map_gamap(&self.segment(c));
-                self.log(path.clone(), &Transform3D::from_translation(at));
-                self.log(path, &Image::from_rgba32(data, size));
+                self.log_map_image(path, at, data, size, true);
             }
             let data = score_image(maps.ga_scores());
-            self.log(paths::MAP_GAMAP_MEAN, &Transform3D::from_translation(at));
-            self.log(paths::MAP_GAMAP_MEAN, &Image::from_rgba32(data, size));
+            self.log_map_image(paths::MAP_GAMAP_MEAN.into(), at, data, size, true);
         }
         match &trace.plan {
             Some(plan) => {
@@ -559,11 +592,8 @@ impl RerunRecorder {
                 }
                 if data.len() == win.rows * win.cols * 4 && !data.is_empty() {
                     let at = map_translation(&grid, win.row0 + win.rows - 1, win.col0);
-                    self.log(paths::MAP_FMM, &Transform3D::from_translation(at));
-                    self.log(
-                        paths::MAP_FMM,
-                        &Image::from_rgba32(data, [win.cols as u32, win.rows as u32]),
-                    );
+                    let size = [win.cols as u32, win.rows as u32];
+                    self.log_map_image(paths::MAP_FMM.into(), at, data, size, true);
                 }
             }
             None => self.log(paths::MAP_FMM, &Clear::flat()),
@@ -577,16 +607,18 @@ impl RerunRecorder {
         let mut radii = Vec::with_capacity(trace.frontiers.len());
         for (i, f) in trace.frontiers.iter().enumerate() {
             positions.push(map_point(grid, f.frontier.goal));
-            labels.push(match f.value {
-                Some(v) => format!("v={v:.2} d={:.1}m", f.distance_m),
-                None => format!("v=? d={:.1}m", f.distance_m),
-            });
+            labels.push(frontier_label(
+                f.value,
+                f.distance_m,
+                Some(i) == trace.chosen_frontier,
+            ));
             let [r, g, b] = f.value.map_or([200, 200, 200], score_color);
             colors.push(Color::from_rgb(r, g, b));
+            // Map pixels (5 cm): big enough to see against the black unknown area.
             radii.push(if Some(i) == trace.chosen_frontier {
-                4.0
+                5.0
             } else {
-                2.0
+                3.0
             });
         }
         self.log(
@@ -621,14 +653,16 @@ impl RerunRecorder {
                 .with_radii([0.6]),
         );
         let me = map_point(grid, obs.pose.position());
+        // 0.6 m long, pointing along the heading (north up: +y world is -y on the map).
         let heading = [
-            (obs.pose.yaw.cos() * 8.0) as f32,
-            -(obs.pose.yaw.sin() * 8.0) as f32,
+            (obs.pose.yaw.cos() * 12.0) as f32,
+            -(obs.pose.yaw.sin() * 12.0) as f32,
         ];
         self.log(
             paths::MAP_AGENT,
             &Arrows2D::from_vectors([heading])
                 .with_origins([me])
+                .with_radii([1.5])
                 .with_colors([Color::from_rgb(255, 120, 0)]),
         );
     }
@@ -642,13 +676,17 @@ impl RerunRecorder {
             if mask.len() != (size[0] * size[1]) as usize {
                 continue;
             }
-            let bytes: Vec<u8> = mask.iter().flat_map(|v| v.to_le_bytes()).collect();
+            // One byte per pixel when every id fits (usual for parts, often for instances).
+            let (bytes, datatype) = if mask.iter().all(|&v| v <= u16::from(u8::MAX)) {
+                let bytes: Vec<u8> = mask.iter().map(|&v| v as u8).collect();
+                (bytes, ChannelDatatype::U8)
+            } else {
+                let bytes: Vec<u8> = mask.iter().flat_map(|v| v.to_le_bytes()).collect();
+                (bytes, ChannelDatatype::U16)
+            };
             self.log(
                 path,
-                &SegmentationImage::new(
-                    bytes,
-                    ImageFormat::segmentation(size, ChannelDatatype::U16),
-                ),
+                &SegmentationImage::new(bytes, ImageFormat::segmentation(size, datatype)),
             );
         }
     }
@@ -662,7 +700,7 @@ impl StepObserver for RerunRecorder {
         agent: &Agent,
         truth: &Privileged<'_>,
     ) {
-        if !self.enabled {
+        if !self.enabled || self.options.last_step.is_some_and(|last| trace.step > last) {
             return;
         }
         let t0 = Instant::now();
@@ -766,6 +804,29 @@ pub fn score_color(v: f32) -> [u8; 3] {
     [0, 1, 2].map(|k| (a[k] + (b[k] - a[k]) * f).round() as u8)
 }
 
+/// A frontier's label: its value, and for the chosen one also its path distance (labels of
+/// every frontier with distances overlap into an unreadable pile on a small map).
+pub fn frontier_label(value: Option<f32>, distance_m: f32, chosen: bool) -> String {
+    let v = value.map_or_else(|| "?".to_string(), |v| format!("{v:.2}"));
+    if !chosen {
+        return v;
+    }
+    if distance_m.is_finite() {
+        format!("goal {v}, {distance_m:.1} m")
+    } else {
+        format!("goal {v}, unreachable")
+    }
+}
+
+/// A depth in metres as whole millimetres (0 for invalid, saturating at 65.535 m).
+pub fn depth_mm(d: f32) -> u16 {
+    if d.is_finite() && d > 0.0 {
+        (d * 1000.0).round().min(f32::from(u16::MAX)) as u16
+    } else {
+        0
+    }
+}
+
 /// Map-space position (grid pixels, north up) of a world point.
 pub fn map_point(grid: &GridSpec, p: Point2<f64>) -> [f32; 2] {
     [
@@ -792,14 +853,21 @@ fn grow(b: CellBox, margin: usize, grid: &GridSpec) -> CellBox {
 /// The frame as a PNG (fast compression: the recorder runs every step); `None` if the buffer does
 /// not match the size, which then goes raw.
 fn png_rgb(rgb: &[u8], w: u32, h: u32) -> Option<Vec<u8>> {
+    encode_png(rgb, w, h, image::ExtendedColorType::Rgb8)
+}
+
+/// `data` (rows top to bottom, `w × h` pixels of `color`) as a PNG with fast compression;
+/// `None` if the buffer does not match the size.
+fn encode_png(data: &[u8], w: u32, h: u32, color: image::ExtendedColorType) -> Option<Vec<u8>> {
     use image::ImageEncoder as _;
     use image::codecs::png::{CompressionType, FilterType, PngEncoder};
-    if rgb.len() != (w * h * 3) as usize {
+    let bytes_per_pixel = usize::from(color.bits_per_pixel() / 8);
+    if w == 0 || h == 0 || data.len() != w as usize * h as usize * bytes_per_pixel {
         return None;
     }
-    let mut out = Vec::with_capacity(rgb.len() / 3);
+    let mut out = Vec::with_capacity(data.len() / 8);
     PngEncoder::new_with_quality(&mut out, CompressionType::Fast, FilterType::Adaptive)
-        .write_image(rgb, w, h, image::ExtendedColorType::Rgb8)
+        .write_image(data, w, h, color)
         .ok()?;
     Some(out)
 }

@@ -9,7 +9,9 @@ use rerun::external::re_log_encoding::DecoderApp;
 use rerun::log::{Chunk, LogMsg};
 
 use super::paths;
-use super::recorder::{RecorderOptions, RerunRecorder, Sink, map_point, score_color};
+use super::recorder::{
+    RecorderOptions, RerunRecorder, Sink, depth_mm, frontier_label, map_point, score_color,
+};
 use crate::config::Config;
 use crate::eval::runner::run_episode;
 use crate::mapping::GridSpec;
@@ -434,12 +436,19 @@ fn map_every_thins_only_the_map_layers() {
         false,
         &[paths::PLOT_BEST_FRONTIER],
     );
+    let gt_views: Vec<&str> = blueprint
+        .views
+        .iter()
+        .filter(|v| {
+            included(v)
+                .iter()
+                .any(|(p, _)| p == paths::GT || p.starts_with(&format!("{}/", paths::GT)))
+        })
+        .map(|v| v.name.as_str())
+        .collect();
     assert!(
-        blueprint
-            .views
-            .iter()
-            .all(|v| !v.name.contains("privileged")),
-        "no ground-truth views without ground truth"
+        gt_views.is_empty(),
+        "ground-truth views without ground truth: {gt_views:?}"
     );
     let steps = |p: &str| -> Vec<i64> {
         entities
@@ -502,7 +511,256 @@ fn a_disabled_recorder_does_no_work() {
     let run = run_episode(&config, &set, episode, Some(&mut off)).expect("the episode runs");
     assert!(run.record.steps > 0);
     // on_step returned before logging (and before timing) anything.
-    let stats = off.finish().expect("a disabled stream has nothing to flush");
+    let stats = off
+        .finish()
+        .expect("a disabled stream has nothing to flush");
     assert_eq!(stats.steps, 0);
     assert_eq!(stats.log_time, std::time::Duration::ZERO);
+}
+
+#[test]
+fn frontier_labels_are_short_except_the_goal() {
+    assert_eq!(frontier_label(Some(0.254), 3.0, false), "0.25");
+    assert_eq!(frontier_label(None, 3.0, false), "?");
+    assert_eq!(frontier_label(Some(0.5), 6.84, true), "goal 0.50, 6.8 m");
+    assert_eq!(
+        frontier_label(Some(0.5), f32::INFINITY, true),
+        "goal 0.50, unreachable"
+    );
+}
+
+#[test]
+fn depth_goes_to_whole_millimetres() {
+    assert_eq!(depth_mm(0.5), 500);
+    assert_eq!(depth_mm(1.2344), 1234);
+    assert_eq!(depth_mm(1.2346), 1235);
+    assert_eq!(depth_mm(0.0), 0);
+    assert_eq!(depth_mm(f32::NAN), 0);
+    assert_eq!(depth_mm(-1.0), 0);
+    assert_eq!(depth_mm(100.0), u16::MAX);
+}
+
+#[test]
+fn last_step_cuts_the_recording_but_not_the_episode() {
+    let set = load_split("val-mini").expect("val-mini is committed");
+    let episode = set.episode("1004-0").expect("the demo episode exists");
+    let mut config = Config::default();
+    config.sim.max_steps = 9;
+    let path = temp_rrd("until");
+    let options = RecorderOptions {
+        last_step: Some(4),
+        ground_truth: false,
+        ..RecorderOptions::default()
+    };
+    let mut recorder =
+        RerunRecorder::new(&Sink::File(path.clone()), "until", &config, options).expect("file");
+    let run = run_episode(&config, &set, episode, Some(&mut recorder)).expect("the episode runs");
+    assert_eq!(run.record.steps, 9, "the episode ran to its end");
+    assert_eq!(recorder.finish().expect("no logging error").steps, 5);
+    let entities = read_back(&path);
+    let _ = std::fs::remove_file(&path);
+    let steps = |p: &str| -> Vec<i64> { entities[p].steps.keys().copied().collect() };
+    assert_eq!(steps(paths::RGB), (0..=4).collect::<Vec<_>>());
+    assert_eq!(steps(paths::MAP_OBSTACLE), (0..=4).collect::<Vec<_>>());
+    // The outcome (of the whole episode) sits at the last recorded step.
+    assert_eq!(steps(paths::EPISODE_OUTCOME), vec![4]);
+}
+
+/// An image as the recording holds it at one step: its placement (map space), size and pixels.
+struct MapImage {
+    at: [f32; 2],
+    width: usize,
+    height: usize,
+    channels: usize,
+    pixels: Vec<u8>,
+}
+
+impl MapImage {
+    /// The first channel of the pixel under map-space point `p`, if inside.
+    fn at_map(&self, p: [f32; 2]) -> Option<u8> {
+        let (x, y) = (p[0] - self.at[0], p[1] - self.at[1]);
+        if x < 0.0 || y < 0.0 || x >= self.width as f32 || y >= self.height as f32 {
+            return None;
+        }
+        let i = (y as usize * self.width + x as usize) * self.channels;
+        self.pixels.get(i).copied()
+    }
+
+    /// Mirrored top to bottom: what a map drawn upside down would hold.
+    fn flipped(&self) -> Self {
+        let row = self.width * self.channels;
+        let pixels = self.pixels.chunks(row).rev().flatten().copied().collect();
+        Self { pixels, ..*self }
+    }
+
+    fn save_png(&self, path: &Path) {
+        let (w, h) = (self.width as u32, self.height as u32);
+        let saved = match self.channels {
+            1 => image::GrayImage::from_raw(w, h, self.pixels.clone()).map(|i| i.save(path)),
+            _ => image::RgbaImage::from_raw(w, h, self.pixels.clone()).map(|i| i.save(path)),
+        };
+        saved.expect("size matches").expect("the PNG is written");
+    }
+}
+
+/// What the file holds for `entity` at `step`: images with their translations, points, arrows.
+fn chunks_at(path: &Path, entity: &str, step: i64) -> Vec<Chunk> {
+    messages(path)
+        .into_iter()
+        .filter_map(|msg| match msg {
+            LogMsg::ArrowMsg(store, arrow) if store.kind() == StoreKind::Recording => {
+                Some(Chunk::from_arrow_msg(&arrow).expect("a chunk"))
+            }
+            _ => None,
+        })
+        .filter(|c| c.entity_path().to_string().trim_start_matches('/') == entity)
+        .filter(|c| {
+            c.timelines()
+                .iter()
+                .find(|(n, _)| n.as_str() == paths::STEP_TIMELINE)
+                .is_some_and(|(_, col)| col.times_raw().contains(&step))
+        })
+        .collect()
+}
+
+fn map_image_at(path: &Path, entity: &str, step: i64) -> MapImage {
+    use rerun::components::{ImageBuffer, ImageFormat, Translation3D};
+    let chunks = chunks_at(path, entity, step);
+    let mut at = None;
+    let mut image = None;
+    for c in &chunks {
+        if let Some(t) = c
+            .iter_component::<Translation3D>("Transform3D:translation".into())
+            .flat_map(|b| b.into_iter().cloned().collect::<Vec<_>>())
+            .last()
+        {
+            at = Some([t.x(), t.y()]);
+        }
+        let formats: Vec<ImageFormat> = c
+            .iter_component::<ImageFormat>("Image:format".into())
+            .flat_map(|b| b.into_iter().cloned().collect::<Vec<_>>())
+            .collect();
+        let buffers: Vec<ImageBuffer> = c
+            .iter_component::<ImageBuffer>("Image:buffer".into())
+            .flat_map(|b| b.into_iter().cloned().collect::<Vec<_>>())
+            .collect();
+        if let (Some(f), Some(b)) = (formats.last(), buffers.last()) {
+            let pixels = b.0.0.to_vec();
+            let (width, height) = (f.0.width as usize, f.0.height as usize);
+            let channels = pixels.len() / (width * height);
+            image = Some(MapImage {
+                at: [0.0; 2],
+                width,
+                height,
+                channels,
+                pixels,
+            });
+        }
+    }
+    let mut image = image.unwrap_or_else(|| panic!("no image at {entity} step {step}"));
+    image.at = at.unwrap_or_else(|| panic!("no translation at {entity} step {step}"));
+    image
+}
+
+#[test]
+fn maps_are_north_up_like_the_world() {
+    let set = load_split("val-mini").expect("val-mini is committed");
+    let episode = set.episode("1004-0").expect("the demo episode exists");
+    let mut config = Config::default();
+    config.sim.max_steps = 12;
+    let path = temp_rrd("orientation");
+    let options = RecorderOptions {
+        ground_truth: false,
+        point_stride: 4,
+        ..RecorderOptions::default()
+    };
+    let mut recorder =
+        RerunRecorder::new(&Sink::File(path.clone()), "orientation", &config, options)
+            .expect("file");
+    run_episode(&config, &set, episode, Some(&mut recorder)).expect("the episode runs");
+    let last = recorder.finish().expect("no logging error").steps as i64 - 1;
+
+    use rerun::components::{Position2D, Position3D, Translation3D};
+    let first = |entity: &str, component: &'static str| -> Vec<[f32; 3]> {
+        chunks_at(&path, entity, last)
+            .iter()
+            .flat_map(|c| match component {
+                "Arrows2D:origins" => c
+                    .iter_component::<Position2D>(component.into())
+                    .flat_map(|b| {
+                        b.into_iter()
+                            .map(|p| [p.x(), p.y(), 0.0])
+                            .collect::<Vec<_>>()
+                    })
+                    .collect::<Vec<_>>(),
+                "Points3D:positions" => c
+                    .iter_component::<Position3D>(component.into())
+                    .flat_map(|b| {
+                        b.into_iter()
+                            .map(|p| [p.x(), p.y(), p.z()])
+                            .collect::<Vec<_>>()
+                    })
+                    .collect(),
+                _ => c
+                    .iter_component::<Translation3D>(component.into())
+                    .flat_map(|b| {
+                        b.into_iter()
+                            .map(|p| [p.x(), p.y(), p.z()])
+                            .collect::<Vec<_>>()
+                    })
+                    .collect(),
+            })
+            .collect()
+    };
+    // The agent in both spaces, and the scale between them: that is all the mapping needs.
+    let me_map = first(paths::MAP_AGENT, "Arrows2D:origins")[0];
+    let me_world = first(paths::AGENT, "Transform3D:translation")[0];
+    let res = config.mapping.resolution as f32;
+    let to_map = |p: [f32; 3]| {
+        [
+            me_map[0] + (p[0] - me_world[0]) / res,
+            me_map[1] - (p[1] - me_world[1]) / res,
+        ]
+    };
+    let points = first(paths::POINTS, "Points3D:positions");
+    let explored = map_image_at(&path, paths::MAP_EXPLORED, last);
+    let obstacle = map_image_at(&path, paths::MAP_OBSTACLE, last);
+    if let Ok(dir) = std::env::var("GAMAP_VIZ_DUMP") {
+        let dir = Path::new(&dir);
+        std::fs::create_dir_all(dir).expect("dump folder");
+        explored.save_png(&dir.join("explored.png"));
+        obstacle.save_png(&dir.join("obstacle.png"));
+        map_image_at(&path, paths::MAP_GAMAP_MEAN, last).save_png(&dir.join("gamap_mean.png"));
+    }
+    let _ = std::fs::remove_file(&path);
+
+    // The agent stands on explored ground.
+    assert_eq!(explored.at_map(to_map(me_world)), Some(160));
+    // Points of this frame at obstacle height land on obstacle cells, floor points on explored
+    // cells; an upside-down map would not match.
+    let fraction = |img: &MapImage, pts: &[[f32; 3]], want: u8| {
+        let hits = pts
+            .iter()
+            .filter(|p| img.at_map(to_map(**p)) == Some(want))
+            .count();
+        hits as f64 / pts.len().max(1) as f64
+    };
+    let walls: Vec<[f32; 3]> = points
+        .iter()
+        .copied()
+        .filter(|p| (0.2..0.7).contains(&p[2]))
+        .collect();
+    let floor: Vec<[f32; 3]> = points.iter().copied().filter(|p| p[2] < 0.03).collect();
+    assert!(
+        walls.len() > 50 && floor.len() > 50,
+        "{} {}",
+        walls.len(),
+        floor.len()
+    );
+    let on_walls = fraction(&obstacle, &walls, 255);
+    let on_floor = fraction(&explored, &floor, 160);
+    assert!(on_walls > 0.9, "{on_walls}");
+    assert!(on_floor > 0.9, "{on_floor}");
+    assert!(fraction(&obstacle.flipped(), &walls, 255) < 0.6);
+    assert!(fraction(&explored.flipped(), &floor, 160) < on_floor);
 }
