@@ -12,6 +12,8 @@ use rerun::blueprint::{
     Spatial3DView, Tabs, TextDocumentView, TimePanel, TimeSeriesView, Vertical,
 };
 
+use rerun::Boxes2D;
+
 use crate::viz::paths;
 
 /// What the layout depends on: the scorer's name (for `scoring/<method>/`), the attribute
@@ -24,6 +26,8 @@ pub struct LayoutSpec<'a> {
     pub segments: &'a [String],
     /// Whether `gt/` is recorded (its tab is left out otherwise).
     pub ground_truth: bool,
+    /// Levels of the patch pyramid (`scoring/pyramid/level_<k>`, k < this).
+    pub pyramid_levels: usize,
 }
 
 /// `+ path` (the entity itself).
@@ -63,8 +67,10 @@ fn camera_view(name: &str, image: &str) -> Spatial2DView {
         .with_contents([entity(image)])
 }
 
+/// The 3D world without the depth image: in 3D the viewer would draw it as a second point cloud
+/// in the depth colours, over the points coloured by GA score.
 fn world_view(name: &str, with_truth: bool) -> Spatial3DView {
-    let mut contents = vec![subtree(paths::WORLD)];
+    let mut contents = vec![subtree(paths::WORLD), format!("- {}", paths::DEPTH)];
     if with_truth {
         contents.push(entity(paths::GT_VIEW_POINTS));
     }
@@ -145,14 +151,31 @@ pub fn default_blueprint(spec: &LayoutSpec<'_>) -> Blueprint {
         );
     }
 
+    // Per attribute: its score image under the patch outlines (the patch labels list every
+    // channel, so they are hidden here); per level: the patches with their scores as labels.
     let mut scoring: Vec<ContainerLike> = vec![camera_view("Camera RGB", paths::RGB).into()];
     for segment in spec.segments {
         let image = paths::scoring(spec.method, segment);
+        let mut view = Spatial2DView::new(format!("{}: {segment}", spec.method))
+            .with_origin(paths::SCORING)
+            .with_contents([entity(&image), subtree(paths::SCORING_PYRAMID)]);
+        for k in 0..spec.pyramid_levels {
+            view = view.with_override(
+                paths::pyramid_level(k),
+                &Boxes2D::update_fields().with_show_labels(false),
+            );
+        }
+        scoring.push(view.into());
+    }
+    for k in 0..spec.pyramid_levels {
         scoring.push(
-            Spatial2DView::new(format!("{}: {segment}", spec.method))
-                .with_origin(paths::SCORING)
-                .with_contents([entity(&image), subtree(paths::SCORING_PYRAMID)])
-                .into(),
+            Spatial2DView::new(format!(
+                "Pyramid level {k}: scores of {}",
+                spec.segments.join(", ")
+            ))
+            .with_origin(paths::SCORING)
+            .with_contents([entity(&paths::pyramid_level(k))])
+            .into(),
         );
     }
 

@@ -128,6 +128,7 @@ pub struct RerunRecorder {
     enabled: bool,
     options: RecorderOptions,
     method: String,
+    pyramid_levels: usize,
     segments: Vec<String>,
     trajectory: Vec<[f32; 3]>,
     started: bool,
@@ -188,6 +189,7 @@ impl RerunRecorder {
                 ..options
             },
             method,
+            pyramid_levels: config.perception.levels,
             segments: Vec::new(),
             trajectory: Vec::new(),
             started: false,
@@ -296,6 +298,7 @@ impl RerunRecorder {
             method: &self.method,
             segments: &self.segments,
             ground_truth: self.options.ground_truth,
+            pyramid_levels: self.pyramid_levels,
         });
         let r = blueprint.send(&self.rec, BlueprintActivation::default());
         self.note(r);

@@ -383,6 +383,15 @@ fn check_blueprint(
             "no view shows {p}"
         );
     }
+    // The 3D views leave out the depth image (the viewer would draw it as a second cloud).
+    for view in blueprint.views.iter().filter(|v| v.class == "3D") {
+        let excluded = view
+            .queries
+            .iter()
+            .flat_map(|q| q.lines())
+            .any(|l| l.trim() == format!("- {}", paths::DEPTH));
+        assert!(excluded, "{view:?}");
+    }
     let has_class = |c: &str| blueprint.views.iter().any(|v| v.class == c);
     assert!(has_class("3D") && has_class("TimeSeries") && has_class("TextDocument"));
     // Each map view draws the overlays on top of its layers.
