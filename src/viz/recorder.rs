@@ -130,6 +130,7 @@ pub struct RerunRecorder {
     method: String,
     /// The comparison scorer's name (`scorer = "both"`), logged beside `method`.
     compare_method: Option<String>,
+    pyramid_levels: usize,
     segments: Vec<String>,
     trajectory: Vec<[f32; 3]>,
     started: bool,
@@ -192,6 +193,7 @@ impl RerunRecorder {
             },
             method,
             compare_method,
+            pyramid_levels: config.perception.levels,
             segments: Vec::new(),
             trajectory: Vec::new(),
             started: false,
@@ -301,6 +303,7 @@ impl RerunRecorder {
             compare_method: self.compare_method.as_deref(),
             segments: &self.segments,
             ground_truth: self.options.ground_truth,
+            pyramid_levels: self.pyramid_levels,
         });
         let r = blueprint.send(&self.rec, BlueprintActivation::default());
         self.note(r);
