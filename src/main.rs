@@ -211,6 +211,10 @@ fn finish_recording(recorder: Option<RerunRecorder>, sink: Option<Sink>) -> Resu
         stats.ms_per_step()
     );
     match sink {
+        Sink::File(path) if !path.exists() => println!(
+            "recording is off (the RERUN environment variable disables it): nothing written to {}",
+            path.display()
+        ),
         Sink::File(path) => {
             let mb = std::fs::metadata(&path).map_or(0.0, |m| m.len() as f64 / 1e6);
             println!(

@@ -48,7 +48,7 @@ fn read_recording(path: &Path) -> (BTreeSet<i64>, String) {
         if chunk.entity_path().to_string() == "/episode/outcome" {
             for batch in chunk.iter_slices::<String>("TextDocument:text".into()) {
                 for s in batch {
-                    outcome.push_str(&s.to_string());
+                    outcome.push_str(&s);
                 }
             }
         }

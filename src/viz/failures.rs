@@ -75,12 +75,14 @@ impl FailureRecorder {
             .recorder
             .take()
             .expect("finish runs once, and only it takes the recorder");
+        // A disabled stream (RERUN=off) wrote nothing: there is nothing to keep.
+        let enabled = recorder.is_enabled();
         // Finishing drops the stream, which closes the file sink: the file is complete after it.
         if let Err(e) = recorder.finish() {
             std::fs::remove_file(&self.partial).ok();
             return Err(e);
         }
-        if !keep {
+        if !keep || !enabled {
             std::fs::remove_file(&self.partial).ok();
             return Ok(None);
         }

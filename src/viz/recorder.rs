@@ -161,7 +161,12 @@ impl RerunRecorder {
                     path: path.clone(),
                     source,
                 })?;
-                builder.save(path).map_err(rerun_err)?
+                let rec = builder.save(path).map_err(rerun_err)?;
+                if !rec.is_enabled() {
+                    // Disabled (RERUN=off): leave no empty file that looks like a recording.
+                    std::fs::remove_file(path).ok();
+                }
+                rec
             }
             Sink::Spawn => {
                 if find_on_path("rerun").is_none() {

@@ -640,18 +640,18 @@ fn map_image_at(path: &Path, entity: &str, step: i64) -> MapImage {
     for c in &chunks {
         if let Some(t) = c
             .iter_component::<Translation3D>("Transform3D:translation".into())
-            .flat_map(|b| b.into_iter().cloned().collect::<Vec<_>>())
+            .flat_map(|b| b.iter().cloned().collect::<Vec<_>>())
             .last()
         {
             at = Some([t.x(), t.y()]);
         }
         let formats: Vec<ImageFormat> = c
             .iter_component::<ImageFormat>("Image:format".into())
-            .flat_map(|b| b.into_iter().cloned().collect::<Vec<_>>())
+            .flat_map(|b| b.iter().cloned().collect::<Vec<_>>())
             .collect();
         let buffers: Vec<ImageBuffer> = c
             .iter_component::<ImageBuffer>("Image:buffer".into())
-            .flat_map(|b| b.into_iter().cloned().collect::<Vec<_>>())
+            .flat_map(|b| b.iter().cloned().collect::<Vec<_>>())
             .collect();
         if let (Some(f), Some(b)) = (formats.last(), buffers.last()) {
             let pixels = b.0.0.to_vec();
@@ -696,27 +696,15 @@ fn maps_are_north_up_like_the_world() {
             .flat_map(|c| match component {
                 "Arrows2D:origins" => c
                     .iter_component::<Position2D>(component.into())
-                    .flat_map(|b| {
-                        b.into_iter()
-                            .map(|p| [p.x(), p.y(), 0.0])
-                            .collect::<Vec<_>>()
-                    })
+                    .flat_map(|b| b.iter().map(|p| [p.x(), p.y(), 0.0]).collect::<Vec<_>>())
                     .collect::<Vec<_>>(),
                 "Points3D:positions" => c
                     .iter_component::<Position3D>(component.into())
-                    .flat_map(|b| {
-                        b.into_iter()
-                            .map(|p| [p.x(), p.y(), p.z()])
-                            .collect::<Vec<_>>()
-                    })
+                    .flat_map(|b| b.iter().map(|p| [p.x(), p.y(), p.z()]).collect::<Vec<_>>())
                     .collect(),
                 _ => c
                     .iter_component::<Translation3D>(component.into())
-                    .flat_map(|b| {
-                        b.into_iter()
-                            .map(|p| [p.x(), p.y(), p.z()])
-                            .collect::<Vec<_>>()
-                    })
+                    .flat_map(|b| b.iter().map(|p| [p.x(), p.y(), p.z()]).collect::<Vec<_>>())
                     .collect(),
             })
             .collect()
