@@ -88,12 +88,14 @@ fn main() -> anyhow::Result<()> {
     let mut solver = FmmSolver::new();
     // `FMM_BENCH_ONCE=1`: one solve per grid and nothing else, for instruction counts under
     // `valgrind --tool=callgrind` (repeatable where wall times on a shared machine are not).
-    // A value other than `1` names the one case to solve.
+    // A value other than `1` names the one case to solve. Each measured solve follows an
+    // unmeasured warm-up solve of the same case (the per-step steady state: buffers sized) and
+    // runs in `measured_solve`, so `--collect-atstart=no --toggle-collect='*measured_solve*'`
+    // counts only it.
     if let Ok(only) = std::env::var("FMM_BENCH_ONCE") {
         for case in cases.iter().filter(|c| only == "1" || c.name == only) {
             let t = case.traversible();
-            let s = Instant::now();
-            let f = solver.solve(
+            let warm = solver.solve(
                 &t,
                 case.rows,
                 case.cols,
@@ -101,6 +103,9 @@ fn main() -> anyhow::Result<()> {
                 case.cell_size,
                 &FmmOptions::default(),
             )?;
+            std::hint::black_box(warm);
+            let s = Instant::now();
+            let f = measured_solve(&mut solver, case, &t)?;
             let ms = s.elapsed().as_secs_f64() * 1e3;
             println!(
                 "{:<24} accepted {:>7}  {ms:.3} ms ({:.1} ns per accepted cell)",
@@ -239,6 +244,23 @@ fn main() -> anyhow::Result<()> {
         );
     }
     Ok(())
+}
+
+/// One full solve of `case`, out of line so callgrind can count just it.
+#[inline(never)]
+fn measured_solve(
+    solver: &mut FmmSolver,
+    case: &FmmCase,
+    t: &[bool],
+) -> anyhow::Result<gamap::planning::DistanceField> {
+    Ok(solver.solve(
+        t,
+        case.rows,
+        case.cols,
+        &case.goals,
+        case.cell_size,
+        &FmmOptions::default(),
+    )?)
 }
 
 /// Median time (ms) of our full solve on each case.
