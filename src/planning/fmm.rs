@@ -34,9 +34,6 @@
 //! previous bucket queue with two arrays; what remains is mostly the unpredictable branches
 //! (stale pops, improvement tests, bucket changes) and, on 480×480 grids, cache misses.
 
-use std::cmp::Reverse;
-use std::collections::BinaryHeap;
-
 /// Default extra distance (metres) accepted past the `stop_at` cell's own value before the
 /// front stops, so the ring of candidate waypoints (≈ 0.25 m) and the cells the path follows
 /// downhill all have final values. 0.5 m = 10 cells covers the ring with room for the
@@ -265,42 +262,46 @@ impl Default for FmmOptions {
     }
 }
 
-/// Buckets per cell size in [`BucketQueue`]: narrow enough that a bucket holds about one
-/// front cell, so its heap is trivial; the occupancy bitmap skips the empty ones.
-const BUCKETS_PER_CELL: f32 = 256.0;
-/// Ring length of [`BucketQueue`] (a power of two, a multiple of 64): a push is at most one
-/// cell size (plus rounding) above the last pop, i.e. at most `BUCKETS_PER_CELL + 1` buckets
-/// ahead, well inside the ring.
-const RING: usize = 512;
+/// Buckets per cell size in [`UntidyQueue`]. The queue is untidy (cells of one bucket pop in
+/// no particular value order), so this trades accuracy against work: a cell can be accepted
+/// before a neighbour up to one bucket width below it, which perturbs values by a fraction of
+/// a bucket width; narrower buckets mean more bucket changes and more re-pushes.
+const BUCKETS_PER_CELL: f32 = 32.0;
+/// Ring length of [`UntidyQueue`] (64, so one `u64` is its occupancy bitmap): a push is at
+/// most one cell size (plus rounding) above the value just accepted, i.e. at most
+/// `BUCKETS_PER_CELL + 1` buckets ahead of the current one.
+const RING: usize = 64;
+/// Largest bucket number (values are clamped to it; `+∞` maps here): far beyond any reachable
+/// distance (2^31 / 8 buckets ≈ 268 million cells), and exactly representable in `f32`.
+const MAX_BUCKET: f32 = 2_147_483_520.0;
 
-/// Dial-style bucket queue for the FMM front that pops keys in exactly the order of a binary
-/// heap. Keys are `(f32 bits << 32) | cell`; the bucket of a key is `⌊value / width⌋`, which is
-/// monotone in the key, and the current bucket is kept sorted, so pops come out by value, then
-/// cell index — the reference solver's order, which keeps fields bit-identical.
+/// Untidy bucket queue for the FMM front (Yatziv, Bartesaghi & Sapiro 2006, "O(N)
+/// implementation of the fast marching algorithm"): bucket `⌊value / width⌋` holds cell
+/// indices only, the value being the cell's current tentative value in the solver's state;
+/// a bucket pops last-in first-out. A cell improved within its bucket is not pushed again; one
+/// improved into a lower bucket is, and its older entry pops later as stale (the solver skips
+/// cells already accepted).
 ///
-/// Pushes are mathematically never below the last pop; one that float rounding puts there
-/// still pops in exact key order (its bucket is at most the current one, so it is inserted in
-/// order into the current bucket, below every other bucket) and [`BucketQueue::underflowed`]
-/// records that the pops were not monotone. A push beyond the ring (impossible for the FMM's
-/// bounded steps, handled anyway) waits in an overflow heap.
+/// Pushes are mathematically never below the current bucket; one that float rounding puts
+/// there goes into the current bucket and [`UntidyQueue::underflowed`] records it. A push
+/// beyond the ring (impossible for the FMM's bounded steps, handled anyway) waits in
+/// `overflow`.
 #[derive(Debug, Default)]
-struct BucketQueue {
+struct UntidyQueue {
     inv_width: f32,
     /// Absolute number of the bucket `current` holds.
-    cur: u64,
-    /// Keys of buckets up to `cur`, unordered (a bucket holds a few keys; finding the
-    /// smallest by a scan of selects beats sorting, whose comparisons mispredict).
-    current: Vec<u64>,
-    ring: Vec<Vec<u64>>,
-    /// Bit `s` set when ring slot `s` is non-empty.
-    occupied: [u64; RING / 64],
-    in_ring: usize,
-    overflow: BinaryHeap<Reverse<u64>>,
-    last_pop: u64,
+    cur: u32,
+    /// The bucket being drained.
+    current: Vec<u32>,
+    ring: Vec<Vec<u32>>,
+    /// Bit `s` set when ring slot `s` may be non-empty.
+    occupied: u64,
+    /// `(bucket, cell)` pushes beyond the ring.
+    overflow: Vec<(u32, u32)>,
     underflowed: bool,
 }
 
-impl BucketQueue {
+impl UntidyQueue {
     fn reset(&mut self, cell_size: f32) {
         self.inv_width = BUCKETS_PER_CELL / cell_size;
         self.cur = 0;
@@ -309,115 +310,94 @@ impl BucketQueue {
         for b in &mut self.ring {
             b.clear();
         }
-        self.occupied = [0; RING / 64];
-        self.in_ring = 0;
+        self.occupied = 0;
         self.overflow.clear();
-        self.last_pop = 0;
         self.underflowed = false;
     }
 
-    /// The bucket of a key whose value is `v` (non-negative, finite).
+    /// The bucket of value `v` (non-negative; `+∞` and huge values clamp to `MAX_BUCKET`).
     #[inline(always)]
-    fn bucket_of(&self, v: f32) -> u64 {
-        // Clamped so the conversion is in range (no saturation code); buckets that far out
-        // never occur (2^31 buckets = 33.5 million cells of distance).
-        let x = fmin(v * self.inv_width, 2_147_483_520.0);
-        // SAFETY: x is finite (v is, and the clamp bounds it), non-negative and below 2^31.
-        unsafe { x.to_int_unchecked::<u32>() as u64 }
+    fn bucket_of(&self, v: f32) -> u32 {
+        let x = fmin(v * self.inv_width, MAX_BUCKET);
+        // SAFETY: x is non-negative, not NaN (v is neither) and at most MAX_BUCKET < 2^31.
+        unsafe { x.to_int_unchecked::<u32>() }
     }
 
+    /// Pushes `cell` into bucket `b`.
     #[inline(always)]
-    fn key_bucket(&self, key: u64) -> u64 {
-        self.bucket_of(f32::from_bits((key >> 32) as u32))
-    }
-
-    /// Pushes `key`, whose value is `v`.
-    #[inline(always)]
-    fn push(&mut self, key: u64, v: f32) {
-        let b = self.bucket_of(v);
-        if b > self.cur && b - self.cur < RING as u64 {
-            let slot = (b % RING as u64) as usize;
+    fn push(&mut self, cell: u32, b: u32) {
+        let ahead = b.wrapping_sub(self.cur).wrapping_sub(1);
+        if ahead < (RING - 1) as u32 {
+            let slot = b as usize % RING;
             // SAFETY: slot < RING == ring.len() (set by reset).
-            unsafe { self.ring.get_unchecked_mut(slot) }.push(key);
-            self.occupied[slot / 64] |= 1 << (slot % 64);
-            self.in_ring += 1;
+            unsafe { self.ring.get_unchecked_mut(slot) }.push(cell);
+            self.occupied |= 1 << slot;
         } else {
-            self.push_slow(key, b);
+            self.push_slow(cell, b);
         }
     }
 
-    /// A push into the current bucket (kept sorted) or beyond the ring.
+    /// A push into the current bucket (or below it: rounding) or beyond the ring.
     #[cold]
     #[inline(never)]
-    fn push_slow(&mut self, key: u64, b: u64) {
-        self.underflowed |= key < self.last_pop;
+    fn push_slow(&mut self, cell: u32, b: u32) {
         if b <= self.cur {
-            self.current.push(key);
+            self.underflowed |= b < self.cur;
+            self.current.push(cell);
         } else {
-            self.overflow.push(Reverse(key));
+            self.overflow.push((b, cell));
         }
     }
 
-    /// Distance (1..RING) from the current bucket to the next occupied ring slot; needs
-    /// `in_ring > 0`.
-    #[inline]
-    fn next_occupied(&self) -> u64 {
-        let from = (self.cur % RING as u64) as usize;
-        let start = (from + 1) % RING;
-        let mut w = start / 64;
-        let mut bits = self.occupied[w] & (!0u64 << (start % 64));
-        loop {
-            if bits != 0 {
-                let slot = w * 64 + bits.trailing_zeros() as usize;
-                return ((slot + RING - from) % RING) as u64;
-            }
-            w = (w + 1) % (RING / 64);
-            bits = self.occupied[w];
-        }
-    }
-
+    /// The next cell (possibly stale), moving on to the next non-empty bucket as needed.
     #[inline(always)]
-    fn pop(&mut self) -> Option<u64> {
-        if self.current.is_empty() {
-            self.refill();
+    fn pop(&mut self) -> Option<u32> {
+        loop {
+            if let Some(c) = self.current.pop() {
+                return Some(c);
+            }
+            if !self.refill() {
+                return None;
+            }
         }
-        let c = &self.current[..];
-        let first = *c.first()?;
-        let (mut best, mut at) = (first, 0);
-        for (j, &k) in c.iter().enumerate().skip(1) {
-            let less = k < best;
-            best = if less { k } else { best };
-            at = if less { j } else { at };
-        }
-        self.current.swap_remove(at);
-        self.last_pop = best;
-        Some(best)
     }
 
-    /// Moves to the next non-empty bucket (leaves `current` empty when the queue is).
+    /// Moves to the next bucket that may be non-empty; false when the queue is empty.
     #[inline(never)]
-    fn refill(&mut self) {
-        if self.in_ring == 0 {
-            // Only overflow keys remain (or nothing): jump to the first of them.
-            let Some(&Reverse(k)) = self.overflow.peek() else {
-                return;
+    fn refill(&mut self) -> bool {
+        if self.occupied == 0 {
+            // Only overflow cells remain (or nothing): jump to the first of them.
+            let Some(b) = self.overflow.iter().map(|&(b, _)| b).min() else {
+                return false;
             };
-            self.cur = self.key_bucket(k);
+            self.cur = b;
         } else {
-            self.cur += self.next_occupied();
-            let slot = (self.cur % RING as u64) as usize;
-            self.occupied[slot / 64] &= !(1 << (slot % 64));
+            // Slot (cur + 1) % RING rotated to bit 0: the distance to the next occupied slot.
+            let rot = self.occupied.rotate_right((self.cur.wrapping_add(1) % RING as u32) as u32);
+            self.cur += rot.trailing_zeros() + 1;
+            let slot = self.cur as usize % RING;
+            self.occupied &= !(1 << slot);
             // `current` is empty: swap buffers so both keep their capacity.
             std::mem::swap(&mut self.current, &mut self.ring[slot]);
-            self.in_ring -= self.current.len();
         }
-        while let Some(&Reverse(k)) = self.overflow.peek() {
-            if self.key_bucket(k) > self.cur {
-                break;
+        if !self.overflow.is_empty() {
+            self.drain_overflow();
+        }
+        true
+    }
+
+    /// Moves overflow cells that now fall in the current bucket or the ring to them.
+    #[cold]
+    fn drain_overflow(&mut self) {
+        let pending = std::mem::take(&mut self.overflow);
+        for &(b, cell) in &pending {
+            if b == self.cur {
+                self.current.push(cell);
+            } else {
+                self.push(cell, b);
             }
-            self.overflow.pop();
-            self.current.push(k);
         }
+        // Pushes still beyond the ring went back into `self.overflow`.
     }
 }
 
@@ -436,7 +416,7 @@ pub struct FmmSolver {
     /// neighbour value" is `≥ 0` (negative reads as `+∞`), and "does `t` improve cell `n`"
     /// is the one comparison `state[n] < −t`, false on accepted and blocked cells.
     state: Vec<f32>,
-    heap: BucketQueue,
+    heap: UntidyQueue,
 }
 
 impl FmmSolver {
@@ -530,25 +510,39 @@ impl FmmSolver {
         {
             threshold = margin;
         }
+        let mut threshold_bucket = if threshold.is_finite() {
+            self.heap.bucket_of(threshold)
+        } else {
+            u32::MAX
+        };
 
         let mut stopped_early = false;
         for &i in &sources {
             self.relax_neighbours(i, 0.0, pw, h);
         }
-        while let Some(key) = self.heap.pop() {
-            let i = (key & 0xffff_ffff) as usize;
-            if self.state[i] >= 0.0 {
-                continue; // stale entry: a smaller value was accepted earlier
+        // Cells of the threshold's bucket above the threshold are left trial (reported as
+        // infinity): accepting them could only give their neighbours values above the
+        // threshold too, and leaving them keeps an early-stopped solve identical to a longer
+        // one cut at its threshold (`DistanceField::truncated`).
+        while let Some(c) = self.heap.pop() {
+            let i = c as usize;
+            let s = self.state[i];
+            if s >= 0.0 {
+                continue; // stale entry: accepted from a lower bucket already
             }
-            let v = f32::from_bits((key >> 32) as u32);
+            let v = -s;
             if v > threshold {
+                if self.heap.cur > threshold_bucket {
+                    break;
+                }
                 stopped_early = true;
-                break;
+                continue;
             }
             self.state[i] = v;
             accepted += 1;
             if Some(i) == stop {
                 threshold = v + margin;
+                threshold_bucket = self.heap.bucket_of(threshold);
             }
             self.relax_neighbours(i, v, pw, h);
         }
@@ -574,36 +568,45 @@ impl FmmSolver {
         })
     }
 
-    /// Recomputes the tentative value of each 4-neighbour of `i` (just accepted at `v`);
-    /// accepted and blocked neighbours hold `-∞` and so are never updated.
+    /// Recomputes the tentative value of each 4-neighbour of `i` (just accepted at `v`),
+    /// stores the improvements and pushes the neighbours whose bucket changed; accepted and
+    /// blocked neighbours hold values `≥ 0` and so are never updated.
     ///
     /// The four neighbours need only eight loads besides `v`: each one's far cell along the
     /// axis towards `i`, and the four diagonal cells of `i`, each shared by two neighbours
     /// (e.g. the up-left cell is the left neighbour's upper and the upper neighbour's left
-    /// cell). `fmin(v, far)` equals the reference's `fmin(known[n − 1], known[n + 1])` bit for
-    /// bit, as `known[i]` is `v`. The four solves run side by side (one vector sqrt).
+    /// cell). The four solves run side by side (one vector sqrt).
     #[inline(always)]
     fn relax_neighbours(&mut self, i: usize, v: f32, pw: usize, h: f32) {
-        let len = self.state.len();
-        // `i` is a window cell, at least PAD cells from the buffer edge, so every cell within
-        // two rows / columns of it lies inside the buffer.
-        assert!(i >= 2 * pw + 2 && i + 2 * pw + 2 < len);
-        let state = &mut self.state[..];
-        // SAFETY: by the assertion above, every index below lies in [0, len).
-        let k = |j: usize| unsafe { *state.get_unchecked(j) };
+        // `i` is a window cell (a goal inside the window, or a popped cell: only cells whose
+        // state is negative are ever pushed, and only traversible window cells start
+        // negative), so it lies at least PAD = 2 cells from the buffer edge and every cell
+        // within two rows / columns of it lies inside the buffer.
+        debug_assert!(i >= 2 * pw + 2 && i + 2 * pw + 2 < self.state.len());
+        let p = self.state.as_mut_ptr();
+        // SAFETY: every index below is within two rows / columns of `i` (see above).
+        let k = |j: usize| unsafe { *p.add(j) };
         let (ul, ur, dl, dr) = (k(i - pw - 1), k(i - pw + 1), k(i + pw - 1), k(i + pw + 1));
         let along = [k(i - 2), k(i + 2), k(i - 2 * pw), k(i + 2 * pw)];
-        let t = upwind4(v, along, [ul, ur, ul, dl], [dl, dr, ur, dr], h);
         let nbrs = [i - 1, i + 1, i - pw, i + pw];
+        let old = nbrs.map(k);
+        let (new, buckets, mut push) = relax4(
+            v,
+            along,
+            ([ul, ur, ul, dl], [dl, dr, ur, dr]),
+            old,
+            h,
+            self.heap.inv_width,
+        );
         for j in 0..4 {
-            let n = nbrs[j];
-            // SAFETY: n is a 4-neighbour of i, inside the buffer by the assertion above.
-            let cur = unsafe { state.get_unchecked_mut(n) };
-            if *cur < -t[j] {
-                *cur = -t[j];
-                self.heap
-                    .push(((t[j].to_bits() as u64) << 32) | n as u64, t[j]);
-            }
+            // SAFETY: a 4-neighbour of `i` (see above). Unchanged cells get their old state
+            // back, which is cheaper than a branch per neighbour.
+            unsafe { *p.add(nbrs[j]) = new[j] };
+        }
+        while push != 0 {
+            let j = push.trailing_zeros() as usize;
+            push &= push - 1;
+            self.heap.push(nbrs[j] as u32, buckets[j]);
         }
     }
 }
@@ -643,31 +646,123 @@ fn upwind(a: f32, b: f32, h: f32) -> f32 {
 /// states ([`final_value`] is applied here) of each neighbour's far cell along the axis
 /// towards it and of its two cells across that axis:
 /// `upwind(fmin(v, along), fmin(across0, across1), h)` lane by lane, bit for bit.
-///
-/// On x86-64 this is SSE2 (always present there): the compiler's own vectorisation turns the
-/// one-sided/two-sided select back into per-lane branches, about one misprediction per
-/// accepted cell.
+#[cfg(any(test, not(target_arch = "x86_64")))]
 #[inline(always)]
 fn upwind4(v: f32, along: [f32; 4], across0: [f32; 4], across1: [f32; 4], h: f32) -> [f32; 4] {
     #[cfg(target_arch = "x86_64")]
     {
         use std::arch::x86_64::*;
-        // SAFETY: SSE2 is part of the x86-64 baseline; the loads and stores are of local
-        // arrays of four f32 (unaligned intrinsics).
+        let mut out = [0f32; 4];
+        // SAFETY: SSE2 is part of the x86-64 baseline; the store is to a local [f32; 4].
+        unsafe { _mm_storeu_ps(out.as_mut_ptr(), sse::upwind4(v, along, across0, across1, h)) };
+        out
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        let f = final_value;
+        std::array::from_fn(|j| upwind(fmin(v, f(along[j])), fmin(f(across0[j]), f(across1[j])), h))
+    }
+}
+
+/// The per-neighbour outcome of relaxing one accepted cell: each neighbour's new state, its
+/// new bucket and which neighbours to push, given their old states `old`.
+///
+/// A neighbour improves when `old < −t` (true only for trial and unreached cells); it is
+/// pushed when it improved into a different bucket than its old value's (an unreached cell's
+/// `+∞` maps to the largest bucket, so it is always pushed).
+#[inline(always)]
+fn relax4(
+    v: f32,
+    along: [f32; 4],
+    across: ([f32; 4], [f32; 4]),
+    old: [f32; 4],
+    h: f32,
+    inv_width: f32,
+) -> ([f32; 4], [u32; 4], u32) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::*;
+        // SAFETY: SSE2 is part of the x86-64 baseline; loads and stores are of local arrays of
+        // four 32-bit values (unaligned intrinsics).
         unsafe {
-            let zero = _mm_setzero_ps();
+            let t = sse::upwind4(v, along, across.0, across.1, h);
+            let old = _mm_loadu_ps(old.as_ptr());
+            let neg_t = _mm_xor_ps(t, _mm_set1_ps(-0.0));
+            let improved = _mm_cmplt_ps(old, neg_t);
+            let state = _mm_or_ps(_mm_and_ps(improved, neg_t), _mm_andnot_ps(improved, old));
+            let inv = _mm_set1_ps(inv_width);
+            let max = _mm_set1_ps(MAX_BUCKET);
+            // Buckets as in `UntidyQueue::bucket_of` (truncation of a non-negative value);
+            // lanes that did not improve may hold garbage, and are masked.
+            let b_new = _mm_cvttps_epi32(_mm_min_ps(_mm_mul_ps(t, inv), max));
+            let old_val = _mm_xor_ps(old, _mm_set1_ps(-0.0));
+            let b_old = _mm_cvttps_epi32(_mm_min_ps(_mm_mul_ps(old_val, inv), max));
+            let moved = _mm_castsi128_ps(_mm_cmpeq_epi32(b_new, b_old));
+            let push = _mm_andnot_ps(moved, improved);
+            let mut s = [0f32; 4];
+            _mm_storeu_ps(s.as_mut_ptr(), state);
+            let mut b = [0u32; 4];
+            _mm_storeu_si128(b.as_mut_ptr().cast(), b_new);
+            (s, b, _mm_movemask_ps(push) as u32)
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        let t = upwind4(v, along, across.0, across.1, h);
+        let bucket = |x: f32| {
+            let x = fmin(x * inv_width, MAX_BUCKET);
+            // SAFETY: x is non-negative (t is), not NaN and at most MAX_BUCKET < 2^31.
+            unsafe { x.to_int_unchecked::<u32>() }
+        };
+        let (mut s, mut b, mut mask) = (old, [0u32; 4], 0);
+        for j in 0..4 {
+            if old[j] < -t[j] {
+                s[j] = -t[j];
+                b[j] = bucket(t[j]);
+                mask |= ((b[j] != bucket(-old[j])) as u32) << j;
+            }
+        }
+        (s, b, mask)
+    }
+}
+
+/// SSE2 kernels (always present on x86-64): the compiler's own vectorisation turns the
+/// one-sided/two-sided select back into per-lane branches, about one misprediction per
+/// accepted cell.
+#[cfg(target_arch = "x86_64")]
+mod sse {
+    use std::arch::x86_64::*;
+
+    /// `final_value` as a NaN: states that are not final (negative) get all bits set, which
+    /// `minps` then never returns when it is the first operand (it returns the second operand
+    /// when either is NaN).
+    #[inline(always)]
+    unsafe fn nan_if_open(x: __m128) -> __m128 {
+        // SAFETY: register-only SSE2 operations.
+        unsafe { _mm_or_ps(x, _mm_castsi128_ps(_mm_srai_epi32(_mm_castps_si128(x), 31))) }
+    }
+
+    /// [`super::upwind4`] as a vector.
+    ///
+    /// # Safety
+    /// None beyond SSE2, which x86-64 always has.
+    #[inline(always)]
+    pub(super) unsafe fn upwind4(
+        v: f32,
+        along: [f32; 4],
+        across0: [f32; 4],
+        across1: [f32; 4],
+        h: f32,
+    ) -> __m128 {
+        // SAFETY (whole body): loads of local [f32; 4] arrays (unaligned intrinsics).
+        unsafe {
             let inf = _mm_set1_ps(f32::INFINITY);
-            // final_value: negative (not final) reads as +∞.
-            let fin = |x: __m128| {
-                let open = _mm_cmplt_ps(x, zero);
-                _mm_or_ps(_mm_and_ps(open, inf), _mm_andnot_ps(open, x))
-            };
-            let along = fin(_mm_loadu_ps(along.as_ptr()));
-            let a = _mm_min_ps(_mm_set1_ps(v), along);
-            let b = _mm_min_ps(
-                fin(_mm_loadu_ps(across0.as_ptr())),
-                fin(_mm_loadu_ps(across1.as_ptr())),
-            );
+            // a = min(v, final(along)): a NaN first operand yields v.
+            let a = _mm_min_ps(nan_if_open(_mm_loadu_ps(along.as_ptr())), _mm_set1_ps(v));
+            // b = min(final(x0), final(x1)): min(NaN-or-x1, ∞) is final(x1); then a NaN x0
+            // yields it.
+            let x1 = _mm_min_ps(nan_if_open(_mm_loadu_ps(across1.as_ptr())), inf);
+            let b = _mm_min_ps(nan_if_open(_mm_loadu_ps(across0.as_ptr())), x1);
             // Operands ordered as in `fmin` (`if x < y { x } else { y }` is `minps(x, y)` for
             // non-NaN values; equal values have equal bits as no value is −0).
             let lo = _mm_min_ps(a, b);
@@ -678,19 +773,11 @@ fn upwind4(v: f32, along: [f32; 4], across0: [f32; 4], across1: [f32; 4], h: f32
             let root = _mm_sqrt_ps(_mm_sub_ps(two_h2, _mm_mul_ps(diff, diff)));
             let quad = _mm_mul_ps(_mm_set1_ps(0.5), _mm_add_ps(_mm_add_ps(lo, hi), root));
             let one_sided = _mm_cmpge_ps(diff, hv);
-            let r = _mm_or_ps(
+            _mm_or_ps(
                 _mm_and_ps(one_sided, _mm_add_ps(lo, hv)),
                 _mm_andnot_ps(one_sided, quad),
-            );
-            let mut out = [0f32; 4];
-            _mm_storeu_ps(out.as_mut_ptr(), r);
-            out
+            )
         }
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        let f = final_value;
-        std::array::from_fn(|j| upwind(fmin(v, f(along[j])), fmin(f(across0[j]), f(across1[j])), h))
     }
 }
 
@@ -842,8 +929,9 @@ mod tests {
                 None,
             )
             .expect("valid fixture");
-            // Same scheme as skfmm order=1: the issue's bound is one cell; measured ≤ 1.3e-4 m
-            // (f32 rounding over 700 cells of corridor).
+            // Same scheme as skfmm order=1: the issue's bound is one cell; measured ≤ 2.4e-4 m
+            // (the untidy queue's ordering slack plus f32 rounding over 700 cells of corridor;
+            // the exact-order solver was 1.3e-4 m).
             let (first, _) = compare(case, &f, &case.reference_order1, 0.0);
             assert!(
                 first as f64 <= case.cell_size,
@@ -997,7 +1085,16 @@ mod tests {
         assert_eq!(Window::bounding(std::iter::empty(), 2, 7, 10), None);
     }
 
-    /// Our solve and the reference binary-heap solve, compared bit for bit.
+    /// Relative tolerance against the reference (exact-order) solver. The untidy queue may
+    /// accept a cell before a neighbour less than one bucket width (h / 32) below it, which
+    /// shifts values by a small fraction of that width per step; measured on the fixtures at
+    /// most 3.1e-5 of the distance (2.4e-4 m at 7.8 m in the maze), 3e-6 on the random grids.
+    const REFERENCE_REL_TOL: f32 = 1e-4;
+
+    /// Our solve and the reference binary-heap solve: the same reachable cells and accepted
+    /// count, values within [`REFERENCE_REL_TOL`]. With early termination the two thresholds
+    /// differ by the same tolerance, so there cells may be final in only one of the two
+    /// fields, but only within the tolerance of our threshold.
     fn assert_matches_reference(
         solver: &mut FmmSolver,
         t: &[bool],
@@ -1010,14 +1107,22 @@ mod tests {
         let (values, accepted) = crate::planning::fmm_reference::ReferenceSolver::default()
             .solve(t, rows, cols, goals, H, opts)
             .expect("valid");
-        assert_eq!(f.accepted(), accepted);
+        let tol = |x: f32| REFERENCE_REL_TOL * x + 1e-6;
+        let cut = f.complete_up_to();
+        if cut.is_infinite() {
+            assert_eq!(f.accepted(), accepted);
+        }
         assert_eq!(f.values().len(), values.len());
-        for (k, (a, b)) in f.values().iter().zip(&values).enumerate() {
-            assert_eq!(
-                a.to_bits(),
-                b.to_bits(),
-                "cell {k} of the window: {a} vs {b}"
-            );
+        for (k, (&a, &b)) in f.values().iter().zip(&values).enumerate() {
+            if a.is_finite() && b.is_finite() {
+                assert!((a - b).abs() <= tol(b), "cell {k} of the window: {a} vs {b}");
+            } else if a.is_finite() != b.is_finite() {
+                let v = if a.is_finite() { a } else { b };
+                assert!(
+                    (v - cut).abs() <= tol(cut),
+                    "cell {k} of the window: {a} vs {b}, threshold {cut}"
+                );
+            }
         }
         f
     }
@@ -1054,34 +1159,39 @@ mod tests {
     }
 
     #[test]
-    fn bucket_queue_pops_in_key_order_with_underflow_and_overflow() {
-        let mut q = BucketQueue::default();
+    fn untidy_queue_pops_every_push_once_by_bucket_with_underflow_and_overflow() {
+        let mut q = UntidyQueue::default();
         q.reset(0.05);
         let mut rng = crate::rng::SimRng::new(3);
-        let mut reference = BinaryHeap::new();
-        let mut last = 0.0f32;
-        let key = |v: f32, cell: u64| ((v.to_bits() as u64) << 32) | cell;
-        for round in 0..4000u64 {
-            // Mostly within one cell above the last pop; sometimes below it (the rounding
-            // case) or far beyond the ring.
-            let v = match round % 101 {
-                0 => (last - 0.01).max(0.0),
-                50 => last + 0.5 + rng.below(100) as f32 * 0.01,
-                _ => last + rng.below(1000) as f32 * 0.05e-3,
+        // Independent model: the multiset of (bucket, cell) pushed and not yet popped.
+        let mut pending: Vec<(u32, u32)> = Vec::new();
+        let mut popped_bucket = 0u32;
+        for round in 0..4000u32 {
+            // Mostly within one cell above the current bucket; sometimes below it (the
+            // rounding case) or far beyond the ring.
+            let b = match round % 101 {
+                0 => q.cur.saturating_sub(1),
+                50 => q.cur + 100 + rng.below(100) as u32,
+                _ => q.cur + rng.below(9) as u32,
             };
-            let k = key(v, rng.below(1 << 20) as u64);
-            q.push(k, v);
-            reference.push(Reverse(k));
+            q.push(round, b);
+            pending.push((b.max(q.cur), round));
             if rng.chance(0.45) {
-                let got = q.pop();
-                assert_eq!(got, reference.pop().map(|Reverse(k)| k));
-                last = f32::from_bits((got.expect("non-empty") >> 32) as u32);
+                let cell = q.pop().expect("non-empty");
+                let at = pending.iter().position(|&(_, c)| c == cell).expect("pushed");
+                let (bucket, _) = pending.swap_remove(at);
+                // Pops come out bucket by bucket: nothing pending lies below the current one.
+                assert_eq!(bucket, q.cur, "cell {cell}");
+                assert!(q.cur >= popped_bucket);
+                popped_bucket = q.cur;
+                assert!(pending.iter().all(|&(b, _)| b >= q.cur));
             }
         }
-        while let Some(Reverse(k)) = reference.pop() {
-            assert_eq!(q.pop(), Some(k));
+        while let Some(cell) = q.pop() {
+            let at = pending.iter().position(|&(_, c)| c == cell).expect("pushed");
+            assert_eq!(pending.swap_remove(at).0, q.cur);
         }
-        assert_eq!(q.pop(), None);
+        assert!(pending.is_empty());
         assert!(q.underflowed);
     }
 
@@ -1153,7 +1263,7 @@ mod tests {
     }
 
     #[test]
-    fn fixtures_match_the_reference_solver_exactly() {
+    fn fixtures_match_the_reference_solver() {
         let cases = FmmCase::load_all(&FmmCase::fixture_dir()).expect("fixtures load");
         let mut solver = FmmSolver::new();
         for case in &cases {
