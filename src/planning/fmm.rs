@@ -584,25 +584,26 @@ impl FmmSolver {
         // within two rows / columns of it lies inside the buffer.
         debug_assert!(i >= 2 * pw + 2 && i + 2 * pw + 2 < self.state.len());
         let p = self.state.as_mut_ptr();
-        // SAFETY: every index below is within two rows / columns of `i` (see above).
-        let k = |j: usize| unsafe { *p.add(j) };
-        let (ul, ur, dl, dr) = (k(i - pw - 1), k(i - pw + 1), k(i + pw - 1), k(i + pw + 1));
-        let along = [k(i - 2), k(i + 2), k(i - 2 * pw), k(i + 2 * pw)];
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: `relax` touches only cells within two rows / columns of `i` (see above).
+        let (buckets, mut push) = unsafe { sse::relax(p, i, pw, v, h, self.heap.inv_width) };
+        #[cfg(not(target_arch = "x86_64"))]
+        let (buckets, mut push) = {
+            // SAFETY: every index below is within two rows / columns of `i` (see above).
+            let k = |j: usize| unsafe { *p.add(j) };
+            let (ul, ur, dl, dr) = (k(i - pw - 1), k(i - pw + 1), k(i + pw - 1), k(i + pw + 1));
+            let along = [k(i - 2), k(i + 2), k(i - 2 * pw), k(i + 2 * pw)];
+            let old = [i - 1, i + 1, i - pw, i + pw].map(k);
+            let across = ([ul, ur, ul, dl], [dl, dr, ur, dr]);
+            let (new, buckets, push) = relax4(v, along, across, old, h, self.heap.inv_width);
+            for (j, n) in [i - 1, i + 1, i - pw, i + pw].into_iter().enumerate() {
+                // SAFETY: a 4-neighbour of `i` (see above). Unchanged cells get their old
+                // state back, which is cheaper than a branch per neighbour.
+                unsafe { *p.add(n) = new[j] };
+            }
+            (buckets, push)
+        };
         let nbrs = [i - 1, i + 1, i - pw, i + pw];
-        let old = nbrs.map(k);
-        let (new, buckets, mut push) = relax4(
-            v,
-            along,
-            ([ul, ur, ul, dl], [dl, dr, ur, dr]),
-            old,
-            h,
-            self.heap.inv_width,
-        );
-        for j in 0..4 {
-            // SAFETY: a 4-neighbour of `i` (see above). Unchanged cells get their old state
-            // back, which is cheaper than a branch per neighbour.
-            unsafe { *p.add(nbrs[j]) = new[j] };
-        }
         while push != 0 {
             let j = push.trailing_zeros() as usize;
             push &= push - 1;
@@ -670,6 +671,7 @@ fn upwind4(v: f32, along: [f32; 4], across0: [f32; 4], across1: [f32; 4], h: f32
 /// A neighbour improves when `old < −t` (true only for trial and unreached cells); it is
 /// pushed when it improved into a different bucket than its old value's (an unreached cell's
 /// `+∞` maps to the largest bucket, so it is always pushed).
+#[cfg(not(target_arch = "x86_64"))]
 #[inline(always)]
 fn relax4(
     v: f32,
@@ -679,51 +681,21 @@ fn relax4(
     h: f32,
     inv_width: f32,
 ) -> ([f32; 4], [u32; 4], u32) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        use std::arch::x86_64::*;
-        // SAFETY: SSE2 is part of the x86-64 baseline; loads and stores are of local arrays of
-        // four 32-bit values (unaligned intrinsics).
-        unsafe {
-            let t = sse::upwind4(v, along, across.0, across.1, h);
-            let old = _mm_loadu_ps(old.as_ptr());
-            let neg_t = _mm_xor_ps(t, _mm_set1_ps(-0.0));
-            let improved = _mm_cmplt_ps(old, neg_t);
-            let state = _mm_or_ps(_mm_and_ps(improved, neg_t), _mm_andnot_ps(improved, old));
-            let inv = _mm_set1_ps(inv_width);
-            let max = _mm_set1_ps(MAX_BUCKET);
-            // Buckets as in `UntidyQueue::bucket_of` (truncation of a non-negative value);
-            // lanes that did not improve may hold garbage, and are masked.
-            let b_new = _mm_cvttps_epi32(_mm_min_ps(_mm_mul_ps(t, inv), max));
-            let old_val = _mm_xor_ps(old, _mm_set1_ps(-0.0));
-            let b_old = _mm_cvttps_epi32(_mm_min_ps(_mm_mul_ps(old_val, inv), max));
-            let moved = _mm_castsi128_ps(_mm_cmpeq_epi32(b_new, b_old));
-            let push = _mm_andnot_ps(moved, improved);
-            let mut s = [0f32; 4];
-            _mm_storeu_ps(s.as_mut_ptr(), state);
-            let mut b = [0u32; 4];
-            _mm_storeu_si128(b.as_mut_ptr().cast(), b_new);
-            (s, b, _mm_movemask_ps(push) as u32)
+    let t = upwind4(v, along, across.0, across.1, h);
+    let bucket = |x: f32| {
+        let x = fmin(x * inv_width, MAX_BUCKET);
+        // SAFETY: x is non-negative (t is), not NaN and at most MAX_BUCKET < 2^31.
+        unsafe { x.to_int_unchecked::<u32>() }
+    };
+    let (mut s, mut b, mut mask) = (old, [0u32; 4], 0);
+    for j in 0..4 {
+        if old[j] < -t[j] {
+            s[j] = -t[j];
+            b[j] = bucket(t[j]);
+            mask |= ((b[j] != bucket(-old[j])) as u32) << j;
         }
     }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        let t = upwind4(v, along, across.0, across.1, h);
-        let bucket = |x: f32| {
-            let x = fmin(x * inv_width, MAX_BUCKET);
-            // SAFETY: x is non-negative (t is), not NaN and at most MAX_BUCKET < 2^31.
-            unsafe { x.to_int_unchecked::<u32>() }
-        };
-        let (mut s, mut b, mut mask) = (old, [0u32; 4], 0);
-        for j in 0..4 {
-            if old[j] < -t[j] {
-                s[j] = -t[j];
-                b[j] = bucket(t[j]);
-                mask |= ((b[j] != bucket(-old[j])) as u32) << j;
-            }
-        }
-        (s, b, mask)
-    }
+    (s, b, mask)
 }
 
 /// SSE2 kernels (always present on x86-64): the compiler's own vectorisation turns the
@@ -742,10 +714,8 @@ mod sse {
         unsafe { _mm_or_ps(x, _mm_castsi128_ps(_mm_srai_epi32(_mm_castps_si128(x), 31))) }
     }
 
-    /// [`super::upwind4`] as a vector.
-    ///
-    /// # Safety
-    /// None beyond SSE2, which x86-64 always has.
+    /// [`super::upwind4`] on arrays.
+    #[cfg(test)]
     #[inline(always)]
     pub(super) unsafe fn upwind4(
         v: f32,
@@ -754,15 +724,24 @@ mod sse {
         across1: [f32; 4],
         h: f32,
     ) -> __m128 {
-        // SAFETY (whole body): loads of local [f32; 4] arrays (unaligned intrinsics).
+        // SAFETY: loads of local [f32; 4] arrays (unaligned intrinsics).
+        unsafe {
+            let load = |x: [f32; 4]| _mm_loadu_ps(x.as_ptr());
+            upwind4_v(v, load(along), load(across0), load(across1), h)
+        }
+    }
+
+    /// [`super::upwind4`] on vectors.
+    #[inline(always)]
+    unsafe fn upwind4_v(v: f32, along: __m128, across0: __m128, across1: __m128, h: f32) -> __m128 {
+        // SAFETY (whole body): register-only SSE2 operations.
         unsafe {
             let inf = _mm_set1_ps(f32::INFINITY);
             // a = min(v, final(along)): a NaN first operand yields v.
-            let a = _mm_min_ps(nan_if_open(_mm_loadu_ps(along.as_ptr())), _mm_set1_ps(v));
+            let a = _mm_min_ps(nan_if_open(along), _mm_set1_ps(v));
             // b = min(final(x0), final(x1)): min(NaN-or-x1, ∞) is final(x1); then a NaN x0
             // yields it.
-            let x1 = _mm_min_ps(nan_if_open(_mm_loadu_ps(across1.as_ptr())), inf);
-            let b = _mm_min_ps(nan_if_open(_mm_loadu_ps(across0.as_ptr())), x1);
+            let b = _mm_min_ps(nan_if_open(across0), _mm_min_ps(nan_if_open(across1), inf));
             // Operands ordered as in `fmin` (`if x < y { x } else { y }` is `minps(x, y)` for
             // non-NaN values; equal values have equal bits as no value is −0).
             let lo = _mm_min_ps(a, b);
@@ -777,6 +756,68 @@ mod sse {
                 _mm_and_ps(one_sided, _mm_add_ps(lo, hv)),
                 _mm_andnot_ps(one_sided, quad),
             )
+        }
+    }
+
+    /// Relaxes the four neighbours (left, right, up, down) of cell `i` of the state buffer
+    /// at `p` (row pitch `pw`), just accepted at `v`: stores each neighbour's new state
+    /// (unchanged cells get their old state back, cheaper than a branch per neighbour) and
+    /// returns their new buckets and the mask of those to push.
+    ///
+    /// A neighbour improves when `old < −t` (true only for trial and unreached cells); it is
+    /// pushed when it improved into a different bucket than its old value's (an unreached
+    /// cell's `+∞` maps to the largest bucket, so it is always pushed).
+    ///
+    /// # Safety
+    /// Every cell within two rows and columns of `i`, and the cells up to `i − pw + 2`,
+    /// `i + 2` and `i + pw + 2` (the four-wide row loads), lie inside the buffer.
+    #[inline(always)]
+    pub(super) unsafe fn relax(
+        p: *mut f32,
+        i: usize,
+        pw: usize,
+        v: f32,
+        h: f32,
+        inv_width: f32,
+    ) -> ([u32; 4], u32) {
+        // SAFETY (whole body): the loads and stores are within the cells the caller vouches
+        // for (unaligned intrinsics); the rest is register-only.
+        unsafe {
+            // Rows above and below from one column left: [ul, U, ur, _] and [dl, D, dr, _];
+            // this row from one column left: [L, C, R, _].
+            let up = _mm_loadu_ps(p.add(i - pw - 1));
+            let down = _mm_loadu_ps(p.add(i + pw - 1));
+            let mid = _mm_loadu_ps(p.add(i - 1));
+            let lo_ud = _mm_unpacklo_ps(up, down); // [ul, dl, U, D]
+            let hi_ud = _mm_unpackhi_ps(up, down); // [ur, dr, _, _]
+            // [ul, ur, ul, dl] and [dl, dr, ur, dr].
+            let across0 = _mm_shuffle_ps::<0b01_00_10_00>(up, lo_ud);
+            let across1 = _mm_shuffle_ps::<0b01_00_10_00>(down, hi_ud);
+            // [L, R, U, D].
+            let old = _mm_shuffle_ps::<0b11_10_10_00>(mid, lo_ud);
+            let along = _mm_set_ps(*p.add(i + 2 * pw), *p.add(i - 2 * pw), *p.add(i + 2), *p.add(i - 2));
+            let t = upwind4_v(v, along, across0, across1, h);
+            let neg_t = _mm_xor_ps(t, _mm_set1_ps(-0.0));
+            let improved = _mm_cmplt_ps(old, neg_t);
+            let state = _mm_or_ps(_mm_and_ps(improved, neg_t), _mm_andnot_ps(improved, old));
+            let inv = _mm_set1_ps(inv_width);
+            let max = _mm_set1_ps(super::MAX_BUCKET);
+            // Buckets as in `UntidyQueue::bucket_of` (truncation of a non-negative value);
+            // lanes that did not improve may hold garbage, and are masked.
+            let b_new = _mm_cvttps_epi32(_mm_min_ps(_mm_mul_ps(t, inv), max));
+            let old_val = _mm_xor_ps(old, _mm_set1_ps(-0.0));
+            let b_old = _mm_cvttps_epi32(_mm_min_ps(_mm_mul_ps(old_val, inv), max));
+            let same = _mm_castsi128_ps(_mm_cmpeq_epi32(b_new, b_old));
+            let push = _mm_andnot_ps(same, improved);
+            let mut s = [0f32; 4];
+            _mm_storeu_ps(s.as_mut_ptr(), state);
+            *p.add(i - 1) = s[0];
+            *p.add(i + 1) = s[1];
+            *p.add(i - pw) = s[2];
+            *p.add(i + pw) = s[3];
+            let mut b = [0u32; 4];
+            _mm_storeu_si128(b.as_mut_ptr().cast(), b_new);
+            (b, _mm_movemask_ps(push) as u32)
         }
     }
 }
