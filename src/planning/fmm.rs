@@ -373,7 +373,9 @@ impl UntidyQueue {
             self.cur = b;
         } else {
             // Slot (cur + 1) % RING rotated to bit 0: the distance to the next occupied slot.
-            let rot = self.occupied.rotate_right((self.cur.wrapping_add(1) % RING as u32) as u32);
+            let rot = self
+                .occupied
+                .rotate_right((self.cur.wrapping_add(1) % RING as u32) as u32);
             self.cur += rot.trailing_zeros() + 1;
             let slot = self.cur as usize % RING;
             self.occupied &= !(1 << slot);
@@ -510,42 +512,17 @@ impl FmmSolver {
         {
             threshold = margin;
         }
-        let mut threshold_bucket = if threshold.is_finite() {
-            self.heap.bucket_of(threshold)
-        } else {
-            u32::MAX
-        };
-
-        let mut stopped_early = false;
-        for &i in &sources {
-            self.relax_neighbours(i, 0.0, pw, h);
-        }
-        // Cells of the threshold's bucket above the threshold are left trial (reported as
-        // infinity): accepting them could only give their neighbours values above the
-        // threshold too, and leaving them keeps an early-stopped solve identical to a longer
-        // one cut at its threshold (`DistanceField::truncated`).
-        while let Some(c) = self.heap.pop() {
-            let i = c as usize;
-            let s = self.state[i];
-            if s >= 0.0 {
-                continue; // stale entry: accepted from a lower bucket already
-            }
-            let v = -s;
-            if v > threshold {
-                if self.heap.cur > threshold_bucket {
-                    break;
-                }
-                stopped_early = true;
-                continue;
-            }
-            self.state[i] = v;
-            accepted += 1;
-            if Some(i) == stop {
-                threshold = v + margin;
-                threshold_bucket = self.heap.bucket_of(threshold);
-            }
-            self.relax_neighbours(i, v, pw, h);
-        }
+        let (marched, stopped_early, threshold) = march(
+            &mut self.state,
+            &mut self.heap,
+            &sources,
+            stop,
+            threshold,
+            margin,
+            pw,
+            h,
+        );
+        accepted += marched;
 
         let mut values = Vec::with_capacity(win.rows * win.cols);
         for r in 0..win.rows {
@@ -577,16 +554,23 @@ impl FmmSolver {
     /// (e.g. the up-left cell is the left neighbour's upper and the upper neighbour's left
     /// cell). The four solves run side by side (one vector sqrt).
     #[inline(always)]
-    fn relax_neighbours(&mut self, i: usize, v: f32, pw: usize, h: f32) {
+    fn relax_neighbours(
+        state: &mut [f32],
+        heap: &mut UntidyQueue,
+        i: usize,
+        v: f32,
+        pw: usize,
+        h: f32,
+    ) {
         // `i` is a window cell (a goal inside the window, or a popped cell: only cells whose
         // state is negative are ever pushed, and only traversible window cells start
         // negative), so it lies at least PAD = 2 cells from the buffer edge and every cell
         // within two rows / columns of it lies inside the buffer.
-        debug_assert!(i >= 2 * pw + 2 && i + 2 * pw + 2 < self.state.len());
-        let p = self.state.as_mut_ptr();
+        debug_assert!(i >= 2 * pw + 2 && i + 2 * pw + 2 < state.len());
+        let p = state.as_mut_ptr();
         #[cfg(target_arch = "x86_64")]
         // SAFETY: `relax` touches only cells within two rows / columns of `i` (see above).
-        let (buckets, mut push) = unsafe { sse::relax(p, i, pw, v, h, self.heap.inv_width) };
+        let (buckets, mut push) = unsafe { sse::relax(p, i, pw, v, h, heap.inv_width) };
         #[cfg(not(target_arch = "x86_64"))]
         let (buckets, mut push) = {
             // SAFETY: every index below is within two rows / columns of `i` (see above).
@@ -595,7 +579,7 @@ impl FmmSolver {
             let along = [k(i - 2), k(i + 2), k(i - 2 * pw), k(i + 2 * pw)];
             let old = [i - 1, i + 1, i - pw, i + pw].map(k);
             let across = ([ul, ur, ul, dl], [dl, dr, ur, dr]);
-            let (new, buckets, push) = relax4(v, along, across, old, h, self.heap.inv_width);
+            let (new, buckets, push) = relax4(v, along, across, old, h, heap.inv_width);
             for (j, n) in [i - 1, i + 1, i - pw, i + pw].into_iter().enumerate() {
                 // SAFETY: a 4-neighbour of `i` (see above). Unchanged cells get their old
                 // state back, which is cheaper than a branch per neighbour.
@@ -607,9 +591,66 @@ impl FmmSolver {
         while push != 0 {
             let j = push.trailing_zeros() as usize;
             push &= push - 1;
-            self.heap.push(nbrs[j] as u32, buckets[j]);
+            heap.push(nbrs[j] as u32, buckets[j]);
         }
     }
+}
+
+/// The front propagation from the `sources` (already accepted at 0): pops cells bucket by
+/// bucket, accepts them and relaxes their neighbours, up to `threshold` (lowered to the stop
+/// cell's value plus `margin` when `stop` is accepted). Returns the number of cells accepted,
+/// whether the front stopped early and the final threshold. A free function so that the state
+/// and the queue are separate borrows, which lets the compiler keep the state pointer in a
+/// register across pushes.
+#[allow(clippy::too_many_arguments)]
+#[inline(never)]
+fn march(
+    state: &mut [f32],
+    heap: &mut UntidyQueue,
+    sources: &[usize],
+    stop: Option<usize>,
+    mut threshold: f32,
+    margin: f32,
+    pw: usize,
+    h: f32,
+) -> (usize, bool, f32) {
+    let mut threshold_bucket = if threshold.is_finite() {
+        heap.bucket_of(threshold)
+    } else {
+        u32::MAX
+    };
+    let mut stopped_early = false;
+    let mut accepted = 0;
+    for &i in sources {
+        FmmSolver::relax_neighbours(state, heap, i, 0.0, pw, h);
+    }
+    // Cells of the threshold's bucket above the threshold are left trial (reported as
+    // infinity): accepting them could only give their neighbours values above the threshold
+    // too, and leaving them keeps an early-stopped solve identical to a longer one cut at its
+    // threshold (`DistanceField::truncated`).
+    while let Some(c) = heap.pop() {
+        let i = c as usize;
+        let s = state[i];
+        if s >= 0.0 {
+            continue; // stale entry: accepted from a lower bucket already
+        }
+        let v = -s;
+        if v > threshold {
+            stopped_early = true;
+            if heap.cur > threshold_bucket {
+                break;
+            }
+            continue;
+        }
+        state[i] = v;
+        accepted += 1;
+        if Some(i) == stop {
+            threshold = v + margin;
+            threshold_bucket = heap.bucket_of(threshold);
+        }
+        FmmSolver::relax_neighbours(state, heap, i, v, pw, h);
+    }
+    (accepted, stopped_early, threshold)
 }
 
 /// The final value a [`FmmSolver::state`] entry stands for: itself when accepted (≥ 0),
@@ -655,7 +696,12 @@ fn upwind4(v: f32, along: [f32; 4], across0: [f32; 4], across1: [f32; 4], h: f32
         use std::arch::x86_64::*;
         let mut out = [0f32; 4];
         // SAFETY: SSE2 is part of the x86-64 baseline; the store is to a local [f32; 4].
-        unsafe { _mm_storeu_ps(out.as_mut_ptr(), sse::upwind4(v, along, across0, across1, h)) };
+        unsafe {
+            _mm_storeu_ps(
+                out.as_mut_ptr(),
+                sse::upwind4(v, along, across0, across1, h),
+            )
+        };
         out
     }
     #[cfg(not(target_arch = "x86_64"))]
@@ -795,7 +841,12 @@ mod sse {
             let across1 = _mm_shuffle_ps::<0b01_00_10_00>(down, hi_ud);
             // [L, R, U, D].
             let old = _mm_shuffle_ps::<0b11_10_10_00>(mid, lo_ud);
-            let along = _mm_set_ps(*p.add(i + 2 * pw), *p.add(i - 2 * pw), *p.add(i + 2), *p.add(i - 2));
+            let along = _mm_set_ps(
+                *p.add(i + 2 * pw),
+                *p.add(i - 2 * pw),
+                *p.add(i + 2),
+                *p.add(i - 2),
+            );
             let t = upwind4_v(v, along, across0, across1, h);
             let neg_t = _mm_xor_ps(t, _mm_set1_ps(-0.0));
             let improved = _mm_cmplt_ps(old, neg_t);
@@ -1156,7 +1207,10 @@ mod tests {
         assert_eq!(f.values().len(), values.len());
         for (k, (&a, &b)) in f.values().iter().zip(&values).enumerate() {
             if a.is_finite() && b.is_finite() {
-                assert!((a - b).abs() <= tol(b), "cell {k} of the window: {a} vs {b}");
+                assert!(
+                    (a - b).abs() <= tol(b),
+                    "cell {k} of the window: {a} vs {b}"
+                );
             } else if a.is_finite() != b.is_finite() {
                 let v = if a.is_finite() { a } else { b };
                 assert!(
@@ -1219,7 +1273,10 @@ mod tests {
             pending.push((b.max(q.cur), round));
             if rng.chance(0.45) {
                 let cell = q.pop().expect("non-empty");
-                let at = pending.iter().position(|&(_, c)| c == cell).expect("pushed");
+                let at = pending
+                    .iter()
+                    .position(|&(_, c)| c == cell)
+                    .expect("pushed");
                 let (bucket, _) = pending.swap_remove(at);
                 // Pops come out bucket by bucket: nothing pending lies below the current one.
                 assert_eq!(bucket, q.cur, "cell {cell}");
@@ -1229,7 +1286,10 @@ mod tests {
             }
         }
         while let Some(cell) = q.pop() {
-            let at = pending.iter().position(|&(_, c)| c == cell).expect("pushed");
+            let at = pending
+                .iter()
+                .position(|&(_, c)| c == cell)
+                .expect("pushed");
             assert_eq!(pending.swap_remove(at).0, q.cur);
         }
         assert!(pending.is_empty());
