@@ -15,24 +15,30 @@
 //! is an obstacle, which SemExp-style goal masks routinely contain; and (4) it would pull in
 //! `ndarray`. This solver is ~250 lines.
 //!
-//! Scheme: Dijkstra-like front propagation with lazy deletion; keys are `(f32 bits << 32) |
-//! cell` (non-negative f32 bit patterns order like the values). The queue is a Dial bucket
-//! queue (256 buckets per cell size, occupancy bitmap, the current bucket scanned for its
-//! smallest key) that pops in exactly the binary heap's order, so fields are bit-identical to
-//! the original binary-heap solver, which the tests keep as a reference (`fmm_reference.rs`).
-//! One sign-coded `f32` per cell holds both the final value (≥ 0) and minus the tentative
-//! value (< 0), so one comparison both rejects accepted/blocked neighbours and tests for an
-//! improvement, and the working set is one array. Relaxing a just-accepted cell loads only
-//! the eight cells around its four neighbours and solves the four upwind updates in one SSE2
-//! vector (one sqrt, a mask instead of the one-/two-sided branch). The window is padded by
-//! two cells so the hot loop has no bounds checks. A cell's value comes only from accepted
-//! 4-neighbours, using the standard two-direction upwind quadratic
+//! Scheme: Dijkstra-like front propagation over an untidy bucket queue (Yatziv, Bartesaghi &
+//! Sapiro 2006): 32 buckets per cell size, each holding cell indices only and popped last in
+//! first out, so within a bucket cells are accepted in no particular order. A cell's value is
+//! its tentative value when popped; a cell improved within its bucket is not pushed again, one
+//! improved into a lower bucket is and its older entry pops as stale. Accepting a cell before
+//! a neighbour less than one bucket width (h/32) below it shifts values by a small fraction of
+//! that width: measured at most 3.1e-5 of the distance against the exact-order binary-heap
+//! solver kept as the tests' reference (`fmm_reference.rs`), i.e. ≤ 2.4e-4 m on the
+//! fixtures, well inside f32 rounding of the 1-cell bound (16 buckets per cell gave 1.4e-4 of
+//! the distance, 8 gave 7.4e-4). One sign-coded `f32` per cell holds both the final value
+//! (≥ 0) and minus the tentative value (< 0), so one comparison both rejects accepted/blocked
+//! neighbours and tests for an improvement, and the working set is one array. Relaxing a
+//! just-accepted cell loads its 3×3 neighbourhood as three 4-wide rows plus the four cells
+//! two steps away, and solves the four upwind updates, the improvement tests and the bucket
+//! changes in SSE2 vectors (one sqrt, masks instead of per-neighbour branches). The window is
+//! padded by two cells so the hot loop has no bounds checks. A cell's value comes only from
+//! accepted 4-neighbours, using the standard two-direction upwind quadratic
 //! `(a + b + sqrt(2h² − (a − b)²)) / 2` when `|a − b| < h`, else `min(a, b) + h`. Goal cells
 //! start accepted at 0. Cells outside the grid (or the solve window) and non-traversible cells
-//! are never entered. Measured (callgrind, the four fixtures plus the 480×480 house, one solve
-//! each): 94 M instructions and 1.09 M branch mispredictions, against 129 M and 1.35 M for the
-//! previous bucket queue with two arrays; what remains is mostly the unpredictable branches
-//! (stale pops, improvement tests, bucket changes) and, on 480×480 grids, cache misses.
+//! are never entered. Measured (callgrind, one warm solve each of the four 160×120 fixtures
+//! and the 480×480 house): 3.3–3.7 M and 41.5 M instructions, 14–21 k and 108 k branch
+//! mispredictions, against 5.5–6.2 M, 70.3 M, 40–60 k and 886 k for the previous exact-order
+//! bucket queue (256 buckets per cell, keys `(value bits << 32) | cell`, current bucket
+//! scanned for its minimum), which nearly every pop had to refill from the next bucket.
 
 /// Default extra distance (metres) accepted past the `stop_at` cell's own value before the
 /// front stops, so the ring of candidate waypoints (≈ 0.25 m) and the cells the path follows
@@ -407,8 +413,8 @@ impl UntidyQueue {
 /// its inner ring are still in the buffers, so the hot loop needs no bounds checks.
 const PAD: usize = 2;
 
-/// Reusable FMM workspace: keeps its buffers between solves so a per-step replan allocates
-/// only the output field once warmed up.
+/// Reusable FMM workspace: keeps its buffers (state and queue buckets) between solves so a
+/// per-step replan allocates only the output field once warmed up.
 #[derive(Debug, Default)]
 pub struct FmmSolver {
     /// One value per cell of the window padded by [`PAD`], sign-coded so one buffer (half
@@ -1296,7 +1302,7 @@ mod tests {
         assert!(q.underflowed);
     }
 
-    /// Timing aid (ignored by default), checking equality on a 480×480 grid as it goes:
+    /// Timing aid (ignored by default), checking agreement on a 480×480 grid as it goes:
     /// `cargo test --release --lib timing_vs_reference -- --ignored --nocapture` prints
     /// interleaved timings of both solvers (so machine load hits both alike).
     #[test]
@@ -1348,11 +1354,7 @@ mod tests {
                 b.push(s.elapsed().as_secs_f64() * 1e3);
             }
             if std::env::var("FMM_ONLY").is_err() {
-                let (values, accepted) = reference
-                    .solve(&t, rows, cols, &goals, H, &opts)
-                    .expect("ok");
-                let f = ours.solve(&t, rows, cols, &goals, H, &opts).expect("ok");
-                assert_eq!((f.values(), f.accepted()), (&values[..], accepted));
+                assert_matches_reference(&mut ours, &t, rows, cols, &goals, &opts);
             }
             a.sort_by(f64::total_cmp);
             b.sort_by(f64::total_cmp);

@@ -1,5 +1,7 @@
-//! The original binary-heap FMM (test-only): the fast solver in `fmm.rs` must reproduce its
-//! values and accepted counts exactly.
+//! The original binary-heap FMM (test-only), exact in its acceptance order: the fast solver in
+//! `fmm.rs` must reach the same cells and stay within a relative 1e-4 of its values (the fast
+//! solver's untidy bucket queue accepts cells of one bucket in no particular order, so the two
+//! are no longer bit-identical; they were until the exact-order bucket queue was replaced).
 
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
@@ -11,8 +13,8 @@ const TRIAL: u8 = 1;
 const ACCEPTED: u8 = 2;
 const BLOCKED: u8 = 3;
 
-/// The binary-heap solver as it was before the radix heap, kept verbatim as the reference the
-/// fast solver must match bit for bit.
+/// The binary-heap solver as it was before the bucket queues, kept verbatim as the reference
+/// the fast solver is compared against.
 #[derive(Debug, Default)]
 pub struct ReferenceSolver {
     /// Final values of accepted cells (infinity elsewhere), on the window padded by one cell.
