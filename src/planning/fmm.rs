@@ -381,7 +381,7 @@ impl UntidyQueue {
             // Slot (cur + 1) % RING rotated to bit 0: the distance to the next occupied slot.
             let rot = self
                 .occupied
-                .rotate_right((self.cur.wrapping_add(1) % RING as u32) as u32);
+                .rotate_right(self.cur.wrapping_add(1) % RING as u32);
             self.cur += rot.trailing_zeros() + 1;
             let slot = self.cur as usize % RING;
             self.occupied &= !(1 << slot);
