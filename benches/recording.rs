@@ -80,7 +80,7 @@ fn main() -> anyhow::Result<()> {
     let rounds = env_usize("RECORDING_BENCH_ROUNDS", 5).max(1);
     let set = load_split("val-mini")?;
     let episode = set.episode("1004-0")?;
-    let mut config = Config::default();
+    let mut config = Config::privileged_oracle();
     config.sim.max_steps = steps;
     let dir = std::env::temp_dir().join(format!("gamap-recording-bench-{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;

@@ -45,7 +45,7 @@ fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().collect();
     let set = load_split(&args[1])?;
     let episode = set.episode(&args[2])?;
-    let mut config = Config::default();
+    let mut config = Config::privileged_oracle();
     if let Some(m) = args.get(3) {
         config.policy.method = m.parse().map_err(anyhow::Error::msg)?;
     }

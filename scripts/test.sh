@@ -3,13 +3,7 @@
 # and what CI (.ci/run) runs.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-# The project's .venv holds what gamap loads at run time (no Python runs): ONNX Runtime for the
-# CLIP perception tests (.venv/.../onnxruntime/capi/libonnxruntime.so*) and the Rerun CLI matching
-# the rerun crate (0.36.3), with which the recording tests also check files (`rerun rrd verify`).
-if [ ! -x .venv/bin/python ]; then
-  python3 -m venv .venv
-fi
-if [ ! -x .venv/bin/rerun ] || ! .venv/bin/python -c 'import onnxruntime' 2>/dev/null; then
-  .venv/bin/pip install --quiet --disable-pip-version-check rerun-sdk==0.36.3 onnxruntime==1.32.0
-fi
+# .venv holds ONNX Runtime for the CLIP perception tests and the Rerun CLI (0.36.3), with which
+# the recording tests also check files (`rerun rrd verify`).
+scripts/venv.sh
 cargo test --release "$@"

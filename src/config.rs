@@ -21,7 +21,8 @@ pub enum Method {
     NearestFrontier,
     /// Random actions until the target is detected.
     Random,
-    /// CoW-style: nearest frontier until the target's name is detected.
+    /// CoW-style: nearest frontier until the target's name is detected (its zero-shot
+    /// detector always scores the name, whatever `[detector] query` says).
     Categorical,
     /// VLFM-style: one target score per frame painted over the view cone; best frontier by it.
     ValueMap,
@@ -134,11 +135,15 @@ pub enum LevelAggregation {
     Max,
 }
 
+/// The model the built-in default runs: the image-text model trained on the simulator and
+/// shipped in `models/sim-clip` (real CLIP: `model = "clip-vit-b32"` after `gamap models fetch`).
+pub const DEFAULT_MODEL: &str = "sim-clip";
+
 impl Default for PerceptionConfig {
     fn default() -> Self {
         Self {
-            backend: PerceptionBackend::Oracle,
-            model: "clip-vit-b32".into(),
+            backend: PerceptionBackend::Clip,
+            model: DEFAULT_MODEL.into(),
             scorer: ScorerKind::Patch,
             precision: Precision::Fp32,
             threads: 2,
@@ -285,6 +290,36 @@ pub enum DetectorKind {
     ZeroShot,
 }
 
+/// Which phrases the zero-shot detector scores; a pixel's detection score is the mean over them.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum DetectionQuery {
+    /// The target's name with the categorical prompt ensemble (CoW's detector).
+    Name,
+    /// The target's attribute channels (the same N_a + N_g phrases as the map).
+    Attributes,
+    /// The name and the attribute channels together.
+    NameAndAttributes,
+}
+
+impl DetectionQuery {
+    /// All queries.
+    pub const ALL: [DetectionQuery; 3] = [
+        DetectionQuery::Name,
+        DetectionQuery::Attributes,
+        DetectionQuery::NameAndAttributes,
+    ];
+
+    /// The name used in configs and manifests.
+    pub fn name(self) -> &'static str {
+        match self {
+            DetectionQuery::Name => "name",
+            DetectionQuery::Attributes => "attributes",
+            DetectionQuery::NameAndAttributes => "name-and-attributes",
+        }
+    }
+}
+
 /// Target detection and stopping.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -293,8 +328,16 @@ pub struct DetectorConfig {
     pub kind: DetectorKind,
     /// Fewest target pixels (with valid depth) that count as a detection.
     pub min_pixels: usize,
-    /// Zero-shot detector: a pixel is on the target when its score is at least this.
-    pub threshold: f32,
+    /// Zero-shot detector: the phrases it scores.
+    pub query: DetectionQuery,
+    /// Zero-shot detector: pyramid levels of its patch scorer (level 3 = 16 patches, which is
+    /// what localises the target; 1 would mark the whole frame).
+    pub levels: usize,
+    /// Zero-shot detector: a pixel is on the target when its score is at least this. Unset
+    /// means the model's calibrated `[detection] threshold` (`gamap eval calibrate-detector`),
+    /// or 0.5 with the oracle backend, whose scores are label fractions.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub threshold: Option<f32>,
     /// STOP when the agent is this close (horizontally) to a detected target point, metres.
     /// Success needs a view point within 0.1 m, and view points reach 1 m from the object.
     pub stop_distance_m: f64,
@@ -303,9 +346,11 @@ pub struct DetectorConfig {
 impl Default for DetectorConfig {
     fn default() -> Self {
         Self {
-            kind: DetectorKind::Oracle,
+            kind: DetectorKind::ZeroShot,
             min_pixels: 200,
-            threshold: 0.5,
+            query: DetectionQuery::NameAndAttributes,
+            levels: 3,
+            threshold: None,
             stop_distance_m: 0.8,
         }
     }
@@ -359,6 +404,16 @@ pub enum ConfigError {
 }
 
 impl Config {
+    /// The defaults with *privileged* perfect perception: the oracle scorer and the oracle
+    /// detector read the simulator's labels (the perfect-perception ablation, and fast tests
+    /// of everything after perception).
+    pub fn privileged_oracle() -> Self {
+        let mut config = Self::default();
+        config.perception.backend = PerceptionBackend::Oracle;
+        config.detector.kind = DetectorKind::Oracle;
+        config
+    }
+
     /// Reads a TOML config; missing fields take their defaults, unknown fields are errors.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
@@ -406,8 +461,13 @@ mod tests {
         assert_eq!(c.policy.method, Method::Gamap);
         assert_eq!(c.mapping.fusion, crate::mapping::TemporalFusion::Max);
         assert_eq!(c.sim.max_steps, 500);
-        // Oracle perception until the simulator-trained model lands; CLIP is one line away.
-        assert_eq!(c.perception.backend, PerceptionBackend::Oracle);
+        // The shipped simulator-trained model with zero-shot detection; the oracle is opt-in.
+        assert_eq!(c.perception.backend, PerceptionBackend::Clip);
+        assert_eq!(c.perception.model, DEFAULT_MODEL);
+        assert_eq!(c.detector.kind, DetectorKind::ZeroShot);
+        let oracle = Config::privileged_oracle();
+        assert_eq!(oracle.perception.backend, PerceptionBackend::Oracle);
+        assert_eq!(oracle.detector.kind, DetectorKind::Oracle);
         let clip = Config::from_toml(
             "[perception]\nbackend = \"clip\"\nmodel = \"models/clip-b32\"\nscorer = \"both\"\nprecision = \"int8\"\n",
         )

@@ -52,7 +52,7 @@ enum Command {
     /// Run one episode and print its outcome.
     Run(RunArgs),
     /// Evaluate a method on a split: resumable, parallel, with SR/SPL/DTS tables.
-    Eval(EvalArgs),
+    Eval(Box<EvalArgs>),
     /// Print the default configuration as TOML (edit it and pass it with --config).
     Config,
     /// Score one image against a target's attributes with CLIP; write heat maps and the pyramid.
@@ -369,6 +369,30 @@ enum EvalAction {
         #[arg(required = true)]
         dirs: Vec<PathBuf>,
     },
+    /// Measure the zero-shot detector's precision and first-detection accuracy over a grid of
+    /// thresholds on a tuning split (never on val), and print the model's [detection] section.
+    CalibrateDetector(CalibrateArgs),
+}
+
+#[derive(Args)]
+struct CalibrateArgs {
+    /// Tuning split (houses unseen by training and by val).
+    #[arg(long, default_value = "calib")]
+    split: String,
+    /// Only the first N episodes.
+    #[arg(long)]
+    limit: Option<usize>,
+    /// Episodes run at once (default: all cores).
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// Lowest, highest threshold and their count.
+    #[arg(long, num_args = 3, value_names = ["LO", "HI", "N"], default_values = ["0.0", "0.8", "41"])]
+    grid: Vec<f32>,
+    /// Write the full measurement here as JSON.
+    #[arg(long, value_name = "FILE.json")]
+    out: Option<PathBuf>,
+    #[command(flatten)]
+    method: MethodArgs,
 }
 
 #[derive(Subcommand)]
@@ -527,7 +551,7 @@ fn main() -> Result<()> {
         Command::Demo { out, record } => demo(&out, record),
         Command::Sim(cmd) => sim(cmd),
         Command::Run(args) => run(&args),
-        Command::Eval(args) => eval(args),
+        Command::Eval(args) => eval(*args),
         Command::Config => {
             print!("{}", Config::default().to_toml());
             Ok(())
@@ -803,7 +827,65 @@ fn run(args: &RunArgs) -> Result<()> {
     finish_recording(recorder, args.record.sink())
 }
 
+fn calibrate_detector(args: CalibrateArgs) -> Result<()> {
+    use gamap::eval::calibrate::{calibrate, threshold_grid};
+    let config = args.method.config()?;
+    let set = load_split(&args.split)?;
+    let episodes: Vec<_> = set
+        .episodes
+        .iter()
+        .take(args.limit.unwrap_or(usize::MAX))
+        .collect();
+    let count = args.grid[2];
+    if !(count >= 1.0 && count.fract() == 0.0) {
+        bail!("--grid LO HI N needs a whole number N of at least 1, not {count}");
+    }
+    let thresholds = threshold_grid(args.grid[0], args.grid[1], count as usize);
+    let jobs = args
+        .jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let result = calibrate(
+        &config,
+        &set,
+        &episodes,
+        &gamap::config::DetectionQuery::ALL,
+        &thresholds,
+        jobs,
+    )?;
+    print!("{}", result.table());
+    if let Some(path) = &args.out {
+        std::fs::write(path, serde_json::to_string_pretty(&result)?)
+            .with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    println!(
+        "\n# add to the model's model.toml (the default [detector] query is {}):",
+        config.detector.query.name()
+    );
+    for q in &result.queries {
+        let row = q.best_row();
+        println!(
+            "[[detection]]\nquery = \"{}\"\nlevels = {}\nmin_pixels = {}\nthreshold = {:.3}\ncalibrated_by = \"gamap eval calibrate-detector --split {}: {} episodes, {} frames; first detection on the goal in {} episodes, elsewhere in {}, none in {}; frame precision {:.3}, recall {:.3}\"",
+            q.query.name(),
+            q.levels,
+            q.min_pixels,
+            row.threshold,
+            args.split,
+            result.episodes,
+            result.frames,
+            row.first_correct,
+            row.first_false,
+            row.never,
+            row.precision(),
+            row.recall()
+        );
+    }
+    Ok(())
+}
+
 fn eval(args: EvalArgs) -> Result<()> {
+    if let Some(EvalAction::CalibrateDetector(c)) = args.action {
+        return calibrate_detector(c);
+    }
     if let Some(EvalAction::Merge { out, dirs }) = args.action {
         let report = merge(&dirs, &out)?;
         let summary = write_summary(&out)?;
@@ -1125,6 +1207,28 @@ fn ga_map_image(agent: &Agent) -> image::RgbImage {
     image::imageops::resize(&img, w * 2, h * 2, image::imageops::FilterType::Nearest)
 }
 
+/// One phrase naming where scores and detections come from.
+fn describe_perception(config: &Config) -> String {
+    let scores = match config.perception.backend {
+        PerceptionBackend::Oracle => "privileged oracle scores".to_string(),
+        PerceptionBackend::Clip => format!(
+            "{} scorer on {}",
+            gamap::perception::scorer_name(&config.perception),
+            config.perception.model
+        ),
+    };
+    let detection = match config.detector.kind {
+        DetectorKind::Oracle => "privileged oracle detection".to_string(),
+        DetectorKind::ZeroShot => {
+            format!(
+                "zero-shot detection of the {}",
+                config.detector.query.name()
+            )
+        }
+    };
+    format!("{scores}, {detection}")
+}
+
 fn demo(out: &std::path::Path, mut record: RecordArgs) -> Result<()> {
     let set = load_split("val-mini")?;
     // An episode whose target starts out of sight, so the map has to guide the search.
@@ -1160,7 +1264,11 @@ fn demo(out: &std::path::Path, mut record: RecordArgs) -> Result<()> {
         r.episode_id, r.scene_id, r.category, r.start_distance
     );
     println!(
-        "GAMap (N_a=1, N_g=3, L=3, privileged oracle perception and detection): success={} SPL={:.3} steps={} path={:.2} m failure={}",
+        "GAMap (N_a={}, N_g={}, L={}, {}): success={} SPL={:.3} steps={} path={:.2} m failure={}",
+        config.attributes.affordances,
+        config.attributes.geometric,
+        config.perception.levels,
+        describe_perception(&config),
         r.success,
         r.spl,
         r.steps,

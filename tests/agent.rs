@@ -40,7 +40,7 @@ impl StepObserver for Collect {
 fn gamap_finds_the_target_and_replays_identically() {
     let set = load_split("val-mini").unwrap();
     let episode = set.episode("1004-0").unwrap();
-    let config = Config::default();
+    let config = Config::privileged_oracle();
     let mut seen = Collect::default();
     let run = run_episode(&config, &set, episode, Some(&mut seen)).unwrap();
     assert!(run.record.success, "{:?}", run.record);
@@ -74,7 +74,7 @@ fn every_method_runs_and_random_never_plans() {
     let set = load_split("val-mini").unwrap();
     let episode = set.episode("1000-1").unwrap();
     for method in Method::ALL {
-        let mut config = Config::default();
+        let mut config = Config::privileged_oracle();
         config.policy.method = method;
         config.sim.max_steps = 60;
         let mut seen = Collect::default();

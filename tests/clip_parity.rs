@@ -659,7 +659,7 @@ fn the_agent_runs_on_clip_with_both_scorers_and_zero_shot_detection() {
     config.perception.scorer = ScorerKind::Both;
     config.detector.kind = DetectorKind::ZeroShot;
     // Cosines never reach 2: nothing is detected, so the episode explores for its few steps.
-    config.detector.threshold = 2.0;
+    config.detector.threshold = Some(2.0);
     config.sim.max_steps = 3;
     let mut traces = Traces::default();
     let run = gamap::eval::runner::run_episode(&config, &set, episode, Some(&mut traces)).unwrap();

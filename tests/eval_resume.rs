@@ -27,7 +27,7 @@ fn killed_eval_resumes_without_losing_or_repeating_episodes() {
     let config = dir.join("config.toml");
     std::fs::write(
         &config,
-        "[sim]\nmax_steps = 25\n[policy]\nmethod = \"random\"\n",
+        "[sim]\nmax_steps = 25\n[policy]\nmethod = \"random\"\n[perception]\nbackend = \"oracle\"\n[detector]\nkind = \"oracle\"\n",
     )
     .unwrap();
     let out = dir.join("run");

@@ -118,7 +118,7 @@ fn one_complete_recording_per_failed_episode() {
     std::fs::create_dir_all(&dir).unwrap();
     // A 40-step budget: the first six val-mini episodes then split into successes and failures.
     let config = dir.join("config.toml");
-    std::fs::write(&config, "[sim]\nmax_steps = 40\n").unwrap();
+    std::fs::write(&config, "[sim]\nmax_steps = 40\n[perception]\nbackend = \"oracle\"\n[detector]\nkind = \"oracle\"\n").unwrap();
 
     let runs: [(PathBuf, Option<PathBuf>); 2] = [
         (dir.join("default"), None),

@@ -81,3 +81,59 @@ fn most_chair_backrest_patches_score_backrest_above_screen_and_leaves() {
     );
     eprintln!("{right} of {checked} chair-backrest patches score backrest highest");
 }
+
+/// The built-in default runs the shipped model by name, with the zero-shot detector at the
+/// threshold calibrated for it on the `calib` split (recorded in its `model.toml`), and the
+/// categorical baseline detects by the name alone.
+#[test]
+fn the_default_config_detects_with_the_models_calibrated_thresholds() {
+    use gamap::agent::{Detector, ZeroShotDetector};
+    use gamap::attributes::AttributeSet;
+    use gamap::config::{Config, DetectionQuery, DetectorKind, Method, PerceptionBackend};
+    use gamap::perception::clip::manifest::Manifest;
+    use gamap::sim::scene::Category;
+
+    let config = Config::default();
+    assert_eq!(config.perception.backend, PerceptionBackend::Clip);
+    assert_eq!(config.detector.kind, DetectorKind::ZeroShot);
+    let dir = resolve_model_dir(&config.perception.model).expect("sim-clip resolves by name");
+    let manifest = Manifest::load(&dir).unwrap();
+    let threshold_of = |q: DetectionQuery| {
+        manifest
+            .detection
+            .iter()
+            .find(|d| d.query == q && d.levels == 3 && d.min_pixels == 200)
+            .map(|d| d.threshold)
+            .expect("a calibration per query")
+    };
+    let attributes = AttributeSet::curated(Category::Chair, 1, 3).unwrap();
+    let d = ZeroShotDetector::from_config(&config, Category::Chair, &attributes).unwrap();
+    assert_eq!(d.threshold(), threshold_of(config.detector.query));
+    assert!(!d.is_privileged());
+    assert!(
+        d.name().contains(config.detector.query.name()),
+        "{}",
+        d.name()
+    );
+
+    let mut cow = config.clone();
+    cow.policy.method = Method::Categorical;
+    let d = ZeroShotDetector::from_config(&cow, Category::Chair, &attributes).unwrap();
+    assert_eq!(d.threshold(), threshold_of(DetectionQuery::Name));
+    assert!(d.name().contains("name)"), "{}", d.name());
+
+    // Settings the model was not calibrated for are refused, unless a threshold is given.
+    let mut other = config.clone();
+    other.detector.levels = 2;
+    let err = ZeroShotDetector::from_config(&other, Category::Chair, &attributes)
+        .err()
+        .expect("uncalibrated settings are refused")
+        .to_string();
+    assert!(
+        err.contains("2 levels") && err.contains("calibrate-detector"),
+        "{err}"
+    );
+    other.detector.threshold = Some(0.5);
+    let d = ZeroShotDetector::from_config(&other, Category::Chair, &attributes).unwrap();
+    assert_eq!(d.threshold(), 0.5);
+}

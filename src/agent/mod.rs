@@ -182,12 +182,9 @@ impl Agent {
                 target,
                 config.detector.min_pixels,
             )),
-            DetectorKind::ZeroShot => Box::new(ZeroShotDetector::new(
-                target_scorer_from_config(&config.perception)?,
-                target,
-                config.detector.threshold,
-                config.detector.min_pixels,
-            )?),
+            DetectorKind::ZeroShot => {
+                Box::new(ZeroShotDetector::from_config(config, target, &attributes)?)
+            }
         };
         let policy: Box<dyn Policy> = match method {
             Method::Gamap => Box::new(policy::GamapPolicy::new(&config.policy)),

@@ -20,7 +20,77 @@
 //! (row 5), the missed detection is the first thing that went wrong, even if the agent later got
 //! stuck. A `stopped_on_false_detection` without `called_stop` is contradictory and ignored.
 
+use nalgebra::Point2;
 use serde::{Deserialize, Serialize};
+
+use crate::Observation;
+
+/// Depth quantile of a detection's pixels that stands for where the agent will go: it walks
+/// to the nearest detected point, and the 10th percentile ignores a few stray near pixels.
+pub const NEAREST_FRACTION: f64 = 0.1;
+/// A detection is on the goal when its near point is this close (horizontally) to a visible
+/// goal pixel's point, metres.
+pub const HIT_RADIUS_M: f64 = 0.5;
+
+/// World XY of pixel `i` of `observation`, when its depth is valid.
+pub fn pixel_point(observation: &Observation, i: usize) -> Option<Point2<f64>> {
+    let k = &observation.intrinsics;
+    let d = *observation.depth.get(i)?;
+    if !(d.is_finite() && d > 0.0) || k.width == 0 {
+        return None;
+    }
+    let (u, v) = (i % k.width as usize, i / k.width as usize);
+    let p = observation.world_from_camera * k.backproject(u as f64, v as f64, f64::from(d));
+    Some(p.xy())
+}
+
+/// World XY points of the goal pixels (every `stride`-th, valid depth only).
+pub fn goal_points(
+    observation: &Observation,
+    is_goal: impl Fn(usize) -> bool,
+    stride: usize,
+) -> Vec<Point2<f64>> {
+    (0..observation.depth.len())
+        .step_by(stride.max(1))
+        .filter(|&i| is_goal(i))
+        .filter_map(|i| pixel_point(observation, i))
+        .collect()
+}
+
+/// Whether a point lies within [`HIT_RADIUS_M`] of any goal point.
+pub fn near_goal(point: Point2<f64>, goal_points: &[Point2<f64>]) -> bool {
+    goal_points
+        .iter()
+        .any(|g| (g - point).norm_squared() <= HIT_RADIUS_M * HIT_RADIUS_M)
+}
+
+/// Whether a detection is on a goal object: its near point (the pixel at the
+/// [`NEAREST_FRACTION`] depth quantile) lies within [`HIT_RADIUS_M`] of a visible goal pixel.
+/// The agent walks to the nearest detected point and stops there, so that point decides where
+/// it ends: a patch-level detection that also covers the TV stand in front of the TV, or the
+/// wall behind it, is still a hit; one whose nearest part is another object is not.
+pub fn detection_hits_goal(
+    observation: &Observation,
+    pixels: &[u32],
+    is_goal: impl Fn(usize) -> bool,
+) -> bool {
+    let mut near: Vec<(f32, usize)> = pixels
+        .iter()
+        .filter_map(|&i| {
+            let d = *observation.depth.get(i as usize)?;
+            (d.is_finite() && d > 0.0).then_some((d, i as usize))
+        })
+        .collect();
+    if near.is_empty() {
+        return false;
+    }
+    let k = ((near.len() as f64 * NEAREST_FRACTION).ceil() as usize).clamp(1, near.len());
+    near.select_nth_unstable_by(k - 1, |a, b| a.0.total_cmp(&b.0));
+    let Some(point) = pixel_point(observation, near[k - 1].1) else {
+        return false;
+    };
+    near_goal(point, &goal_points(observation, is_goal, 1))
+}
 
 /// The kind of an episode failure.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
@@ -100,6 +170,45 @@ pub fn classify(facts: &EpisodeFacts) -> Option<FailureType> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_detection_is_judged_by_where_its_near_point_lies() {
+        use crate::geometry::{Intrinsics, Pose2};
+        // A 10×1 image looking along +X from the origin at 1 m height: pixel centres u = 0..9,
+        // the principal point at 4.5, so z-depth d puts pixel u at world (d, -(u-4.5)·d/fx).
+        let k = Intrinsics {
+            width: 10,
+            height: 1,
+            fx: 10.0,
+            fy: 10.0,
+            cx: 4.5,
+            cy: 0.0,
+        };
+        let pose = Pose2::new(0.0, 0.0, 0.0);
+        let mut depth = vec![3.0f32; 10];
+        depth[0] = 1.0; // the goal, 1 m ahead, at the left edge
+        depth[1] = 1.0;
+        let observation = |depth: Vec<f32>| Observation {
+            step: 0,
+            rgb: vec![0; 30],
+            depth,
+            intrinsics: k,
+            pose,
+            world_from_camera: crate::geometry::camera_from_agent(&pose, 1.0, 0.0),
+        };
+        let all: Vec<u32> = (0..10).collect();
+        let obs = observation(depth.clone());
+        // The near point is a goal pixel: a hit, though most pixels are the wall behind.
+        assert!(detection_hits_goal(&obs, &all, |i| i < 2));
+        // A stray near pixel elsewhere (0.5 m, at the right edge): the near point is 0.76 m
+        // from the goal points, so a miss.
+        let mut stray = depth.clone();
+        stray[9] = 0.5;
+        assert!(!detection_hits_goal(&observation(stray), &all, |i| i < 2));
+        // Only the wall detected: 2 m behind the goal, a miss.
+        assert!(!detection_hits_goal(&obs, &[5, 6, 7], |i| i < 2));
+        assert!(!detection_hits_goal(&obs, &[], |_| true));
+    }
 
     fn facts(
         success: bool,

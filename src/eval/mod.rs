@@ -1,6 +1,7 @@
 //! Evaluation: Habitat's ObjectNav metrics, failure types, the per-episode results file, the
 //! resumable parallel episode harness, and SR/SPL summary tables.
 
+pub mod calibrate;
 pub mod failure;
 pub mod harness;
 pub mod metrics;

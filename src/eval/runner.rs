@@ -6,7 +6,7 @@ use std::time::Instant;
 use crate::agent::{Agent, AgentError, StepTrace};
 use crate::attributes::{AttributeError, AttributeSet, resolve_memoized};
 use crate::config::{AttributeSource, Config};
-use crate::eval::failure::{EpisodeFacts, classify};
+use crate::eval::failure::{EpisodeFacts, classify, detection_hits_goal};
 use crate::eval::results::EpisodeRecord;
 use crate::observation::{Action, Observation};
 use crate::sim::env::{Privileged, SimError, Simulator};
@@ -116,12 +116,9 @@ pub fn run_episode_with(
                 .count();
             facts.target_ever_visible |= visible >= VISIBLE_PIXELS;
             if let Some(d) = &trace.detection {
-                let on_goal = d
-                    .pixels
-                    .iter()
-                    .filter(|&&i| goal_ids.contains(&truth.instance_mask()[i as usize]))
-                    .count();
-                let true_detection = 2 * on_goal >= d.pixels.len();
+                let mask = truth.instance_mask();
+                let true_detection =
+                    detection_hits_goal(&observation, &d.pixels, |i| goal_ids.contains(&mask[i]));
                 facts.target_ever_detected |= true_detection;
                 last_detection_true = Some(true_detection);
             }

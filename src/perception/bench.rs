@@ -83,12 +83,15 @@ pub fn bench_patch_pyramid(
         ],
         provenance: Provenance::CuratedDefault,
     })?;
+    // Every run encodes: the pyramid cache would otherwise answer repeats of one frame.
     for _ in 0..2 {
+        scorer.model().clear_pyramid_cache();
         scorer.score_rgb(rgb, width, height)?;
     }
     let mut runs: Vec<PatchTimings> = Vec::with_capacity(reps);
     let mut totals = Vec::with_capacity(reps);
     for _ in 0..reps.max(1) {
+        scorer.model().clear_pyramid_cache();
         let t = std::time::Instant::now();
         let (_, timings) = scorer.score_rgb(rgb, width, height)?;
         totals.push(t.elapsed().as_secs_f64() * 1e3);

@@ -107,6 +107,23 @@ impl PatchScorer {
         &self.texts
     }
 
+    /// Sets the channels from ready embeddings (L2-normalised, `embedding_dim` each), e.g. a
+    /// categorical ensemble beside attribute phrases, so one image pass scores them all.
+    pub fn set_text_embeddings(&mut self, texts: Vec<Vec<f32>>) -> Result<(), PerceptionError> {
+        let d = self.model.embedding_dim();
+        if texts.is_empty() {
+            return Err(PerceptionError::NoAttributes);
+        }
+        if let Some(bad) = texts.iter().find(|t| t.len() != d) {
+            return Err(PerceptionError::Backend(format!(
+                "a text embedding has {} values but the model's embeddings have {d}",
+                bad.len()
+            )));
+        }
+        self.texts = texts;
+        Ok(())
+    }
+
     fn embed_channels(&self, phrases: &[&str]) -> Result<Vec<Vec<f32>>, PerceptionError> {
         match self.prompting {
             Prompting::Phrase => Ok(self
@@ -158,19 +175,32 @@ impl PatchScorer {
         let t0 = Instant::now();
         let pyramid = Pyramid::new(width, height, self.levels);
         let patches = pyramid.patches();
-        let pre = self.model.preprocessor();
-        let per = 3 * pre.size() * pre.size();
-        let mut batch = vec![0f32; patches.len() * per];
-        batch
-            .par_chunks_mut(per)
-            .zip(patches.par_iter())
-            .try_for_each(|(out, p)| {
-                let region = frame.crop(p.x0, p.y0, p.width(), p.height())?;
-                pre.preprocess_into(&region, out)
-            })
-            .map_err(|e| PerceptionError::BadFrame(e.to_string()))?;
-        let t1 = Instant::now();
-        let raw = self.model.encode_pixels(&batch, patches.len())?;
+        let cached = self.model.cached_pyramid(rgb, width, height, self.levels);
+        let t1;
+        let raw = match cached {
+            Some(raw) => {
+                t1 = Instant::now();
+                raw
+            }
+            None => {
+                let pre = self.model.preprocessor();
+                let per = 3 * pre.size() * pre.size();
+                let mut batch = vec![0f32; patches.len() * per];
+                batch
+                    .par_chunks_mut(per)
+                    .zip(patches.par_iter())
+                    .try_for_each(|(out, p)| {
+                        let region = frame.crop(p.x0, p.y0, p.width(), p.height())?;
+                        pre.preprocess_into(&region, out)
+                    })
+                    .map_err(|e| PerceptionError::BadFrame(e.to_string()))?;
+                t1 = Instant::now();
+                let raw: Arc<[f32]> = self.model.encode_pixels(&batch, patches.len())?.into();
+                self.model
+                    .cache_pyramid(rgb, width, height, self.levels, raw.clone());
+                raw
+            }
+        };
         let t2 = Instant::now();
         let d = self.model.embedding_dim();
         let c = self.texts.len();

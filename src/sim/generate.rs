@@ -51,11 +51,24 @@ impl SplitSpec {
         }
     }
 
+    /// `calib`: 60 episodes over houses 400–429, 2 per house, for tuning what must not be
+    /// tuned on `val` (the zero-shot detector's threshold). The shipped sim-clip model trained
+    /// on houses 0–399, and `val` is 1000–1049, so these houses are unseen by both.
+    pub fn calib() -> Self {
+        Self {
+            name: "calib".into(),
+            house_seeds: (400..430).collect(),
+            episodes_per_house: 2,
+            seed: 2025,
+        }
+    }
+
     /// The spec of a committed split by name.
     pub fn named(name: &str) -> Option<Self> {
         match name {
             "val" => Some(Self::val()),
             "val-mini" => Some(Self::val_mini()),
+            "calib" => Some(Self::calib()),
             _ => None,
         }
     }

@@ -186,7 +186,7 @@ fn temp_rrd(name: &str) -> PathBuf {
 fn short_episode_recording_holds_every_entity_per_step() {
     let set = load_split("val-mini").expect("val-mini is committed");
     let episode = set.episode("1004-0").expect("the demo episode exists");
-    let mut config = Config::default();
+    let mut config = Config::privileged_oracle();
     config.sim.max_steps = 15;
     let path = temp_rrd("short");
     let mut recorder = RerunRecorder::new(
@@ -420,7 +420,7 @@ fn check_blueprint(
 fn map_every_thins_only_the_map_layers() {
     let set = load_split("val-mini").expect("val-mini is committed");
     let episode = set.episode("1004-0").expect("the demo episode exists");
-    let mut config = Config::default();
+    let mut config = Config::privileged_oracle();
     config.sim.max_steps = 7;
     let path = temp_rrd("every3");
     let options = RecorderOptions {
@@ -509,7 +509,7 @@ fn map_points_are_grid_pixels_north_up() {
 fn a_disabled_recorder_does_no_work() {
     let set = load_split("val-mini").expect("val-mini is committed");
     let episode = set.episode("1004-0").expect("the demo episode exists");
-    let mut config = Config::default();
+    let mut config = Config::privileged_oracle();
     config.sim.max_steps = 5;
     let mut off = RerunRecorder::from_stream(
         rerun::RecordingStream::disabled(),
@@ -534,7 +534,7 @@ fn both_scorers_are_recorded_side_by_side() {
     use crate::config::{DetectorKind, PerceptionBackend, ScorerKind};
     let set = load_split("val-mini").expect("val-mini is committed");
     let episode = set.episode("1004-0").expect("the demo episode exists");
-    let mut config = Config::default();
+    let mut config = Config::privileged_oracle();
     config.perception.backend = PerceptionBackend::Clip;
     config.perception.model = Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("tests/fixtures/clip-tiny")
@@ -543,7 +543,7 @@ fn both_scorers_are_recorded_side_by_side() {
     config.perception.scorer = ScorerKind::Both;
     config.detector.kind = DetectorKind::ZeroShot;
     // Cosines never reach 2: nothing is detected and the agent keeps looking around.
-    config.detector.threshold = 2.0;
+    config.detector.threshold = Some(2.0);
     config.sim.max_steps = 3;
     let path = temp_rrd("both");
     let mut recorder = RerunRecorder::new(
@@ -609,7 +609,7 @@ fn depth_goes_to_whole_millimetres() {
 fn last_step_cuts_the_recording_but_not_the_episode() {
     let set = load_split("val-mini").expect("val-mini is committed");
     let episode = set.episode("1004-0").expect("the demo episode exists");
-    let mut config = Config::default();
+    let mut config = Config::privileged_oracle();
     config.sim.max_steps = 9;
     let path = temp_rrd("until");
     let options = RecorderOptions {
@@ -731,7 +731,7 @@ fn map_image_at(path: &Path, entity: &str, step: i64) -> MapImage {
 fn maps_are_north_up_like_the_world() {
     let set = load_split("val-mini").expect("val-mini is committed");
     let episode = set.episode("1004-0").expect("the demo episode exists");
-    let mut config = Config::default();
+    let mut config = Config::privileged_oracle();
     config.sim.max_steps = 12;
     let path = temp_rrd("orientation");
     let options = RecorderOptions {

@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use crate::config::DetectionQuery;
 use crate::perception::clip::ModelError;
 
 /// The manifest file's name inside a model directory.
@@ -37,6 +38,9 @@ pub struct Manifest {
     /// Optional int8-quantised encoders (same inputs and outputs as the float ones).
     #[serde(default)]
     pub int8: Option<Int8Section>,
+    /// The zero-shot detector's calibrations for this model (`[[detection]]`, one per query).
+    #[serde(default)]
+    pub detection: Vec<DetectionSection>,
     /// Who made the files and under which licence (free-form).
     #[serde(default)]
     pub provenance: BTreeMap<String, toml::Value>,
@@ -99,6 +103,25 @@ pub struct GradientSection {
     pub grid: usize,
 }
 
+/// `[[detection]]`: the zero-shot detector's threshold for this model, as calibrated by
+/// `gamap eval calibrate-detector` (cosines are not comparable across models, so the threshold
+/// belongs to the model), with the settings it holds for.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DetectionSection {
+    /// The phrases scored.
+    pub query: DetectionQuery,
+    /// Pyramid levels of the detection scorer.
+    pub levels: usize,
+    /// Fewest pixels at or above the threshold that make a detection.
+    pub min_pixels: usize,
+    /// The per-pixel score threshold.
+    pub threshold: f32,
+    /// The command that produced it, and its figures (free-form).
+    #[serde(default)]
+    pub calibrated_by: String,
+}
+
 /// `[int8]`: dynamically quantised encoder graphs, used with `precision = "int8"`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -157,6 +180,15 @@ impl Manifest {
         if manifest.text.context_length < 2 {
             return Err(bad(
                 "[text] context_length must leave room for the start and end tokens".into(),
+            ));
+        }
+        if manifest
+            .detection
+            .iter()
+            .any(|d| !(d.threshold.is_finite() && d.levels > 0))
+        {
+            return Err(bad(
+                "[detection] needs a finite threshold and at least one level".into(),
             ));
         }
         if manifest.gradient.as_ref().is_some_and(|g| g.grid == 0) {
@@ -232,6 +264,30 @@ licence = "MIT"
         let zero = TINY.replace("embedding_dim = 64", "embedding_dim = 0");
         let err = Manifest::parse(&zero, Path::new("model.toml")).unwrap_err();
         assert!(err.to_string().contains("embedding_dim"), "{err}");
+    }
+
+    #[test]
+    fn detection_calibrations_parse_per_query_and_bad_ones_are_refused() {
+        let with = format!(
+            "{TINY}\n[[detection]]\nquery = \"name\"\nlevels = 3\nmin_pixels = 200\nthreshold = 0.6\n\n[[detection]]\nquery = \"name-and-attributes\"\nlevels = 3\nmin_pixels = 200\nthreshold = 0.55\ncalibrated_by = \"x\"\n"
+        )
+        .replace("[provenance]\nmade_by = \"scripts/clip/export_tiny.py\"\nlicence = \"MIT\"\n", "");
+        let m = Manifest::parse(&with, Path::new("model.toml")).unwrap();
+        assert_eq!(m.detection.len(), 2);
+        assert_eq!(m.detection[1].query, DetectionQuery::NameAndAttributes);
+        assert_eq!(m.detection[1].threshold, 0.55);
+        assert!(
+            Manifest::parse(TINY, Path::new("model.toml"))
+                .unwrap()
+                .detection
+                .is_empty()
+        );
+        let nan = with.replace("threshold = 0.6", "threshold = nan");
+        let err = Manifest::parse(&nan, Path::new("model.toml")).unwrap_err();
+        assert!(err.to_string().contains("[detection]"), "{err}");
+        let bad = with.replace("query = \"name\"", "query = \"vibes\"");
+        let err = Manifest::parse(&bad, Path::new("model.toml")).unwrap_err();
+        assert!(err.to_string().contains("vibes"), "{err}");
     }
 
     #[test]

@@ -1,7 +1,7 @@
 //! A loaded CLIP model: its ONNX sessions, tokenizer, preprocessor and text-embedding cache.
 
 use std::borrow::Cow;
-use std::collections::HashMap;
+use std::collections::{HashMap, VecDeque};
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex, OnceLock};
 
@@ -15,11 +15,15 @@ use crate::perception::preprocess::ClipPreprocessor;
 use crate::perception::runtime;
 
 /// Turns a model spec from the config (`[perception] model`) into a model directory: a path to
-/// a directory with a `model.toml`, or a registry name (`clip-vit-b32`) resolved to its
+/// a directory with a `model.toml`, a shipped model's name (`sim-clip`, [`shipped_model_dir`]), or a
+/// registry name (`clip-vit-b32`) resolved to its
 /// download folder by [`crate::models::resolve_model_dir`].
 pub fn resolve_model_dir(spec: &str) -> Result<PathBuf, ModelError> {
     let dir = PathBuf::from(spec);
     if !dir.is_dir() {
+        if let Some(shipped) = shipped_model_dir(spec) {
+            return Ok(shipped);
+        }
         return crate::models::resolve_model_dir(spec)
             .map_err(|e| ModelError::Unresolved(e.to_string()));
     }
@@ -30,6 +34,22 @@ pub fn resolve_model_dir(spec: &str) -> Result<PathBuf, ModelError> {
         path: dir.join(super::MANIFEST_FILE),
         name: dir_name(&dir),
     })
+}
+
+/// A model shipped in the repository's `models/` folder (`sim-clip`), by name: found under the
+/// working directory's `models/`, else under the source tree gamap was built from, so the
+/// built-in default works from any folder of a checkout.
+pub fn shipped_model_dir(name: &str) -> Option<PathBuf> {
+    if name.is_empty() || name.contains(['/', '\\']) || name.starts_with('.') {
+        return None;
+    }
+    [
+        PathBuf::from("models"),
+        PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/models")),
+    ]
+    .into_iter()
+    .map(|root| root.join(name))
+    .find(|dir| dir.join(super::MANIFEST_FILE).is_file())
 }
 
 /// One ONNX session and what the loader learnt about it.
@@ -180,7 +200,23 @@ pub struct ClipModel {
     /// L2-normalised text embeddings by phrase, kept for the process: attribute sets repeat
     /// across episodes.
     text_cache: Mutex<HashMap<String, Arc<[f32]>>>,
+    /// The image embeddings of the last few frames' pyramids: the map scorer and the zero-shot
+    /// detector cut the same frame into the same patches, and episodes run side by side share
+    /// the model, so a handful of entries turns the second encoding into a lookup.
+    pyramid_cache: Mutex<VecDeque<PyramidEntry>>,
 }
+
+/// One frame's pyramid embeddings, keyed by the exact frame bytes and the level count.
+struct PyramidEntry {
+    rgb: Vec<u8>,
+    width: usize,
+    height: usize,
+    levels: usize,
+    embeddings: Arc<[f32]>,
+}
+
+/// Frames whose pyramid embeddings are kept.
+const PYRAMID_CACHE_FRAMES: usize = 4;
 
 impl std::fmt::Debug for ClipModel {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -429,6 +465,7 @@ impl ClipModel {
             gradient,
             manifest,
             text_cache: Mutex::new(HashMap::new()),
+            pyramid_cache: Mutex::new(VecDeque::new()),
         })
     }
 
@@ -502,6 +539,48 @@ impl ClipModel {
             });
         }
         Ok(data[..n * per_item].to_vec())
+    }
+
+    /// The cached raw image embeddings of this frame's `levels`-level pyramid, if it was
+    /// encoded recently.
+    pub fn cached_pyramid(
+        &self,
+        rgb: &[u8],
+        width: usize,
+        height: usize,
+        levels: usize,
+    ) -> Option<Arc<[f32]>> {
+        lock(&self.pyramid_cache)
+            .iter()
+            .find(|e| (e.width, e.height, e.levels) == (width, height, levels) && e.rgb == rgb)
+            .map(|e| e.embeddings.clone())
+    }
+
+    /// Forgets every cached pyramid (benchmarks time real encodings).
+    pub fn clear_pyramid_cache(&self) {
+        lock(&self.pyramid_cache).clear();
+    }
+
+    /// Remembers a frame's raw pyramid embeddings (the oldest entry makes room).
+    pub fn cache_pyramid(
+        &self,
+        rgb: &[u8],
+        width: usize,
+        height: usize,
+        levels: usize,
+        embeddings: Arc<[f32]>,
+    ) {
+        let mut cache = lock(&self.pyramid_cache);
+        if cache.len() >= PYRAMID_CACHE_FRAMES {
+            cache.pop_front();
+        }
+        cache.push_back(PyramidEntry {
+            rgb: rgb.to_vec(),
+            width,
+            height,
+            levels,
+            embeddings,
+        });
     }
 
     /// Raw (projected, not normalised) image embeddings `[n, D]` of preprocessed pixels
