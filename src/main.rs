@@ -53,6 +53,8 @@ enum Command {
     Run(RunArgs),
     /// Evaluate a method on a split: resumable, parallel, with SR/SPL/DTS tables.
     Eval(EvalArgs),
+    /// Ablation sweep: a grid of configs, each an eval folder, with a sweep.json/sweep.csv index.
+    Sweep(SweepArgs),
     /// Print the default configuration as TOML (edit it and pass it with --config).
     Config,
     /// Score one image against a target's attributes with CLIP; write heat maps and the pyramid.
@@ -358,6 +360,33 @@ struct EvalArgs {
     method: MethodArgs,
 }
 
+#[derive(Args)]
+struct SweepArgs {
+    /// Axes of one group, crossed, e.g. `na=0..3,ng=0..3` (ranges inclusive) or
+    /// `fusion=max,average,replacement`; axes: na, ng, levels, level-aggregation, fusion, scorer,
+    /// guidance. Repeat for groups run one after the other (not crossed).
+    #[arg(long, required = true, value_name = "AXIS=VALUES,...")]
+    axes: Vec<String>,
+    /// Split name or episode file path.
+    #[arg(long, default_value = "val-mini")]
+    split: String,
+    /// Sweep folder: base.toml, one eval folder per point, sweep.json, sweep.csv; rerun to resume.
+    #[arg(long)]
+    out: PathBuf,
+    /// Worker threads per point (default: all cores).
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// Run only the first N episodes of the split at every point.
+    #[arg(long)]
+    limit: Option<usize>,
+    /// No progress line.
+    #[arg(long)]
+    quiet: bool,
+    /// The base config every point starts from.
+    #[command(flatten)]
+    method: MethodArgs,
+}
+
 #[derive(Subcommand)]
 enum EvalAction {
     /// Combine shard folders into one and summarise.
@@ -528,6 +557,7 @@ fn main() -> Result<()> {
         Command::Sim(cmd) => sim(cmd),
         Command::Run(args) => run(&args),
         Command::Eval(args) => eval(args),
+        Command::Sweep(args) => sweep(&args),
         Command::Config => {
             print!("{}", Config::default().to_toml());
             Ok(())
@@ -898,6 +928,23 @@ fn eval(args: EvalArgs) -> Result<()> {
         );
     }
     Ok(())
+}
+
+fn sweep(args: &SweepArgs) -> Result<()> {
+    Ok(gamap::eval::sweep::cli(
+        &args.method.config()?,
+        &args.axes,
+        &args.split,
+        &args.out,
+        args.jobs
+            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
+        args.limit,
+        if args.quiet {
+            Progress::Quiet
+        } else {
+            Progress::Auto
+        },
+    )?)
 }
 
 fn run_shortest_path(

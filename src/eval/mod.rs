@@ -1,5 +1,5 @@
 //! Evaluation: Habitat's ObjectNav metrics, failure types, the per-episode results file, the
-//! resumable parallel episode harness, and SR/SPL summary tables.
+//! resumable parallel episode harness, SR/SPL summary tables, and ablation sweeps.
 
 pub mod failure;
 pub mod harness;
@@ -7,3 +7,4 @@ pub mod metrics;
 pub mod results;
 pub mod runner;
 pub mod summary;
+pub mod sweep;

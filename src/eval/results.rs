@@ -58,6 +58,14 @@ pub struct EpisodeRecord {
     pub failure: Option<FailureType>,
     /// Wall time of the episode, seconds. Not part of the result: merge ignores it.
     pub seconds: f64,
+    /// Mean wall time of the agent's perception (scoring and detection) per frame, milliseconds;
+    /// absent in files written before it was recorded. A timing: merge ignores it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub perception_ms_mean: Option<f64>,
+    /// Mean wall time of a whole agent step per frame, milliseconds; absent in older files.
+    /// A timing: merge ignores it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub step_ms_mean: Option<f64>,
     /// Method-specific facts.
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub extra: BTreeMap<String, serde_json::Value>,
@@ -92,6 +100,8 @@ impl EpisodeRecord {
             called_stop: metrics.called_stop,
             failure,
             seconds,
+            perception_ms_mean: None,
+            step_ms_mean: None,
             extra: BTreeMap::new(),
         }
     }
@@ -112,6 +122,8 @@ impl EpisodeRecord {
             ("start_distance", self.start_distance),
             ("final_distance", self.final_distance),
             ("seconds", self.seconds),
+            ("perception_ms_mean", self.perception_ms_mean.unwrap_or(0.0)),
+            ("step_ms_mean", self.step_ms_mean.unwrap_or(0.0)),
         ];
         if let Some((name, v)) = numbers.iter().find(|(_, v)| !v.is_finite()) {
             return Err(format!(
@@ -127,12 +139,14 @@ impl EpisodeRecord {
         Ok(())
     }
 
-    /// Whether two records describe the same result: every field but the wall time must agree.
+    /// Whether two records describe the same result: every field but the timings must agree.
     pub fn same_result(&self, other: &EpisodeRecord) -> bool {
         let strip = |r: &EpisodeRecord| {
             let mut v = serde_json::to_value(r).expect("records always serialise");
             if let Some(o) = v.as_object_mut() {
-                o.remove("seconds");
+                for timing in ["seconds", "perception_ms_mean", "step_ms_mean"] {
+                    o.remove(timing);
+                }
             }
             v
         };
@@ -482,6 +496,8 @@ pub(crate) mod tests {
                 Some(FailureType::Exploration)
             },
             seconds: 0.1,
+            perception_ms_mean: None,
+            step_ms_mean: None,
             extra: BTreeMap::new(),
         }
     }
@@ -587,6 +603,25 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn per_frame_timings_are_optional_and_round_trip() {
+        // A line written before the timings existed still reads, with no timings.
+        let mut old = serde_json::to_value(record("a", "c", true)).unwrap();
+        let fields = old.as_object_mut().unwrap();
+        assert!(!fields.contains_key("perception_ms_mean"));
+        fields.remove("extra");
+        let read: EpisodeRecord = serde_json::from_value(old).unwrap();
+        assert_eq!(read.perception_ms_mean, None);
+        let mut r = record("a", "c", true);
+        r.perception_ms_mean = Some(3.25);
+        r.step_ms_mean = Some(4.5);
+        let line = serde_json::to_string(&r).unwrap();
+        assert!(line.contains("\"perception_ms_mean\":3.25"), "{line}");
+        assert_eq!(serde_json::from_str::<EpisodeRecord>(&line).unwrap(), r);
+        r.step_ms_mean = Some(f64::INFINITY);
+        assert!(r.validate().unwrap_err().contains("step_ms_mean"));
+    }
+
+    #[test]
     fn non_finite_numbers_are_not_stored() {
         let dir = temp_dir("nan");
         let f = ResultsFile::open(&dir).unwrap();
@@ -603,6 +638,8 @@ pub(crate) mod tests {
         let a = record("a", "c", true);
         let mut b = a.clone();
         b.seconds = 99.0;
+        b.perception_ms_mean = Some(12.5);
+        b.step_ms_mean = Some(20.0);
         assert!(a.same_result(&b));
         b.spl = 0.4;
         assert!(!a.same_result(&b));

@@ -4,8 +4,8 @@
 use std::time::Instant;
 
 use crate::agent::{Agent, AgentError, StepTrace};
-use crate::attributes::{AttributeError, AttributeSet, resolve_memoized};
-use crate::config::{AttributeSource, Config};
+use crate::attributes::{AttributeError, AttributeSet, Provenance, resolve_memoized};
+use crate::config::{AttributeSource, Config, Method};
 use crate::eval::failure::{EpisodeFacts, classify};
 use crate::eval::results::EpisodeRecord;
 use crate::observation::{Action, Observation};
@@ -58,8 +58,22 @@ const STUCK_WINDOW: usize = 60;
 
 /// The attribute set the config asks for: the curated offline lists, or (with
 /// `[attributes] source = "llm"`) the LLM's, asked once per target and process.
+///
+/// Methods other than GAMap read no attributes, so with `N_a = N_g = 0` they get an empty set
+/// instead of an error: the `N_a = N_g = 0` corner of the ablation, where GAMap has no channel
+/// and reduces to nearest-frontier exploration (see `eval::sweep`).
 pub fn attributes_for(config: &Config, episode: &Episode) -> Result<AttributeSet, RunError> {
     let category = episode.category().map_err(SimError::from)?;
+    if config.policy.method != Method::Gamap
+        && config.attributes.affordances + config.attributes.geometric == 0
+    {
+        return Ok(AttributeSet {
+            target: category.name().into(),
+            affordances: Vec::new(),
+            geometric: Vec::new(),
+            provenance: Provenance::CuratedDefault,
+        });
+    }
     Ok(match config.attributes.source {
         AttributeSource::Curated => AttributeSet::curated(
             category,
@@ -103,9 +117,13 @@ pub fn run_episode_with(
     let mut facts = EpisodeFacts::default();
     let mut last_detection_true = None;
     let mut positions = Vec::new();
+    // Sums of per-frame perception and step times, seconds, for the record's means.
+    let (mut perception_s, mut step_s) = (0.0, 0.0);
     loop {
         let truth_frame = sim.privileged().frame_truth();
         let trace = agent.step(&observation, Some(&truth_frame))?;
+        perception_s += trace.timings.perception_s;
+        step_s += trace.timings.total_s;
         {
             let truth = sim.privileged();
             let visible = truth
@@ -148,7 +166,7 @@ pub fn run_episode_with(
             .last()
             .is_some_and(|w| w.iter().all(|p| (p - w[0]).norm() < STUCK_PROGRESS_M));
     let failure = classify(&facts);
-    let record = EpisodeRecord::new(
+    let mut record = EpisodeRecord::new(
         episode,
         config.policy.method.name(),
         &config.hash(),
@@ -157,6 +175,10 @@ pub fn run_episode_with(
         failure,
         started.elapsed().as_secs_f64(),
     );
+    // The loop ran at least once, so `positions` counts the agent's frames.
+    let frames = positions.len().max(1) as f64;
+    record.perception_ms_mean = Some(1000.0 * perception_s / frames);
+    record.step_ms_mean = Some(1000.0 * step_s / frames);
     if let Some(obs) = observer {
         obs.on_end(&record, &facts);
     }

@@ -1,0 +1,1077 @@
+//! Ablation sweeps: a grid of configs (base config + per-point overrides), each run by the
+//! episode harness into its own ordinary eval folder, with a sweep-level index.
+//!
+//! Layout of a sweep folder `OUT/`:
+//!
+//! - `base.toml`: the base config; a rerun with a different one is refused.
+//! - `<point>/`: one normal `gamap eval` folder per grid point (`episodes.jsonl`, `config.toml`,
+//!   `summary.md`, `summary.json`) plus `point.json` (its group and overrides). Point names
+//!   join the overrides: `na1-ng3`, `levels2`, `fusion_average`, `guidance_categorical`.
+//! - `sweep.json` / `sweep.csv`: one entry per point folder: overrides, the effective axis
+//!   values, config hash, SR / SPL / SoftSPL / DTS with 95 % intervals, per-frame times and
+//!   failure counts.
+//!
+//! Axes are grouped: the axes of one group are crossed (a product grid); separate groups run
+//! one after the other, not crossed, so `na × ng` and `levels` can share one folder. Resume is
+//! the harness's own: each point skips the episodes its `episodes.jsonl` already holds.
+
+use std::collections::{BTreeMap, HashSet};
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::attributes::curated_lists;
+use crate::config::{AttributeSource, Config, LevelAggregation, Method, ScorerKind};
+use crate::eval::harness::{HarnessError, Progress, RunOptions, RunReport, run_episodes_with};
+use crate::eval::results::{
+    EPISODES_FILE, EpisodeRecord, ResultsError, ResultsFile, read_records, write_atomic,
+};
+use crate::eval::runner::run_episode;
+use crate::eval::summary::{
+    CONFIDENCE, FailureBreakdown, MeanInterval, Rate, summarize, write_summary,
+};
+use crate::mapping::TemporalFusion;
+use crate::sim::episode::{Episode, EpisodeSet};
+use crate::sim::scene::Category;
+
+/// The sweep's base config file in the sweep folder.
+pub const BASE_TOML: &str = "base.toml";
+/// A point folder's config file (the one `gamap eval --config` takes).
+pub const CONFIG_TOML: &str = "config.toml";
+/// A point folder's description: group and overrides.
+pub const POINT_JSON: &str = "point.json";
+/// The sweep index, JSON.
+pub const SWEEP_JSON: &str = "sweep.json";
+/// The sweep index, CSV (one row per point).
+pub const SWEEP_CSV: &str = "sweep.csv";
+
+const AXES_HELP: &str = "write it as AXIS=VALUES[,AXIS=VALUES...] with VALUES a range A..B (inclusive) or a list v1,v2, e.g. --axes na=0..3,ng=0..3 or --axes fusion=max,average (axes: na, ng, levels, level-aggregation, fusion, scorer, guidance)";
+
+/// One configuration knob a sweep varies.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Axis {
+    /// N_a, `[attributes] affordances`.
+    Na,
+    /// N_g, `[attributes] geometric`.
+    Ng,
+    /// Pyramid levels L, `[perception] levels`.
+    Levels,
+    /// `[perception] level_aggregation`: average or max.
+    LevelAggregation,
+    /// Temporal fusion, `[mapping] fusion`: max, average or replacement.
+    Fusion,
+    /// `[perception] scorer`: patch, gradient (or both).
+    Scorer,
+    /// `[policy] method`: GA guidance (gamap) against categorical, or any other method.
+    Guidance,
+}
+
+impl Axis {
+    /// Every axis, in the order point names list them.
+    pub const ALL: [Axis; 7] = [
+        Axis::Na,
+        Axis::Ng,
+        Axis::Levels,
+        Axis::LevelAggregation,
+        Axis::Fusion,
+        Axis::Scorer,
+        Axis::Guidance,
+    ];
+
+    /// The name used in `--axes` and in the index.
+    pub fn key(self) -> &'static str {
+        match self {
+            Axis::Na => "na",
+            Axis::Ng => "ng",
+            Axis::Levels => "levels",
+            Axis::LevelAggregation => "level-aggregation",
+            Axis::Fusion => "fusion",
+            Axis::Scorer => "scorer",
+            Axis::Guidance => "guidance",
+        }
+    }
+
+    /// The prefix of this axis in point names.
+    fn short(self) -> &'static str {
+        match self {
+            Axis::LevelAggregation => "agg",
+            other => other.key(),
+        }
+    }
+
+    fn from_key(s: &str) -> Option<Axis> {
+        let s = s.trim().to_ascii_lowercase().replace('_', "-");
+        Some(match s.as_str() {
+            "na" => Axis::Na,
+            "ng" => Axis::Ng,
+            "levels" | "l" => Axis::Levels,
+            "level-aggregation" | "aggregation" | "agg" => Axis::LevelAggregation,
+            "fusion" | "temporal-fusion" => Axis::Fusion,
+            "scorer" => Axis::Scorer,
+            "guidance" | "method" => Axis::Guidance,
+            _ => return None,
+        })
+    }
+
+    fn is_count(self) -> bool {
+        matches!(self, Axis::Na | Axis::Ng | Axis::Levels)
+    }
+
+    /// Parses one value of this axis; the error is the reason, without the surrounding text.
+    fn parse_value(self, s: &str) -> Result<Value, String> {
+        let t = s.trim().to_ascii_lowercase();
+        let bad = |what: &str| format!("'{s}' is not {what}");
+        match self {
+            Axis::Na | Axis::Ng | Axis::Levels => t
+                .parse::<usize>()
+                .map(Value::Count)
+                .map_err(|_| bad("a whole number")),
+            Axis::LevelAggregation => match t.as_str() {
+                "average" | "avg" | "mean" => Ok(Value::Aggregation(LevelAggregation::Average)),
+                "max" => Ok(Value::Aggregation(LevelAggregation::Max)),
+                _ => Err(bad("a level aggregation (average, max)")),
+            },
+            Axis::Fusion => match t.as_str() {
+                "max" => Ok(Value::Fusion(TemporalFusion::Max)),
+                "average" | "avg" | "mean" => Ok(Value::Fusion(TemporalFusion::Average)),
+                "replacement" | "replace" => Ok(Value::Fusion(TemporalFusion::Replacement)),
+                _ => Err(bad("a temporal fusion (max, average, replacement)")),
+            },
+            Axis::Scorer => match t.as_str() {
+                "patch" => Ok(Value::Scorer(ScorerKind::Patch)),
+                "gradient" => Ok(Value::Scorer(ScorerKind::Gradient)),
+                "both" => Ok(Value::Scorer(ScorerKind::Both)),
+                _ => Err(bad("a scorer (patch, gradient, both)")),
+            },
+            Axis::Guidance => t.parse::<Method>().map(Value::Method).map_err(|_| {
+                bad("a method (gamap, categorical, nearest-frontier, value-map, random)")
+            }),
+        }
+    }
+}
+
+impl std::fmt::Display for Axis {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.key())
+    }
+}
+
+/// One value of an axis.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Value {
+    /// N_a, N_g or L.
+    Count(usize),
+    /// A level aggregation.
+    Aggregation(LevelAggregation),
+    /// A temporal fusion.
+    Fusion(TemporalFusion),
+    /// A scorer.
+    Scorer(ScorerKind),
+    /// A method.
+    Method(Method),
+}
+
+impl Value {
+    /// The value as written in `--axes` and point names: `3`, `max`, `replacement`, `categorical`.
+    pub fn label(&self) -> String {
+        match self {
+            Value::Count(n) => n.to_string(),
+            Value::Aggregation(LevelAggregation::Average) => "average".into(),
+            Value::Aggregation(LevelAggregation::Max) => "max".into(),
+            Value::Fusion(TemporalFusion::Max) => "max".into(),
+            Value::Fusion(TemporalFusion::Average) => "average".into(),
+            Value::Fusion(TemporalFusion::Replacement) => "replacement".into(),
+            Value::Scorer(ScorerKind::Patch) => "patch".into(),
+            Value::Scorer(ScorerKind::Gradient) => "gradient".into(),
+            Value::Scorer(ScorerKind::Both) => "both".into(),
+            Value::Method(m) => m.name().into(),
+        }
+    }
+
+    fn to_json(self) -> serde_json::Value {
+        match self {
+            Value::Count(n) => serde_json::json!(n),
+            other => serde_json::json!(other.label()),
+        }
+    }
+}
+
+/// An `--axes` string that cannot be used.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("invalid --axes '{text}': {reason}; {AXES_HELP}")]
+pub struct AxesParseError {
+    text: String,
+    reason: String,
+}
+
+/// One group of axes, crossed: every combination of their values is a point.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Grid {
+    axes: Vec<(Axis, Vec<Value>)>,
+}
+
+impl Grid {
+    /// The axes and their values, in the order given.
+    pub fn axes(&self) -> &[(Axis, Vec<Value>)] {
+        &self.axes
+    }
+
+    /// The group's label in the index: the axis keys joined by `+`, e.g. `na+ng`.
+    pub fn label(&self) -> String {
+        self.axes
+            .iter()
+            .map(|(a, _)| a.key())
+            .collect::<Vec<_>>()
+            .join("+")
+    }
+
+    /// Every combination, the first axis varying slowest.
+    pub fn combinations(&self) -> Vec<Vec<(Axis, Value)>> {
+        let mut out: Vec<Vec<(Axis, Value)>> = vec![Vec::new()];
+        for (axis, values) in &self.axes {
+            out = out
+                .into_iter()
+                .flat_map(|prefix| {
+                    values.iter().map(move |v| {
+                        let mut p = prefix.clone();
+                        p.push((*axis, *v));
+                        p
+                    })
+                })
+                .collect();
+        }
+        out
+    }
+}
+
+impl std::str::FromStr for Grid {
+    type Err = AxesParseError;
+
+    /// `na=0..3,ng=0..3`, `levels=1..4`, `fusion=max,average,replacement`: a token with `=`
+    /// starts an axis, a token without one adds a value to the axis before it.
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let err = |reason: String| AxesParseError {
+            text: s.to_string(),
+            reason,
+        };
+        let mut axes: Vec<(Axis, Vec<Value>)> = Vec::new();
+        for token in s.split(',') {
+            let token = token.trim();
+            if token.is_empty() {
+                return Err(err("there is an empty entry".into()));
+            }
+            let values_text = match token.split_once('=') {
+                Some((key, values)) => {
+                    let axis = Axis::from_key(key)
+                        .ok_or_else(|| err(format!("'{}' is not an axis", key.trim())))?;
+                    if axes.iter().any(|(a, _)| *a == axis) {
+                        return Err(err(format!("axis '{axis}' appears twice")));
+                    }
+                    axes.push((axis, Vec::new()));
+                    values
+                }
+                None if axes.is_empty() => {
+                    return Err(err(format!("'{token}' comes before any AXIS=")));
+                }
+                None => token,
+            };
+            let (axis, values) = axes.last_mut().expect("an axis was pushed above");
+            let new = parse_values(*axis, values_text).map_err(&err)?;
+            for v in new {
+                if values.contains(&v) {
+                    return Err(err(format!(
+                        "value {} of '{axis}' is listed twice",
+                        v.label()
+                    )));
+                }
+                values.push(v);
+            }
+        }
+        if axes.is_empty() {
+            return Err(err("there is no axis".into()));
+        }
+        Ok(Grid { axes })
+    }
+}
+
+/// The values of one token: a range `A..B` / `A..=B` (inclusive, counts only) or one value.
+fn parse_values(axis: Axis, text: &str) -> Result<Vec<Value>, String> {
+    let text = text.trim();
+    if text.is_empty() {
+        return Err(format!("'{axis}' has no value"));
+    }
+    let values = if let Some((a, b)) = text.split_once("..") {
+        if !axis.is_count() {
+            return Err(format!(
+                "'{axis}' takes a list of names, not the range '{text}'"
+            ));
+        }
+        let b = b.strip_prefix('=').unwrap_or(b);
+        let parse = |x: &str| {
+            x.trim()
+                .parse::<usize>()
+                .map_err(|_| format!("'{text}' is not a range of whole numbers"))
+        };
+        let (a, b) = (parse(a)?, parse(b)?);
+        if b < a {
+            return Err(format!("the range {a}..{b} is empty"));
+        }
+        (a..=b).map(Value::Count).collect()
+    } else {
+        vec![axis.parse_value(text)?]
+    };
+    if axis == Axis::Levels && values.contains(&Value::Count(0)) {
+        return Err("levels start at 1 (level 1 is the whole frame)".into());
+    }
+    Ok(values)
+}
+
+/// One grid point: its folder name, group, overrides and full config.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Point {
+    /// Folder name, e.g. `na1-ng3`.
+    pub name: String,
+    /// Label of the group it belongs to, e.g. `na+ng`.
+    pub group: String,
+    /// The axis values set on the base config.
+    pub overrides: Vec<(Axis, Value)>,
+    /// Base config with the overrides applied.
+    pub config: Config,
+    /// Why the point's config differs from its overrides' face value, if it does.
+    pub note: Option<String>,
+}
+
+/// Why a sweep cannot run.
+#[derive(Debug, thiserror::Error)]
+pub enum SweepError {
+    /// A bad `--axes`.
+    #[error(transparent)]
+    Axes(#[from] AxesParseError),
+    /// No `--axes` at all.
+    #[error("a sweep needs at least one --axes group, e.g. --axes na=0..3,ng=0..3")]
+    NoAxes,
+    /// A point that cannot be run as asked.
+    #[error("sweep point {point}: {reason}")]
+    BadPoint {
+        /// The point.
+        point: String,
+        /// What is wrong and what to do.
+        reason: String,
+    },
+    /// The folder holds a sweep of another base config.
+    #[error(
+        "{folder} holds a sweep made with a different base configuration (hash {old}, now {new}); use a new --out folder, or pass the config in {folder}/base.toml to resume it"
+    )]
+    BaseChanged {
+        /// Sweep folder.
+        folder: PathBuf,
+        /// Hash of the saved base.
+        old: String,
+        /// Hash of this run's base.
+        new: String,
+    },
+    /// A point folder holds results of another config.
+    #[error(
+        "{folder} was run with a different configuration (hash {old}, now {new}); use a new --out folder or delete that point folder to rerun it"
+    )]
+    PointChanged {
+        /// Point folder.
+        folder: PathBuf,
+        /// Hash of its saved config.
+        old: String,
+        /// Hash of the point's config now.
+        new: String,
+    },
+    /// The folder holds a sweep over another split.
+    #[error(
+        "{folder} holds a sweep over split '{old}', not '{new}'; use a new --out folder for another split"
+    )]
+    SplitChanged {
+        /// Sweep folder.
+        folder: PathBuf,
+        /// Split of the saved index.
+        old: String,
+        /// Split of this run.
+        new: String,
+    },
+    /// A saved file cannot be read.
+    #[error(
+        "cannot use {path}: {message}; delete it if it is damaged (results in episodes.jsonl are kept)"
+    )]
+    Saved {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+    /// Writing failed.
+    #[error("cannot write {path}: {source}; check the output folder and free space")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// The harness failed.
+    #[error(transparent)]
+    Harness(#[from] HarnessError),
+    /// A results file failed.
+    #[error(transparent)]
+    Results(#[from] ResultsError),
+    /// The split cannot be loaded.
+    #[error(transparent)]
+    Split(#[from] crate::sim::episode::EpisodeError),
+    /// Some episodes failed (they were reported as they happened).
+    #[error("{0} episodes failed; rerun the same command to retry them")]
+    EpisodesFailed(usize),
+}
+
+/// The folder name of a point with these overrides.
+pub fn point_name(overrides: &[(Axis, Value)]) -> String {
+    overrides
+        .iter()
+        .map(|(axis, value)| {
+            if axis.is_count() {
+                format!("{}{}", axis.short(), value.label())
+            } else {
+                format!("{}_{}", axis.short(), value.label())
+            }
+        })
+        .collect::<Vec<_>>()
+        .join("-")
+}
+
+/// `base` with `overrides` applied, checked; the note says when the config is not the
+/// overrides' face value (GAMap with `N_a = N_g = 0` runs nearest-frontier exploration).
+pub fn apply(
+    base: &Config,
+    overrides: &[(Axis, Value)],
+) -> Result<(Config, Option<String>), SweepError> {
+    let name = point_name(overrides);
+    let bad = |reason: String| SweepError::BadPoint {
+        point: name.clone(),
+        reason,
+    };
+    let mut config = base.clone();
+    for (axis, value) in overrides {
+        match (axis, value) {
+            (Axis::Na, Value::Count(n)) => config.attributes.affordances = *n,
+            (Axis::Ng, Value::Count(n)) => config.attributes.geometric = *n,
+            (Axis::Levels, Value::Count(n)) => config.perception.levels = *n,
+            (Axis::LevelAggregation, Value::Aggregation(a)) => {
+                config.perception.level_aggregation = *a;
+            }
+            (Axis::Fusion, Value::Fusion(f)) => config.mapping.fusion = *f,
+            (Axis::Scorer, Value::Scorer(s)) => config.perception.scorer = *s,
+            (Axis::Guidance, Value::Method(m)) => config.policy.method = *m,
+            (axis, value) => {
+                return Err(bad(format!(
+                    "'{}' is not a value of axis '{axis}'",
+                    value.label()
+                )));
+            }
+        }
+    }
+    if config.perception.levels == 0 {
+        return Err(bad("levels start at 1 (level 1 is the whole frame)".into()));
+    }
+    let (na, ng) = (config.attributes.affordances, config.attributes.geometric);
+    if config.attributes.source == AttributeSource::Curated {
+        for category in Category::GOALS {
+            let (aff, geo) = curated_lists(category);
+            for (what, have, want) in [("N_a", aff.len(), na), ("N_g", geo.len(), ng)] {
+                if want > have {
+                    return Err(bad(format!(
+                        "{what} = {want} but the curated list of '{}' has {have}; sweep {what} within 0..{have} or set [attributes] source = \"llm\" in the base config",
+                        category.name()
+                    )));
+                }
+            }
+        }
+    }
+    let mut note = None;
+    if config.policy.method == Method::Gamap && na + ng == 0 {
+        // No channel means no GA score on any frontier, and GAMap's policy then ranks frontiers
+        // by distance alone: exactly nearest-frontier exploration, so run that explicitly.
+        config.policy.method = Method::NearestFrontier;
+        note = Some(
+            "N_a = N_g = 0 leaves GAMap no attribute channel, so this point runs nearest-frontier exploration (GAMap's policy without GA scores)".into(),
+        );
+    }
+    Ok((config, note))
+}
+
+/// The points of every group, in order; a point named twice (the same overrides in two groups)
+/// is kept once, in its first group.
+pub fn plan(base: &Config, grids: &[Grid]) -> Result<Vec<Point>, SweepError> {
+    if grids.is_empty() {
+        return Err(SweepError::NoAxes);
+    }
+    let mut points = Vec::new();
+    let mut seen = HashSet::new();
+    for grid in grids {
+        for overrides in grid.combinations() {
+            let name = point_name(&overrides);
+            if !seen.insert(name.clone()) {
+                continue;
+            }
+            let (config, note) = apply(base, &overrides)?;
+            points.push(Point {
+                name,
+                group: grid.label(),
+                overrides,
+                config,
+                note,
+            });
+        }
+    }
+    Ok(points)
+}
+
+/// `point.json`: what a point folder is, so the index can be rebuilt from the folders alone.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+struct PointFile {
+    name: String,
+    group: String,
+    overrides: BTreeMap<String, serde_json::Value>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    note: Option<String>,
+}
+
+impl PointFile {
+    fn of(point: &Point) -> Self {
+        Self {
+            name: point.name.clone(),
+            group: point.group.clone(),
+            overrides: point
+                .overrides
+                .iter()
+                .map(|(a, v)| (a.key().to_string(), v.to_json()))
+                .collect(),
+            note: point.note.clone(),
+        }
+    }
+}
+
+/// One point of the index.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct IndexEntry {
+    /// Folder name.
+    pub name: String,
+    /// Group label (`na+ng`, `levels`).
+    pub group: String,
+    /// The axis values the point sets (`{"na": 1, "ng": 3}`).
+    pub overrides: BTreeMap<String, serde_json::Value>,
+    /// Method actually run.
+    pub method: String,
+    /// Hash of the point's config.
+    pub config_hash: String,
+    /// N_a of the point's config.
+    pub na: usize,
+    /// N_g of the point's config.
+    pub ng: usize,
+    /// L of the point's config.
+    pub levels: usize,
+    /// Level aggregation of the point's config.
+    pub level_aggregation: LevelAggregation,
+    /// Temporal fusion of the point's config.
+    pub fusion: TemporalFusion,
+    /// Scorer of the point's config.
+    pub scorer: ScorerKind,
+    /// Episodes recorded.
+    pub n: usize,
+    /// Success rate with its Wilson interval.
+    pub sr: Rate,
+    /// SPL with its t interval.
+    pub spl: MeanInterval,
+    /// SoftSPL with its t interval.
+    pub soft_spl: MeanInterval,
+    /// Distance to success, metres.
+    pub dts: MeanInterval,
+    /// Perception time per frame, ms: the mean over episodes of each episode's mean, with a t
+    /// interval; `None` when no record has it.
+    pub perception_ms: Option<MeanInterval>,
+    /// Whole-step time per frame, ms, likewise.
+    pub step_ms: Option<MeanInterval>,
+    /// Mean wall time of an episode, seconds.
+    pub seconds_per_episode: f64,
+    /// Failure types.
+    pub failures: FailureBreakdown,
+    /// Why the config is not the overrides' face value, if it is not.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub note: Option<String>,
+}
+
+/// `sweep.json`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SweepIndex {
+    /// Split the episodes came from.
+    pub split: String,
+    /// Hash of `base.toml`.
+    pub base_config_hash: String,
+    /// Confidence level of the intervals.
+    pub confidence: f64,
+    /// Group labels, in order of first appearance.
+    pub groups: Vec<String>,
+    /// One entry per point folder.
+    pub points: Vec<IndexEntry>,
+}
+
+fn timing_interval(
+    records: &[&EpisodeRecord],
+    f: fn(&EpisodeRecord) -> Option<f64>,
+) -> Option<MeanInterval> {
+    let values: Vec<f64> = records.iter().filter_map(|r| f(r)).collect();
+    (!values.is_empty()).then(|| MeanInterval::new(&values, 0.0, f64::INFINITY))
+}
+
+/// The index entry of one point from its config and its folder's records (only those of its
+/// config hash count).
+pub fn index_entry(
+    name: &str,
+    group: &str,
+    overrides: BTreeMap<String, serde_json::Value>,
+    note: Option<String>,
+    config: &Config,
+    records: &[EpisodeRecord],
+) -> IndexEntry {
+    let hash = config.hash();
+    let mine: Vec<EpisodeRecord> = records
+        .iter()
+        .filter(|r| r.config_hash == hash)
+        .cloned()
+        .collect();
+    let refs: Vec<&EpisodeRecord> = mine.iter().collect();
+    let summary = summarize(&mine);
+    let method = summary.methods.into_iter().next();
+    let n = mine.len();
+    let empty = || MeanInterval::new(&[], 0.0, 1.0);
+    let (sr, spl, soft_spl, dts, failures) = match method {
+        Some(m) => (m.sr, m.spl, m.soft_spl, m.dts, m.failures),
+        None => (Rate::new(0, 0), empty(), empty(), empty(), no_failures()),
+    };
+    IndexEntry {
+        name: name.to_string(),
+        group: group.to_string(),
+        overrides,
+        method: config.policy.method.name().to_string(),
+        config_hash: hash,
+        na: config.attributes.affordances,
+        ng: config.attributes.geometric,
+        levels: config.perception.levels,
+        level_aggregation: config.perception.level_aggregation,
+        fusion: config.mapping.fusion,
+        scorer: config.perception.scorer,
+        n,
+        sr,
+        spl,
+        soft_spl,
+        dts,
+        perception_ms: timing_interval(&refs, |r| r.perception_ms_mean),
+        step_ms: timing_interval(&refs, |r| r.step_ms_mean),
+        seconds_per_episode: if n == 0 {
+            0.0
+        } else {
+            mine.iter().map(|r| r.seconds).sum::<f64>() / n as f64
+        },
+        failures,
+        note,
+    }
+}
+
+/// The serde name of a unit enum value (`max`, `average`, `patch`).
+fn serde_name<T: Serialize>(v: &T) -> String {
+    serde_json::to_value(v)
+        .ok()
+        .and_then(|v| v.as_str().map(str::to_string))
+        .unwrap_or_default()
+}
+
+fn no_failures() -> FailureBreakdown {
+    use crate::eval::summary::FailureCount;
+    let zero = || FailureCount {
+        count: 0,
+        percent: 0.0,
+    };
+    FailureBreakdown {
+        detection: zero(),
+        planning: zero(),
+        exploration: zero(),
+        unclassified: zero(),
+    }
+}
+
+impl SweepIndex {
+    /// A Markdown table: one row per point with SR, SPL (95 % intervals), time per frame and
+    /// failure counts.
+    pub fn to_markdown(&self) -> String {
+        let mut out = String::from(
+            "| point | group | method | N | SR % [95% CI] | SPL % [95% CI] | perception ms/frame | step ms/frame | det / plan / expl / unclass. |\n|---|---|---|---|---|---|---|---|---|\n",
+        );
+        let ci = |m: &MeanInterval, scale: f64| match (m.low, m.high) {
+            (Some(l), Some(h)) => {
+                format!("{:.1} [{:.1}, {:.1}]", scale * m.mean, scale * l, scale * h)
+            }
+            _ => format!("{:.1} [n/a]", scale * m.mean),
+        };
+        let ms = |m: &Option<MeanInterval>| m.as_ref().map_or("-".into(), |m| ci(m, 1.0));
+        for p in &self.points {
+            let f = &p.failures;
+            out.push_str(&format!(
+                "| {} | {} | {} | {} | {:.1} [{:.1}, {:.1}] | {} | {} | {} | {} / {} / {} / {} |\n",
+                p.name,
+                p.group,
+                p.method,
+                p.n,
+                100.0 * p.sr.value,
+                100.0 * p.sr.low,
+                100.0 * p.sr.high,
+                ci(&p.spl, 100.0),
+                ms(&p.perception_ms),
+                ms(&p.step_ms),
+                f.detection.count,
+                f.planning.count,
+                f.exploration.count,
+                f.unclassified.count
+            ));
+        }
+        out
+    }
+
+    /// The index as CSV: a header and one row per point; missing numbers are empty cells.
+    pub fn to_csv(&self) -> String {
+        let mut out = String::from(
+            "name,group,method,config_hash,na,ng,levels,level_aggregation,fusion,scorer,n,successes,sr,sr_low,sr_high,spl,spl_low,spl_high,soft_spl,dts,perception_ms,perception_ms_low,perception_ms_high,step_ms,step_ms_low,step_ms_high,seconds_per_episode,detection,planning,exploration,unclassified\n",
+        );
+        let opt = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v}"));
+        let timing = |m: &Option<MeanInterval>| match m {
+            Some(m) => [Some(m.mean), m.low, m.high].map(opt),
+            None => [String::new(), String::new(), String::new()],
+        };
+        for p in &self.points {
+            let [pm, pl, ph] = timing(&p.perception_ms);
+            let [sm, sl, sh] = timing(&p.step_ms);
+            let row = [
+                p.name.clone(),
+                p.group.clone(),
+                p.method.clone(),
+                p.config_hash.clone(),
+                p.na.to_string(),
+                p.ng.to_string(),
+                p.levels.to_string(),
+                serde_name(&p.level_aggregation),
+                serde_name(&p.fusion),
+                serde_name(&p.scorer),
+                p.n.to_string(),
+                p.sr.successes.to_string(),
+                format!("{}", p.sr.value),
+                format!("{}", p.sr.low),
+                format!("{}", p.sr.high),
+                format!("{}", p.spl.mean),
+                opt(p.spl.low),
+                opt(p.spl.high),
+                format!("{}", p.soft_spl.mean),
+                format!("{}", p.dts.mean),
+                pm,
+                pl,
+                ph,
+                sm,
+                sl,
+                sh,
+                format!("{}", p.seconds_per_episode),
+                p.failures.detection.count.to_string(),
+                p.failures.planning.count.to_string(),
+                p.failures.exploration.count.to_string(),
+                p.failures.unclassified.count.to_string(),
+            ];
+            out.push_str(&row.join(","));
+            out.push('\n');
+        }
+        out
+    }
+}
+
+/// How to run a sweep.
+#[derive(Clone, Copy, Debug)]
+pub struct SweepOptions<'a> {
+    /// Split name (recorded in the index; a folder keeps one split).
+    pub split: &'a str,
+    /// Worker threads per point.
+    pub jobs: usize,
+    /// Progress line of each point's run.
+    pub progress: Progress,
+}
+
+/// What a sweep did.
+#[derive(Clone, Debug)]
+pub struct SweepReport {
+    /// Each point's run, in plan order.
+    pub runs: Vec<(String, RunReport)>,
+    /// The index written to `sweep.json` / `sweep.csv`.
+    pub index: SweepIndex,
+}
+
+impl SweepReport {
+    /// Whether every point has every episode recorded.
+    pub fn is_complete(&self) -> bool {
+        self.runs.iter().all(|(_, r)| r.is_complete())
+    }
+}
+
+fn read_config(path: &Path) -> Result<Config, SweepError> {
+    Config::load(path).map_err(|e| SweepError::Saved {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    })
+}
+
+fn write(path: &Path, bytes: &[u8]) -> Result<(), SweepError> {
+    write_atomic(path, bytes).map_err(|source| SweepError::Io {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+/// Refuses a folder that holds a sweep of another base config, split, or point config, before
+/// anything is written.
+pub fn check_folder(
+    base: &Config,
+    points: &[Point],
+    out: &Path,
+    split: &str,
+) -> Result<(), SweepError> {
+    let base_path = out.join(BASE_TOML);
+    if base_path.is_file() {
+        let old = read_config(&base_path)?.hash();
+        if old != base.hash() {
+            return Err(SweepError::BaseChanged {
+                folder: out.to_path_buf(),
+                old,
+                new: base.hash(),
+            });
+        }
+    }
+    let index_path = out.join(SWEEP_JSON);
+    if index_path.is_file() {
+        let old = read_index(out)?;
+        if old.split != split {
+            return Err(SweepError::SplitChanged {
+                folder: out.to_path_buf(),
+                old: old.split,
+                new: split.to_string(),
+            });
+        }
+    }
+    for point in points {
+        let dir = out.join(&point.name);
+        let path = dir.join(CONFIG_TOML);
+        if path.is_file() {
+            let old = read_config(&path)?.hash();
+            if old != point.config.hash() {
+                return Err(SweepError::PointChanged {
+                    folder: dir,
+                    old,
+                    new: point.config.hash(),
+                });
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Reads `OUT/sweep.json`.
+pub fn read_index(out: &Path) -> Result<SweepIndex, SweepError> {
+    let path = out.join(SWEEP_JSON);
+    let saved = |message: String| SweepError::Saved {
+        path: path.clone(),
+        message,
+    };
+    let text = std::fs::read_to_string(&path).map_err(|e| saved(e.to_string()))?;
+    serde_json::from_str(&text).map_err(|e| saved(e.to_string()))
+}
+
+/// Rebuilds the index from the point folders of `out`: the points of `first` in their order,
+/// then any other point folder (from earlier runs with the same base) by name.
+pub fn build_index(
+    out: &Path,
+    split: &str,
+    base: &Config,
+    first: &[Point],
+) -> Result<SweepIndex, SweepError> {
+    let mut names: Vec<String> = first.iter().map(|p| p.name.clone()).collect();
+    let mut others = Vec::new();
+    let entries = std::fs::read_dir(out).map_err(|source| SweepError::Io {
+        path: out.to_path_buf(),
+        source,
+    })?;
+    for entry in entries.flatten() {
+        let name = entry.file_name().to_string_lossy().into_owned();
+        if entry.path().join(POINT_JSON).is_file() && !names.contains(&name) {
+            others.push(name);
+        }
+    }
+    others.sort();
+    names.extend(others);
+    let mut groups: Vec<String> = Vec::new();
+    let mut points = Vec::new();
+    for name in names {
+        let dir = out.join(&name);
+        let point_path = dir.join(POINT_JSON);
+        let saved = |message: String| SweepError::Saved {
+            path: point_path.clone(),
+            message,
+        };
+        let text = std::fs::read_to_string(&point_path).map_err(|e| saved(e.to_string()))?;
+        let file: PointFile = serde_json::from_str(&text).map_err(|e| saved(e.to_string()))?;
+        let config = read_config(&dir.join(CONFIG_TOML))?;
+        let records = read_records(&dir.join(EPISODES_FILE))?.records;
+        if !groups.contains(&file.group) {
+            groups.push(file.group.clone());
+        }
+        points.push(index_entry(
+            &file.name,
+            &file.group,
+            file.overrides,
+            file.note,
+            &config,
+            &records,
+        ));
+    }
+    Ok(SweepIndex {
+        split: split.to_string(),
+        base_config_hash: base.hash(),
+        confidence: CONFIDENCE,
+        groups,
+        points,
+    })
+}
+
+/// Runs every point over `episodes` into `out/<point>/`, resuming what is there, then writes
+/// each point's summary and the sweep index. `on_point` hears of each finished point.
+///
+/// An episode that fails is reported in its point's [`RunReport`] and retried by the next run;
+/// the sweep goes on with the other points.
+pub fn run_sweep<F>(
+    base: &Config,
+    points: &[Point],
+    set: &EpisodeSet,
+    episodes: &[Episode],
+    out: &Path,
+    options: &SweepOptions<'_>,
+    mut on_point: F,
+) -> Result<SweepReport, SweepError>
+where
+    F: FnMut(usize, &Point, &RunReport),
+{
+    check_folder(base, points, out, options.split)?;
+    std::fs::create_dir_all(out).map_err(|source| SweepError::Io {
+        path: out.to_path_buf(),
+        source,
+    })?;
+    write(&out.join(BASE_TOML), base.to_toml().as_bytes())?;
+    let mut runs = Vec::new();
+    for (i, point) in points.iter().enumerate() {
+        let dir = out.join(&point.name);
+        let results = ResultsFile::open(&dir)?;
+        write(&dir.join(CONFIG_TOML), point.config.to_toml().as_bytes())?;
+        let file = serde_json::to_string_pretty(&PointFile::of(point))
+            .expect("point files always serialise");
+        write(&dir.join(POINT_JSON), file.as_bytes())?;
+        let hash = point.config.hash();
+        let run_options = RunOptions {
+            shard: None,
+            jobs: options.jobs,
+            config_hash: &hash,
+            progress: options.progress,
+        };
+        let report = run_episodes_with(episodes, &run_options, &results, |episode| {
+            run_episode(&point.config, set, episode, None).map(|run| run.record)
+        })?;
+        drop(results);
+        write_summary(&dir)?;
+        on_point(i, point, &report);
+        runs.push((point.name.clone(), report));
+    }
+    let index = build_index(out, options.split, base, points)?;
+    let json = serde_json::to_string_pretty(&index).expect("the index always serialises");
+    write(&out.join(SWEEP_JSON), json.as_bytes())?;
+    write(&out.join(SWEEP_CSV), index.to_csv().as_bytes())?;
+    Ok(SweepReport { runs, index })
+}
+
+/// `gamap sweep`: parses the `--axes` groups, runs the sweep over the first `limit` episodes of
+/// `split` into `out`, printing one line per point and the index table.
+pub fn cli(
+    base: &Config,
+    axes: &[String],
+    split: &str,
+    out: &Path,
+    jobs: usize,
+    limit: Option<usize>,
+    progress: Progress,
+) -> Result<(), SweepError> {
+    let grids = axes
+        .iter()
+        .map(|a| a.parse::<Grid>())
+        .collect::<Result<Vec<_>, _>>()?;
+    let points = plan(base, &grids)?;
+    // Refuse a mismatched folder before loading anything.
+    check_folder(base, &points, out, split)?;
+    let set = crate::sim::episode::load_split(split)?;
+    let episodes: Vec<Episode> = set
+        .episodes
+        .iter()
+        .take(limit.unwrap_or(usize::MAX))
+        .cloned()
+        .collect();
+    let options = SweepOptions {
+        split,
+        jobs,
+        progress,
+    };
+    let total = points.len();
+    let report = run_sweep(
+        base,
+        &points,
+        &set,
+        &episodes,
+        out,
+        &options,
+        |i, point, run| {
+            for failure in &run.failed {
+                eprintln!(
+                    "point {}: episode {} failed: {}",
+                    point.name, failure.episode_id, failure.error
+                );
+            }
+            let note = point
+                .note
+                .as_deref()
+                .map(|n| format!("\n    note: {n}"))
+                .unwrap_or_default();
+            println!(
+                "[{}/{total}] {}: {} episodes, {} run now, {} already done, {} failed, {:.1} s{note}",
+                i + 1,
+                point.name,
+                run.total,
+                run.completed,
+                run.skipped,
+                run.failed.len(),
+                run.seconds
+            );
+        },
+    )?;
+    println!();
+    println!("{}", report.index.to_markdown());
+    println!(
+        "index: {} and {}",
+        out.join(SWEEP_JSON).display(),
+        out.join(SWEEP_CSV).display()
+    );
+    let failed: usize = report.runs.iter().map(|(_, r)| r.failed.len()).sum();
+    if failed > 0 {
+        return Err(SweepError::EpisodesFailed(failed));
+    }
+    Ok(())
+}
