@@ -1075,3 +1075,225 @@ pub fn cli(
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::eval::failure::FailureType;
+    use crate::eval::results::tests::record;
+
+    fn grid(s: &str) -> Grid {
+        s.parse().unwrap_or_else(|e| panic!("{s}: {e}"))
+    }
+
+    fn names(points: &[Point]) -> Vec<&str> {
+        points.iter().map(|p| p.name.as_str()).collect()
+    }
+
+    #[test]
+    fn ranges_are_inclusive_and_groups_are_products() {
+        let g = grid("na=0..3,ng=0..3");
+        assert_eq!(g.label(), "na+ng");
+        let combos = g.combinations();
+        assert_eq!(combos.len(), 16);
+        // The first axis varies slowest.
+        assert_eq!(point_name(&combos[0]), "na0-ng0");
+        assert_eq!(point_name(&combos[1]), "na0-ng1");
+        assert_eq!(point_name(&combos[4]), "na1-ng0");
+        assert_eq!(point_name(&combos[15]), "na3-ng3");
+        let l = grid("L=1..=4");
+        assert_eq!(
+            l.axes()[0],
+            (Axis::Levels, (1..=4).map(Value::Count).collect())
+        );
+        // A bare token continues the axis before it; names and aliases are case-blind.
+        let g = grid("fusion=max,Average,replace,scorer=patch,gradient,method=cow");
+        assert_eq!(g.combinations().len(), 3 * 2);
+        assert_eq!(
+            point_name(&g.combinations()[5]),
+            "fusion_replacement-scorer_gradient-guidance_categorical"
+        );
+        assert_eq!(point_name(&grid("agg=max").combinations()[0]), "agg_max");
+        assert_eq!(grid("na=0,2,3").axes()[0].1.len(), 3);
+    }
+
+    #[test]
+    fn bad_axes_are_one_sentence_naming_the_problem() {
+        for (bad, why) in [
+            ("na=0..x", "'0..x' is not a range of whole numbers"),
+            ("foo=1", "'foo' is not an axis"),
+            (
+                "fusion=maxx",
+                "'maxx' is not a temporal fusion (max, average, replacement)",
+            ),
+            ("na=3..1", "the range 3..1 is empty"),
+            ("na=1,na=2", "axis 'na' appears twice"),
+            ("na=1,1", "value 1 of 'na' is listed twice"),
+            ("max,na=1", "'max' comes before any AXIS="),
+            ("levels=0..2", "levels start at 1"),
+            ("fusion=max..average", "takes a list of names"),
+            ("na=", "'na' has no value"),
+            ("na=1,,ng=2", "empty entry"),
+            ("guidance=teleport", "is not a method"),
+        ] {
+            let err = bad.parse::<Grid>().unwrap_err().to_string();
+            assert!(err.contains(why), "{bad}: {err}");
+            assert!(
+                err.starts_with(&format!("invalid --axes '{bad}': ")),
+                "{err}"
+            );
+            assert!(err.contains("e.g. --axes na=0..3,ng=0..3"), "{err}");
+            assert!(!err.contains('\n'), "{err}");
+        }
+    }
+
+    #[test]
+    fn overrides_set_exactly_their_fields() {
+        let base = Config::default();
+        let g = grid(
+            "na=2,ng=1,levels=4,agg=max,fusion=replacement,scorer=gradient,guidance=categorical",
+        );
+        let points = plan(&base, &[g]).unwrap();
+        assert_eq!(points.len(), 1);
+        let p = &points[0];
+        let mut want = base.clone();
+        want.attributes.affordances = 2;
+        want.attributes.geometric = 1;
+        want.perception.levels = 4;
+        want.perception.level_aggregation = LevelAggregation::Max;
+        want.mapping.fusion = TemporalFusion::Replacement;
+        want.perception.scorer = ScorerKind::Gradient;
+        want.policy.method = Method::Categorical;
+        assert_eq!(p.config, want);
+        assert_eq!(p.note, None);
+        assert_eq!(
+            p.name,
+            "na2-ng1-levels4-agg_max-fusion_replacement-scorer_gradient-guidance_categorical"
+        );
+    }
+
+    #[test]
+    fn gamap_without_attributes_runs_nearest_frontier_explicitly() {
+        let base = Config::default();
+        let points = plan(&base, &[grid("na=0..1,ng=0")]).unwrap();
+        assert_eq!(names(&points), ["na0-ng0", "na1-ng0"]);
+        assert_eq!(points[0].config.policy.method, Method::NearestFrontier);
+        assert!(
+            points[0]
+                .note
+                .as_deref()
+                .unwrap()
+                .contains("nearest-frontier")
+        );
+        assert_eq!(
+            (
+                points[0].config.attributes.affordances,
+                points[0].config.attributes.geometric
+            ),
+            (0, 0)
+        );
+        assert_eq!(points[1].config.policy.method, Method::Gamap);
+        assert_eq!(points[1].note, None);
+        // Categorical guidance reads no attributes: unchanged, no note.
+        let cat = plan(&base, &[grid("guidance=categorical,na=0,ng=0")]).unwrap();
+        assert_eq!(cat[0].config.policy.method, Method::Categorical);
+        assert_eq!(cat[0].note, None);
+    }
+
+    #[test]
+    fn counts_beyond_the_curated_lists_are_refused_before_running() {
+        let base = Config::default();
+        // Every goal category has at least 3 affordances and 4 parts (the paper's 0..3 grid).
+        plan(&base, &[grid("na=0..3,ng=0..4")]).unwrap();
+        let err = plan(&base, &[grid("na=4")]).unwrap_err().to_string();
+        assert!(err.starts_with("sweep point na4: N_a = 4"), "{err}");
+        assert!(err.contains("source = \"llm\""), "{err}");
+        // With LLM attributes the counts are the LLM's business.
+        let mut llm = base.clone();
+        llm.attributes.source = AttributeSource::Llm;
+        plan(&llm, &[grid("na=5")]).unwrap();
+        assert!(matches!(plan(&base, &[]), Err(SweepError::NoAxes)));
+    }
+
+    #[test]
+    fn groups_run_separately_and_repeated_points_run_once() {
+        let base = Config::default();
+        let points = plan(
+            &base,
+            &[
+                grid("na=0..1,ng=3"),
+                grid("levels=1..2"),
+                grid("levels=2..3"),
+            ],
+        )
+        .unwrap();
+        assert_eq!(
+            names(&points),
+            ["na0-ng3", "na1-ng3", "levels1", "levels2", "levels3"]
+        );
+        assert_eq!(points[3].group, "levels");
+        // Separate groups are not crossed: a levels point keeps the base's N_a, N_g.
+        assert_eq!(
+            points[2].config.attributes.affordances,
+            base.attributes.affordances
+        );
+        assert_eq!(points[2].config.perception.levels, 1);
+    }
+
+    #[test]
+    fn index_entries_count_only_the_points_config() {
+        let mut config = Config::default();
+        config.attributes.affordances = 2;
+        let hash = config.hash();
+        let mut recs = vec![
+            record("a", &hash, true),
+            record("b", &hash, false),
+            record("c", &hash, false),
+            record("d", "another-config", true),
+        ];
+        recs[0].spl = 0.6;
+        recs[1].failure = Some(FailureType::Detection);
+        recs[0].perception_ms_mean = Some(2.0);
+        recs[1].perception_ms_mean = Some(4.0);
+        let overrides = BTreeMap::from([("na".to_string(), serde_json::json!(2))]);
+        let e = index_entry("na2", "na", overrides, None, &config, &recs);
+        assert_eq!((e.n, e.sr.successes), (3, 1));
+        assert!((e.sr.value - 1.0 / 3.0).abs() < 1e-12);
+        // SPL 0.6, 0, 0.
+        assert!((e.spl.mean - 0.2).abs() < 1e-12);
+        assert_eq!(e.failures.detection.count, 1);
+        assert_eq!(e.failures.exploration.count, 1);
+        // Only records with timings count: mean of 2 and 4.
+        let p = e.perception_ms.as_ref().unwrap();
+        assert!((p.mean - 3.0).abs() < 1e-12);
+        assert!(e.step_ms.is_none());
+        assert_eq!((e.na, e.ng, e.method.as_str()), (2, 3, "gamap"));
+
+        let index = SweepIndex {
+            split: "val-mini".into(),
+            base_config_hash: "h".into(),
+            confidence: CONFIDENCE,
+            groups: vec!["na".into()],
+            points: vec![e],
+        };
+        let csv = index.to_csv();
+        let lines: Vec<&str> = csv.lines().collect();
+        assert_eq!(lines.len(), 2);
+        let header: Vec<&str> = lines[0].split(',').collect();
+        let row: Vec<&str> = lines[1].split(',').collect();
+        assert_eq!(header.len(), row.len());
+        let col = |name: &str| row[header.iter().position(|h| *h == name).unwrap()];
+        assert_eq!(col("name"), "na2");
+        assert_eq!(col("successes"), "1");
+        assert_eq!(col("perception_ms"), "3");
+        assert_eq!(col("step_ms"), "");
+        assert_eq!(col("fusion"), "max");
+        assert_eq!(col("detection"), "1");
+        let md = index.to_markdown();
+        assert!(md.contains("| na2 | na | gamap | 3 | 33.3 ["), "{md}");
+
+        let empty = index_entry("x", "na", BTreeMap::new(), None, &config, &[]);
+        assert_eq!((empty.n, empty.sr.value), (0, 0.0));
+        assert!(empty.perception_ms.is_none());
+    }
+}
