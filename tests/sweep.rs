@@ -1,0 +1,287 @@
+//! `gamap sweep` end to end: a 2-point × 2-episode grid with oracle perception and detector,
+//! one eval folder per point, an index that agrees with the folders, resume, and refusals.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use serde_json::Value;
+
+fn gamap() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_gamap"));
+    c.current_dir(env!("CARGO_MANIFEST_DIR"));
+    // Without a backtrace an error is exactly the one sentence the user sees.
+    c.env_remove("RUST_BACKTRACE").env_remove("RUST_LIB_BACKTRACE");
+    c
+}
+
+fn temp_dir(tag: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("gamap-sweep-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// A base config that fixes perception and detector (not the defaults, which change) and keeps
+/// episodes short.
+fn base_config(dir: &Path, max_steps: usize) -> PathBuf {
+    let path = dir.join(format!("base-{max_steps}.toml"));
+    std::fs::write(
+        &path,
+        format!(
+            "[sim]\nmax_steps = {max_steps}\n[perception]\nbackend = \"oracle\"\n[detector]\nkind = \"oracle\"\n"
+        ),
+    )
+    .unwrap();
+    path
+}
+
+fn sweep(config: &Path, out: &Path, extra: &[&str]) -> Output {
+    gamap()
+        .args([
+            "sweep", "--split", "val-mini", "--limit", "2", "--jobs", "1",
+        ])
+        .args(["--quiet", "--axes", "na=0,ng=0..1"])
+        .args(extra)
+        .arg("--config")
+        .arg(config)
+        .arg("--out")
+        .arg(out)
+        .output()
+        .unwrap()
+}
+
+fn ok(output: &Output) -> String {
+    assert!(
+        output.status.success(),
+        "stdout: {}\nstderr: {}",
+        String::from_utf8_lossy(&output.stdout),
+        String::from_utf8_lossy(&output.stderr)
+    );
+    String::from_utf8_lossy(&output.stdout).into_owned()
+}
+
+fn lines(path: &Path) -> Vec<String> {
+    std::fs::read_to_string(path)
+        .unwrap()
+        .lines()
+        .map(str::to_string)
+        .collect()
+}
+
+fn json(path: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+/// A record without its timings, which differ from run to run.
+fn result_part(line: &str) -> Value {
+    let mut v: Value = serde_json::from_str(line).unwrap();
+    for timing in ["seconds", "perception_ms_mean", "step_ms_mean"] {
+        v.as_object_mut().unwrap().remove(timing);
+    }
+    v
+}
+
+#[test]
+fn sweep_writes_point_folders_and_index_resumes_and_refuses_a_changed_base() {
+    let dir = temp_dir("e2e");
+    let config = base_config(&dir, 40);
+    let out = dir.join("sweep");
+    let first = ok(&sweep(&config, &out, &[]));
+    assert!(
+        first.contains("[1/2] na0-ng0: 2 episodes, 2 run now"),
+        "{first}"
+    );
+    assert!(
+        first.contains("[2/2] na0-ng1: 2 episodes, 2 run now"),
+        "{first}"
+    );
+
+    // One ordinary eval folder per point, nothing else.
+    let mut folders: Vec<String> = std::fs::read_dir(&out)
+        .unwrap()
+        .flatten()
+        .filter(|e| e.path().is_dir())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .collect();
+    folders.sort();
+    assert_eq!(folders, ["na0-ng0", "na0-ng1"]);
+    for f in ["base.toml", "sweep.json", "sweep.csv"] {
+        assert!(out.join(f).is_file(), "{f}");
+    }
+
+    let index = json(&out.join("sweep.json"));
+    assert_eq!(index["split"], "val-mini");
+    let points = index["points"].as_array().unwrap();
+    assert_eq!(points.len(), 2);
+    let csv = lines(&out.join("sweep.csv"));
+    assert_eq!(csv.len(), 3, "{csv:?}");
+    let header: Vec<&str> = csv[0].split(',').collect();
+    for (k, p) in points.iter().enumerate() {
+        let name = p["name"].as_str().unwrap();
+        let folder = out.join(name);
+        let records = lines(&folder.join("episodes.jsonl"));
+        assert_eq!(records.len(), 2, "{name}");
+        let recs: Vec<Value> = records
+            .iter()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect();
+        // The index agrees with the records, counted here independently.
+        let successes = recs.iter().filter(|r| r["success"] == true).count();
+        let spl = recs.iter().map(|r| r["spl"].as_f64().unwrap()).sum::<f64>() / 2.0;
+        let perception = recs
+            .iter()
+            .map(|r| r["perception_ms_mean"].as_f64().unwrap())
+            .sum::<f64>()
+            / 2.0;
+        assert_eq!(p["n"], 2);
+        assert_eq!(p["sr"]["successes"].as_u64().unwrap() as usize, successes);
+        assert!((p["spl"]["mean"].as_f64().unwrap() - spl).abs() < 1e-12);
+        assert!((p["perception_ms"]["mean"].as_f64().unwrap() - perception).abs() < 1e-9);
+        for r in &recs {
+            assert_eq!(r["config_hash"], p["config_hash"], "{name}");
+            assert_eq!(r["method"], p["method"], "{name}");
+            assert!(r["steps"].as_u64().unwrap() <= 40);
+        }
+        // ... and with the point's own eval summary.
+        let summary = json(&folder.join("summary.json"));
+        let m = &summary["methods"][0];
+        assert_eq!(summary["methods"].as_array().unwrap().len(), 1);
+        assert_eq!(m["config_hash"], p["config_hash"]);
+        assert_eq!(m["sr"], p["sr"]);
+        assert_eq!(m["spl"], p["spl"]);
+        assert_eq!(m["failures"], p["failures"]);
+        // ... and the CSV row.
+        let row: Vec<&str> = csv[k + 1].split(',').collect();
+        let col = |c: &str| row[header.iter().position(|h| *h == c).unwrap()];
+        assert_eq!(col("name"), name);
+        assert_eq!(col("successes"), successes.to_string());
+        assert_eq!(col("config_hash"), p["config_hash"].as_str().unwrap());
+        // The saved config is the point's: base + overrides.
+        let saved = std::fs::read_to_string(folder.join("config.toml")).unwrap();
+        assert!(saved.contains("max_steps = 40"), "{saved}");
+        assert!(saved.contains("affordances = 0"), "{saved}");
+    }
+    // N_a = N_g = 0 runs nearest-frontier exploration, and says so.
+    assert_eq!(points[0]["name"], "na0-ng0");
+    assert_eq!(points[0]["method"], "nearest-frontier");
+    assert!(
+        points[0]["note"]
+            .as_str()
+            .unwrap()
+            .contains("nearest-frontier")
+    );
+    assert_eq!(points[1]["method"], "gamap");
+    assert_eq!(
+        points[1]["overrides"],
+        serde_json::json!({"na": 0, "ng": 1})
+    );
+
+    // Resume: a deleted record is rerun, alone, and comes back with the same result.
+    let results = out.join("na0-ng1").join("episodes.jsonl");
+    let before = lines(&results);
+    std::fs::write(&results, format!("{}\n", before[0])).unwrap();
+    let second = ok(&sweep(&config, &out, &[]));
+    assert!(
+        second.contains("na0-ng0: 2 episodes, 0 run now, 2 already done"),
+        "{second}"
+    );
+    assert!(
+        second.contains("na0-ng1: 2 episodes, 1 run now, 1 already done"),
+        "{second}"
+    );
+    let after = lines(&results);
+    assert_eq!(after.len(), 2);
+    assert_eq!(after[0], before[0], "the kept record is untouched");
+    assert_eq!(result_part(&after[1]), result_part(&before[1]));
+    assert_eq!(lines(&out.join("na0-ng0").join("episodes.jsonl")).len(), 2);
+
+    // The point folders are normal eval folders: `gamap eval` resumes one with nothing to do.
+    let eval = gamap()
+        .args([
+            "eval", "--split", "val-mini", "--limit", "2", "--jobs", "1", "--quiet",
+        ])
+        .arg("--config")
+        .arg(out.join("na0-ng1").join("config.toml"))
+        .arg("--out")
+        .arg(out.join("na0-ng1"))
+        .output()
+        .unwrap();
+    let eval = ok(&eval);
+    assert!(
+        eval.contains("2 episodes: 0 run now, 2 already done"),
+        "{eval}"
+    );
+
+    // A changed base config for the same folder is refused, and nothing is touched.
+    let snapshot: Vec<Vec<String>> = ["na0-ng0", "na0-ng1"]
+        .iter()
+        .map(|p| lines(&out.join(p).join("episodes.jsonl")))
+        .collect();
+    let index_before = std::fs::read_to_string(out.join("sweep.json")).unwrap();
+    let changed = sweep(&base_config(&dir, 41), &out, &[]);
+    assert!(!changed.status.success());
+    let err = String::from_utf8_lossy(&changed.stderr);
+    assert!(
+        err.contains("holds a sweep made with a different base configuration"),
+        "{err}"
+    );
+    assert!(err.contains("use a new --out folder"), "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    for (p, want) in ["na0-ng0", "na0-ng1"].iter().zip(&snapshot) {
+        assert_eq!(&lines(&out.join(p).join("episodes.jsonl")), want);
+    }
+    assert_eq!(
+        std::fs::read_to_string(out.join("sweep.json")).unwrap(),
+        index_before
+    );
+
+    // Another split into the same folder is refused too.
+    let other = gamap()
+        .args([
+            "sweep",
+            "--split",
+            "val",
+            "--limit",
+            "1",
+            "--quiet",
+            "--axes",
+            "na=0,ng=0..1",
+        ])
+        .arg("--config")
+        .arg(&config)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(!other.status.success());
+    let err = String::from_utf8_lossy(&other.stderr);
+    assert!(err.contains("holds a sweep over split 'val-mini'"), "{err}");
+    std::fs::remove_dir_all(dir).ok();
+}
+
+#[test]
+fn bad_sweep_arguments_fail_fast_with_one_sentence() {
+    let dir = temp_dir("bad");
+    let config = base_config(&dir, 10);
+    let out = dir.join("sweep");
+    for (axes, why) in [
+        ("na=0..x", "'0..x' is not a range of whole numbers"),
+        ("na=9", "the curated list of"),
+        ("colour=red", "'colour' is not an axis"),
+    ] {
+        let output = gamap()
+            .args(["sweep", "--quiet", "--axes", axes])
+            .arg("--config")
+            .arg(&config)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(!output.status.success(), "{axes}");
+        let err = String::from_utf8_lossy(&output.stderr);
+        assert!(err.contains(why), "{axes}: {err}");
+        assert_eq!(err.trim().lines().count(), 1, "{err}");
+        assert!(!out.exists(), "nothing is written for a bad grid");
+    }
+    std::fs::remove_dir_all(dir).ok();
+}
