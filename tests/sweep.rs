@@ -10,7 +10,8 @@ fn gamap() -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_gamap"));
     c.current_dir(env!("CARGO_MANIFEST_DIR"));
     // Without a backtrace an error is exactly the one sentence the user sees.
-    c.env_remove("RUST_BACKTRACE").env_remove("RUST_LIB_BACKTRACE");
+    c.env_remove("RUST_BACKTRACE")
+        .env_remove("RUST_LIB_BACKTRACE");
     c
 }
 
@@ -284,4 +285,41 @@ fn bad_sweep_arguments_fail_fast_with_one_sentence() {
         assert!(!out.exists(), "nothing is written for a bad grid");
     }
     std::fs::remove_dir_all(dir).ok();
+}
+
+/// The committed fixture the notebook draws in CI still reads as an index and agrees with its
+/// point folders (counted here from the records, under each entry's own config hash).
+#[test]
+fn the_committed_sweep_fixture_matches_its_folders() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/sweep");
+    let text = std::fs::read_to_string(root.join("sweep.json")).unwrap();
+    let index: gamap::eval::sweep::SweepIndex = serde_json::from_str(&text).unwrap();
+    let groups: Vec<&str> = index.groups.iter().map(String::as_str).collect();
+    // The notebook's three figures need these groups.
+    assert_eq!(groups, ["na+ng", "levels", "guidance"]);
+    assert_eq!(index.points.len(), 8);
+    for p in &index.points {
+        let recs: Vec<Value> = lines(&root.join(&p.name).join("episodes.jsonl"))
+            .iter()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .filter(|r: &Value| r["config_hash"] == p.config_hash.as_str())
+            .collect();
+        assert_eq!(recs.len(), p.n, "{}", p.name);
+        let successes = recs.iter().filter(|r| r["success"] == true).count();
+        assert_eq!(successes, p.sr.successes, "{}", p.name);
+        let failed = |kind: &str| recs.iter().filter(|r| r["failure"] == kind).count();
+        assert_eq!(
+            failed("exploration"),
+            p.failures.exploration.count,
+            "{}",
+            p.name
+        );
+        assert_eq!(failed("planning"), p.failures.planning.count, "{}", p.name);
+        assert_eq!(
+            failed("detection"),
+            p.failures.detection.count,
+            "{}",
+            p.name
+        );
+    }
 }

@@ -1241,6 +1241,35 @@ mod tests {
     }
 
     #[test]
+    fn a_point_folder_of_another_config_is_refused() {
+        let dir = crate::eval::results::tests::temp_dir("sweep-point");
+        let base = Config::default();
+        let points = plan(&base, &[grid("levels=1..2")]).unwrap();
+        check_folder(&base, &points, &dir, "val-mini").unwrap();
+        std::fs::create_dir_all(dir.join("levels2")).unwrap();
+        // levels2's folder holds the config of levels1: not this point's.
+        std::fs::write(
+            dir.join("levels2").join(CONFIG_TOML),
+            points[0].config.to_toml(),
+        )
+        .unwrap();
+        let err = check_folder(&base, &points, &dir, "val-mini")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("levels2 was run with a different configuration"),
+            "{err}"
+        );
+        assert!(err.contains(&points[0].config.hash()), "{err}");
+        std::fs::write(dir.join("levels2").join(CONFIG_TOML), "[policy]\nfoo = 1\n").unwrap();
+        let err = check_folder(&base, &points, &dir, "val-mini")
+            .unwrap_err()
+            .to_string();
+        assert!(err.starts_with("cannot use "), "{err}");
+        std::fs::remove_dir_all(dir).ok();
+    }
+
+    #[test]
     fn index_entries_count_only_the_points_config() {
         let mut config = Config::default();
         config.attributes.affordances = 2;

@@ -1,0 +1,48 @@
+#!/usr/bin/env bash
+# Executes notebooks/ablations.ipynb headlessly (a real Jupyter kernel, matplotlib Agg) on a sweep
+# folder and checks that it drew its figures; fails if any cell errors.
+#   scripts/notebook.sh [SWEEP_DIR] [FIGURES_DIR]
+# Defaults: the committed fixture tests/fixtures/sweep, and a fresh temporary folder.
+# Installs into .venv only what the notebook needs (pinned), if it is missing.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+sweep=$(realpath "${1:-tests/fixtures/sweep}")
+figures=${2:-$(mktemp -d -t gamap-figures.XXXXXX)}
+mkdir -p "$figures"
+figures=$(realpath "$figures")
+if [ ! -x .venv/bin/python ]; then
+  python3 -m venv .venv
+fi
+if ! .venv/bin/python -c 'import matplotlib, nbclient, nbformat, ipykernel' 2>/dev/null; then
+  .venv/bin/pip install --quiet --disable-pip-version-check \
+    matplotlib==3.11.2 nbclient==0.11.0 nbformat==5.11.1 ipykernel==7.4.0
+fi
+start=$(date +%s)
+GAMAP_SWEEP="$sweep" GAMAP_FIGURES="$figures" MPLBACKEND=Agg .venv/bin/python - <<'PY'
+import os
+import sys
+import tempfile
+
+import nbformat
+from jupyter_client.manager import KernelManager
+from nbclient import NotebookClient
+from nbclient.exceptions import CellExecutionError
+
+nb = nbformat.read("notebooks/ablations.ipynb", as_version=4)
+with tempfile.TemporaryDirectory() as sockets:
+    # Talk to the kernel over local sockets rather than TCP ports.
+    km = KernelManager(kernel_name="python3", transport="ipc", ip=os.path.join(sockets, "kernel"))
+    # The kernel starts in notebooks/, as when the notebook is opened in Jupyter.
+    client = NotebookClient(nb, km=km, timeout=120, resources={"metadata": {"path": "notebooks"}})
+    try:
+        client.execute()
+    except CellExecutionError as e:
+        sys.exit(f"notebooks/ablations.ipynb failed:\n{e}")
+PY
+for f in sr_na_ng.png levels.png error_types.png; do
+  if [ ! -s "$figures/$f" ]; then
+    echo "notebooks/ablations.ipynb did not draw $f from $sweep" >&2
+    exit 1
+  fi
+done
+echo "notebook: figures of $sweep in $figures ($(( $(date +%s) - start )) s)"
