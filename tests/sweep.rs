@@ -236,6 +236,30 @@ fn sweep_writes_point_folders_and_index_resumes_and_refuses_a_changed_base() {
         index_before
     );
 
+    // Another group into the same folder adds its points after the earlier ones.
+    let more = gamap()
+        .args([
+            "sweep", "--split", "val-mini", "--limit", "2", "--jobs", "1", "--quiet",
+        ])
+        .args(["--axes", "levels=2"])
+        .arg("--config")
+        .arg(&config)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    ok(&more);
+    let index = json(&out.join("sweep.json"));
+    let order: Vec<&str> = index["points"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(order, ["na0-ng0", "na0-ng1", "levels2"]);
+    assert_eq!(index["groups"], serde_json::json!(["na+ng", "levels"]));
+    assert_eq!(lines(&out.join("sweep.csv")).len(), 4);
+
     // Another split into the same folder is refused too.
     let other = gamap()
         .args([

@@ -891,15 +891,30 @@ pub fn read_index(out: &Path) -> Result<SweepIndex, SweepError> {
     serde_json::from_str(&text).map_err(|e| saved(e.to_string()))
 }
 
-/// Rebuilds the index from the point folders of `out`: the points of `first` in their order,
-/// then any other point folder (from earlier runs with the same base) by name.
+/// Rebuilds the index from the point folders of `out`, in the order they were first run: the
+/// points of the saved index, then the new points of `current`, then any other point folder
+/// by name.
 pub fn build_index(
     out: &Path,
     split: &str,
     base: &Config,
-    first: &[Point],
+    current: &[Point],
 ) -> Result<SweepIndex, SweepError> {
-    let mut names: Vec<String> = first.iter().map(|p| p.name.clone()).collect();
+    let mut names: Vec<String> = Vec::new();
+    if out.join(SWEEP_JSON).is_file() {
+        names.extend(
+            read_index(out)?
+                .points
+                .into_iter()
+                .map(|p| p.name)
+                .filter(|n| out.join(n).join(POINT_JSON).is_file()),
+        );
+    }
+    for p in current {
+        if !names.contains(&p.name) {
+            names.push(p.name.clone());
+        }
+    }
     let mut others = Vec::new();
     let entries = std::fs::read_dir(out).map_err(|source| SweepError::Io {
         path: out.to_path_buf(),
