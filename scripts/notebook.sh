@@ -38,6 +38,10 @@ with tempfile.TemporaryDirectory() as sockets:
         client.execute()
     except CellExecutionError as e:
         sys.exit(f"notebooks/ablations.ipynb failed:\n{e}")
+    finally:
+        # The client leaves a kernel it was handed running; stop it before the sockets go.
+        if km.has_kernel:
+            km.shutdown_kernel(now=True)
 PY
 for f in sr_na_ng.png levels.png error_types.png; do
   if [ ! -s "$figures/$f" ]; then

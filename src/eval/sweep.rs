@@ -21,7 +21,9 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::attributes::curated_lists;
-use crate::config::{AttributeSource, Config, LevelAggregation, Method, ScorerKind};
+use crate::config::{
+    AttributeSource, Config, LevelAggregation, Method, PerceptionBackend, ScorerKind,
+};
 use crate::eval::harness::{HarnessError, Progress, RunOptions, RunReport, run_episodes_with};
 use crate::eval::results::{
     EPISODES_FILE, EpisodeRecord, ResultsError, ResultsFile, read_records, write_atomic,
@@ -490,15 +492,20 @@ pub fn apply(
             }
         }
     }
-    let mut note = None;
+    let mut notes: Vec<&str> = Vec::new();
     if config.policy.method == Method::Gamap && na + ng == 0 {
         // No channel means no GA score on any frontier, and GAMap's policy then ranks frontiers
         // by distance alone: exactly nearest-frontier exploration, so run that explicitly.
         config.policy.method = Method::NearestFrontier;
-        note = Some(
-            "N_a = N_g = 0 leaves GAMap no attribute channel, so this point runs nearest-frontier exploration (GAMap's policy without GA scores)".into(),
+        notes.push(
+            "N_a = N_g = 0 leaves GAMap no attribute channel, so this point runs nearest-frontier exploration (GAMap's policy without GA scores)",
         );
     }
+    let sets_scorer = overrides.iter().any(|(a, _)| *a == Axis::Scorer);
+    if sets_scorer && config.perception.backend == PerceptionBackend::Oracle {
+        notes.push("the oracle perception backend has no scorer, so the scorer setting changes nothing; sweep it with --perception clip");
+    }
+    let note = (!notes.is_empty()).then(|| notes.join("; "));
     Ok((config, note))
 }
 
@@ -1164,7 +1171,9 @@ mod tests {
 
     #[test]
     fn overrides_set_exactly_their_fields() {
-        let base = Config::default();
+        // CLIP perception, so the scorer override is meaningful (plan loads no model).
+        let mut base = Config::default();
+        base.perception.backend = PerceptionBackend::Clip;
         let g = grid(
             "na=2,ng=1,levels=4,agg=max,fusion=replacement,scorer=gradient,guidance=categorical",
         );
@@ -1209,6 +1218,14 @@ mod tests {
         );
         assert_eq!(points[1].config.policy.method, Method::Gamap);
         assert_eq!(points[1].note, None);
+        let mut oracle = base.clone();
+        oracle.perception.backend = PerceptionBackend::Oracle;
+        let both = plan(&oracle, &[grid("na=0,ng=0,scorer=gradient")]).unwrap();
+        let note = both[0].note.as_deref().unwrap();
+        assert!(
+            note.contains("nearest-frontier") && note.contains("has no scorer"),
+            "{note}"
+        );
         // Categorical guidance reads no attributes: unchanged, no note.
         let cat = plan(&base, &[grid("guidance=categorical,na=0,ng=0")]).unwrap();
         assert_eq!(cat[0].config.policy.method, Method::Categorical);
