@@ -12,9 +12,10 @@ fi
 if [ ! -x .venv/bin/rerun ] || ! .venv/bin/python -c 'import onnxruntime' 2>/dev/null; then
   .venv/bin/pip install --quiet --disable-pip-version-check rerun-sdk==0.36.3 onnxruntime==1.32.0
 fi
-cargo test --release "$@"
 # The full run (no arguments, as CI) also executes the figures notebook on the committed sweep
-# fixture (it installs matplotlib, nbclient, nbformat, ipykernel into .venv when missing).
+# fixture (it installs matplotlib, nbclient, nbformat, ipykernel into .venv when missing); first,
+# so that cargo's summary closes the output.
 if [ $# -eq 0 ]; then
   scripts/notebook.sh
 fi
+cargo test --release "$@"
