@@ -6,4 +6,10 @@ cd "$(dirname "$0")/.."
 # .venv holds ONNX Runtime for the CLIP perception tests and the Rerun CLI (0.36.3), with which
 # the recording tests also check files (`rerun rrd verify`).
 scripts/venv.sh
+# The full run (no arguments, as CI) also executes the figures notebook on the committed sweep
+# fixture (it installs matplotlib, nbclient, nbformat, ipykernel into .venv when missing); first,
+# so that cargo's summary closes the output.
+if [ $# -eq 0 ]; then
+  scripts/notebook.sh
+fi
 cargo test --release "$@"

@@ -1,5 +1,5 @@
 //! Evaluation: Habitat's ObjectNav metrics, failure types, the per-episode results file, the
-//! resumable parallel episode harness, and SR/SPL summary tables.
+//! resumable parallel episode harness, SR/SPL summary tables, and ablation sweeps.
 
 pub mod calibrate;
 pub mod failure;
@@ -8,3 +8,4 @@ pub mod metrics;
 pub mod results;
 pub mod runner;
 pub mod summary;
+pub mod sweep;
