@@ -169,6 +169,31 @@ pub struct AttributesConfig {
     pub affordances: usize,
     /// N_g: geometric-part attributes.
     pub geometric: usize,
+    /// Attribute lists given by hand (the panel's edits, `[[attributes.sets]]`): an episode whose
+    /// target has one here uses it as is, whatever `source`, N_a and N_g say.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub sets: Vec<AttributeListConfig>,
+}
+
+/// One target's attribute lists, given by hand.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AttributeListConfig {
+    /// Target category name (e.g. `chair`, `tv_monitor`).
+    pub target: String,
+    /// Affordance attributes, in channel order.
+    #[serde(default)]
+    pub affordances: Vec<String>,
+    /// Geometric-part attributes, in channel order (after the affordances).
+    #[serde(default)]
+    pub geometric: Vec<String>,
+}
+
+impl AttributesConfig {
+    /// The hand-given lists for `target`, if any.
+    pub fn set_for(&self, target: &str) -> Option<&AttributeListConfig> {
+        self.sets.iter().find(|s| s.target == target)
+    }
 }
 
 impl Default for AttributesConfig {
@@ -177,6 +202,7 @@ impl Default for AttributesConfig {
             source: AttributeSource::Curated,
             affordances: 1,
             geometric: 3,
+            sets: Vec::new(),
         }
     }
 }

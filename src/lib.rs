@@ -13,6 +13,7 @@
 //! - [`eval`]: Habitat's metrics and the evaluation harness.
 //! - [`attributes`]: the target's attribute lists (curated, or from an LLM with a cache).
 //! - [`models`]: the model registry and `gamap models fetch`.
+//! - [`ui`]: the interactive panel (`gamap ui`).
 
 pub mod agent;
 pub mod attributes;
@@ -27,6 +28,7 @@ pub mod perception;
 pub mod planning;
 pub mod rng;
 pub mod sim;
+pub mod ui;
 pub mod viz;
 
 pub use observation::{Action, Observation};

@@ -65,6 +65,8 @@ enum Command {
     /// Downloadable ONNX models (CLIP): list, fetch, locate.
     #[command(subcommand)]
     Models(ModelsCommand),
+    /// Interactive panel: edit attributes, prompts and knobs, run and step episodes, compare runs.
+    Ui(gamap::ui::cli::UiArgs),
 }
 
 #[derive(Subcommand)]
@@ -537,6 +539,7 @@ fn main() -> Result<()> {
         Command::Bench(BenchCommand::Perception(args)) => bench_perception(&args),
         Command::Attrs(args) => attrs(&args),
         Command::Models(cmd) => models(cmd),
+        Command::Ui(args) => gamap::ui::cli::main(&args),
     }
 }
 

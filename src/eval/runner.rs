@@ -4,7 +4,7 @@
 use std::time::Instant;
 
 use crate::agent::{Agent, AgentError, StepTrace};
-use crate::attributes::{AttributeError, AttributeSet, resolve_memoized};
+use crate::attributes::{AttributeError, AttributeSet, Provenance, resolve_memoized};
 use crate::config::{AttributeSource, Config};
 use crate::eval::failure::{EpisodeFacts, classify};
 use crate::eval::results::EpisodeRecord;
@@ -24,6 +24,9 @@ pub enum RunError {
     /// No attribute set for the target.
     #[error(transparent)]
     Attributes(#[from] AttributeError),
+    /// The observer asked to stop (the panel's cancel button).
+    #[error("the episode was cancelled before it ended")]
+    Cancelled,
 }
 
 /// Sees every step of an episode (Rerun recorder, UI).
@@ -38,6 +41,10 @@ pub trait StepObserver {
     );
     /// Called once when the episode ends.
     fn on_end(&mut self, _record: &EpisodeRecord, _facts: &EpisodeFacts) {}
+    /// Checked after every `on_step`: `true` ends the run with [`RunError::Cancelled`].
+    fn cancelled(&self) -> bool {
+        false
+    }
 }
 
 /// An episode's result and the ground-truth facts behind its failure type.
@@ -56,10 +63,23 @@ const VISIBLE_PIXELS: usize = 200;
 const STUCK_PROGRESS_M: f64 = 0.5;
 const STUCK_WINDOW: usize = 60;
 
-/// The attribute set the config asks for: the curated offline lists, or (with
+/// The attribute set the config asks for: the lists given by hand for the target
+/// (`[[attributes.sets]]`), else the curated offline lists, or (with
 /// `[attributes] source = "llm"`) the LLM's, asked once per target and process.
 pub fn attributes_for(config: &Config, episode: &Episode) -> Result<AttributeSet, RunError> {
     let category = episode.category().map_err(SimError::from)?;
+    if let Some(given) = config.attributes.set_for(category.name()) {
+        let set = AttributeSet {
+            target: given.target.clone(),
+            affordances: given.affordances.clone(),
+            geometric: given.geometric.clone(),
+            provenance: Provenance::Edited,
+        };
+        if set.is_empty() {
+            return Err(AttributeError::Empty.into());
+        }
+        return Ok(set);
+    }
     Ok(match config.attributes.source {
         AttributeSource::Curated => AttributeSet::curated(
             category,
@@ -127,6 +147,9 @@ pub fn run_episode_with(
             }
             if let Some(obs) = observer.as_deref_mut() {
                 obs.on_step(&observation, &trace, &agent, &truth);
+                if obs.cancelled() {
+                    return Err(RunError::Cancelled);
+                }
             }
         }
         positions.push(observation.pose.position());

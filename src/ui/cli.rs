@@ -1,0 +1,122 @@
+//! `gamap ui`: its arguments and how they become [`PanelOptions`].
+
+use std::path::{Path, PathBuf};
+
+use crate::config::Config;
+use crate::ui::state::PanelOptions;
+use crate::ui::worker::RecordTo;
+
+/// Arguments of `gamap ui`.
+#[derive(clap::Args, Clone, Debug)]
+pub struct UiArgs {
+    /// Config file to start from (default: the built-in defaults).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Split name or episode file.
+    #[arg(long, default_value = "val-mini")]
+    pub split: String,
+    /// A `gamap eval --out` folder: its results filter the episode list and its config.toml is
+    /// loaded as the edited config and the A/B baseline.
+    #[arg(long, value_name = "DIR")]
+    pub eval: Option<PathBuf>,
+    /// Episode to select at start.
+    #[arg(long)]
+    pub episode: Option<String>,
+    /// Stream every run to the Rerun viewer or server at this URL.
+    #[arg(long, value_name = "URL", conflicts_with_all = ["record_dir", "no_viewer"])]
+    pub connect: Option<String>,
+    /// Save every run as an .rrd file in this folder instead of streaming to a viewer.
+    #[arg(long, value_name = "DIR", conflicts_with = "no_viewer")]
+    pub record_dir: Option<PathBuf>,
+    /// Record nothing.
+    #[arg(long)]
+    pub no_viewer: bool,
+    /// Run the selected episode as soon as the window opens.
+    #[arg(long)]
+    pub run: bool,
+    /// Once no run is going, save a PNG of the window to FILE and quit (for documentation).
+    #[arg(long, value_name = "FILE.png")]
+    pub screenshot: Option<PathBuf>,
+}
+
+/// The `rerun` executable: the project's `.venv/bin/rerun`, else `rerun` on `PATH`.
+fn rerun_executable() -> Option<String> {
+    let local = Path::new(".venv/bin/rerun");
+    if local.is_file() {
+        return Some(local.display().to_string());
+    }
+    std::env::var_os("PATH").and_then(|paths| {
+        std::env::split_paths(&paths)
+            .map(|d| d.join("rerun"))
+            .find(|p| p.is_file())
+            .map(|p| p.display().to_string())
+    })
+}
+
+/// Where runs go: `--connect`, `--record-dir`, `--no-viewer`, or by default a spawned viewer
+/// (reused when one already listens on Rerun's port).
+pub fn record_target(args: &UiArgs) -> anyhow::Result<RecordTo> {
+    if args.no_viewer {
+        return Ok(RecordTo::Off);
+    }
+    if let Some(url) = &args.connect {
+        return Ok(RecordTo::Connect(url.clone()));
+    }
+    if let Some(dir) = &args.record_dir {
+        return Ok(RecordTo::Folder(dir.clone()));
+    }
+    let Some(exe) = rerun_executable() else {
+        anyhow::bail!(
+            "no Rerun viewer found (.venv/bin/rerun or rerun on PATH): install it with `pip install rerun-sdk==0.36.3`, or pass --record-dir DIR / --connect URL / --no-viewer"
+        );
+    };
+    let options = rerun::SpawnOptions {
+        executable_path: Some(exe),
+        ..Default::default()
+    };
+    rerun::spawn(&options).map_err(|e| anyhow::anyhow!("cannot start the Rerun viewer: {e}"))?;
+    Ok(RecordTo::Connect(format!(
+        "rerun+http://{}/proxy",
+        options.connect_addr()
+    )))
+}
+
+/// The panel's start-up options from the arguments.
+pub fn panel_options(args: &UiArgs, record: RecordTo) -> anyhow::Result<PanelOptions> {
+    let config = match &args.config {
+        Some(path) => Config::load(path)?,
+        None => Config::default(),
+    };
+    Ok(PanelOptions {
+        config,
+        split: args.split.clone(),
+        eval_dir: args.eval.clone(),
+        episode: args.episode.clone(),
+        record,
+    })
+}
+
+/// Runs `gamap ui`.
+#[cfg(feature = "ui")]
+pub fn main(args: &UiArgs) -> anyhow::Result<()> {
+    let record = record_target(args)?;
+    match &record {
+        RecordTo::Connect(url) => eprintln!("runs stream to the Rerun viewer at {url}"),
+        RecordTo::Folder(dir) => eprintln!("runs are saved in {}", dir.display()),
+        RecordTo::Off => eprintln!("runs are not recorded (--no-viewer)"),
+    }
+    let options = panel_options(args, record)?;
+    let script = crate::ui::panel::WindowScript {
+        run_on_start: args.run,
+        screenshot: args.screenshot.clone(),
+    };
+    crate::ui::panel::run_window(options, script).map_err(anyhow::Error::msg)
+}
+
+/// Without the `ui` feature there is no window.
+#[cfg(not(feature = "ui"))]
+pub fn main(_args: &UiArgs) -> anyhow::Result<()> {
+    anyhow::bail!(
+        "this gamap was built without the \"ui\" feature: rebuild with `cargo build --release --features ui`"
+    )
+}

@@ -1,0 +1,605 @@
+//! The egui drawing of a [`PanelState`] and the eframe window of `gamap ui`.
+//!
+//! Every widget that tests reach has a unique AccessKit label: buttons by their text, text
+//! fields through `labelled_by` their row label ("affordance 1", "geometric 2", ...).
+
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use egui::{Color32, RichText};
+
+use crate::config::{
+    AttributeSource, DetectorKind, LevelAggregation, Method, PerceptionBackend, ScorerKind,
+};
+use crate::eval::failure::FailureType;
+use crate::mapping::TemporalFusion;
+use crate::sim::scene::Category;
+use crate::ui::attrs::provenance_label;
+use crate::ui::state::{OutcomeFilter, PanelOptions, PanelState, Side};
+
+const ERROR: Color32 = Color32::from_rgb(0xE0, 0x40, 0x40);
+
+/// Which list an attribute row belongs to.
+#[derive(Clone, Copy)]
+enum Kind {
+    Affordance,
+    Geometric,
+}
+
+enum RowEdit {
+    Up(Kind, usize),
+    Down(Kind, usize),
+    Remove(Kind, usize),
+    Add(Kind),
+    Text(Kind, usize, String),
+}
+
+impl PanelState {
+    /// Draws the whole panel (and takes in background reports first).
+    pub fn ui(&mut self, ui: &mut egui::Ui) {
+        self.poll();
+        ui.heading("gamap panel");
+        ui.label(format!("status: {}", self.status_line()));
+        if !self.message.is_empty() {
+            ui.label(format!("note: {}", self.message));
+        }
+        ui.separator();
+        egui::ScrollArea::vertical()
+            .auto_shrink([false, false])
+            .show(ui, |ui| {
+                ui.columns(2, |cols| {
+                    self.attributes_ui(&mut cols[0]);
+                    self.method_ui(&mut cols[0]);
+                    self.files_ui(&mut cols[0]);
+                    self.episodes_ui(&mut cols[1]);
+                    self.runs_ui(&mut cols[1]);
+                    self.ab_ui(&mut cols[1]);
+                });
+            });
+        // Keep the status line moving while a run goes (the worker also wakes the window).
+        if self.busy() || self.llm_busy() {
+            ui.ctx()
+                .request_repaint_after(std::time::Duration::from_millis(100));
+        }
+    }
+
+    fn attributes_ui(&mut self, ui: &mut egui::Ui) {
+        egui::CollapsingHeader::new("Attributes")
+            .default_open(true)
+            .show(ui, |ui| {
+                let mut target = self.target;
+                egui::ComboBox::from_label("target")
+                    .selected_text(target.name())
+                    .show_ui(ui, |ui| {
+                        for c in Category::GOALS {
+                            ui.selectable_value(&mut target, c, c.name());
+                        }
+                    });
+                if target != self.target {
+                    self.target = target;
+                    self.ensure_set(target);
+                }
+                let Some(set) = self.current_set().cloned() else {
+                    ui.colored_label(
+                        ERROR,
+                        "no attribute set for this target (see the note above)",
+                    );
+                    return;
+                };
+                ui.label(format!("provenance: {}", provenance_label(&set.provenance)));
+                let mut edits = Vec::new();
+                for (kind, title, list) in [
+                    (Kind::Affordance, "affordance", &set.affordances),
+                    (Kind::Geometric, "geometric", &set.geometric),
+                ] {
+                    ui.label(RichText::new(format!("{title} attributes")).strong());
+                    for (i, entry) in list.iter().enumerate() {
+                        ui.horizontal(|ui| {
+                            let label = ui.label(format!("{title} {}", i + 1));
+                            let mut text = entry.clone();
+                            let r = ui
+                                .add(egui::TextEdit::singleline(&mut text).desired_width(160.0))
+                                .labelled_by(label.id);
+                            if r.changed() {
+                                edits.push(RowEdit::Text(kind, i, text));
+                            }
+                            if ui.small_button("↑").clicked() {
+                                edits.push(RowEdit::Up(kind, i));
+                            }
+                            if ui.small_button("↓").clicked() {
+                                edits.push(RowEdit::Down(kind, i));
+                            }
+                            if ui.small_button("✖").clicked() {
+                                edits.push(RowEdit::Remove(kind, i));
+                            }
+                        });
+                    }
+                    if ui.button(format!("Add {title} attribute")).clicked() {
+                        edits.push(RowEdit::Add(kind));
+                    }
+                }
+                for edit in edits {
+                    self.edit_set(|s| apply_row_edit(s, edit));
+                }
+                ui.horizontal(|ui| {
+                    let busy = self.llm_busy();
+                    if ui
+                        .add_enabled(!busy, egui::Button::new("Ask the LLM again"))
+                        .clicked()
+                    {
+                        self.ask_llm();
+                    }
+                    if busy {
+                        ui.spinner();
+                        ui.label(format!("asking {} …", self.config.llm.base_url));
+                    }
+                    if ui.button("Reset to cached set").clicked() {
+                        self.reset_set();
+                    }
+                });
+                if let Some(e) = &self.llm_error {
+                    ui.colored_label(ERROR, format!("LLM error: {e}"));
+                }
+                ui.horizontal(|ui| {
+                    ui.label("source");
+                    ui.radio_value(
+                        &mut self.config.attributes.source,
+                        AttributeSource::Curated,
+                        "curated lists",
+                    );
+                    ui.radio_value(
+                        &mut self.config.attributes.source,
+                        AttributeSource::Llm,
+                        "LLM (cached)",
+                    );
+                });
+                labelled_text(ui, "LLM base URL", &mut self.config.llm.base_url);
+                labelled_text(ui, "LLM model", &mut self.config.llm.model);
+                egui::CollapsingHeader::new("Prompt templates").show(ui, |ui| {
+                    for (name, text) in [
+                        ("system prompt", &mut self.prompts.system),
+                        ("affordance prompt", &mut self.prompts.affordance),
+                        ("geometric prompt", &mut self.prompts.geometric),
+                    ] {
+                        let label = ui.label(name);
+                        ui.add(egui::TextEdit::multiline(text).desired_rows(3))
+                            .labelled_by(label.id);
+                    }
+                    ui.label("placeholders: {target}, {n}; saved beside the config on Save config");
+                });
+            });
+    }
+
+    fn method_ui(&mut self, ui: &mut egui::Ui) {
+        egui::CollapsingHeader::new("Method")
+            .default_open(true)
+            .show(ui, |ui| {
+                let edited = self
+                    .current_set()
+                    .is_some_and(|s| s.provenance == crate::attributes::Provenance::Edited);
+                let (mut n_a, mut n_g) = (
+                    self.config.attributes.affordances,
+                    self.config.attributes.geometric,
+                );
+                ui.horizontal(|ui| {
+                    ui.label("N_a");
+                    ui.add(egui::DragValue::new(&mut n_a).range(0..=5));
+                    ui.label("N_g");
+                    ui.add(egui::DragValue::new(&mut n_g).range(0..=5));
+                    if edited {
+                        ui.label("(an edited set keeps its own lists)");
+                    }
+                });
+                self.set_counts(n_a, n_g);
+                let p = &mut self.config.perception;
+                ui.horizontal(|ui| {
+                    ui.label("levels");
+                    for l in 1..=4 {
+                        ui.radio_value(&mut p.levels, l, format!("L = {l}"));
+                    }
+                });
+                ui.horizontal(|ui| {
+                    ui.label("level aggregation");
+                    ui.radio_value(
+                        &mut p.level_aggregation,
+                        LevelAggregation::Average,
+                        "level average",
+                    );
+                    ui.radio_value(&mut p.level_aggregation, LevelAggregation::Max, "level max");
+                });
+                ui.horizontal(|ui| {
+                    ui.label("scorer");
+                    ui.radio_value(&mut p.scorer, ScorerKind::Patch, "patch");
+                    ui.radio_value(&mut p.scorer, ScorerKind::Gradient, "gradient");
+                    ui.radio_value(&mut p.scorer, ScorerKind::Both, "both");
+                });
+                ui.horizontal(|ui| {
+                    ui.label("perception");
+                    ui.radio_value(
+                        &mut p.backend,
+                        PerceptionBackend::Oracle,
+                        "oracle (privileged)",
+                    );
+                    ui.radio_value(&mut p.backend, PerceptionBackend::Clip, "clip");
+                });
+                labelled_text(ui, "model", &mut p.model);
+                let fusion = &mut self.config.mapping.fusion;
+                ui.horizontal(|ui| {
+                    ui.label("temporal fusion");
+                    ui.radio_value(fusion, TemporalFusion::Max, "fusion max");
+                    ui.radio_value(fusion, TemporalFusion::Average, "fusion average");
+                    ui.radio_value(fusion, TemporalFusion::Replacement, "fusion replacement");
+                });
+                let method = &mut self.config.policy.method;
+                egui::ComboBox::from_label("policy")
+                    .selected_text(method.name())
+                    .show_ui(ui, |ui| {
+                        for m in Method::ALL {
+                            ui.selectable_value(method, m, m.name());
+                        }
+                    });
+                let d = &mut self.config.detector.kind;
+                ui.horizontal(|ui| {
+                    ui.label("detector");
+                    ui.radio_value(d, DetectorKind::Oracle, "oracle detector (privileged)");
+                    ui.radio_value(d, DetectorKind::ZeroShot, "zero-shot detector");
+                });
+                ui.horizontal(|ui| {
+                    ui.label("seed");
+                    ui.add(egui::DragValue::new(&mut self.config.seed));
+                });
+                ui.label(format!("config hash {}", self.effective_config().hash()));
+            });
+    }
+
+    fn files_ui(&mut self, ui: &mut egui::Ui) {
+        egui::CollapsingHeader::new("Files")
+            .default_open(true)
+            .show(ui, |ui| {
+                labelled_text(ui, "config file", &mut self.config_path);
+                ui.horizontal(|ui| {
+                    let path = PathBuf::from(&self.config_path);
+                    if ui.button("Save config").clicked() {
+                        self.report(|s| s.save_config(&path));
+                    }
+                    if ui.button("Load config").clicked() {
+                        self.report(|s| s.load_config(&path));
+                    }
+                });
+                labelled_text(ui, "attribute set file", &mut self.attrs_path);
+                ui.horizontal(|ui| {
+                    let path = PathBuf::from(&self.attrs_path);
+                    if ui.button("Save attribute set").clicked() {
+                        self.report(|s| s.save_attributes(&path));
+                    }
+                    if ui.button("Load attribute set").clicked() {
+                        self.report(|s| s.load_attributes(&path));
+                    }
+                });
+            });
+    }
+
+    fn episodes_ui(&mut self, ui: &mut egui::Ui) {
+        egui::CollapsingHeader::new("Episodes")
+            .default_open(true)
+            .show(ui, |ui| {
+                let mut split = self.split.clone();
+                ui.horizontal(|ui| {
+                    let label = ui.label("split");
+                    ui.add(egui::TextEdit::singleline(&mut split).desired_width(120.0))
+                        .labelled_by(label.id);
+                    if ui.button("Load split").clicked() {
+                        self.report(|s| s.load_split(&split));
+                    }
+                });
+                ui.horizontal(|ui| {
+                    let label = ui.label("eval folder");
+                    ui.add(egui::TextEdit::singleline(&mut self.eval_path).desired_width(180.0))
+                        .labelled_by(label.id);
+                    if ui.button("Load eval results").clicked() {
+                        let dir = PathBuf::from(&self.eval_path);
+                        self.report(|s| s.load_eval(&dir));
+                    }
+                });
+                ui.horizontal(|ui| {
+                    ui.label("outcome");
+                    let o = &mut self.filter.outcome;
+                    ui.radio_value(o, OutcomeFilter::All, "all");
+                    ui.radio_value(o, OutcomeFilter::Succeeded, "succeeded");
+                    ui.radio_value(o, OutcomeFilter::Failed, "failed");
+                    let f = &mut self.filter.failure;
+                    egui::ComboBox::from_label("failure type")
+                        .selected_text(f.map_or("any", |f| f.name()))
+                        .show_ui(ui, |ui| {
+                            ui.selectable_value(f, None, "any");
+                            for kind in FailureType::ALL {
+                                ui.selectable_value(f, Some(kind), kind.name());
+                            }
+                        });
+                });
+                let rows: Vec<(String, String)> = self
+                    .filtered_episodes()
+                    .iter()
+                    .map(|e| {
+                        let eval = self.eval_record(&e.episode_id).map_or(String::new(), |r| {
+                            if r.success {
+                                " — eval: success".into()
+                            } else {
+                                format!(
+                                    " — eval: failed ({})",
+                                    r.failure.map_or("unknown", |f| f.name())
+                                )
+                            }
+                        });
+                        (
+                            e.episode_id.clone(),
+                            format!("{} {}{eval}", e.episode_id, e.object_category),
+                        )
+                    })
+                    .collect();
+                ui.label(format!("{} episodes", rows.len()));
+                let mut clicked = None;
+                egui::ScrollArea::vertical()
+                    .id_salt("episode list")
+                    .max_height(180.0)
+                    .show(ui, |ui| {
+                        for (id, text) in &rows {
+                            let on = self.selected.as_deref() == Some(id.as_str());
+                            if ui.selectable_label(on, text.as_str()).clicked() {
+                                clicked = Some(id.clone());
+                            }
+                        }
+                    });
+                if let Some(id) = clicked {
+                    self.select(&id);
+                }
+            });
+    }
+
+    fn runs_ui(&mut self, ui: &mut egui::Ui) {
+        egui::CollapsingHeader::new("Runs")
+            .default_open(true)
+            .show(ui, |ui| {
+                ui.label(format!(
+                    "episode: {}",
+                    self.selected.as_deref().unwrap_or("(none selected)")
+                ));
+                ui.horizontal(|ui| {
+                    if ui.button("Run").clicked() {
+                        self.report(|s| s.run_selected().map(|_| ()));
+                    }
+                    if self.paused() {
+                        if ui.button("Resume").clicked() {
+                            self.resume();
+                        }
+                    } else if ui.button("Pause").clicked() {
+                        self.pause();
+                    }
+                    if ui.button("Step").clicked() {
+                        self.report(PanelState::step);
+                    }
+                    if ui.button("Re-run from start").clicked() {
+                        self.report(|s| s.rerun().map(|_| ()));
+                    }
+                    if ui.button("Cancel").clicked() {
+                        self.cancel();
+                    }
+                });
+                ui.label(RichText::new("runs (newest first)").strong());
+                for row in self.runs.iter().rev().take(20) {
+                    let side = match row.side {
+                        Side::Single => "",
+                        Side::Before => "A ",
+                        Side::After => "B ",
+                    };
+                    ui.label(format!("{side}{}", row.outcome_text()));
+                    ui.label(
+                        RichText::new(format!(
+                            "   recording {} · channels [{}]{}",
+                            row.recording_name,
+                            row.channels.join(", "),
+                            row.recording
+                                .as_ref()
+                                .map_or(String::new(), |r| format!(" → {r}"))
+                        ))
+                        .small(),
+                    );
+                }
+            });
+    }
+
+    fn ab_ui(&mut self, ui: &mut egui::Ui) {
+        egui::CollapsingHeader::new("A/B")
+            .default_open(true)
+            .show(ui, |ui| {
+                ui.label(format!(
+                    "A = baseline config {} · B = edited config {}",
+                    self.baseline.hash(),
+                    self.effective_config().hash()
+                ));
+                ui.horizontal(|ui| {
+                    if ui.button("Set A = current config").clicked() {
+                        self.set_baseline();
+                    }
+                    ui.label("episodes");
+                    ui.add(egui::DragValue::new(&mut self.ab_count).range(1..=20));
+                    if ui.button("Run A/B").clicked() {
+                        self.report(PanelState::run_ab);
+                    }
+                });
+                egui::Grid::new("ab table").striped(true).show(ui, |ui| {
+                    for h in [
+                        "episode",
+                        "success A",
+                        "success B",
+                        "SPL A",
+                        "SPL B",
+                        "steps A",
+                        "steps B",
+                        "failure A",
+                        "failure B",
+                    ] {
+                        ui.label(RichText::new(h).strong());
+                    }
+                    ui.end_row();
+                    for line in self.ab_lines() {
+                        ui.label(&line.episode_id);
+                        for pair in [&line.success, &line.spl, &line.steps, &line.failure] {
+                            ui.label(&pair[0]);
+                            ui.label(&pair[1]);
+                        }
+                        ui.end_row();
+                    }
+                });
+            });
+    }
+
+    fn report(&mut self, action: impl FnOnce(&mut Self) -> Result<(), String>) {
+        if let Err(e) = action(self) {
+            self.message = e;
+        }
+    }
+}
+
+fn apply_row_edit(set: &mut crate::attributes::AttributeSet, edit: RowEdit) {
+    fn list(set: &mut crate::attributes::AttributeSet, kind: Kind) -> &mut Vec<String> {
+        match kind {
+            Kind::Affordance => &mut set.affordances,
+            Kind::Geometric => &mut set.geometric,
+        }
+    }
+    match edit {
+        RowEdit::Text(k, i, text) => {
+            if let Some(e) = list(set, k).get_mut(i) {
+                *e = text;
+            }
+        }
+        RowEdit::Up(k, i) if i > 0 => list(set, k).swap(i - 1, i),
+        RowEdit::Down(k, i) => {
+            let l = list(set, k);
+            if i + 1 < l.len() {
+                l.swap(i, i + 1);
+            }
+        }
+        RowEdit::Remove(k, i) => {
+            let l = list(set, k);
+            if i < l.len() {
+                l.remove(i);
+            }
+        }
+        RowEdit::Add(k) => list(set, k).push("new attribute".into()),
+        RowEdit::Up(..) => {}
+    }
+}
+
+fn labelled_text(ui: &mut egui::Ui, name: &str, text: &mut String) {
+    ui.horizontal(|ui| {
+        let label = ui.label(name);
+        ui.add(egui::TextEdit::singleline(text).desired_width(220.0))
+            .labelled_by(label.id);
+    });
+}
+
+/// What the window does by itself once open (`gamap ui --run`, `--screenshot`).
+#[derive(Clone, Debug, Default)]
+pub struct WindowScript {
+    /// Run the selected episode as soon as the window opens.
+    pub run_on_start: bool,
+    /// Once no run is going (after the first, with `run_on_start`), save a PNG of the window
+    /// here and close it.
+    pub screenshot: Option<PathBuf>,
+}
+
+/// The eframe window around a [`PanelState`].
+pub struct PanelApp {
+    state: PanelState,
+    script: WindowScript,
+    started: bool,
+    idle_frames: usize,
+    shot_requested: bool,
+}
+
+impl PanelApp {
+    fn drive_script(&mut self, ui: &mut egui::Ui) {
+        if self.script.run_on_start && !self.started {
+            self.started = true;
+            if let Err(e) = self.state.run_selected() {
+                self.state.message = e;
+            }
+        }
+        let Some(path) = self.script.screenshot.clone() else {
+            return;
+        };
+        let ctx = ui.ctx().clone();
+        let shot = ctx.input(|i| {
+            i.raw.events.iter().find_map(|e| match e {
+                egui::Event::Screenshot { image, .. } => Some(Arc::clone(image)),
+                _ => None,
+            })
+        });
+        if let Some(image) = shot {
+            let [w, h] = image.size;
+            let bytes: Vec<u8> = image.pixels.iter().flat_map(|c| c.to_array()).collect();
+            let saved = image::RgbaImage::from_raw(w as u32, h as u32, bytes)
+                .ok_or_else(|| "the screenshot has the wrong size".to_string())
+                .and_then(|img| img.save(&path).map_err(|e| e.to_string()));
+            for row in &self.state.runs {
+                println!("run {}: {}", row.id, row.outcome_text());
+            }
+            match saved {
+                Ok(()) => eprintln!("saved the panel's picture to {}", path.display()),
+                Err(e) => eprintln!("could not save {}: {e}", path.display()),
+            }
+            ctx.send_viewport_cmd(egui::ViewportCommand::Close);
+            return;
+        }
+        // A few quiet frames after the runs end, so the picture shows their final state.
+        if self.state.busy() || self.state.runs.iter().any(|r| !r.finished()) {
+            self.idle_frames = 0;
+        } else {
+            self.idle_frames += 1;
+        }
+        if self.idle_frames > 5 && !self.shot_requested {
+            self.shot_requested = true;
+            ctx.send_viewport_cmd(egui::ViewportCommand::Screenshot(egui::UserData::default()));
+        }
+        ctx.request_repaint_after(std::time::Duration::from_millis(50));
+    }
+}
+
+impl eframe::App for PanelApp {
+    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+        self.drive_script(ui);
+        self.state.ui(ui);
+    }
+}
+
+/// Opens the `gamap ui` window (blocks until it is closed).
+pub fn run_window(options: PanelOptions, script: WindowScript) -> Result<(), String> {
+    let native = eframe::NativeOptions {
+        viewport: egui::ViewportBuilder::default()
+            .with_title("gamap panel")
+            .with_inner_size([1280.0, 900.0]),
+        renderer: eframe::Renderer::Glow,
+        ..Default::default()
+    };
+    eframe::run_native(
+        "gamap panel",
+        native,
+        Box::new(move |cc| {
+            let ctx = cc.egui_ctx.clone();
+            let waker = Arc::new(move || ctx.request_repaint());
+            let state = PanelState::new(options, waker)?;
+            Ok(Box::new(PanelApp {
+                state,
+                script,
+                started: false,
+                idle_frames: 0,
+                shot_requested: false,
+            }) as Box<dyn eframe::App>)
+        }),
+    )
+    .map_err(|e| {
+        format!("cannot open the panel window ({e}); is DISPLAY set (an X server, or Xvfb)?")
+    })
+}

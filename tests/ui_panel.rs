@@ -1,0 +1,255 @@
+//! The panel driven headlessly with egui_kittest, through AccessKit labels as a user would:
+//! edit an attribute, change L, run an episode and see its outcome row; an unreachable LLM;
+//! Pause/Step; A/B against an eval folder; a saved config through `gamap run --config`.
+#![cfg(feature = "ui")]
+
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use egui_kittest::Harness;
+use egui_kittest::kittest::Queryable;
+use gamap::config::{AttributeListConfig, Config, DetectorKind, PerceptionBackend};
+use gamap::eval::results::ResultsFile;
+use gamap::eval::runner::run_episode;
+use gamap::sim::episode::load_split;
+use gamap::ui::state::Side;
+use gamap::ui::{PanelOptions, PanelState, RecordTo};
+
+/// A short val-mini episode (a chair close to the start), so each run takes seconds.
+const EPISODE: &str = "1000-0";
+
+fn oracle_config() -> Config {
+    let mut c = Config::default();
+    c.perception.backend = PerceptionBackend::Oracle;
+    c.detector.kind = DetectorKind::Oracle;
+    c
+}
+
+fn tempdir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("gamap-ui-panel-{}-{name}", std::process::id()));
+    std::fs::remove_dir_all(&dir).ok();
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn harness(
+    config: Config,
+    eval_dir: Option<PathBuf>,
+    record: RecordTo,
+) -> Harness<'static, PanelState> {
+    let state = PanelState::new(
+        PanelOptions {
+            config,
+            split: "val-mini".into(),
+            eval_dir,
+            episode: Some(EPISODE.into()),
+            record,
+        },
+        Arc::new(|| {}),
+    )
+    .expect("the panel starts");
+    let mut h = Harness::builder()
+        .with_size([1600.0, 2400.0])
+        .build_ui_state(|ui, s: &mut PanelState| s.ui(ui), state);
+    h.run_ok();
+    h
+}
+
+/// Replaces the text of the field labelled `label`.
+fn retype(h: &mut Harness<'_, PanelState>, label: &str, text: &str) {
+    h.get_by_label(label).focus();
+    h.run_ok();
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::A);
+    h.get_by_label(label).type_text(text);
+    h.run_ok();
+}
+
+fn wait(h: &mut Harness<'_, PanelState>) {
+    h.state_mut().wait_idle();
+    h.run_ok();
+}
+
+#[test]
+fn edit_attribute_change_l_run_and_see_the_outcome_row() {
+    let recordings = tempdir("recordings");
+    let mut h = harness(oracle_config(), None, RecordTo::Folder(recordings.clone()));
+    let set = load_split("val-mini").unwrap();
+    let episode = set.episode(EPISODE).unwrap();
+    assert_eq!(episode.object_category, "chair");
+    h.get_by_label("provenance: curated default");
+
+    retype(&mut h, "geometric 1", "chair back");
+    assert_eq!(h.state().current_set().unwrap().geometric[0], "chair back");
+    h.get_by_label("provenance: edited by hand");
+    assert_eq!(
+        h.get_by_label("geometric 1").value().as_deref(),
+        Some("chair back")
+    );
+
+    h.get_by_label("L = 2").click();
+    h.run_ok();
+    assert_eq!(h.state().config.perception.levels, 2);
+
+    h.get_by_label("Run").click();
+    h.run_ok();
+    wait(&mut h);
+
+    // What the panel should have run, built by hand: the oracle config with L = 2 and the
+    // edited chair lists given in the config.
+    let mut expected = oracle_config();
+    expected.perception.levels = 2;
+    expected.attributes.sets = vec![AttributeListConfig {
+        target: "chair".into(),
+        affordances: vec!["sitting".into()],
+        geometric: vec!["chair back".into(), "chair seat".into(), "chair leg".into()],
+    }];
+    let direct = run_episode(&expected, &set, episode, None).unwrap().record;
+
+    let row = h.state().runs[0].clone();
+    assert_eq!(row.side, Side::Single);
+    assert_eq!(row.config_hash, expected.hash());
+    assert_eq!(
+        row.channels,
+        ["sitting", "chair back", "chair seat", "chair leg"]
+    );
+    let got = row.record.clone().expect("the run finished with a record");
+    assert!(got.same_result(&direct), "panel {got:?}\ndirect {direct:?}");
+    // The outcome row is on screen, and the run's recording was written.
+    h.get_by_label(&row.outcome_text());
+    assert!(row.outcome_text().starts_with("1000-0: "));
+    let rrd = PathBuf::from(row.recording.clone().expect("recorded"));
+    assert!(rrd.starts_with(&recordings) && rrd.is_file(), "{rrd:?}");
+    assert!(std::fs::metadata(&rrd).unwrap().len() > 10_000);
+
+    // Saved from the panel, the config runs unchanged through the binary.
+    let cfg = recordings.join("panel.toml");
+    h.state_mut().config_path = cfg.display().to_string();
+    h.get_by_label("Save config").click();
+    h.run_ok();
+    assert_eq!(Config::load(&cfg).unwrap(), expected);
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_gamap"))
+        .args(["run", "--episode", EPISODE, "--config"])
+        .arg(&cfg)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let want = format!("success={} SPL={:.3}", got.success, got.spl);
+    assert!(stdout.contains(&want), "{want} not in {stdout}");
+    assert!(
+        stdout.contains(&format!("steps={} ", got.steps)),
+        "{stdout}"
+    );
+}
+
+#[test]
+fn unreachable_llm_shows_the_error_and_keeps_the_list() {
+    // A port nobody listens on: bind, note it, close.
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let mut config = oracle_config();
+    config.llm.base_url = format!("http://127.0.0.1:{port}/v1");
+    config.llm.model = "test-model".into();
+    config.llm.api_key_env = "GAMAP_UI_TEST_NO_KEY".into();
+    config.llm.retries = 0;
+    config.llm.connect_timeout_s = 2.0;
+    config.llm.timeout_s = 5.0;
+    config.llm.cache_dir = Some(tempdir("llm-cache"));
+    let mut h = harness(config, None, RecordTo::Off);
+    let before = h.state().current_set().cloned().unwrap();
+
+    h.get_by_label("Ask the LLM again").click();
+    h.step();
+    h.state_mut().wait_llm();
+    h.run_ok();
+
+    let error = h.get_by_label_contains("LLM error: cannot reach the LLM server");
+    assert!(error.value().unwrap().contains(&port.to_string()));
+    assert_eq!(h.state().current_set(), Some(&before));
+    assert_eq!(
+        h.get_by_label("geometric 1").value(),
+        Some(before.geometric[0].clone())
+    );
+    h.get_by_label("provenance: curated default");
+}
+
+#[test]
+fn step_pause_and_cancel() {
+    let mut h = harness(oracle_config(), None, RecordTo::Off);
+    h.get_by_label("Step").click();
+    h.run_ok();
+    let first = h.state_mut().wait_step().expect("a first step");
+    assert_eq!(first.step, 0);
+    assert!(h.state().paused());
+    h.get_by_label("Step").click();
+    h.run_ok();
+    let second = h.state_mut().wait_step().expect("a second step");
+    assert_eq!((second.run_id, second.step), (first.run_id, 1));
+    h.run_ok();
+    let status = h.get_by_label_contains("status: run 1");
+    let text = status.value().unwrap();
+    assert!(
+        text.contains("step 1") && text.contains("privileged ground truth"),
+        "{text}"
+    );
+    assert!(text.contains("[paused]"), "{text}");
+    h.get_by_label("Cancel").click();
+    h.run_ok();
+    wait(&mut h);
+    let row = &h.state().runs[0];
+    assert_eq!(row.error.as_deref(), Some("cancelled"));
+    assert!(row.record.is_none());
+}
+
+#[test]
+fn ab_compares_an_eval_baseline_with_the_edited_config() {
+    // An eval folder holding the baseline's result of the first two val-mini episodes.
+    let set = load_split("val-mini").unwrap();
+    let baseline = oracle_config();
+    let eval = tempdir("eval");
+    std::fs::write(eval.join("config.toml"), baseline.to_toml()).unwrap();
+    let results = ResultsFile::open(&eval).unwrap();
+    let episodes: Vec<_> = set.episodes.iter().take(2).collect();
+    assert_eq!(episodes[0].episode_id, EPISODE);
+    let mut before = Vec::new();
+    for e in &episodes {
+        let r = run_episode(&baseline, &set, e, None).unwrap().record;
+        results.append(&r).unwrap();
+        before.push(r);
+    }
+    let mut h = harness(oracle_config(), Some(eval.clone()), RecordTo::Off);
+    assert_eq!(h.state().baseline.hash(), baseline.hash());
+    h.get_by_label("L = 1").click();
+    h.state_mut().ab_count = 2;
+    h.run_ok();
+    h.get_by_label("Run A/B").click();
+    h.run_ok();
+    wait(&mut h);
+
+    let mut edited = baseline.clone();
+    edited.perception.levels = 1;
+    let lines = h.state().ab_lines();
+    assert_eq!(lines.len(), 2);
+    // Only the B side ran: A came from the eval (same config hash).
+    assert!(h.state().runs.iter().all(|r| r.side == Side::After));
+    for (line, (e, b)) in lines.iter().zip(episodes.iter().zip(&before)) {
+        let after = run_episode(&edited, &set, e, None).unwrap().record;
+        assert_eq!(line.episode_id, e.episode_id);
+        let yes = |s: bool| if s { "yes" } else { "no" }.to_string();
+        assert_eq!(line.success, [yes(b.success), yes(after.success)]);
+        assert_eq!(line.steps, [b.steps.to_string(), after.steps.to_string()]);
+        assert_eq!(
+            line.spl,
+            [format!("{:.3}", b.spl), format!("{:.3}", after.spl)]
+        );
+        // The table shows the same cells.
+        assert!(h.query_all_by_label(&line.steps[1]).count() >= 1);
+    }
+}

@@ -1,0 +1,300 @@
+//! The panel's logic without a window: episode filter, A/B rows, config and attribute-set files,
+//! and the config-level attribute override the panel's edits travel through.
+
+use std::collections::BTreeMap;
+use std::sync::Arc;
+
+use gamap::attributes::{AttributeSet, Provenance};
+use gamap::config::{AttributeListConfig, Config, DetectorKind, PerceptionBackend};
+use gamap::eval::failure::FailureType;
+use gamap::eval::results::{EpisodeRecord, ResultsFile};
+use gamap::eval::runner::attributes_for;
+use gamap::sim::episode::load_split;
+use gamap::ui::state::AbCell;
+use gamap::ui::{AbRow, EpisodeFilter, OutcomeFilter, PanelOptions, PanelState, RecordTo};
+
+fn record(
+    id: &str,
+    success: bool,
+    failure: Option<FailureType>,
+    spl: f64,
+    steps: usize,
+) -> EpisodeRecord {
+    EpisodeRecord {
+        episode_id: id.into(),
+        scene_id: "gamap/house-1000".into(),
+        category: "chair".into(),
+        method: "gamap".into(),
+        config_hash: "h".into(),
+        seed: 0,
+        steps,
+        path_length: 1.0,
+        success,
+        spl,
+        soft_spl: spl,
+        dts: 0.0,
+        start_distance: 2.0,
+        final_distance: 0.0,
+        called_stop: true,
+        failure,
+        seconds: 0.1,
+        extra: BTreeMap::new(),
+    }
+}
+
+fn oracle_config() -> Config {
+    let mut c = Config::default();
+    c.perception.backend = PerceptionBackend::Oracle;
+    c.detector.kind = DetectorKind::Oracle;
+    c
+}
+
+fn panel() -> PanelState {
+    PanelState::new(
+        PanelOptions {
+            config: oracle_config(),
+            split: "val-mini".into(),
+            eval_dir: None,
+            episode: None,
+            record: RecordTo::Off,
+        },
+        Arc::new(|| {}),
+    )
+    .expect("the panel starts on val-mini")
+}
+
+#[test]
+fn filter_accepts_by_outcome_and_failure_type() {
+    let ok = record("a", true, None, 0.8, 10);
+    let plan = record("b", false, Some(FailureType::Planning), 0.0, 500);
+    let expl = record("c", false, Some(FailureType::Exploration), 0.0, 500);
+    let all = EpisodeFilter::default();
+    let failed = EpisodeFilter {
+        outcome: OutcomeFilter::Failed,
+        failure: None,
+    };
+    let succeeded = EpisodeFilter {
+        outcome: OutcomeFilter::Succeeded,
+        failure: None,
+    };
+    let planning = EpisodeFilter {
+        outcome: OutcomeFilter::All,
+        failure: Some(FailureType::Planning),
+    };
+    // rows: no record, success, planning failure, exploration failure
+    let cases = [None, Some(&ok), Some(&plan), Some(&expl)];
+    let got = |f: &EpisodeFilter| cases.map(|r| f.accepts(r));
+    assert_eq!(got(&all), [true, true, true, true]);
+    assert_eq!(got(&failed), [false, false, true, true]);
+    assert_eq!(got(&succeeded), [false, true, false, false]);
+    assert_eq!(got(&planning), [false, false, true, false]);
+}
+
+#[test]
+fn eval_results_filter_the_episode_list_and_become_the_baseline() {
+    let dir = tempdir("eval");
+    let mut config = oracle_config();
+    config.perception.levels = 2;
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("config.toml"), config.to_toml()).unwrap();
+    let results = ResultsFile::open(&dir).unwrap();
+    let set = load_split("val-mini").unwrap();
+    let ids: Vec<String> = set.episodes.iter().map(|e| e.episode_id.clone()).collect();
+    results
+        .append(&record(&ids[0], true, None, 0.9, 40))
+        .unwrap();
+    results
+        .append(&record(
+            &ids[1],
+            false,
+            Some(FailureType::Detection),
+            0.0,
+            500,
+        ))
+        .unwrap();
+    results
+        .append(&record(
+            &ids[2],
+            false,
+            Some(FailureType::Planning),
+            0.0,
+            500,
+        ))
+        .unwrap();
+
+    let mut p = panel();
+    p.load_eval(&dir).unwrap();
+    assert_eq!(p.config.perception.levels, 2, "the eval's config is loaded");
+    assert_eq!(p.baseline.hash(), config.hash());
+    let shown = |p: &PanelState| -> Vec<String> {
+        p.filtered_episodes()
+            .iter()
+            .map(|e| e.episode_id.clone())
+            .collect()
+    };
+    assert_eq!(shown(&p).len(), set.episodes.len());
+    p.filter.outcome = OutcomeFilter::Failed;
+    assert_eq!(shown(&p), vec![ids[1].clone(), ids[2].clone()]);
+    p.filter.failure = Some(FailureType::Planning);
+    assert_eq!(shown(&p), vec![ids[2].clone()]);
+    // A/B covers `ab_count` filtered episodes from the selected one on.
+    p.filter = EpisodeFilter {
+        outcome: OutcomeFilter::Failed,
+        failure: None,
+    };
+    p.select(&ids[1]);
+    p.ab_count = 5;
+    let ab: Vec<String> = p
+        .ab_episodes()
+        .iter()
+        .map(|e| e.episode_id.clone())
+        .collect();
+    assert_eq!(ab, vec![ids[1].clone(), ids[2].clone()]);
+    // An empty folder explains itself.
+    let empty = tempdir("empty-eval");
+    std::fs::create_dir_all(&empty).unwrap();
+    let err = p.load_eval(&empty).unwrap_err();
+    assert!(err.contains("gamap eval"), "{err}");
+}
+
+#[test]
+fn ab_lines_put_before_and_after_side_by_side() {
+    let mut p = panel();
+    p.ab = vec![
+        AbRow {
+            episode_id: "x".into(),
+            before: AbCell::FromEval(record("x", false, Some(FailureType::Exploration), 0.0, 500)),
+            after: AbCell::FromEval(record("x", true, None, 0.4567, 81)),
+        },
+        // A run that has not reported yet shows an ellipsis; an unknown run id too.
+        AbRow {
+            episode_id: "y".into(),
+            before: AbCell::FromEval(record("y", true, None, 1.0, 12)),
+            after: AbCell::Run(999),
+        },
+    ];
+    let lines = p.ab_lines();
+    assert_eq!(lines[0].success, ["no".to_string(), "yes".to_string()]);
+    assert_eq!(lines[0].spl, ["0.000".to_string(), "0.457".to_string()]);
+    assert_eq!(lines[0].steps, ["500".to_string(), "81".to_string()]);
+    assert_eq!(
+        lines[0].failure,
+        ["exploration".to_string(), "none".to_string()]
+    );
+    assert_eq!(lines[1].success, ["yes".to_string(), "…".to_string()]);
+}
+
+#[test]
+fn edits_mark_the_set_edited_and_travel_in_the_config() {
+    let mut p = panel();
+    let target = p.target;
+    let curated = AttributeSet::curated(target, 1, 3).unwrap();
+    assert_eq!(p.current_set(), Some(&curated));
+    // No edit, no override: the config stays the plain one (same hash as before the panel).
+    assert_eq!(p.effective_config().hash(), oracle_config().hash());
+    p.edit_set(|s| {
+        s.geometric.swap(0, 1);
+        s.affordances.push("perching".into());
+    });
+    let set = p.current_set().unwrap().clone();
+    assert_eq!(set.provenance, Provenance::Edited);
+    assert_eq!(set.geometric[0], curated.geometric[1]);
+    let config = p.effective_config();
+    assert_eq!(
+        config.attributes.sets,
+        vec![AttributeListConfig {
+            target: target.name().into(),
+            affordances: set.affordances.clone(),
+            geometric: set.geometric.clone(),
+        }]
+    );
+    // The TOML round trip keeps the override, and the runner's attribute lookup uses it.
+    let back = Config::from_toml(&config.to_toml()).unwrap();
+    assert_eq!(back, config);
+    let episodes = load_split("val-mini").unwrap();
+    let episode = episodes
+        .episodes
+        .iter()
+        .find(|e| e.object_category == target.name())
+        .unwrap();
+    let used = attributes_for(&back, episode).unwrap();
+    assert_eq!(used.channels(), set.channels());
+    assert_eq!(used.provenance, Provenance::Edited);
+    // Other targets keep the curated lists.
+    let other = episodes
+        .episodes
+        .iter()
+        .find(|e| e.object_category != target.name())
+        .unwrap();
+    assert_eq!(
+        attributes_for(&back, other).unwrap().provenance,
+        Provenance::CuratedDefault
+    );
+    // Reset drops the edit.
+    p.reset_set();
+    assert_eq!(p.current_set(), Some(&curated));
+    assert!(p.effective_config().attributes.sets.is_empty());
+}
+
+#[test]
+fn counts_follow_the_source_unless_edited() {
+    let mut p = panel();
+    let target = p.target;
+    p.set_counts(2, 4);
+    assert_eq!(
+        p.current_set(),
+        Some(&AttributeSet::curated(target, 2, 4).unwrap())
+    );
+    p.edit_set(|s| s.geometric[0] = "frame".into());
+    p.set_counts(1, 1);
+    let kept = p.current_set().unwrap();
+    assert_eq!(
+        (kept.affordances.len(), kept.geometric.len()),
+        (2, 4),
+        "edited lists stay"
+    );
+    assert_eq!(kept.geometric[0], "frame");
+}
+
+#[test]
+fn config_and_attribute_files_round_trip() {
+    let dir = tempdir("files");
+    let mut p = panel();
+    p.edit_set(|s| s.geometric[0] = "seat cushion".into());
+    p.prompts.affordance = format!("{} Be brief.", p.prompts.affordance);
+    p.config.perception.levels = 4;
+    let path = dir.join("panel.toml");
+    p.save_config(&path).unwrap();
+    let saved = Config::load(&path).unwrap();
+    assert_eq!(saved.perception.levels, 4);
+    assert_eq!(saved.attributes.sets.len(), 1);
+    assert_eq!(saved.attributes.sets[0].geometric[0], "seat cushion");
+    // Edited prompts are written beside the config and named in it.
+    let prompts_dir = saved
+        .llm
+        .prompts_dir
+        .clone()
+        .expect("edited prompts are saved");
+    let prompts = gamap::attributes::prompts::Prompts::load(&prompts_dir).unwrap();
+    assert_eq!(prompts, p.prompts);
+
+    let mut q = panel();
+    q.load_config(&path).unwrap();
+    assert_eq!(q.effective_config(), saved);
+    assert_eq!(q.prompts, p.prompts);
+
+    let attrs = dir.join("set.toml");
+    p.save_attributes(&attrs).unwrap();
+    let mut r = panel();
+    r.load_attributes(&attrs).unwrap();
+    assert_eq!(r.current_set(), p.current_set());
+    std::fs::write(&attrs, "target = \"chair\"\nnonsense = 3\n").unwrap();
+    let err = r.load_attributes(&attrs).unwrap_err();
+    assert!(err.contains("not an attribute set"), "{err}");
+}
+
+fn tempdir(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("gamap-ui-state-{}-{name}", std::process::id()));
+    std::fs::remove_dir_all(&dir).ok();
+    dir
+}
