@@ -163,13 +163,19 @@ fn ab_lines_put_before_and_after_side_by_side() {
     p.ab = vec![
         AbRow {
             episode_id: "x".into(),
-            before: AbCell::FromEval(record("x", false, Some(FailureType::Exploration), 0.0, 500)),
-            after: AbCell::FromEval(record("x", true, None, 0.4567, 81)),
+            before: AbCell::FromEval(Box::new(record(
+                "x",
+                false,
+                Some(FailureType::Exploration),
+                0.0,
+                500,
+            ))),
+            after: AbCell::FromEval(Box::new(record("x", true, None, 0.4567, 81))),
         },
         // A run that has not reported yet shows an ellipsis; an unknown run id too.
         AbRow {
             episode_id: "y".into(),
-            before: AbCell::FromEval(record("y", true, None, 1.0, 12)),
+            before: AbCell::FromEval(Box::new(record("y", true, None, 1.0, 12))),
             after: AbCell::Run(999),
         },
     ];

@@ -103,10 +103,10 @@ impl PanelState {
                             if r.changed() {
                                 edits.push(RowEdit::Text(kind, i, text));
                             }
-                            if ui.small_button("↑").clicked() {
+                            if ui.small_button("⬆").clicked() {
                                 edits.push(RowEdit::Up(kind, i));
                             }
-                            if ui.small_button("↓").clicked() {
+                            if ui.small_button("⬇").clicked() {
                                 edits.push(RowEdit::Down(kind, i));
                             }
                             if ui.small_button("✖").clicked() {
@@ -400,7 +400,7 @@ impl PanelState {
                             row.channels.join(", "),
                             row.recording
                                 .as_ref()
-                                .map_or(String::new(), |r| format!(" → {r}"))
+                                .map_or(String::new(), |r| format!(", file {r}"))
                         ))
                         .small(),
                     );

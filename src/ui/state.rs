@@ -134,7 +134,7 @@ pub struct AbRow {
 #[derive(Clone, Debug, PartialEq)]
 pub enum AbCell {
     /// Taken from the loaded eval results (same config hash: no need to run it again).
-    FromEval(EpisodeRecord),
+    FromEval(Box<EpisodeRecord>),
     /// A run of the panel (look it up in `runs`).
     Run(u64),
 }
@@ -630,7 +630,7 @@ impl PanelState {
                 .eval_record(&episode.episode_id)
                 .filter(|r| r.config_hash == base_hash)
             {
-                Some(r) => AbCell::FromEval(r.clone()),
+                Some(r) => AbCell::FromEval(Box::new(r.clone())),
                 None => AbCell::Run(self.submit(
                     episode.clone(),
                     baseline.clone(),
@@ -656,7 +656,7 @@ impl PanelState {
 
     fn ab_record<'a>(&'a self, cell: &'a AbCell) -> (Option<&'a EpisodeRecord>, bool) {
         match cell {
-            AbCell::FromEval(r) => (Some(r), true),
+            AbCell::FromEval(r) => (Some(r.as_ref()), true),
             AbCell::Run(id) => {
                 let row = self.runs.iter().find(|r| r.id == *id);
                 (
@@ -749,7 +749,7 @@ impl PanelState {
             } => {
                 if let Some(row) = self.runs.iter_mut().find(|r| r.id == run_id) {
                     match result {
-                        Ok(r) => row.record = Some(r),
+                        Ok(r) => row.record = Some(*r),
                         Err(e) => row.error = Some(e),
                     }
                     row.recording = recording;

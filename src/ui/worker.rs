@@ -85,7 +85,7 @@ pub enum WorkerEvent {
         /// Run id.
         run_id: u64,
         /// Its record, or why there is none (cancelled, or an error sentence).
-        result: Result<EpisodeRecord, String>,
+        result: Result<Box<EpisodeRecord>, String>,
         /// Where its recording went.
         recording: Option<String>,
     },
@@ -338,7 +338,7 @@ fn run_one(
     control: &Control,
     events: &Sender<WorkerEvent>,
     waker: &Waker,
-) -> (Result<EpisodeRecord, String>, Option<String>) {
+) -> (Result<Box<EpisodeRecord>, String>, Option<String>) {
     let attributes = match &job.attributes {
         Some(a) => a.clone(),
         None => match attributes_for(&job.config, &job.episode) {
@@ -405,7 +405,7 @@ fn run_one(
         None => None,
     };
     match run {
-        Ok(run) => (Ok(run.record), recording),
+        Ok(run) => (Ok(Box::new(run.record)), recording),
         Err(RunError::Cancelled) => (Err("cancelled".into()), recording),
         Err(e) => (Err(e.to_string()), recording),
     }
