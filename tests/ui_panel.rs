@@ -3,6 +3,8 @@
 //! Pause/Step; A/B against an eval folder; a saved config through `gamap run --config`.
 #![cfg(feature = "ui")]
 
+mod support;
+
 use std::path::PathBuf;
 use std::sync::Arc;
 
@@ -252,4 +254,98 @@ fn ab_compares_an_eval_baseline_with_the_edited_config() {
         // The table shows the same cells.
         assert!(h.query_all_by_label(&line.steps[1]).count() >= 1);
     }
+}
+
+/// GPT-4-style answers to the paper's two questions, picked by the question asked.
+fn answers(request: &support::http::Request, _: usize) -> support::http::Reply {
+    let body: serde_json::Value = serde_json::from_slice(&request.body).expect("JSON request");
+    let question = body["messages"][1]["content"].as_str().unwrap_or_default();
+    let content = if question.contains("affordance") {
+        "1. **Sitting**: a chair holds a seated person."
+    } else {
+        "1. **Backrest** - upright support.\n2. **Seat** - flat surface.\n3. **Legs** - four supports."
+    };
+    support::http::Reply::json(&serde_json::json!({
+        "id": "chatcmpl-1",
+        "object": "chat.completion",
+        "model": "test-model-0613",
+        "choices": [{"index": 0, "message": {"role": "assistant", "content": content}, "finish_reason": "stop"}]
+    }))
+}
+
+#[test]
+fn ask_the_llm_with_edited_prompts_and_the_saved_config_finds_the_answer() {
+    use gamap::attributes::{CacheMode, Provenance, resolve};
+    let server = support::http::Server::start(answers);
+    let dir = tempdir("llm-ok");
+    let mut config = oracle_config();
+    config.attributes.source = gamap::config::AttributeSource::Llm;
+    config.llm.base_url = format!("{}/v1", server.url());
+    config.llm.model = "test-model".into();
+    config.llm.api_key_env = "GAMAP_UI_TEST_NO_KEY".into();
+    config.llm.cache_dir = Some(dir.join("cache"));
+    config.llm.timeout_s = 5.0;
+    let mut h = harness(config, None, RecordTo::Off);
+    // Nothing cached yet: no set, and the note says to ask the LLM.
+    assert!(h.state().current_set().is_none());
+    assert!(
+        h.state().message.contains("Ask the LLM again"),
+        "{}",
+        h.state().message
+    );
+    h.state_mut()
+        .prompts
+        .geometric
+        .push_str(" Name only parts you can see.");
+
+    h.get_by_label("Ask the LLM again").click();
+    h.step();
+    h.state_mut().wait_llm();
+    h.run_ok();
+    h.get_by_label("provenance: LLM (test-model-0613)");
+    assert_eq!(
+        h.get_by_label("geometric 1").value().as_deref(),
+        Some("backrest")
+    );
+    let set = h.state().current_set().cloned().unwrap();
+    assert_eq!(
+        (set.affordances.clone(), set.geometric.clone()),
+        (
+            vec!["sitting".to_string()],
+            vec!["backrest".to_string(), "seat".into(), "legs".into()]
+        )
+    );
+    let requests = server.requests();
+    assert_eq!(requests.len(), 2);
+    assert!(requests[1].text().contains("Name only parts you can see."));
+
+    // Saved, the config names the edited prompts, and resolving it (what `gamap run` does)
+    // reads the panel's answer from the cache instead of asking again.
+    let cfg = dir.join("llm.toml");
+    h.state_mut().save_config(&cfg).unwrap();
+    let saved = Config::load(&cfg).unwrap();
+    assert!(
+        saved.attributes.sets.is_empty(),
+        "an LLM answer is not pinned by hand"
+    );
+    let resolved = resolve(&saved, "chair", CacheMode::Use).unwrap();
+    assert_eq!(resolved.set.channels(), set.channels());
+    assert_eq!(
+        resolved.set.provenance,
+        Provenance::Cache {
+            model: "test-model-0613".into()
+        }
+    );
+    assert_eq!(server.requests().len(), 2);
+
+    // An edit, then "Reset to cached set" brings the cached answer back.
+    retype(&mut h, "affordance 1", "perching");
+    h.get_by_label("provenance: edited by hand");
+    h.get_by_label("Reset to cached set").click();
+    h.run_ok();
+    h.get_by_label("provenance: cache (LLM test-model-0613)");
+    assert_eq!(
+        h.get_by_label("affordance 1").value().as_deref(),
+        Some("sitting")
+    );
 }

@@ -79,44 +79,44 @@ impl PanelState {
                     self.target = target;
                     self.ensure_set(target);
                 }
-                let Some(set) = self.current_set().cloned() else {
+                let mut edits = Vec::new();
+                if let Some(set) = self.current_set().cloned() {
+                    ui.label(format!("provenance: {}", provenance_label(&set.provenance)));
+                    for (kind, title, list) in [
+                        (Kind::Affordance, "affordance", &set.affordances),
+                        (Kind::Geometric, "geometric", &set.geometric),
+                    ] {
+                        ui.label(RichText::new(format!("{title} attributes")).strong());
+                        for (i, entry) in list.iter().enumerate() {
+                            ui.horizontal(|ui| {
+                                let label = ui.label(format!("{title} {}", i + 1));
+                                let mut text = entry.clone();
+                                let r = ui
+                                    .add(egui::TextEdit::singleline(&mut text).desired_width(160.0))
+                                    .labelled_by(label.id);
+                                if r.changed() {
+                                    edits.push(RowEdit::Text(kind, i, text));
+                                }
+                                if ui.small_button("⬆").clicked() {
+                                    edits.push(RowEdit::Up(kind, i));
+                                }
+                                if ui.small_button("⬇").clicked() {
+                                    edits.push(RowEdit::Down(kind, i));
+                                }
+                                if ui.small_button("✖").clicked() {
+                                    edits.push(RowEdit::Remove(kind, i));
+                                }
+                            });
+                        }
+                        if ui.button(format!("Add {title} attribute")).clicked() {
+                            edits.push(RowEdit::Add(kind));
+                        }
+                    }
+                } else {
                     ui.colored_label(
                         ERROR,
                         "no attribute set for this target (see the note above)",
                     );
-                    return;
-                };
-                ui.label(format!("provenance: {}", provenance_label(&set.provenance)));
-                let mut edits = Vec::new();
-                for (kind, title, list) in [
-                    (Kind::Affordance, "affordance", &set.affordances),
-                    (Kind::Geometric, "geometric", &set.geometric),
-                ] {
-                    ui.label(RichText::new(format!("{title} attributes")).strong());
-                    for (i, entry) in list.iter().enumerate() {
-                        ui.horizontal(|ui| {
-                            let label = ui.label(format!("{title} {}", i + 1));
-                            let mut text = entry.clone();
-                            let r = ui
-                                .add(egui::TextEdit::singleline(&mut text).desired_width(160.0))
-                                .labelled_by(label.id);
-                            if r.changed() {
-                                edits.push(RowEdit::Text(kind, i, text));
-                            }
-                            if ui.small_button("⬆").clicked() {
-                                edits.push(RowEdit::Up(kind, i));
-                            }
-                            if ui.small_button("⬇").clicked() {
-                                edits.push(RowEdit::Down(kind, i));
-                            }
-                            if ui.small_button("✖").clicked() {
-                                edits.push(RowEdit::Remove(kind, i));
-                            }
-                        });
-                    }
-                    if ui.button(format!("Add {title} attribute")).clicked() {
-                        edits.push(RowEdit::Add(kind));
-                    }
                 }
                 for edit in edits {
                     self.edit_set(|s| apply_row_edit(s, edit));
