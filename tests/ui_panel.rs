@@ -9,7 +9,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 
 use egui_kittest::Harness;
-use egui_kittest::kittest::Queryable;
+use egui_kittest::kittest::{NodeT, Queryable};
 use gamap::config::{AttributeListConfig, Config, DetectorKind, PerceptionBackend};
 use gamap::eval::results::ResultsFile;
 use gamap::eval::runner::run_episode;
@@ -348,4 +348,40 @@ fn ask_the_llm_with_edited_prompts_and_the_saved_config_finds_the_answer() {
         h.get_by_label("affordance 1").value().as_deref(),
         Some("sitting")
     );
+}
+
+#[test]
+fn a_pending_llm_request_shows_a_spinner_and_keeps_the_window_responsive() {
+    // The server holds its answer until the test lets it go: no race with the request.
+    let (release, gate) = std::sync::mpsc::channel::<()>();
+    let gate = std::sync::Mutex::new(gate);
+    let server = support::http::Server::start(move |r, i| {
+        gate.lock().unwrap().recv().ok();
+        answers(r, i)
+    });
+    let mut config = oracle_config();
+    config.llm.base_url = format!("{}/v1", server.url());
+    config.llm.model = "test-model".into();
+    config.llm.api_key_env = "GAMAP_UI_TEST_NO_KEY".into();
+    config.llm.cache_dir = Some(tempdir("llm-pending"));
+    let mut h = harness(config, None, RecordTo::Off);
+    h.get_by_label("Ask the LLM again").click();
+    h.step();
+    h.step();
+    assert!(h.state().llm_busy());
+    h.get_by_label_contains("asking http://127.0.0.1");
+    assert!(
+        h.get_by_label("Ask the LLM again")
+            .accesskit_node()
+            .is_disabled()
+    );
+    // The rest of the panel still answers while the request waits.
+    h.get_by_label("L = 4").click();
+    h.step();
+    assert_eq!(h.state().config.perception.levels, 4);
+    release.send(()).unwrap();
+    release.send(()).unwrap();
+    h.state_mut().wait_llm();
+    h.run_ok();
+    h.get_by_label("provenance: LLM (test-model-0613)");
 }
