@@ -304,3 +304,19 @@ fn tempdir(name: &str) -> std::path::PathBuf {
     std::fs::remove_dir_all(&dir).ok();
     dir
 }
+
+#[test]
+fn a_viewer_url_nobody_listens_on_is_refused_before_the_run() {
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let url = format!("rerun+http://127.0.0.1:{port}/proxy");
+    let err = gamap::ui::worker::viewer_reachable(&url).unwrap_err();
+    assert!(err.contains(&url) && err.contains("--record-dir"), "{err}");
+    let listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let port = listener.local_addr().unwrap().port();
+    gamap::ui::worker::viewer_reachable(&format!("rerun+http://127.0.0.1:{port}/proxy")).unwrap();
+    assert!(gamap::ui::worker::viewer_reachable("rerun+http://no port here/proxy").is_err());
+}

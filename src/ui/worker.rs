@@ -364,7 +364,12 @@ fn run_one(
             let shown = path.display().to_string();
             (Some(Sink::File(path)), Some(shown))
         }
-        RecordTo::Connect(url) => (Some(Sink::Connect(url.clone())), Some(url.clone())),
+        RecordTo::Connect(url) => {
+            if let Err(e) = viewer_reachable(url) {
+                return (Err(e), None);
+            }
+            (Some(Sink::Connect(url.clone())), Some(url.clone()))
+        }
     };
     let recorder = match sink {
         None => None,
@@ -395,18 +400,50 @@ fn run_one(
         attributes,
         Some(&mut observer),
     );
-    let finished = observer.recorder.take().map(|r| r.finish());
+    let recorder = observer.recorder.take();
+    let finished = match (&job.record, recorder) {
+        // A viewer that went away mid-run would block the flush for ever: flush on a thread of
+        // its own, so the worker goes on to the next run either way.
+        (RecordTo::Connect(_), Some(r)) => {
+            std::thread::spawn(move || r.finish().ok());
+            None
+        }
+        (_, r) => r.map(RerunRecorder::finish),
+    };
     let recording = match finished {
         Some(Err(e)) => Some(format!(
             "{} (recording failed: {e})",
             shown.unwrap_or_default()
         )),
         Some(Ok(_)) => shown,
-        None => None,
+        None => shown.filter(|_| matches!(job.record, RecordTo::Connect(_))),
     };
     match run {
         Ok(run) => (Ok(Box::new(run.record)), recording),
         Err(RunError::Cancelled) => (Err("cancelled".into()), recording),
         Err(e) => (Err(e.to_string()), recording),
+    }
+}
+
+/// Checks that something listens at a Rerun URL's host and port (`rerun+http://HOST:PORT/...`),
+/// so a run is not streamed into the void (the SDK would buffer it and wait for ever).
+pub fn viewer_reachable(url: &str) -> Result<(), String> {
+    use std::net::ToSocketAddrs;
+    let rest = url.split_once("://").map_or(url, |(_, rest)| rest);
+    let host_port = rest.split('/').next().unwrap_or_default();
+    let addrs: Vec<_> = host_port
+        .to_socket_addrs()
+        .map_err(|e| format!("cannot read the host and port of the Rerun URL {url} ({e}); use e.g. rerun+http://127.0.0.1:9876/proxy"))?
+        .collect();
+    let timeout = std::time::Duration::from_secs(2);
+    if addrs
+        .iter()
+        .any(|a| std::net::TcpStream::connect_timeout(a, timeout).is_ok())
+    {
+        Ok(())
+    } else {
+        Err(format!(
+            "no Rerun viewer answers at {url}: start one (`rerun`, from pip install rerun-sdk==0.36.3), or run gamap ui with --record-dir DIR"
+        ))
     }
 }
