@@ -320,3 +320,30 @@ fn a_viewer_url_nobody_listens_on_is_refused_before_the_run() {
     gamap::ui::worker::viewer_reachable(&format!("rerun+http://127.0.0.1:{port}/proxy")).unwrap();
     assert!(gamap::ui::worker::viewer_reachable("rerun+http://no port here/proxy").is_err());
 }
+
+#[test]
+fn an_llm_answer_the_curated_source_cannot_give_again_is_pinned() {
+    let mut p = panel();
+    let target = p.target;
+    let answer = AttributeSet {
+        target: target.name().into(),
+        affordances: vec!["resting".into()],
+        geometric: vec!["frame".into()],
+        provenance: Provenance::Llm { model: "m".into() },
+    };
+    p.sets.insert(target.name().into(), answer.clone());
+    // Curated source: the answer must travel in the config.
+    let config = p.effective_config();
+    assert_eq!(config.attributes.sets.len(), 1);
+    assert_eq!(config.attributes.sets[0].geometric, answer.geometric);
+    // LLM source: the cache gives it again, nothing is pinned.
+    p.config.attributes.source = gamap::config::AttributeSource::Llm;
+    assert!(p.effective_config().attributes.sets.is_empty());
+    // Switching back to curated and refreshing takes the curated lists again.
+    p.config.attributes.source = gamap::config::AttributeSource::Curated;
+    p.refresh_sets();
+    assert_eq!(
+        p.current_set(),
+        Some(&AttributeSet::curated(target, 1, 3).unwrap())
+    );
+}

@@ -140,6 +140,11 @@ impl PanelState {
                 if let Some(e) = &self.llm_error {
                     ui.colored_label(ERROR, format!("LLM error: {e}"));
                 }
+                let llm_before = (
+                    self.config.attributes.source,
+                    self.config.llm.base_url.clone(),
+                    self.config.llm.model.clone(),
+                );
                 ui.horizontal(|ui| {
                     ui.label("source");
                     ui.radio_value(
@@ -155,6 +160,15 @@ impl PanelState {
                 });
                 labelled_text(ui, "LLM base URL", &mut self.config.llm.base_url);
                 labelled_text(ui, "LLM model", &mut self.config.llm.model);
+                if llm_before
+                    != (
+                        self.config.attributes.source,
+                        self.config.llm.base_url.clone(),
+                        self.config.llm.model.clone(),
+                    )
+                {
+                    self.refresh_sets();
+                }
                 egui::CollapsingHeader::new("Prompt templates").show(ui, |ui| {
                     for (name, text) in [
                         ("system prompt", &mut self.prompts.system),

@@ -352,6 +352,13 @@ impl PanelState {
         self.ensure_set(self.target);
     }
 
+    /// After the attribute source or the LLM settings changed: unedited sets are taken again
+    /// from the (new) source, so what the panel runs is what a saved config resolves.
+    pub fn refresh_sets(&mut self) {
+        self.sets.retain(|_, s| s.provenance == Provenance::Edited);
+        self.ensure_set(self.target);
+    }
+
     /// Asks the LLM (on a thread) for the shown target with the edited prompts.
     pub fn ask_llm(&mut self) {
         if self.llm_job.is_some() {
@@ -400,14 +407,16 @@ impl PanelState {
         }
     }
 
-    /// The config a run uses: `config` with the hand-edited sets as `[[attributes.sets]]`, so
-    /// the same file runs the same with `gamap run --config`.
+    /// The config a run uses: `config` with every working set its source would not give again
+    /// (hand edits, or an LLM answer while the source is the curated lists) as
+    /// `[[attributes.sets]]`, so the same file runs the same with `gamap run --config`.
     pub fn effective_config(&self) -> Config {
         let mut c = self.config.clone();
+        let source = c.attributes.source;
         c.attributes.sets = self
             .sets
             .values()
-            .filter(|s| s.provenance == Provenance::Edited)
+            .filter(|s| !reproduced_by(source, &s.provenance))
             .map(|s| AttributeListConfig {
                 target: s.target.clone(),
                 affordances: s.affordances.clone(),
@@ -873,4 +882,18 @@ impl PanelState {
         self.message = format!("loaded {}", path.display());
         Ok(())
     }
+}
+
+/// Whether `source` gives a set of this provenance again by itself (curated lists from the
+/// curated source; an LLM answer, cached when it was made, from the LLM source).
+fn reproduced_by(source: crate::config::AttributeSource, provenance: &Provenance) -> bool {
+    use crate::config::AttributeSource;
+    matches!(
+        (source, provenance),
+        (AttributeSource::Curated, Provenance::CuratedDefault)
+            | (
+                AttributeSource::Llm,
+                Provenance::Cache { .. } | Provenance::Llm { .. }
+            )
+    )
 }
