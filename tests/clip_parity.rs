@@ -676,3 +676,41 @@ fn the_agent_runs_on_clip_with_both_scorers_and_zero_shot_detection() {
         assert!(!detected);
     }
 }
+
+/// The pyramid cache (the map scorer and the zero-shot detector share one frame's patch
+/// embeddings) answers only for the exact frame and level count, and its answers equal a fresh
+/// encoding.
+#[test]
+fn the_pyramid_cache_returns_exactly_what_a_fresh_encoding_gives() {
+    // A private model, so other tests' frames cannot be in its cache.
+    let model = Arc::new(ClipModel::load(&tiny_dir(), 2, Precision::Fp32).unwrap());
+    let r = reference();
+    let phrases = phrases(&r);
+    let (rgb, w, h) = load_rgb(&parity("images/render_640x480.png"));
+    let mut patch = PatchScorer::new(model.clone(), 3, LevelAggregation::Average);
+    patch.set_attributes(&attribute_set(&phrases)).unwrap();
+    assert!(model.cached_pyramid(&rgb, w, h, 3).is_none());
+    let (first, _) = patch.score_rgb(&rgb, w, h).unwrap();
+    let cached = model
+        .cached_pyramid(&rgb, w, h, 3)
+        .expect("the frame is cached");
+    assert_eq!(cached.len(), 21 * model.embedding_dim());
+    // Another level count or another frame is not answered from this entry.
+    assert!(model.cached_pyramid(&rgb, w, h, 2).is_none());
+    let mut other = rgb.clone();
+    other[0] ^= 1;
+    assert!(model.cached_pyramid(&other, w, h, 3).is_none());
+    // A second scorer with other texts on the cached frame equals its uncached result.
+    let mut name = CategoricalScorer::new(model.clone(), 3, LevelAggregation::Average);
+    name.set_attributes(&attribute_set(&["chair".to_string()]))
+        .unwrap();
+    let obs = observation(rgb.clone(), w, h);
+    let hit = name.score(&obs, None).unwrap();
+    model.clear_pyramid_cache();
+    let miss = name.score(&obs, None).unwrap();
+    assert_eq!(hit.pyramid, miss.pyramid);
+    assert_eq!(hit.image.channel(0), miss.image.channel(0));
+    // And the first scorer's cached rerun is bit-identical to its first run.
+    let (again, _) = patch.score_rgb(&rgb, w, h).unwrap();
+    assert_eq!(again.pyramid, first.pyramid);
+}

@@ -38,6 +38,8 @@ fn record(
         called_stop: true,
         failure,
         seconds: 0.1,
+        perception_ms_mean: None,
+        step_ms_mean: None,
         extra: BTreeMap::new(),
     }
 }
