@@ -1281,8 +1281,10 @@ fn describe_perception(config: &Config) -> String {
 
 fn demo(out: &std::path::Path, mut record: RecordArgs) -> Result<()> {
     let set = load_split("val-mini")?;
-    // An episode whose target starts out of sight, so the map has to guide the search.
-    let episode = set.episode("1004-0")?;
+    // A chair 6.3 m away that starts out of sight, so the map has to guide the search; one the
+    // default (sim-clip, zero-shot detection) solves, so the demo shows a whole search. Failures
+    // are for `gamap eval` and the README's tables (1004-0, a bed 9.8 m away, is one).
+    let episode = set.episode("1004-2")?;
     let config = Config::default();
     if record.sink().is_none() {
         record.record = Some(PathBuf::from("recordings/demo.rrd"));
