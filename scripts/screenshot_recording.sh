@@ -5,7 +5,7 @@
 #   (defaults: demo, step 95, docs/demo_viewer.png; WIDTH/HEIGHT, default 1600x900)
 #
 # `demo` records the demo episode (`gamap demo`, the same run as recordings/demo.rrd) with
-# `--record-until STEP`: the whole 190-step recording exceeds the web viewer's memory budget
+# `--record-until STEP`: a whole long recording can exceed the web viewer's memory budget
 # (it stops answering while it evicts data), and steps after STEP do not change the picture at
 # STEP except for the time axis of the plots. GAMAP=path/to/gamap uses that binary instead of
 # `cargo run --release`.
