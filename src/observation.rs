@@ -1,6 +1,6 @@
 //! What the robot has at each step, and what it can do. The agent sees nothing else.
 
-use nalgebra::Isometry3;
+use nalgebra::{Isometry3, Point3};
 use serde::{Deserialize, Serialize};
 
 use crate::geometry::{Intrinsics, Pose2};
@@ -57,4 +57,18 @@ pub struct Observation {
     pub pose: Pose2,
     /// World-from-camera transform (OpenCV camera axes).
     pub world_from_camera: Isometry3<f64>,
+}
+
+impl Observation {
+    /// World point of pixel `i = v * width + u` (back-projected through its depth), or `None`
+    /// where the depth is invalid or `i` lies outside the frame.
+    pub fn world_point(&self, i: usize) -> Option<Point3<f64>> {
+        let k = &self.intrinsics;
+        let d = *self.depth.get(i)?;
+        if !(d.is_finite() && d > 0.0) || k.width == 0 {
+            return None;
+        }
+        let (u, v) = (i % k.width as usize, i / k.width as usize);
+        Some(self.world_from_camera * k.backproject(u as f64, v as f64, f64::from(d)))
+    }
 }

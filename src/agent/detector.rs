@@ -137,16 +137,9 @@ impl HeightBand {
 
     /// Whether pixel `i` has valid depth and a world point inside the band.
     pub fn contains(&self, observation: &Observation, i: usize) -> bool {
-        let k = &observation.intrinsics;
-        let Some(&d) = observation.depth.get(i) else {
-            return false;
-        };
-        if !(d.is_finite() && d > 0.0) || k.width == 0 {
-            return false;
-        }
-        let (u, v) = (i % k.width as usize, i / k.width as usize);
-        let p = observation.world_from_camera * k.backproject(u as f64, v as f64, f64::from(d));
-        (self.min_z..=self.max_z).contains(&p.z)
+        observation
+            .world_point(i)
+            .is_some_and(|p| (self.min_z..=self.max_z).contains(&p.z))
     }
 }
 

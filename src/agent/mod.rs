@@ -342,16 +342,11 @@ impl Agent {
     }
 
     fn add_target_points(&mut self, obs: &Observation, detection: &Detection) {
-        let k = &obs.intrinsics;
         let stride = (detection.pixels.len() / TARGET_POINTS_PER_FRAME).max(1);
         for &i in detection.pixels.iter().step_by(stride) {
-            let (u, v) = (i % k.width, i / k.width);
-            let d = f64::from(obs.depth[i as usize]);
-            if !(d.is_finite() && d > 0.0) {
-                continue;
+            if let Some(p) = obs.world_point(i as usize) {
+                self.target_points.push(p.xy());
             }
-            let p = obs.world_from_camera * k.backproject(f64::from(u), f64::from(v), d);
-            self.target_points.push(p.xy());
         }
     }
 

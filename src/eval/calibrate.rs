@@ -17,7 +17,7 @@ use serde::{Deserialize, Serialize};
 use crate::Observation;
 use crate::agent::{Agent, StepTrace, ZeroShotDetector};
 use crate::config::{Config, DetectionQuery, DetectorKind};
-use crate::eval::failure::{NEAREST_FRACTION, goal_points, near_goal, pixel_point};
+use crate::eval::failure::{NEAREST_FRACTION, goal_points, near_goal};
 use crate::eval::runner::{RunError, StepObserver, attributes_for, run_episode};
 use crate::perception::PerceptionError;
 use crate::sim::env::Privileged;
@@ -215,7 +215,8 @@ fn frame_counts(
                 .iter()
                 .filter(|p| p.1 >= t)
                 .nth(k - 1)
-                .and_then(|p| pixel_point(observation, p.2))
+                .and_then(|p| observation.world_point(p.2))
+                .map(|p| p.xy())
                 .is_some_and(|point| near_goal(point, goal));
             (n as u32, hit)
         })

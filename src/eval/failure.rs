@@ -32,18 +32,6 @@ pub const NEAREST_FRACTION: f64 = 0.1;
 /// goal pixel's point, metres.
 pub const HIT_RADIUS_M: f64 = 0.5;
 
-/// World XY of pixel `i` of `observation`, when its depth is valid.
-pub fn pixel_point(observation: &Observation, i: usize) -> Option<Point2<f64>> {
-    let k = &observation.intrinsics;
-    let d = *observation.depth.get(i)?;
-    if !(d.is_finite() && d > 0.0) || k.width == 0 {
-        return None;
-    }
-    let (u, v) = (i % k.width as usize, i / k.width as usize);
-    let p = observation.world_from_camera * k.backproject(u as f64, v as f64, f64::from(d));
-    Some(p.xy())
-}
-
 /// World XY points of the goal pixels (every `stride`-th, valid depth only).
 pub fn goal_points(
     observation: &Observation,
@@ -53,7 +41,7 @@ pub fn goal_points(
     (0..observation.depth.len())
         .step_by(stride.max(1))
         .filter(|&i| is_goal(i))
-        .filter_map(|i| pixel_point(observation, i))
+        .filter_map(|i| observation.world_point(i).map(|p| p.xy()))
         .collect()
 }
 
@@ -86,7 +74,7 @@ pub fn detection_hits_goal(
     }
     let k = ((near.len() as f64 * NEAREST_FRACTION).ceil() as usize).clamp(1, near.len());
     near.select_nth_unstable_by(k - 1, |a, b| a.0.total_cmp(&b.0));
-    let Some(point) = pixel_point(observation, near[k - 1].1) else {
+    let Some(point) = observation.world_point(near[k - 1].1).map(|p| p.xy()) else {
         return false;
     };
     near_goal(point, &goal_points(observation, is_goal, 1))

@@ -406,11 +406,9 @@ impl RerunRecorder {
         for v in (s / 2..h as usize).step_by(s) {
             for u in (s / 2..w as usize).step_by(s) {
                 let i = v * w as usize + u;
-                let d = obs.depth.get(i).copied().unwrap_or(0.0);
-                if !(d.is_finite() && d > 0.0) {
+                let Some(p) = obs.world_point(i) else {
                     continue;
-                }
-                let p = obs.world_from_camera * k.backproject(u as f64, v as f64, f64::from(d));
+                };
                 positions.push([p.x as f32, p.y as f32, p.z as f32]);
                 let color = match &trace.scores {
                     Some(out)
