@@ -1,5 +1,9 @@
 //! Prints what the agent decides at each step of one episode (a debugging aid).
-//! `cargo run --release --example debug_episode -- SPLIT EPISODE [METHOD]`
+//! `cargo run --release --example debug_episode -- SPLIT EPISODE [METHOD] [default]`
+//! (`default` runs the built-in default perception instead of the privileged oracle; every
+//! detection is then printed with what its pixels really show). `DUMP_STEP=N` also prints the
+//! map around the agent at step N: `A` agent, `F` frontier, `#` obstacle, `o` not traversible
+//! for the planner, `.` explored free, blank unknown.
 
 use gamap::agent::{Agent, StepTrace};
 use gamap::config::Config;
@@ -38,6 +42,74 @@ impl StepObserver for Printer {
             truth.distance_to_goal().unwrap_or(f64::NAN),
             t.collided
         );
+        if std::env::var("DUMP_STEP")
+            .ok()
+            .and_then(|v| v.parse::<usize>().ok())
+            == Some(t.step)
+        {
+            let maps = agent.maps();
+            let g = maps.grid();
+            let a = g.world_to_cell(t.pose.position()).unwrap();
+            let mut fr = std::collections::HashSet::new();
+            for f in &t.frontiers {
+                for c in &f.frontier.cells {
+                    fr.insert((c.row, c.col));
+                }
+            }
+            let r = 40i64;
+            for dr in (-r..=r).rev() {
+                let mut line = String::new();
+                for dc in -r..=r {
+                    let (rr, cc) = (a.row as i64 + dr, a.col as i64 + dc);
+                    if rr < 0 || cc < 0 || rr >= g.rows as i64 || cc >= g.cols as i64 {
+                        line.push('~');
+                        continue;
+                    }
+                    let (rr, cc) = (rr as usize, cc as usize);
+                    let i = rr * g.cols + cc;
+                    let tr = agent.planner().traversible();
+                    let blocked = tr.len() == g.len() && !tr[i];
+                    line.push(if (rr, cc) == (a.row, a.col) {
+                        'A'
+                    } else if fr.contains(&(rr, cc)) {
+                        'F'
+                    } else if maps.obstacles()[i] {
+                        '#'
+                    } else if blocked {
+                        'o'
+                    } else if maps.explored()[i] {
+                        '.'
+                    } else {
+                        ' '
+                    });
+                }
+                println!("{line}");
+            }
+        }
+        if let Some(d) = &t.detection {
+            // What the detected pixels show, by category (privileged: this is a debugging aid).
+            let mask = truth.instance_mask();
+            let scene = &truth.frame_truth().scene;
+            let mut counts = std::collections::BTreeMap::<String, usize>::new();
+            for &i in &d.pixels {
+                let id = mask[i as usize];
+                let name = if id == 0 {
+                    "structure".to_string()
+                } else {
+                    format!("{:?}", scene.instances[id as usize - 1].category)
+                };
+                *counts.entry(name).or_default() += 1;
+            }
+            let mut counts: Vec<_> = counts.into_iter().collect();
+            counts.sort_by_key(|c| std::cmp::Reverse(c.1));
+            counts.truncate(3);
+            println!(
+                "    detection: {} px, confidence {:.3}, shows {counts:?}, target points {}",
+                d.pixels.len(),
+                d.confidence,
+                t.target_points.len()
+            );
+        }
     }
 }
 
@@ -45,7 +117,11 @@ fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().collect();
     let set = load_split(&args[1])?;
     let episode = set.episode(&args[2])?;
-    let mut config = Config::privileged_oracle();
+    let mut config = if args.get(4).is_some_and(|a| a == "default") {
+        Config::default()
+    } else {
+        Config::privileged_oracle()
+    };
     if let Some(m) = args.get(3) {
         config.policy.method = m.parse().map_err(anyhow::Error::msg)?;
     }

@@ -364,10 +364,56 @@ pub struct DetectorConfig {
     /// or 0.5 with the oracle backend, whose scores are label fractions.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub threshold: Option<f32>,
+    /// Zero-shot detector: pixels at or above this lower score already make a *candidate*
+    /// detection, which the agent approaches; only frames at `threshold` confirm it (with
+    /// `confirm_before_stop`). Far-away targets score lower than close ones, so this trades
+    /// a closer look for recall. Unset: `threshold`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub candidate_threshold: Option<f32>,
     /// STOP when the agent is this close (horizontally) to a detected target point, metres.
     /// Success needs a view point within 0.1 m, and view points reach 1 m from the object.
     pub stop_distance_m: f64,
+    /// STOP only at a confirmed target: detected again as the agent came closer, and not
+    /// contradicted by frames that showed its place without detecting it (`agent::confirm`);
+    /// a refuted target is dropped and its place ignored from then on.
+    pub confirm_before_stop: bool,
+    /// Zero-shot detector with a CLIP model: phrases for what the target is *not* (structure,
+    /// other household objects). A pixel is detected only where its finest pyramid patch scores
+    /// the query above every negative, CLIP's zero-shot classification rule; negatives that
+    /// name the target (a shared word, or an embedding within 0.9 cosine of the target's name)
+    /// or that the model cannot read (the empty caption's embedding) are left out. Empty turns
+    /// the contrast off. The privileged oracle backend ignores them.
+    pub negatives: Vec<String>,
 }
+
+/// The default negative vocabulary of the zero-shot detector: structure and common household
+/// objects, the goal categories among them (each target drops its own name).
+pub const DEFAULT_NEGATIVES: [&str; 24] = [
+    "a wall",
+    "the floor",
+    "a ceiling",
+    "a doorway",
+    "a door",
+    "a table",
+    "a cabinet",
+    "a shelf",
+    "a sink",
+    "a bathtub",
+    "a lamp",
+    "a rug",
+    "a counter",
+    "a refrigerator",
+    "a stove",
+    "a desk",
+    "a nightstand",
+    "a wardrobe",
+    "a chair",
+    "a bed",
+    "a sofa",
+    "a plant",
+    "a toilet",
+    "a tv",
+];
 
 impl Default for DetectorConfig {
     fn default() -> Self {
@@ -377,7 +423,10 @@ impl Default for DetectorConfig {
             query: DetectionQuery::NameAndAttributes,
             levels: 3,
             threshold: None,
+            candidate_threshold: None,
             stop_distance_m: 0.8,
+            confirm_before_stop: true,
+            negatives: DEFAULT_NEGATIVES.iter().map(|s| s.to_string()).collect(),
         }
     }
 }

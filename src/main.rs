@@ -886,6 +886,14 @@ fn calibrate_detector(args: CalibrateArgs) -> Result<()> {
         jobs,
     )?;
     print!("{}", result.table());
+    // The manifest entry records the negatives, so a changed vocabulary asks for recalibration.
+    fn negatives_line(negatives: &[String]) -> String {
+        if negatives.is_empty() {
+            return String::new();
+        }
+        let quoted: Vec<String> = negatives.iter().map(|n| format!("{n:?}")).collect();
+        format!("negatives = [{}]\n", quoted.join(", "))
+    }
     if let Some(path) = &args.out {
         std::fs::write(path, serde_json::to_string_pretty(&result)?)
             .with_context(|| format!("cannot write {}", path.display()))?;
@@ -897,11 +905,12 @@ fn calibrate_detector(args: CalibrateArgs) -> Result<()> {
     for q in &result.queries {
         let row = q.best_row();
         println!(
-            "[[detection]]\nquery = \"{}\"\nlevels = {}\nmin_pixels = {}\nthreshold = {:.3}\ncalibrated_by = \"gamap eval calibrate-detector --split {}: {} episodes, {} frames; first detection on the goal in {} episodes, elsewhere in {}, none in {}; frame precision {:.3}, recall {:.3}\"",
+            "[[detection]]\nquery = \"{}\"\nlevels = {}\nmin_pixels = {}\nthreshold = {:.3}\n{}calibrated_by = \"gamap eval calibrate-detector --split {}: {} episodes, {} frames; first detection on the goal in {} episodes, elsewhere in {}, none in {}; frame precision {:.3}, recall {:.3}\"",
             q.query.name(),
             q.levels,
             q.min_pixels,
             row.threshold,
+            negatives_line(&config.detector.negatives),
             args.split,
             result.episodes,
             result.frames,

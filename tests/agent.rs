@@ -91,3 +91,161 @@ fn every_method_runs_and_random_never_plans() {
         );
     }
 }
+
+/// A scripted detector: on the first frame after the look-around that shows at least 2000
+/// pixels 2–3 m away in the image's middle band, it picks their mean floor point as its
+/// "target" and reports them; afterwards it reports the pixels whose floor point lies within
+/// 0.5 m of that place if `persistent`, and nothing otherwise. It reads only the observation.
+struct ScriptedDetector {
+    persistent: bool,
+    /// Whether its detections pass the confirmation threshold (else they are candidates only).
+    strong: bool,
+    place: Option<nalgebra::Point2<f64>>,
+}
+
+impl gamap::agent::Detector for ScriptedDetector {
+    fn name(&self) -> String {
+        "scripted".into()
+    }
+
+    fn detect(
+        &mut self,
+        o: &Observation,
+        _truth: Option<&gamap::sim::env::FrameTruth<'_>>,
+    ) -> Result<Option<gamap::agent::Detection>, gamap::perception::PerceptionError> {
+        let w = o.intrinsics.width as usize;
+        let pixels: Vec<u32> = match self.place {
+            None if o.step >= 12 => (0..o.depth.len())
+                .filter(|&i| {
+                    let (u, v) = (i % w, i / w);
+                    (200..280).contains(&v)
+                        && (240..400).contains(&u)
+                        && (2.0..3.0).contains(&o.depth[i])
+                })
+                .map(|i| i as u32)
+                .collect(),
+            Some(place) if self.persistent => (0..o.depth.len())
+                .filter(|&i| {
+                    o.world_point(i)
+                        .is_some_and(|p| p.z > 0.2 && (p.xy() - place).norm() < 0.5)
+                })
+                .map(|i| i as u32)
+                .collect(),
+            _ => Vec::new(),
+        };
+        if pixels.len() < 2000 {
+            return Ok(None);
+        }
+        if self.place.is_none() {
+            let points: Vec<_> = pixels
+                .iter()
+                .filter_map(|&i| o.world_point(i as usize))
+                .collect();
+            let n = points.len() as f64;
+            let sum = points
+                .iter()
+                .fold(nalgebra::Vector2::zeros(), |s, p| s + p.xy().coords);
+            self.place = Some(nalgebra::Point2::from(sum / n));
+        }
+        Ok(Some(gamap::agent::Detection {
+            strong_pixels: if self.strong {
+                pixels.clone()
+            } else {
+                Vec::new()
+            },
+            pixels,
+            confidence: 1.0,
+        }))
+    }
+}
+
+/// Runs 1004-0 with nearest-frontier exploration and the scripted detector; returns the
+/// modes, actions and positions of every step, and the detector's place.
+/// Mode, action and position of each step.
+type Steps = Vec<(Mode, Action, nalgebra::Point2<f64>)>;
+
+fn run_scripted(persistent: bool, strong: bool, confirm: bool) -> (Steps, nalgebra::Point2<f64>) {
+    use gamap::sim::env::Simulator;
+    let set = load_split("val-mini").unwrap();
+    let episode = set.episode("1004-0").unwrap();
+    let mut config = Config::privileged_oracle();
+    config.policy.method = Method::NearestFrontier;
+    config.detector.confirm_before_stop = confirm;
+    let mut sim = Simulator::for_scene(&episode.scene_id, config.sim.clone()).unwrap();
+    let mut o = sim.reset(&set, episode).unwrap();
+    let target = episode.category().unwrap();
+    let attributes = gamap::eval::runner::attributes_for(&config, episode).unwrap();
+    // The detector is moved into the agent; a second one replays it to learn the place.
+    let detector = ScriptedDetector {
+        persistent,
+        strong,
+        place: None,
+    };
+    let mut agent =
+        Agent::with_detector(&config, target, attributes, o.pose, Box::new(detector)).unwrap();
+    let mut probe = ScriptedDetector {
+        persistent: false,
+        strong,
+        place: None,
+    };
+    let mut steps = Vec::new();
+    for _ in 0..150 {
+        use gamap::agent::Detector;
+        probe.detect(&o, None).unwrap();
+        let t = agent.step(&o, None).unwrap();
+        steps.push((t.mode, t.action, o.pose.position()));
+        if t.action == Action::Stop {
+            break;
+        }
+        o = sim.step(t.action).unwrap();
+    }
+    let place = probe.place.expect("the scripted detector found its place");
+    (steps, place)
+}
+
+#[test]
+fn a_detection_that_is_not_seen_again_is_dropped_instead_of_stopped_at() {
+    let (steps, place) = run_scripted(false, true, true);
+    let first_approach = steps.iter().position(|s| s.0 == Mode::Approach).unwrap();
+    assert!(
+        steps[first_approach..].iter().any(|s| s.0 == Mode::Explore),
+        "the refuted target was never dropped"
+    );
+    assert!(
+        steps.iter().all(|s| s.1 != Action::Stop),
+        "stopped at a place detected once: {place:?}"
+    );
+}
+
+#[test]
+fn without_confirmation_the_agent_stops_at_a_single_detection() {
+    let (steps, place) = run_scripted(false, true, false);
+    let last = steps.last().unwrap();
+    assert_eq!(last.1, Action::Stop);
+    assert!((last.2 - place).norm() < 1.5, "{:?} vs {place:?}", last.2);
+}
+
+#[test]
+fn a_detection_seen_again_on_the_way_is_confirmed_and_stopped_at() {
+    let (steps, place) = run_scripted(true, true, true);
+    let last = steps.last().unwrap();
+    assert_eq!(
+        last.1,
+        Action::Stop,
+        "never stopped at the persistent target"
+    );
+    assert!((last.2 - place).norm() < 1.5, "{:?} vs {place:?}", last.2);
+}
+
+#[test]
+fn a_candidate_that_never_reaches_the_confirmation_threshold_is_never_stopped_at() {
+    let (steps, place) = run_scripted(true, false, true);
+    assert!(
+        steps.iter().any(|s| s.0 == Mode::Approach),
+        "the candidate was not approached"
+    );
+    assert!(
+        steps.iter().all(|s| s.1 != Action::Stop),
+        "stopped at a candidate without a strong detection: {place:?}"
+    );
+}

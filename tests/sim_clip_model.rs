@@ -102,7 +102,12 @@ fn the_default_config_detects_with_the_models_calibrated_thresholds() {
         manifest
             .detection
             .iter()
-            .find(|d| d.query == q && d.levels == 3 && d.min_pixels == 200)
+            .find(|d| {
+                d.query == q
+                    && d.levels == 3
+                    && d.min_pixels == 200
+                    && d.negatives == config.detector.negatives
+            })
             .map(|d| d.threshold)
             .expect("a calibration per query")
     };
@@ -115,6 +120,13 @@ fn the_default_config_detects_with_the_models_calibrated_thresholds() {
         "{}",
         d.name()
     );
+
+    // sim-clip cannot read the held-out name "sofa": the default query falls back to the
+    // attributes alone, at their own calibrated threshold.
+    let sofa_attributes = AttributeSet::curated(Category::Sofa, 1, 3).unwrap();
+    let d = ZeroShotDetector::from_config(&config, Category::Sofa, &sofa_attributes).unwrap();
+    assert_eq!(d.threshold(), threshold_of(DetectionQuery::Attributes));
+    assert!(d.name().ends_with(", attributes)"), "{}", d.name());
 
     let mut cow = config.clone();
     cow.policy.method = Method::Categorical;
@@ -136,4 +148,179 @@ fn the_default_config_detects_with_the_models_calibrated_thresholds() {
     other.detector.threshold = Some(0.5);
     let d = ZeroShotDetector::from_config(&other, Category::Chair, &attributes).unwrap();
     assert_eq!(d.threshold(), 0.5);
+}
+
+/// A detector for `target` on the default config with a fixed threshold (these tests are about
+/// the negatives, not the calibration).
+fn detector_for(
+    target: gamap::sim::scene::Category,
+    edit: impl FnOnce(&mut gamap::config::Config),
+) -> gamap::agent::ZeroShotDetector {
+    let mut config = gamap::config::Config::default();
+    config.detector.threshold = Some(0.5);
+    edit(&mut config);
+    let attributes = gamap::attributes::AttributeSet::curated(target, 1, 3).unwrap();
+    gamap::agent::ZeroShotDetector::from_config(&config, target, &attributes).unwrap()
+}
+
+#[test]
+fn the_detector_drops_negatives_that_name_the_target_or_that_the_model_cannot_read() {
+    use gamap::sim::scene::Category;
+    let has = |d: &gamap::agent::ZeroShotDetector, p: &str| d.negatives().iter().any(|n| n == p);
+    let chair = detector_for(Category::Chair, |_| {});
+    assert!(!has(&chair, "a chair"), "{:?}", chair.negatives());
+    // sim-clip never saw the word "sofa": it reads "a sofa" as the empty caption.
+    assert!(!has(&chair, "a sofa"), "{:?}", chair.negatives());
+    for kept in ["a wall", "the floor", "a bed", "a tv", "a bathtub"] {
+        assert!(
+            has(&chair, kept),
+            "{kept} missing from {:?}",
+            chair.negatives()
+        );
+    }
+    // "tv monitor" shares a word with "a tv".
+    let tv = detector_for(Category::TvMonitor, |_| {});
+    assert!(
+        !has(&tv, "a tv") && has(&tv, "a chair"),
+        "{:?}",
+        tv.negatives()
+    );
+    let off = detector_for(Category::Chair, |c| c.detector.negatives.clear());
+    assert!(off.negatives().is_empty());
+}
+
+#[test]
+fn a_pixel_is_detected_only_where_its_finest_patch_scores_the_query_above_every_negative() {
+    use gamap::attributes::{AttributeSet, Provenance};
+    use gamap::config::{Config, DetectionQuery};
+    use gamap::observation::Action;
+    use gamap::perception::Scorer;
+    use gamap::perception::pyramid::patch_bounds;
+    use gamap::sim::env::Simulator;
+    use gamap::sim::episode::load_split;
+    use gamap::sim::scene::Category;
+
+    let phrases = ["backrest", "a wall", "a tv"];
+    let edit = |c: &mut Config, negatives: &[&str]| {
+        c.detector.query = DetectionQuery::Attributes;
+        c.detector.negatives = negatives.iter().map(|s| s.to_string()).collect();
+    };
+    let attributes = AttributeSet {
+        target: "chair".into(),
+        affordances: vec![],
+        geometric: vec![phrases[0].into()],
+        provenance: Provenance::Edited,
+    };
+    let make = |negatives: &[&str]| {
+        let mut config = Config::default();
+        config.detector.threshold = Some(0.5);
+        edit(&mut config, negatives);
+        gamap::agent::ZeroShotDetector::from_config(&config, Category::Chair, &attributes).unwrap()
+    };
+    let mut contrastive = make(&phrases[1..]);
+    let mut plain = make(&[]);
+    assert_eq!(contrastive.negatives(), ["a wall", "a tv"]);
+
+    // The reference: the same phrases through a plain patch scorer.
+    let dir = resolve_model_dir("sim-clip").unwrap();
+    let model = Arc::new(ClipModel::load(&dir, 2, gamap::config::Precision::Fp32).unwrap());
+    let mut reference = PatchScorer::new(model, 3, LevelAggregation::Average);
+    reference
+        .set_attributes(&AttributeSet {
+            geometric: phrases.iter().map(|s| s.to_string()).collect(),
+            ..attributes.clone()
+        })
+        .unwrap();
+
+    let set = load_split("val-mini").unwrap();
+    let episode = set.episode("1004-2").unwrap();
+    let mut sim = Simulator::for_scene(&episode.scene_id, Config::default().sim).unwrap();
+    let mut o = sim.reset(&set, episode).unwrap();
+    let (mut beaten, mut kept) = (0, 0);
+    for _ in 0..6 {
+        let with = contrastive.score_frame(&o, None).unwrap();
+        let without = plain.score_frame(&o, None).unwrap();
+        let out = reference.score(&o, None).unwrap();
+        let finest = out.pyramid.as_ref().unwrap().last().unwrap();
+        let (w, h) = (o.intrinsics.width as usize, o.intrinsics.height as usize);
+        for (p, s) in finest.iter().enumerate() {
+            let is_beaten = s[1] >= s[0] || s[2] >= s[0];
+            let (r0, r1, c0, c1) = patch_bounds(w, h, 4, p / 4, p % 4);
+            for r in r0..r1 {
+                for c in c0..c1 {
+                    let i = r * w + c;
+                    // Without negatives the score is the query's own pyramid average.
+                    assert!((without[i] - out.image.channel(0)[i]).abs() < 1e-5);
+                    if is_beaten {
+                        assert_eq!(with[i], f32::NEG_INFINITY, "patch {p} pixel {i}");
+                    } else {
+                        assert_eq!(with[i], without[i], "patch {p} pixel {i}");
+                    }
+                }
+            }
+            if is_beaten {
+                beaten += 1;
+            } else {
+                kept += 1;
+            }
+        }
+        o = sim.step(Action::TurnLeft).unwrap();
+    }
+    // Both cases occurred, so the test checked both.
+    assert!(beaten > 0 && kept > 0, "beaten {beaten}, kept {kept}");
+}
+
+#[test]
+fn candidate_pixels_pass_the_lower_threshold_and_strong_ones_the_confirmation_threshold() {
+    use gamap::agent::Detector;
+    use gamap::config::Config;
+    use gamap::observation::Action;
+    use gamap::sim::env::Simulator;
+    use gamap::sim::episode::load_split;
+    use gamap::sim::scene::Category;
+
+    // Thresholds between the frames' best scores (0.42 and 0.45 in the first turns; the
+    // negatives rule out most patches), so both kinds of detection occur.
+    let (candidate, strong) = (0.40, 0.435);
+    let mut detector = detector_for(Category::Chair, |c| {
+        c.detector.threshold = Some(strong);
+        c.detector.candidate_threshold = Some(candidate);
+    });
+    assert_eq!(detector.candidate_threshold(), candidate);
+    // A chair 1.8 m from the start.
+    let set = load_split("val").unwrap();
+    let episode = set.episode("1000-0").unwrap();
+    let mut sim = Simulator::for_scene(&episode.scene_id, Config::default().sim).unwrap();
+    let mut o = sim.reset(&set, episode).unwrap();
+    let min_pixels = Config::default().detector.min_pixels;
+    let (mut candidates_only, mut both) = (0, 0);
+    for _ in 0..12 {
+        let scores = detector.score_frame(&o, None).unwrap();
+        let band = detector.band();
+        let want = |t: f32| -> Vec<u32> {
+            (0..scores.len())
+                .filter(|&i| scores[i] >= t && band.contains(&o, i))
+                .map(|i| i as u32)
+                .collect()
+        };
+        let (want_all, want_strong) = (want(candidate), want(strong));
+        match detector.detect(&o, None).unwrap() {
+            None => assert!(want_all.len() < min_pixels),
+            Some(d) => {
+                assert_eq!(d.pixels, want_all);
+                if want_strong.len() >= min_pixels {
+                    assert_eq!(d.strong_pixels, want_strong);
+                    both += 1;
+                } else {
+                    assert!(d.strong_pixels.is_empty());
+                    candidates_only += 1;
+                }
+            }
+        }
+        o = sim.step(Action::TurnLeft).unwrap();
+    }
+    assert!(
+        both > 0 && candidates_only > 0,
+        "strong {both}, candidate-only {candidates_only}: pick thresholds that show both"
+    );
 }

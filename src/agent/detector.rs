@@ -8,6 +8,7 @@ use crate::config::{
 use crate::perception::clip::ClipModel;
 use crate::perception::oracle::PrivilegedOracleScorer;
 use crate::perception::patch::{CategoricalScorer, PatchScorer};
+use crate::perception::pyramid::patch_bounds;
 use crate::perception::{PerceptionError, Scorer, clip_model};
 use crate::sim::env::FrameTruth;
 use crate::sim::scene::{Category, InstanceId};
@@ -19,6 +20,10 @@ pub struct Detection {
     pub pixels: Vec<u32>,
     /// Detector confidence in [0, 1] (mean score of the pixels for score-based detectors).
     pub confidence: f32,
+    /// The pixels of `pixels` that also pass the confirmation threshold (`[detector]
+    /// threshold`, above a lower `candidate_threshold`), when at least `min_pixels` do; else
+    /// empty. Detectors without the distinction report all pixels here.
+    pub strong_pixels: Vec<u32>,
 }
 
 /// Decides whether, and where, the target is in view.
@@ -92,7 +97,8 @@ impl Detector for PrivilegedOracleDetector {
             })
             .map(|(i, _)| i as u32)
             .collect();
-        Ok((pixels.len() >= self.min_pixels).then_some(Detection {
+        Ok((pixels.len() >= self.min_pixels).then(|| Detection {
+            strong_pixels: pixels.clone(),
             pixels,
             confidence: 1.0,
         }))
@@ -107,9 +113,20 @@ pub struct ZeroShotDetector {
     scorer: Box<dyn Scorer>,
     query: DetectionQuery,
     threshold: f32,
+    candidate_threshold: f32,
     min_pixels: usize,
     band: HeightBand,
+    /// The scorer's first `query_channels` channels are the query; the rest are negatives.
+    query_channels: usize,
+    negatives: Vec<String>,
 }
+
+/// A negative whose embedding is at least this close to the target name's is a synonym of the
+/// target, not a negative.
+const NEGATIVE_SAME_AS_TARGET: f32 = 0.9;
+/// A negative whose embedding is at least this close to the empty caption's says nothing the
+/// model can read (sim-clip ignores words outside its vocabulary, e.g. the held-out "sofa").
+const NEGATIVE_UNREADABLE: f32 = 0.99;
 
 /// The heights (world Z, from the agent's own depth and pose) where a detected object's pixels
 /// may lie: above the floor margin and below the ceiling. A patch that scores high for "chair"
@@ -157,8 +174,8 @@ impl ZeroShotDetector {
             detector.query = DetectionQuery::Name;
         }
         let detector = &detector;
-        let query = detector.query;
-        let use_name = query != DetectionQuery::Attributes;
+        let mut query = detector.query;
+        let mut use_name = query != DetectionQuery::Attributes;
         let has_attributes = !attributes.channels().is_empty();
         let use_attributes = query != DetectionQuery::Name && has_attributes;
         if query == DetectionQuery::Attributes && !has_attributes {
@@ -167,43 +184,79 @@ impl ZeroShotDetector {
             ));
         }
         let levels = detector.levels.max(1);
-        let (scorer, threshold): (Box<dyn Scorer>, f32) = match perception.backend {
+        let mut negatives = Vec::new();
+        let (scorer, threshold, query_channels): (Box<dyn Scorer>, f32, usize) = match perception
+            .backend
+        {
             PerceptionBackend::Oracle => {
                 let phrases = detection_attributes(target, attributes, use_name, use_attributes);
                 let mut s = PrivilegedOracleScorer::new(levels, false);
                 s.set_attributes(&phrases)?;
-                (Box::new(s), detector.threshold.unwrap_or(0.5))
+                let channels = phrases.channels().len();
+                (Box::new(s), detector.threshold.unwrap_or(0.5), channels)
             }
             PerceptionBackend::Clip => {
                 let model = clip_model(perception)?;
+                let mut name = CategoricalScorer::new(model.clone(), 1, LevelAggregation::Average);
+                name.set_attributes(&category_attribute(target))?;
+                let name = name.text_embeddings().to_vec();
+                let empty = model.text_embeddings(&[""])?;
+                let unreadable = name
+                    .iter()
+                    .all(|n| empty.iter().any(|z| dot(z, n) >= NEGATIVE_UNREADABLE));
+                // A name the model cannot read (sim-clip and the held-out "sofa") is a constant
+                // channel that only drags the mean down: the default query then falls back to
+                // the attributes, with their own calibrated threshold.
+                if query == DetectionQuery::NameAndAttributes && unreadable && use_attributes {
+                    query = DetectionQuery::Attributes;
+                    use_name = false;
+                }
+                let mut effective = detector.clone();
+                effective.query = query;
                 let threshold = match detector.threshold {
                     Some(t) => t,
-                    None => calibrated_threshold(&model, detector)?,
+                    None => calibrated_threshold(&model, &effective)?,
                 };
                 let mut texts = Vec::new();
                 if use_name {
-                    let mut name =
-                        CategoricalScorer::new(model.clone(), 1, LevelAggregation::Average);
-                    name.set_attributes(&category_attribute(target))?;
-                    texts.extend(name.text_embeddings().iter().cloned());
+                    texts.extend(name.iter().cloned());
                 }
                 if use_attributes {
                     let mut attrs = PatchScorer::new(model.clone(), 1, LevelAggregation::Average);
                     attrs.set_attributes(attributes)?;
                     texts.extend(attrs.text_embeddings().iter().cloned());
                 }
+                let query_channels = texts.len();
+                for (phrase, embedding) in
+                    usable_negatives(&model, target, &name, &detector.negatives)?
+                {
+                    negatives.push(phrase);
+                    texts.push(embedding);
+                }
                 let mut s = PatchScorer::new(model, levels, LevelAggregation::Average);
                 s.set_text_embeddings(texts)?;
-                (Box::new(s), threshold)
+                (Box::new(s), threshold, query_channels)
             }
         };
         Ok(Self {
             scorer,
             query,
             threshold,
+            candidate_threshold: detector
+                .candidate_threshold
+                .unwrap_or(threshold)
+                .min(threshold),
             min_pixels: detector.min_pixels,
             band: HeightBand::from_config(config),
+            query_channels,
+            negatives,
         })
+    }
+
+    /// The negative phrases in use for this target (after dropping its own names and the
+    /// phrases the model cannot read).
+    pub fn negatives(&self) -> &[String] {
+        &self.negatives
     }
 
     /// The heights a detected pixel must lie at.
@@ -211,12 +264,19 @@ impl ZeroShotDetector {
         self.band
     }
 
-    /// The per-pixel threshold in use.
+    /// The per-pixel threshold in use (the confirmation threshold).
     pub fn threshold(&self) -> f32 {
         self.threshold
     }
 
-    /// The frame's per-pixel detection score: the mean over the query's channels.
+    /// The per-pixel threshold at which a detection becomes a candidate (at most
+    /// [`Self::threshold`]).
+    pub fn candidate_threshold(&self) -> f32 {
+        self.candidate_threshold
+    }
+
+    /// The frame's per-pixel detection score: the mean over the query's channels, and
+    /// `-∞` where the pixel's finest patch scores some negative above the query.
     pub fn score_frame(
         &mut self,
         observation: &Observation,
@@ -225,14 +285,32 @@ impl ZeroShotDetector {
         let out = self.scorer.score(observation, truth)?;
         let image = &out.image;
         let n = image.width * image.height;
+        let query = self.query_channels.min(image.channels);
         let mut mean = vec![0f32; n];
-        for c in 0..image.channels {
+        for c in 0..query {
             for (m, s) in mean.iter_mut().zip(image.channel(c)) {
                 *m += s;
             }
         }
-        let k = image.channels.max(1) as f32;
+        let k = query.max(1) as f32;
         mean.iter_mut().for_each(|m| *m /= k);
+        if image.channels > query
+            && let Some(finest) = out.pyramid.as_ref().and_then(|p| p.last())
+        {
+            let side = (finest.len() as f64).sqrt().round() as usize;
+            for (i, patch) in finest.iter().enumerate() {
+                let q = patch[..query].iter().sum::<f32>() / k;
+                let beaten = patch[query..].iter().any(|&neg| neg >= q);
+                if !beaten {
+                    continue;
+                }
+                let (r0, r1, c0, c1) =
+                    patch_bounds(image.width, image.height, side, i / side, i % side);
+                for r in r0..r1 {
+                    mean[r * image.width + c0..r * image.width + c1].fill(f32::NEG_INFINITY);
+                }
+            }
+        }
         Ok(mean)
     }
 }
@@ -248,7 +326,7 @@ fn calibrated_threshold(
     if let Some(d) = manifest
         .detection
         .iter()
-        .find(|d| (d.query, d.levels, d.min_pixels) == wanted)
+        .find(|d| (d.query, d.levels, d.min_pixels) == wanted && d.negatives == detector.negatives)
     {
         return Ok(d.threshold);
     }
@@ -262,20 +340,66 @@ fn calibrated_threshold(
         .iter()
         .map(|d| {
             format!(
-                "\"{}\" with {} levels and {} pixels",
+                "\"{}\" with {} levels, {} pixels and {} negatives",
                 d.query.name(),
                 d.levels,
-                d.min_pixels
+                d.min_pixels,
+                d.negatives.len()
             )
         })
         .collect();
     Err(PerceptionError::Backend(format!(
-        "model {dir} has detection thresholds only for {}, not for query \"{}\" with {} levels and {} pixels: use one of those [detector] settings, set [detector] threshold, or recalibrate with `gamap eval calibrate-detector`",
+        "model {dir} has detection thresholds only for {}, not for query \"{}\" with {} levels, {} pixels and these {} negatives: use one of those [detector] settings (the negatives exactly as calibrated), set [detector] threshold, or recalibrate with `gamap eval calibrate-detector`",
         known.join("; "),
         detector.query.name(),
         detector.levels,
-        detector.min_pixels
+        detector.min_pixels,
+        detector.negatives.len()
     )))
+}
+
+fn dot(a: &[f32], b: &[f32]) -> f32 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+/// The negatives that say something other than the target: each phrase's embedding (as the
+/// attribute channels embed phrases), without those sharing a word with the target's name,
+/// those within [`NEGATIVE_SAME_AS_TARGET`] cosine of its name (`name`: the name ensemble's
+/// embedding) and those the model cannot read.
+fn usable_negatives(
+    model: &std::sync::Arc<ClipModel>,
+    target: Category,
+    name: &[Vec<f32>],
+    phrases: &[String],
+) -> Result<Vec<(String, Vec<f32>)>, PerceptionError> {
+    if phrases.is_empty() {
+        return Ok(Vec::new());
+    }
+    let words = |s: &str| -> Vec<String> {
+        s.split(|c: char| !c.is_alphanumeric())
+            .filter(|w| !w.is_empty())
+            .map(str::to_lowercase)
+            .collect()
+    };
+    let target_words = words(target.name());
+    let empty = model.text_embeddings(&[""])?;
+    let mut embedder = PatchScorer::new(model.clone(), 1, LevelAggregation::Average);
+    embedder.set_attributes(&AttributeSet {
+        target: target.name().into(),
+        affordances: Vec::new(),
+        geometric: phrases.to_vec(),
+        provenance: Provenance::CuratedDefault,
+    })?;
+    Ok(phrases
+        .iter()
+        .zip(embedder.text_embeddings())
+        .filter(|(p, e)| {
+            words(p).iter().all(|w| !target_words.contains(w))
+                && name.iter().all(|n| dot(n, e) < NEGATIVE_SAME_AS_TARGET)
+                && empty.iter().all(|z| dot(z, e) < NEGATIVE_UNREADABLE)
+        })
+        .map(|(p, e)| (p.clone(), e.clone()))
+        .collect())
 }
 
 /// The oracle's phrases for a detection query (the name channel first).
@@ -328,17 +452,28 @@ impl Detector for ZeroShotDetector {
     ) -> Result<Option<Detection>, PerceptionError> {
         let scores = self.score_frame(observation, truth)?;
         let mut pixels = Vec::new();
+        let mut strong_pixels = Vec::new();
         let mut sum = 0.0;
         for (i, s) in scores.iter().enumerate() {
-            if *s >= self.threshold && self.band.contains(observation, i) {
+            if *s >= self.candidate_threshold && self.band.contains(observation, i) {
                 pixels.push(i as u32);
                 sum += s;
+                if *s >= self.threshold {
+                    strong_pixels.push(i as u32);
+                }
             }
         }
         if pixels.len() < self.min_pixels {
             return Ok(None);
         }
+        if strong_pixels.len() < self.min_pixels {
+            strong_pixels.clear();
+        }
         let confidence = (sum / pixels.len() as f32).clamp(0.0, 1.0);
-        Ok(Some(Detection { pixels, confidence }))
+        Ok(Some(Detection {
+            pixels,
+            confidence,
+            strong_pixels,
+        }))
     }
 }

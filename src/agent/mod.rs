@@ -2,6 +2,7 @@
 //! one [`StepTrace`] per step. The agent sees only [`Observation`]s; privileged components
 //! (oracle scorer/detector) additionally receive the frame's ground truth, and say so.
 
+pub mod confirm;
 pub mod detector;
 pub mod policy;
 
@@ -52,6 +53,8 @@ pub enum Mode {
     Explore,
     /// Heading for the detected target.
     Approach,
+    /// Close to a target that is not yet confirmed: turning to look at it again.
+    Verify,
     /// Called STOP.
     Stop,
 }
@@ -124,6 +127,11 @@ const SAME_PLACE_M: f64 = 0.5;
 const TARGET_POINTS_PER_FRAME: usize = 300;
 /// Steps the approach may fail to find a path before the detection is abandoned.
 const APPROACH_PATIENCE: usize = 8;
+/// Turns in place (a full turn and then some) without a reachable frontier before the agent
+/// gives up.
+const SPINS_BEFORE_GIVING_UP: usize = 12;
+/// Most turns spent looking again at an unconfirmed target before it is dropped (a full turn).
+const VERIFY_TURNS: usize = 12;
 
 /// One episode's agent.
 pub struct Agent {
@@ -140,6 +148,9 @@ pub struct Agent {
     current_goal: Option<Point2<f64>>,
     blacklist: Vec<Point2<f64>>,
     target_points: Vec<Point2<f64>>,
+    evidence: confirm::Evidence,
+    rejected: Vec<Point2<f64>>,
+    verify_turns: usize,
     approach_failures: usize,
     last: Option<(Pose2, Action)>,
     steps: usize,
@@ -157,6 +168,27 @@ impl Agent {
         target: Category,
         attributes: AttributeSet,
         start: Pose2,
+    ) -> Result<Self, AgentError> {
+        let detector: Box<dyn Detector> = match config.detector.kind {
+            DetectorKind::Oracle => Box::new(PrivilegedOracleDetector::new(
+                target,
+                config.detector.min_pixels,
+            )),
+            DetectorKind::ZeroShot => {
+                Box::new(ZeroShotDetector::from_config(config, target, &attributes)?)
+            }
+        };
+        Self::with_detector(config, target, attributes, start, detector)
+    }
+
+    /// An agent as [`Agent::new`] builds it, with a detector of the caller's own instead of the
+    /// configured one (`[detector] kind` is then ignored).
+    pub fn with_detector(
+        config: &Config,
+        target: Category,
+        attributes: AttributeSet,
+        start: Pose2,
+        detector: Box<dyn Detector>,
     ) -> Result<Self, AgentError> {
         let method = config.policy.method;
         let (scorer, compare_scorer) = if method == Method::Gamap {
@@ -176,15 +208,6 @@ impl Agent {
             Some(s)
         } else {
             None
-        };
-        let detector: Box<dyn Detector> = match config.detector.kind {
-            DetectorKind::Oracle => Box::new(PrivilegedOracleDetector::new(
-                target,
-                config.detector.min_pixels,
-            )),
-            DetectorKind::ZeroShot => {
-                Box::new(ZeroShotDetector::from_config(config, target, &attributes)?)
-            }
         };
         let policy: Box<dyn Policy> = match method {
             Method::Gamap => Box::new(policy::GamapPolicy::new(&config.policy)),
@@ -213,6 +236,9 @@ impl Agent {
             current_goal: None,
             blacklist: Vec::new(),
             target_points: Vec::new(),
+            evidence: confirm::Evidence::default(),
+            rejected: Vec::new(),
+            verify_turns: 0,
             approach_failures: 0,
             last: None,
             steps: 0,
@@ -228,6 +254,11 @@ impl Agent {
     /// The maps (obstacle, explored, GAMap channels).
     pub fn maps(&self) -> &Maps {
         &self.maps
+    }
+
+    /// The planner (its traversible mask, collision patches and visited cells).
+    pub fn planner(&self) -> &Planner {
+        &self.planner
     }
 
     /// Whether any component reads ground truth (then results are an ablation, not zero-shot).
@@ -284,9 +315,22 @@ impl Agent {
             .update(observation, scores.as_ref().map(|s| &s.image))?;
         let t_mapping = t0.elapsed().as_secs_f64() - t_perception;
 
-        if let Some(d) = &detection {
-            self.add_target_points(observation, d);
+        let (frame_points, strong_points) = detection
+            .as_ref()
+            .map(|d| {
+                (
+                    self.detection_points(observation, &d.pixels),
+                    self.detection_points(observation, &d.strong_pixels),
+                )
+            })
+            .unwrap_or_default();
+        if !self.target_points.is_empty() {
+            self.evidence
+                .observe(observation, &strong_points, &self.target_points);
+        } else if !frame_points.is_empty() {
+            self.evidence = confirm::Evidence::first_detection(!strong_points.is_empty());
         }
+        self.target_points.extend(frame_points);
         let frame_target_score = target_scores.as_ref().map(|s| {
             s.pyramid
                 .as_ref()
@@ -341,13 +385,67 @@ impl Agent {
         Ok(trace)
     }
 
-    fn add_target_points(&mut self, obs: &Observation, detection: &Detection) {
-        let stride = (detection.pixels.len() / TARGET_POINTS_PER_FRAME).max(1);
-        for &i in detection.pixels.iter().step_by(stride) {
-            if let Some(p) = obs.world_point(i as usize) {
-                self.target_points.push(p.xy());
+    /// Floor points of a detection's pixels (at most [`TARGET_POINTS_PER_FRAME`]); none when
+    /// they mostly fall on a place already rejected, and never the points that do.
+    fn detection_points(&self, obs: &Observation, pixels: &[u32]) -> Vec<Point2<f64>> {
+        let stride = (pixels.len() / TARGET_POINTS_PER_FRAME).max(1);
+        let all: Vec<Point2<f64>> = pixels
+            .iter()
+            .step_by(stride)
+            .filter_map(|&i| obs.world_point(i as usize).map(|p| p.xy()))
+            .collect();
+        let kept: Vec<Point2<f64>> = all
+            .iter()
+            .copied()
+            .filter(|p| {
+                self.rejected
+                    .iter()
+                    .all(|r| (p - r).norm() > confirm::REJECTED_RADIUS_M)
+            })
+            .collect();
+        if 2 * kept.len() < all.len() {
+            return Vec::new();
+        }
+        kept
+    }
+
+    /// Forgets the current target and remembers its place as a false detection.
+    fn reject_target(&mut self) {
+        self.rejected
+            .extend(self.target_points.drain(..).step_by(10));
+        self.evidence = confirm::Evidence::default();
+        self.verify_turns = 0;
+        self.approach_failures = 0;
+    }
+
+    /// At the target: STOP if it is confirmed (or confirmation is off), else turn to look at
+    /// it again, else drop it. Returns false when it was dropped.
+    fn stop_or_verify(&mut self, trace: &mut StepTrace) -> bool {
+        if !self.config.detector.confirm_before_stop || self.evidence.confirmed() {
+            trace.mode = Mode::Stop;
+            trace.action = Action::Stop;
+            return true;
+        }
+        let pose = trace.pose;
+        if let Some(t) = confirm::nearest(&self.target_points, pose.position())
+            && self.verify_turns < VERIFY_TURNS
+        {
+            let bearing =
+                crate::geometry::wrap_angle((t.y - pose.y).atan2(t.x - pose.x) - pose.yaw);
+            if bearing.abs() > self.config.planner.turn_threshold_deg.to_radians() {
+                self.verify_turns += 1;
+                trace.mode = Mode::Verify;
+                trace.goal = Some(t);
+                trace.action = if bearing > 0.0 {
+                    Action::TurnLeft
+                } else {
+                    Action::TurnRight
+                };
+                return true;
             }
         }
+        self.reject_target();
+        false
     }
 
     fn distance_to_target(&self, pose: &Pose2) -> Option<f64> {
@@ -387,46 +485,62 @@ impl Agent {
     }
 
     fn decide(&mut self, trace: &mut StepTrace) -> Result<(), AgentError> {
-        let pose = trace.pose;
-        // Approach a detected target; STOP when close enough.
-        if !self.target_points.is_empty() {
-            trace.mode = Mode::Approach;
-            if self
-                .distance_to_target(&pose)
-                .is_some_and(|d| d <= self.config.detector.stop_distance_m)
-            {
-                trace.mode = Mode::Stop;
-                trace.action = Action::Stop;
-                return Ok(());
-            }
-            let goals = self.cells_of(&self.target_points);
-            let dilation = self.config.planner.goal_dilation_m;
-            let plan = self.plan_to(pose, &goals, dilation)?;
-            trace.goal = self.target_points.first().copied();
-            match plan.status {
-                PlanStatus::Reached => {
-                    // As close as the map allows: stopping here is the best remaining bet.
-                    trace.mode = Mode::Stop;
-                    trace.action = Action::Stop;
-                    trace.plan = Some(plan);
-                    return Ok(());
-                }
-                PlanStatus::NoPath => {
-                    self.approach_failures += 1;
-                    if self.approach_failures > APPROACH_PATIENCE {
-                        // Unreachable as seen: forget it and explore on.
-                        self.blacklist
-                            .extend(self.target_points.drain(..).step_by(25));
-                        self.approach_failures = 0;
-                    }
-                }
-                _ => self.approach_failures = 0,
-            }
-            trace.action = plan.action;
-            trace.plan = Some(plan);
+        if self.config.detector.confirm_before_stop
+            && !self.target_points.is_empty()
+            && self.evidence.refuted()
+        {
+            self.reject_target();
+        }
+        // Approach a detected target; STOP when close enough and it is confirmed.
+        if !self.target_points.is_empty() && self.approach(trace)? {
             return Ok(());
         }
+        self.explore(trace)
+    }
 
+    /// Heads for the target. Returns false when the target was dropped at arrival.
+    fn approach(&mut self, trace: &mut StepTrace) -> Result<bool, AgentError> {
+        let pose = trace.pose;
+        trace.mode = Mode::Approach;
+        if self
+            .distance_to_target(&pose)
+            .is_some_and(|d| d <= self.config.detector.stop_distance_m)
+        {
+            return Ok(self.stop_or_verify(trace));
+        }
+        let goals = self.cells_of(&self.target_points);
+        let dilation = self.config.planner.goal_dilation_m;
+        let plan = self.plan_to(pose, &goals, dilation)?;
+        trace.goal = self.target_points.first().copied();
+        match plan.status {
+            PlanStatus::Reached => {
+                // As close as the map allows: stopping here is the best remaining bet.
+                trace.plan = Some(plan);
+                return Ok(self.stop_or_verify(trace));
+            }
+            PlanStatus::NoPath => {
+                self.approach_failures += 1;
+                if self.approach_failures > APPROACH_PATIENCE {
+                    // Unreachable as seen: forget it and explore on.
+                    self.blacklist
+                        .extend(self.target_points.drain(..).step_by(25));
+                    self.evidence = confirm::Evidence::default();
+                    self.approach_failures = 0;
+                }
+            }
+            _ => self.approach_failures = 0,
+        }
+        trace.action = plan.action;
+        trace.plan = Some(plan);
+        Ok(true)
+    }
+
+    /// Explores: the policy's frontier (or its own action), with recovery when none is left.
+    fn explore(&mut self, trace: &mut StepTrace) -> Result<(), AgentError> {
+        let pose = trace.pose;
+        trace.mode = Mode::Explore;
+        trace.goal = None;
+        trace.plan = None;
         if let Some(action) = self.policy.direct_action() {
             trace.action = action;
             return Ok(());
@@ -505,15 +619,15 @@ impl Agent {
             return Ok(());
         }
         // No reachable frontier. First suspect our own memory: collision patches and given-up
-        // places can wall in an agent at a tight spot, so forget them once and look again.
+        // places can wall in an agent at a tight spot, so forget them and look again.
         self.spins_without_frontier += 1;
         if self.spins_without_frontier == 1 {
-            self.planner.reset();
+            self.planner.forget_collisions();
             self.blacklist.clear();
             self.current_goal = None;
         }
-        // Then look around once more, and give up only when nothing is left to explore.
-        if self.spins_without_frontier > 12 {
+        // Then look around once more, and give up when still nothing is reachable.
+        if self.spins_without_frontier > SPINS_BEFORE_GIVING_UP {
             trace.mode = Mode::Stop;
             trace.action = Action::Stop;
         } else {

@@ -140,6 +140,8 @@ pub fn run_episode_with(
     let mut positions = Vec::new();
     // Sums of per-frame perception and step times, seconds, for the record's means.
     let (mut perception_s, mut step_s) = (0.0, 0.0);
+    // Frames with a detection elsewhere [0] and on a goal [1] (ground truth, for the record).
+    let mut detection_frames = [0usize; 2];
     loop {
         let truth_frame = sim.privileged().frame_truth();
         let trace = agent.step(&observation, Some(&truth_frame))?;
@@ -160,6 +162,7 @@ pub fn run_episode_with(
                     detection_hits_goal(&observation, &d.pixels, |i| goal_ids.contains(&mask[i]));
                 facts.target_ever_detected |= true_detection;
                 last_detection_true = Some(true_detection);
+                detection_frames[usize::from(true_detection)] += 1;
             }
             if let Some(obs) = observer.as_deref_mut() {
                 obs.on_step(&observation, &trace, &agent, &truth);
@@ -200,6 +203,22 @@ pub fn run_episode_with(
     let frames = positions.len().max(1) as f64;
     record.perception_ms_mean = Some(1000.0 * perception_s / frames);
     record.step_ms_mean = Some(1000.0 * step_s / frames);
+    // Why a detection failure failed: a STOP at a false detection, or never detecting a goal
+    // that was in view; and how often the detector fired on and off the goal.
+    record.extra.insert(
+        "detection_frames".into(),
+        serde_json::json!({"on_goal": detection_frames[1], "elsewhere": detection_frames[0]}),
+    );
+    if record.failure == Some(crate::eval::failure::FailureType::Detection) {
+        let detail = if facts.stopped_on_false_detection {
+            "false-stop"
+        } else {
+            "missed"
+        };
+        record
+            .extra
+            .insert("failure_detail".into(), serde_json::json!(detail));
+    }
     if let Some(obs) = observer {
         obs.on_end(&record, &facts);
     }

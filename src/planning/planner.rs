@@ -332,6 +332,20 @@ impl Planner {
         &self.params
     }
 
+    /// Forgets the collision patches and the motion history, but not the visited cells: the
+    /// agent stood there, so they stay traversible however the widened obstacles cover them
+    /// (forgetting them could wall in an agent that came through a tight gap).
+    pub fn forget_collisions(&mut self) {
+        self.collision.iter_mut().for_each(|c| *c = false);
+        self.last_pose = None;
+        self.last_action = None;
+        self.consecutive_collisions = 0;
+        self.best_distance = f32::INFINITY;
+        self.steps_without_progress = 0;
+        self.escape.clear();
+        self.cache = None;
+    }
+
     /// Forgets collisions, visited cells and motion history (call at episode start).
     pub fn reset(&mut self) {
         self.collision.clear();

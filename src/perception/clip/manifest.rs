@@ -117,6 +117,10 @@ pub struct DetectionSection {
     pub min_pixels: usize,
     /// The per-pixel score threshold.
     pub threshold: f32,
+    /// The detector's negative phrases when it was calibrated (`[detector] negatives`; empty:
+    /// no contrast).
+    #[serde(default)]
+    pub negatives: Vec<String>,
     /// The command that produced it, and its figures (free-form).
     #[serde(default)]
     pub calibrated_by: String,
