@@ -386,8 +386,9 @@ pub struct DetectorConfig {
     pub negatives: Vec<String>,
 }
 
-/// The default negative vocabulary of the zero-shot detector: structure and common household
-/// objects, the goal categories among them (each target drops its own name).
+/// A negative vocabulary for the zero-shot detector (`[detector] negatives`, off by default):
+/// structure and common household objects, the goal categories among them (each target drops
+/// its own name). `models/sim-clip` has thresholds calibrated with exactly this list.
 pub const DEFAULT_NEGATIVES: [&str; 24] = [
     "a wall",
     "the floor",
@@ -425,8 +426,11 @@ impl Default for DetectorConfig {
             threshold: None,
             candidate_threshold: None,
             stop_distance_m: 0.8,
-            confirm_before_stop: true,
-            negatives: DEFAULT_NEGATIVES.iter().map(|s| s.to_string()).collect(),
+            // Both off by default: on the calib split they cost SR with sim-clip, whose
+            // per-frame recall is too low to confirm a target and whose cosines are not
+            // comparable across prompts (README, "Confirming detections").
+            confirm_before_stop: false,
+            negatives: Vec::new(),
         }
     }
 }

@@ -150,14 +150,19 @@ fn the_default_config_detects_with_the_models_calibrated_thresholds() {
     assert_eq!(d.threshold(), 0.5);
 }
 
-/// A detector for `target` on the default config with a fixed threshold (these tests are about
-/// the negatives, not the calibration).
+/// A detector for `target` on the default config with the listed negatives
+/// (`config::DEFAULT_NEGATIVES`) and a fixed threshold (these tests are about the negatives, not
+/// the calibration).
 fn detector_for(
     target: gamap::sim::scene::Category,
     edit: impl FnOnce(&mut gamap::config::Config),
 ) -> gamap::agent::ZeroShotDetector {
     let mut config = gamap::config::Config::default();
     config.detector.threshold = Some(0.5);
+    config.detector.negatives = gamap::config::DEFAULT_NEGATIVES
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
     edit(&mut config);
     let attributes = gamap::attributes::AttributeSet::curated(target, 1, 3).unwrap();
     gamap::agent::ZeroShotDetector::from_config(&config, target, &attributes).unwrap()
