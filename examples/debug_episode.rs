@@ -2,7 +2,8 @@
 //! `cargo run --release --example debug_episode -- SPLIT EPISODE [METHOD] [default]`
 //! (`default` runs the built-in default perception instead of the privileged oracle; every
 //! detection is then printed with what its pixels really show). `DUMP_STEP=N` also prints the
-//! map around the agent at step N: `A` agent, `F` frontier, `#` obstacle, `o` not traversible
+//! map around the agent at step N (`DUMP_RADIUS` cells, 40 by default): `A` agent, `F` frontier
+//! or target point, `#` obstacle, `o` not traversible
 //! for the planner, `.` explored free, blank unknown.
 
 use gamap::agent::{Agent, StepTrace};
@@ -56,7 +57,15 @@ impl StepObserver for Printer {
                     fr.insert((c.row, c.col));
                 }
             }
-            let r = 40i64;
+            for p in &t.target_points {
+                if let Some(c) = g.world_to_cell(*p) {
+                    fr.insert((c.row, c.col));
+                }
+            }
+            let r: i64 = std::env::var("DUMP_RADIUS")
+                .ok()
+                .and_then(|v| v.parse().ok())
+                .unwrap_or(40);
             for dr in (-r..=r).rev() {
                 let mut line = String::new();
                 for dc in -r..=r {

@@ -384,6 +384,11 @@ pub struct DetectorConfig {
     /// or that the model cannot read (the empty caption's embedding) are left out. Empty turns
     /// the contrast off. The privileged oracle backend ignores them.
     pub negatives: Vec<String>,
+    /// When exploration runs out (no reachable frontier is left) or 85 % of the step budget is
+    /// spent without a target, head for the place that scored highest for the target so far
+    /// (the detector's per-pixel scores, best per map cell) and STOP there: a STOP without a
+    /// target is a sure failure, the best guess is not. Score-based detectors only.
+    pub last_resort: bool,
 }
 
 /// A negative vocabulary for the zero-shot detector (`[detector] negatives`, off by default):
@@ -431,6 +436,7 @@ impl Default for DetectorConfig {
             // comparable across prompts (README, "Confirming detections").
             confirm_before_stop: false,
             negatives: Vec::new(),
+            last_resort: true,
         }
     }
 }

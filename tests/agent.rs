@@ -249,3 +249,108 @@ fn a_candidate_that_never_reaches_the_confirmation_threshold_is_never_stopped_at
         "stopped at a candidate without a strong detection: {place:?}"
     );
 }
+
+/// A detector that never fires but scores: 1 where a pixel's floor point lies within 0.5 m of
+/// a place (picked like [`ScriptedDetector`]'s, from the first frame after the look-around with
+/// enough pixels 2–3 m away), 0 elsewhere.
+struct ScoringDetector {
+    place: Option<nalgebra::Point2<f64>>,
+    scores: Vec<f32>,
+}
+
+impl gamap::agent::Detector for ScoringDetector {
+    fn name(&self) -> String {
+        "scoring".into()
+    }
+
+    fn detect(
+        &mut self,
+        o: &Observation,
+        _truth: Option<&gamap::sim::env::FrameTruth<'_>>,
+    ) -> Result<Option<gamap::agent::Detection>, gamap::perception::PerceptionError> {
+        if self.place.is_none() {
+            let mut first = ScriptedDetector {
+                persistent: false,
+                strong: true,
+                place: None,
+            };
+            first.detect(o, None)?;
+            self.place = first.place;
+        }
+        self.scores = (0..o.depth.len())
+            .map(|i| match (self.place, o.world_point(i)) {
+                (Some(place), Some(p)) if (p.xy() - place).norm() < 0.5 => 1.0,
+                _ => 0.0,
+            })
+            .collect();
+        Ok(None)
+    }
+
+    fn last_scores(&self) -> Option<&[f32]> {
+        Some(&self.scores)
+    }
+}
+
+fn run_scoring(last_resort: bool) -> (Steps, Option<nalgebra::Point2<f64>>) {
+    use gamap::sim::env::Simulator;
+    let set = load_split("val-mini").unwrap();
+    let episode = set.episode("1004-0").unwrap();
+    let mut config = Config::privileged_oracle();
+    config.policy.method = Method::NearestFrontier;
+    config.sim.max_steps = 300;
+    config.detector.last_resort = last_resort;
+    let mut sim = Simulator::for_scene(&episode.scene_id, config.sim.clone()).unwrap();
+    let mut o = sim.reset(&set, episode).unwrap();
+    let target = episode.category().unwrap();
+    let attributes = gamap::eval::runner::attributes_for(&config, episode).unwrap();
+    let detector = ScoringDetector {
+        place: None,
+        scores: Vec::new(),
+    };
+    let mut agent =
+        Agent::with_detector(&config, target, attributes, o.pose, Box::new(detector)).unwrap();
+    let mut probe = ScoringDetector {
+        place: None,
+        scores: Vec::new(),
+    };
+    let mut steps = Vec::new();
+    for _ in 0..config.sim.max_steps {
+        use gamap::agent::Detector;
+        probe.detect(&o, None).unwrap();
+        let t = agent.step(&o, None).unwrap();
+        steps.push((t.mode, t.action, o.pose.position()));
+        if t.action == Action::Stop {
+            break;
+        }
+        o = sim.step(t.action).unwrap();
+    }
+    (steps, probe.place)
+}
+
+#[test]
+fn with_the_budget_nearly_spent_the_agent_heads_for_the_best_scoring_place() {
+    let (steps, place) = run_scoring(true);
+    let place = place.expect("the scoring detector picked a place");
+    // It explored until 85 % of the 300 steps, then headed for the place for good.
+    let first_approach = steps.iter().position(|s| s.0 == Mode::Approach).unwrap();
+    assert_eq!(first_approach, 255, "the guess was taken early or late");
+    assert!(
+        steps[first_approach..]
+            .iter()
+            .all(|s| s.0 == Mode::Approach || s.0 == Mode::Stop)
+    );
+    // The place is 8.8 m away then: 45 steps bring it more than 3 m closer.
+    let from = (steps[first_approach].2 - place).norm();
+    let to = (steps.last().unwrap().2 - place).norm();
+    assert!(to < from - 3.0, "{from:.2} m -> {to:.2} m");
+}
+
+#[test]
+fn without_the_last_resort_a_detector_that_never_fires_never_stops() {
+    let (steps, _) = run_scoring(false);
+    assert!(
+        steps
+            .iter()
+            .all(|s| s.1 != Action::Stop && s.0 != Mode::Approach)
+    );
+}

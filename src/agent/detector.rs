@@ -42,6 +42,13 @@ pub trait Detector: Send {
         observation: &Observation,
         truth: Option<&FrameTruth<'_>>,
     ) -> Result<Option<Detection>, PerceptionError>;
+
+    /// Per-pixel scores of the last frame passed to [`Detector::detect`], for score-based
+    /// detectors (`-∞` or below the band where a pixel cannot be the target): the agent keeps
+    /// the best of them per map cell for its last-resort guess. `None` for the others.
+    fn last_scores(&self) -> Option<&[f32]> {
+        None
+    }
 }
 
 fn valid_depth(observation: &Observation, i: usize) -> bool {
@@ -119,6 +126,7 @@ pub struct ZeroShotDetector {
     /// The scorer's first `query_channels` channels are the query; the rest are negatives.
     query_channels: usize,
     negatives: Vec<String>,
+    last_scores: Vec<f32>,
 }
 
 /// A negative whose embedding is at least this close to the target name's is a synonym of the
@@ -250,6 +258,7 @@ impl ZeroShotDetector {
             band: HeightBand::from_config(config),
             query_channels,
             negatives,
+            last_scores: Vec::new(),
         })
     }
 
@@ -437,6 +446,10 @@ pub fn category_attribute(target: Category) -> AttributeSet {
 }
 
 impl Detector for ZeroShotDetector {
+    fn last_scores(&self) -> Option<&[f32]> {
+        Some(&self.last_scores)
+    }
+
     fn name(&self) -> String {
         format!("zero-shot({}, {})", self.scorer.name(), self.query.name())
     }
@@ -463,6 +476,7 @@ impl Detector for ZeroShotDetector {
                 }
             }
         }
+        self.last_scores = scores;
         if pixels.len() < self.min_pixels {
             return Ok(None);
         }

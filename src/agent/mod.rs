@@ -127,6 +127,15 @@ const SAME_PLACE_M: f64 = 0.5;
 const TARGET_POINTS_PER_FRAME: usize = 300;
 /// Steps the approach may fail to find a path before the detection is abandoned.
 const APPROACH_PATIENCE: usize = 8;
+/// Share of the step budget after which an agent without a target takes its last-resort guess.
+const LAST_RESORT_AT: f64 = 0.85;
+/// The last-resort target: cells within this distance of the best-scoring one, metres...
+const LAST_RESORT_RADIUS_M: f64 = 0.5;
+/// ...that score at most this much below it.
+const LAST_RESORT_SCORE_MARGIN: f32 = 0.05;
+/// Every n-th pixel row and column feeds the best-score map (a 640×480 frame gives 160×120
+/// points, several per 5 cm cell at close range).
+const BEST_SCORE_STRIDE: usize = 4;
 /// Turns in place (a full turn and then some) without a reachable frontier before the agent
 /// gives up.
 const SPINS_BEFORE_GIVING_UP: usize = 12;
@@ -151,6 +160,9 @@ pub struct Agent {
     evidence: confirm::Evidence,
     rejected: Vec<Point2<f64>>,
     verify_turns: usize,
+    /// Best detection score seen per map cell (`-∞` = none), for the last-resort guess.
+    best_scores: Vec<f32>,
+    last_resort_used: bool,
     approach_failures: usize,
     last: Option<(Pose2, Action)>,
     steps: usize,
@@ -239,6 +251,8 @@ impl Agent {
             evidence: confirm::Evidence::default(),
             rejected: Vec::new(),
             verify_turns: 0,
+            best_scores: Vec::new(),
+            last_resort_used: false,
             approach_failures: 0,
             last: None,
             steps: 0,
@@ -315,6 +329,9 @@ impl Agent {
             .update(observation, scores.as_ref().map(|s| &s.image))?;
         let t_mapping = t0.elapsed().as_secs_f64() - t_perception;
 
+        if self.config.detector.last_resort {
+            self.remember_best_scores(observation);
+        }
         let (frame_points, strong_points) = detection
             .as_ref()
             .map(|d| {
@@ -409,6 +426,86 @@ impl Agent {
         kept
     }
 
+    /// Keeps, per map cell, the best detection score of this frame's pixels in the detector's
+    /// height band.
+    fn remember_best_scores(&mut self, obs: &Observation) {
+        let Some(scores) = self.detector.last_scores() else {
+            return;
+        };
+        let grid = *self.maps.grid();
+        if self.best_scores.len() != grid.len() {
+            self.best_scores = vec![f32::NEG_INFINITY; grid.len()];
+        }
+        let band = detector::HeightBand::from_config(&self.config);
+        let w = obs.intrinsics.width as usize;
+        for v in (0..obs.intrinsics.height as usize).step_by(BEST_SCORE_STRIDE) {
+            for u in (0..w).step_by(BEST_SCORE_STRIDE) {
+                let i = v * w + u;
+                let Some(&score) = scores.get(i) else {
+                    continue;
+                };
+                if !score.is_finite() {
+                    continue;
+                }
+                let Some(p) = obs.world_point(i) else {
+                    continue;
+                };
+                if !(band.min_z..=band.max_z).contains(&p.z) {
+                    continue;
+                }
+                if let Some(cell) = grid.world_to_cell(p.xy()) {
+                    let best = &mut self.best_scores[grid.index(cell)];
+                    *best = best.max(score);
+                }
+            }
+        }
+    }
+
+    /// Makes the best-scoring place seen so far the target (once per episode). Returns false
+    /// when there is none or the guess was already taken.
+    fn take_last_resort(&mut self) -> bool {
+        if !self.config.detector.last_resort || self.last_resort_used {
+            return false;
+        }
+        let Some((best_index, best)) = self
+            .best_scores
+            .iter()
+            .copied()
+            .enumerate()
+            .filter(|(_, s)| s.is_finite())
+            .max_by(|a, b| a.1.total_cmp(&b.1))
+        else {
+            return false;
+        };
+        self.last_resort_used = true;
+        let grid = *self.maps.grid();
+        let centre = grid.cell_center(grid.cell_of(best_index));
+        let reach = (LAST_RESORT_RADIUS_M / grid.resolution).ceil() as i64;
+        let c = grid.cell_of(best_index);
+        let mut points = Vec::new();
+        for dr in -reach..=reach {
+            for dc in -reach..=reach {
+                let (r, k) = (c.row as i64 + dr, c.col as i64 + dc);
+                if !grid.contains_signed(r, k) {
+                    continue;
+                }
+                let cell = crate::mapping::Cell::new(r as usize, k as usize);
+                let p = grid.cell_center(cell);
+                if (p - centre).norm() <= LAST_RESORT_RADIUS_M
+                    && self.best_scores[grid.index(cell)] >= best - LAST_RESORT_SCORE_MARGIN
+                {
+                    points.push(p);
+                }
+            }
+        }
+        self.target_points = points;
+        // A guess, not a detection: nothing will confirm it, so it counts as confirmed.
+        self.evidence = confirm::Evidence::first_detection(true);
+        self.verify_turns = 0;
+        self.approach_failures = 0;
+        true
+    }
+
     /// Forgets the current target and remembers its place as a false detection.
     fn reject_target(&mut self) {
         self.rejected
@@ -490,6 +587,10 @@ impl Agent {
             && self.evidence.refuted()
         {
             self.reject_target();
+        }
+        let budget = self.config.sim.max_steps as f64 * LAST_RESORT_AT;
+        if self.target_points.is_empty() && self.steps as f64 >= budget {
+            self.take_last_resort();
         }
         // Approach a detected target; STOP when close enough and it is confirmed.
         if !self.target_points.is_empty() && self.approach(trace)? {
@@ -626,8 +727,12 @@ impl Agent {
             self.blacklist.clear();
             self.current_goal = None;
         }
-        // Then look around once more, and give up when still nothing is reachable.
+        // Then look around once more, and when still nothing is reachable, take the
+        // last-resort guess, or give up.
         if self.spins_without_frontier > SPINS_BEFORE_GIVING_UP {
+            if self.take_last_resort() && self.approach(trace)? {
+                return Ok(());
+            }
             trace.mode = Mode::Stop;
             trace.action = Action::Stop;
         } else {
