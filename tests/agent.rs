@@ -159,46 +159,60 @@ impl gamap::agent::Detector for ScriptedDetector {
     }
 }
 
-/// Runs 1004-0 with nearest-frontier exploration and the scripted detector; returns the
-/// modes, actions and positions of every step, and the detector's place.
 /// Mode, action and position of each step.
 type Steps = Vec<(Mode, Action, nalgebra::Point2<f64>)>;
 
-fn run_scripted(persistent: bool, strong: bool, confirm: bool) -> (Steps, nalgebra::Point2<f64>) {
+/// Runs 1004-0 with nearest-frontier exploration under `edit`, the agent detecting with
+/// `detector`, for at most `steps` steps; `probe` (a twin of the detector) sees the same frames,
+/// so the caller can read back what the agent's detector made of them.
+fn drive(
+    edit: impl FnOnce(&mut Config),
+    detector: Box<dyn gamap::agent::Detector>,
+    probe: &mut dyn gamap::agent::Detector,
+    steps: usize,
+) -> Steps {
     use gamap::sim::env::Simulator;
     let set = load_split("val-mini").unwrap();
     let episode = set.episode("1004-0").unwrap();
     let mut config = Config::privileged_oracle();
     config.policy.method = Method::NearestFrontier;
-    config.detector.confirm_before_stop = confirm;
+    edit(&mut config);
     let mut sim = Simulator::for_scene(&episode.scene_id, config.sim.clone()).unwrap();
     let mut o = sim.reset(&set, episode).unwrap();
     let target = episode.category().unwrap();
     let attributes = gamap::eval::runner::attributes_for(&config, episode).unwrap();
-    // The detector is moved into the agent; a second one replays it to learn the place.
-    let detector = ScriptedDetector {
-        persistent,
-        strong,
-        place: None,
-    };
-    let mut agent =
-        Agent::with_detector(&config, target, attributes, o.pose, Box::new(detector)).unwrap();
-    let mut probe = ScriptedDetector {
-        persistent: false,
-        strong,
-        place: None,
-    };
-    let mut steps = Vec::new();
-    for _ in 0..150 {
-        use gamap::agent::Detector;
+    let mut agent = Agent::with_detector(&config, target, attributes, o.pose, detector).unwrap();
+    let mut out = Vec::new();
+    for _ in 0..steps {
         probe.detect(&o, None).unwrap();
         let t = agent.step(&o, None).unwrap();
-        steps.push((t.mode, t.action, o.pose.position()));
+        out.push((t.mode, t.action, o.pose.position()));
         if t.action == Action::Stop {
             break;
         }
         o = sim.step(t.action).unwrap();
     }
+    out
+}
+
+/// [`drive`] with the scripted detector; returns the steps and the detector's place.
+fn run_scripted(persistent: bool, strong: bool, confirm: bool) -> (Steps, nalgebra::Point2<f64>) {
+    let detector = ScriptedDetector {
+        persistent,
+        strong,
+        place: None,
+    };
+    let mut probe = ScriptedDetector {
+        persistent: false,
+        strong,
+        place: None,
+    };
+    let steps = drive(
+        |c| c.detector.confirm_before_stop = confirm,
+        Box::new(detector),
+        &mut probe,
+        150,
+    );
     let place = probe.place.expect("the scripted detector found its place");
     (steps, place)
 }
@@ -291,39 +305,25 @@ impl gamap::agent::Detector for ScoringDetector {
     }
 }
 
+/// [`drive`] with the scoring detector over a 300-step budget.
 fn run_scoring(last_resort: bool) -> (Steps, Option<nalgebra::Point2<f64>>) {
-    use gamap::sim::env::Simulator;
-    let set = load_split("val-mini").unwrap();
-    let episode = set.episode("1004-0").unwrap();
-    let mut config = Config::privileged_oracle();
-    config.policy.method = Method::NearestFrontier;
-    config.sim.max_steps = 300;
-    config.detector.last_resort = last_resort;
-    let mut sim = Simulator::for_scene(&episode.scene_id, config.sim.clone()).unwrap();
-    let mut o = sim.reset(&set, episode).unwrap();
-    let target = episode.category().unwrap();
-    let attributes = gamap::eval::runner::attributes_for(&config, episode).unwrap();
     let detector = ScoringDetector {
         place: None,
         scores: Vec::new(),
     };
-    let mut agent =
-        Agent::with_detector(&config, target, attributes, o.pose, Box::new(detector)).unwrap();
     let mut probe = ScoringDetector {
         place: None,
         scores: Vec::new(),
     };
-    let mut steps = Vec::new();
-    for _ in 0..config.sim.max_steps {
-        use gamap::agent::Detector;
-        probe.detect(&o, None).unwrap();
-        let t = agent.step(&o, None).unwrap();
-        steps.push((t.mode, t.action, o.pose.position()));
-        if t.action == Action::Stop {
-            break;
-        }
-        o = sim.step(t.action).unwrap();
-    }
+    let steps = drive(
+        |c| {
+            c.sim.max_steps = 300;
+            c.detector.last_resort = last_resort;
+        },
+        Box::new(detector),
+        &mut probe,
+        300,
+    );
     (steps, probe.place)
 }
 

@@ -348,15 +348,9 @@ impl Planner {
 
     /// Forgets collisions, visited cells and motion history (call at episode start).
     pub fn reset(&mut self) {
+        self.forget_collisions();
         self.collision.clear();
         self.visited.clear();
-        self.last_pose = None;
-        self.last_action = None;
-        self.consecutive_collisions = 0;
-        self.best_distance = f32::INFINITY;
-        self.steps_without_progress = 0;
-        self.escape.clear();
-        self.cache = None;
     }
 
     /// The traversible mask used by the last plan (row-major, full grid).
