@@ -16,29 +16,35 @@
 //! `ndarray`. This solver is ~250 lines.
 //!
 //! Scheme: Dijkstra-like front propagation over an untidy bucket queue (Yatziv, Bartesaghi &
-//! Sapiro 2006): 32 buckets per cell size, each holding cell indices only and popped last in
+//! Sapiro 2006): 16 buckets per cell size, each holding cell indices only and popped last in
 //! first out, so within a bucket cells are accepted in no particular order. A cell's value is
 //! its tentative value when popped; a cell improved within its bucket is not pushed again, one
-//! improved into a lower bucket is and its older entry pops as stale. Accepting a cell before
-//! a neighbour less than one bucket width (h/32) below it shifts values by a small fraction of
-//! that width: measured at most 3.1e-5 of the distance against the exact-order binary-heap
-//! solver kept as the tests' reference (`fmm_reference.rs`), i.e. ≤ 2.4e-4 m on the
-//! fixtures, well inside f32 rounding of the 1-cell bound (16 buckets per cell gave 1.4e-4 of
-//! the distance, 8 gave 7.4e-4). One sign-coded `f32` per cell holds both the final value
-//! (≥ 0) and minus the tentative value (< 0), so one comparison both rejects accepted/blocked
+//! improved into a lower bucket is and its older entry pops as stale. Accepting a cell before a
+//! neighbour less than one bucket width (h/16) below it shifts values by a small fraction of
+//! that width: measured at most 1.4e-4 of the distance on the fixtures (2.3e-4 on the random
+//! property-test grids) against the exact-order binary-heap solver kept as the tests' reference
+//! (`fmm_reference.rs`), i.e. ≤ 9.7e-4 m from skfmm `order=1` on the fixtures (≤ 0.02 cell,
+//! against the 1-cell bound). 32 buckets per cell gave 3.1e-5 of the distance but were
+//! 7 % slower (more bucket changes, so more pushes); 8 gave 9.4e-4, which over a 40 m path in a
+//! large house approaches a cell. One sign-coded `f32` per cell holds both the final value (≥
+//! 0) and minus the tentative value (< 0), so one comparison both rejects accepted/blocked
 //! neighbours and tests for an improvement, and the working set is one array. Relaxing a
-//! just-accepted cell loads its 3×3 neighbourhood as three 4-wide rows plus the four cells
-//! two steps away, and solves the four upwind updates, the improvement tests and the bucket
-//! changes in SSE2 vectors (one sqrt, masks instead of per-neighbour branches). The window is
-//! padded by two cells so the hot loop has no bounds checks. A cell's value comes only from
-//! accepted 4-neighbours, using the standard two-direction upwind quadratic
-//! `(a + b + sqrt(2h² − (a − b)²)) / 2` when `|a − b| < h`, else `min(a, b) + h`. Goal cells
-//! start accepted at 0. Cells outside the grid (or the solve window) and non-traversible cells
-//! are never entered. Measured (callgrind, one warm solve each of the four 160×120 fixtures
-//! and the 480×480 house): 3.3–3.7 M and 41.5 M instructions, 14–21 k and 108 k branch
-//! mispredictions, against 5.5–6.2 M, 70.3 M, 40–60 k and 886 k for the previous exact-order
-//! bucket queue (256 buckets per cell, keys `(value bits << 32) | cell`, current bucket
-//! scanned for its minimum), which nearly every pop had to refill from the next bucket.
+//! just-accepted cell loads its 3×3 neighbourhood as three 4-wide rows plus the four cells two
+//! steps away, and solves the four upwind updates, the improvement tests and the bucket changes
+//! in SSE2 vectors (one sqrt, masks instead of per-neighbour branches). The window is padded by
+//! two cells so the hot loop has no bounds checks. The accepted value and the neighbours' new
+//! states go back as the same three 4-wide rows, not as five scalar stores: a wide load
+//! overlapping a pending narrower store cannot be forwarded from it and waits for the store to
+//! reach the cache, and the next cells relaxed are usually next to this one (8 % faster on the
+//! fixtures). A cell's value comes only from accepted 4-neighbours, using the standard
+//! two-direction upwind quadratic `(a + b + sqrt(2h² − (a − b)²)) / 2` when `|a − b| < h`, else
+//! `min(a, b) + h`. Goal cells start accepted at 0. Cells outside the grid (or the solve
+//! window) and non-traversible cells are never entered. Measured (callgrind, one warm solve
+//! each of the four 160×120 fixtures and the 480×480 house): 3.1–3.5 M and 40.7 M instructions,
+//! 13–18 k and 97 k branch mispredictions (3.3–3.7 M, 41.5 M, 14–21 k and 108 k with 32
+//! buckets), against 5.5–6.2 M, 70.3 M, 40–60 k and 886 k for the previous exact-order bucket
+//! queue (256 buckets per cell, keys `(value bits << 32) | cell`, current bucket scanned for
+//! its minimum), which nearly every pop had to refill from the next bucket.
 
 /// Default extra distance (metres) accepted past the `stop_at` cell's own value before the
 /// front stops, so the ring of candidate waypoints (≈ 0.25 m) and the cells the path follows
@@ -272,7 +278,7 @@ impl Default for FmmOptions {
 /// no particular value order), so this trades accuracy against work: a cell can be accepted
 /// before a neighbour up to one bucket width below it, which perturbs values by a fraction of
 /// a bucket width; narrower buckets mean more bucket changes and more re-pushes.
-const BUCKETS_PER_CELL: f32 = 32.0;
+const BUCKETS_PER_CELL: f32 = 16.0;
 /// Ring length of [`UntidyQueue`] (64, so one `u64` is its occupancy bitmap): a push is at
 /// most one cell size (plus rounding) above the value just accepted, i.e. at most
 /// `BUCKETS_PER_CELL + 1` buckets ahead of the current one.
@@ -551,16 +557,16 @@ impl FmmSolver {
         })
     }
 
-    /// Recomputes the tentative value of each 4-neighbour of `i` (just accepted at `v`),
-    /// stores the improvements and pushes the neighbours whose bucket changed; accepted and
-    /// blocked neighbours hold values `≥ 0` and so are never updated.
+    /// Accepts `i` at `v` (stores it) and recomputes the tentative value of each of its
+    /// 4-neighbours, stores the improvements and pushes the neighbours whose bucket changed;
+    /// accepted and blocked neighbours hold values `≥ 0` and so are never updated.
     ///
     /// The four neighbours need only eight loads besides `v`: each one's far cell along the
     /// axis towards `i`, and the four diagonal cells of `i`, each shared by two neighbours
     /// (e.g. the up-left cell is the left neighbour's upper and the upper neighbour's left
     /// cell). The four solves run side by side (one vector sqrt).
     #[inline(always)]
-    fn relax_neighbours(
+    fn accept_and_relax(
         state: &mut [f32],
         heap: &mut UntidyQueue,
         i: usize,
@@ -586,6 +592,8 @@ impl FmmSolver {
             let old = [i - 1, i + 1, i - pw, i + pw].map(k);
             let across = ([ul, ur, ul, dl], [dl, dr, ur, dr]);
             let (new, buckets, push) = relax4(v, along, across, old, h, heap.inv_width);
+            // SAFETY: `i` is a window cell (see above).
+            unsafe { *p.add(i) = v };
             for (j, n) in [i - 1, i + 1, i - pw, i + pw].into_iter().enumerate() {
                 // SAFETY: a 4-neighbour of `i` (see above). Unchanged cells get their old
                 // state back, which is cheaper than a branch per neighbour.
@@ -628,7 +636,7 @@ fn march(
     let mut stopped_early = false;
     let mut accepted = 0;
     for &i in sources {
-        FmmSolver::relax_neighbours(state, heap, i, 0.0, pw, h);
+        FmmSolver::accept_and_relax(state, heap, i, 0.0, pw, h);
     }
     // Cells of the threshold's bucket above the threshold are left trial (reported as
     // infinity): accepting them could only give their neighbours values above the threshold
@@ -648,13 +656,12 @@ fn march(
             }
             continue;
         }
-        state[i] = v;
         accepted += 1;
         if Some(i) == stop {
             threshold = v + margin;
             threshold_bucket = heap.bucket_of(threshold);
         }
-        FmmSolver::relax_neighbours(state, heap, i, v, pw, h);
+        FmmSolver::accept_and_relax(state, heap, i, v, pw, h);
     }
     (accepted, stopped_early, threshold)
 }
@@ -811,8 +818,8 @@ mod sse {
         }
     }
 
-    /// Relaxes the four neighbours (left, right, up, down) of cell `i` of the state buffer
-    /// at `p` (row pitch `pw`), just accepted at `v`: stores each neighbour's new state
+    /// Accepts cell `i` of the state buffer at `p` (row pitch `pw`) at `v` and relaxes its
+    /// four neighbours (left, right, up, down): stores `v` and each neighbour's new state
     /// (unchanged cells get their old state back, cheaper than a branch per neighbour) and
     /// returns their new buckets and the mask of those to push.
     ///
@@ -822,7 +829,7 @@ mod sse {
     ///
     /// # Safety
     /// Every cell within two rows and columns of `i`, and the cells up to `i − pw + 2`,
-    /// `i + 2` and `i + pw + 2` (the four-wide row loads), lie inside the buffer.
+    /// `i + 2` and `i + pw + 2` (the four-wide row loads and stores), lie inside the buffer.
     #[inline(always)]
     pub(super) unsafe fn relax(
         p: *mut f32,
@@ -866,12 +873,22 @@ mod sse {
             let b_old = _mm_cvttps_epi32(_mm_min_ps(_mm_mul_ps(old_val, inv), max));
             let same = _mm_castsi128_ps(_mm_cmpeq_epi32(b_new, b_old));
             let push = _mm_andnot_ps(same, improved);
-            let mut s = [0f32; 4];
-            _mm_storeu_ps(s.as_mut_ptr(), state);
-            *p.add(i - 1) = s[0];
-            *p.add(i + 1) = s[1];
-            *p.add(i - pw) = s[2];
-            *p.add(i + pw) = s[3];
+            // Written back as the three rows loaded above, with `v` at the centre (why: the
+            // module docs, store forwarding).
+            let vv = _mm_set1_ps(v);
+            // [L', v, R', mid3]: [L', v, R', v] with its last lane from [R', R', mid3, mid3].
+            let l_v = _mm_unpacklo_ps(state, vv);
+            let r_m = _mm_shuffle_ps::<0b11_11_01_01>(state, mid);
+            _mm_storeu_ps(p.add(i - 1), _mm_shuffle_ps::<0b10_00_01_00>(l_v, r_m));
+            // [ul, U', ur, up3] and [dl, D', dr, down3].
+            let u_d = _mm_movehl_ps(state, state); // [U', D', U', D']
+            let ul_u = _mm_unpacklo_ps(up, u_d); // [ul, U', U, D']
+            _mm_storeu_ps(p.add(i - pw - 1), _mm_shuffle_ps::<0b11_10_01_00>(ul_u, up));
+            let dl_d = _mm_unpacklo_ps(down, _mm_shuffle_ps::<0b11_11_11_11>(state, state));
+            _mm_storeu_ps(
+                p.add(i + pw - 1),
+                _mm_shuffle_ps::<0b11_10_01_00>(dl_d, down),
+            );
             let mut b = [0u32; 4];
             _mm_storeu_si128(b.as_mut_ptr().cast(), b_new);
             (b, _mm_movemask_ps(push) as u32)
@@ -1027,9 +1044,9 @@ mod tests {
                 None,
             )
             .expect("valid fixture");
-            // Same scheme as skfmm order=1: the bound is one cell; measured ≤ 2.4e-4 m
+            // Same scheme as skfmm order=1: the bound is one cell; measured ≤ 9.7e-4 m
             // (the untidy queue's ordering slack plus f32 rounding over 700 cells of corridor;
-            // the exact-order solver was 1.3e-4 m).
+            // the exact-order solver was 1.3e-4 m), so 2 mm leaves room for rounding.
             let (first, _) = compare(case, &f, &case.reference_order1, 0.0);
             assert!(
                 first as f64 <= case.cell_size,
@@ -1037,7 +1054,7 @@ mod tests {
                 case.name
             );
             assert!(
-                first < 1e-3,
+                first < 2e-3,
                 "{}: {first} m vs order 1 (same scheme)",
                 case.name
             );
@@ -1184,10 +1201,10 @@ mod tests {
     }
 
     /// Relative tolerance against the reference (exact-order) solver. The untidy queue may
-    /// accept a cell before a neighbour less than one bucket width (h / 32) below it, which
-    /// shifts values by a small fraction of that width per step; measured on the fixtures at
-    /// most 3.1e-5 of the distance (2.4e-4 m at 7.8 m in the maze), 3e-6 on the random grids.
-    const REFERENCE_REL_TOL: f32 = 1e-4;
+    /// accept a cell before a neighbour less than one bucket width (h / 16) below it, which
+    /// shifts values by a small fraction of that width per step; measured at most 1.4e-4 of
+    /// the distance on the fixtures, 2.3e-4 on the random grids.
+    const REFERENCE_REL_TOL: f32 = 5e-4;
 
     /// Our solve and the reference binary-heap solve: the same reachable cells and accepted
     /// count, values within [`REFERENCE_REL_TOL`]. With early termination the two thresholds
