@@ -282,6 +282,9 @@ pub struct PolicyConfig {
     /// A new frontier must beat the current goal's value by this fraction of the spread of all
     /// frontier values before the goal switches (0 = switch whenever another ranks first).
     pub hysteresis: f64,
+    /// Value a frontier gives up per metre of path to it, as a fraction of the spread of all
+    /// frontier values (0 = rank by value alone, the paper's rule; large = nearest frontier).
+    pub distance_weight: f64,
     /// Random policy: probability of MOVE_FORWARD (the rest splits between turns).
     pub random_forward: f64,
     /// Frontier policies first turn in place this many steps (12 × 30° = one full look around)
@@ -299,6 +302,7 @@ impl Default for PolicyConfig {
             window_m: 0.5,
             aggregate: Aggregate::Max,
             hysteresis: 0.2,
+            distance_weight: 0.0,
             random_forward: 0.6,
             initial_turns: 12,
             frontier_goal_dilation_m: 0.1,

@@ -688,9 +688,13 @@ impl Agent {
                     .iter()
                     .position(|f| (f.frontier.goal - g).norm() <= SAME_PLACE_M)
             });
-            let Some(i) =
-                select_frontier(&values, &distances, current, self.config.policy.hysteresis)
-            else {
+            let Some(i) = select_frontier(
+                &values,
+                &distances,
+                current,
+                self.config.policy.hysteresis,
+                self.config.policy.distance_weight,
+            ) else {
                 break;
             };
             let f = &trace.frontiers[i].frontier;

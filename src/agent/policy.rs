@@ -333,14 +333,17 @@ impl Policy for ValueMapPolicy {
     }
 }
 
-/// Picks the goal frontier: highest value first (unvalued frontiers count as the lowest value
-/// seen, so with nothing scored the nearest frontier wins), distance breaks ties; the current
-/// goal is kept unless another beats it by `hysteresis` × the spread of values. Returns the index.
+/// Picks the goal frontier: highest utility first, where a frontier's utility is its value
+/// (unvalued frontiers count as the lowest value seen) less `distance_weight` × the spread of
+/// values per metre of path to it; distance breaks ties, so with nothing scored the nearest
+/// frontier wins. With `distance_weight` 0 (the paper's rule) values alone rank. The current
+/// goal is kept unless another beats it by `hysteresis` × the spread. Returns the index.
 pub fn select_frontier(
     values: &[Option<f32>],
     distances: &[f32],
     current: Option<usize>,
     hysteresis: f64,
+    distance_weight: f64,
 ) -> Option<usize> {
     let reachable: Vec<usize> = (0..values.len())
         .filter(|&i| distances[i].is_finite())
@@ -351,22 +354,27 @@ pub fn select_frontier(
     let known: Vec<f32> = reachable.iter().filter_map(|&i| values[i]).collect();
     let floor = known.iter().copied().fold(f32::INFINITY, f32::min);
     let ceil = known.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-    let value = |i: usize| values[i].unwrap_or(if floor.is_finite() { floor } else { 0.0 });
+    let spread = if known.is_empty() {
+        0.0
+    } else {
+        f64::from(ceil - floor)
+    };
+    // Relative to the spread, so the weight means the same whatever range the scorer's values
+    // take (raw CLIP cosines span a few hundredths, the oracle's 0–1).
+    let utility = |i: usize| {
+        let v = values[i].unwrap_or(if floor.is_finite() { floor } else { 0.0 });
+        f64::from(v) - distance_weight * spread * f64::from(distances[i])
+    };
     let best = reachable.iter().copied().max_by(|&a, &b| {
-        value(a)
-            .total_cmp(&value(b))
+        utility(a)
+            .total_cmp(&utility(b))
             .then_with(|| distances[b].total_cmp(&distances[a]))
             .then_with(|| b.cmp(&a))
     })?;
-    if let Some(cur) = current.filter(|c| reachable.contains(c)) {
-        let spread = if known.is_empty() {
-            0.0
-        } else {
-            f64::from(ceil - floor)
-        };
-        if f64::from(value(best)) <= f64::from(value(cur)) + hysteresis * spread {
-            return Some(cur);
-        }
+    if let Some(cur) = current.filter(|c| reachable.contains(c))
+        && utility(best) <= utility(cur) + hysteresis * spread
+    {
+        return Some(cur);
     }
     Some(best)
 }
@@ -379,12 +387,24 @@ mod tests {
     fn selection_ranks_by_value_then_distance_with_hysteresis() {
         // Nothing scored: nearest reachable frontier.
         assert_eq!(
-            select_frontier(&[None, None, None], &[3.0, 1.0, f32::INFINITY], None, 0.2),
+            select_frontier(
+                &[None, None, None],
+                &[3.0, 1.0, f32::INFINITY],
+                None,
+                0.2,
+                0.0
+            ),
             Some(1)
         );
         // Scores rank first, regardless of distance.
         assert_eq!(
-            select_frontier(&[Some(0.2), Some(0.9), None], &[1.0, 8.0, 0.5], None, 0.2),
+            select_frontier(
+                &[Some(0.2), Some(0.9), None],
+                &[1.0, 8.0, 0.5],
+                None,
+                0.2,
+                0.0
+            ),
             Some(1)
         );
         // Unscored frontiers count as the lowest score: a near unscored one beats a far one
@@ -394,7 +414,8 @@ mod tests {
                 &[Some(0.2), Some(0.9), None],
                 &[5.0, f32::INFINITY, 0.5],
                 None,
-                0.2
+                0.2,
+                0.0
             ),
             Some(2)
         );
@@ -404,7 +425,8 @@ mod tests {
                 &[Some(0.45), Some(0.5), Some(0.0)],
                 &[2.0, 1.0, 1.0],
                 Some(0),
-                0.2
+                0.2,
+                0.0
             ),
             Some(0)
         );
@@ -414,14 +436,61 @@ mod tests {
                 &[Some(0.1), Some(0.5), Some(0.0)],
                 &[2.0, 1.0, 1.0],
                 Some(0),
-                0.2
+                0.2,
+                0.0
             ),
             Some(1)
         );
         // Unreachable everywhere.
         assert_eq!(
-            select_frontier(&[Some(1.0)], &[f32::INFINITY], None, 0.2),
+            select_frontier(&[Some(1.0)], &[f32::INFINITY], None, 0.2, 0.0),
             None
+        );
+    }
+
+    #[test]
+    fn distance_weight_trades_value_for_path_length() {
+        // Values 0.2 at 1 m and 0.6 at 11 m: spread 0.4, so weight w costs 0.4·w per metre.
+        let values = [Some(0.2), Some(0.6)];
+        let distances = [1.0, 11.0];
+        // w = 0 ranks by value (the paper's rule).
+        assert_eq!(
+            select_frontier(&values, &distances, None, 0.0, 0.0),
+            Some(1)
+        );
+        // w = 0.05: utilities 0.2 − 0.02 = 0.18 and 0.6 − 0.22 = 0.38 → still the far one.
+        assert_eq!(
+            select_frontier(&values, &distances, None, 0.0, 0.05),
+            Some(1)
+        );
+        // w = 0.15: 0.2 − 0.06 = 0.14 against 0.6 − 0.66 = −0.06 → the near one.
+        assert_eq!(
+            select_frontier(&values, &distances, None, 0.0, 0.15),
+            Some(0)
+        );
+        // Either side of the break-even weight 0.1 (0.16 each).
+        assert_eq!(
+            select_frontier(&values, &distances, None, 0.0, 0.09),
+            Some(1)
+        );
+        assert_eq!(
+            select_frontier(&values, &distances, None, 0.0, 0.11),
+            Some(0)
+        );
+        // Hysteresis compares utilities: current far goal at w = 0.15 is beaten by 0.2 ≥
+        // 0.2 × 0.4 = 0.08, so it switches; with hysteresis 0.6 (0.24) it is kept.
+        assert_eq!(
+            select_frontier(&values, &distances, Some(1), 0.2, 0.15),
+            Some(0)
+        );
+        assert_eq!(
+            select_frontier(&values, &distances, Some(1), 0.6, 0.15),
+            Some(1)
+        );
+        // Nothing scored: the spread is 0 and the nearest wins whatever the weight.
+        assert_eq!(
+            select_frontier(&[None, None], &[4.0, 2.0], None, 0.2, 0.3),
+            Some(1)
         );
     }
 
