@@ -453,40 +453,26 @@ mod tests {
         // Values 0.2 at 1 m and 0.6 at 11 m: spread 0.4, so weight w costs 0.4·w per metre.
         let values = [Some(0.2), Some(0.6)];
         let distances = [1.0, 11.0];
-        // w = 0 ranks by value (the paper's rule).
-        assert_eq!(
-            select_frontier(&values, &distances, None, 0.0, 0.0),
-            Some(1)
-        );
-        // w = 0.05: utilities 0.2 − 0.02 = 0.18 and 0.6 − 0.22 = 0.38 → still the far one.
-        assert_eq!(
-            select_frontier(&values, &distances, None, 0.0, 0.05),
-            Some(1)
-        );
-        // w = 0.15: 0.2 − 0.06 = 0.14 against 0.6 − 0.66 = −0.06 → the near one.
-        assert_eq!(
-            select_frontier(&values, &distances, None, 0.0, 0.15),
-            Some(0)
-        );
-        // Either side of the break-even weight 0.1 (0.16 each).
-        assert_eq!(
-            select_frontier(&values, &distances, None, 0.0, 0.09),
-            Some(1)
-        );
-        assert_eq!(
-            select_frontier(&values, &distances, None, 0.0, 0.11),
-            Some(0)
-        );
-        // Hysteresis compares utilities: current far goal at w = 0.15 is beaten by 0.2 ≥
-        // 0.2 × 0.4 = 0.08, so it switches; with hysteresis 0.6 (0.24) it is kept.
-        assert_eq!(
-            select_frontier(&values, &distances, Some(1), 0.2, 0.15),
-            Some(0)
-        );
-        assert_eq!(
-            select_frontier(&values, &distances, Some(1), 0.6, 0.15),
-            Some(1)
-        );
+        // (current goal, hysteresis, weight, expected choice, why)
+        // Utilities (near, far): w 0.05 → 0.18, 0.38; 0.15 → 0.14, −0.06; break-even 0.1.
+        let cases = [
+            (None, 0.0, 0.0, 1, "w = 0 ranks by value (the paper's rule)"),
+            (None, 0.0, 0.05, 1, "a small weight keeps the far one"),
+            (None, 0.0, 0.15, 0, "a large weight picks the near one"),
+            (None, 0.0, 0.09, 1, "just below the break-even weight"),
+            (None, 0.0, 0.11, 0, "just above the break-even weight"),
+            // Hysteresis compares utilities: at w = 0.15 the near one leads the current far
+            // goal by 0.2, more than 0.2 × 0.4 = 0.08 but less than 0.6 × 0.4 = 0.24.
+            (Some(1), 0.2, 0.15, 0, "switches past a small hysteresis"),
+            (Some(1), 0.6, 0.15, 1, "kept by a large hysteresis"),
+        ];
+        for (current, hysteresis, weight, expected, why) in cases {
+            assert_eq!(
+                select_frontier(&values, &distances, current, hysteresis, weight),
+                Some(expected),
+                "{why}"
+            );
+        }
         // Nothing scored: the spread is 0 and the nearest wins whatever the weight.
         assert_eq!(
             select_frontier(&[None, None], &[4.0, 2.0], None, 0.2, 0.3),
