@@ -285,6 +285,11 @@ pub struct PolicyConfig {
     /// Value a frontier gives up per metre of path to it, as a fraction of the spread of all
     /// frontier values (0 = rank by value alone, the paper's rule; large = nearest frontier).
     pub distance_weight: f64,
+    /// GAMap: a place whose GA score beats every frontier's value but that the camera never
+    /// saw from closer than this (horizontally, metres) is visited until it has been (0, or
+    /// anything not positive = off: the paper's frontiers-only rule). The default, 1.5, was
+    /// the best of 1.0 / 1.5 / 2.0 on the `calib` split with sim-clip (README).
+    pub inspect_distance_m: f64,
     /// Random policy: probability of MOVE_FORWARD (the rest splits between turns).
     pub random_forward: f64,
     /// Frontier policies first turn in place this many steps (12 × 30° = one full look around)
@@ -303,6 +308,7 @@ impl Default for PolicyConfig {
             aggregate: Aggregate::Max,
             hysteresis: 0.2,
             distance_weight: 0.0,
+            inspect_distance_m: 1.5,
             random_forward: 0.6,
             initial_turns: 12,
             frontier_goal_dilation_m: 0.1,

@@ -171,6 +171,17 @@ fn drive(
     probe: &mut dyn gamap::agent::Detector,
     steps: usize,
 ) -> Steps {
+    drive_watching(edit, detector, probe, steps, |_, _| {})
+}
+
+/// [`drive`], with `watch` called on every step's trace and the agent after it.
+fn drive_watching(
+    edit: impl FnOnce(&mut Config),
+    detector: Box<dyn gamap::agent::Detector>,
+    probe: &mut dyn gamap::agent::Detector,
+    steps: usize,
+    mut watch: impl FnMut(&StepTrace, &Agent),
+) -> Steps {
     use gamap::sim::env::Simulator;
     let set = load_split("val-mini").unwrap();
     let episode = set.episode("1004-0").unwrap();
@@ -185,7 +196,12 @@ fn drive(
     let mut out = Vec::new();
     for _ in 0..steps {
         probe.detect(&o, None).unwrap();
-        let t = agent.step(&o, None).unwrap();
+        // Ground truth reaches only privileged components (the oracle GA scorer), never the
+        // test's own detectors.
+        let t = agent
+            .step(&o, Some(&sim.privileged().frame_truth()))
+            .unwrap();
+        watch(&t, &agent);
         out.push((t.mode, t.action, o.pose.position()));
         if t.action == Action::Stop {
             break;
@@ -353,4 +369,117 @@ fn without_the_last_resort_a_detector_that_never_fires_never_stops() {
             .iter()
             .all(|s| s.1 != Action::Stop && s.0 != Mode::Approach)
     );
+}
+
+/// Never detects anything: the agent explores (and inspects) for its whole budget.
+struct BlindDetector;
+
+impl gamap::agent::Detector for BlindDetector {
+    fn name(&self) -> String {
+        "blind".into()
+    }
+
+    fn detect(
+        &mut self,
+        _o: &Observation,
+        _truth: Option<&gamap::sim::env::FrameTruth<'_>>,
+    ) -> Result<Option<gamap::agent::Detection>, gamap::perception::PerceptionError> {
+        Ok(None)
+    }
+}
+
+/// What the inspection test watches: per step, the mode, and for inspection steps the goal
+/// cell's GA score and nearest view then, the best frontier value, and whether it is new.
+#[derive(Debug)]
+struct InspectStep {
+    mode: Mode,
+    goal: Option<nalgebra::Point2<f64>>,
+    goal_ga: Option<f32>,
+    goal_view_m: Option<f32>,
+    best_frontier: Option<f32>,
+}
+
+fn run_inspecting(inspect_distance_m: f64) -> Vec<InspectStep> {
+    let mut seen = Vec::new();
+    let mut agent_views: Vec<(nalgebra::Point2<f64>, f32)> = Vec::new();
+    drive_watching(
+        |c| {
+            c.policy.method = Method::Gamap;
+            c.policy.inspect_distance_m = inspect_distance_m;
+            c.sim.max_steps = 200;
+        },
+        Box::new(BlindDetector),
+        &mut BlindDetector,
+        200,
+        |t, agent| {
+            let maps = agent.maps();
+            let cell = t.goal.and_then(|g| maps.grid().world_to_cell(g));
+            seen.push(InspectStep {
+                mode: t.mode,
+                goal: t.goal,
+                goal_ga: cell.and_then(|c| maps.ga_at(c)),
+                goal_view_m: cell.and_then(|c| maps.nearest_view_m(c)),
+                best_frontier: t.frontiers.iter().filter_map(|f| f.value).reduce(f32::max),
+            });
+            // Where every earlier inspection goal stands now.
+            for (place, view) in agent_views.iter_mut() {
+                let c = maps.grid().world_to_cell(*place).unwrap();
+                *view = maps.nearest_view_m(c).unwrap();
+            }
+            if t.mode == Mode::Inspect {
+                agent_views.push((t.goal.unwrap(), f32::INFINITY));
+            }
+        },
+    );
+    let closest = agent_views
+        .iter()
+        .map(|v| v.1)
+        .fold(f32::INFINITY, f32::min);
+    if inspect_distance_m > 0.0 {
+        assert!(
+            closest <= inspect_distance_m as f32,
+            "no inspected place was ever seen from within {inspect_distance_m} m: {closest}"
+        );
+    }
+    seen
+}
+
+#[test]
+fn gamap_inspects_high_scoring_places_seen_only_from_afar() {
+    // Oracle GA scores (high on the target's parts), a detector that never fires.
+    let steps = run_inspecting(2.0);
+    let inspections: Vec<&InspectStep> = steps.iter().filter(|s| s.mode == Mode::Inspect).collect();
+    assert!(!inspections.is_empty(), "never inspected");
+    for (i, s) in steps.iter().enumerate() {
+        if s.mode != Mode::Inspect {
+            continue;
+        }
+        // Only places never seen from within 2 m are inspected ...
+        let view = s.goal_view_m.unwrap();
+        assert!(
+            view > 2.0,
+            "step {i}: inspecting a place seen from {view} m"
+        );
+        // ... and a new one only when it beats every frontier.
+        let new = i == 0 || steps[i - 1].mode != Mode::Inspect || steps[i - 1].goal != s.goal;
+        if new && let Some(best) = s.best_frontier {
+            let ga = s.goal_ga.unwrap();
+            assert!(
+                ga > best,
+                "step {i}: GA {ga} does not beat the best frontier {best}"
+            );
+        }
+    }
+    // Off (the paper's rule), it never inspects.
+    assert!(run_inspecting(0.0).iter().all(|s| s.mode != Mode::Inspect));
+}
+
+#[test]
+fn mode_names_are_their_serialized_names() {
+    use Mode::*;
+    for mode in [LookAround, Explore, Approach, Verify, Inspect, Stop] {
+        let json = serde_json::to_string(&mode).unwrap();
+        assert_eq!(json, format!("\"{}\"", mode.name()));
+    }
+    assert_eq!(Inspect.name(), "inspect");
 }

@@ -14,7 +14,7 @@ use serde::Serialize;
 use crate::attributes::AttributeSet;
 use crate::config::{Config, DetectorKind, Method};
 use crate::geometry::Pose2;
-use crate::mapping::{Frontier, MapError, Maps, UpdateReport};
+use crate::mapping::{Cell, Frontier, MapError, Maps, UpdateReport};
 use crate::observation::{Action, Observation};
 use crate::perception::{
     NamedScores, PerceptionError, ScoreOutput, Scorer, compare_scorer_from_config,
@@ -55,8 +55,25 @@ pub enum Mode {
     Approach,
     /// Close to a target that is not yet confirmed: turning to look at it again.
     Verify,
+    /// GAMap: heading for a high-scoring place seen only from afar, to see it up close
+    /// (`[policy] inspect_distance_m`).
+    Inspect,
     /// Called STOP.
     Stop,
+}
+
+impl Mode {
+    /// The snake_case name used in traces and recordings.
+    pub fn name(self) -> &'static str {
+        match self {
+            Mode::LookAround => "look_around",
+            Mode::Explore => "explore",
+            Mode::Approach => "approach",
+            Mode::Verify => "verify",
+            Mode::Inspect => "inspect",
+            Mode::Stop => "stop",
+        }
+    }
 }
 
 /// A frontier with what the policy made of it.
@@ -163,6 +180,10 @@ pub struct Agent {
     /// Best detection score seen per map cell (`-∞` = none), for the last-resort guess.
     best_scores: Vec<f32>,
     last_resort_used: bool,
+    /// The glimpsed place being inspected, if any.
+    inspecting: Option<Cell>,
+    /// Places inspected (or found unreachable): not inspected again.
+    inspected: Vec<Point2<f64>>,
     approach_failures: usize,
     last: Option<(Pose2, Action)>,
     steps: usize,
@@ -253,6 +274,8 @@ impl Agent {
             verify_turns: 0,
             best_scores: Vec::new(),
             last_resort_used: false,
+            inspecting: None,
+            inspected: Vec::new(),
             approach_failures: 0,
             last: None,
             steps: 0,
@@ -680,6 +703,9 @@ impl Agent {
                 distance_m,
             })
             .collect();
+        if self.inspect(trace, &values)? {
+            return Ok(());
+        }
         let mut distances = distances;
         for _attempt in 0..3 {
             let current = self.current_goal.and_then(|g| {
@@ -743,6 +769,89 @@ impl Agent {
             trace.action = Action::TurnRight;
         }
         Ok(())
+    }
+
+    /// GAMap's look from closer (`[policy] inspect_distance_m`): heads for the place that
+    /// scores highest on the GA map among those seen only from farther than the inspection
+    /// distance, when it beats every frontier's value. Returns false (leaving `trace` alone)
+    /// when there is no such place or inspection is off.
+    ///
+    /// Why: a frontier dissolves once the room behind it is seen, even from across the room,
+    /// so the paper's rule never returns to a place that scored high at a distance where the
+    /// object was too small to detect; a closer look settles it.
+    fn inspect(
+        &mut self,
+        trace: &mut StepTrace,
+        frontier_values: &[Option<f32>],
+    ) -> Result<bool, AgentError> {
+        let distance = self.config.policy.inspect_distance_m;
+        if self.config.policy.method != Method::Gamap || distance.is_nan() || distance <= 0.0 {
+            return Ok(false);
+        }
+        let best_frontier = frontier_values
+            .iter()
+            .flatten()
+            .copied()
+            .fold(f32::NEG_INFINITY, f32::max);
+        let grid = *self.maps.grid();
+        for _attempt in 0..3 {
+            let glimpsed = |maps: &Maps, cell: Cell| {
+                maps.nearest_view_d2()[grid.index(cell)] > (distance * distance) as f32
+            };
+            let kept = self.inspecting.filter(|&c| glimpsed(&self.maps, c));
+            let Some(cell) = kept.or_else(|| self.best_glimpsed_place(best_frontier, distance))
+            else {
+                self.inspecting = None;
+                return Ok(false);
+            };
+            let place = grid.cell_center(cell);
+            let plan = self.plan_to(trace.pose, &[(cell.row, cell.col)], distance * 0.75)?;
+            if matches!(plan.status, PlanStatus::NoPath | PlanStatus::Reached) {
+                // Unreachable, or as close as the map allows without seeing it: move on.
+                self.inspected.push(place);
+                self.inspecting = None;
+                continue;
+            }
+            self.inspecting = Some(cell);
+            self.current_goal = None;
+            trace.mode = Mode::Inspect;
+            trace.goal = Some(place);
+            trace.action = plan.action;
+            trace.plan = Some(plan);
+            return Ok(true);
+        }
+        Ok(false)
+    }
+
+    /// The cell with the highest GA score above `floor` that no depth point came closer than
+    /// `distance` to, away from places already inspected.
+    fn best_glimpsed_place(&self, floor: f32, distance: f64) -> Option<Cell> {
+        let grid = self.maps.grid();
+        let explored = self.maps.explored_box()?;
+        let (ga, view) = (self.maps.ga_scores(), self.maps.nearest_view_d2());
+        let far = (distance * distance) as f32;
+        let mut best: Option<(f32, Cell)> = None;
+        for row in explored.row_min..=explored.row_max {
+            for col in explored.col_min..=explored.col_max {
+                let cell = Cell::new(row, col);
+                let i = grid.index(cell);
+                let value = ga[i];
+                // NaN: never scored.
+                if value.is_nan() || value <= best.map_or(floor, |b| b.0) || view[i] <= far {
+                    continue;
+                }
+                let p = grid.cell_center(cell);
+                if self
+                    .inspected
+                    .iter()
+                    .any(|q| (p - q).norm() <= SAME_PLACE_M)
+                {
+                    continue;
+                }
+                best = Some((value, cell));
+            }
+        }
+        best.map(|b| b.1)
     }
 
     /// Geodesic distance from the agent to each frontier over the known traversible map.

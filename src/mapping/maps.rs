@@ -206,6 +206,9 @@ pub struct Maps {
     score_frames: Vec<u32>,
     /// Mean over the scored channels of each cell; NaN = never scored.
     ga: Vec<f32>,
+    /// Squared horizontal distance from the camera to the cell over the frames in which a
+    /// depth point landed in it, at its smallest; +∞ = no point ever did.
+    nearest_view_d2: Vec<f32>,
     channels: usize,
     explored_box: Option<CellBox>,
     frames: u32,
@@ -233,6 +236,7 @@ impl Maps {
             scores: Vec::new(),
             score_frames: Vec::new(),
             ga: vec![f32::NAN; n],
+            nearest_view_d2: vec![f32::INFINITY; n],
             channels: 0,
             explored_box: None,
             frames: 0,
@@ -294,6 +298,22 @@ impl Maps {
     /// Row-major GA score (mean over the scored channels), NaN where never scored.
     pub fn ga_scores(&self) -> &[f32] {
         &self.ga
+    }
+
+    /// How close (horizontally, metres) the camera has been to each cell when a depth point
+    /// landed in it; +∞ where none ever did (free space crossed by rays only, or unseen).
+    /// Far views of an object are small in the frame, so this says which places were only
+    /// glimpsed.
+    pub fn nearest_view_m(&self, cell: Cell) -> Option<f32> {
+        if cell.row >= self.grid.rows || cell.col >= self.grid.cols {
+            return None;
+        }
+        Some(self.nearest_view_d2[self.grid.index(cell)].sqrt())
+    }
+
+    /// Row-major squared nearest-view distances (see [`Maps::nearest_view_m`]), m².
+    pub fn nearest_view_d2(&self) -> &[f32] {
+        &self.nearest_view_d2
     }
 
     /// The GA score of one cell, `None` if never scored or outside the grid.
@@ -376,6 +396,7 @@ impl Maps {
             explored,
             obstacle,
             hits,
+            nearest_view_d2,
             explored_box,
             stamp,
             frame_max,
@@ -421,6 +442,8 @@ impl Maps {
                 report.points_in_grid += 1;
                 let idx = grid.index(cell);
                 CellBox::include_opt(&mut touched, cell);
+                let view = &mut nearest_view_d2[idx];
+                *view = view.min(d2 as f32);
                 if !explored[idx] {
                     explored[idx] = true;
                     report.newly_explored += 1;

@@ -125,6 +125,46 @@ fn wall_two_metres_ahead_lands_in_one_column_band() {
     assert_eq!((b.col_min, b.col_max), (100, 140));
 }
 
+/// Level camera at `(x, 2)` facing +X in front of the wall `x = 3.02` over the floor.
+fn wall_view(x: f64) -> Observation {
+    let k = Intrinsics::habitat_default();
+    let pose = Pose2::new(x, 2.0, 0.0);
+    let wfc = camera_from_agent(&pose, CAM_H, 0.0);
+    let wall = Plane {
+        n: Vector3::new(1.0, 0.0, 0.0),
+        offset: 3.02,
+    };
+    observation(k, pose, 0.0, render(&k, &wfc, &[FLOOR, wall]))
+}
+
+#[test]
+fn nearest_view_is_the_closest_camera_distance_over_frames() {
+    let grid = GridSpec::centered(Point2::new(1.0, 2.0), 10.0, 0.05).unwrap();
+    let mut maps = Maps::new(grid, projection_only()).unwrap();
+    let wall_cell = grid.world_to_cell(Point2::new(3.03, 2.01)).unwrap();
+    // Below the lowest ray the floor is first hit 0.88 / ((479 − 239.5) / fy) ≈ 1.43 m ahead:
+    // the cell half a metre ahead is explored by the free-space ray but holds no depth point.
+    let ray_only = grid.world_to_cell(Point2::new(1.5, 2.0)).unwrap();
+    let behind = grid.world_to_cell(Point2::new(0.0, 2.0)).unwrap();
+
+    maps.update(&wall_view(1.0), None).unwrap();
+    // The cell spans x in [3.0, 3.05), y in [2.0, 2.05): its points are the wall's (x = 3.02)
+    // and the floor's just before it, 2.0 m to 2.021 m from the camera at x = 1.
+    let first = maps.nearest_view_m(wall_cell).unwrap();
+    assert!((2.0..2.03).contains(&first), "{first}");
+    assert!(maps.explored()[grid.index(ray_only)]);
+    assert_eq!(maps.nearest_view_m(ray_only), Some(f32::INFINITY));
+    assert_eq!(maps.nearest_view_m(behind), Some(f32::INFINITY));
+
+    // One metre closer, then back: the smallest distance stays.
+    maps.update(&wall_view(2.0), None).unwrap();
+    let closer = maps.nearest_view_m(wall_cell).unwrap();
+    assert!((1.0..1.03).contains(&closer), "{closer}");
+    maps.update(&wall_view(1.0), None).unwrap();
+    assert_eq!(maps.nearest_view_m(wall_cell), Some(closer));
+    assert_eq!(maps.nearest_view_m(Cell::new(grid.rows, 0)), None);
+}
+
 /// Exploration from the camera's view alone (no disc around the agent's own position).
 fn projection_only() -> MapParams {
     MapParams {

@@ -649,9 +649,12 @@ impl RerunRecorder {
                 .with_radii(radii),
         );
         let goal: Vec<[f32; 2]> = trace.goal.iter().map(|&g| map_point(grid, g)).collect();
+        // Labelled with the mode, so a goal that is not a frontier says why it was chosen.
+        let goal_label: Vec<&str> = trace.goal.iter().map(|_| trace.mode.name()).collect();
         self.log(
             paths::MAP_GOAL,
             &Points2D::new(goal)
+                .with_labels(goal_label)
                 .with_colors([Color::from_rgb(255, 0, 255)])
                 .with_radii([5.0]),
         );
