@@ -6,9 +6,13 @@ use std::path::PathBuf;
 use std::process::Command;
 use std::time::{Duration, Instant};
 
+use gamap::attributes::cache::AttributeCache;
 use gamap::attributes::llm::{LlmClient, LlmError};
 use gamap::attributes::parse::ParseError;
-use gamap::attributes::{AttributeError, CacheMode, Provenance, resolve};
+use gamap::attributes::prompts::Prompts;
+use gamap::attributes::{
+    AttributeError, CacheMode, Provenance, llm_cache_key, resolve, resolve_llm_with,
+};
 use gamap::config::{AttributeSource, Config};
 use support::http::{Reply, Request, Server};
 
@@ -717,4 +721,47 @@ fn eval_with_an_llm_source_asks_once_per_target() {
         "{stderr}"
     );
     assert_eq!(server.requests().len(), 10);
+}
+
+#[test]
+fn refresh_asks_again_and_replaces_the_cached_answer() {
+    // The first round names legs, later rounds feet.
+    let server = Server::start(|request: &Request, i: usize| {
+        let reply = paper_answers(request, i);
+        if i < 2 {
+            return reply;
+        }
+        let body: serde_json::Value = serde_json::from_slice(&request.body).unwrap();
+        let question = body["messages"][1]["content"].as_str().unwrap_or_default();
+        if question.contains("affordance") {
+            reply
+        } else {
+            completion("1. Backrest\n2. Seat\n3. Feet")
+        }
+    });
+    let cache = temp_dir("refresh");
+    let c = config(&server, &cache);
+    let first = resolve(&c, "chair", CacheMode::Use).unwrap();
+    assert_eq!(first.set.geometric, ["backrest", "seat", "legs"]);
+    // The key the panel looks answers up by names the file resolve wrote.
+    let prompts = Prompts::from_dir(None).unwrap();
+    let key = llm_cache_key(&c, &prompts, "chair");
+    assert_eq!(
+        first.cache_file,
+        Some(AttributeCache::new(cache.clone()).path(&key))
+    );
+
+    let refreshed = resolve_llm_with(&c, &prompts, "chair", CacheMode::Refresh).unwrap();
+    assert_eq!(
+        server.requests().len(),
+        4,
+        "refresh ignored the cached answer"
+    );
+    assert!(matches!(refreshed.set.provenance, Provenance::Llm { .. }));
+    assert_eq!(refreshed.set.geometric, ["backrest", "seat", "feet"]);
+    // The cache now holds the new answer, in the same file.
+    let again = resolve(&c, "chair", CacheMode::Use).unwrap();
+    assert_eq!(server.requests().len(), 4);
+    assert_eq!(again.set.geometric, ["backrest", "seat", "feet"]);
+    assert_eq!(again.cache_file, first.cache_file);
 }

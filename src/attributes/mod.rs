@@ -199,6 +199,9 @@ pub enum CacheMode {
     Use,
     /// Ask the LLM and store nothing (`--no-cache`).
     Bypass,
+    /// Ask the LLM even if an answer is cached, and store the new one (the panel's "ask the
+    /// LLM again").
+    Refresh,
 }
 
 /// An attribute set and how it was found.
@@ -245,28 +248,56 @@ pub fn resolve(
 }
 
 fn resolve_llm(config: &Config, target: &str, mode: CacheMode) -> Result<Resolved, AttributeError> {
-    let (n_a, n_g) = (config.attributes.affordances, config.attributes.geometric);
-    let llm = &config.llm;
-    // The set is named like a category when the target is one ("tv monitor" → tv_monitor).
-    let name = target
+    let prompts = Prompts::from_dir(config.llm.prompts_dir.as_deref())?;
+    resolve_llm_with(config, &prompts, target, mode)
+}
+
+/// The name an attribute set of `target` carries: the category's when the target is one
+/// ("tv monitor" → tv_monitor), else the target as typed, lower-cased.
+fn set_name(target: &str) -> String {
+    target
         .parse::<Category>()
-        .map_or_else(|_| target.trim().to_lowercase(), |c| c.name().to_string());
-    let spoken = spoken_target(&name);
-    let rendered = Prompts::from_dir(llm.prompts_dir.as_deref())?.render(&spoken, n_a, n_g);
-    let key = CacheKey::new(
-        llm.model.trim(),
-        llm.temperature,
+        .map_or_else(|_| target.trim().to_lowercase(), |c| c.name().to_string())
+}
+
+/// The cache key of the LLM answer for `target` under `config`'s LLM settings and counts,
+/// asked with these prompt templates: the one place that says what an answer depends on.
+pub fn llm_cache_key(config: &Config, prompts: &Prompts, target: &str) -> CacheKey {
+    let (n_a, n_g) = (config.attributes.affordances, config.attributes.geometric);
+    let spoken = spoken_target(&set_name(target));
+    let rendered = prompts.render(&spoken, n_a, n_g);
+    CacheKey::new(
+        config.llm.model.trim(),
+        config.llm.temperature,
         &rendered.system,
         &rendered.affordance,
         &rendered.geometric,
         &spoken,
         n_a,
         n_g,
-    );
+    )
+}
+
+/// The LLM source of [`resolve`] with prompt templates of the caller's own (the panel's edited
+/// ones) instead of `[llm] prompts_dir`'s.
+pub fn resolve_llm_with(
+    config: &Config,
+    prompts: &Prompts,
+    target: &str,
+    mode: CacheMode,
+) -> Result<Resolved, AttributeError> {
+    let (n_a, n_g) = (config.attributes.affordances, config.attributes.geometric);
+    if n_a + n_g == 0 {
+        return Err(AttributeError::Empty);
+    }
+    let llm = &config.llm;
+    let name = set_name(target);
+    let rendered = prompts.render(&spoken_target(&name), n_a, n_g);
+    let key = llm_cache_key(config, prompts, target);
     let mut notes = Vec::new();
     let cache = match mode {
         CacheMode::Bypass => None,
-        CacheMode::Use => {
+        CacheMode::Use | CacheMode::Refresh => {
             let dir = llm.cache_dir.clone().or_else(AttributeCache::default_dir);
             if dir.is_none() {
                 notes.push("no cache folder (set GAMAP_CACHE_DIR or [llm] cache_dir): LLM answers are not cached".into());
@@ -274,7 +305,7 @@ fn resolve_llm(config: &Config, target: &str, mode: CacheMode) -> Result<Resolve
             dir.map(AttributeCache::new)
         }
     };
-    if let Some(cache) = &cache {
+    if let Some(cache) = cache.as_ref().filter(|_| mode == CacheMode::Use) {
         match cache.get(&key) {
             Lookup::Hit(entry) => {
                 return Ok(Resolved {
