@@ -794,13 +794,12 @@ impl Agent {
             .copied()
             .fold(f32::NEG_INFINITY, f32::max);
         let grid = *self.maps.grid();
+        let far = (distance * distance) as f32;
         for _attempt in 0..3 {
-            let glimpsed = |maps: &Maps, cell: Cell| {
-                maps.nearest_view_d2()[grid.index(cell)] > (distance * distance) as f32
-            };
-            let kept = self.inspecting.filter(|&c| glimpsed(&self.maps, c));
-            let Some(cell) = kept.or_else(|| self.best_glimpsed_place(best_frontier, distance))
-            else {
+            let kept = self
+                .inspecting
+                .filter(|&c| self.maps.nearest_view_d2()[grid.index(c)] > far);
+            let Some(cell) = kept.or_else(|| self.best_glimpsed_place(best_frontier, far)) else {
                 self.inspecting = None;
                 return Ok(false);
             };
@@ -823,13 +822,13 @@ impl Agent {
         Ok(false)
     }
 
-    /// The cell with the highest GA score above `floor` that no depth point came closer than
-    /// `distance` to, away from places already inspected.
-    fn best_glimpsed_place(&self, floor: f32, distance: f64) -> Option<Cell> {
+    /// The cell with the highest GA score above `floor` whose nearest view is farther than
+    /// `sqrt(far)` (squared metres, as [`Maps::nearest_view_d2`]), away from places already
+    /// inspected.
+    fn best_glimpsed_place(&self, floor: f32, far: f32) -> Option<Cell> {
         let grid = self.maps.grid();
         let explored = self.maps.explored_box()?;
         let (ga, view) = (self.maps.ga_scores(), self.maps.nearest_view_d2());
-        let far = (distance * distance) as f32;
         let mut best: Option<(f32, Cell)> = None;
         for row in explored.row_min..=explored.row_max {
             for col in explored.col_min..=explored.col_max {

@@ -263,10 +263,19 @@ fn set_name(target: &str) -> String {
 /// The cache key of the LLM answer for `target` under `config`'s LLM settings and counts,
 /// asked with these prompt templates: the one place that says what an answer depends on.
 pub fn llm_cache_key(config: &Config, prompts: &Prompts, target: &str) -> CacheKey {
+    rendered_question(config, prompts, target).1
+}
+
+/// The prompts as sent for `target` and the cache key of their answer.
+fn rendered_question(
+    config: &Config,
+    prompts: &Prompts,
+    target: &str,
+) -> (prompts::RenderedPrompts, CacheKey) {
     let (n_a, n_g) = (config.attributes.affordances, config.attributes.geometric);
     let spoken = spoken_target(&set_name(target));
     let rendered = prompts.render(&spoken, n_a, n_g);
-    CacheKey::new(
+    let key = CacheKey::new(
         config.llm.model.trim(),
         config.llm.temperature,
         &rendered.system,
@@ -275,7 +284,8 @@ pub fn llm_cache_key(config: &Config, prompts: &Prompts, target: &str) -> CacheK
         &spoken,
         n_a,
         n_g,
-    )
+    );
+    (rendered, key)
 }
 
 /// The LLM source of [`resolve`] with prompt templates of the caller's own (the panel's edited
@@ -292,8 +302,7 @@ pub fn resolve_llm_with(
     }
     let llm = &config.llm;
     let name = set_name(target);
-    let rendered = prompts.render(&spoken_target(&name), n_a, n_g);
-    let key = llm_cache_key(config, prompts, target);
+    let (rendered, key) = rendered_question(config, prompts, target);
     let mut notes = Vec::new();
     let cache = match mode {
         CacheMode::Bypass => None,
