@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The README's pictures of the panel:
+# The pictures of the panel in docs/panel.md:
 #   docs/ui_panel.png   the panel (`gamap ui`) under Xvfb, eframe's OpenGL backend on Mesa
 #                       llvmpipe, after it ran one episode (`--run --screenshot`);
 #   docs/ui_viewer.png  the .rrd that run wrote, in the stock Rerun web viewer

@@ -7,266 +7,40 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
+use crate::attributes::{AttributesConfig, LlmConfig, Settings as AttributeSettings};
 use crate::mapping::{FrontierParams, MapParams};
+use crate::perception::{DetectionQuery, PerceptionBackend, PerceptionConfig};
 use crate::planning::PlannerParams;
 use crate::sim::env::SimConfig;
+use crate::task::named_enum;
 
-/// Exploration method (policy).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Method {
-    /// GAMap: go to the frontier whose neighbourhood has the highest GA score.
-    Gamap,
-    /// Frontier-based exploration: the nearest frontier (FbE).
-    NearestFrontier,
-    /// Random actions until the target is detected.
-    Random,
-    /// CoW-style: nearest frontier until the target's name is detected (its zero-shot
-    /// detector always scores the name, whatever `[detector] query` says).
-    Categorical,
-    /// VLFM-style: one target score per frame painted over the view cone; best frontier by it.
-    ValueMap,
-}
-
-impl Method {
-    /// All methods.
-    pub const ALL: [Method; 5] = [
-        Method::Gamap,
-        Method::NearestFrontier,
-        Method::Random,
-        Method::Categorical,
-        Method::ValueMap,
-    ];
-
-    /// The name used on the command line and in result files.
-    pub fn name(self) -> &'static str {
-        match self {
-            Method::Gamap => "gamap",
-            Method::NearestFrontier => "nearest-frontier",
-            Method::Random => "random",
-            Method::Categorical => "categorical",
-            Method::ValueMap => "value-map",
-        }
+named_enum! {
+    /// Exploration method (policy).
+    Method("method") {
+        /// GAMap: go to the frontier whose neighbourhood has the highest GA score.
+        Gamap => "gamap",
+        /// Frontier-based exploration: the nearest frontier (FbE).
+        NearestFrontier => "nearest-frontier" | "fbe",
+        /// Random actions until the target is detected.
+        Random => "random",
+        /// CoW-style: nearest frontier until the target's name is detected (its zero-shot
+        /// detector always scores the name, whatever `[detector] query` says).
+        Categorical => "categorical" | "cow",
+        /// VLFM-style: one target score per frame painted over the view cone; best frontier by it.
+        ValueMap => "value-map" | "vlfm",
     }
 }
 
-impl std::str::FromStr for Method {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        let s = s.trim().to_ascii_lowercase();
-        let alias = match s.as_str() {
-            "fbe" => "nearest-frontier",
-            "vlfm" => "value-map",
-            "cow" => "categorical",
-            other => other,
-        };
-        Method::ALL
-            .into_iter()
-            .find(|m| m.name() == alias)
-            .ok_or_else(|| {
-                format!(
-                    "unknown method '{s}': use one of gamap, nearest-frontier (fbe), random, categorical (cow), value-map (vlfm)"
-                )
-            })
+named_enum! {
+    /// How frontier neighbourhoods are summarised into one value.
+    Aggregate("aggregate") {
+        /// The highest cell value in the window.
+        Max => "max",
+        /// The mean of scored cells in the window.
+        Mean => "mean",
+        /// The median of scored cells in the window (VLFM).
+        Median => "median",
     }
-}
-
-/// Where per-pixel attribute scores come from.
-#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum PerceptionBackend {
-    /// *Privileged* perfect perception from the simulator's part labels (ablation / stand-in).
-    Oracle,
-    /// CLIP on ONNX Runtime (`model` names the model directory).
-    Clip,
-}
-
-/// Which CLIP scorer fills the GAMap channels.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum ScorerKind {
-    /// The paper's patch pyramid.
-    Patch,
-    /// Grad-CAM on the whole frame (needs a model with a `[gradient]` graph).
-    Gradient,
-    /// Patch drives the map; gradient runs too and is kept in each step's trace for comparison.
-    Both,
-}
-
-/// Which encoder weights of a CLIP model run.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Precision {
-    /// The float32 graphs.
-    Fp32,
-    /// The model's `[int8]` graphs (about twice as fast on CPU).
-    Int8,
-}
-
-/// How a frame's pixels get their scores.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct PerceptionConfig {
-    /// The scoring backend.
-    pub backend: PerceptionBackend,
-    /// CLIP backend: the model directory (or a registry name, where a registry resolves it).
-    pub model: String,
-    /// CLIP backend: which scorer fills the GAMap channels.
-    pub scorer: ScorerKind,
-    /// CLIP backend: float32 or the model's int8 encoders.
-    pub precision: Precision,
-    /// CLIP backend: ONNX Runtime threads per model.
-    pub threads: usize,
-    /// Pyramid levels L (level k has 4^(k-1) patches); used by patch scorers.
-    pub levels: usize,
-    /// How a pixel's per-level patch scores combine.
-    pub level_aggregation: LevelAggregation,
-    /// CLIP backend: pyramid levels of the categorical (target-name) scorer; 1 = the whole frame.
-    pub categorical_levels: usize,
-}
-
-/// Combination of a pixel's patch scores over pyramid levels.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum LevelAggregation {
-    /// The paper's: average over levels.
-    Average,
-    /// Ablation: max over levels.
-    Max,
-}
-
-/// The model the built-in default runs: the image-text model trained on the simulator and
-/// shipped in `models/sim-clip` (real CLIP: `model = "clip-vit-b32"` after `gamap models fetch`).
-pub const DEFAULT_MODEL: &str = "sim-clip";
-
-impl Default for PerceptionConfig {
-    fn default() -> Self {
-        Self {
-            backend: PerceptionBackend::Clip,
-            model: DEFAULT_MODEL.into(),
-            scorer: ScorerKind::Patch,
-            precision: Precision::Fp32,
-            threads: 2,
-            levels: 3,
-            level_aggregation: LevelAggregation::Average,
-            categorical_levels: 1,
-        }
-    }
-}
-
-/// Where the target's attribute lists come from.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum AttributeSource {
-    /// The curated offline lists shipped with gamap (works offline; the default).
-    Curated,
-    /// Asked of the LLM in `[llm]` (the paper's way), through the on-disk cache.
-    Llm,
-}
-
-/// How many attributes of each kind to use, and where they come from.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct AttributesConfig {
-    /// Curated lists or an LLM.
-    pub source: AttributeSource,
-    /// N_a: affordance attributes.
-    pub affordances: usize,
-    /// N_g: geometric-part attributes.
-    pub geometric: usize,
-    /// Attribute lists given by hand (the panel's edits, `[[attributes.sets]]`): an episode whose
-    /// target has one here uses it as is, whatever `source`, N_a and N_g say.
-    #[serde(default, skip_serializing_if = "Vec::is_empty")]
-    pub sets: Vec<AttributeListConfig>,
-}
-
-/// One target's attribute lists, given by hand.
-#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct AttributeListConfig {
-    /// Target category name (e.g. `chair`, `tv_monitor`).
-    pub target: String,
-    /// Affordance attributes, in channel order.
-    #[serde(default)]
-    pub affordances: Vec<String>,
-    /// Geometric-part attributes, in channel order (after the affordances).
-    #[serde(default)]
-    pub geometric: Vec<String>,
-}
-
-impl AttributesConfig {
-    /// The hand-given lists for `target`, if any.
-    pub fn set_for(&self, target: &str) -> Option<&AttributeListConfig> {
-        self.sets.iter().find(|s| s.target == target)
-    }
-}
-
-impl Default for AttributesConfig {
-    fn default() -> Self {
-        Self {
-            source: AttributeSource::Curated,
-            affordances: 1,
-            geometric: 3,
-            sets: Vec::new(),
-        }
-    }
-}
-
-/// The OpenAI-compatible chat-completions server that generates attributes
-/// (`[attributes] source = "llm"`). The API key is never stored here: only the name of the
-/// environment variable that holds it.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct LlmConfig {
-    /// Base URL; requests go to `{base_url}/chat/completions` (e.g. http://127.0.0.1:11434/v1
-    /// for Ollama, http://127.0.0.1:8000/v1 for vLLM or llama.cpp).
-    pub base_url: String,
-    /// Model name sent with each request (and part of the cache key).
-    pub model: String,
-    /// Name of the environment variable holding the API key; unset or empty sends no key.
-    pub api_key_env: String,
-    /// Limit for one request (connect, send, answer), seconds.
-    pub timeout_s: f64,
-    /// Limit for opening the connection, seconds.
-    pub connect_timeout_s: f64,
-    /// Further tries after a connection failure, a timeout, HTTP 429 or 5xx.
-    pub retries: u32,
-    /// Sampling temperature (0 = the most repeatable answers).
-    pub temperature: f64,
-    /// Folder whose system.txt / affordance.txt / geometric.txt replace the built-in prompts.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub prompts_dir: Option<std::path::PathBuf>,
-    /// Attribute cache folder (default: the user cache, `gamap/attributes`).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub cache_dir: Option<std::path::PathBuf>,
-}
-
-impl Default for LlmConfig {
-    fn default() -> Self {
-        Self {
-            base_url: "https://api.openai.com/v1".into(),
-            model: "gpt-4o".into(),
-            api_key_env: "OPENAI_API_KEY".into(),
-            timeout_s: 60.0,
-            connect_timeout_s: 10.0,
-            retries: 2,
-            temperature: 0.0,
-            prompts_dir: None,
-            cache_dir: None,
-        }
-    }
-}
-
-/// How frontier neighbourhoods are summarised into one value.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Aggregate {
-    /// The highest cell value in the window.
-    Max,
-    /// The mean of scored cells in the window.
-    Mean,
-    /// The median of scored cells in the window (VLFM).
-    Median,
 }
 
 /// Exploration policy settings.
@@ -288,7 +62,7 @@ pub struct PolicyConfig {
     /// GAMap: a place whose GA score beats every frontier's value but that the camera never
     /// saw from closer than this (horizontally, metres) is visited until it has been (0, or
     /// anything not positive = off: the paper's frontiers-only rule). The default, 1.5, was
-    /// the best of 1.0 / 1.5 / 2.0 on the `calib` split with sim-clip (README).
+    /// the best of 1.0 / 1.5 / 2.0 on the `calib` split with sim-clip (docs/results.md).
     pub inspect_distance_m: f64,
     /// Random policy: probability of MOVE_FORWARD (the rest splits between turns).
     pub random_forward: f64,
@@ -316,43 +90,13 @@ impl Default for PolicyConfig {
     }
 }
 
-/// Which detector decides that the target is in view.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum DetectorKind {
-    /// *Privileged*: ground-truth visible target pixels.
-    Oracle,
-    /// Zero-shot: the perception backend's score of the target's name, thresholded.
-    ZeroShot,
-}
-
-/// Which phrases the zero-shot detector scores; a pixel's detection score is the mean over them.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum DetectionQuery {
-    /// The target's name with the categorical prompt ensemble (CoW's detector).
-    Name,
-    /// The target's attribute channels (the same N_a + N_g phrases as the map).
-    Attributes,
-    /// The name and the attribute channels together.
-    NameAndAttributes,
-}
-
-impl DetectionQuery {
-    /// All queries.
-    pub const ALL: [DetectionQuery; 3] = [
-        DetectionQuery::Name,
-        DetectionQuery::Attributes,
-        DetectionQuery::NameAndAttributes,
-    ];
-
-    /// The name used in configs and manifests.
-    pub fn name(self) -> &'static str {
-        match self {
-            DetectionQuery::Name => "name",
-            DetectionQuery::Attributes => "attributes",
-            DetectionQuery::NameAndAttributes => "name-and-attributes",
-        }
+named_enum! {
+    /// Which detector decides that the target is in view.
+    DetectorKind("detector") {
+        /// *Privileged*: ground-truth visible target pixels.
+        Oracle => "oracle",
+        /// Zero-shot: the perception backend's score of the target's name, thresholded.
+        ZeroShot => "zero-shot",
     }
 }
 
@@ -443,7 +187,7 @@ impl Default for DetectorConfig {
             stop_distance_m: 0.8,
             // Both off by default: on the calib split they cost SR with sim-clip, whose
             // per-frame recall is too low to confirm a target and whose cosines are not
-            // comparable across prompts (README, "Confirming detections").
+            // comparable across prompts (docs/results.md, "Confirming detections").
             confirm_before_stop: false,
             negatives: Vec::new(),
             last_resort: true,
@@ -499,6 +243,14 @@ pub enum ConfigError {
 }
 
 impl Config {
+    /// The sections attribute resolution reads (`[attributes]`, `[llm]`).
+    pub fn attribute_settings(&self) -> AttributeSettings<'_> {
+        AttributeSettings {
+            attributes: &self.attributes,
+            llm: &self.llm,
+        }
+    }
+
     /// The defaults with *privileged* perfect perception: the oracle scorer and the oracle
     /// detector read the simulator's labels (the perfect-perception ablation, and fast tests
     /// of everything after perception).
@@ -547,6 +299,7 @@ impl Config {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::perception::{DEFAULT_MODEL, Precision, ScorerKind};
 
     #[test]
     fn defaults_are_the_papers() {
@@ -594,6 +347,12 @@ mod tests {
         let err = Config::from_toml("[policy]\nwindoww_m = 3\n").unwrap_err();
         assert!(err.contains("windoww_m"), "{err}");
         assert_eq!("fbe".parse::<Method>().unwrap(), Method::NearestFrontier);
-        assert!("teleport".parse::<Method>().unwrap_err().contains("gamap"));
+        assert!(
+            "teleport"
+                .parse::<Method>()
+                .unwrap_err()
+                .to_string()
+                .contains("nearest-frontier (fbe)")
+        );
     }
 }

@@ -10,7 +10,8 @@
 //! - [`mapping`]: the agent's obstacle, explored and GAMap grids, and frontiers.
 //! - [`sim`]: the built-in simulator (houses, renderer, navigability, episodes).
 //! - [`planning`]: the fast marching method and the planner that picks each action.
-//! - [`eval`]: Habitat's metrics and the evaluation harness.
+//! - [`task`]: the task's vocabulary (categories, Habitat's ObjectNav metrics), used by every layer.
+//! - [`eval`]: failure types, the evaluation harness, summaries and sweeps.
 //! - [`attributes`]: the target's attribute lists (curated, or from an LLM with a cache).
 //! - [`models`]: the model registry and `gamap models fetch`.
 //! - [`ui`]: the interactive panel (`gamap ui`).
@@ -28,7 +29,11 @@ pub mod perception;
 pub mod planning;
 pub mod rng;
 pub mod sim;
+pub mod task;
 pub mod ui;
 pub mod viz;
+
+#[cfg(test)]
+mod import_rules;
 
 pub use observation::{Action, Observation};

@@ -2,16 +2,16 @@
 
 use crate::Observation;
 use crate::attributes::{AttributeSet, Provenance};
-use crate::config::{
-    Config, DetectionQuery, DetectorConfig, LevelAggregation, Method, PerceptionBackend,
-};
+use crate::config::{Config, DetectorConfig, Method};
+use crate::geometry::patch_bounds;
 use crate::perception::clip::ClipModel;
 use crate::perception::oracle::PrivilegedOracleScorer;
 use crate::perception::patch::{CategoricalScorer, PatchScorer};
-use crate::perception::pyramid::patch_bounds;
-use crate::perception::{PerceptionError, Scorer, clip_model};
+use crate::perception::{AnyScorer, PerceptionError, PrivilegedScorer, Scorer, clip_model};
+use crate::perception::{DetectionQuery, LevelAggregation, PerceptionBackend};
 use crate::sim::env::FrameTruth;
-use crate::sim::scene::{Category, InstanceId};
+use crate::sim::scene::InstanceId;
+use crate::task::Category;
 
 /// The target as seen in one frame.
 #[derive(Clone, Debug, PartialEq)]
@@ -117,7 +117,7 @@ impl Detector for PrivilegedOracleDetector {
 /// patch pyramid, and take the pixels at or above the threshold when there are at least
 /// `min_pixels` of them.
 pub struct ZeroShotDetector {
-    scorer: Box<dyn Scorer>,
+    scorer: AnyScorer,
     query: DetectionQuery,
     threshold: f32,
     candidate_threshold: f32,
@@ -193,15 +193,18 @@ impl ZeroShotDetector {
         }
         let levels = detector.levels.max(1);
         let mut negatives = Vec::new();
-        let (scorer, threshold, query_channels): (Box<dyn Scorer>, f32, usize) = match perception
-            .backend
+        let (scorer, threshold, query_channels): (AnyScorer, f32, usize) = match perception.backend
         {
             PerceptionBackend::Oracle => {
                 let phrases = detection_attributes(target, attributes, use_name, use_attributes);
                 let mut s = PrivilegedOracleScorer::new(levels, false);
                 s.set_attributes(&phrases)?;
                 let channels = phrases.channels().len();
-                (Box::new(s), detector.threshold.unwrap_or(0.5), channels)
+                (
+                    AnyScorer::Privileged(Box::new(s)),
+                    detector.threshold.unwrap_or(0.5),
+                    channels,
+                )
             }
             PerceptionBackend::Clip => {
                 let model = clip_model(perception)?;
@@ -243,7 +246,7 @@ impl ZeroShotDetector {
                 }
                 let mut s = PatchScorer::new(model, levels, LevelAggregation::Average);
                 s.set_text_embeddings(texts)?;
-                (Box::new(s), threshold, query_channels)
+                (AnyScorer::ZeroShot(Box::new(s)), threshold, query_channels)
             }
         };
         Ok(Self {

@@ -17,12 +17,12 @@ use crate::geometry::Pose2;
 use crate::mapping::{Cell, Frontier, MapError, Maps, UpdateReport};
 use crate::observation::{Action, Observation};
 use crate::perception::{
-    NamedScores, PerceptionError, ScoreOutput, Scorer, compare_scorer_from_config,
+    AnyScorer, NamedScores, PerceptionError, ScoreOutput, compare_scorer_from_config,
     scorer_from_config, target_scorer_from_config,
 };
-use crate::planning::{FmmOptions, FmmSolver, Plan, PlanError, PlanStatus, Planner, Window};
+use crate::planning::{Plan, PlanError, PlanStatus, Planner};
 use crate::sim::env::FrameTruth;
-use crate::sim::scene::Category;
+use crate::task::Category;
 
 pub use detector::{
     Detection, Detector, PrivilegedOracleDetector, ZeroShotDetector, category_attribute,
@@ -163,14 +163,13 @@ const VERIFY_TURNS: usize = 12;
 pub struct Agent {
     config: Config,
     attributes: AttributeSet,
-    scorer: Option<Box<dyn Scorer>>,
-    compare_scorer: Option<Box<dyn Scorer>>,
-    target_scorer: Option<Box<dyn Scorer>>,
+    scorer: Option<AnyScorer>,
+    compare_scorer: Option<AnyScorer>,
+    target_scorer: Option<AnyScorer>,
     detector: Box<dyn Detector>,
     policy: Box<dyn Policy>,
     maps: Maps,
     planner: Planner,
-    fmm: FmmSolver,
     current_goal: Option<Point2<f64>>,
     blacklist: Vec<Point2<f64>>,
     target_points: Vec<Point2<f64>>,
@@ -188,10 +187,6 @@ pub struct Agent {
     last: Option<(Pose2, Action)>,
     steps: usize,
     spins_without_frontier: usize,
-}
-
-fn pass<'a>(privileged: bool, truth: Option<&'a FrameTruth<'a>>) -> Option<&'a FrameTruth<'a>> {
-    if privileged { truth } else { None }
 }
 
 impl Agent {
@@ -265,7 +260,6 @@ impl Agent {
             policy,
             maps,
             planner: Planner::new(config.planner.clone()),
-            fmm: FmmSolver::new(),
             current_goal: None,
             blacklist: Vec::new(),
             target_points: Vec::new(),
@@ -324,27 +318,27 @@ impl Agent {
         // Blocked forward steps are remembered by the planner (its collision patches grow with
         // repeats and are forgotten on recovery); marking them in the obstacle map as well would
         // wall the agent in for good after a few bumps at a tight start.
-        let collided = matches!(self.last, Some((p, Action::MoveForward))
-            if (pose.position() - p.position()).norm() < self.config.planner.collision_threshold_m);
+        let collided =
+            crate::planning::collided(self.last, pose, self.config.planner.collision_threshold_m);
 
         let scores = match self.scorer.as_mut() {
-            Some(s) => Some(s.score(observation, pass(s.is_privileged(), truth))?),
+            Some(s) => Some(s.score(observation, truth)?),
             None => None,
         };
         let compare_scores = match self.compare_scorer.as_mut() {
             Some(s) => Some(NamedScores {
                 scorer: s.name().to_string(),
-                output: s.score(observation, pass(s.is_privileged(), truth))?,
+                output: s.score(observation, truth)?,
             }),
             None => None,
         };
         let target_scores = match self.target_scorer.as_mut() {
-            Some(s) => Some(s.score(observation, pass(s.is_privileged(), truth))?),
+            Some(s) => Some(s.score(observation, truth)?),
             None => None,
         };
         let detection = self
             .detector
-            .detect(observation, pass(self.detector.is_privileged(), truth))?;
+            .detect(observation, truth.filter(|_| self.detector.is_privileged()))?;
         let t_perception = t0.elapsed().as_secs_f64();
 
         let map_update = self
@@ -854,68 +848,17 @@ impl Agent {
     }
 
     /// Geodesic distance from the agent to each frontier over the known traversible map.
+    /// Path length from the agent to each frontier's nearest cell on the current map
+    /// (`+∞` where unreachable).
     fn frontier_distances(&mut self, pose: Pose2, frontiers: &[Frontier]) -> Vec<f32> {
-        if frontiers.is_empty() {
-            return Vec::new();
-        }
-        let grid = *self.maps.grid();
-        let Some(agent) = grid.world_to_cell(pose.position()) else {
-            return vec![f32::INFINITY; frontiers.len()];
-        };
-        let mut traversible: Vec<bool> = if self.planner.traversible().len() == grid.len() {
-            self.planner.traversible().to_vec()
-        } else {
-            self.maps.obstacles().iter().map(|o| !o).collect()
-        };
-        // The agent may stand inside the widened obstacles (it only needs its true radius of
-        // clearance): open the free cells it can reach in one step, as it did to get here.
-        let reach = (self.config.sim.forward_step / grid.resolution).ceil() as i64;
-        let obstacles = self.maps.obstacles();
-        for dr in -reach..=reach {
-            for dc in -reach..=reach {
-                let (r, c) = (agent.row as i64 + dr, agent.col as i64 + dc);
-                if dr * dr + dc * dc <= reach * reach && grid.contains_signed(r, c) {
-                    let i = grid.index(crate::mapping::Cell::new(r as usize, c as usize));
-                    traversible[i] |= !obstacles[i];
-                }
-            }
-        }
-        traversible[grid.index(agent)] = true;
-        let margin = (self.config.planner.window_margin_m / grid.resolution).ceil() as usize;
-        let window = self.maps.explored_box().map(|b| {
-            Window::bounding(
-                [
-                    (b.row_min, b.col_min),
-                    (b.row_max, b.col_max),
-                    (agent.row, agent.col),
-                ],
-                margin,
-                grid.rows,
-                grid.cols,
-            )
-        });
-        let opts = FmmOptions {
-            window: window.flatten(),
-            ..FmmOptions::default()
-        };
-        let Ok(field) = self.fmm.solve(
-            &traversible,
-            grid.rows,
-            grid.cols,
-            &[(agent.row, agent.col)],
-            grid.resolution,
-            &opts,
-        ) else {
-            return vec![f32::INFINITY; frontiers.len()];
-        };
-        frontiers
-            .iter()
-            .map(|f| {
-                f.cells
-                    .iter()
-                    .map(|c| field.get(c.row, c.col))
-                    .fold(f32::INFINITY, f32::min)
-            })
-            .collect()
+        let cells: Vec<&[Cell]> = frontiers.iter().map(|f| f.cells.as_slice()).collect();
+        self.planner.distances_to(
+            self.maps.obstacles(),
+            self.maps.explored_box(),
+            self.maps.grid(),
+            pose,
+            self.config.sim.forward_step,
+            &cells,
+        )
     }
 }

@@ -12,7 +12,7 @@ use reqwest::header::{AUTHORIZATION, CONTENT_TYPE, HeaderValue, RETRY_AFTER};
 
 use super::parse::{ParseError, excerpt, parse_attributes};
 use super::prompts::RenderedPrompts;
-use crate::config::LlmConfig;
+use crate::attributes::LlmConfig;
 
 /// Longest server message quoted in an error.
 const MESSAGE_CHARS: usize = 200;

@@ -8,6 +8,7 @@
 
 pub mod cache;
 pub mod llm;
+pub mod params;
 pub mod parse;
 pub mod prompts;
 
@@ -17,10 +18,10 @@ use std::sync::{Mutex, OnceLock};
 
 use serde::{Deserialize, Serialize};
 
-use crate::config::{AttributeSource, Config};
-use crate::sim::scene::Category;
+use crate::task::Category;
 use cache::{AttributeCache, CacheEntry, CacheKey, Lookup};
 use llm::{LlmClient, LlmError};
+pub use params::{AttributeListConfig, AttributeSource, AttributesConfig, LlmConfig};
 use prompts::{PromptError, Prompts, spoken_target};
 
 /// Where an attribute set came from, shown wherever the set is shown.
@@ -215,10 +216,20 @@ pub struct Resolved {
     pub notes: Vec<String>,
 }
 
+/// What attribute resolution reads of a run's configuration: its `[attributes]` and `[llm]`
+/// sections (`Config::attribute_settings`).
+#[derive(Clone, Copy, Debug)]
+pub struct Settings<'a> {
+    /// Counts, source and hand-given lists.
+    pub attributes: &'a AttributesConfig,
+    /// The LLM server.
+    pub llm: &'a LlmConfig,
+}
+
 /// The attribute set `config` asks for, for `target`: the curated lists when
 /// `[attributes] source = "curated"`; otherwise the cached LLM answer, else a fresh one.
 pub fn resolve(
-    config: &Config,
+    config: Settings<'_>,
     target: &str,
     cache: CacheMode,
 ) -> Result<Resolved, AttributeError> {
@@ -247,7 +258,11 @@ pub fn resolve(
     }
 }
 
-fn resolve_llm(config: &Config, target: &str, mode: CacheMode) -> Result<Resolved, AttributeError> {
+fn resolve_llm(
+    config: Settings<'_>,
+    target: &str,
+    mode: CacheMode,
+) -> Result<Resolved, AttributeError> {
     let prompts = Prompts::from_dir(config.llm.prompts_dir.as_deref())?;
     resolve_llm_with(config, &prompts, target, mode)
 }
@@ -262,13 +277,13 @@ fn set_name(target: &str) -> String {
 
 /// The cache key of the LLM answer for `target` under `config`'s LLM settings and counts,
 /// asked with these prompt templates: the one place that says what an answer depends on.
-pub fn llm_cache_key(config: &Config, prompts: &Prompts, target: &str) -> CacheKey {
+pub fn llm_cache_key(config: Settings<'_>, prompts: &Prompts, target: &str) -> CacheKey {
     rendered_question(config, prompts, target).1
 }
 
 /// The prompts as sent for `target` and the cache key of their answer.
 fn rendered_question(
-    config: &Config,
+    config: Settings<'_>,
     prompts: &Prompts,
     target: &str,
 ) -> (prompts::RenderedPrompts, CacheKey) {
@@ -291,7 +306,7 @@ fn rendered_question(
 /// The LLM source of [`resolve`] with prompt templates of the caller's own (the panel's edited
 /// ones) instead of `[llm] prompts_dir`'s.
 pub fn resolve_llm_with(
-    config: &Config,
+    config: Settings<'_>,
     prompts: &Prompts,
     target: &str,
     mode: CacheMode,
@@ -374,7 +389,10 @@ pub fn resolve_llm_with(
 /// an evaluation asks once per target, not once per episode, and parallel episodes do not race
 /// to the server. Failures are remembered too, so a dead server fails every episode at once.
 /// The first resolution's notes and the set's origin go to stderr, one line each.
-pub fn resolve_memoized(config: &Config, target: &str) -> Result<AttributeSet, AttributeError> {
+pub fn resolve_memoized(
+    config: Settings<'_>,
+    target: &str,
+) -> Result<AttributeSet, AttributeError> {
     static MEMO: OnceLock<Mutex<HashMap<String, Result<AttributeSet, String>>>> = OnceLock::new();
     let key = serde_json::json!([config.attributes, config.llm, target]).to_string();
     // Held while resolving, so concurrent lookups of one target wait for its single request.

@@ -16,9 +16,10 @@ use serde::{Deserialize, Serialize};
 
 use crate::Observation;
 use crate::agent::{Agent, StepTrace, ZeroShotDetector};
-use crate::config::{Config, DetectionQuery, DetectorKind};
+use crate::config::{Config, DetectorKind};
 use crate::eval::failure::{NEAREST_FRACTION, goal_points, near_goal};
 use crate::eval::runner::{RunError, StepObserver, attributes_for, run_episode};
+use crate::perception::DetectionQuery;
 use crate::perception::PerceptionError;
 use crate::sim::env::Privileged;
 use crate::sim::episode::{Episode, EpisodeSet};
@@ -138,6 +139,45 @@ pub struct Calibration {
 }
 
 impl Calibration {
+    /// The `[[detection]]` entries to add to the model's `model.toml`, one per query, each
+    /// saying how it was calibrated; `config` is the run's (its negatives are recorded, so a
+    /// changed vocabulary asks for recalibration), `split` the split's name.
+    pub fn manifest_entries(&self, config: &Config, split: &str) -> String {
+        let negatives = if config.detector.negatives.is_empty() {
+            String::new()
+        } else {
+            let quoted: Vec<String> = config
+                .detector
+                .negatives
+                .iter()
+                .map(|n| format!("{n:?}"))
+                .collect();
+            format!("negatives = [{}]\n", quoted.join(", "))
+        };
+        let mut out = format!(
+            "# add to the model's model.toml (the default [detector] query is {}):\n",
+            config.detector.query.name()
+        );
+        for q in &self.queries {
+            let row = q.best_row();
+            out.push_str(&format!(
+                "[[detection]]\nquery = \"{}\"\nlevels = {}\nmin_pixels = {}\nthreshold = {:.3}\n{negatives}calibrated_by = \"gamap eval calibrate-detector --split {split}: {} episodes, {} frames; first detection on the goal in {} episodes, elsewhere in {}, none in {}; frame precision {:.3}, recall {:.3}\"\n",
+                q.query.name(),
+                q.levels,
+                q.min_pixels,
+                row.threshold,
+                self.episodes,
+                self.frames,
+                row.first_correct,
+                row.first_false,
+                row.never,
+                row.precision(),
+                row.recall()
+            ));
+        }
+        out
+    }
+
     /// A readable table of every query's rows.
     pub fn table(&self) -> String {
         let mut out = format!(

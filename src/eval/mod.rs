@@ -1,10 +1,10 @@
-//! Evaluation: Habitat's ObjectNav metrics, failure types, the per-episode results file, the
+//! Evaluation: failure types, the per-episode results file, the
 //! resumable parallel episode harness, SR/SPL summary tables, and ablation sweeps.
 
 pub mod calibrate;
 pub mod failure;
+pub mod folder;
 pub mod harness;
-pub mod metrics;
 pub mod results;
 pub mod runner;
 pub mod summary;

@@ -15,8 +15,8 @@ use std::sync::Mutex;
 use serde::{Deserialize, Serialize};
 
 use crate::eval::failure::FailureType;
-use crate::eval::metrics::EpisodeMetrics;
 use crate::sim::episode::Episode;
+use crate::task::metrics::EpisodeMetrics;
 
 /// The results file name inside an output folder.
 pub const EPISODES_FILE: &str = "episodes.jsonl";

@@ -4,8 +4,9 @@
 use std::time::Instant;
 
 use crate::agent::{Agent, AgentError, StepTrace};
+use crate::attributes::AttributeSource;
 use crate::attributes::{AttributeError, AttributeSet, Provenance, resolve_memoized};
-use crate::config::{AttributeSource, Config, Method};
+use crate::config::{Config, Method};
 use crate::eval::failure::{EpisodeFacts, classify, detection_hits_goal};
 use crate::eval::results::EpisodeRecord;
 use crate::observation::{Action, Observation};
@@ -44,6 +45,34 @@ pub trait StepObserver {
     /// Checked after every `on_step`: `true` ends the run with [`RunError::Cancelled`].
     fn cancelled(&self) -> bool {
         false
+    }
+}
+
+/// Passes every step to several observers in turn (e.g. the demo's picture collector and a
+/// recorder); cancelled when any of them is.
+pub struct Fanout<'a>(pub Vec<&'a mut dyn StepObserver>);
+
+impl StepObserver for Fanout<'_> {
+    fn on_step(
+        &mut self,
+        observation: &Observation,
+        trace: &StepTrace,
+        agent: &Agent,
+        truth: &Privileged<'_>,
+    ) {
+        for o in &mut self.0 {
+            o.on_step(observation, trace, agent, truth);
+        }
+    }
+
+    fn on_end(&mut self, record: &EpisodeRecord, facts: &EpisodeFacts) {
+        for o in &mut self.0 {
+            o.on_end(record, facts);
+        }
+    }
+
+    fn cancelled(&self) -> bool {
+        self.0.iter().any(|o| o.cancelled())
     }
 }
 
@@ -101,7 +130,7 @@ pub fn attributes_for(config: &Config, episode: &Episode) -> Result<AttributeSet
             config.attributes.affordances,
             config.attributes.geometric,
         )?,
-        AttributeSource::Llm => resolve_memoized(config, category.name())?,
+        AttributeSource::Llm => resolve_memoized(config.attribute_settings(), category.name())?,
     })
 }
 

@@ -20,26 +20,23 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use crate::attributes::AttributeSource;
 use crate::attributes::curated_lists;
-use crate::config::{
-    AttributeSource, Config, LevelAggregation, Method, PerceptionBackend, ScorerKind,
-};
-use crate::eval::harness::{HarnessError, Progress, RunOptions, RunReport, run_episodes_with};
+use crate::config::{Config, Method};
+use crate::eval::folder::{CONFIG_TOML, FolderError, FolderOptions, FolderRun, run_folder};
+use crate::eval::harness::{HarnessError, Progress, RunReport};
 use crate::eval::results::{
-    EPISODES_FILE, EpisodeRecord, ResultsError, ResultsFile, read_records, write_atomic,
+    EPISODES_FILE, EpisodeRecord, ResultsError, read_records, write_atomic,
 };
 use crate::eval::runner::run_episode;
-use crate::eval::summary::{
-    CONFIDENCE, FailureBreakdown, MeanInterval, Rate, summarize, write_summary,
-};
+use crate::eval::summary::{CONFIDENCE, FailureBreakdown, MeanInterval, Rate, summarize};
 use crate::mapping::TemporalFusion;
+use crate::perception::{LevelAggregation, PerceptionBackend, ScorerKind};
 use crate::sim::episode::{Episode, EpisodeSet};
-use crate::sim::scene::Category;
+use crate::task::{Category, UnknownName, named_enum};
 
 /// The sweep's base config file in the sweep folder.
 pub const BASE_TOML: &str = "base.toml";
-/// A point folder's config file (the one `gamap eval --config` takes).
-pub const CONFIG_TOML: &str = "config.toml";
 /// A point folder's description: group and overrides.
 pub const POINT_JSON: &str = "point.json";
 /// The sweep index, JSON.
@@ -49,71 +46,33 @@ pub const SWEEP_CSV: &str = "sweep.csv";
 
 const AXES_HELP: &str = "write it as AXIS=VALUES[,AXIS=VALUES...] with VALUES a range A..B (inclusive) or a list v1,v2, e.g. --axes na=0..3,ng=0..3 or --axes fusion=max,average (axes: na, ng, levels, level-aggregation, fusion, scorer, guidance)";
 
-/// One configuration knob a sweep varies.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Axis {
-    /// N_a, `[attributes] affordances`.
-    Na,
-    /// N_g, `[attributes] geometric`.
-    Ng,
-    /// Pyramid levels L, `[perception] levels`.
-    Levels,
-    /// `[perception] level_aggregation`: average or max.
-    LevelAggregation,
-    /// Temporal fusion, `[mapping] fusion`: max, average or replacement.
-    Fusion,
-    /// `[perception] scorer`: patch, gradient (or both).
-    Scorer,
-    /// `[policy] method`: GA guidance (gamap) against categorical, or any other method.
-    Guidance,
+named_enum! {
+    /// One configuration knob a sweep varies.
+    Axis("axis") {
+        /// N_a, `[attributes] affordances`.
+        Na => "na",
+        /// N_g, `[attributes] geometric`.
+        Ng => "ng",
+        /// Pyramid levels L, `[perception] levels`.
+        Levels => "levels" | "l",
+        /// `[perception] level_aggregation`: average or max.
+        LevelAggregation => "level-aggregation" | "aggregation" | "agg",
+        /// Temporal fusion, `[mapping] fusion`: max, average or replacement.
+        Fusion => "fusion" | "temporal-fusion",
+        /// `[perception] scorer`: patch, gradient (or both).
+        Scorer => "scorer",
+        /// `[policy] method`: GA guidance (gamap) against categorical, or any other method.
+        Guidance => "guidance" | "method",
+    }
 }
 
 impl Axis {
-    /// Every axis, in the order point names list them.
-    pub const ALL: [Axis; 7] = [
-        Axis::Na,
-        Axis::Ng,
-        Axis::Levels,
-        Axis::LevelAggregation,
-        Axis::Fusion,
-        Axis::Scorer,
-        Axis::Guidance,
-    ];
-
-    /// The name used in `--axes` and in the index.
-    pub fn key(self) -> &'static str {
-        match self {
-            Axis::Na => "na",
-            Axis::Ng => "ng",
-            Axis::Levels => "levels",
-            Axis::LevelAggregation => "level-aggregation",
-            Axis::Fusion => "fusion",
-            Axis::Scorer => "scorer",
-            Axis::Guidance => "guidance",
-        }
-    }
-
     /// The prefix of this axis in point names.
     fn short(self) -> &'static str {
         match self {
             Axis::LevelAggregation => "agg",
-            other => other.key(),
+            other => other.name(),
         }
-    }
-
-    fn from_key(s: &str) -> Option<Axis> {
-        let s = s.trim().to_ascii_lowercase().replace('_', "-");
-        Some(match s.as_str() {
-            "na" => Axis::Na,
-            "ng" => Axis::Ng,
-            "levels" | "l" => Axis::Levels,
-            "level-aggregation" | "aggregation" | "agg" => Axis::LevelAggregation,
-            "fusion" | "temporal-fusion" => Axis::Fusion,
-            "scorer" => Axis::Scorer,
-            "guidance" | "method" => Axis::Guidance,
-            _ => return None,
-        })
     }
 
     fn is_count(self) -> bool {
@@ -129,33 +88,23 @@ impl Axis {
                 .parse::<usize>()
                 .map(Value::Count)
                 .map_err(|_| bad("a whole number")),
-            Axis::LevelAggregation => match t.as_str() {
-                "average" | "avg" | "mean" => Ok(Value::Aggregation(LevelAggregation::Average)),
-                "max" => Ok(Value::Aggregation(LevelAggregation::Max)),
-                _ => Err(bad("a level aggregation (average, max)")),
-            },
-            Axis::Fusion => match t.as_str() {
-                "max" => Ok(Value::Fusion(TemporalFusion::Max)),
-                "average" | "avg" | "mean" => Ok(Value::Fusion(TemporalFusion::Average)),
-                "replacement" | "replace" => Ok(Value::Fusion(TemporalFusion::Replacement)),
-                _ => Err(bad("a temporal fusion (max, average, replacement)")),
-            },
-            Axis::Scorer => match t.as_str() {
-                "patch" => Ok(Value::Scorer(ScorerKind::Patch)),
-                "gradient" => Ok(Value::Scorer(ScorerKind::Gradient)),
-                "both" => Ok(Value::Scorer(ScorerKind::Both)),
-                _ => Err(bad("a scorer (patch, gradient, both)")),
-            },
-            Axis::Guidance => t.parse::<Method>().map(Value::Method).map_err(|_| {
-                bad("a method (gamap, categorical, nearest-frontier, value-map, random)")
-            }),
+            Axis::LevelAggregation => t
+                .parse()
+                .map(Value::Aggregation)
+                .map_err(|e: UnknownName| e.to_string()),
+            Axis::Fusion => t
+                .parse()
+                .map(Value::Fusion)
+                .map_err(|e: UnknownName| e.to_string()),
+            Axis::Scorer => t
+                .parse()
+                .map(Value::Scorer)
+                .map_err(|e: UnknownName| e.to_string()),
+            Axis::Guidance => t
+                .parse()
+                .map(Value::Method)
+                .map_err(|e: UnknownName| e.to_string()),
         }
-    }
-}
-
-impl std::fmt::Display for Axis {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.key())
     }
 }
 
@@ -179,14 +128,9 @@ impl Value {
     pub fn label(&self) -> String {
         match self {
             Value::Count(n) => n.to_string(),
-            Value::Aggregation(LevelAggregation::Average) => "average".into(),
-            Value::Aggregation(LevelAggregation::Max) => "max".into(),
-            Value::Fusion(TemporalFusion::Max) => "max".into(),
-            Value::Fusion(TemporalFusion::Average) => "average".into(),
-            Value::Fusion(TemporalFusion::Replacement) => "replacement".into(),
-            Value::Scorer(ScorerKind::Patch) => "patch".into(),
-            Value::Scorer(ScorerKind::Gradient) => "gradient".into(),
-            Value::Scorer(ScorerKind::Both) => "both".into(),
+            Value::Aggregation(a) => a.name().into(),
+            Value::Fusion(f) => f.name().into(),
+            Value::Scorer(k) => k.name().into(),
             Value::Method(m) => m.name().into(),
         }
     }
@@ -223,7 +167,7 @@ impl Grid {
     pub fn label(&self) -> String {
         self.axes
             .iter()
-            .map(|(a, _)| a.key())
+            .map(|(a, _)| a.name())
             .collect::<Vec<_>>()
             .join("+")
     }
@@ -265,8 +209,9 @@ impl std::str::FromStr for Grid {
             }
             let values_text = match token.split_once('=') {
                 Some((key, values)) => {
-                    let axis = Axis::from_key(key)
-                        .ok_or_else(|| err(format!("'{}' is not an axis", key.trim())))?;
+                    let axis: Axis = key
+                        .parse()
+                        .map_err(|_| err(format!("'{}' is not an axis", key.trim())))?;
                     if axes.iter().any(|(a, _)| *a == axis) {
                         return Err(err(format!("axis '{axis}' appears twice")));
                     }
@@ -418,6 +363,9 @@ pub enum SweepError {
     /// The harness failed.
     #[error(transparent)]
     Harness(#[from] HarnessError),
+    /// A point's result folder failed.
+    #[error(transparent)]
+    Folder(#[from] FolderError),
     /// A results file failed.
     #[error(transparent)]
     Results(#[from] ResultsError),
@@ -554,7 +502,7 @@ impl PointFile {
             overrides: point
                 .overrides
                 .iter()
-                .map(|(a, v)| (a.key().to_string(), v.to_json()))
+                .map(|(a, v)| (a.name().to_string(), v.to_json()))
                 .collect(),
             note: point.note.clone(),
         }
@@ -995,23 +943,23 @@ where
     let mut runs = Vec::new();
     for (i, point) in points.iter().enumerate() {
         let dir = out.join(&point.name);
-        let results = ResultsFile::open(&dir)?;
-        write(&dir.join(CONFIG_TOML), point.config.to_toml().as_bytes())?;
+        // The point file first, so that an interrupted point is still found by the index.
+        std::fs::create_dir_all(&dir).map_err(|source| SweepError::Io {
+            path: dir.clone(),
+            source,
+        })?;
         let file = serde_json::to_string_pretty(&PointFile::of(point))
             .expect("point files always serialise");
         write(&dir.join(POINT_JSON), file.as_bytes())?;
-        let hash = point.config.hash();
-        let run_options = RunOptions {
+        let folder_options = FolderOptions {
             shard: None,
             jobs: options.jobs,
-            config_hash: &hash,
             progress: options.progress,
         };
-        let report = run_episodes_with(episodes, &run_options, &results, |episode| {
-            run_episode(&point.config, set, episode, None).map(|run| run.record)
-        })?;
-        drop(results);
-        write_summary(&dir)?;
+        let FolderRun { report, .. } =
+            run_folder(&point.config, episodes, &dir, &folder_options, |episode| {
+                run_episode(&point.config, set, episode, None).map(|run| run.record)
+            })?;
         on_point(i, point, &report);
         runs.push((point.name.clone(), report));
     }
@@ -1146,7 +1094,7 @@ mod tests {
             ("foo=1", "'foo' is not an axis"),
             (
                 "fusion=maxx",
-                "'maxx' is not a temporal fusion (max, average, replacement)",
+                "unknown temporal fusion 'maxx': use one of max, average (avg, mean), replacement (replace)",
             ),
             ("na=3..1", "the range 3..1 is empty"),
             ("na=1,na=2", "axis 'na' appears twice"),
@@ -1156,7 +1104,10 @@ mod tests {
             ("fusion=max..average", "takes a list of names"),
             ("na=", "'na' has no value"),
             ("na=1,,ng=2", "empty entry"),
-            ("guidance=teleport", "is not a method"),
+            (
+                "guidance=teleport",
+                "unknown method 'teleport': use one of gamap",
+            ),
         ] {
             let err = bad.parse::<Grid>().unwrap_err().to_string();
             assert!(err.contains(why), "{bad}: {err}");

@@ -58,6 +58,24 @@ pub fn wrap_angle(a: f64) -> f64 {
     r
 }
 
+/// Patch `(row, col)` bounds of an image split into `n × n` patches (a level of the patch
+/// pyramid, or a dataset crop): `(r0, r1, c0, c1)`, the pixel
+/// rows `[r0, r1)` and columns `[c0, c1)`.
+pub fn patch_bounds(
+    width: usize,
+    height: usize,
+    n: usize,
+    row: usize,
+    col: usize,
+) -> (usize, usize, usize, usize) {
+    (
+        row * height / n,
+        (row + 1) * height / n,
+        col * width / n,
+        (col + 1) * width / n,
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -10,16 +10,22 @@ use nalgebra::Point2;
 use serde::{Deserialize, Serialize};
 
 use super::grid::{Cell, CellBox, GridSpec};
+use crate::task::named_enum;
 
-/// Which neighbours count as adjacent.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Adjacency {
-    /// Up, down, left, right (thinner frontiers).
-    #[default]
-    Four,
-    /// Also the diagonals.
-    Eight,
+named_enum! {
+    /// Which neighbours count as adjacent.
+    Adjacency("adjacency") {
+        /// Up, down, left, right (thinner frontiers).
+        Four => "four",
+        /// Also the diagonals.
+        Eight => "eight",
+    }
+}
+
+impl Default for Adjacency {
+    fn default() -> Self {
+        Adjacency::Four
+    }
 }
 
 /// Frontier detection parameters.

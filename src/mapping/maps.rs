@@ -13,18 +13,24 @@ use super::grid::{Cell, CellBox, GridError, GridSpec};
 use crate::Observation;
 use crate::geometry::{DepthStats, Pose2, ProjectionError, ProjectionParams, for_each_point};
 use crate::perception::ScoreImage;
+use crate::task::named_enum;
 
-/// How a cell's score from a new frame is combined with its stored score.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum TemporalFusion {
-    /// `M = max(M_t, M)`: the paper's default (HM3D 50.25 SR in its ablation).
-    #[default]
-    Max,
-    /// Running mean over the frames that observed the cell (paper ablation: 48.30 SR).
-    Average,
-    /// The latest observing frame wins (paper ablation: 47.78 SR).
-    Replacement,
+named_enum! {
+    /// How a cell's score from a new frame is combined with its stored score.
+    TemporalFusion("temporal fusion") {
+        /// `M = max(M_t, M)`: the paper's default (HM3D 50.25 SR in its ablation).
+        Max => "max",
+        /// Running mean over the frames that observed the cell (paper ablation: 48.30 SR).
+        Average => "average" | "avg" | "mean",
+        /// The latest observing frame wins (paper ablation: 47.78 SR).
+        Replacement => "replacement" | "replace",
+    }
+}
+
+impl Default for TemporalFusion {
+    fn default() -> Self {
+        TemporalFusion::Max
+    }
 }
 
 impl TemporalFusion {

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use crate::attributes::{AttributeSet, Provenance};
-use crate::config::LevelAggregation;
+use crate::perception::LevelAggregation;
 use crate::perception::patch::{PatchScorer, PatchTimings};
 use crate::perception::{ClipModel, PerceptionError, Scorer};
 

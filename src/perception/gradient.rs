@@ -13,7 +13,6 @@ use crate::perception::clip::{ClipModel, ModelError};
 use crate::perception::patch::frame_size;
 use crate::perception::preprocess::{CropGeometry, RgbRegion};
 use crate::perception::scorer::{PerceptionError, ScoreOutput, Scorer};
-use crate::sim::env::FrameTruth;
 
 /// Grad-CAM scoring: the per-pixel score of channel c is `cosine[c] · R_c / max(R_c)` (0 where
 /// the map's max is 0), so the frame's agreement with the attribute is spread over where the
@@ -116,11 +115,7 @@ impl Scorer for GradientScorer {
         Ok(())
     }
 
-    fn score(
-        &mut self,
-        observation: &Observation,
-        _truth: Option<&FrameTruth<'_>>,
-    ) -> Result<ScoreOutput, PerceptionError> {
+    fn score(&mut self, observation: &Observation) -> Result<ScoreOutput, PerceptionError> {
         if self.texts.is_empty() {
             return Err(PerceptionError::NoAttributes);
         }

@@ -8,6 +8,7 @@ pub mod clip;
 pub mod gradient;
 pub mod inspect;
 pub mod oracle;
+pub mod params;
 pub mod patch;
 pub mod preprocess;
 pub mod pyramid;
@@ -20,9 +21,12 @@ pub use clip::{ClipModel, ModelError};
 pub use gradient::GradientScorer;
 pub use oracle::PrivilegedOracleScorer;
 pub use patch::{CategoricalScorer, PatchScorer};
-pub use scorer::{NamedScores, PerceptionError, ScoreOutput, Scorer};
+pub use scorer::{AnyScorer, NamedScores, PerceptionError, PrivilegedScorer, ScoreOutput, Scorer};
 
-use crate::config::{LevelAggregation, PerceptionBackend, PerceptionConfig, ScorerKind};
+pub use params::{
+    DEFAULT_MODEL, DetectionQuery, LevelAggregation, PerceptionBackend, PerceptionConfig,
+    Precision, ScorerKind,
+};
 
 /// Per-pixel attribute scores, `channels × height × width`, channel-major.
 #[derive(Clone, Debug, PartialEq)]
@@ -91,22 +95,22 @@ pub fn compare_scorer_name(config: &PerceptionConfig) -> Option<&'static str> {
 }
 
 /// The scorer that fills the GAMap channels.
-pub fn scorer_from_config(config: &PerceptionConfig) -> Result<Box<dyn Scorer>, PerceptionError> {
+pub fn scorer_from_config(config: &PerceptionConfig) -> Result<AnyScorer, PerceptionError> {
     Ok(match config.backend {
-        PerceptionBackend::Oracle => Box::new(PrivilegedOracleScorer::new(
+        PerceptionBackend::Oracle => AnyScorer::Privileged(Box::new(PrivilegedOracleScorer::new(
             config.levels,
             config.level_aggregation == LevelAggregation::Max,
-        )),
+        ))),
         PerceptionBackend::Clip => {
             let model = clip_model(config)?;
-            match config.scorer {
+            AnyScorer::ZeroShot(match config.scorer {
                 ScorerKind::Gradient => Box::new(GradientScorer::new(model)?),
                 ScorerKind::Patch | ScorerKind::Both => Box::new(PatchScorer::new(
                     model,
                     config.levels,
                     config.level_aggregation,
                 )),
-            }
+            })
         }
     })
 }
@@ -115,29 +119,27 @@ pub fn scorer_from_config(config: &PerceptionConfig) -> Result<Box<dyn Scorer>, 
 /// comparison); `None` for every other setting.
 pub fn compare_scorer_from_config(
     config: &PerceptionConfig,
-) -> Result<Option<Box<dyn Scorer>>, PerceptionError> {
+) -> Result<Option<AnyScorer>, PerceptionError> {
     match (&config.backend, config.scorer) {
-        (PerceptionBackend::Clip, ScorerKind::Both) => {
-            Ok(Some(Box::new(GradientScorer::new(clip_model(config)?)?)))
-        }
+        (PerceptionBackend::Clip, ScorerKind::Both) => Ok(Some(AnyScorer::ZeroShot(Box::new(
+            GradientScorer::new(clip_model(config)?)?,
+        )))),
         _ => Ok(None),
     }
 }
 
 /// The scorer of the target's name (value map, zero-shot detection): the categorical prompt
 /// ensemble on CLIP, the oracle's patch pyramid otherwise.
-pub fn target_scorer_from_config(
-    config: &PerceptionConfig,
-) -> Result<Box<dyn Scorer>, PerceptionError> {
+pub fn target_scorer_from_config(config: &PerceptionConfig) -> Result<AnyScorer, PerceptionError> {
     Ok(match config.backend {
-        PerceptionBackend::Oracle => Box::new(PrivilegedOracleScorer::new(
+        PerceptionBackend::Oracle => AnyScorer::Privileged(Box::new(PrivilegedOracleScorer::new(
             config.levels,
             config.level_aggregation == LevelAggregation::Max,
-        )),
-        PerceptionBackend::Clip => Box::new(CategoricalScorer::new(
+        ))),
+        PerceptionBackend::Clip => AnyScorer::ZeroShot(Box::new(CategoricalScorer::new(
             clip_model(config)?,
             config.categorical_levels,
             config.level_aggregation,
-        )),
+        ))),
     })
 }

@@ -4,14 +4,15 @@
 
 use crate::Observation;
 use crate::attributes::AttributeSet;
-use crate::config::LevelAggregation;
+use crate::geometry::patch_bounds;
+use crate::perception::LevelAggregation;
 use crate::perception::pyramid::Pyramid;
-use crate::perception::scorer::{PerceptionError, ScoreOutput, Scorer};
+use crate::perception::scorer::{PerceptionError, PrivilegedScorer, ScoreOutput};
 use crate::sim::env::FrameTruth;
-use crate::sim::scene::{Category, PartKind};
+use crate::sim::scene::PartKind;
+use crate::task::Category;
 
 /// The pyramid geometry lives in [`crate::perception::pyramid`]; re-exported for older callers.
-pub use crate::perception::pyramid::patch_bounds;
 
 /// Which labelled surfaces an attribute phrase denotes.
 #[derive(Clone, Debug, PartialEq)]
@@ -152,13 +153,9 @@ impl PrivilegedOracleScorer {
     }
 }
 
-impl Scorer for PrivilegedOracleScorer {
+impl PrivilegedScorer for PrivilegedOracleScorer {
     fn name(&self) -> &str {
         "oracle"
-    }
-
-    fn is_privileged(&self) -> bool {
-        true
     }
 
     fn set_attributes(&mut self, attributes: &AttributeSet) -> Result<(), PerceptionError> {
@@ -173,12 +170,11 @@ impl Scorer for PrivilegedOracleScorer {
     fn score(
         &mut self,
         observation: &Observation,
-        truth: Option<&FrameTruth<'_>>,
+        truth: &FrameTruth<'_>,
     ) -> Result<ScoreOutput, PerceptionError> {
         if self.matchers.is_empty() {
             return Err(PerceptionError::NoAttributes);
         }
-        let truth = truth.ok_or_else(|| PerceptionError::NeedsGroundTruth("oracle".into()))?;
         let (w, h) = (
             observation.intrinsics.width as usize,
             observation.intrinsics.height as usize,
@@ -313,7 +309,7 @@ mod tests {
         let mut oracle = PrivilegedOracleScorer::new(3, false);
         let attrs = AttributeSet::curated(Chair, 0, 2).unwrap(); // chair backrest, chair seat
         oracle.set_attributes(&attrs).unwrap();
-        let out = oracle.score(&obs, Some(&truth)).unwrap();
+        let out = oracle.score(&obs, &truth).unwrap();
         // Coverage: level 1: 4/64 → 0.625; level 2 (4×4 patches): 4/16 → 1; level 3 (2×2): 1.
         let expect_tl = (0.625 + 1.0 + 1.0) / 3.0;
         assert!((out.image.at(0, 0) - expect_tl).abs() < 1e-6);
@@ -331,7 +327,7 @@ mod tests {
         // Max over levels instead of the average.
         let mut max = PrivilegedOracleScorer::new(3, true);
         max.set_attributes(&attrs).unwrap();
-        let out = max.score(&obs, Some(&truth)).unwrap();
+        let out = max.score(&obs, &truth).unwrap();
         assert_eq!(out.image.at(0, w * h - 1), 0.625);
         assert_eq!(out.image.at(0, 0), 1.0);
     }
@@ -352,7 +348,7 @@ mod tests {
         oracle
             .set_attributes(&AttributeSet::curated(Chair, 0, 2).unwrap())
             .unwrap();
-        let out = oracle.score(&obs, Some(&truth)).unwrap();
+        let out = oracle.score(&obs, &truth).unwrap();
         for v in 0..h {
             for u in 0..w {
                 let mut sum = 0.0;

@@ -8,12 +8,11 @@ use rayon::prelude::*;
 
 use crate::Observation;
 use crate::attributes::AttributeSet;
-use crate::config::LevelAggregation;
+use crate::perception::LevelAggregation;
 use crate::perception::clip::ClipModel;
 use crate::perception::preprocess::RgbRegion;
 use crate::perception::pyramid::Pyramid;
 use crate::perception::scorer::{PerceptionError, ScoreOutput, Scorer};
-use crate::sim::env::FrameTruth;
 
 /// CLIP prompt templates for a category name (a handful of the ImageNet set CLIP and CoW use);
 /// their normalised embeddings are averaged.
@@ -245,11 +244,7 @@ impl Scorer for PatchScorer {
         Ok(())
     }
 
-    fn score(
-        &mut self,
-        observation: &Observation,
-        _truth: Option<&FrameTruth<'_>>,
-    ) -> Result<ScoreOutput, PerceptionError> {
+    fn score(&mut self, observation: &Observation) -> Result<ScoreOutput, PerceptionError> {
         let (w, h) = frame_size(observation)?;
         self.score_rgb(&observation.rgb, w, h).map(|(out, _)| out)
     }
@@ -284,11 +279,7 @@ impl Scorer for CategoricalScorer {
         self.0.set_attributes(attributes)
     }
 
-    fn score(
-        &mut self,
-        observation: &Observation,
-        truth: Option<&FrameTruth<'_>>,
-    ) -> Result<ScoreOutput, PerceptionError> {
-        self.0.score(observation, truth)
+    fn score(&mut self, observation: &Observation) -> Result<ScoreOutput, PerceptionError> {
+        self.0.score(observation)
     }
 }

@@ -6,25 +6,9 @@
 //! (4^L − 1) / 3 patches (21 for L = 3). Every pyramid scorer uses this module, so the patches a
 //! recorder draws are the patches that were scored.
 
-use crate::config::LevelAggregation;
+use crate::geometry::patch_bounds;
+use crate::perception::LevelAggregation;
 use crate::perception::ScoreImage;
-
-/// Patch `(row, col)` bounds at a level with `n × n` patches: `(r0, r1, c0, c1)`, the pixel
-/// rows `[r0, r1)` and columns `[c0, c1)`.
-pub fn patch_bounds(
-    width: usize,
-    height: usize,
-    n: usize,
-    row: usize,
-    col: usize,
-) -> (usize, usize, usize, usize) {
-    (
-        row * height / n,
-        (row + 1) * height / n,
-        col * width / n,
-        (col + 1) * width / n,
-    )
-}
 
 /// One patch of the pyramid.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

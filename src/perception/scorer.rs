@@ -48,23 +48,80 @@ pub struct NamedScores {
     pub output: ScoreOutput,
 }
 
-/// Scores RGB frames against attribute channels.
+/// Scores RGB frames against attribute channels from the frame alone (zero-shot: what a
+/// robot has).
 pub trait Scorer: Send {
-    /// Short name used in configs, traces and recordings (`patch`, `gradient`, `oracle`, ...).
+    /// Short name used in configs, traces and recordings (`patch`, `gradient`, ...).
     fn name(&self) -> &str;
-
-    /// True for scorers that read ground truth; the runner passes `truth` only to these.
-    fn is_privileged(&self) -> bool {
-        false
-    }
 
     /// Sets the attribute channels (text embeddings, if any, are computed once here).
     fn set_attributes(&mut self, attributes: &AttributeSet) -> Result<(), PerceptionError>;
 
     /// Scores one observation.
+    fn score(&mut self, observation: &Observation) -> Result<ScoreOutput, PerceptionError>;
+}
+
+/// A *privileged* scorer: reads the simulator's ground truth of the frame (the
+/// perfect-perception ablation). Never part of a zero-shot run.
+pub trait PrivilegedScorer: Send {
+    /// Short name used in configs, traces and recordings (`oracle`).
+    fn name(&self) -> &str;
+
+    /// Sets the attribute channels.
+    fn set_attributes(&mut self, attributes: &AttributeSet) -> Result<(), PerceptionError>;
+
+    /// Scores one observation with its ground truth.
     fn score(
         &mut self,
         observation: &Observation,
-        truth: Option<&FrameTruth<'_>>,
+        truth: &FrameTruth<'_>,
     ) -> Result<ScoreOutput, PerceptionError>;
+}
+
+/// A scorer as a config builds it: zero-shot, or privileged. The one place where ground truth
+/// is routed: only the privileged kind ever receives it.
+pub enum AnyScorer {
+    /// Scores from the frame alone.
+    ZeroShot(Box<dyn Scorer>),
+    /// Reads the frame's ground truth.
+    Privileged(Box<dyn PrivilegedScorer>),
+}
+
+impl AnyScorer {
+    /// The scorer's name.
+    pub fn name(&self) -> &str {
+        match self {
+            AnyScorer::ZeroShot(s) => s.name(),
+            AnyScorer::Privileged(s) => s.name(),
+        }
+    }
+
+    /// True for scorers that read ground truth.
+    pub fn is_privileged(&self) -> bool {
+        matches!(self, AnyScorer::Privileged(_))
+    }
+
+    /// Sets the attribute channels.
+    pub fn set_attributes(&mut self, attributes: &AttributeSet) -> Result<(), PerceptionError> {
+        match self {
+            AnyScorer::ZeroShot(s) => s.set_attributes(attributes),
+            AnyScorer::Privileged(s) => s.set_attributes(attributes),
+        }
+    }
+
+    /// Scores one observation; `truth` reaches only a privileged scorer, which fails without it.
+    pub fn score(
+        &mut self,
+        observation: &Observation,
+        truth: Option<&FrameTruth<'_>>,
+    ) -> Result<ScoreOutput, PerceptionError> {
+        match self {
+            AnyScorer::ZeroShot(s) => s.score(observation),
+            AnyScorer::Privileged(s) => {
+                let truth =
+                    truth.ok_or_else(|| PerceptionError::NeedsGroundTruth(s.name().to_string()))?;
+                s.score(observation, truth)
+            }
+        }
+    }
 }

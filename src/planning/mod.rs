@@ -8,4 +8,4 @@ mod fmm_reference;
 pub mod planner;
 
 pub use fmm::{DistanceField, FmmError, FmmOptions, FmmSolver, Window, distance_field};
-pub use planner::{Plan, PlanError, PlanStatus, Planner, PlannerParams};
+pub use planner::{Plan, PlanError, PlanStatus, Planner, PlannerParams, collided};

@@ -23,7 +23,7 @@ use serde::{Deserialize, Serialize};
 use super::fmm::{DEFAULT_STOP_MARGIN_M, DistanceField, FmmError, FmmOptions, FmmSolver, Window};
 use crate::Action;
 use crate::geometry::{Pose2, wrap_angle};
-use crate::mapping::grid::{Cell, GridSpec};
+use crate::mapping::grid::{Cell, CellBox, GridSpec};
 use nalgebra::Point2;
 
 /// Planner settings; the defaults are the peers' (SemExp / L3MVN) values at 5 cm cells.
@@ -256,6 +256,13 @@ fn disk_offsets(radius: f64) -> Vec<(isize, isize)> {
     out
 }
 
+/// Whether the step from `last` (pose, action) to `pose` was a blocked forward step: the
+/// one collision test from odometry, used by the planner and the agent's trace alike.
+pub fn collided(last: Option<(Pose2, Action)>, pose: Pose2, threshold_m: f64) -> bool {
+    matches!(last, Some((prev, Action::MoveForward))
+        if (pose.x - prev.x).hypot(pose.y - prev.y) < threshold_m)
+}
+
 /// The planner; keep one per episode (it remembers collisions, visited cells and buffers).
 #[derive(Debug)]
 pub struct Planner {
@@ -358,6 +365,83 @@ impl Planner {
         &self.traversible
     }
 
+    /// Path length (metres) from the agent at `pose` to the nearest cell of each goal set,
+    /// `+∞` where unreachable: one full solve from the agent, bounded by the explored box
+    /// (plus `window_margin_m`). It runs on the last plan's traversible mask (or the free cells
+    /// while there was none), opened to the free cells within `step_reach_m` of the agent: the
+    /// agent may stand inside the widened obstacles, needing only its true clearance.
+    pub fn distances_to(
+        &mut self,
+        obstacles: &[bool],
+        explored_box: Option<CellBox>,
+        grid: &GridSpec,
+        pose: Pose2,
+        step_reach_m: f64,
+        goals: &[&[Cell]],
+    ) -> Vec<f32> {
+        if goals.is_empty() {
+            return Vec::new();
+        }
+        let Some(agent) = grid.world_to_cell(pose.position()) else {
+            return vec![f32::INFINITY; goals.len()];
+        };
+        if obstacles.len() != grid.len() {
+            return vec![f32::INFINITY; goals.len()];
+        }
+        let mut traversible: Vec<bool> = if self.traversible.len() == grid.len() {
+            self.traversible.clone()
+        } else {
+            obstacles.iter().map(|o| !o).collect()
+        };
+        let reach = (step_reach_m / grid.resolution).ceil() as i64;
+        for dr in -reach..=reach {
+            for dc in -reach..=reach {
+                let (r, c) = (agent.row as i64 + dr, agent.col as i64 + dc);
+                if dr * dr + dc * dc <= reach * reach && grid.contains_signed(r, c) {
+                    let i = grid.index(Cell::new(r as usize, c as usize));
+                    traversible[i] |= !obstacles[i];
+                }
+            }
+        }
+        traversible[grid.index(agent)] = true;
+        let margin = (self.params.window_margin_m / grid.resolution).ceil() as usize;
+        let window = explored_box.map(|b| {
+            Window::bounding(
+                [
+                    (b.row_min, b.col_min),
+                    (b.row_max, b.col_max),
+                    (agent.row, agent.col),
+                ],
+                margin,
+                grid.rows,
+                grid.cols,
+            )
+        });
+        let opts = FmmOptions {
+            window: window.flatten(),
+            ..FmmOptions::default()
+        };
+        let Ok(field) = self.solver.solve(
+            &traversible,
+            grid.rows,
+            grid.cols,
+            &[(agent.row, agent.col)],
+            grid.resolution,
+            &opts,
+        ) else {
+            return vec![f32::INFINITY; goals.len()];
+        };
+        goals
+            .iter()
+            .map(|cells| {
+                cells
+                    .iter()
+                    .map(|c| field.get(c.row, c.col))
+                    .fold(f32::INFINITY, f32::min)
+            })
+            .collect()
+    }
+
     /// Plans one step toward `goals` (cells of `grid`).
     ///
     /// `obstacles` is the mapper's obstacle mask; `explored`, when given, bounds the solve to
@@ -427,12 +511,8 @@ impl Planner {
         }
 
         // Collision detection from odometry.
-        let collided = match (self.last_action, self.last_pose) {
-            (Some(Action::MoveForward), Some(prev)) => {
-                (pose.x - prev.x).hypot(pose.y - prev.y) < self.params.collision_threshold_m
-            }
-            _ => false,
-        };
+        let last = self.last_pose.zip(self.last_action);
+        let collided = collided(last, pose, self.params.collision_threshold_m);
         if collided {
             self.consecutive_collisions += 1;
             self.mark_collision(grid, pose);

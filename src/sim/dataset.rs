@@ -32,13 +32,14 @@ use nalgebra::Point2;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::geometry::{Pose2, camera_from_agent, wrap_angle};
+use crate::geometry::{Pose2, wrap_angle};
 use crate::rng::SimRng;
 use crate::sim::env::SimConfig;
 use crate::sim::house::{HOUSE_GENERATOR_VERSION, House, generate_house};
 use crate::sim::nav::NavGrid;
 use crate::sim::render::{Frame, Renderer};
-use crate::sim::scene::{Category, PartKind};
+use crate::sim::scene::PartKind;
+use crate::task::Category;
 
 /// House seeds the committed evaluation splits use (`val`: 1000–1049, `val-mini` inside it).
 /// Training data must not come from them.
@@ -421,12 +422,7 @@ pub fn cut_patches(
 
 /// Renders the standard agent camera at `pose` into `frame`.
 fn render_view(renderer: &Renderer, config: &SimConfig, pose: Pose2, frame: &mut Frame) {
-    renderer.render(
-        &config.intrinsics(),
-        &camera_from_agent(&pose, config.camera_height, 0.0),
-        config.depth_range(),
-        frame,
-    );
+    config.render_view(renderer, &pose, frame);
 }
 
 /// Attempts at a view aimed at an object before settling for the last one.
@@ -534,7 +530,7 @@ pub fn make_view(
 
 /// Patch `(row, col)` bounds at a level with `n × n` patches: `[r0, r1) × [c0, c1)`, the
 /// perception pyramid's own geometry, so training patches are cut exactly as scored patches.
-pub use crate::perception::pyramid::patch_bounds;
+use crate::geometry::patch_bounds;
 
 /// Relative PNG path of a patch.
 pub fn patch_file(house: u64, view: usize, level: usize, patch: usize) -> String {

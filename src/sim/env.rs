@@ -5,14 +5,15 @@ use std::sync::Arc;
 use nalgebra::Point2;
 use serde::{Deserialize, Serialize};
 
-use crate::eval::metrics::{EpisodeMetrics, MetricTracker, SUCCESS_DISTANCE};
 use crate::geometry::{Intrinsics, Pose2, camera_from_agent, wrap_angle};
 use crate::observation::{Action, Observation};
 use crate::sim::episode::{Episode, EpisodeSet, house_seed};
 use crate::sim::house::{House, generate_house};
 use crate::sim::nav::{DistanceField, NavGrid, NavParams};
 use crate::sim::render::{DepthRange, Frame, Renderer};
-use crate::sim::scene::{Category, InstanceId};
+use crate::sim::scene::InstanceId;
+use crate::task::Category;
+use crate::task::metrics::{EpisodeMetrics, MetricTracker, SUCCESS_DISTANCE};
 
 /// Simulator settings; defaults are Habitat ObjectNav's.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -73,6 +74,18 @@ impl SimConfig {
             max: self.depth_max,
         }
     }
+
+    /// Renders the agent's camera at `pose` (this config's intrinsics, camera height and depth
+    /// range) into `frame`, which must be of this config's size: the one set-up of the sensor,
+    /// used by the simulator, the dataset, `gamap sim render` and the render benchmark.
+    pub fn render_view(&self, renderer: &Renderer, pose: &Pose2, frame: &mut Frame) {
+        renderer.render(
+            &self.intrinsics(),
+            &camera_from_agent(pose, self.camera_height, 0.0),
+            self.depth_range(),
+            frame,
+        );
+    }
 }
 
 /// Why the simulator refused a request.
@@ -97,7 +110,7 @@ pub enum SimError {
     },
     /// A category name the simulator does not know.
     #[error(transparent)]
-    Category(#[from] crate::sim::scene::UnknownName),
+    Category(#[from] crate::task::UnknownName),
     /// The episode's goals have no view point reachable in this house.
     #[error("episode '{0}' has no reachable view point in its house; regenerate the split")]
     Unreachable(String),
@@ -254,12 +267,7 @@ impl Simulator {
         let intrinsics = self.config.intrinsics();
         let world_from_camera = camera_from_agent(&pose, self.config.camera_height, 0.0);
         let mut frame = Frame::new(intrinsics.width, intrinsics.height);
-        self.renderer.render(
-            &intrinsics,
-            &world_from_camera,
-            self.config.depth_range(),
-            &mut frame,
-        );
+        self.config.render_view(&self.renderer, &pose, &mut frame);
         let obs = Observation {
             step,
             rgb: std::mem::take(&mut frame.rgb),

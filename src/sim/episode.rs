@@ -14,7 +14,7 @@ use nalgebra::{Point2, Point3};
 use serde::{Deserialize, Serialize};
 
 use crate::geometry::{Pose2, wrap_angle};
-use crate::sim::scene::Category;
+use crate::task::Category;
 
 /// Why an episode file could not be used.
 #[derive(Debug, thiserror::Error)]
@@ -183,7 +183,7 @@ impl Episode {
     }
 
     /// Target category, checked against the known categories.
-    pub fn category(&self) -> Result<Category, crate::sim::scene::UnknownName> {
+    pub fn category(&self) -> Result<Category, crate::task::UnknownName> {
         self.object_category.parse()
     }
 }
@@ -481,7 +481,7 @@ mod tests {
         let cat = EpisodeSet::load(&dir.join("cat.json"))
             .unwrap_err()
             .to_string();
-        assert!(cat.contains("unknown Category 'spaceship'"), "{cat}");
+        assert!(cat.contains("unknown category 'spaceship'"), "{cat}");
         let mut set = sample_set();
         set.goals_by_category.clear();
         set.save(&dir.join("goals.json")).unwrap();

@@ -12,7 +12,8 @@ use crate::sim::episode::{
 };
 use crate::sim::house::{House, generate_house};
 use crate::sim::nav::{NavGrid, NavParams, ViewPointParams, view_points};
-use crate::sim::scene::{Category, InstanceId, Scene};
+use crate::sim::scene::{InstanceId, Scene};
+use crate::task::Category;
 
 /// Geodesic start distances allowed for an episode, metres (HM3D's episodes span about 1–30 m).
 pub const START_DISTANCE_RANGE: (f64, f64) = (1.0, 30.0);

@@ -2,129 +2,11 @@
 //! object instances. The house generator writes it; the renderer, the navigability builder and
 //! the privileged ground truth read it.
 
-use std::fmt;
-use std::str::FromStr;
-
 use nalgebra::{Isometry3, Point2, Point3, Vector3};
 use serde::{Deserialize, Serialize};
 
-macro_rules! named_enum {
-    ($(#[$meta:meta])* $name:ident { $($(#[$vmeta:meta])* $variant:ident => $text:literal),+ $(,)? }) => {
-        $(#[$meta])*
-        #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
-        #[serde(into = "String", try_from = "String")]
-        pub enum $name { $($(#[$vmeta])* $variant),+ }
-
-        impl $name {
-            /// Every value, in declaration order.
-            pub const ALL: &'static [$name] = &[$($name::$variant),+];
-
-            /// The stable text name used in files, prompts and labels.
-            pub fn name(self) -> &'static str {
-                match self { $($name::$variant => $text),+ }
-            }
-        }
-
-        impl fmt::Display for $name {
-            fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-                f.write_str(self.name())
-            }
-        }
-
-        impl From<$name> for String {
-            fn from(v: $name) -> String {
-                v.name().to_string()
-            }
-        }
-
-        impl TryFrom<String> for $name {
-            type Error = UnknownName;
-            fn try_from(s: String) -> Result<Self, UnknownName> {
-                s.parse()
-            }
-        }
-
-        impl FromStr for $name {
-            type Err = UnknownName;
-            fn from_str(s: &str) -> Result<Self, UnknownName> {
-                let wanted = s.trim().to_ascii_lowercase().replace([' ', '-'], "_");
-                $name::ALL
-                    .iter()
-                    .copied()
-                    .find(|v| v.name().replace(' ', "_") == wanted)
-                    .ok_or_else(|| UnknownName {
-                        kind: stringify!($name),
-                        given: s.to_string(),
-                        known: $name::ALL.iter().map(|v| v.name()).collect::<Vec<_>>().join(", "),
-                    })
-            }
-        }
-    };
-}
-
-/// A name that matches no value of an enumeration.
-#[derive(Debug, Clone, thiserror::Error)]
-#[error("unknown {kind} '{given}': use one of {known}")]
-pub struct UnknownName {
-    kind: &'static str,
-    given: String,
-    known: String,
-}
-
-named_enum! {
-    /// Object category of an instance: HM3D's six goal categories, distractors and structure.
-    Category {
-        Chair => "chair",
-        Bed => "bed",
-        Plant => "plant",
-        Toilet => "toilet",
-        TvMonitor => "tv_monitor",
-        Sofa => "sofa",
-        Table => "table",
-        Cabinet => "cabinet",
-        Sink => "sink",
-        Bathtub => "bathtub",
-        Shelf => "shelf",
-        Lamp => "lamp",
-        Counter => "counter",
-        Refrigerator => "refrigerator",
-        Stove => "stove",
-        Desk => "desk",
-        Nightstand => "nightstand",
-        Wardrobe => "wardrobe",
-        TvStand => "tv_stand",
-        Rug => "rug",
-        Wall => "wall",
-        Floor => "floor",
-        Ceiling => "ceiling",
-        DoorFrame => "door_frame",
-    }
-}
-
-impl Category {
-    /// HM3D ObjectNav's goal categories.
-    pub const GOALS: [Category; 6] = [
-        Category::Chair,
-        Category::Bed,
-        Category::Plant,
-        Category::Toilet,
-        Category::TvMonitor,
-        Category::Sofa,
-    ];
-
-    /// True for the six HM3D goal categories.
-    pub fn is_goal(self) -> bool {
-        Self::GOALS.contains(&self)
-    }
-
-    /// True for walls, floors, ceilings and door frames.
-    pub fn is_structure(self) -> bool {
-        matches!(
-            self,
-            Category::Wall | Category::Floor | Category::Ceiling | Category::DoorFrame
-        )
-    }
-}
+use crate::task::Category;
+use crate::task::named_enum;
 
 named_enum! {
     /// Part label of a primitive. The part image stores `PartKind::id()`; 0 means "nothing".
@@ -459,30 +341,10 @@ mod tests {
     use super::*;
 
     #[test]
-    fn names_round_trip_and_unknown_names_explain_themselves() {
-        for c in Category::ALL {
-            assert_eq!(c.name().parse::<Category>().unwrap(), *c);
-        }
-        assert_eq!(
-            "TV monitor".parse::<Category>().unwrap(),
-            Category::TvMonitor
-        );
-        let err = "spaceship".parse::<Category>().unwrap_err().to_string();
-        assert!(
-            err.contains("spaceship") && err.contains("tv_monitor"),
-            "{err}"
-        );
+    fn part_ids_round_trip() {
         for p in PartKind::ALL {
             assert_eq!(PartKind::from_id(p.id()), Some(*p));
         }
         assert_eq!(PartKind::from_id(0), None);
-    }
-
-    #[test]
-    fn serde_uses_names() {
-        let json = serde_json::to_string(&Category::TvMonitor).unwrap();
-        assert_eq!(json, "\"tv_monitor\"");
-        let back: Category = serde_json::from_str(&json).unwrap();
-        assert_eq!(back, Category::TvMonitor);
     }
 }

@@ -2,13 +2,14 @@
 //! cached LLM answer, never a network call), and a fresh LLM answer for edited prompt templates,
 //! stored in the same cache `gamap run` reads, so a config saved by the panel finds it again.
 
+use crate::attributes::AttributeSource;
 use crate::attributes::cache::{AttributeCache, Lookup};
 use crate::attributes::prompts::Prompts;
 use crate::attributes::{
     AttributeError, AttributeSet, CacheMode, Provenance, llm_cache_key, resolve_llm_with,
 };
-use crate::config::{AttributeSource, Config};
-use crate::sim::scene::Category;
+use crate::config::Config;
+use crate::task::Category;
 
 fn cache_of(config: &Config) -> Option<AttributeCache> {
     config
@@ -36,7 +37,7 @@ pub fn source_set(
             if n_a + n_g == 0 {
                 return Err(AttributeError::Empty.to_string());
             }
-            let key = llm_cache_key(config, prompts, target.name());
+            let key = llm_cache_key(config.attribute_settings(), prompts, target.name());
             let Some(cache) = cache_of(config) else {
                 return Err("no attribute cache folder (set GAMAP_CACHE_DIR or [llm] cache_dir); ask the LLM instead".into());
             };
@@ -72,9 +73,14 @@ pub fn ask_llm(
         .validate("the panel's prompt templates")
         .map_err(|e| e.to_string())?;
     // A cache that cannot be written loses only the reuse, not the answer: its note is dropped.
-    resolve_llm_with(config, prompts, target.name(), CacheMode::Refresh)
-        .map(|resolved| resolved.set)
-        .map_err(|e| e.to_string())
+    resolve_llm_with(
+        config.attribute_settings(),
+        prompts,
+        target.name(),
+        CacheMode::Refresh,
+    )
+    .map(|resolved| resolved.set)
+    .map_err(|e| e.to_string())
 }
 
 /// How the panel names a set's origin.

@@ -1,6 +1,6 @@
 //! `gamap ui`: its arguments and how they become [`PanelOptions`].
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use crate::config::Config;
 use crate::ui::state::PanelOptions;
@@ -39,20 +39,6 @@ pub struct UiArgs {
     pub screenshot: Option<PathBuf>,
 }
 
-/// The `rerun` executable: the project's `.venv/bin/rerun`, else `rerun` on `PATH`.
-fn rerun_executable() -> Option<String> {
-    let local = Path::new(".venv/bin/rerun");
-    if local.is_file() {
-        return Some(local.display().to_string());
-    }
-    std::env::var_os("PATH").and_then(|paths| {
-        std::env::split_paths(&paths)
-            .map(|d| d.join("rerun"))
-            .find(|p| p.is_file())
-            .map(|p| p.display().to_string())
-    })
-}
-
 /// Where runs go: `--connect`, `--record-dir`, `--no-viewer`, or by default a spawned viewer
 /// (reused when one already listens on Rerun's port).
 pub fn record_target(args: &UiArgs) -> anyhow::Result<RecordTo> {
@@ -65,14 +51,10 @@ pub fn record_target(args: &UiArgs) -> anyhow::Result<RecordTo> {
     if let Some(dir) = &args.record_dir {
         return Ok(RecordTo::Folder(dir.clone()));
     }
-    let Some(exe) = rerun_executable() else {
+    let Some(options) = crate::viz::viewer::spawn_options() else {
         anyhow::bail!(
-            "no Rerun viewer found (.venv/bin/rerun or rerun on PATH): install it with `pip install rerun-sdk==0.36.3`, or pass --record-dir DIR / --connect URL / --no-viewer"
+            "no Rerun viewer found (.venv/bin/rerun or rerun on PATH): run scripts/venv.sh or `pip install rerun-sdk==0.36.3`, or pass --record-dir DIR / --connect URL / --no-viewer"
         );
-    };
-    let options = rerun::SpawnOptions {
-        executable_path: Some(exe),
-        ..Default::default()
     };
     rerun::spawn(&options).map_err(|e| anyhow::anyhow!("cannot start the Rerun viewer: {e}"))?;
     Ok(RecordTo::Connect(format!(

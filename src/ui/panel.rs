@@ -8,12 +8,12 @@ use std::sync::Arc;
 
 use egui::{Color32, RichText};
 
-use crate::config::{
-    AttributeSource, DetectorKind, LevelAggregation, Method, PerceptionBackend, ScorerKind,
-};
+use crate::attributes::AttributeSource;
+use crate::config::{DetectorKind, Method};
 use crate::eval::failure::FailureType;
 use crate::mapping::TemporalFusion;
-use crate::sim::scene::Category;
+use crate::perception::{LevelAggregation, PerceptionBackend, ScorerKind};
+use crate::task::Category;
 use crate::ui::attrs::provenance_label;
 use crate::ui::state::{OutcomeFilter, PanelOptions, PanelState, Side};
 
@@ -248,7 +248,7 @@ impl PanelState {
                 egui::ComboBox::from_label("policy")
                     .selected_text(method.name())
                     .show_ui(ui, |ui| {
-                        for m in Method::ALL {
+                        for &m in Method::ALL {
                             ui.selectable_value(method, m, m.name());
                         }
                     });

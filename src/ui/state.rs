@@ -5,13 +5,14 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
+use crate::attributes::AttributeListConfig;
 use crate::attributes::prompts::{FILES, Prompts};
 use crate::attributes::{AttributeSet, Provenance};
-use crate::config::{AttributeListConfig, Config};
+use crate::config::Config;
 use crate::eval::failure::FailureType;
 use crate::eval::results::{EPISODES_FILE, EpisodeRecord, read_records};
 use crate::sim::episode::{Episode, EpisodeSet, load_split};
-use crate::sim::scene::Category;
+use crate::task::Category;
 use crate::ui::attrs;
 use crate::ui::worker::{Job, RecordTo, StepStatus, Waker, Worker, WorkerEvent};
 
@@ -886,8 +887,8 @@ impl PanelState {
 
 /// Whether `source` gives a set of this provenance again by itself (curated lists from the
 /// curated source; an LLM answer, cached when it was made, from the LLM source).
-fn reproduced_by(source: crate::config::AttributeSource, provenance: &Provenance) -> bool {
-    use crate::config::AttributeSource;
+fn reproduced_by(source: crate::attributes::AttributeSource, provenance: &Provenance) -> bool {
+    use crate::attributes::AttributeSource;
     matches!(
         (source, provenance),
         (AttributeSource::Curated, Provenance::CuratedDefault)

@@ -365,7 +365,7 @@ fn run_one(
             (Some(Sink::File(path)), Some(shown))
         }
         RecordTo::Connect(url) => {
-            if let Err(e) = viewer_reachable(url) {
+            if let Err(e) = crate::viz::viewer::viewer_reachable(url) {
                 return (Err(e), None);
             }
             (Some(Sink::Connect(url.clone())), Some(url.clone()))
@@ -422,28 +422,5 @@ fn run_one(
         Ok(run) => (Ok(Box::new(run.record)), recording),
         Err(RunError::Cancelled) => (Err("cancelled".into()), recording),
         Err(e) => (Err(e.to_string()), recording),
-    }
-}
-
-/// Checks that something listens at a Rerun URL's host and port (`rerun+http://HOST:PORT/...`),
-/// so a run is not streamed into the void (the SDK would buffer it and wait for ever).
-pub fn viewer_reachable(url: &str) -> Result<(), String> {
-    use std::net::ToSocketAddrs;
-    let rest = url.split_once("://").map_or(url, |(_, rest)| rest);
-    let host_port = rest.split('/').next().unwrap_or_default();
-    let addrs: Vec<_> = host_port
-        .to_socket_addrs()
-        .map_err(|e| format!("cannot read the host and port of the Rerun URL {url} ({e}); use e.g. rerun+http://127.0.0.1:9876/proxy"))?
-        .collect();
-    let timeout = std::time::Duration::from_secs(2);
-    if addrs
-        .iter()
-        .any(|a| std::net::TcpStream::connect_timeout(a, timeout).is_ok())
-    {
-        Ok(())
-    } else {
-        Err(format!(
-            "no Rerun viewer answers at {url}: start one (`rerun`, from pip install rerun-sdk==0.36.3), or run gamap ui with --record-dir DIR"
-        ))
     }
 }

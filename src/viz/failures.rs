@@ -6,7 +6,29 @@
 use std::path::{Path, PathBuf};
 
 use crate::config::Config;
+use crate::eval::results::EpisodeRecord;
+use crate::eval::runner::run_episode;
+use crate::sim::episode::{Episode, EpisodeSet};
 use crate::viz::recorder::{RecorderOptions, RerunRecorder, Sink, VizError};
+
+/// Runs one episode recording it, and keeps `<dir>/<episode id>.rrd` only if it failed
+/// (`gamap eval --record-failures`). The error is one sentence (running or recording).
+pub fn run_keeping_failed_recording(
+    config: &Config,
+    set: &EpisodeSet,
+    episode: &Episode,
+    dir: &Path,
+) -> Result<EpisodeRecord, String> {
+    let mut recording =
+        FailureRecorder::start(dir, &episode.episode_id, config, RecorderOptions::default())
+            .map_err(|e| e.to_string())?;
+    let run =
+        run_episode(config, set, episode, Some(recording.recorder())).map_err(|e| e.to_string())?;
+    recording
+        .finish(!run.record.success)
+        .map_err(|e| e.to_string())?;
+    Ok(run.record)
+}
 
 /// The file name of an episode's recording: the id with anything but ASCII letters, digits,
 /// `-`, `_` and `.` replaced by `_`, plus `.rrd`. Where the id had to change (or would start

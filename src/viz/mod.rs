@@ -6,10 +6,13 @@
 pub mod blueprint;
 pub mod failures;
 pub mod paths;
+pub mod pictures;
 pub mod recorder;
+pub mod viewer;
 
 pub use blueprint::{LayoutSpec, default_blueprint};
-pub use failures::{FailureRecorder, recording_file_name};
+pub use failures::{FailureRecorder, recording_file_name, run_keeping_failed_recording};
+pub use pictures::ga_map_image;
 pub use recorder::{RecorderOptions, RecorderStats, RerunRecorder, Sink, VizError, score_color};
 
 #[cfg(test)]

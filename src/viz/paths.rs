@@ -1,4 +1,4 @@
-//! Every Rerun entity path the recorder writes, defined once (DESIGN.md, "Rerun").
+//! Every Rerun entity path the recorder writes, defined once (docs/recording.md shows the layout).
 //!
 //! Fixed paths are constants; paths with a variable part (an attribute, a pyramid level, a
 //! scoring method) are built by the functions below, which sanitise the variable part so that

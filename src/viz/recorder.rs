@@ -28,13 +28,14 @@ use crate::perception::{ScoreOutput, compare_scorer_name, scorer_name};
 use crate::sim::env::Privileged;
 use crate::viz::blueprint::{LayoutSpec, default_blueprint};
 use crate::viz::paths;
+use crate::viz::viewer::spawn_options;
 
 /// Where a recording goes.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub enum Sink {
     /// Save to an `.rrd` file (parent folders are created).
     File(PathBuf),
-    /// Spawn the `rerun` viewer found on `PATH` and stream to it.
+    /// Spawn the Rerun viewer (`.venv/bin/rerun`, else `rerun` on `PATH`) and stream to it.
     Spawn,
     /// Stream to a running viewer or server at this URL, e.g. `rerun+http://127.0.0.1:9876/proxy`.
     Connect(String),
@@ -84,7 +85,7 @@ impl Default for RecorderOptions {
 pub enum VizError {
     /// `--spawn` without a viewer on `PATH`.
     #[error(
-        "the Rerun viewer `rerun` is not on PATH: install it with `pip install rerun-sdk==0.36.3` (the crate's version), or record to a file with --record FILE.rrd"
+        "no Rerun viewer found (.venv/bin/rerun or rerun on PATH): run scripts/venv.sh, or `pip install rerun-sdk==0.36.3` (the crate's version), or record to a file with --record FILE.rrd"
     )]
     ViewerNotFound,
     /// The output file or folder could not be created.
@@ -171,10 +172,8 @@ impl RerunRecorder {
                 rec
             }
             Sink::Spawn => {
-                if find_on_path("rerun").is_none() {
-                    return Err(VizError::ViewerNotFound);
-                }
-                builder.spawn().map_err(rerun_err)?
+                let options = spawn_options().ok_or(VizError::ViewerNotFound)?;
+                builder.spawn_opts(&options).map_err(rerun_err)?
             }
             Sink::Connect(url) => builder.connect_grpc_opts(url.clone()).map_err(rerun_err)?,
         };
@@ -459,13 +458,8 @@ impl RerunRecorder {
             let mut colors = Vec::with_capacity(level.len());
             for (p, scores) in level.iter().enumerate() {
                 let (row, col) = (p / n, p % n);
-                let (r0, r1, c0, c1) = crate::perception::oracle::patch_bounds(
-                    width as usize,
-                    height as usize,
-                    n,
-                    row,
-                    col,
-                );
+                let (r0, r1, c0, c1) =
+                    crate::geometry::patch_bounds(width as usize, height as usize, n, row, col);
                 mins.push([c0 as f32, r0 as f32]);
                 sizes.push([(c1 - c0) as f32, (r1 - r0) as f32]);
                 let label: Vec<String> = scores.iter().map(|v| format!("{v:.2}")).collect();
@@ -893,11 +887,4 @@ fn encode_png(data: &[u8], w: u32, h: u32, color: image::ExtendedColorType) -> O
         .write_image(data, w, h, color)
         .ok()?;
     Some(out)
-}
-
-fn find_on_path(name: &str) -> Option<PathBuf> {
-    let path = std::env::var_os("PATH")?;
-    std::env::split_paths(&path)
-        .map(|dir| dir.join(name))
-        .find(|p| p.is_file())
 }

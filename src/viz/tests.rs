@@ -531,7 +531,8 @@ fn a_disabled_recorder_does_no_work() {
 /// scores at every step, and the blueprint puts each attribute's two views side by side.
 #[test]
 fn both_scorers_are_recorded_side_by_side() {
-    use crate::config::{DetectorKind, PerceptionBackend, ScorerKind};
+    use crate::config::DetectorKind;
+    use crate::perception::{PerceptionBackend, ScorerKind};
     let set = load_split("val-mini").expect("val-mini is committed");
     let episode = set.episode("1004-0").expect("the demo episode exists");
     let mut config = Config::privileged_oracle();

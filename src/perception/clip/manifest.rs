@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::config::DetectionQuery;
+use crate::perception::DetectionQuery;
 use crate::perception::clip::ModelError;
 
 /// The manifest file's name inside a model directory.

@@ -8,7 +8,7 @@ use std::sync::{Arc, Mutex, OnceLock};
 use ort::session::{Session, SessionInputValue};
 use ort::value::{Outlet, TensorElementType, TensorRef};
 
-use crate::config::Precision;
+use crate::perception::Precision;
 use crate::perception::clip::manifest::{Manifest, dir_name, required};
 use crate::perception::clip::{ClipTokenizer, ModelError};
 use crate::perception::preprocess::ClipPreprocessor;

@@ -9,7 +9,8 @@ use nalgebra::{Isometry3, Point2, Vector3};
 use super::furniture::{Mats, palette};
 use super::{Doorway, Room, RoomKind};
 use crate::rng::SimRng;
-use crate::sim::scene::{Category, PartKind, Scene, Shape, Texture};
+use crate::sim::scene::{PartKind, Scene, Shape, Texture};
+use crate::task::Category;
 
 /// Wall thickness in metres; wall centre lines lie on the cell boundaries.
 pub(crate) const WALL_THICKNESS: f64 = 0.1;

@@ -8,7 +8,8 @@
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 
 use crate::rng::{SimRng, derive_seed};
-use crate::sim::scene::{Category, Material, PartKind, Shape, Texture};
+use crate::sim::scene::{Material, PartKind, Shape, Texture};
+use crate::task::Category;
 
 /// Hands out materials with distinct noise seeds.
 #[derive(Clone, Debug)]

@@ -26,7 +26,8 @@ use nalgebra::Point2;
 use serde::{Deserialize, Serialize};
 
 use crate::rng::SimRng;
-use crate::sim::scene::{Category, Scene};
+use crate::sim::scene::Scene;
+use crate::task::Category;
 
 pub use topdown::{TopDownMap, category_color, room_color};
 

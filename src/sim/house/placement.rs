@@ -15,7 +15,8 @@ use super::floorplan::{Rect, WALL_THICKNESS};
 use super::furniture::{self as f, Mats, Model, palette, shape_aabb};
 use super::{Doorway, Room, RoomKind};
 use crate::rng::SimRng;
-use crate::sim::scene::{Category, Scene, Texture};
+use crate::sim::scene::{Scene, Texture};
+use crate::task::Category;
 
 /// Grid cell size for the free-space check, metres.
 const CELL: f64 = 0.1;

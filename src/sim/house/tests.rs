@@ -6,7 +6,8 @@ use nalgebra::Point2;
 use proptest::prelude::*;
 
 use super::*;
-use crate::sim::scene::{Category, InstanceId, PartKind};
+use crate::sim::scene::{InstanceId, PartKind};
+use crate::task::Category;
 
 /// World footprint (xy min, xy max) and z range of an instance, from its primitives' boxes.
 #[derive(Clone, Copy, Debug)]

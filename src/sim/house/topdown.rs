@@ -4,7 +4,7 @@ use image::{Rgb, RgbImage};
 use nalgebra::Point2;
 
 use super::{House, RoomKind};
-use crate::sim::scene::Category;
+use crate::task::Category;
 
 /// The mapping between world XY and plan-image pixels. Integer pixel coordinates are pixel
 /// centres (as everywhere in this crate); row 0 is the northern edge (max world Y).

@@ -243,7 +243,8 @@ fn cone_interval(rb: f64, rt: f64, h: f64, o: Vector3<f64>, d: Vector3<f64>) -> 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sim::scene::{Category, Material, Texture};
+    use crate::sim::scene::{Material, Texture};
+    use crate::task::Category;
     use nalgebra::{Isometry3, Point2, Translation3, UnitQuaternion};
 
     fn scene_with(shape: Shape, pose: Isometry3<f64>) -> Scene {

@@ -7,7 +7,8 @@ use proptest::prelude::*;
 
 use super::*;
 use crate::rng::SimRng;
-use crate::sim::scene::{Category, InstanceId, Material, PartKind, Scene, Shape, Texture};
+use crate::sim::scene::{InstanceId, Material, PartKind, Scene, Shape, Texture};
+use crate::task::Category;
 
 fn mat() -> Material {
     Material::new(Texture::Plain, [0.5; 3], 7)

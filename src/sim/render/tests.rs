@@ -6,7 +6,8 @@ use proptest::prelude::*;
 use super::*;
 use crate::geometry::{Pose2, camera_from_agent};
 use crate::rng::SimRng;
-use crate::sim::scene::{Category, InstanceId, Material, PartKind, Primitive, Shape, Texture};
+use crate::sim::scene::{InstanceId, Material, PartKind, Primitive, Shape, Texture};
+use crate::task::Category;
 
 fn mat(texture: Texture, seed: u32) -> Material {
     Material::new(texture, [0.7, 0.6, 0.5], seed)

@@ -1,11 +1,11 @@
 //! The LLM attribute client against an in-process OpenAI-compatible mock on 127.0.0.1.
 
-mod support;
-
 use std::path::PathBuf;
 use std::process::Command;
 use std::time::{Duration, Instant};
 
+use crate::support::http::{Reply, Request, Server};
+use gamap::attributes::AttributeSource;
 use gamap::attributes::cache::AttributeCache;
 use gamap::attributes::llm::{LlmClient, LlmError};
 use gamap::attributes::parse::ParseError;
@@ -13,8 +13,7 @@ use gamap::attributes::prompts::Prompts;
 use gamap::attributes::{
     AttributeError, CacheMode, Provenance, llm_cache_key, resolve, resolve_llm_with,
 };
-use gamap::config::{AttributeSource, Config};
-use support::http::{Reply, Request, Server};
+use gamap::config::Config;
 
 const SYSTEM: &str = "I am a highly intelligent question-answering bot, and I answer questions from a human perspective.";
 
@@ -77,7 +76,12 @@ fn llm_error(err: AttributeError) -> LlmError {
 fn a_numbered_answer_gives_exact_lists_and_llm_provenance() {
     let server = Server::start(paper_answers);
     let cache = temp_dir("good");
-    let r = resolve(&config(&server, &cache), "chair", CacheMode::Use).unwrap();
+    let r = resolve(
+        config(&server, &cache).attribute_settings(),
+        "chair",
+        CacheMode::Use,
+    )
+    .unwrap();
     assert_eq!(r.set.target, "chair");
     assert_eq!(r.set.affordances, ["sitting"]);
     assert_eq!(r.set.geometric, ["backrest", "seat", "legs"]);
@@ -130,9 +134,9 @@ fn the_second_call_is_served_from_the_cache_and_a_changed_prompt_misses_it() {
     let server = Server::start(paper_answers);
     let cache = temp_dir("cache");
     let mut c = config(&server, &cache);
-    let first = resolve(&c, "chair", CacheMode::Use).unwrap();
+    let first = resolve(c.attribute_settings(), "chair", CacheMode::Use).unwrap();
     assert_eq!(server.requests().len(), 2);
-    let second = resolve(&c, "chair", CacheMode::Use).unwrap();
+    let second = resolve(c.attribute_settings(), "chair", CacheMode::Use).unwrap();
     assert_eq!(server.requests().len(), 2, "a cache hit asks nothing");
     assert_eq!(
         second.set.provenance,
@@ -144,7 +148,7 @@ fn the_second_call_is_served_from_the_cache_and_a_changed_prompt_misses_it() {
     assert_eq!(second.cache_file, first.cache_file);
 
     // --no-cache asks again.
-    resolve(&c, "chair", CacheMode::Bypass).unwrap();
+    resolve(c.attribute_settings(), "chair", CacheMode::Bypass).unwrap();
     assert_eq!(server.requests().len(), 4);
 
     // An edited geometric template is a different question: a miss, then its own entry.
@@ -155,7 +159,7 @@ fn the_second_call_is_served_from_the_cache_and_a_changed_prompt_misses_it() {
     )
     .unwrap();
     c.llm.prompts_dir = Some(prompts.clone());
-    let edited = resolve(&c, "chair", CacheMode::Use).unwrap();
+    let edited = resolve(c.attribute_settings(), "chair", CacheMode::Use).unwrap();
     assert_eq!(server.requests().len(), 6);
     assert!(matches!(edited.set.provenance, Provenance::Llm { .. }));
     assert!(
@@ -169,7 +173,7 @@ fn the_second_call_is_served_from_the_cache_and_a_changed_prompt_misses_it() {
 
     // A template without {n} is refused before anything is sent.
     std::fs::write(prompts.join("geometric.txt"), "Parts of a {target}?").unwrap();
-    let err = resolve(&c, "chair", CacheMode::Use)
+    let err = resolve(c.attribute_settings(), "chair", CacheMode::Use)
         .unwrap_err()
         .to_string();
     assert!(
@@ -184,12 +188,12 @@ fn a_corrupt_cache_file_is_ignored_with_a_warning_and_rewritten() {
     let server = Server::start(paper_answers);
     let cache = temp_dir("corrupt");
     let c = config(&server, &cache);
-    let file = resolve(&c, "chair", CacheMode::Use)
+    let file = resolve(c.attribute_settings(), "chair", CacheMode::Use)
         .unwrap()
         .cache_file
         .unwrap();
     std::fs::write(&file, "{\"key\": 3").unwrap();
-    let again = resolve(&c, "chair", CacheMode::Use).unwrap();
+    let again = resolve(c.attribute_settings(), "chair", CacheMode::Use).unwrap();
     assert!(matches!(again.set.provenance, Provenance::Llm { .. }));
     assert!(
         again
@@ -199,7 +203,7 @@ fn a_corrupt_cache_file_is_ignored_with_a_warning_and_rewritten() {
         "{:?}",
         again.notes
     );
-    let third = resolve(&c, "chair", CacheMode::Use).unwrap();
+    let third = resolve(c.attribute_settings(), "chair", CacheMode::Use).unwrap();
     assert!(matches!(third.set.provenance, Provenance::Cache { .. }));
     assert_eq!(server.requests().len(), 4);
 }
@@ -219,8 +223,14 @@ fn malformed_replies_are_one_sentence() {
     ] {
         let server = Server::scripted(vec![Reply::new(200, body)]);
         let cache = temp_dir("malformed");
-        let err =
-            llm_error(resolve(&config(&server, &cache), "chair", CacheMode::Use).unwrap_err());
+        let err = llm_error(
+            resolve(
+                config(&server, &cache).attribute_settings(),
+                "chair",
+                CacheMode::Use,
+            )
+            .unwrap_err(),
+        );
         let msg = err.to_string();
         assert!(matches!(err, LlmError::Malformed { .. }), "{msg}");
         assert!(msg.contains(expect), "{msg}");
@@ -240,7 +250,7 @@ fn an_answer_without_a_list_quotes_it() {
     let cache = temp_dir("toofew");
     let mut c = config(&server, &cache);
     c.attributes.affordances = 0;
-    let err = llm_error(resolve(&c, "chair", CacheMode::Use).unwrap_err());
+    let err = llm_error(resolve(c.attribute_settings(), "chair", CacheMode::Use).unwrap_err());
     let msg = err.to_string();
     assert!(
         matches!(
@@ -364,7 +374,7 @@ fn an_unreachable_server_names_the_url_and_the_setting() {
     c.llm.base_url = format!("http://127.0.0.1:{port}/v1");
     c.llm.retries = 0;
     c.llm.cache_dir = Some(temp_dir("unreachable"));
-    let msg = resolve(&c, "chair", CacheMode::Use)
+    let msg = resolve(c.attribute_settings(), "chair", CacheMode::Use)
         .unwrap_err()
         .to_string();
     assert!(
@@ -390,7 +400,7 @@ fn refusals_are_reported_as_refusals() {
         let server = Server::scripted(vec![reply]);
         let err = llm_error(
             resolve(
-                &config(&server, &temp_dir("refusal")),
+                config(&server, &temp_dir("refusal")).attribute_settings(),
                 "chair",
                 CacheMode::Use,
             )
@@ -423,7 +433,7 @@ fn http_401_is_not_retried_and_points_at_the_key_variable() {
     )]);
     let mut c = config(&server, &temp_dir("401"));
     c.llm.retries = 3;
-    let msg = resolve(&c, "chair", CacheMode::Use)
+    let msg = resolve(c.attribute_settings(), "chair", CacheMode::Use)
         .unwrap_err()
         .to_string();
     assert_eq!(server.requests().len(), 1);
@@ -741,17 +751,23 @@ fn refresh_asks_again_and_replaces_the_cached_answer() {
     });
     let cache = temp_dir("refresh");
     let c = config(&server, &cache);
-    let first = resolve(&c, "chair", CacheMode::Use).unwrap();
+    let first = resolve(c.attribute_settings(), "chair", CacheMode::Use).unwrap();
     assert_eq!(first.set.geometric, ["backrest", "seat", "legs"]);
     // The key the panel looks answers up by names the file resolve wrote.
     let prompts = Prompts::from_dir(None).unwrap();
-    let key = llm_cache_key(&c, &prompts, "chair");
+    let key = llm_cache_key(c.attribute_settings(), &prompts, "chair");
     assert_eq!(
         first.cache_file,
         Some(AttributeCache::new(cache.clone()).path(&key))
     );
 
-    let refreshed = resolve_llm_with(&c, &prompts, "chair", CacheMode::Refresh).unwrap();
+    let refreshed = resolve_llm_with(
+        c.attribute_settings(),
+        &prompts,
+        "chair",
+        CacheMode::Refresh,
+    )
+    .unwrap();
     assert_eq!(
         server.requests().len(),
         4,
@@ -760,7 +776,7 @@ fn refresh_asks_again_and_replaces_the_cached_answer() {
     assert!(matches!(refreshed.set.provenance, Provenance::Llm { .. }));
     assert_eq!(refreshed.set.geometric, ["backrest", "seat", "feet"]);
     // The cache now holds the new answer, in the same file.
-    let again = resolve(&c, "chair", CacheMode::Use).unwrap();
+    let again = resolve(c.attribute_settings(), "chair", CacheMode::Use).unwrap();
     assert_eq!(server.requests().len(), 4);
     assert_eq!(again.set.geometric, ["backrest", "seat", "feet"]);
     assert_eq!(again.cache_file, first.cache_file);

@@ -73,7 +73,7 @@ fn gamap_finds_the_target_and_replays_identically() {
 fn every_method_runs_and_random_never_plans() {
     let set = load_split("val-mini").unwrap();
     let episode = set.episode("1000-1").unwrap();
-    for method in Method::ALL {
+    for &method in Method::ALL {
         let mut config = Config::privileged_oracle();
         config.policy.method = method;
         config.sim.max_steps = 60;

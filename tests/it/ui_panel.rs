@@ -1,18 +1,17 @@
 //! The panel driven headlessly with egui_kittest, through AccessKit labels as a user would:
 //! edit an attribute, change L, run an episode and see its outcome row; an unreachable LLM;
 //! Pause/Step; A/B against an eval folder; a saved config through `gamap run --config`.
-#![cfg(feature = "ui")]
-
-mod support;
 
 use std::path::PathBuf;
 use std::sync::Arc;
 
 use egui_kittest::Harness;
 use egui_kittest::kittest::{NodeT, Queryable};
-use gamap::config::{AttributeListConfig, Config, DetectorKind, PerceptionBackend};
+use gamap::attributes::AttributeListConfig;
+use gamap::config::{Config, DetectorKind};
 use gamap::eval::results::ResultsFile;
 use gamap::eval::runner::run_episode;
+use gamap::perception::PerceptionBackend;
 use gamap::sim::episode::load_split;
 use gamap::ui::state::Side;
 use gamap::ui::{PanelOptions, PanelState, RecordTo};
@@ -257,7 +256,7 @@ fn ab_compares_an_eval_baseline_with_the_edited_config() {
 }
 
 /// GPT-4-style answers to the paper's two questions, picked by the question asked.
-fn answers(request: &support::http::Request, _: usize) -> support::http::Reply {
+fn answers(request: &crate::support::http::Request, _: usize) -> crate::support::http::Reply {
     let body: serde_json::Value = serde_json::from_slice(&request.body).expect("JSON request");
     let question = body["messages"][1]["content"].as_str().unwrap_or_default();
     let content = if question.contains("affordance") {
@@ -265,7 +264,7 @@ fn answers(request: &support::http::Request, _: usize) -> support::http::Reply {
     } else {
         "1. **Backrest** - upright support.\n2. **Seat** - flat surface.\n3. **Legs** - four supports."
     };
-    support::http::Reply::json(&serde_json::json!({
+    crate::support::http::Reply::json(&serde_json::json!({
         "id": "chatcmpl-1",
         "object": "chat.completion",
         "model": "test-model-0613",
@@ -276,10 +275,10 @@ fn answers(request: &support::http::Request, _: usize) -> support::http::Reply {
 #[test]
 fn ask_the_llm_with_edited_prompts_and_the_saved_config_finds_the_answer() {
     use gamap::attributes::{CacheMode, Provenance, resolve};
-    let server = support::http::Server::start(answers);
+    let server = crate::support::http::Server::start(answers);
     let dir = tempdir("llm-ok");
     let mut config = oracle_config();
-    config.attributes.source = gamap::config::AttributeSource::Llm;
+    config.attributes.source = gamap::attributes::AttributeSource::Llm;
     config.llm.base_url = format!("{}/v1", server.url());
     config.llm.model = "test-model".into();
     config.llm.api_key_env = "GAMAP_UI_TEST_NO_KEY".into();
@@ -328,7 +327,7 @@ fn ask_the_llm_with_edited_prompts_and_the_saved_config_finds_the_answer() {
         saved.attributes.sets.is_empty(),
         "an LLM answer is not pinned by hand"
     );
-    let resolved = resolve(&saved, "chair", CacheMode::Use).unwrap();
+    let resolved = resolve(saved.attribute_settings(), "chair", CacheMode::Use).unwrap();
     assert_eq!(resolved.set.channels(), set.channels());
     assert_eq!(
         resolved.set.provenance,
@@ -355,7 +354,7 @@ fn a_pending_llm_request_shows_a_spinner_and_keeps_the_window_responsive() {
     // The server holds its answer until the test lets it go: no race with the request.
     let (release, gate) = std::sync::mpsc::channel::<()>();
     let gate = std::sync::Mutex::new(gate);
-    let server = support::http::Server::start(move |r, i| {
+    let server = crate::support::http::Server::start(move |r, i| {
         gate.lock().unwrap().recv().ok();
         answers(r, i)
     });

@@ -5,7 +5,7 @@
 use std::path::Path;
 use std::sync::Arc;
 
-use gamap::config::LevelAggregation;
+use gamap::perception::LevelAggregation;
 use gamap::perception::PatchScorer;
 use gamap::perception::clip::{ClipModel, resolve_model_dir};
 use gamap::sim::dataset::{DatasetSpec, cut_patches, make_view};
@@ -21,7 +21,7 @@ fn most_chair_backrest_patches_score_backrest_above_screen_and_leaves() {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("models/sim-clip");
     let dir = resolve_model_dir(dir.to_str().unwrap()).expect("the shipped model directory");
     let model = Arc::new(
-        ClipModel::load(&dir, 2, gamap::config::Precision::Fp32)
+        ClipModel::load(&dir, 2, gamap::perception::Precision::Fp32)
             .expect("the shipped model loads (ONNX Runtime from .venv)"),
     );
     let levels = 3;
@@ -89,9 +89,10 @@ fn most_chair_backrest_patches_score_backrest_above_screen_and_leaves() {
 fn the_default_config_detects_with_the_models_calibrated_thresholds() {
     use gamap::agent::{Detector, ZeroShotDetector};
     use gamap::attributes::AttributeSet;
-    use gamap::config::{Config, DetectionQuery, DetectorKind, Method, PerceptionBackend};
+    use gamap::config::{Config, DetectorKind, Method};
     use gamap::perception::clip::manifest::Manifest;
-    use gamap::sim::scene::Category;
+    use gamap::perception::{DetectionQuery, PerceptionBackend};
+    use gamap::task::Category;
 
     let config = Config::default();
     assert_eq!(config.perception.backend, PerceptionBackend::Clip);
@@ -154,7 +155,7 @@ fn the_default_config_detects_with_the_models_calibrated_thresholds() {
 /// (`config::DEFAULT_NEGATIVES`) and a fixed threshold (these tests are about the negatives, not
 /// the calibration).
 fn detector_for(
-    target: gamap::sim::scene::Category,
+    target: gamap::task::Category,
     edit: impl FnOnce(&mut gamap::config::Config),
 ) -> gamap::agent::ZeroShotDetector {
     let mut config = gamap::config::Config::default();
@@ -170,7 +171,7 @@ fn detector_for(
 
 #[test]
 fn the_detector_drops_negatives_that_name_the_target_or_that_the_model_cannot_read() {
-    use gamap::sim::scene::Category;
+    use gamap::task::Category;
     let has = |d: &gamap::agent::ZeroShotDetector, p: &str| d.negatives().iter().any(|n| n == p);
     let chair = detector_for(Category::Chair, |_| {});
     assert!(!has(&chair, "a chair"), "{:?}", chair.negatives());
@@ -197,13 +198,14 @@ fn the_detector_drops_negatives_that_name_the_target_or_that_the_model_cannot_re
 #[test]
 fn a_pixel_is_detected_only_where_its_finest_patch_scores_the_query_above_every_negative() {
     use gamap::attributes::{AttributeSet, Provenance};
-    use gamap::config::{Config, DetectionQuery};
+    use gamap::config::Config;
+    use gamap::geometry::patch_bounds;
     use gamap::observation::Action;
+    use gamap::perception::DetectionQuery;
     use gamap::perception::Scorer;
-    use gamap::perception::pyramid::patch_bounds;
     use gamap::sim::env::Simulator;
     use gamap::sim::episode::load_split;
-    use gamap::sim::scene::Category;
+    use gamap::task::Category;
 
     let phrases = ["backrest", "a wall", "a tv"];
     let edit = |c: &mut Config, negatives: &[&str]| {
@@ -228,7 +230,7 @@ fn a_pixel_is_detected_only_where_its_finest_patch_scores_the_query_above_every_
 
     // The reference: the same phrases through a plain patch scorer.
     let dir = resolve_model_dir("sim-clip").unwrap();
-    let model = Arc::new(ClipModel::load(&dir, 2, gamap::config::Precision::Fp32).unwrap());
+    let model = Arc::new(ClipModel::load(&dir, 2, gamap::perception::Precision::Fp32).unwrap());
     let mut reference = PatchScorer::new(model, 3, LevelAggregation::Average);
     reference
         .set_attributes(&AttributeSet {
@@ -245,7 +247,7 @@ fn a_pixel_is_detected_only_where_its_finest_patch_scores_the_query_above_every_
     for _ in 0..6 {
         let with = contrastive.score_frame(&o, None).unwrap();
         let without = plain.score_frame(&o, None).unwrap();
-        let out = reference.score(&o, None).unwrap();
+        let out = reference.score(&o).unwrap();
         let finest = out.pyramid.as_ref().unwrap().last().unwrap();
         let (w, h) = (o.intrinsics.width as usize, o.intrinsics.height as usize);
         for (p, s) in finest.iter().enumerate() {
@@ -282,7 +284,7 @@ fn candidate_pixels_pass_the_lower_threshold_and_strong_ones_the_confirmation_th
     use gamap::observation::Action;
     use gamap::sim::env::Simulator;
     use gamap::sim::episode::load_split;
-    use gamap::sim::scene::Category;
+    use gamap::task::Category;
 
     // Thresholds between the frames' best scores (0.42 and 0.45 in the first turns; the
     // negatives rule out most patches), so both kinds of detection occur.

@@ -3,9 +3,9 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+use gamap::geometry::patch_bounds;
 use gamap::sim::dataset::{
-    DatasetError, DatasetSpec, PatchRecord, crop_region, make_view, patch_bounds, validate,
-    write_dataset,
+    DatasetError, DatasetSpec, PatchRecord, crop_region, make_view, validate, write_dataset,
 };
 use gamap::sim::house::generate_house;
 use gamap::sim::nav::NavGrid;

@@ -266,7 +266,7 @@ fn simulator_rejects_bad_requests_with_sentences() {
     assert!(err.contains("not a navigable floor position"), "{err}");
     episode.object_category = "unicorn".into();
     let err = sim.reset(&set, &episode).unwrap_err().to_string();
-    assert!(err.contains("unknown Category 'unicorn'"), "{err}");
+    assert!(err.contains("unknown category 'unicorn'"), "{err}");
     assert!(Simulator::for_scene("hm3d/val/x.glb", SimConfig::default()).is_err());
     let _ = Arc::new(EpisodeSet::default());
 }

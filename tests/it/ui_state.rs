@@ -4,11 +4,13 @@
 use std::collections::BTreeMap;
 use std::sync::Arc;
 
+use gamap::attributes::AttributeListConfig;
 use gamap::attributes::{AttributeSet, Provenance};
-use gamap::config::{AttributeListConfig, Config, DetectorKind, PerceptionBackend};
+use gamap::config::{Config, DetectorKind};
 use gamap::eval::failure::FailureType;
 use gamap::eval::results::{EpisodeRecord, ResultsFile};
 use gamap::eval::runner::attributes_for;
+use gamap::perception::PerceptionBackend;
 use gamap::sim::episode::load_split;
 use gamap::ui::state::AbCell;
 use gamap::ui::{AbRow, EpisodeFilter, OutcomeFilter, PanelOptions, PanelState, RecordTo};
@@ -315,12 +317,12 @@ fn a_viewer_url_nobody_listens_on_is_refused_before_the_run() {
         .unwrap()
         .port();
     let url = format!("rerun+http://127.0.0.1:{port}/proxy");
-    let err = gamap::ui::worker::viewer_reachable(&url).unwrap_err();
+    let err = gamap::viz::viewer::viewer_reachable(&url).unwrap_err();
     assert!(err.contains(&url) && err.contains("--record-dir"), "{err}");
     let listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
     let port = listener.local_addr().unwrap().port();
-    gamap::ui::worker::viewer_reachable(&format!("rerun+http://127.0.0.1:{port}/proxy")).unwrap();
-    assert!(gamap::ui::worker::viewer_reachable("rerun+http://no port here/proxy").is_err());
+    gamap::viz::viewer::viewer_reachable(&format!("rerun+http://127.0.0.1:{port}/proxy")).unwrap();
+    assert!(gamap::viz::viewer::viewer_reachable("rerun+http://no port here/proxy").is_err());
 }
 
 #[test]
@@ -339,10 +341,10 @@ fn an_llm_answer_the_curated_source_cannot_give_again_is_pinned() {
     assert_eq!(config.attributes.sets.len(), 1);
     assert_eq!(config.attributes.sets[0].geometric, answer.geometric);
     // LLM source: the cache gives it again, nothing is pinned.
-    p.config.attributes.source = gamap::config::AttributeSource::Llm;
+    p.config.attributes.source = gamap::attributes::AttributeSource::Llm;
     assert!(p.effective_config().attributes.sets.is_empty());
     // Switching back to curated and refreshing takes the curated lists again.
-    p.config.attributes.source = gamap::config::AttributeSource::Curated;
+    p.config.attributes.source = gamap::attributes::AttributeSource::Curated;
     p.refresh_sets();
     assert_eq!(
         p.current_set(),

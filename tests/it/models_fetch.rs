@@ -1,16 +1,14 @@
 //! `gamap models fetch` against an in-process file server on 127.0.0.1: verification, resume,
 //! servers that ignore Range or die mid-file, corrupt files, and the CLI's env overrides.
 
-mod support;
-
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::Arc;
 
+use crate::support::http::{Reply, Request, Server};
 use gamap::models::fetch::{FetchOptions, fetch};
 use gamap::models::{ModelsError, Registry, resolve_model_dir_in};
 use sha2::{Digest, Sha256};
-use support::http::{Reply, Request, Server};
 
 const LEN: usize = 300_000;
 

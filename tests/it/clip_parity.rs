@@ -7,12 +7,12 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use gamap::attributes::{AttributeSet, Provenance};
-use gamap::config::{LevelAggregation, Precision};
 use gamap::geometry::{Intrinsics, Pose2};
 use gamap::observation::Observation;
 use gamap::perception::clip::{ClipModel, ClipTokenizer};
 use gamap::perception::preprocess::RgbRegion;
 use gamap::perception::{CategoricalScorer, GradientScorer, PatchScorer, Scorer};
+use gamap::perception::{LevelAggregation, Precision};
 use serde_json::Value;
 use sha2::{Digest, Sha256};
 
@@ -231,7 +231,7 @@ fn patch_scorer_reproduces_the_reference_pyramid_and_its_per_pixel_averages() {
         let (rgb, w, h) = load_rgb(&parity(&format!("images/{name}.png")));
         let mut scorer = PatchScorer::new(model(), 3, LevelAggregation::Average);
         scorer.set_attributes(&attribute_set(&phrases)).unwrap();
-        let out = scorer.score(&observation(rgb, w, h), None).unwrap();
+        let out = scorer.score(&observation(rgb, w, h)).unwrap();
         let levels = out.pyramid.as_ref().unwrap();
         assert_eq!(
             levels.iter().map(Vec::len).collect::<Vec<_>>(),
@@ -284,7 +284,7 @@ fn patch_scorer_reproduces_the_reference_pyramid_and_its_per_pixel_averages() {
         let mut max = PatchScorer::new(model(), 3, LevelAggregation::Max);
         max.set_attributes(&attribute_set(&phrases)).unwrap();
         let (rgb, _, _) = load_rgb(&parity(&format!("images/{name}.png")));
-        let out = max.score(&observation(rgb, w, h), None).unwrap();
+        let out = max.score(&observation(rgb, w, h)).unwrap();
         let expect = [0usize, 4, 15]
             .iter()
             .map(|&p| at(p, 2))
@@ -334,7 +334,7 @@ fn gradient_scorer_spreads_each_cosine_over_its_normalised_relevance() {
     let mut scorer = GradientScorer::new(model()).unwrap();
     scorer.set_attributes(&attribute_set(&phrases)).unwrap();
     assert_eq!(scorer.name(), "gradient");
-    let out = scorer.score(&observation(rgb, w, h), None).unwrap();
+    let out = scorer.score(&observation(rgb, w, h)).unwrap();
     assert!(out.pyramid.is_none());
     let cos = floats(&r["gradcam"]["cosine"]);
     let rel = floats(&r["gradcam"]["relevance"]);
@@ -374,7 +374,7 @@ fn categorical_scorer_averages_its_prompt_templates() {
     assert_eq!(scorer.name(), "categorical");
     scorer
         .set_attributes(&gamap::agent::category_attribute(
-            gamap::sim::scene::Category::TvMonitor,
+            gamap::task::Category::TvMonitor,
         ))
         .unwrap();
     let prompts: Vec<String> = gamap::perception::patch::PROMPT_TEMPLATES
@@ -397,7 +397,7 @@ fn categorical_scorer_averages_its_prompt_templates() {
     assert!(max_abs_diff(&scorer.text_embeddings()[0], &expect) < 1e-6);
     // One level: every pixel has the whole frame's score.
     let (rgb, w, h) = load_rgb(&parity("images/synthetic_500x375.png"));
-    let out = scorer.score(&observation(rgb, w, h), None).unwrap();
+    let out = scorer.score(&observation(rgb, w, h)).unwrap();
     let frame = out.pyramid.as_ref().unwrap()[0][0][0];
     assert!(out.image.channel(0).iter().all(|s| *s == frame));
 }
@@ -507,7 +507,7 @@ fn model_errors_name_the_file_and_say_what_to_do() {
 fn zero_size_and_malformed_frames_are_refused() {
     let mut scorer = PatchScorer::new(model(), 3, LevelAggregation::Average);
     let err = scorer
-        .score(&observation(vec![0; 8 * 8 * 3], 8, 8), None)
+        .score(&observation(vec![0; 8 * 8 * 3], 8, 8))
         .unwrap_err()
         .to_string();
     assert!(
@@ -518,7 +518,7 @@ fn zero_size_and_malformed_frames_are_refused() {
         .set_attributes(&attribute_set(&["chair".to_string()]))
         .unwrap();
     let err = scorer
-        .score(&observation(Vec::new(), 0, 0), None)
+        .score(&observation(Vec::new(), 0, 0))
         .unwrap_err()
         .to_string();
     assert!(
@@ -526,12 +526,12 @@ fn zero_size_and_malformed_frames_are_refused() {
         "{err}"
     );
     let err = scorer
-        .score(&observation(vec![0; 10], 4, 4), None)
+        .score(&observation(vec![0; 10], 4, 4))
         .unwrap_err()
         .to_string();
     assert!(err.contains("48"), "{err}");
     let err = scorer
-        .score(&observation(vec![0; 3 * 3 * 3], 3, 3), None)
+        .score(&observation(vec![0; 3 * 3 * 3], 3, 3))
         .unwrap_err()
         .to_string();
     assert!(err.contains("too small for 3 pyramid levels"), "{err}");
@@ -598,11 +598,11 @@ fn score_cli_writes_heat_maps_and_the_pyramid() {
     assert_eq!(patches.len(), 5);
     assert_eq!(patches[0]["bbox"], serde_json::json!([0, 0, 640, 480]));
     assert_eq!(patches[4]["bbox"], serde_json::json!([320, 240, 640, 480]));
-    let attrs = AttributeSet::curated(gamap::sim::scene::Category::Chair, 1, 2).unwrap();
+    let attrs = AttributeSet::curated(gamap::task::Category::Chair, 1, 2).unwrap();
     let mut scorer = PatchScorer::new(model(), 2, LevelAggregation::Average);
     scorer.set_attributes(&attrs).unwrap();
     let (rgb, w, h) = load_rgb(&parity("images/render_640x480.png"));
-    let lib = scorer.score(&observation(rgb, w, h), None).unwrap();
+    let lib = scorer.score(&observation(rgb, w, h)).unwrap();
     let lib: Vec<f32> = lib
         .pyramid
         .unwrap()
@@ -650,7 +650,8 @@ impl gamap::eval::runner::StepObserver for Traces {
 
 #[test]
 fn the_agent_runs_on_clip_with_both_scorers_and_zero_shot_detection() {
-    use gamap::config::{Config, DetectorKind, PerceptionBackend, ScorerKind};
+    use gamap::config::{Config, DetectorKind};
+    use gamap::perception::{PerceptionBackend, ScorerKind};
     let set = gamap::sim::episode::load_split("val-mini").unwrap();
     let episode = set.episode("1004-0").unwrap();
     let mut config = Config::default();
@@ -705,9 +706,9 @@ fn the_pyramid_cache_returns_exactly_what_a_fresh_encoding_gives() {
     name.set_attributes(&attribute_set(&["chair".to_string()]))
         .unwrap();
     let obs = observation(rgb.clone(), w, h);
-    let hit = name.score(&obs, None).unwrap();
+    let hit = name.score(&obs).unwrap();
     model.clear_pyramid_cache();
-    let miss = name.score(&obs, None).unwrap();
+    let miss = name.score(&obs).unwrap();
     assert_eq!(hit.pyramid, miss.pyramid);
     assert_eq!(hit.image.channel(0), miss.image.channel(0));
     // And the first scorer's cached rerun is bit-identical to its first run.

@@ -1,0 +1,252 @@
+//! `gamap eval` (result folders, merge, detector calibration) and `gamap sweep`.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, Subcommand};
+
+use gamap::eval::folder::{FolderOptions, FolderRun, run_folder};
+use gamap::eval::harness::{Progress, Shard, merge};
+use gamap::eval::runner::run_episode;
+use gamap::eval::summary::write_summary;
+use gamap::sim::episode::load_split;
+use gamap::viz::run_keeping_failed_recording;
+
+use super::MethodArgs;
+
+#[derive(Args)]
+pub(crate) struct EvalArgs {
+    #[command(subcommand)]
+    pub(crate) action: Option<EvalAction>,
+    /// Split name or episode file path.
+    #[arg(long, default_value = "val-mini")]
+    pub(crate) split: String,
+    /// Output folder (episodes.jsonl, summary.md, summary.json); rerun to resume.
+    #[arg(long)]
+    pub(crate) out: Option<PathBuf>,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub(crate) jobs: Option<usize>,
+    /// Run only shard k of N (1-based, e.g. 2/4), for array jobs; combine with `eval merge`.
+    #[arg(long)]
+    pub(crate) shard: Option<String>,
+    /// Run only the first N episodes of the split.
+    #[arg(long)]
+    pub(crate) limit: Option<usize>,
+    /// No progress line.
+    #[arg(long)]
+    pub(crate) quiet: bool,
+    /// Keep a Rerun recording of each failed episode run now, as DIR/<episode id>.rrd
+    /// (default DIR: OUT/recordings); successful episodes leave no file.
+    #[arg(long, value_name = "DIR", num_args = 0..=1)]
+    pub(crate) record_failures: Option<Option<PathBuf>>,
+    #[command(flatten)]
+    pub(crate) method: MethodArgs,
+}
+
+#[derive(Args)]
+pub(crate) struct SweepArgs {
+    /// Axes of one group, crossed, e.g. `na=0..3,ng=0..3` (ranges inclusive) or
+    /// `fusion=max,average,replacement`; axes: na, ng, levels, level-aggregation, fusion, scorer,
+    /// guidance. Repeat for groups run one after the other (not crossed).
+    #[arg(long, required = true, value_name = "AXIS=VALUES,...")]
+    pub(crate) axes: Vec<String>,
+    /// Split name or episode file path.
+    #[arg(long, default_value = "val-mini")]
+    pub(crate) split: String,
+    /// Sweep folder: base.toml, one eval folder per point, sweep.json, sweep.csv; rerun to resume.
+    #[arg(long)]
+    pub(crate) out: PathBuf,
+    /// Worker threads per point (default: all cores).
+    #[arg(long)]
+    pub(crate) jobs: Option<usize>,
+    /// Run only the first N episodes of the split at every point.
+    #[arg(long)]
+    pub(crate) limit: Option<usize>,
+    /// No progress line.
+    #[arg(long)]
+    pub(crate) quiet: bool,
+    /// The base config every point starts from.
+    #[command(flatten)]
+    pub(crate) method: MethodArgs,
+}
+
+#[derive(Subcommand)]
+pub(crate) enum EvalAction {
+    /// Combine shard folders into one and summarise.
+    Merge {
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// Shard folders.
+        #[arg(required = true)]
+        dirs: Vec<PathBuf>,
+    },
+    /// Measure the zero-shot detector's precision and first-detection accuracy over a grid of
+    /// thresholds on a tuning split (never on val), and print the model's [detection] section.
+    CalibrateDetector(CalibrateArgs),
+}
+
+#[derive(Args)]
+pub(crate) struct CalibrateArgs {
+    /// Tuning split (houses unseen by training and by val).
+    #[arg(long, default_value = "calib")]
+    pub(crate) split: String,
+    /// Only the first N episodes.
+    #[arg(long)]
+    pub(crate) limit: Option<usize>,
+    /// Episodes run at once (default: all cores).
+    #[arg(long)]
+    pub(crate) jobs: Option<usize>,
+    /// Lowest, highest threshold and their count.
+    #[arg(long, num_args = 3, value_names = ["LO", "HI", "N"], default_values = ["0.0", "0.8", "41"])]
+    pub(crate) grid: Vec<f32>,
+    /// Write the full measurement here as JSON.
+    #[arg(long, value_name = "FILE.json")]
+    pub(crate) out: Option<PathBuf>,
+    #[command(flatten)]
+    pub(crate) method: MethodArgs,
+}
+
+pub(crate) fn calibrate_detector(args: CalibrateArgs) -> Result<()> {
+    use gamap::eval::calibrate::{calibrate, threshold_grid};
+    let config = args.method.config()?;
+    let set = load_split(&args.split)?;
+    let episodes: Vec<_> = set
+        .episodes
+        .iter()
+        .take(args.limit.unwrap_or(usize::MAX))
+        .collect();
+    let count = args.grid[2];
+    if !(count >= 1.0 && count.fract() == 0.0) {
+        bail!("--grid LO HI N needs a whole number N of at least 1, not {count}");
+    }
+    let thresholds = threshold_grid(args.grid[0], args.grid[1], count as usize);
+    let jobs = args
+        .jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let result = calibrate(
+        &config,
+        &set,
+        &episodes,
+        gamap::perception::DetectionQuery::ALL,
+        &thresholds,
+        jobs,
+    )?;
+    print!("{}", result.table());
+    if let Some(path) = &args.out {
+        std::fs::write(path, serde_json::to_string_pretty(&result)?)
+            .with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    print!("\n{}", result.manifest_entries(&config, &args.split));
+    Ok(())
+}
+
+pub(crate) fn eval(args: EvalArgs) -> Result<()> {
+    if let Some(EvalAction::CalibrateDetector(c)) = args.action {
+        return calibrate_detector(c);
+    }
+    if let Some(EvalAction::Merge { out, dirs }) = args.action {
+        let report = merge(&dirs, &out)?;
+        let summary = write_summary(&out)?;
+        println!("{}", summary.to_markdown());
+        println!(
+            "merged {} records ({} duplicates) into {}",
+            report.written,
+            report.duplicates,
+            out.display()
+        );
+        return Ok(());
+    }
+    let config = args.method.config()?;
+    let set = load_split(&args.split)?;
+    let out = args.out.unwrap_or_else(|| {
+        PathBuf::from(format!(
+            "results/{}-{}-{}",
+            args.split.replace(['/', '.'], "_"),
+            config.policy.method.name(),
+            config.hash()
+        ))
+    });
+    let shard = args
+        .shard
+        .as_deref()
+        .map(str::parse::<Shard>)
+        .transpose()
+        .map_err(anyhow::Error::msg)?;
+    let episodes: Vec<_> = set
+        .episodes
+        .iter()
+        .take(args.limit.unwrap_or(usize::MAX))
+        .cloned()
+        .collect();
+    let options = FolderOptions {
+        shard,
+        jobs: args
+            .jobs
+            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
+        progress: if args.quiet {
+            Progress::Quiet
+        } else {
+            Progress::Auto
+        },
+    };
+    let failures_dir = args
+        .record_failures
+        .map(|dir| dir.unwrap_or_else(|| out.join("recordings")));
+    let FolderRun { report, summary } = run_folder(
+        &config,
+        &episodes,
+        &out,
+        &options,
+        |episode| match &failures_dir {
+            None => run_episode(&config, &set, episode, None)
+                .map(|run| run.record)
+                .map_err(|e| e.to_string()),
+            Some(dir) => run_keeping_failed_recording(&config, &set, episode, dir),
+        },
+    )?;
+    for failure in &report.failed {
+        eprintln!("episode {} failed: {}", failure.episode_id, failure.error);
+    }
+    println!("{}", summary.to_markdown());
+    println!(
+        "{} episodes: {} run now, {} already done, {} failed; results in {}",
+        report.total,
+        report.completed,
+        report.skipped,
+        report.failed.len(),
+        out.display()
+    );
+    if let Some(dir) = &failures_dir {
+        println!(
+            "recordings of the failed episodes in {}; open one with: rerun {}/EPISODE.rrd",
+            dir.display(),
+            dir.display()
+        );
+    }
+    if !report.failed.is_empty() {
+        bail!(
+            "{} episodes failed; rerun the same command to retry them",
+            report.failed.len()
+        );
+    }
+    Ok(())
+}
+
+pub(crate) fn sweep(args: &SweepArgs) -> Result<()> {
+    Ok(gamap::eval::sweep::cli(
+        &args.method.config()?,
+        &args.axes,
+        &args.split,
+        &args.out,
+        args.jobs
+            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
+        args.limit,
+        if args.quiet {
+            Progress::Quiet
+        } else {
+            Progress::Auto
+        },
+    )?)
+}

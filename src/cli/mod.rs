@@ -1,0 +1,148 @@
+//! The gamap command line: argument types and the dispatch of each subcommand to the library.
+
+pub(crate) mod bench;
+pub(crate) mod eval;
+pub(crate) mod models;
+pub(crate) mod record;
+pub(crate) mod run;
+pub(crate) mod score;
+pub(crate) mod sim;
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use clap::{Args, Parser, Subcommand};
+
+use gamap::config::Config;
+
+use bench::{BenchCommand, bench_perception, bench_render};
+use eval::{EvalArgs, SweepArgs, eval, sweep};
+use models::{AttrsArgs, ModelsCommand, attrs, models};
+use record::RecordArgs;
+use run::{RunArgs, demo, run};
+use score::{ScoreArgs, score};
+use sim::{SimCommand, sim};
+
+/// Zero-shot object-goal navigation with Geometric-part and Affordance Maps.
+#[derive(Parser)]
+#[command(name = "gamap", version, about)]
+pub(crate) struct Cli {
+    #[command(subcommand)]
+    pub(crate) command: Command,
+}
+
+#[derive(Subcommand)]
+pub(crate) enum Command {
+    /// The main job on the built-in default: one val-mini episode, its views and map.
+    Demo {
+        /// Where to write the demo's images.
+        #[arg(long, default_value = "recordings/demo")]
+        out: PathBuf,
+        /// Where the demo's Rerun recording goes (default: --record recordings/demo.rrd).
+        #[command(flatten)]
+        record: RecordArgs,
+    },
+    /// The built-in simulator.
+    #[command(subcommand)]
+    Sim(SimCommand),
+    /// Run one episode and print its outcome.
+    Run(RunArgs),
+    /// Evaluate a method on a split: resumable, parallel, with SR/SPL/DTS tables.
+    Eval(Box<EvalArgs>),
+    /// Ablation sweep: a grid of configs, each an eval folder, with a sweep.json/sweep.csv index.
+    Sweep(SweepArgs),
+    /// Print the default configuration as TOML (edit it and pass it with --config).
+    Config,
+    /// Score one image against a target's attributes with CLIP; write heat maps and the pyramid.
+    Score(ScoreArgs),
+    /// Benchmarks (release build).
+    #[command(subcommand)]
+    Bench(BenchCommand),
+    /// The target's attribute lists: curated, cached, or asked of an LLM with the paper's prompts.
+    Attrs(AttrsArgs),
+    /// Downloadable ONNX models (CLIP): list, fetch, locate.
+    #[command(subcommand)]
+    Models(ModelsCommand),
+    /// Interactive panel: edit attributes, prompts and knobs, run and step episodes, compare runs.
+    Ui(gamap::ui::cli::UiArgs),
+}
+
+/// Choices shared by `run` and `eval`; each overrides the config file's value.
+#[derive(Args, Clone)]
+pub(crate) struct MethodArgs {
+    /// Config file (TOML; `gamap config` prints the defaults).
+    #[arg(long)]
+    pub(crate) config: Option<PathBuf>,
+    /// Method: gamap, nearest-frontier (fbe), random, categorical (cow), value-map (vlfm).
+    #[arg(long)]
+    pub(crate) method: Option<String>,
+    /// Perception backend: oracle (privileged perfect perception) or clip.
+    #[arg(long)]
+    pub(crate) perception: Option<String>,
+    /// CLIP model directory (with --perception clip).
+    #[arg(long)]
+    pub(crate) model: Option<String>,
+    /// Detector: oracle (privileged) or zero-shot.
+    #[arg(long)]
+    pub(crate) detector: Option<String>,
+    /// Agent seed.
+    #[arg(long)]
+    pub(crate) seed: Option<u64>,
+}
+
+impl MethodArgs {
+    pub(crate) fn config(&self) -> Result<Config> {
+        let mut config = match &self.config {
+            Some(path) => Config::load(path)?,
+            None => Config::default(),
+        };
+        if let Some(m) = &self.method {
+            config.policy.method = m.parse()?;
+        }
+        if let Some(p) = &self.perception {
+            config.perception.backend = p.parse()?;
+        }
+        if let Some(m) = &self.model {
+            config.perception.model = m.clone();
+        }
+        if let Some(d) = &self.detector {
+            config.detector.kind = d.parse()?;
+        }
+        if let Some(seed) = self.seed {
+            config.seed = seed;
+        }
+        Ok(config)
+    }
+}
+
+/// Parses the command line and runs the subcommand.
+pub(crate) fn run_command_line() -> Result<()> {
+    match Cli::parse().command {
+        Command::Demo { out, record } => demo(&out, record),
+        Command::Sim(cmd) => sim(cmd),
+        Command::Run(args) => run(&args),
+        Command::Eval(args) => eval(*args),
+        Command::Sweep(args) => sweep(&args),
+        Command::Config => {
+            print!("{}", Config::default().to_toml());
+            Ok(())
+        }
+        Command::Score(args) => score(&args),
+        Command::Bench(BenchCommand::Render { house, frames }) => bench_render(house, frames),
+        Command::Bench(BenchCommand::Perception(args)) => bench_perception(&args),
+        Command::Attrs(args) => attrs(&args),
+        Command::Models(cmd) => models(cmd),
+        Command::Ui(args) => gamap::ui::cli::main(&args),
+    }
+}
+
+pub(crate) fn save<P, C>(image: &image::ImageBuffer<P, C>, path: &std::path::Path) -> Result<()>
+where
+    P: image::PixelWithColorType,
+    [P::Subpixel]: image::EncodableLayout,
+    C: std::ops::Deref<Target = [P::Subpixel]>,
+{
+    image
+        .save(path)
+        .with_context(|| format!("cannot write {}", path.display()))
+}

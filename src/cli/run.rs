@@ -1,0 +1,170 @@
+//! `gamap run` (one episode) and `gamap demo` (the main job on the built-in default).
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use clap::Args;
+
+use gamap::agent::{Agent, StepTrace};
+use gamap::config::{Config, DetectorKind};
+use gamap::eval::runner::run_episode;
+use gamap::eval::runner::{Fanout, StepObserver};
+use gamap::observation::{Action, Observation};
+use gamap::perception::PerceptionBackend;
+use gamap::sim::env::Privileged;
+use gamap::sim::env::{SimConfig, Simulator};
+use gamap::sim::episode::load_split;
+use gamap::sim::map_image::episode_map_with_path;
+
+use super::record::{RecordArgs, finish_recording};
+use super::{MethodArgs, save};
+
+#[derive(Args)]
+pub(crate) struct RunArgs {
+    /// Split name or episode file path.
+    #[arg(long, default_value = "val-mini")]
+    pub(crate) split: String,
+    /// Episode id.
+    #[arg(long)]
+    pub(crate) episode: String,
+    #[command(flatten)]
+    pub(crate) method: MethodArgs,
+    #[command(flatten)]
+    pub(crate) record: RecordArgs,
+}
+
+pub(crate) fn run(args: &RunArgs) -> Result<()> {
+    let config = args.method.config()?;
+    let set = load_split(&args.split)?;
+    let episode = set.episode(&args.episode)?;
+    let mut recorder = args.record.recorder(&episode.episode_id, &config)?;
+    let observer = recorder.as_mut().map(|r| r as &mut dyn StepObserver);
+    let run = run_episode(&config, &set, episode, observer)?;
+    let r = &run.record;
+    println!(
+        "episode {} ({} in {}): method {} -> success={} SPL={:.3} SoftSPL={:.3} DTS={:.2} m steps={} path={:.2} m failure={}",
+        r.episode_id,
+        r.category,
+        r.scene_id,
+        r.method,
+        r.success,
+        r.spl,
+        r.soft_spl,
+        r.dts,
+        r.steps,
+        r.path_length,
+        r.failure.map_or("none".to_string(), |f| f.to_string())
+    );
+    finish_recording(recorder, args.record.sink())
+}
+
+/// Collects what the demo shows: the trajectory, the first view, the view at detection and
+/// the final GA map.
+#[derive(Default)]
+pub(crate) struct DemoObserver {
+    pub(crate) path: Vec<nalgebra::Point2<f64>>,
+    pub(crate) first_view: Option<image::RgbImage>,
+    pub(crate) detection_view: Option<image::RgbImage>,
+    pub(crate) ga_map: Option<image::RgbImage>,
+}
+
+impl StepObserver for DemoObserver {
+    fn on_step(
+        &mut self,
+        obs: &Observation,
+        trace: &StepTrace,
+        agent: &Agent,
+        _truth: &Privileged<'_>,
+    ) {
+        self.path.push(obs.pose.position());
+        let rgb = || {
+            image::RgbImage::from_raw(obs.intrinsics.width, obs.intrinsics.height, obs.rgb.clone())
+        };
+        if self.first_view.is_none() {
+            self.first_view = rgb();
+        }
+        if self.detection_view.is_none() && trace.detection.is_some() {
+            self.detection_view = rgb();
+        }
+        if trace.action == Action::Stop || self.path.len().is_multiple_of(25) {
+            self.ga_map = Some(gamap::viz::ga_map_image(agent.maps()));
+        }
+    }
+}
+
+/// One phrase naming where scores and detections come from.
+pub(crate) fn describe_perception(config: &Config) -> String {
+    let scores = match config.perception.backend {
+        PerceptionBackend::Oracle => "privileged oracle scores".to_string(),
+        PerceptionBackend::Clip => format!(
+            "{} scorer on {}",
+            gamap::perception::scorer_name(&config.perception),
+            config.perception.model
+        ),
+    };
+    let detection = match config.detector.kind {
+        DetectorKind::Oracle => "privileged oracle detection".to_string(),
+        DetectorKind::ZeroShot => {
+            format!(
+                "zero-shot detection of the {}",
+                config.detector.query.name()
+            )
+        }
+    };
+    format!("{scores}, {detection}")
+}
+
+pub(crate) fn demo(out: &std::path::Path, mut record: RecordArgs) -> Result<()> {
+    let set = load_split("val-mini")?;
+    // A chair 6.3 m away that starts out of sight, so the map has to guide the search; one the
+    // default (sim-clip, zero-shot detection) solves, so the demo shows a whole search. Failures
+    // are for `gamap eval` and the result tables of docs/results.md (1004-0, a bed 9.8 m away, is one).
+    let episode = set.episode("1004-2")?;
+    let config = Config::default();
+    if record.sink().is_none() {
+        record.record = Some(PathBuf::from("recordings/demo.rrd"));
+    }
+    let mut recorder = record.recorder(&episode.episode_id, &config)?;
+    let mut seen = DemoObserver::default();
+    let mut observers: Vec<&mut dyn StepObserver> = vec![&mut seen];
+    if let Some(r) = recorder.as_mut() {
+        observers.push(r);
+    }
+    let run = run_episode(&config, &set, episode, Some(&mut Fanout(observers)))?;
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    let sim = Simulator::for_scene(&episode.scene_id, SimConfig::default())?;
+    let truth = sim.privileged();
+    let map = episode_map_with_path(truth.house(), truth.nav(), &set, episode, &seen.path, 40.0);
+    save(&map, &out.join("map.png"))?;
+    for (name, img) in [
+        ("first_view.png", &seen.first_view),
+        ("detection_view.png", &seen.detection_view),
+        ("gamap.png", &seen.ga_map),
+    ] {
+        if let Some(img) = img {
+            save(img, &out.join(name))?;
+        }
+    }
+    let r = &run.record;
+    println!(
+        "episode {} in {}: find a {} ({:.2} m away along the floor)",
+        r.episode_id, r.scene_id, r.category, r.start_distance
+    );
+    println!(
+        "GAMap (N_a={}, N_g={}, L={}, {}): success={} SPL={:.3} steps={} path={:.2} m failure={}",
+        config.attributes.affordances,
+        config.attributes.geometric,
+        config.perception.levels,
+        describe_perception(&config),
+        r.success,
+        r.spl,
+        r.steps,
+        r.path_length,
+        r.failure.map_or("none".into(), |f| f.to_string())
+    );
+    println!(
+        "wrote {0}/map.png (trajectory), {0}/gamap.png (GA score map), {0}/first_view.png, {0}/detection_view.png",
+        out.display()
+    );
+    finish_recording(recorder, record.sink())
+}

@@ -1,0 +1,372 @@
+//! `gamap sim`: episodes, maps, houses, splits, the shortest-path oracle, datasets and renders.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, Subcommand};
+
+use gamap::geometry::Pose2;
+use gamap::rng::SimRng;
+use gamap::sim::env::{SimConfig, Simulator};
+use gamap::sim::episode::{EpisodeSet, load_split, split_path};
+use gamap::sim::generate::{SplitSpec, generate_split};
+use gamap::sim::house::generate_house;
+use gamap::sim::map_image::episode_map;
+use gamap::sim::nav::{NavGrid, NavParams};
+use gamap::sim::render::{Frame, Renderer};
+use gamap::sim::shortest_path::PrivilegedShortestPathAgent;
+
+use super::save;
+
+#[derive(Subcommand)]
+pub(crate) enum SimCommand {
+    /// Render one view of a house: rgb.png, depth.png (16-bit mm), instance.png, part.png.
+    Render(RenderArgs),
+    /// List the episodes of a split.
+    Episodes {
+        /// Split name (val-mini, val) or episode file path.
+        #[arg(long, default_value = "val-mini")]
+        split: String,
+    },
+    /// Top-down map of an episode's house with its start, goals and view points.
+    Map {
+        /// Split name or episode file path.
+        #[arg(long, default_value = "val-mini")]
+        split: String,
+        /// Episode id (default: the split's first).
+        #[arg(long)]
+        episode: Option<String>,
+        /// Output PNG.
+        #[arg(long, default_value = "map.png")]
+        out: PathBuf,
+    },
+    /// Describe a generated house.
+    House {
+        /// House seed.
+        #[arg(long)]
+        seed: u64,
+    },
+    /// Regenerate a committed split (val, val-mini) into data/episodes/.
+    Split {
+        /// Split name.
+        #[arg(long)]
+        name: String,
+        /// Output file (default: data/episodes/NAME.json.gz).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Run the privileged shortest-path agent over a split: the ceiling SR/SPL.
+    Oracle {
+        /// Split name or episode file path.
+        #[arg(long, default_value = "val-mini")]
+        split: String,
+    },
+    /// Training patches for the project's own image-text model: views cut into the pyramid,
+    /// square PNGs at the model's input size, ground-truth part/category fractions as JSONL.
+    Dataset(DatasetArgs),
+}
+
+#[derive(Args)]
+pub(crate) struct DatasetArgs {
+    /// House seeds as START..END (end exclusive); the evaluation houses 1000..1050 are refused.
+    #[arg(long, default_value = "0..300")]
+    pub(crate) houses: String,
+    /// Views rendered per house.
+    #[arg(long, default_value_t = 8)]
+    pub(crate) views_per_house: usize,
+    /// Pyramid levels (level k has 4^(k-1) patches).
+    #[arg(long, default_value_t = 3)]
+    pub(crate) levels: usize,
+    /// Side of the saved square patches (the model's input size).
+    #[arg(long, default_value_t = 64)]
+    pub(crate) size: u32,
+    /// Seed of the view poses.
+    #[arg(long, default_value_t = 0)]
+    pub(crate) seed: u64,
+    /// Share of views aimed at an object (1-3 m away); the rest face a random direction.
+    #[arg(long, default_value_t = 0.5)]
+    pub(crate) aimed: f64,
+    /// Allow houses of the evaluation splits (for evaluation-only data).
+    #[arg(long)]
+    pub(crate) allow_eval_houses: bool,
+    /// Output folder (keep it outside the repository).
+    #[arg(long)]
+    pub(crate) out: PathBuf,
+}
+
+#[derive(Args)]
+pub(crate) struct RenderArgs {
+    /// House seed.
+    #[arg(long, default_value_t = 1000)]
+    pub(crate) house: u64,
+    /// Agent X in metres (default: a navigable point drawn from the house seed).
+    #[arg(long, allow_hyphen_values = true)]
+    pub(crate) x: Option<f64>,
+    /// Agent Y in metres.
+    #[arg(long, allow_hyphen_values = true)]
+    pub(crate) y: Option<f64>,
+    /// Heading in degrees, counter-clockwise from +X.
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    pub(crate) yaw_deg: f64,
+    /// Image width.
+    #[arg(long, default_value_t = 640)]
+    pub(crate) width: u32,
+    /// Image height.
+    #[arg(long, default_value_t = 480)]
+    pub(crate) height: u32,
+    /// Horizontal field of view in degrees.
+    #[arg(long, default_value_t = 79.0)]
+    pub(crate) hfov: f64,
+    /// Output folder.
+    #[arg(long, default_value = "render")]
+    pub(crate) out: PathBuf,
+}
+
+pub(crate) fn sim(cmd: SimCommand) -> Result<()> {
+    match cmd {
+        SimCommand::Render(args) => render(&args),
+        SimCommand::Episodes { split } => {
+            let set = load_split(&split)?;
+            println!(
+                "{:<10} {:<18} {:<11} {:>9} {:>9}",
+                "episode", "scene", "target", "geodesic", "euclid"
+            );
+            for e in &set.episodes {
+                println!(
+                    "{:<10} {:<18} {:<11} {:>8.2}m {:>8.2}m",
+                    e.episode_id,
+                    e.scene_id,
+                    e.object_category,
+                    e.info.geodesic_distance,
+                    e.info.euclidean_distance
+                );
+            }
+            println!(
+                "{} episodes in {}",
+                set.episodes.len(),
+                split_path(&split)?.display()
+            );
+            Ok(())
+        }
+        SimCommand::Map {
+            split,
+            episode,
+            out,
+        } => {
+            let set = load_split(&split)?;
+            let episode = match episode {
+                Some(id) => set.episode(&id)?.clone(),
+                None => set
+                    .episodes
+                    .first()
+                    .context("the split has no episodes")?
+                    .clone(),
+            };
+            let sim = Simulator::for_scene(&episode.scene_id, SimConfig::default())?;
+            let truth = sim.privileged();
+            let image = episode_map(truth.house(), truth.nav(), &set, &episode, 40.0);
+            save(&image, &out)?;
+            println!(
+                "wrote {} (episode {}, target {})",
+                out.display(),
+                episode.episode_id,
+                episode.object_category
+            );
+            Ok(())
+        }
+        SimCommand::House { seed } => {
+            let house = generate_house(seed);
+            println!("{}", house.summary());
+            Ok(())
+        }
+        SimCommand::Split { name, out } => {
+            let spec = SplitSpec::named(&name)
+                .with_context(|| format!("unknown split '{name}': use val or val-mini"))?;
+            let t = Instant::now();
+            let set = generate_split(&spec);
+            let out = out.unwrap_or_else(|| PathBuf::from(format!("data/episodes/{name}.json.gz")));
+            set.save(&out)?;
+            println!(
+                "wrote {} episodes over {} houses to {} in {:.1} s",
+                set.episodes.len(),
+                spec.house_seeds.len(),
+                out.display(),
+                t.elapsed().as_secs_f64()
+            );
+            Ok(())
+        }
+        SimCommand::Dataset(args) => dataset(&args),
+        SimCommand::Oracle { split } => {
+            let set = load_split(&split)?;
+            let (mut success, mut spl, mut n) = (0usize, 0.0, 0usize);
+            for episode in &set.episodes {
+                let m = run_shortest_path(&set, episode)?;
+                n += 1;
+                success += usize::from(m.success);
+                spl += m.spl;
+                println!(
+                    "{:<10} success={} spl={:.3} steps={}",
+                    episode.episode_id, m.success, m.spl, m.steps
+                );
+            }
+            println!(
+                "SR {:.3}  SPL {:.3}  over {n} episodes",
+                success as f64 / n as f64,
+                spl / n as f64
+            );
+            Ok(())
+        }
+    }
+}
+
+pub(crate) fn run_shortest_path(
+    set: &EpisodeSet,
+    episode: &gamap::sim::episode::Episode,
+) -> Result<gamap::task::metrics::EpisodeMetrics> {
+    let mut sim = Simulator::for_scene(&episode.scene_id, SimConfig::default())?;
+    sim.reset(set, episode)?;
+    let mut agent = PrivilegedShortestPathAgent::new();
+    while !sim.is_done() {
+        let action = agent.act(&sim.privileged());
+        sim.step(action)?;
+    }
+    sim.privileged()
+        .metrics()
+        .context("episode finished without metrics")
+}
+
+pub(crate) fn dataset(args: &DatasetArgs) -> Result<()> {
+    use gamap::sim::dataset::{DatasetSpec, write_dataset};
+    let (a, b) = args
+        .houses
+        .split_once("..")
+        .context("--houses takes START..END, e.g. 0..300")?;
+    let (a, b): (u64, u64) = (
+        a.trim().parse().context("--houses START")?,
+        b.trim().parse().context("--houses END")?,
+    );
+    if b <= a {
+        bail!("--houses {a}..{b} is empty");
+    }
+    let mut spec = DatasetSpec::new(
+        (a..b).collect(),
+        args.views_per_house,
+        args.levels,
+        args.size,
+        args.seed,
+    );
+    spec.aimed_fraction = args.aimed;
+    let command = format!(
+        "gamap sim dataset --houses {a}..{b} --views-per-house {} --levels {} --size {} --seed {} --aimed {}{} --out {}",
+        args.views_per_house,
+        args.levels,
+        args.size,
+        args.seed,
+        args.aimed,
+        if args.allow_eval_houses {
+            " --allow-eval-houses"
+        } else {
+            ""
+        },
+        args.out.display()
+    );
+    let t = Instant::now();
+    let total = spec.houses.len();
+    let progress = move |done: usize| {
+        if done.is_multiple_of(10) || done == total {
+            eprintln!("{done}/{total} houses, {:.0} s", t.elapsed().as_secs_f64());
+        }
+    };
+    let summary = write_dataset(
+        &spec,
+        &args.out,
+        &command,
+        args.allow_eval_houses,
+        &progress,
+    )?;
+    println!(
+        "wrote {} patches from {} views of {} houses to {} in {:.1} s",
+        summary.patches,
+        summary.views,
+        summary.houses,
+        args.out.display(),
+        t.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
+pub(crate) fn render(args: &RenderArgs) -> Result<()> {
+    let house = generate_house(args.house);
+    let nav = NavGrid::build(&house.scene, NavParams::default());
+    let (x, y) = match (args.x, args.y) {
+        (Some(x), Some(y)) => (x, y),
+        (None, None) => {
+            let p = nav
+                .sample_navigable(&mut SimRng::stream(args.house, "render-pose"))
+                .context("the house has no navigable floor")?;
+            (p.x, p.y)
+        }
+        _ => bail!(
+            "give both --x and --y, or neither for a navigable point drawn from the house seed"
+        ),
+    };
+    let (lo, hi) = (house.scene.bounds_min, house.scene.bounds_max);
+    if !(lo.x..=hi.x).contains(&x) || !(lo.y..=hi.y).contains(&y) {
+        bail!(
+            "pose ({x:.2}, {y:.2}) is outside house {}: its floor spans x {:.2}..{:.2}, y {:.2}..{:.2}",
+            args.house,
+            lo.x,
+            hi.x,
+            lo.y,
+            hi.y
+        );
+    }
+    if !(args.width > 0 && args.height > 0 && args.hfov > 1.0 && args.hfov < 179.0) {
+        bail!("image size must be positive and --hfov between 1 and 179 degrees");
+    }
+    let config = SimConfig {
+        width: args.width,
+        height: args.height,
+        hfov_deg: args.hfov,
+        ..SimConfig::default()
+    };
+    let pose = Pose2::new(x, y, args.yaw_deg.to_radians());
+    let renderer = Renderer::new(&house.scene);
+    let intrinsics = config.intrinsics();
+    let mut frame = Frame::new(args.width, args.height);
+    config.render_view(&renderer, &pose, &mut frame);
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("cannot create {}", args.out.display()))?;
+    save(&frame.rgb_image(), &args.out.join("rgb.png"))?;
+    save(&frame.depth_mm_image(), &args.out.join("depth.png"))?;
+    save(&frame.instance_image(), &args.out.join("instance.png"))?;
+    save(&frame.part_image(), &args.out.join("part.png"))?;
+    save(
+        &frame.depth_colormap_image(),
+        &args.out.join("depth_vis.png"),
+    )?;
+    let part_vis = Frame::label_colormap_image(&frame.part, frame.width, frame.height);
+    save(&part_vis, &args.out.join("part_vis.png"))?;
+    // RGB | depth | parts side by side, for docs and quick looks.
+    let (w, h) = (frame.width, frame.height);
+    let mut strip = image::RgbImage::new(w * 3, h);
+    image::imageops::replace(&mut strip, &frame.rgb_image(), 0, 0);
+    image::imageops::replace(&mut strip, &frame.depth_colormap_image(), i64::from(w), 0);
+    image::imageops::replace(&mut strip, &part_vis, 2 * i64::from(w), 0);
+    save(&strip, &args.out.join("strip.png"))?;
+    std::fs::write(
+        args.out.join("intrinsics.json"),
+        serde_json::to_string_pretty(&intrinsics)?,
+    )?;
+    println!(
+        "house {} at ({x:.2}, {y:.2}) yaw {:.0}°: wrote rgb, depth (16-bit mm), instance, part PNGs and intrinsics.json to {}",
+        args.house,
+        args.yaw_deg,
+        args.out.display()
+    );
+    if !nav.is_navigable(pose.position()) {
+        println!("note: the agent could not stand at this point (wall or furniture)");
+    }
+    Ok(())
+}

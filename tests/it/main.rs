@@ -1,0 +1,21 @@
+//! The integration tests, as one test binary (each file a module): every test binary links the
+//! whole crate with the Rerun SDK, ONNX Runtime and egui, so one binary instead of fourteen is
+//! what keeps the test build short. `cargo test --release NAME` still runs a single test.
+
+mod support;
+
+mod agent;
+mod cli;
+mod clip_parity;
+mod eval_resume;
+mod llm_client;
+mod models_fetch;
+mod record_failures;
+mod results_reproduce;
+mod sim_clip_model;
+mod sim_dataset;
+mod sim_env;
+mod sweep;
+#[cfg(feature = "ui")]
+mod ui_panel;
+mod ui_state;

@@ -1,0 +1,83 @@
+//! The committed val results (`docs/results/val/<method>/`) reproduce: a sample of their
+//! episodes, run again with the folder's own `config.toml`, gives the same record field for
+//! field (wall-clock timings aside). Guards every change that must not alter behaviour.
+
+use std::path::Path;
+
+use gamap::config::Config;
+use gamap::eval::runner::run_episode;
+use gamap::sim::episode::load_split;
+use serde_json::Value;
+
+/// Fields that measure the machine, not the episode.
+const TIMINGS: [&str; 3] = ["seconds", "perception_ms_mean", "step_ms_mean"];
+
+/// Episodes chosen to cover each outcome: successes, missed detections and false stops,
+/// planning failures; short and long (up to 79 steps), exploring and not.
+const SAMPLE: [(&str, &[&str]); 3] = [
+    ("gamap", &["1014-4", "1029-3", "1002-2", "1006-0", "1000-3"]),
+    ("nearest-frontier", &["1006-0", "1011-3", "1010-0"]),
+    ("categorical", &["1015-3", "1031-0", "1006-5", "1010-1"]),
+];
+
+fn without_timings(mut v: Value) -> Value {
+    if let Value::Object(map) = &mut v {
+        for key in TIMINGS {
+            map.remove(key);
+        }
+    }
+    v
+}
+
+fn reproduce(method: &str, ids: &[&str]) {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("docs/results/val")
+        .join(method);
+    let config = Config::load(&dir.join("config.toml")).expect("the committed config loads");
+    let committed: Vec<Value> = std::fs::read_to_string(dir.join("episodes.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let set = load_split("val").unwrap();
+    for id in ids {
+        let old = committed
+            .iter()
+            .find(|r| r["episode_id"] == *id)
+            .unwrap_or_else(|| panic!("{method}: {id} is not in the committed results"));
+        let episode = set.episode(id).unwrap();
+        let run = run_episode(&config, &set, episode, None).unwrap();
+        // Through the same text form as the committed line (serde_json's float parsing may be
+        // one unit in the last place off, the same way for the same text).
+        let new: Value =
+            serde_json::from_str(&serde_json::to_string(&run.record).unwrap()).unwrap();
+        assert_eq!(
+            without_timings(new),
+            without_timings(old.clone()),
+            "{method} episode {id} no longer reproduces its committed record"
+        );
+    }
+}
+
+#[test]
+fn committed_gamap_val_records_reproduce() {
+    reproduce(SAMPLE[0].0, SAMPLE[0].1);
+}
+
+#[test]
+fn committed_fbe_val_records_reproduce() {
+    reproduce(SAMPLE[1].0, SAMPLE[1].1);
+}
+
+#[test]
+fn committed_cow_val_records_reproduce() {
+    reproduce(SAMPLE[2].0, SAMPLE[2].1);
+}
+
+#[test]
+fn the_default_config_is_the_one_the_committed_results_were_made_with() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/results/val/gamap");
+    let committed = Config::load(&dir.join("config.toml")).unwrap();
+    assert_eq!(committed, Config::default());
+    assert_eq!(Config::default().hash(), "0681289f862b9ce6");
+}
