@@ -25,8 +25,8 @@ use gamap::config::Config;
 use gamap::eval::runner::{StepObserver, attributes_for};
 use gamap::sim::env::Simulator;
 use gamap::sim::episode::{Episode, EpisodeSet, load_split};
+use gamap::viz::rerun::RecordingStream;
 use gamap::viz::{RecorderOptions, RerunRecorder, Sink};
-use rerun::RecordingStream;
 
 /// Median and 90th percentile (ms) of `t` (sorted in place).
 fn summary(t: &mut [f64]) -> (f64, f64) {

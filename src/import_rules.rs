@@ -12,10 +12,11 @@ const LAYERS: &[(&str, &[&str])] = &[
     ("geometry", &[]),
     ("rng", &[]),
     ("cache_dir", &[]),
+    ("http", &[]),
     ("observation", &["geometry"]),
     ("sim", &["task", "geometry", "rng", "observation"]),
-    ("attributes", &["task", "cache_dir"]),
-    ("models", &["attributes", "cache_dir"]),
+    ("attributes", &["task", "cache_dir", "http"]),
+    ("models", &["attributes", "cache_dir", "http"]),
     (
         "perception",
         &[

@@ -22,6 +22,7 @@ pub mod cache_dir;
 pub mod config;
 pub mod eval;
 pub mod geometry;
+pub mod http;
 pub mod mapping;
 pub mod models;
 pub mod observation;

@@ -250,7 +250,7 @@ impl LlmClient {
                 env: config.api_key_env.clone(),
             });
         }
-        let mut builder = reqwest::blocking::Client::builder()
+        let mut builder = crate::http::client_builder()
             .timeout(Duration::from_secs_f64(config.timeout_s))
             .connect_timeout(Duration::from_secs_f64(
                 config.connect_timeout_s.min(config.timeout_s),

@@ -79,7 +79,7 @@ pub fn fetch(
         path: dir.clone(),
         source,
     })?;
-    let client = reqwest::blocking::Client::builder()
+    let client = crate::http::client_builder()
         .connect_timeout(Duration::from_secs(20))
         // In the blocking client this bounds each wait (headers, every read), not the whole
         // transfer: a stalled connection fails, a long download does not.

@@ -56,7 +56,8 @@ pub fn record_target(args: &UiArgs) -> anyhow::Result<RecordTo> {
             "no Rerun viewer found (.venv/bin/rerun or rerun on PATH): run scripts/venv.sh or `pip install rerun-sdk==0.36.3`, or pass --record-dir DIR / --connect URL / --no-viewer"
         );
     };
-    rerun::spawn(&options).map_err(|e| anyhow::anyhow!("cannot start the Rerun viewer: {e}"))?;
+    crate::viz::rerun::spawn(&options)
+        .map_err(|e| anyhow::anyhow!("cannot start the Rerun viewer: {e}"))?;
     Ok(RecordTo::Connect(format!(
         "rerun+http://{}/proxy",
         options.connect_addr()

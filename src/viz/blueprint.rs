@@ -6,6 +6,7 @@
 //! the episode's text (config, attributes, outcome) and, apart from the rest, the privileged
 //! ground truth. Every entity path comes from [`paths`].
 
+use crate::viz::rerun;
 use rerun::blueprint::components::PanelState;
 use rerun::blueprint::{
     Blueprint, BlueprintPanel, ContainerLike, Grid, Horizontal, SelectionPanel, Spatial2DView,

@@ -8,6 +8,7 @@ pub mod failures;
 pub mod paths;
 pub mod pictures;
 pub mod recorder;
+pub mod rerun;
 pub mod viewer;
 
 pub use blueprint::{LayoutSpec, default_blueprint};

@@ -6,6 +6,7 @@
 //! and the frontier, goal and path overlays line up at every step while each frame stays small.
 //! Scores use one fixed colour scale (0 → dark purple, 1 → yellow, viridis) so frames compare.
 
+use crate::viz::rerun;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 

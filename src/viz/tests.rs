@@ -1,5 +1,6 @@
 //! Records a short episode to a real `.rrd` file and reads it back with Rerun's own decoder.
 
+use crate::viz::rerun;
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 

@@ -1,6 +1,7 @@
 //! Finding, starting and reaching the Rerun viewer: the one place that knows where `rerun`
 //! lives (the project's `.venv/bin/rerun`, which `scripts/venv.sh` installs, then `PATH`).
 
+use crate::viz::rerun;
 use std::path::{Path, PathBuf};
 
 /// The Rerun viewer's version this crate logs for (`pip install rerun-sdk==` this).

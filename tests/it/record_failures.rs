@@ -4,8 +4,8 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use rerun::external::re_log_encoding::DecoderApp;
-use rerun::log::{Chunk, LogMsg};
+use gamap::viz::rerun::external::re_log_encoding::DecoderApp;
+use gamap::viz::rerun::log::{Chunk, LogMsg};
 
 fn gamap() -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_gamap"));
