@@ -4,13 +4,17 @@
 //! Why ring: reqwest's `rustls` feature brings rustls' default provider, aws-lc-rs, whose C
 //! library (aws-lc-sys, with its own CMake-free build of AWS-LC) was the single largest unit of
 //! gamap's cold build (103 s of 2,700 CPU-seconds, measured with `cargo build --timings`); ring
-//! compiles in a fraction of that and serves TLS 1.2/1.3 to the same servers. The certificates
-//! are still checked by the platform's verifier (`rustls-platform-verifier`).
+//! compiles in a fraction of that and serves TLS 1.2/1.3 to the same servers, without the
+//! post-quantum key exchange aws-lc-rs adds. The certificates are still checked by the
+//! platform's verifier (`rustls-platform-verifier`).
 
 /// A blocking client builder with TLS ready (the process-wide rustls provider is installed on
 /// first use; a provider installed earlier by someone else is kept).
 pub fn client_builder() -> reqwest::blocking::ClientBuilder {
-    // Err only means a provider is already installed, which serves as well.
+    // rustls 0.23.48 deprecates ring's provider for its lack of post-quantum key exchange
+    // (X25519MLKEM768); classical TLS 1.3 key exchange, which every LLM and model server speaks,
+    // is what it offers. Err only means a provider is already installed, which serves as well.
+    #[allow(deprecated)]
     let _ = rustls::crypto::ring::default_provider().install_default();
     reqwest::blocking::Client::builder()
 }

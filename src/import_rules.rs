@@ -191,8 +191,10 @@ fn modules_import_only_the_layers_below_them_and_ground_truth_only_where_privile
             .unwrap()
             .trim_end_matches(".rs")
             .to_string();
-        if matches!(module.as_str(), "lib" | "main" | "cli" | "import_rules")
-            || relative.ends_with("/tests.rs")
+        if matches!(
+            module.as_str(),
+            "lib" | "main" | "cli" | "import_rules" | "fuzz"
+        ) || relative.ends_with("/tests.rs")
         {
             continue;
         }

@@ -35,6 +35,8 @@ pub mod ui;
 pub mod viz;
 
 #[cfg(test)]
+mod fuzz;
+#[cfg(test)]
 mod import_rules;
 
 pub use observation::{Action, Observation};

@@ -41,6 +41,17 @@ pub enum AgentError {
     /// The planner rejected its input.
     #[error(transparent)]
     Plan(#[from] PlanError),
+    /// The frame's buffers do not match its intrinsics (a sensor or driver fault).
+    #[error("{0}")]
+    BadFrame(String),
+    /// What went wrong with the frame of this step.
+    #[error("frame of step {step}: {source}")]
+    AtStep {
+        /// The observation's step.
+        step: usize,
+        /// The cause.
+        source: Box<AgentError>,
+    },
 }
 
 /// What the agent is doing.
@@ -189,6 +200,38 @@ pub struct Agent {
     spins_without_frontier: usize,
 }
 
+/// The frame's RGB and depth buffers hold exactly one value (three for RGB) per pixel of its
+/// intrinsics.
+fn check_buffers(observation: &Observation) -> Result<(), AgentError> {
+    let k = &observation.intrinsics;
+    let pixels = k.width as usize * k.height as usize;
+    if pixels == 0 {
+        return Err(AgentError::BadFrame(format!(
+            "the camera is {}x{} pixels; give intrinsics of a real image",
+            k.width, k.height
+        )));
+    }
+    if observation.rgb.len() != 3 * pixels {
+        return Err(AgentError::BadFrame(format!(
+            "the RGB buffer has {} bytes but a {}x{} RGB8 image has {}; pass the image that belongs to these intrinsics",
+            observation.rgb.len(),
+            k.width,
+            k.height,
+            3 * pixels
+        )));
+    }
+    if observation.depth.len() != pixels {
+        return Err(AgentError::BadFrame(format!(
+            "the depth buffer has {} values but a {}x{} image has {}; pass the depth image that belongs to these intrinsics",
+            observation.depth.len(),
+            k.width,
+            k.height,
+            pixels
+        )));
+    }
+    Ok(())
+}
+
 impl Agent {
     /// An agent for `target` with these attributes, starting its map around `start`.
     pub fn new(
@@ -308,7 +351,25 @@ impl Agent {
 
     /// One step: integrates `observation` and returns the action with its trace.
     /// `truth` reaches only privileged components.
+    ///
+    /// A frame from a misbehaving sensor never panics: invalid depth pixels (zero, negative,
+    /// NaN, infinite, outside the range) are skipped and the rest is integrated; a frame whose
+    /// buffers do not match its intrinsics, or whose every depth pixel is NaN or infinite, is an
+    /// error that names the step.
     pub fn step(
+        &mut self,
+        observation: &Observation,
+        truth: Option<&FrameTruth<'_>>,
+    ) -> Result<StepTrace, AgentError> {
+        check_buffers(observation)
+            .and_then(|()| self.integrate_and_decide(observation, truth))
+            .map_err(|source| AgentError::AtStep {
+                step: observation.step,
+                source: Box::new(source),
+            })
+    }
+
+    fn integrate_and_decide(
         &mut self,
         observation: &Observation,
         truth: Option<&FrameTruth<'_>>,

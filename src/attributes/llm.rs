@@ -437,7 +437,8 @@ impl LlmClient {
         self.read_completion(&url, &bytes).map_err(Failure::Final)
     }
 
-    fn read_completion(&self, url: &str, bytes: &[u8]) -> Result<ChatAnswer, LlmError> {
+    /// The answer in a chat-completions response body (one sentence when it has none).
+    pub(crate) fn read_completion(&self, url: &str, bytes: &[u8]) -> Result<ChatAnswer, LlmError> {
         let malformed = |detail: String| LlmError::Malformed {
             url: url.to_string(),
             detail: self.redact(&detail),

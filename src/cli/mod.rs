@@ -111,6 +111,7 @@ impl MethodArgs {
         if let Some(seed) = self.seed {
             config.seed = seed;
         }
+        config.validate()?;
         Ok(config)
     }
 }

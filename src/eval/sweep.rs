@@ -426,6 +426,7 @@ pub fn apply(
     if config.perception.levels == 0 {
         return Err(bad("levels start at 1 (level 1 is the whole frame)".into()));
     }
+    config.validate().map_err(|e| bad(e.to_string()))?;
     let (na, ng) = (config.attributes.affordances, config.attributes.geometric);
     if config.attributes.source == AttributeSource::Curated {
         for category in Category::GOALS {

@@ -201,31 +201,32 @@ impl ObjectGoal {
 impl EpisodeSet {
     /// Reads a `.json` or `.json.gz` file and validates it.
     pub fn load(path: &Path) -> Result<Self, EpisodeError> {
-        let io = |source| EpisodeError::Io {
+        let raw = std::fs::read(path).map_err(|source| EpisodeError::Io {
             path: path.to_path_buf(),
             source,
-        };
-        let raw = std::fs::read(path).map_err(io)?;
-        let text = if raw.starts_with(&[0x1f, 0x8b]) {
-            let mut s = String::new();
-            flate2::read::GzDecoder::new(&raw[..])
-                .read_to_string(&mut s)
-                .map_err(io)?;
-            s
-        } else {
-            String::from_utf8(raw).map_err(|_| EpisodeError::Malformed {
-                path: path.to_path_buf(),
-                message: "the file is neither UTF-8 JSON nor gzip".into(),
-            })?
-        };
-        let set: EpisodeSet = serde_json::from_str(&text).map_err(|e| EpisodeError::Malformed {
-            path: path.to_path_buf(),
-            message: e.to_string(),
         })?;
-        set.validate().map_err(|message| EpisodeError::Malformed {
+        Self::from_bytes(&raw, path)
+    }
+
+    /// Parses the bytes of a `.json` or `.json.gz` file (gzip is recognised by its magic
+    /// number) and validates the set; `path` only names the file in messages.
+    pub fn from_bytes(raw: &[u8], path: &Path) -> Result<Self, EpisodeError> {
+        let malformed = |message: String| EpisodeError::Malformed {
             path: path.to_path_buf(),
             message,
-        })?;
+        };
+        let text = if raw.starts_with(&[0x1f, 0x8b]) {
+            let mut s = String::new();
+            flate2::read::GzDecoder::new(raw)
+                .read_to_string(&mut s)
+                .map_err(|e| malformed(format!("the gzip stream is damaged ({e})")))?;
+            s
+        } else {
+            String::from_utf8(raw.to_vec())
+                .map_err(|_| malformed("the file is neither UTF-8 JSON nor gzip".into()))?
+        };
+        let set: EpisodeSet = serde_json::from_str(&text).map_err(|e| malformed(e.to_string()))?;
+        set.validate().map_err(malformed)?;
         Ok(set)
     }
 

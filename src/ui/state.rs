@@ -531,6 +531,8 @@ impl PanelState {
         side: Side,
         start_paused: bool,
     ) -> Result<u64, String> {
+        // The panel's edits get the same range check as a config file.
+        config.validate().map_err(|e| e.to_string())?;
         let attributes = episode
             .category()
             .ok()

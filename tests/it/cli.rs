@@ -3,8 +3,11 @@
 use std::process::Command;
 
 fn gamap(args: &[&str]) -> (bool, String, String) {
+    // Errors are one sentence unless a backtrace is asked for: ask for none here.
     let out = Command::new(env!("CARGO_BIN_EXE_gamap"))
         .args(args)
+        .env_remove("RUST_BACKTRACE")
+        .env_remove("RUST_LIB_BACKTRACE")
         .current_dir(env!("CARGO_MANIFEST_DIR"))
         .output()
         .expect("the gamap binary runs");
@@ -119,4 +122,91 @@ fn sim_episodes_lists_the_committed_split() {
     assert!(ok, "{stderr}");
     assert!(stdout.contains("30 episodes"), "{stdout}");
     assert!(stdout.contains("gamap/house-1000"));
+}
+
+#[test]
+fn out_of_range_values_are_refused_before_any_work_starts() {
+    let dir = temp_dir("ranges");
+    let config = dir.join("levels9.toml");
+    std::fs::write(&config, "[perception]\nlevels = 9\n").unwrap();
+    let out = dir.join("eval");
+    let (ok, _, err) = gamap(&[
+        "eval",
+        "--split",
+        "val-mini",
+        "--limit",
+        "1",
+        "--config",
+        config.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(!ok, "{err}");
+    assert!(
+        err.contains("[perception] levels = 9 is out of range: use 1 to 4 (the default is 3)"),
+        "{err}"
+    );
+    assert!(!out.exists(), "nothing was started: no result folder");
+    let negative = dir.join("negative.toml");
+    std::fs::write(&negative, "[policy]\ninspect_distance_m = -3\n").unwrap();
+    let (ok, _, err) = gamap(&[
+        "run",
+        "--episode",
+        "1000-0",
+        "--config",
+        negative.to_str().unwrap(),
+    ]);
+    assert!(
+        !ok && err.contains("[policy] inspect_distance_m = -3 is out of range"),
+        "{err}"
+    );
+    // A sweep axis gets the same sentence for its point.
+    let sweep = dir.join("sweep");
+    let (ok, _, err) = gamap(&[
+        "sweep",
+        "--axes",
+        "levels=2,9",
+        "--split",
+        "val-mini",
+        "--limit",
+        "1",
+        "--out",
+        sweep.to_str().unwrap(),
+    ]);
+    assert!(
+        !ok && err.contains("levels9") && err.contains("[perception] levels = 9 is out of range"),
+        "{err}"
+    );
+    assert!(
+        !err.contains("panicked") && err.lines().count() == 1,
+        "{err}"
+    );
+    std::fs::remove_dir_all(dir).ok();
+}
+
+#[test]
+fn a_closed_stdout_ends_quietly() {
+    use std::io::Read;
+    use std::process::Stdio;
+    let mut child = Command::new(env!("CARGO_BIN_EXE_gamap"))
+        .args(["sim", "episodes", "--split", "val"])
+        .env_remove("RUST_BACKTRACE")
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // The reader goes away before gamap has loaded the split and printed anything (as `| head`
+    // does after its line), so gamap's writes meet a closed pipe.
+    drop(child.stdout.take());
+    let mut stderr = String::new();
+    child
+        .stderr
+        .take()
+        .unwrap()
+        .read_to_string(&mut stderr)
+        .unwrap();
+    let status = child.wait().unwrap();
+    assert!(status.success(), "exit {status}: {stderr}");
+    assert_eq!(stderr, "", "no message");
 }

@@ -351,3 +351,21 @@ fn an_llm_answer_the_curated_source_cannot_give_again_is_pinned() {
         Some(&AttributeSet::curated(target, 1, 3).unwrap())
     );
 }
+
+#[test]
+fn an_out_of_range_edit_is_refused_with_the_config_files_sentence_before_the_run() {
+    let mut p = panel();
+    p.config.perception.levels = 9;
+    let err = p.run_selected().unwrap_err();
+    assert_eq!(
+        err,
+        "[perception] levels = 9 is out of range: use 1 to 4 (the default is 3)"
+    );
+    p.config.perception.levels = 2;
+    p.config.policy.inspect_distance_m = -3.0;
+    let err = p.run_selected().unwrap_err();
+    assert!(
+        err.starts_with("[policy] inspect_distance_m = -3 is out of range"),
+        "{err}"
+    );
+}

@@ -14,6 +14,8 @@ use crate::planning::PlannerParams;
 use crate::sim::env::SimConfig;
 use crate::task::named_enum;
 
+pub mod ranges;
+
 named_enum! {
     /// Exploration method (policy).
     Method("method") {
@@ -233,7 +235,7 @@ pub enum ConfigError {
         source: std::io::Error,
     },
     /// Not valid TOML or wrong fields.
-    #[error("config {path} is not valid: {message}; compare with `gamap config --default`")]
+    #[error("config {path} is not valid: {message}; compare with `gamap config`")]
     Invalid {
         /// The file.
         path: String,
@@ -273,9 +275,22 @@ impl Config {
         })
     }
 
-    /// Parses TOML text.
+    /// Parses TOML text and checks every value against its range ([`ranges::RANGES`]); the
+    /// error is one sentence.
     pub fn from_toml(text: &str) -> Result<Self, String> {
-        toml::from_str(text).map_err(|e| e.to_string().trim().replace('\n', " "))
+        let one_line = |e: toml::de::Error| e.to_string().trim().replace('\n', " ");
+        let document: toml::Value = toml::from_str(text).map_err(one_line)?;
+        ranges::check_toml(&document).map_err(|e| e.to_string())?;
+        let config: Self = toml::from_str(text).map_err(one_line)?;
+        config.validate().map_err(|e| e.to_string())?;
+        Ok(config)
+    }
+
+    /// Checks every value against its range and the orderings between values (a depth range
+    /// that is empty, say): for configs edited in code, on the command line, by a sweep or in
+    /// the panel. Files are checked when read.
+    pub fn validate(&self) -> Result<(), ranges::RangeError> {
+        ranges::check(self)
     }
 
     /// The config as TOML text.
