@@ -8,7 +8,8 @@ use std::path::{Path, PathBuf};
 /// Each module and the modules it may use, lowest layer first. A module may use only modules
 /// listed before it, so the list is also the one-way order of the data flow.
 const LAYERS: &[(&str, &[&str])] = &[
-    ("task", &[]),
+    ("text", &[]),
+    ("task", &["text"]),
     ("geometry", &[]),
     ("rng", &[]),
     ("cache_dir", &[]),
@@ -16,7 +17,7 @@ const LAYERS: &[(&str, &[&str])] = &[
     ("observation", &["geometry"]),
     ("sim", &["task", "geometry", "rng", "observation"]),
     ("attributes", &["task", "cache_dir", "http"]),
-    ("models", &["attributes", "cache_dir", "http"]),
+    ("models", &["text", "attributes", "cache_dir", "http"]),
     (
         "perception",
         &[

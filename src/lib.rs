@@ -31,6 +31,7 @@ pub mod planning;
 pub mod rng;
 pub mod sim;
 pub mod task;
+pub mod text;
 pub mod ui;
 pub mod viz;
 

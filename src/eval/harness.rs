@@ -194,28 +194,6 @@ pub enum HarnessError {
     },
 }
 
-/// Runs `episodes` (or one shard of them) with default options: progress when stderr is a TTY.
-pub fn run_episodes<E, F>(
-    episodes: &[Episode],
-    shard: Option<Shard>,
-    jobs: usize,
-    out: &ResultsFile,
-    config_hash: &str,
-    run_one: F,
-) -> Result<RunReport, HarnessError>
-where
-    E: std::fmt::Display,
-    F: Fn(&Episode) -> Result<EpisodeRecord, E> + Sync,
-{
-    let options = RunOptions {
-        shard,
-        jobs,
-        config_hash,
-        progress: Progress::Auto,
-    };
-    run_episodes_with(episodes, &options, out, run_one)
-}
-
 /// Runs `episodes` (or one shard of them) into `out`, skipping those already recorded under
 /// `options.config_hash`. A panic inside `run_one` counts as that episode's failure.
 ///

@@ -211,7 +211,7 @@ impl Registry {
     pub fn from_toml(text: &str, origin: &str) -> Result<Self, ModelsError> {
         let invalid = |message: String| ModelsError::Registry {
             origin: origin.to_string(),
-            message,
+            message: crate::text::one_line(&message),
         };
         let registry: Registry =
             toml::from_str(text).map_err(|e| invalid(e.to_string().trim().replace('\n', " ")))?;

@@ -1,5 +1,5 @@
 //! The task's vocabulary, shared by every layer: object categories and Habitat's ObjectNav
-//! metrics. It imports nothing of the crate, so the simulator, the agent, attributes, config and
+//! metrics. It imports nothing of the crate but the message helper `text`, so the simulator, the agent, attributes, config and
 //! evaluation can all use it without depending on each other.
 
 pub mod metrics;
@@ -78,7 +78,7 @@ macro_rules! named_enum {
                 )+
                 Err($crate::task::UnknownName {
                     kind: $kind,
-                    given: s.to_string(),
+                    given: $crate::text::one_line(s),
                     known: $name::known_names(),
                 })
             }
