@@ -1,10 +1,15 @@
 #!/usr/bin/env bash
 # The main job on the built-in default, on a fresh machine (Rust toolchain, Python 3 with pip):
-# provisions .venv (ONNX Runtime + the Rerun viewer, once), then runs `gamap demo`, which
-# navigates one val-mini episode with the shipped simulator-trained model (models/sim-clip) and
-# zero-shot detection, and writes its views, map and Rerun recording. Extra arguments go to
-# `gamap demo` (e.g. --spawn to watch it live).
+# provisions .venv (ONNX Runtime + the Rerun viewer, once) while the release build compiles,
+# then runs `gamap demo`, which navigates one val-mini episode with the shipped
+# simulator-trained model (models/sim-clip) and zero-shot detection, and writes its views, map
+# and Rerun recording. Extra arguments go to `gamap demo` (e.g. --spawn to watch it live in
+# .venv's viewer).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-scripts/venv.sh
+# pip's downloads overlap the compile instead of preceding it (a fresh machine's first run).
+scripts/venv.sh &
+venv=$!
+cargo build --release
+wait "$venv"
 exec cargo run --release -- demo "$@"

@@ -4,8 +4,11 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 # .venv holds ONNX Runtime for the CLIP perception tests and the Rerun CLI (0.36.3), with which
-# the recording tests also check files (`rerun rrd verify`).
-scripts/venv.sh
+# the recording tests also check files (`rerun rrd verify`); pip's downloads overlap the compile.
+scripts/venv.sh &
+venv=$!
+cargo test --release --no-run "$@"
+wait "$venv"
 # The full run (no arguments, as CI) also executes the figures notebook on the committed sweep
 # fixture (it installs matplotlib, nbclient, nbformat, ipykernel into .venv when missing); first,
 # so that cargo's summary closes the output.

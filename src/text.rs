@@ -23,7 +23,7 @@ mod tests {
     #[test]
     fn control_characters_are_escaped_and_the_rest_kept() {
         assert_eq!(one_line("toke\nizer.json"), "toke\\nizer.json");
-        assert_eq!(one_line("a\tb\r\u{0}c"), "a\\tb\\r\\u{0}c");
+        assert_eq!(one_line("a\tb\r\u{0}c"), "a\\tb\\r\\0c");
         assert_eq!(one_line("tv monitor — écran"), "tv monitor — écran");
     }
 }
