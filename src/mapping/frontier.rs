@@ -22,6 +22,8 @@ named_enum! {
     }
 }
 
+// `named_enum!` derives no Default, so it cannot be derived here.
+#[allow(clippy::derivable_impls)]
 impl Default for Adjacency {
     fn default() -> Self {
         Adjacency::Four

@@ -27,6 +27,8 @@ named_enum! {
     }
 }
 
+// `named_enum!` derives no Default, so it cannot be derived here.
+#[allow(clippy::derivable_impls)]
 impl Default for TemporalFusion {
     fn default() -> Self {
         TemporalFusion::Max

@@ -12,8 +12,6 @@ use crate::sim::env::FrameTruth;
 use crate::sim::scene::PartKind;
 use crate::task::Category;
 
-/// The pyramid geometry lives in [`crate::perception::pyramid`]; re-exported for older callers.
-
 /// Which labelled surfaces an attribute phrase denotes.
 #[derive(Clone, Debug, PartialEq)]
 pub struct AttributeMatcher {
