@@ -282,7 +282,8 @@ impl Config {
         let document: toml::Value = toml::from_str(text).map_err(one_line)?;
         ranges::check_toml(&document).map_err(|e| e.to_string())?;
         let config: Self = toml::from_str(text).map_err(one_line)?;
-        config.validate().map_err(|e| e.to_string())?;
+        // The ranges were checked on the document; what is left is between knobs.
+        ranges::check_order(&config).map_err(|e| e.to_string())?;
         Ok(config)
     }
 

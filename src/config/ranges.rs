@@ -216,12 +216,12 @@ fn show(v: f64) -> String {
 /// Checks the numeric knobs a TOML document sets against [`RANGES`] (before it is read into a
 /// [`Config`], so a negative count gets the range sentence rather than a type error).
 pub(crate) fn check_toml(document: &toml::Value) -> Result<(), RangeError> {
-    let defaults = numeric_leaves(&Config::default());
+    // Only an error needs the default, so the default config is serialised only then.
     let default_of = |key: &str| {
-        defaults
-            .iter()
+        numeric_leaves(&Config::default())
+            .into_iter()
             .find(|(k, _)| k == key)
-            .map_or_else(|| "unset".to_string(), |(_, v)| show(*v))
+            .map_or_else(|| "unset".to_string(), |(_, v)| show(v))
     };
     for (key, value) in leaves(document) {
         if !value.is_finite() {
@@ -251,6 +251,12 @@ pub(crate) fn check(config: &Config) -> Result<(), RangeError> {
     if let Ok(document) = toml::Value::try_from(config) {
         check_toml(&document)?;
     }
+    check_order(config)
+}
+
+/// Checks the orderings between knobs (an empty depth range, say); [`check_toml`] checks each
+/// knob's own range.
+pub(crate) fn check_order(config: &Config) -> Result<(), RangeError> {
     let ordered = [
         (
             "sim.depth_min",
