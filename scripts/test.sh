@@ -7,8 +7,12 @@ cd "$(dirname "$0")/.."
 # the recording tests also check files (`rerun rrd verify`); pip's downloads overlap the compile.
 scripts/venv.sh &
 venv=$!
+# Debian's assimp-testmodels: glTF files nobody here wrote, for the scene-file tests.
+scripts/testmodels.sh &
+testmodels=$!
 cargo test --release --no-run "$@"
 wait "$venv"
+wait "$testmodels"
 # The full run (no arguments, as CI) also executes the figures notebook on the committed sweep
 # fixture (it installs matplotlib, nbclient, nbformat, ipykernel into .venv when missing); first,
 # so that cargo's summary closes the output.

@@ -27,6 +27,23 @@ pub(crate) enum BenchCommand {
         #[arg(long, default_value_t = 300)]
         frames: usize,
     },
+    /// Frames per second of a scene file on one core (RGB-D + instances), with where the time
+    /// goes and the memory the loaded scene holds.
+    Scene {
+        /// The scene file (.glb / .gltf, with HM3D's semantic files beside it if any).
+        #[arg(long)]
+        scene: PathBuf,
+        /// Draw the poses from this built-in house's navigable floor (an exported house);
+        /// default: random points inside the scene's bounds.
+        #[arg(long)]
+        house: Option<u64>,
+        /// Height of the agent's feet, metres (world Z).
+        #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+        z: f64,
+        /// Frames to render.
+        #[arg(long, default_value_t = 200)]
+        frames: usize,
+    },
     /// The CLIP patch pyramid per frame (preprocessing + batched inference + aggregation),
     /// beside the Python onnxruntime peer on the same model and image.
     Perception(BenchPerceptionArgs),
@@ -101,6 +118,107 @@ pub(crate) fn bench_render(house_seed: u64, frames: usize) -> Result<()> {
         secs,
         poses.len() as f64 / secs,
         secs * 1000.0 / poses.len() as f64
+    );
+    Ok(())
+}
+
+/// Resident and peak memory of this process from /proc, MiB (0 where /proc is absent).
+fn memory_mib() -> (f64, f64) {
+    let status = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
+    let field = |name: &str| {
+        status
+            .lines()
+            .find(|l| l.starts_with(name))
+            .and_then(|l| l.split_whitespace().nth(1))
+            .and_then(|v| v.parse::<f64>().ok())
+            .map_or(0.0, |kib| kib / 1024.0)
+    };
+    (field("VmRSS:"), field("VmHWM:"))
+}
+
+pub(crate) fn bench_scene(
+    path: &std::path::Path,
+    house: Option<u64>,
+    z: f64,
+    frames: usize,
+) -> Result<()> {
+    use anyhow::Context;
+    use gamap::sim::render::{FrameProfile, MeshRenderer};
+    use gamap::sim::scene_file::{ReadOptions, load_scene};
+    let (rss0, _) = memory_mib();
+    let t = Instant::now();
+    let scene = load_scene(path, ReadOptions::default())?;
+    let renderer = MeshRenderer::new(&scene);
+    let load_s = t.elapsed().as_secs_f64();
+    let bounds = scene.render.bounds();
+    drop(scene);
+    let (rss1, peak) = memory_mib();
+    let config = SimConfig::default();
+    let intrinsics = config.intrinsics();
+    let mut rng = SimRng::stream(house.unwrap_or(0), "bench-poses");
+    let poses: Vec<Pose2> = match house {
+        Some(seed) => {
+            let h = generate_house(seed);
+            let nav = NavGrid::build(&h.scene, NavParams::default());
+            (0..frames.max(1))
+                .map(|_| {
+                    let p = nav.sample_navigable(&mut rng).unwrap_or(h.scene.bounds_min);
+                    Pose2::new(
+                        p.x,
+                        p.y,
+                        rng.range(-std::f64::consts::PI, std::f64::consts::PI),
+                    )
+                })
+                .collect()
+        }
+        None => {
+            let (lo, hi) = bounds.context("the scene has no triangles")?;
+            (0..frames.max(1))
+                .map(|_| {
+                    Pose2::new(
+                        rng.range(f64::from(lo[0]), f64::from(hi[0])),
+                        rng.range(f64::from(lo[1]), f64::from(hi[1])),
+                        rng.range(-std::f64::consts::PI, std::f64::consts::PI),
+                    )
+                })
+                .collect()
+        }
+    };
+    let mut frame = Frame::new(intrinsics.width, intrinsics.height);
+    for pose in poses.iter().take(10) {
+        config.render_view_on_floor(&renderer, pose, z, &mut frame);
+    }
+    let mut profile = FrameProfile::default();
+    let t = Instant::now();
+    for pose in &poses {
+        let camera = gamap::geometry::camera_from_agent(pose, z + config.camera_height, 0.0);
+        renderer.render_profiled(
+            &intrinsics,
+            &camera,
+            config.depth_range(),
+            &mut frame,
+            Some(&mut profile),
+        );
+    }
+    let secs = t.elapsed().as_secs_f64();
+    let n = poses.len() as f64;
+    println!(
+        "scene {}: {} triangles, loaded and prepared in {load_s:.1} s; renderer holds {:.0} MiB; process RSS {rss0:.0} -> {rss1:.0} MiB (peak {peak:.0} MiB)",
+        path.display(),
+        renderer.triangle_count(),
+        renderer.memory_bytes() as f64 / (1024.0 * 1024.0),
+    );
+    println!(
+        "{} frames {}x{} (RGB, depth, instances) on one thread in {secs:.2} s: {:.1} frames/s ({:.2} ms/frame: raster {:.2} (cull, transform, rasterize), shade {:.2}, instances {:.2}); {:.0} % of clusters drawn",
+        poses.len(),
+        intrinsics.width,
+        intrinsics.height,
+        n / secs,
+        1000.0 * secs / n,
+        1000.0 * profile.raster_s / n,
+        1000.0 * profile.shade_s / n,
+        1000.0 * profile.semantic_s / n,
+        100.0 * profile.clusters_drawn as f64 / profile.clusters.max(1) as f64
     );
     Ok(())
 }

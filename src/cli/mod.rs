@@ -15,7 +15,7 @@ use clap::{Args, Parser, Subcommand};
 
 use gamap::config::Config;
 
-use bench::{BenchCommand, bench_perception, bench_render};
+use bench::{BenchCommand, bench_perception, bench_render, bench_scene};
 use eval::{EvalArgs, SweepArgs, eval, sweep};
 use models::{AttrsArgs, ModelsCommand, attrs, models};
 use record::RecordArgs;
@@ -131,6 +131,12 @@ pub(crate) fn run_command_line() -> Result<()> {
         Command::Score(args) => score(&args),
         Command::Bench(BenchCommand::Render { house, frames }) => bench_render(house, frames),
         Command::Bench(BenchCommand::Perception(args)) => bench_perception(&args),
+        Command::Bench(BenchCommand::Scene {
+            scene,
+            house,
+            z,
+            frames,
+        }) => bench_scene(&scene, house, z, frames),
         Command::Attrs(args) => attrs(&args),
         Command::Models(cmd) => models(cmd),
         Command::Ui(args) => gamap::ui::cli::main(&args),

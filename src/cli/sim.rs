@@ -21,8 +21,12 @@ use super::save;
 
 #[derive(Subcommand)]
 pub(crate) enum SimCommand {
-    /// Render one view of a house: rgb.png, depth.png (16-bit mm), instance.png, part.png.
+    /// Render one view of a house or a scene file (--scene): rgb.png, depth.png (16-bit mm),
+    /// instance.png, part.png.
     Render(RenderArgs),
+    /// Write a split's houses as HM3D-shaped scene folders (textured .glb, .semantic.glb,
+    /// .semantic.txt) and its episodes in Habitat's dataset layout.
+    Export(ExportArgs),
     /// List the episodes of a split.
     Episodes {
         /// Split name (val-mini, val) or episode file path.
@@ -96,10 +100,39 @@ pub(crate) struct DatasetArgs {
 }
 
 #[derive(Args)]
+pub(crate) struct ExportArgs {
+    /// Split whose houses and episodes are exported (name or episode file).
+    #[arg(long, default_value = "val-mini")]
+    pub(crate) split: String,
+    /// Only these house seeds, comma-separated (default: every house of the split).
+    #[arg(long, value_delimiter = ',')]
+    pub(crate) houses: Vec<u64>,
+    /// Texel size of the baked textures, centimetres.
+    #[arg(long, default_value_t = 1.0)]
+    pub(crate) texel_cm: f32,
+    /// Split each triangle into N² (a scene of HM3D's size for `gamap bench scene`).
+    #[arg(long, default_value_t = 1)]
+    pub(crate) subdivide: u32,
+    /// Output folder: scene_datasets/ and objectnav/ are written in it.
+    #[arg(long)]
+    pub(crate) out: PathBuf,
+}
+
+#[derive(Args)]
 pub(crate) struct RenderArgs {
     /// House seed.
     #[arg(long, default_value_t = 1000)]
     pub(crate) house: u64,
+    /// A scene file (HM3D .basis.glb / .glb with its semantic files beside it, or any glTF)
+    /// instead of a house.
+    #[arg(long)]
+    pub(crate) scene: Option<PathBuf>,
+    /// The scene file's up axis, z or y (default: z for HM3D-named files, y otherwise).
+    #[arg(long)]
+    pub(crate) up: Option<String>,
+    /// Height of the agent's feet in a scene file, metres (world Z).
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    pub(crate) z: f64,
     /// Agent X in metres (default: a navigable point drawn from the house seed).
     #[arg(long, allow_hyphen_values = true)]
     pub(crate) x: Option<f64>,
@@ -125,7 +158,11 @@ pub(crate) struct RenderArgs {
 
 pub(crate) fn sim(cmd: SimCommand) -> Result<()> {
     match cmd {
-        SimCommand::Render(args) => render(&args),
+        SimCommand::Render(args) => match &args.scene {
+            Some(scene) => render_scene_file(scene, &args),
+            None => render(&args),
+        },
+        SimCommand::Export(args) => export(&args),
         SimCommand::Episodes { split } => {
             let set = load_split(&split)?;
             println!(
@@ -368,5 +405,160 @@ pub(crate) fn render(args: &RenderArgs) -> Result<()> {
     if !nav.is_navigable(pose.position()) {
         println!("note: the agent could not stand at this point (wall or furniture)");
     }
+    Ok(())
+}
+
+pub(crate) fn export(args: &ExportArgs) -> Result<()> {
+    use gamap::sim::episode::{house_seed, scene_file_stem};
+    use gamap::sim::render::BakeParams;
+    use gamap::sim::scene_file::export_house;
+    if !(args.texel_cm.is_finite() && args.texel_cm >= 0.1 && args.texel_cm <= 20.0) {
+        bail!("--texel-cm must be between 0.1 and 20 (centimetres per texel)");
+    }
+    let set = load_split(&args.split)?;
+    let split_name = split_path(&args.split)?
+        .file_name()
+        .map(|n| n.to_string_lossy().trim_end_matches(".json.gz").to_string())
+        .unwrap_or_else(|| args.split.clone());
+    let mut seeds: Vec<u64> = set
+        .episodes
+        .iter()
+        .filter_map(|e| house_seed(&e.scene_id))
+        .collect();
+    seeds.sort_unstable();
+    seeds.dedup();
+    if !args.houses.is_empty() {
+        if let Some(missing) = args.houses.iter().find(|h| !seeds.contains(h)) {
+            bail!(
+                "house {missing} has no episode in split {}: its houses are {}",
+                args.split,
+                seeds
+                    .iter()
+                    .map(u64::to_string)
+                    .collect::<Vec<_>>()
+                    .join(",")
+            );
+        }
+        seeds.retain(|s| args.houses.contains(s));
+    }
+    if !(1..=16).contains(&args.subdivide) {
+        bail!("--subdivide takes 1 to 16 (each triangle becomes N² triangles)");
+    }
+    let params = BakeParams {
+        texel_m: args.texel_cm / 100.0,
+        subdivide: args.subdivide,
+        ..BakeParams::default()
+    };
+    let scenes_dir = args.out.join("scene_datasets");
+    // HM3D's folder naming: `<5-digit index>-<scan id>/<scan id>.glb`.
+    let scene_id =
+        |seed: u64| format!("gamap/{split_name}/{seed:05}-house-{seed}/house-{seed}.glb");
+    let t = Instant::now();
+    for &seed in &seeds {
+        let house = generate_house(seed);
+        let id = scene_id(seed);
+        let dir = scenes_dir.join(&id);
+        let dir = dir.parent().context("a scene id always has a folder")?;
+        let written = export_house(&house.scene, &scene_file_stem(&id), dir, &params)
+            .with_context(|| format!("cannot write the scene folder {}", dir.display()))?;
+        println!(
+            "house {seed}: {} triangles, {} texture pages -> {}",
+            written.triangles,
+            written.pages,
+            written.render.display()
+        );
+    }
+    let subset = gamap::sim::episode::EpisodeSet {
+        episodes: set
+            .episodes
+            .iter()
+            .filter(|e| house_seed(&e.scene_id).is_some_and(|s| seeds.contains(&s)))
+            .cloned()
+            .collect(),
+        goals_by_category: set.goals_by_category.clone(),
+    };
+    let exported = subset.with_scene_ids(|old| house_seed(old).map_or(old.to_string(), scene_id));
+    let split_file = args
+        .out
+        .join("objectnav")
+        .join(&split_name)
+        .join(format!("{split_name}.json.gz"));
+    exported.save_dataset(&split_file)?;
+    println!(
+        "wrote {} scenes and {} episodes in {:.1} s; run them with\n  gamap eval --episodes {} --scenes-dir {}",
+        seeds.len(),
+        exported.episodes.len(),
+        t.elapsed().as_secs_f64(),
+        split_file.display(),
+        scenes_dir.display()
+    );
+    Ok(())
+}
+
+pub(crate) fn render_scene_file(path: &std::path::Path, args: &RenderArgs) -> Result<()> {
+    use gamap::sim::mesh_scene::UpAxis;
+    use gamap::sim::render::MeshRenderer;
+    use gamap::sim::scene_file::{ReadOptions, load_scene};
+    let up = match args.up.as_deref() {
+        None => None,
+        Some("z" | "Z") => Some(UpAxis::Z),
+        Some("y" | "Y") => Some(UpAxis::Y),
+        Some(other) => bail!("--up takes z or y, not '{other}'"),
+    };
+    if !(args.width > 0 && args.height > 0 && args.hfov > 1.0 && args.hfov < 179.0) {
+        bail!("image size must be positive and --hfov between 1 and 179 degrees");
+    }
+    let t = Instant::now();
+    let scene = load_scene(path, ReadOptions { up })?;
+    let renderer = MeshRenderer::new(&scene);
+    let loaded = t.elapsed().as_secs_f64();
+    let (lo, hi) = scene
+        .render
+        .bounds()
+        .context("the scene file has no triangles to render")?;
+    let (x, y) = match (args.x, args.y) {
+        (Some(x), Some(y)) => (x, y),
+        (None, None) => (
+            f64::from(lo[0] + hi[0]) / 2.0,
+            f64::from(lo[1] + hi[1]) / 2.0,
+        ),
+        _ => bail!("give both --x and --y, or neither for the middle of the scene"),
+    };
+    let config = SimConfig {
+        width: args.width,
+        height: args.height,
+        hfov_deg: args.hfov,
+        ..SimConfig::default()
+    };
+    let pose = Pose2::new(x, y, args.yaw_deg.to_radians());
+    let mut frame = Frame::new(args.width, args.height);
+    config.render_view_on_floor(&renderer, &pose, args.z, &mut frame);
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("cannot create {}", args.out.display()))?;
+    save(&frame.rgb_image(), &args.out.join("rgb.png"))?;
+    save(&frame.depth_mm_image(), &args.out.join("depth.png"))?;
+    save(&frame.instance_image(), &args.out.join("instance.png"))?;
+    let instance_vis = Frame::label_colormap_image(&frame.instance, frame.width, frame.height);
+    let (w, h) = (frame.width, frame.height);
+    let mut strip = image::RgbImage::new(w * 3, h);
+    image::imageops::replace(&mut strip, &frame.rgb_image(), 0, 0);
+    image::imageops::replace(&mut strip, &frame.depth_colormap_image(), i64::from(w), 0);
+    image::imageops::replace(&mut strip, &instance_vis, 2 * i64::from(w), 0);
+    save(&strip, &args.out.join("strip.png"))?;
+    println!(
+        "{}: {} triangles, {} objects, loaded in {loaded:.1} s; view at ({x:.2}, {y:.2}, feet {:.2}) yaw {:.0}° (scene spans x {:.2}..{:.2}, y {:.2}..{:.2}, z {:.2}..{:.2}): wrote rgb, depth, instance and strip PNGs to {}",
+        path.display(),
+        renderer.triangle_count(),
+        scene.objects.len(),
+        args.z,
+        args.yaw_deg,
+        lo[0],
+        hi[0],
+        lo[1],
+        hi[1],
+        lo[2],
+        hi[2],
+        args.out.display()
+    );
     Ok(())
 }

@@ -10,7 +10,7 @@ use crate::observation::{Action, Observation};
 use crate::sim::episode::{Episode, EpisodeSet, house_seed};
 use crate::sim::house::{House, generate_house};
 use crate::sim::nav::{DistanceField, NavGrid, NavParams};
-use crate::sim::render::{DepthRange, Frame, Renderer};
+use crate::sim::render::{DepthRange, Frame, Renderer, ViewRenderer};
 use crate::sim::scene::InstanceId;
 use crate::task::Category;
 use crate::task::metrics::{EpisodeMetrics, MetricTracker, SUCCESS_DISTANCE};
@@ -78,10 +78,22 @@ impl SimConfig {
     /// Renders the agent's camera at `pose` (this config's intrinsics, camera height and depth
     /// range) into `frame`, which must be of this config's size: the one set-up of the sensor,
     /// used by the simulator, the dataset, `gamap sim render` and the render benchmark.
-    pub fn render_view(&self, renderer: &Renderer, pose: &Pose2, frame: &mut Frame) {
-        renderer.render(
+    pub fn render_view(&self, renderer: &impl ViewRenderer, pose: &Pose2, frame: &mut Frame) {
+        self.render_view_on_floor(renderer, pose, 0.0, frame);
+    }
+
+    /// [`SimConfig::render_view`] for an agent whose feet are at height `floor_z` (scene files:
+    /// floors of several storeys).
+    pub fn render_view_on_floor(
+        &self,
+        renderer: &impl ViewRenderer,
+        pose: &Pose2,
+        floor_z: f64,
+        frame: &mut Frame,
+    ) {
+        renderer.render_into(
             &self.intrinsics(),
-            &camera_from_agent(pose, self.camera_height, 0.0),
+            &camera_from_agent(pose, floor_z + self.camera_height, 0.0),
             self.depth_range(),
             frame,
         );

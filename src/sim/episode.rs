@@ -128,7 +128,9 @@ pub struct Episode {
 pub struct EpisodeSet {
     /// The episodes, in order.
     pub episodes: Vec<Episode>,
-    /// Goal objects keyed by `<scene basename>_<category>`.
+    /// Goal objects keyed by `<scene basename>_<category>` (absent from the split file of
+    /// Habitat's dataset layout, which keeps them in the content files).
+    #[serde(default)]
     pub goals_by_category: BTreeMap<String, Vec<ObjectGoal>>,
 }
 
@@ -167,6 +169,17 @@ pub fn house_scene_id(seed: u64) -> String {
 /// The house seed of a gamap scene id, `None` for other scenes.
 pub fn house_seed(scene_id: &str) -> Option<u64> {
     scene_id.strip_prefix("gamap/house-")?.parse().ok()
+}
+
+/// The stem HM3D names a scene's files and content file by: `TEEsavR23oF` for
+/// `hm3d/val/00800-TEEsavR23oF/TEEsavR23oF.basis.glb`, `house-1004` for `gamap/house-1004`.
+pub fn scene_file_stem(scene_id: &str) -> String {
+    let base = scene_id.rsplit('/').next().unwrap_or(scene_id);
+    [".basis.glb", ".glb", ".gltf"]
+        .iter()
+        .find_map(|s| base.strip_suffix(s))
+        .unwrap_or(base)
+        .to_string()
 }
 
 /// Habitat's goal key: `<basename of scene_id>_<category>`.
@@ -228,6 +241,92 @@ impl EpisodeSet {
         let set: EpisodeSet = serde_json::from_str(&text).map_err(|e| malformed(e.to_string()))?;
         set.validate().map_err(malformed)?;
         Ok(set)
+    }
+
+    /// Reads Habitat's dataset layout: the split file (`val/val.json.gz`, whose `episodes` is
+    /// empty in the official ObjectNav releases) merged with every `content/<scene>.json.gz`
+    /// beside it, in file-name order. A file without a `content` folder is read as it is.
+    pub fn load_dataset(path: &Path) -> Result<Self, EpisodeError> {
+        let mut set = Self::load(path)?;
+        let content = path.parent().unwrap_or(Path::new("")).join("content");
+        if !content.is_dir() {
+            return Ok(set);
+        }
+        let io = |source| EpisodeError::Io {
+            path: content.clone(),
+            source,
+        };
+        let mut files: Vec<PathBuf> = std::fs::read_dir(&content)
+            .map_err(io)?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.to_string_lossy().ends_with(".json.gz"))
+            .collect();
+        files.sort();
+        for file in files {
+            let part = Self::load(&file)?;
+            set.episodes.extend(part.episodes);
+            set.goals_by_category.extend(part.goals_by_category);
+        }
+        set.validate().map_err(|message| EpisodeError::Malformed {
+            path: path.to_path_buf(),
+            message,
+        })?;
+        Ok(set)
+    }
+
+    /// Writes the set in Habitat's dataset layout: `path` (the split file: no episodes, the
+    /// category-to-id maps) and `content/<scene stem>.json.gz` per scene beside it.
+    pub fn save_dataset(&self, path: &Path) -> Result<(), EpisodeError> {
+        let dir = path.parent().unwrap_or(Path::new(""));
+        let mut by_scene: BTreeMap<String, EpisodeSet> = BTreeMap::new();
+        for e in &self.episodes {
+            let part = by_scene.entry(scene_file_stem(&e.scene_id)).or_default();
+            let key = goal_key(&e.scene_id, &e.object_category);
+            if let Some(goals) = self.goals_by_category.get(&key) {
+                part.goals_by_category.insert(key, goals.clone());
+            }
+            part.episodes.push(e.clone());
+        }
+        for (stem, part) in &by_scene {
+            part.save(&dir.join("content").join(format!("{stem}.json.gz")))?;
+        }
+        let ids: serde_json::Map<String, serde_json::Value> = Category::GOALS
+            .iter()
+            .enumerate()
+            .map(|(i, c)| (c.name().to_string(), serde_json::json!(i)))
+            .collect();
+        let split = serde_json::json!({
+            "episodes": [],
+            "category_to_task_category_id": ids,
+            "category_to_scene_annotation_category_id": ids,
+        });
+        let io = |source| EpisodeError::Io {
+            path: path.to_path_buf(),
+            source,
+        };
+        let mut enc = flate2::GzBuilder::new()
+            .mtime(0)
+            .write(Vec::new(), flate2::Compression::new(9));
+        enc.write_all(split.to_string().as_bytes()).map_err(io)?;
+        std::fs::create_dir_all(dir).map_err(io)?;
+        std::fs::write(path, enc.finish().map_err(io)?).map_err(io)
+    }
+
+    /// The set with every scene id replaced by `rename(old)` and the goals re-keyed to match
+    /// (`<basename of the new id>_<category>`).
+    pub fn with_scene_ids(&self, rename: impl Fn(&str) -> String) -> EpisodeSet {
+        let mut out = EpisodeSet::default();
+        for e in &self.episodes {
+            let mut e = e.clone();
+            let old_key = goal_key(&e.scene_id, &e.object_category);
+            e.scene_id = rename(&e.scene_id);
+            if let Some(goals) = self.goals_by_category.get(&old_key) {
+                out.goals_by_category
+                    .insert(goal_key(&e.scene_id, &e.object_category), goals.clone());
+            }
+            out.episodes.push(e);
+        }
+        out
     }
 
     /// Writes the set; gzip-compressed when the path ends in `.gz`.

@@ -12,6 +12,7 @@ mod llm_client;
 mod models_fetch;
 mod record_failures;
 mod results_reproduce;
+mod scene_files;
 mod sensor_faults;
 mod sim_clip_model;
 mod sim_dataset;

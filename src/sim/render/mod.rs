@@ -9,11 +9,13 @@
 //! 2. Deferred shading ([`shade`]): each pixel is shaded once from its world point, the
 //!    primitive's procedural material in its local frame and a fixed light rig.
 
+mod bake;
 mod mesh;
 mod raster;
 mod shade;
 #[cfg(test)]
 mod tests;
+mod textured;
 
 use std::fmt;
 
@@ -26,6 +28,9 @@ use crate::sim::scene::{Scene, Texture};
 use mesh::Mesh;
 use raster::{CamVert, NO_TRI, View};
 use shade::{PrimShade, SrgbLut};
+
+pub use bake::{BakeParams, bake_scene};
+pub use textured::{FrameProfile, MeshRenderer};
 
 /// Valid z-depth interval of the depth sensor; surfaces outside read 0.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -63,6 +68,8 @@ pub struct Frame {
     tri: Vec<u32>,
     /// Camera-frame vertices of the last render (kept to avoid reallocating).
     verts: Vec<CamVert>,
+    /// `1/z` of a second raster pass (a scene file's semantic mesh).
+    scratch_inv_z: Vec<f32>,
 }
 
 impl fmt::Debug for Frame {
@@ -108,6 +115,7 @@ impl Frame {
             part: vec![0; n],
             tri: vec![NO_TRI; n],
             verts: Vec::new(),
+            scratch_inv_z: Vec::new(),
         }
     }
 
@@ -209,6 +217,44 @@ impl Frame {
     }
 }
 
+/// What renders a camera view into a [`Frame`]: the built-in houses' [`Renderer`] and the
+/// scene files' [`MeshRenderer`].
+pub trait ViewRenderer {
+    /// Renders the view of a camera at `world_from_camera` (OpenCV axes) into `frame`,
+    /// resizing it to the intrinsics' size.
+    fn render_into(
+        &self,
+        intrinsics: &Intrinsics,
+        world_from_camera: &Isometry3<f64>,
+        depth_range: DepthRange,
+        frame: &mut Frame,
+    );
+}
+
+impl ViewRenderer for Renderer {
+    fn render_into(
+        &self,
+        intrinsics: &Intrinsics,
+        world_from_camera: &Isometry3<f64>,
+        depth_range: DepthRange,
+        frame: &mut Frame,
+    ) {
+        self.render(intrinsics, world_from_camera, depth_range, frame);
+    }
+}
+
+impl ViewRenderer for MeshRenderer {
+    fn render_into(
+        &self,
+        intrinsics: &Intrinsics,
+        world_from_camera: &Isometry3<f64>,
+        depth_range: DepthRange,
+        frame: &mut Frame,
+    ) {
+        self.render(intrinsics, world_from_camera, depth_range, frame);
+    }
+}
+
 /// A scene tessellated once, ready to render from any camera.
 pub struct Renderer {
     mesh: Mesh,
@@ -255,7 +301,7 @@ impl Renderer {
         if frame.width != intrinsics.width || frame.height != intrinsics.height {
             frame.resize(intrinsics.width, intrinsics.height);
         }
-        let Some(view) = self.view(intrinsics, world_from_camera) else {
+        let Some(view) = camera_view(intrinsics, world_from_camera) else {
             frame.clear();
             return;
         };
@@ -275,35 +321,6 @@ impl Renderer {
             &mut frame.tri,
         );
         self.shade_pass(&view, world_from_camera, depth_range, true, frame);
-    }
-
-    /// The raster pass's camera, or `None` for unusable intrinsics or pose.
-    fn view(&self, k: &Intrinsics, world_from_camera: &Isometry3<f64>) -> Option<View> {
-        let valid_k =
-            [k.fx, k.fy, k.cx, k.cy].iter().all(|v| v.is_finite()) && k.fx > 0.0 && k.fy > 0.0;
-        let valid_pose = world_from_camera
-            .translation
-            .vector
-            .iter()
-            .all(|v| v.is_finite())
-            && world_from_camera
-                .rotation
-                .coords
-                .iter()
-                .all(|v| v.is_finite());
-        if !valid_k || !valid_pose {
-            return None;
-        }
-        Some(View {
-            fx: k.fx,
-            fy: k.fy,
-            cx: k.cx,
-            cy: k.cy,
-            width: k.width as usize,
-            height: k.height as usize,
-            camera_from_world: world_from_camera.inverse(),
-            centre: Point3::from(world_from_camera.translation.vector),
-        })
     }
 
     /// The shading pass. `paint_step` = interpolate paint's broad mottling between pixels a
@@ -408,6 +425,35 @@ impl Renderer {
             }
         }
     }
+}
+
+/// The raster pass's camera, or `None` for unusable intrinsics or pose.
+fn camera_view(k: &Intrinsics, world_from_camera: &Isometry3<f64>) -> Option<View> {
+    let valid_k =
+        [k.fx, k.fy, k.cx, k.cy].iter().all(|v| v.is_finite()) && k.fx > 0.0 && k.fy > 0.0;
+    let valid_pose = world_from_camera
+        .translation
+        .vector
+        .iter()
+        .all(|v| v.is_finite())
+        && world_from_camera
+            .rotation
+            .coords
+            .iter()
+            .all(|v| v.is_finite());
+    if !valid_k || !valid_pose {
+        return None;
+    }
+    Some(View {
+        fx: k.fx,
+        fy: k.fy,
+        cx: k.cx,
+        cy: k.cy,
+        width: k.width as usize,
+        height: k.height as usize,
+        camera_from_world: world_from_camera.inverse(),
+        centre: Point3::from(world_from_camera.translation.vector),
+    })
 }
 
 /// The world ray of one image row: camera centre, direction at x = 0 and per-pixel step.

@@ -4,7 +4,7 @@
 
 use nalgebra::{Isometry3, Point3, Vector3};
 
-use super::mesh::Mesh;
+use super::mesh::{Mesh, PrimMesh};
 
 /// Near clipping distance in metres. Far below Habitat's 0.5 m depth minimum because labels
 /// are reported for surfaces at any distance, and the camera can touch walls.
@@ -90,6 +90,45 @@ fn round_fixed(x: f64) -> i64 {
     }
 }
 
+/// The view frustum's side planes (camera frame, inward unit normals), slightly widened.
+fn side_planes(view: &View) -> [Vector3<f64>; 4] {
+    let tan_x = (view.cx.max(view.width as f64 - 1.0 - view.cx) + 1.0) / view.fx;
+    let tan_y = (view.cy.max(view.height as f64 - 1.0 - view.cy) + 1.0) / view.fy;
+    [
+        Vector3::new(1.0, 0.0, tan_x).normalize(),
+        Vector3::new(-1.0, 0.0, tan_x).normalize(),
+        Vector3::new(0.0, 1.0, tan_y).normalize(),
+        Vector3::new(0.0, -1.0, tan_y).normalize(),
+    ]
+}
+
+/// Whether a primitive's bounding sphere can be seen (near plane and frustum sides), with
+/// `r`, `t` the camera-from-world rotation and translation.
+#[inline]
+fn sphere_visible(
+    pm: &PrimMesh,
+    r: &nalgebra::Rotation3<f64>,
+    t: &Vector3<f64>,
+    side: &[Vector3<f64>; 4],
+) -> bool {
+    let c = r * pm.centre.coords + t;
+    !(c.z + pm.radius < NEAR || side.iter().any(|n| n.dot(&c) < -pm.radius))
+}
+
+/// `(primitives that pass culling, primitives with triangles)` for a view: the benchmark's
+/// measure of how much the culling keeps.
+pub(super) fn visible_clusters(mesh: &Mesh, view: &View) -> (usize, usize) {
+    let side = side_planes(view);
+    let r = view.camera_from_world.rotation.to_rotation_matrix();
+    let t = view.camera_from_world.translation.vector;
+    let with_tris = mesh.prims.iter().filter(|p| !p.tris.is_empty());
+    let total = with_tris.clone().count();
+    let drawn = with_tris
+        .filter(|p| sphere_visible(p, &r, &t, &side))
+        .count();
+    (drawn, total)
+}
+
 /// Rasterizes every potentially visible triangle of `mesh` into `inv_z` / `ids`.
 pub(super) fn rasterize(
     mesh: &Mesh,
@@ -102,22 +141,10 @@ pub(super) fn rasterize(
     verts.resize(mesh.verts.len(), CamVert::default());
     let r = view.camera_from_world.rotation.to_rotation_matrix();
     let t = view.camera_from_world.translation.vector;
-    let tan_x = (view.cx.max(view.width as f64 - 1.0 - view.cx) + 1.0) / view.fx;
-    let tan_y = (view.cy.max(view.height as f64 - 1.0 - view.cy) + 1.0) / view.fy;
-    // Unit normals of a slightly widened view frustum's side planes (camera frame, inward).
-    let side = [
-        Vector3::new(1.0, 0.0, tan_x).normalize(),
-        Vector3::new(-1.0, 0.0, tan_x).normalize(),
-        Vector3::new(0.0, 1.0, tan_y).normalize(),
-        Vector3::new(0.0, -1.0, tan_y).normalize(),
-    ];
+    let side = side_planes(view);
     for pm in &mesh.prims {
-        if pm.tris.is_empty() {
-            continue;
-        }
         // Bounding-sphere culling against near plane and the view frustum.
-        let c = r * pm.centre.coords + t;
-        if c.z + pm.radius < NEAR || side.iter().any(|n| n.dot(&c) < -pm.radius) {
+        if pm.tris.is_empty() || !sphere_visible(pm, &r, &t, &side) {
             continue;
         }
         for vi in pm.verts.clone() {

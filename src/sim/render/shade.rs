@@ -770,3 +770,9 @@ impl FlatLight {
         finish(lut, surf, self.amb_key, head, spec, z)
     }
 }
+
+/// The view-independent part of [`light`] for baking a texture: ambient, key light and the
+/// headlight at a typical `n·v` (no highlight), at a typical depth `z`.
+pub(super) fn bake_light(lut: &SrgbLut, surf: &Surface, n: [f32; 3], ndv: f32, z: f32) -> [u8; 3] {
+    finish(lut, surf, ambient_key(n), HEADLIGHT * ndv.max(0.0), 0.0, z)
+}

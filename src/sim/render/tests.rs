@@ -597,7 +597,7 @@ fn interpolated_paint_matches_per_pixel_paint() {
         let cam = camera_from_agent(&Pose2::new(x, y, yaw), 0.88, pitch);
         let fast = render(&scene, &k, &cam, DepthRange::default());
         let mut slow = Frame::new(k.width, k.height);
-        let view = r.view(&k, &cam).expect("valid camera");
+        let view = super::camera_view(&k, &cam).expect("valid camera");
         raster::rasterize(
             &r.mesh,
             &view,
@@ -730,7 +730,7 @@ fn perf_frames_per_second() {
     let (mut best_raster, mut best_shade) = (f64::MAX, f64::MAX);
     for v in &views {
         let t1 = std::time::Instant::now();
-        let view = r.view(&k, v).expect("valid camera");
+        let view = super::camera_view(&k, v).expect("valid camera");
         f.clear();
         raster::rasterize(&r.mesh, &view, &mut f.verts, &mut f.depth, &mut f.tri);
         let t2 = std::time::Instant::now();

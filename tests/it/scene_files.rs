@@ -1,0 +1,408 @@
+//! Scene files: built-in houses exported as HM3D-shaped folders and read back must render as
+//! the native houses do (the issue's round-trip bounds), glTF files nobody here wrote (Debian's
+//! assimp-testmodels) load or are refused with a sentence, and each bad input names itself.
+
+use std::path::{Path, PathBuf};
+
+use gamap::geometry::Pose2;
+use gamap::sim::env::SimConfig;
+use gamap::sim::episode::{EpisodeSet, load_split};
+use gamap::sim::house::generate_house;
+use gamap::sim::mesh_scene::UpAxis;
+use gamap::sim::render::{BakeParams, Frame, MeshRenderer, Renderer};
+use gamap::sim::scene_file::{
+    ReadOptions, SceneFileError, export_house, load_scene, resolve_scene,
+};
+
+fn temp_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("gamap-scenes-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// Where Debian's assimp-testmodels package puts its glTF 2.0 files (scripts/test.sh installs
+/// it; GAMAP_ASSIMP_MODELS points elsewhere).
+fn assimp_models() -> PathBuf {
+    let dir = std::env::var_os("GAMAP_ASSIMP_MODELS")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from("/usr/share/assimp/models/glTF2"));
+    assert!(
+        dir.is_dir(),
+        "{} is missing: install Debian's assimp-testmodels (scripts/test.sh does) or set GAMAP_ASSIMP_MODELS",
+        dir.display()
+    );
+    dir
+}
+
+/// The poses of a house's episodes in a split: each start, turned four ways, and each goal's
+/// first view point facing the goal.
+fn poses_of(set: &EpisodeSet, scene_id: &str) -> Vec<Pose2> {
+    let mut out = Vec::new();
+    for e in set.episodes.iter().filter(|e| e.scene_id == scene_id) {
+        let start = e.start_pose();
+        for k in 0..4 {
+            out.push(Pose2::new(
+                start.x,
+                start.y,
+                start.yaw + f64::from(k) * std::f64::consts::FRAC_PI_2,
+            ));
+        }
+        for g in set.goals(e) {
+            let goal = gamap::sim::episode::habitat_to_world(g.position);
+            if let Some(v) = g.view_points.first() {
+                let p = gamap::sim::episode::habitat_to_world(v.agent_state.position);
+                let yaw = (goal.y - p.y).atan2(goal.x - p.x);
+                out.push(Pose2::new(p.x, p.y, yaw));
+            }
+        }
+    }
+    out
+}
+
+#[derive(Default)]
+struct Agreement {
+    depth_valid: usize,
+    depth_within_1mm: usize,
+    pixels: usize,
+    instance_equal: usize,
+    squared_error: f64,
+}
+
+impl Agreement {
+    fn add(&mut self, native: &Frame, file: &Frame) {
+        for (a, b) in native.depth.iter().zip(&file.depth) {
+            if *a > 0.0 || *b > 0.0 {
+                self.depth_valid += 1;
+                if *a > 0.0 && *b > 0.0 && (a - b).abs() <= 1e-3 {
+                    self.depth_within_1mm += 1;
+                }
+            }
+        }
+        self.pixels += native.instance.len();
+        self.instance_equal += native
+            .instance
+            .iter()
+            .zip(&file.instance)
+            .filter(|(a, b)| a == b)
+            .count();
+        self.squared_error += native
+            .rgb
+            .iter()
+            .zip(&file.rgb)
+            .map(|(a, b)| (f64::from(*a) - f64::from(*b)).powi(2))
+            .sum::<f64>();
+    }
+
+    fn psnr(&self) -> f64 {
+        let mse = self.squared_error / (3 * self.pixels) as f64;
+        10.0 * (255.0f64 * 255.0 / mse).log10()
+    }
+}
+
+#[test]
+fn exported_houses_render_like_the_native_houses() {
+    let set = load_split("val-mini").unwrap();
+    let dir = temp_dir("roundtrip");
+    let config = SimConfig::default();
+    let mut total = Agreement::default();
+    for seed in [1004u64, 1008] {
+        let scene_id = format!("gamap/house-{seed}");
+        let house = generate_house(seed);
+        let folder = dir.join(format!("{seed:05}-house-{seed}"));
+        let written = export_house(
+            &house.scene,
+            &format!("house-{seed}"),
+            &folder,
+            &BakeParams::default(),
+        )
+        .unwrap();
+        let scene = load_scene(&written.render, ReadOptions::default()).unwrap();
+        // The semantic files beside the .glb make it an HM3D scene: Z up, instances from the
+        // texture-coded semantic mesh.
+        assert!(matches!(
+            scene.instances,
+            gamap::sim::mesh_scene::InstanceSource::SemanticMesh { .. }
+        ));
+        let file = MeshRenderer::new(&scene);
+        let native = Renderer::new(&house.scene);
+        let poses = poses_of(&set, &scene_id);
+        assert!(poses.len() >= 8, "house {seed} has {} poses", poses.len());
+        let (mut a, mut b) = (Frame::new(640, 480), Frame::new(640, 480));
+        let mut house_total = Agreement::default();
+        for pose in &poses {
+            config.render_view(&native, pose, &mut a);
+            config.render_view(&file, pose, &mut b);
+            house_total.add(&a, &b);
+            total.add(&a, &b);
+        }
+        eprintln!(
+            "house {seed}: {} poses, depth {:.4}, instances {:.4}, PSNR {:.1} dB",
+            poses.len(),
+            house_total.depth_within_1mm as f64 / house_total.depth_valid as f64,
+            house_total.instance_equal as f64 / house_total.pixels as f64,
+            house_total.psnr()
+        );
+    }
+    let depth = total.depth_within_1mm as f64 / total.depth_valid as f64;
+    let instances = total.instance_equal as f64 / total.pixels as f64;
+    assert!(
+        depth >= 0.999,
+        "depth within 1 mm on {depth:.5} of valid pixels"
+    );
+    assert!(
+        instances >= 0.995,
+        "instance ids equal on {instances:.5} of pixels"
+    );
+    assert!(total.psnr() >= 25.0, "RGB PSNR {:.2} dB", total.psnr());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn exported_episodes_read_back_from_the_official_layout() {
+    let set = load_split("val-mini").unwrap();
+    let dir = temp_dir("episodes");
+    let renamed = set.with_scene_ids(|old| format!("gamap/val-mini/{}.glb", &old[6..]));
+    let split = dir.join("val-mini").join("val-mini.json.gz");
+    renamed.save_dataset(&split).unwrap();
+    // The split file holds no episodes, as habitat's releases; the content files hold them.
+    let head = EpisodeSet::load(&split).unwrap();
+    assert!(head.episodes.is_empty());
+    assert!(dir.join("val-mini/content/house-1004.json.gz").is_file());
+    let back = EpisodeSet::load_dataset(&split).unwrap();
+    let mut ids: Vec<_> = back.episodes.iter().map(|e| e.episode_id.clone()).collect();
+    let mut want: Vec<_> = set.episodes.iter().map(|e| e.episode_id.clone()).collect();
+    ids.sort();
+    want.sort();
+    assert_eq!(ids, want);
+    for e in &back.episodes {
+        let original = set.episode(&e.episode_id).unwrap();
+        assert_eq!(e.start_position, original.start_position);
+        assert_eq!(back.goals(e), set.goals(original));
+        assert!(e.scene_id.starts_with("gamap/val-mini/house-"));
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+fn sentence(e: &SceneFileError) -> String {
+    let s = e.to_string();
+    assert!(!s.contains('\n'), "one line: {s}");
+    s
+}
+
+#[test]
+fn each_bad_scene_input_is_one_sentence_naming_the_problem() {
+    let dir = temp_dir("bad");
+    let house = generate_house(1004);
+    let params = BakeParams {
+        texel_m: 0.05,
+        ..BakeParams::default()
+    };
+    let good = export_house(&house.scene, "h", &dir.join("good"), &params).unwrap();
+
+    // A truncated GLB.
+    let cut = dir.join("cut");
+    std::fs::create_dir_all(&cut).unwrap();
+    let bytes = std::fs::read(&good.render).unwrap();
+    std::fs::write(cut.join("h.glb"), &bytes[..bytes.len() / 2]).unwrap();
+    let e = load_scene(&cut.join("h.glb"), ReadOptions::default()).unwrap_err();
+    assert!(sentence(&e).contains("truncated"), "{e}");
+
+    // A semantic mesh without its table.
+    let lone = dir.join("lone");
+    std::fs::create_dir_all(&lone).unwrap();
+    std::fs::copy(&good.render, lone.join("h.glb")).unwrap();
+    std::fs::copy(&good.semantic, lone.join("h.semantic.glb")).unwrap();
+    let e = load_scene(&lone.join("h.glb"), ReadOptions::default()).unwrap_err();
+    assert!(sentence(&e).contains("h.semantic.txt"), "{e}");
+
+    // An unknown required extension.
+    let ext = dir.join("ext.gltf");
+    std::fs::write(
+        &ext,
+        r#"{"asset":{"version":"2.0"},"extensionsUsed":["EXT_meshopt_compression"],"extensionsRequired":["EXT_meshopt_compression"]}"#,
+    )
+    .unwrap();
+    let e = load_scene(&ext, ReadOptions::default()).unwrap_err();
+    assert!(sentence(&e).contains("EXT_meshopt_compression"), "{e}");
+
+    // A missing texture.
+    let tex = dir.join("tex.gltf");
+    let one_triangle = base64_triangle();
+    std::fs::write(
+        &tex,
+        format!(
+            r#"{{"asset":{{"version":"2.0"}},"scene":0,"scenes":[{{"nodes":[0]}}],"nodes":[{{"mesh":0}}],
+            "meshes":[{{"primitives":[{{"attributes":{{"POSITION":0,"TEXCOORD_0":1}},"material":0}}]}}],
+            "materials":[{{"pbrMetallicRoughness":{{"baseColorTexture":{{"index":0}}}}}}],
+            "textures":[{{"source":0}}],"images":[{{"uri":"wall%20paper.png"}}],
+            "buffers":[{{"byteLength":60,"uri":"data:application/octet-stream;base64,{one_triangle}"}}],
+            "bufferViews":[{{"buffer":0,"byteLength":36}},{{"buffer":0,"byteOffset":36,"byteLength":24}}],
+            "accessors":[{{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3","min":[0,0,0],"max":[1,1,0]}},
+                         {{"bufferView":1,"componentType":5126,"count":3,"type":"VEC2"}}]}}"#
+        ),
+    )
+    .unwrap();
+    let e = load_scene(&tex, ReadOptions::default()).unwrap_err();
+    assert!(
+        matches!(e, SceneFileError::MissingResource { .. })
+            && sentence(&e).contains("wall paper.png"),
+        "{e}"
+    );
+    // The same file with the image beside it loads, with the texture decoded.
+    image::RgbImage::from_pixel(2, 2, image::Rgb([200, 10, 10]))
+        .save(dir.join("wall paper.png"))
+        .unwrap();
+    let scene = load_scene(&tex, ReadOptions::default()).unwrap();
+    assert_eq!(scene.render.triangles.len(), 1);
+    assert_eq!(scene.render.textures[0].texel(1, 1), [200, 10, 10, 255]);
+
+    // An episode whose scene is not under the scenes folder.
+    let e = resolve_scene(
+        &dir,
+        "data/scene_datasets/hm3d/val/00800-TEEsavR23oF/TEEsavR23oF.basis.glb",
+    )
+    .unwrap_err();
+    let s = sentence(&e);
+    assert!(
+        s.contains("TEEsavR23oF") && s.contains("--scenes-dir"),
+        "{s}"
+    );
+    assert_eq!(
+        resolve_scene(&dir, "data/scene_datasets/good/h.glb").unwrap(),
+        good.render
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// One triangle (0,0,0), (1,0,0), (0,1,0) with UVs, as base64 of 36 + 24 little-endian bytes.
+fn base64_triangle() -> String {
+    use base64::Engine as _;
+    let floats: [f32; 15] = [
+        0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0,
+    ];
+    let bytes: Vec<u8> = floats.iter().flat_map(|f| f.to_le_bytes()).collect();
+    base64::engine::general_purpose::STANDARD.encode(bytes)
+}
+
+fn gltf_files(dir: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    for entry in std::fs::read_dir(dir).unwrap().flatten() {
+        let p = entry.path();
+        if p.is_dir() {
+            out.extend(gltf_files(&p));
+        } else if p.extension().is_some_and(|e| e == "gltf" || e == "glb") {
+            out.push(p);
+        }
+    }
+    out.sort();
+    out
+}
+
+#[test]
+fn gltf_files_written_elsewhere_load_or_are_refused_with_a_reason() {
+    let root = assimp_models();
+    let files = gltf_files(&root);
+    assert!(
+        files.len() >= 40,
+        "{} glTF files under {}",
+        files.len(),
+        root.display()
+    );
+    let (mut loaded, mut refused) = (0, 0);
+    for f in &files {
+        match load_scene(
+            f,
+            ReadOptions {
+                up: Some(UpAxis::Y),
+            },
+        ) {
+            Ok(scene) => {
+                loaded += 1;
+                scene.validate().unwrap();
+            }
+            Err(e) => {
+                refused += 1;
+                let s = sentence(&e);
+                assert!(
+                    s.contains(&*f.file_name().unwrap().to_string_lossy()),
+                    "{s}"
+                );
+            }
+        }
+    }
+    eprintln!("{loaded} loaded, {refused} refused of {}", files.len());
+    // Files that are valid glTF 2.0 load with their triangles and textures.
+    for (good, triangles) in [
+        ("BoxTextured-glTF-Binary/BoxTextured.glb", 12),
+        ("BoxTextured-glTF/BoxTextured.gltf", 12),
+        ("BoxTextured-glTF-Embedded/BoxTextured.gltf", 12),
+    ] {
+        let scene = load_scene(&root.join(good), ReadOptions::default()).unwrap();
+        assert_eq!(scene.render.triangles.len(), triangles, "{good}");
+        assert_eq!(scene.render.textures.len(), 1, "{good}");
+    }
+    let engine = load_scene(
+        &root.join("2CylinderEngine-glTF-Binary/2CylinderEngine.glb"),
+        ReadOptions::default(),
+    )
+    .unwrap();
+    assert!(engine.render.triangles.len() > 10_000);
+    assert!(engine.objects.len() > 10, "one object per node with a mesh");
+    // Files built to be wrong are refused, each for its own reason.
+    for (bad, reason) in [
+        ("IndexOutOfRange/IndexOutOfRange.gltf", "index"),
+        ("MissingBin/BoxTextured.gltf", "buffer 0"),
+        (
+            "BoxWithInfinites-glTF-Binary/BoxWithInfinites.glb",
+            "not a finite point",
+        ),
+        ("draco/2CylinderEngine.gltf", "KHR_draco_mesh_compression"),
+    ] {
+        let e = load_scene(&root.join(bad), ReadOptions::default()).unwrap_err();
+        assert!(sentence(&e).contains(reason), "{bad}: {e}");
+    }
+}
+
+#[test]
+fn a_textured_box_from_elsewhere_renders_its_texture() {
+    // BoxTextured is a unit cube (Y up) with the Cesium logo on each face: from 2 m away on
+    // the -Y side (world), the face shows the logo's several colours and has depth ~1.5 m.
+    let root = assimp_models();
+    let scene = load_scene(
+        &root.join("BoxTextured-glTF-Binary/BoxTextured.glb"),
+        ReadOptions::default(),
+    )
+    .unwrap();
+    let (lo, hi) = scene.render.bounds().unwrap();
+    let centre = [0, 1, 2].map(|k| f64::from(lo[k] + hi[k]) / 2.0);
+    let renderer = MeshRenderer::new(&scene);
+    let config = SimConfig {
+        camera_height: 0.0,
+        ..SimConfig::default()
+    };
+    let pose = Pose2::new(centre[0], centre[1] - 2.0, std::f64::consts::FRAC_PI_2);
+    let mut frame = Frame::new(640, 480);
+    config.render_view_on_floor(&renderer, &pose, centre[2], &mut frame);
+    let centre_px = 240 * 640 + 320;
+    let half = f64::from(hi[1] - lo[1]) / 2.0;
+    assert!(
+        (f64::from(frame.depth[centre_px]) - (2.0 - half)).abs() < 1e-3,
+        "depth {} at the centre",
+        frame.depth[centre_px]
+    );
+    let mut colours: Vec<[u8; 3]> = frame
+        .rgb
+        .chunks_exact(3)
+        .zip(&frame.depth)
+        .filter(|(_, d)| **d > 0.0)
+        .map(|(c, _)| [c[0], c[1], c[2]])
+        .collect();
+    colours.sort_unstable();
+    colours.dedup();
+    assert!(
+        colours.len() > 20,
+        "{} distinct colours on the face",
+        colours.len()
+    );
+}
