@@ -10,6 +10,8 @@ cd "$(dirname "$0")/.."
 # pip's downloads overlap the compile instead of preceding it (a fresh machine's first run).
 scripts/venv.sh &
 venv=$!
+# CMake and libclang for the navmesh library's build (apt-get, once).
+scripts/buildtools.sh
 cargo build --release
 wait "$venv"
 exec cargo run --release -- demo "$@"

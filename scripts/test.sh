@@ -7,6 +7,8 @@ cd "$(dirname "$0")/.."
 # the recording tests also check files (`rerun rrd verify`); pip's downloads overlap the compile.
 scripts/venv.sh &
 venv=$!
+# CMake and libclang for the navmesh library's build (apt-get, once).
+scripts/buildtools.sh
 # Debian's assimp-testmodels: glTF files nobody here wrote, for the scene-file tests.
 scripts/testmodels.sh &
 testmodels=$!

@@ -13,6 +13,7 @@ pub mod house;
 pub mod map_image;
 pub mod mesh_scene;
 pub mod nav;
+pub mod navmesh;
 pub mod render;
 pub mod scene;
 pub mod scene_file;

@@ -10,6 +10,7 @@ mod clip_parity;
 mod eval_resume;
 mod llm_client;
 mod models_fetch;
+mod navmesh;
 mod record_failures;
 mod results_reproduce;
 mod scene_files;
