@@ -13,11 +13,25 @@ fn main() -> ExitCode {
             if std::env::var_os("RUST_BACKTRACE").is_some_and(|v| v != "0") {
                 eprintln!("error: {e:?}");
             } else {
-                eprintln!("error: {e:#}");
+                eprintln!("error: {}", sentence(&e));
             }
             ExitCode::FAILURE
         }
     }
+}
+
+/// The error and the causes it does not already quote (many of gamap's sentences name their
+/// cause, which `{:#}` would print a second time).
+fn sentence(e: &anyhow::Error) -> String {
+    let mut out = e.to_string();
+    for cause in e.chain().skip(1) {
+        let text = cause.to_string();
+        if !out.contains(&text) {
+            out.push_str(": ");
+            out.push_str(&text);
+        }
+    }
+    out
 }
 
 /// A reader that stopped reading (`gamap sim episodes | head`) ends the program quietly with

@@ -43,6 +43,10 @@ pub(crate) enum BenchCommand {
         /// Frames to render.
         #[arg(long, default_value_t = 200)]
         frames: usize,
+        /// Rasterize the semantic mesh on its own even where it shares the render geometry
+        /// (HM3D's semantic meshes are separate meshes).
+        #[arg(long)]
+        separate_semantic_pass: bool,
     },
     /// The CLIP patch pyramid per frame (preprocessing + batched inference + aggregation),
     /// beside the Python onnxruntime peer on the same model and image.
@@ -141,6 +145,7 @@ pub(crate) fn bench_scene(
     house: Option<u64>,
     z: f64,
     frames: usize,
+    separate_semantic_pass: bool,
 ) -> Result<()> {
     use anyhow::Context;
     use gamap::sim::render::{FrameProfile, MeshRenderer};
@@ -148,7 +153,11 @@ pub(crate) fn bench_scene(
     let (rss0, _) = memory_mib();
     let t = Instant::now();
     let scene = load_scene(path, ReadOptions::default())?;
-    let renderer = MeshRenderer::new(&scene);
+    let renderer = if separate_semantic_pass {
+        MeshRenderer::with_separate_semantic_pass(&scene)
+    } else {
+        MeshRenderer::new(&scene)
+    };
     let load_s = t.elapsed().as_secs_f64();
     let bounds = scene.render.bounds();
     drop(scene);

@@ -129,10 +129,16 @@ fn exported_houses_render_like_the_native_houses() {
         let poses = poses_of(&set, &scene_id);
         assert!(poses.len() >= 8, "house {seed} has {} poses", poses.len());
         let (mut a, mut b) = (Frame::new(640, 480), Frame::new(640, 480));
+        // The export's semantic mesh shares the render geometry, so the renderer labels pixels
+        // from the render pass; rasterizing it on its own (HM3D's case) must agree exactly.
+        let separate = MeshRenderer::with_separate_semantic_pass(&scene);
+        let mut c = Frame::new(640, 480);
         let mut house_total = Agreement::default();
         for pose in &poses {
             config.render_view(&native, pose, &mut a);
             config.render_view(&file, pose, &mut b);
+            config.render_view(&separate, pose, &mut c);
+            assert!(b.instance == c.instance && b.rgb == c.rgb, "pose {pose:?}");
             house_total.add(&a, &b);
             total.add(&a, &b);
         }

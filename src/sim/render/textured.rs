@@ -51,12 +51,45 @@ struct UvMap {
 }
 
 impl UvMap {
-    #[inline(always)]
+    /// The map along one image row's rays: the texture coordinates at pixel `x` and z-depth
+    /// `z` are `base + z · (s0 + x · s1)` (the world point is `c + z · (d0 + x · dx)`).
+    #[inline]
+    fn along_row(&self, c: [f32; 3], d0: [f32; 3], dx: [f32; 3]) -> RowUv {
+        let dot = |a: &[f32; 3], b: [f32; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+        let cp = [c[0] - self.p0[0], c[1] - self.p0[1], c[2] - self.p0[2]];
+        RowUv {
+            base: [
+                self.uv0[0] + dot(&self.au, cp),
+                self.uv0[1] + dot(&self.av, cp),
+            ],
+            s0: [dot(&self.au, d0), dot(&self.av, d0)],
+            s1: [dot(&self.au, dx), dot(&self.av, dx)],
+        }
+    }
+
+    #[cfg(test)]
     fn uv(&self, q: [f32; 3]) -> [f32; 2] {
         let d = [q[0] - self.p0[0], q[1] - self.p0[1], q[2] - self.p0[2]];
         [
             self.uv0[0] + self.au[0] * d[0] + self.au[1] * d[1] + self.au[2] * d[2],
             self.uv0[1] + self.av[0] * d[0] + self.av[1] * d[1] + self.av[2] * d[2],
+        ]
+    }
+}
+
+/// Texture coordinates along a row: `base + z · (s0 + x · s1)`.
+struct RowUv {
+    base: [f32; 2],
+    s0: [f32; 2],
+    s1: [f32; 2],
+}
+
+impl RowUv {
+    #[inline(always)]
+    fn at(&self, x: f32, z: f32) -> [f32; 2] {
+        [
+            self.base[0] + z * (self.s0[0] + x * self.s1[0]),
+            self.base[1] + z * (self.s0[1] + x * self.s1[1]),
         ]
     }
 }
@@ -199,6 +232,14 @@ fn uv_map(m: &TriangleMesh, tri: [u32; 3], material: u32) -> UvMap {
 enum SemanticPass {
     /// Id of each raster triangle of the render mesh.
     RenderTriangles(Vec<u16>),
+    /// A semantic mesh with the render mesh's very vertices and triangles (gamap's exports):
+    /// the render pass's triangle ids serve, with each raster triangle's semantic texture map.
+    SharedGeometry {
+        uv: Vec<UvMap>,
+        texture_of: Vec<Option<usize>>,
+        textures: Vec<TextureImage>,
+        colours: HashMap<u32, u16>,
+    },
     /// The semantic mesh, rasterized on its own; each raster triangle's texture.
     Mesh {
         raster: RasterMesh,
@@ -249,6 +290,16 @@ impl MeshRenderer {
     /// Prepares a scene: clusters, texture maps, materials. The scene must pass
     /// [`MeshScene::validate`] (loaders and the baker guarantee it).
     pub fn new(scene: &MeshScene) -> MeshRenderer {
+        Self::build(scene, true)
+    }
+
+    /// [`MeshRenderer::new`] that rasterizes a semantic mesh on its own even when it shares
+    /// the render mesh's geometry: HM3D's case, for the benchmark.
+    pub fn with_separate_semantic_pass(scene: &MeshScene) -> MeshRenderer {
+        Self::build(scene, false)
+    }
+
+    fn build(scene: &MeshScene, share_geometry: bool) -> MeshRenderer {
         let sided = |m: &TriangleMesh| {
             let flags: Vec<bool> = m.materials.iter().map(|m| m.double_sided).collect();
             move |i: u32| flags.get(i as usize).copied().unwrap_or(false)
@@ -276,6 +327,37 @@ impl MeshRenderer {
                     .map(|&t| ids.get(t as usize).copied().unwrap_or(0))
                     .collect(),
             ),
+            InstanceSource::SemanticMesh { mesh, colours }
+                if share_geometry
+                    && mesh.positions == scene.render.positions
+                    && mesh.triangles == scene.render.triangles =>
+            {
+                let uv: Vec<UvMap> = render
+                    .source
+                    .iter()
+                    .map(|&t| {
+                        uv_map(
+                            mesh,
+                            mesh.triangles[t as usize],
+                            mesh.triangle_materials[t as usize],
+                        )
+                    })
+                    .collect();
+                let texture_of = uv
+                    .iter()
+                    .map(|u| {
+                        mesh.materials
+                            .get(u.material as usize)
+                            .and_then(|m| m.texture)
+                    })
+                    .collect();
+                SemanticPass::SharedGeometry {
+                    uv,
+                    texture_of,
+                    textures: mesh.textures.clone(),
+                    colours: colours.clone(),
+                }
+            }
             InstanceSource::SemanticMesh { mesh, colours } => {
                 let raster = RasterMesh::build(mesh, sided(mesh));
                 let texture_of = raster
@@ -328,6 +410,16 @@ impl MeshRenderer {
             + textures(&self.textures)
             + match &self.semantic {
                 SemanticPass::RenderTriangles(ids) => ids.len() * 2,
+                SemanticPass::SharedGeometry {
+                    uv,
+                    textures: t,
+                    texture_of,
+                    ..
+                } => {
+                    uv.len() * size_of::<UvMap>()
+                        + textures(t)
+                        + texture_of.len() * size_of::<Option<usize>>()
+                }
                 SemanticPass::Mesh {
                     raster: r,
                     textures: t,
@@ -381,6 +473,10 @@ impl MeshRenderer {
             &mut frame.tri,
         );
         let t1 = clock();
+        if matches!(self.semantic, SemanticPass::SharedGeometry { .. }) {
+            frame.scratch_inv_z.clear();
+            frame.scratch_inv_z.extend_from_slice(&frame.depth);
+        }
         frame.part.fill(0);
         let rays = Rays::new(&view, world_from_camera);
         self.shade(&view, &rays, depth_range, frame);
@@ -397,7 +493,8 @@ impl MeshRenderer {
         }
     }
 
-    /// Colour and depth of every pixel from the render mesh's raster pass.
+    /// Colour and depth of every pixel from the render mesh's raster pass, in runs of pixels
+    /// that see the same triangle (the texture map along the row is set up once per run).
     fn shade(&self, view: &View, rays: &Rays, range: DepthRange, frame: &mut Frame) {
         let w = view.width;
         for y in 0..view.height {
@@ -406,27 +503,34 @@ impl MeshRenderer {
             let depth = &mut frame.depth[row.clone()];
             let rgb = &mut frame.rgb[3 * row.start..3 * row.end];
             let d0 = rays.row_start(y);
-            for x in 0..w {
-                let px = &mut rgb[3 * x..3 * x + 3];
-                let Some(map) = self.render.uv.get(tri[x] as usize) else {
-                    px.fill(0);
+            for run in runs(tri) {
+                let rgb = &mut rgb[3 * run.start..3 * run.end];
+                let depth = &mut depth[run.clone()];
+                let Some(map) = self.render.uv.get(tri[run.start] as usize) else {
+                    rgb.fill(0);
                     continue;
                 };
-                let z = take_depth(&mut depth[x], range);
-                let q = rays.point(d0, x as f32, z);
                 let material = &self.materials[map.material as usize];
-                let colour = match material.texture.and_then(|t| self.textures.get(t)) {
-                    Some(tex) => {
-                        let c = bilinear(tex, map.uv(q));
-                        match material.factor {
-                            None => c,
-                            Some(f) => [0, 1, 2]
-                                .map(|k| linear_to_srgb_byte(self.to_linear[c[k] as usize] * f[k])),
-                        }
+                let Some(tex) = material.texture.and_then(|t| self.textures.get(t)) else {
+                    for (dz, px) in depth.iter_mut().zip(rgb.chunks_exact_mut(3)) {
+                        take_depth(dz, range);
+                        px.copy_from_slice(&material.flat);
                     }
-                    None => material.flat,
+                    continue;
                 };
-                px.copy_from_slice(&colour);
+                let uv = map.along_row(rays.centre, d0, rays.dx);
+                let mut xf = run.start as f32;
+                for (dz, px) in depth.iter_mut().zip(rgb.chunks_exact_mut(3)) {
+                    let z = take_depth(dz, range);
+                    let c = bilinear(tex, uv.at(xf, z));
+                    let c = match material.factor {
+                        None => c,
+                        Some(f) => [0, 1, 2]
+                            .map(|k| linear_to_srgb_byte(self.to_linear[c[k] as usize] * f[k])),
+                    };
+                    px.copy_from_slice(&c);
+                    xf += 1.0;
+                }
             }
         }
     }
@@ -438,6 +542,26 @@ impl MeshRenderer {
                 for (inst, &t) in frame.instance.iter_mut().zip(&frame.tri) {
                     *inst = ids.get(t as usize).copied().unwrap_or(0);
                 }
+            }
+            SemanticPass::SharedGeometry {
+                uv,
+                texture_of,
+                textures,
+                colours,
+            } => {
+                // `render` kept the raster pass's 1/z in the scratch buffer (depth now holds
+                // the clipped z; instances ignore the depth range).
+                label_rows(
+                    view,
+                    rays,
+                    &frame.tri,
+                    &frame.scratch_inv_z,
+                    uv,
+                    texture_of,
+                    textures,
+                    colours,
+                    &mut frame.instance,
+                );
             }
             SemanticPass::Mesh {
                 raster: mesh,
@@ -458,24 +582,81 @@ impl MeshRenderer {
                     &mut frame.scratch_inv_z,
                     &mut frame.tri,
                 );
-                let w = view.width;
-                for y in 0..view.height {
-                    let d0 = rays.row_start(y);
-                    for x in 0..w {
-                        let i = y * w + x;
-                        let t = frame.tri[i] as usize;
-                        frame.instance[i] = match (mesh.uv.get(t), texture_of.get(t)) {
-                            (Some(map), Some(Some(tex))) => {
-                                let z = 1.0 / frame.scratch_inv_z[i];
-                                let q = rays.point(d0, x as f32, z);
-                                let c = nearest(&textures[*tex], map.uv(q));
-                                let key = u32::from_be_bytes([0, c[0], c[1], c[2]]);
-                                colours.get(&key).copied().unwrap_or(0)
-                            }
-                            _ => 0,
-                        };
+                label_rows(
+                    view,
+                    rays,
+                    &frame.tri,
+                    &frame.scratch_inv_z,
+                    &mesh.uv,
+                    texture_of,
+                    textures,
+                    colours,
+                    &mut frame.instance,
+                );
+            }
+        }
+    }
+}
+
+/// Maximal runs of equal values in a row.
+fn runs(row: &[u32]) -> impl Iterator<Item = std::ops::Range<usize>> + '_ {
+    let mut x0 = 0;
+    std::iter::from_fn(move || {
+        if x0 >= row.len() {
+            return None;
+        }
+        let t = row[x0];
+        let mut x1 = x0 + 1;
+        while x1 < row.len() && row[x1] == t {
+            x1 += 1;
+        }
+        let run = x0..x1;
+        x0 = x1;
+        Some(run)
+    })
+}
+
+/// Instance ids from texture-coded triangles: the nearest texel of mip 0 at each pixel's
+/// surface point, its exact colour looked up (the last lookup is kept: neighbours mostly
+/// share a colour).
+#[allow(clippy::too_many_arguments)] // the pass's inputs, all borrowed from one renderer
+fn label_rows(
+    view: &View,
+    rays: &Rays,
+    tri: &[u32],
+    inv_z: &[f32],
+    uv: &[UvMap],
+    texture_of: &[Option<usize>],
+    textures: &[TextureImage],
+    colours: &HashMap<u32, u16>,
+    instance: &mut [u16],
+) {
+    let w = view.width;
+    let mut last: Option<(u32, u16)> = None;
+    for y in 0..view.height {
+        let d0 = rays.row_start(y);
+        let row = y * w..(y + 1) * w;
+        let (tri, inv_z, out) = (&tri[row.clone()], &inv_z[row.clone()], &mut instance[row]);
+        for run in runs(tri) {
+            let t = tri[run.start] as usize;
+            let (Some(map), Some(Some(tex))) = (uv.get(t), texture_of.get(t)) else {
+                out[run].fill(0);
+                continue;
+            };
+            let tex = &textures[*tex];
+            let row_uv = map.along_row(rays.centre, d0, rays.dx);
+            for x in run {
+                let z = 1.0 / inv_z[x];
+                let c = nearest(tex, row_uv.at(x as f32, z));
+                let key = u32::from_be_bytes([0, c[0], c[1], c[2]]);
+                out[x] = match last {
+                    Some((k, id)) if k == key => id,
+                    _ => {
+                        let id = colours.get(&key).copied().unwrap_or(0);
+                        last = Some((key, id));
+                        id
                     }
-                }
+                };
             }
         }
     }
@@ -522,11 +703,6 @@ impl Rays {
         let yn = (y as f32 - self.cy) / self.fy;
         [0, 1, 2].map(|i| self.rz[i] + self.ry[i] * yn - self.rx[i] * self.cx_over_fx)
     }
-
-    #[inline(always)]
-    fn point(&self, d0: [f32; 3], x: f32, z: f32) -> [f32; 3] {
-        [0, 1, 2].map(|i| self.centre[i] + z * (d0[i] + self.dx[i] * x))
-    }
 }
 
 /// Texel coordinate with glTF's default REPEAT wrap.
@@ -547,16 +723,24 @@ fn bilinear(tex: &TextureImage, uv: [f32; 2]) -> [u8; 3] {
     let (fx, fy) = (x - x0, y - y0);
     let (x0, y0) = (x0 as i64, y0 as i64);
     let w = tex.width as usize;
-    let at = |xi: i64, yi: i64| {
-        let i = 4 * (wrap(yi, tex.height) as usize * w + wrap(xi, tex.width) as usize);
-        &tex.rgba[i..i + 3]
-    };
-    let (a, b, c, d) = (
-        at(x0, y0),
-        at(x0 + 1, y0),
-        at(x0, y0 + 1),
-        at(x0 + 1, y0 + 1),
-    );
+    let (i00, i10, i01, i11) =
+        if x0 >= 0 && y0 >= 0 && x0 + 1 < i64::from(tex.width) && y0 + 1 < i64::from(tex.height) {
+            // Inside the texture: no wrapping (the common case, without integer division).
+            let i = 4 * (y0 as usize * w + x0 as usize);
+            (i, i + 4, i + 4 * w, i + 4 * w + 4)
+        } else {
+            let at = |xi: i64, yi: i64| {
+                4 * (wrap(yi, tex.height) as usize * w + wrap(xi, tex.width) as usize)
+            };
+            (
+                at(x0, y0),
+                at(x0 + 1, y0),
+                at(x0, y0 + 1),
+                at(x0 + 1, y0 + 1),
+            )
+        };
+    let px = |i: usize| &tex.rgba[i..i + 3];
+    let (a, b, c, d) = (px(i00), px(i10), px(i01), px(i11));
     [0, 1, 2].map(|k| {
         let top = f32::from(a[k]) + (f32::from(b[k]) - f32::from(a[k])) * fx;
         let bottom = f32::from(c[k]) + (f32::from(d[k]) - f32::from(c[k])) * fx;
@@ -576,4 +760,67 @@ fn nearest(tex: &TextureImage, uv: [f32; 2]) -> [u8; 3] {
         * (wrap(y as i64, tex.height) as usize * tex.width as usize
             + wrap(x as i64, tex.width) as usize);
     [tex.rgba[i], tex.rgba[i + 1], tex.rgba[i + 2]]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::mesh_scene::FlatMaterial;
+
+    fn one_triangle() -> TriangleMesh {
+        TriangleMesh {
+            positions: vec![[1.0, 2.0, 0.5], [3.0, 2.0, 0.5], [1.0, 2.0, 2.5]],
+            uvs: vec![[0.25, 0.75], [0.75, 0.75], [0.25, 0.25]],
+            triangles: vec![[0, 1, 2]],
+            triangle_materials: vec![0],
+            materials: vec![FlatMaterial::default()],
+            textures: vec![],
+        }
+    }
+
+    #[test]
+    fn the_uv_map_is_exact_at_the_vertices_and_affine_between() {
+        let m = one_triangle();
+        let map = uv_map(&m, [0, 1, 2], 0);
+        for (p, t) in m.positions.iter().zip(&m.uvs) {
+            let uv = map.uv(*p);
+            assert!((uv[0] - t[0]).abs() < 1e-6 && (uv[1] - t[1]).abs() < 1e-6);
+        }
+        // The centroid maps to the mean texture coordinate; points off the plane map as their
+        // projection onto it.
+        let uv = map.uv([5.0 / 3.0, 2.0, 3.5 / 3.0]);
+        assert!((uv[0] - 5.0 / 12.0).abs() < 1e-6 && (uv[1] - 7.0 / 12.0).abs() < 1e-6);
+        let off = map.uv([5.0 / 3.0, 7.0, 3.5 / 3.0]);
+        assert!((off[0] - uv[0]).abs() < 1e-6 && (off[1] - uv[1]).abs() < 1e-6);
+    }
+
+    #[test]
+    fn the_row_form_of_the_map_agrees_with_the_point_form() {
+        let m = one_triangle();
+        let map = uv_map(&m, [0, 1, 2], 0);
+        let (c, d0, dx) = ([0.5, -1.0, 1.0], [0.3, 1.0, 0.2], [0.01, 0.0, -0.004]);
+        let row = map.along_row(c, d0, dx);
+        for (x, z) in [(0.0f32, 1.0f32), (17.0, 2.5), (300.0, 0.7)] {
+            let q = [0, 1, 2].map(|k| c[k] + z * (d0[k] + x * dx[k]));
+            let (a, b) = (row.at(x, z), map.uv(q));
+            assert!(
+                (a[0] - b[0]).abs() < 1e-4 && (a[1] - b[1]).abs() < 1e-4,
+                "{a:?} {b:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn bilinear_sampling_blends_texel_centres_and_wraps() {
+        let mut t = TextureImage::filled(2, 2, [0, 0, 0, 255]);
+        t.rgba[4..7].copy_from_slice(&[200, 100, 50]); // texel (1, 0)
+        // Texel centres read exactly; halfway between (0,0) and (1,0) is the mean.
+        assert_eq!(bilinear(&t, [0.25, 0.25]), [0, 0, 0]);
+        assert_eq!(bilinear(&t, [0.75, 0.25]), [200, 100, 50]);
+        assert_eq!(bilinear(&t, [0.5, 0.25]), [100, 50, 25]);
+        // REPEAT: u = 1.25 is u = 0.25.
+        assert_eq!(bilinear(&t, [1.25, 0.25]), [0, 0, 0]);
+        assert_eq!(nearest(&t, [0.99, 0.4]), [200, 100, 50]);
+        assert_eq!(nearest(&t, [-0.01, 0.4]), [200, 100, 50]);
+    }
 }

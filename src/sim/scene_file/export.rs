@@ -250,14 +250,34 @@ pub fn semantic_glb_bytes(scene: &MeshScene) -> Option<(Vec<u8>, Vec<SemanticEnt
         textures: vec![palette],
         ..TriangleMesh::default()
     };
-    for (t, id) in scene.render.triangles.iter().zip(ids) {
-        let uv = uv_of(slot.get(id).copied().unwrap_or(0));
-        let v0 = mesh.positions.len() as u32;
-        for &i in t {
-            mesh.positions.push(scene.render.positions[i as usize]);
-            mesh.uvs.push(uv);
-        }
-        mesh.triangles.push([v0, v0 + 1, v0 + 2]);
+    // The render mesh's vertices, each with its instance's palette texel; a vertex shared by
+    // triangles of two instances is duplicated (a baked house has none, so its semantic mesh
+    // keeps the render geometry exactly, which the renderer then rasterizes once).
+    mesh.positions = scene.render.positions.clone();
+    let mut slot_of_vertex: Vec<Option<u32>> = vec![None; mesh.positions.len()];
+    mesh.uvs = vec![[0.0, 0.0]; mesh.positions.len()];
+    // In the order the render GLB stores its triangles (grouped by material, see `mesh_glb`),
+    // so that both files read back with the same triangle list.
+    let mut order: Vec<usize> = (0..scene.render.triangles.len()).collect();
+    order.sort_by_key(|&t| scene.render.triangle_materials[t]);
+    for t in order {
+        let (t, id) = (&scene.render.triangles[t], &ids[t]);
+        let s = slot.get(id).copied().unwrap_or(0);
+        let tri = t.map(|i| match slot_of_vertex[i as usize] {
+            None => {
+                slot_of_vertex[i as usize] = Some(s);
+                mesh.uvs[i as usize] = uv_of(s);
+                i
+            }
+            Some(own) if own == s => i,
+            Some(_) => {
+                mesh.positions.push(scene.render.positions[i as usize]);
+                mesh.uvs.push(uv_of(s));
+                slot_of_vertex.push(Some(s));
+                (mesh.positions.len() - 1) as u32
+            }
+        });
+        mesh.triangles.push(tri);
         mesh.triangle_materials.push(0);
     }
     let entries = scene

@@ -46,9 +46,9 @@ pub struct GltfMesh {
 
 /// Reads a `.glb` or `.gltf` file; external buffers and images are looked up beside it.
 pub fn read_gltf(path: &Path, up: UpAxis) -> Result<GltfMesh, SceneFileError> {
-    let bytes = std::fs::read(path).map_err(|source| SceneFileError::Io {
+    let bytes = std::fs::read(path).map_err(|error| SceneFileError::Io {
         path: path.to_path_buf(),
-        source,
+        error,
     })?;
     read_gltf_bytes(&bytes, path.parent(), path, up)
 }
@@ -486,6 +486,7 @@ fn read_scene(
         node_objects: Vec::new(),
     };
     let mut material_index: HashMap<Option<usize>, u32> = HashMap::new();
+    let mut shared_vertices: HashMap<(usize, Option<usize>, Option<usize>), u32> = HashMap::new();
     let mut visited = vec![false; doc.nodes().count()];
     let mut stack: Vec<(gltf::Node, Mat4, usize)> =
         roots.into_iter().rev().map(|n| (n, IDENTITY, 0)).collect();
@@ -581,18 +582,33 @@ fn read_scene(
                     m
                 }
             };
-            let v0 = out.mesh.positions.len() as u32;
-            for p in &positions {
-                let w = up.to_world(apply(&world, *p));
-                if !w.iter().all(|v| v.is_finite()) {
-                    return Err(malformed(format!(
-                        "mesh {} has a vertex that is not a finite point",
-                        mesh.index()
-                    )));
+            // Primitives of one node that share their vertex accessors share the vertices
+            // (exporters write one vertex array and an index list per material).
+            let key = (
+                node.index(),
+                prim.get(&gltf::Semantic::Positions).map(|a| a.index()),
+                prim.get(&gltf::Semantic::TexCoords(uv_set))
+                    .map(|a| a.index()),
+            );
+            let v0 = match shared_vertices.get(&key) {
+                Some(&v0) => v0,
+                None => {
+                    let v0 = out.mesh.positions.len() as u32;
+                    for p in &positions {
+                        let w = up.to_world(apply(&world, *p));
+                        if !w.iter().all(|v| v.is_finite()) {
+                            return Err(malformed(format!(
+                                "mesh {} has a vertex that is not a finite point",
+                                mesh.index()
+                            )));
+                        }
+                        out.mesh.positions.push(w);
+                    }
+                    out.mesh.uvs.extend(uvs);
+                    shared_vertices.insert(key, v0);
+                    v0
                 }
-                out.mesh.positions.push(w);
-            }
-            out.mesh.uvs.extend(uvs);
+            };
             for mut t in triangles(mode, &indices) {
                 if flip {
                     t.swap(1, 2);

@@ -21,12 +21,12 @@ use crate::sim::mesh_scene::{InstanceSource, MeshScene, UpAxis};
 #[derive(Debug, thiserror::Error)]
 pub enum SceneFileError {
     /// The file cannot be read.
-    #[error("cannot read scene file {path}: {source}; check the path")]
+    #[error("cannot read scene file {path} ({error}); check the path")]
     Io {
         /// The file.
         path: PathBuf,
-        /// The OS error.
-        source: std::io::Error,
+        /// The OS error (not a `source`: the sentence already says it).
+        error: std::io::Error,
     },
     /// The bytes are not a usable glTF.
     #[error("{path} is not a usable glTF 2.0 / GLB file: {message}")]
@@ -150,9 +150,9 @@ pub fn load_scene(path: &Path, options: ReadOptions) -> Result<MeshScene, SceneF
                 ),
             });
         }
-        let text = std::fs::read_to_string(&semantic_txt).map_err(|source| SceneFileError::Io {
+        let text = std::fs::read_to_string(&semantic_txt).map_err(|error| SceneFileError::Io {
             path: semantic_txt.clone(),
-            source,
+            error,
         })?;
         let entries = parse_semantic_txt(&text).map_err(|message| SceneFileError::Semantic {
             path: semantic_txt.clone(),
