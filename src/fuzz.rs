@@ -1,5 +1,6 @@
 //! Fuzzing of every parser of outside input: episode files (JSON and gzip), config TOML, model
-//! manifests, the model registry, LLM chat-completion bodies and their attribute answers.
+//! manifests, the model registry, LLM chat-completion bodies and their attribute answers,
+//! glTF / GLB scene files and HM3D's semantic tables.
 //!
 //! The fuzzer is proptest on stable Rust: each case starts from a valid seed file and applies a
 //! few structure-aware mutations (bit flips, byte edits, truncation, deletion, duplication,
@@ -23,6 +24,13 @@ use crate::config::Config;
 use crate::models::Registry;
 use crate::perception::clip::manifest::Manifest;
 use crate::sim::episode::EpisodeSet;
+use crate::sim::mesh_scene::{
+    FlatMaterial, InstanceSource, MeshScene, SceneObject, TextureImage, TriangleMesh, UpAxis,
+};
+use crate::sim::scene_file::{
+    SemanticEntry, format_semantic_txt, glb_bytes, parse_semantic_txt, read_gltf_bytes,
+    semantic_glb_bytes,
+};
 
 /// The longest any parser may take on one input (the seeds take well under a millisecond to
 /// 30 ms; a mutation that makes one take seconds is a hang in waiting).
@@ -284,8 +292,102 @@ fn completion_seeds() -> &'static [Vec<u8>] {
     })
 }
 
+/// A small textured scene: two triangles of two instances on a 4 × 4 texture.
+fn small_scene() -> MeshScene {
+    let mut texture = TextureImage::filled(4, 4, [200, 40, 40, 255]);
+    texture.rgba[..4].copy_from_slice(&[10, 220, 30, 255]);
+    MeshScene {
+        name: "fuzz".into(),
+        render: TriangleMesh {
+            positions: vec![
+                [0.0, 0.0, 0.0],
+                [1.0, 0.0, 0.0],
+                [0.0, 1.0, 0.0],
+                [1.0, 1.0, 0.5],
+            ],
+            uvs: vec![[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [1.0, 1.0]],
+            triangles: vec![[0, 1, 2], [1, 3, 2]],
+            triangle_materials: vec![0, 0],
+            materials: vec![FlatMaterial {
+                texture: Some(0),
+                ..FlatMaterial::default()
+            }],
+            textures: vec![texture],
+        },
+        instances: InstanceSource::Triangles(vec![1, 2]),
+        objects: vec![
+            SceneObject {
+                id: 1,
+                name: "chair".into(),
+                category: None,
+                region: 0,
+            },
+            SceneObject {
+                id: 2,
+                name: "table, coffee".into(),
+                category: None,
+                region: 1,
+            },
+        ],
+    }
+}
+
+fn gltf_seeds() -> &'static [Vec<u8>] {
+    static SEEDS: std::sync::OnceLock<&'static [Vec<u8>]> = std::sync::OnceLock::new();
+    SEEDS.get_or_init(|| {
+        seeds(|| {
+            let scene = small_scene();
+            let (semantic, _) = semantic_glb_bytes(&scene).unwrap();
+            // A JSON glTF with its buffer as a data URI, the other container.
+            let json = br#"{"asset":{"version":"2.0"},"scene":0,"scenes":[{"nodes":[0]}],"nodes":[{"mesh":0,"children":[1]},{"mesh":0,"matrix":[1,0,0,0,0,1,0,0,0,0,-1,0,1,2,3,1]}],"meshes":[{"primitives":[{"attributes":{"POSITION":0},"mode":5}]}],"buffers":[{"byteLength":36,"uri":"data:application/octet-stream;base64,AAAAAAAAAAAAAAAAAACAPwAAAAAAAAAAAAAAAAAAgD8AAAAA"}],"bufferViews":[{"buffer":0,"byteLength":36}],"accessors":[{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3","min":[0,0,0],"max":[1,1,0]}]}"#;
+            vec![glb_bytes(&scene), semantic, json.to_vec()]
+        })
+    })
+}
+
+fn semantic_table_seeds() -> &'static [Vec<u8>] {
+    static SEEDS: std::sync::OnceLock<&'static [Vec<u8>]> = std::sync::OnceLock::new();
+    SEEDS.get_or_init(|| {
+        seeds(|| {
+            let entries = [
+                (1, 0xC9C373, "door", 0),
+                (17, 0x0A0B0C, "table, coffee", 3),
+                (65535, 0xFFFFFF, "wall tv", -1),
+            ]
+            .map(|(id, colour, name, region)| SemanticEntry {
+                id,
+                colour,
+                name: name.into(),
+                region,
+            });
+            vec![format_semantic_txt(&entries).into_bytes()]
+        })
+    })
+}
+
 proptest! {
     #![proptest_config(fuzz_config())]
+
+    #[test]
+    fn fuzz_gltf_files(bytes in input(gltf_seeds())) {
+        if let Some(mesh) = timed("glTF file", || {
+            read_gltf_bytes(&bytes, None, Path::new("fuzzed.glb"), UpAxis::Z)
+        }) {
+            prop_assert_eq!(mesh.mesh.validate(), Ok(()));
+            prop_assert_eq!(mesh.node_of_triangle.len(), mesh.mesh.triangles.len());
+        }
+    }
+
+    #[test]
+    fn fuzz_semantic_tables(bytes in input(semantic_table_seeds())) {
+        let text = String::from_utf8_lossy(&bytes).into_owned();
+        if let Some(entries) = timed("semantic table", || parse_semantic_txt(&text)) {
+            // A table that parses keeps its ids and colours through writing and reading.
+            let again = parse_semantic_txt(&format_semantic_txt(&entries)).unwrap();
+            let key = |e: &Vec<SemanticEntry>| e.iter().map(|e| (e.id, e.colour, e.region)).collect::<Vec<_>>();
+            prop_assert_eq!(key(&again), key(&entries));
+        }
+    }
 
     #[test]
     fn fuzz_episode_files(bytes in input(episode_seeds())) {

@@ -245,7 +245,8 @@ impl EpisodeSet {
 
     /// Reads Habitat's dataset layout: the split file (`val/val.json.gz`, whose `episodes` is
     /// empty in the official ObjectNav releases) merged with every `content/<scene>.json.gz`
-    /// beside it, in file-name order. A file without a `content` folder is read as it is.
+    /// beside it, in file-name order, each episode id prefixed `<scene>/`. A file without a
+    /// `content` folder is read as it is.
     pub fn load_dataset(path: &Path) -> Result<Self, EpisodeError> {
         let mut set = Self::load(path)?;
         let content = path.parent().unwrap_or(Path::new("")).join("content");
@@ -264,7 +265,16 @@ impl EpisodeSet {
         files.sort();
         for file in files {
             let part = Self::load(&file)?;
-            set.episodes.extend(part.episodes);
+            // Content files number their episodes per scene ("0", "1", …), so a merged id is
+            // `<content file stem>/<id>`: unique, and traceable to its file.
+            let stem = file
+                .file_name()
+                .map(|n| n.to_string_lossy().trim_end_matches(".json.gz").to_string())
+                .unwrap_or_default();
+            set.episodes.extend(part.episodes.into_iter().map(|mut e| {
+                e.episode_id = format!("{stem}/{}", e.episode_id);
+                e
+            }));
             set.goals_by_category.extend(part.goals_by_category);
         }
         set.validate().map_err(|message| EpisodeError::Malformed {

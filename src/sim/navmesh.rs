@@ -89,6 +89,8 @@ const DISABLED: u16 = 4;
 /// Longest polygon corridor a path query follows (habitat: 256, which fails on long paths in
 /// large scenes; 4,096 keeps those finite).
 const MAX_PATH: usize = 4096;
+/// Largest single-tile grid built, cells (1 km² at 5 cm).
+const MAX_GRID_CELLS: f64 = 4e8;
 /// Search box half-extents of point projection, Recast axes (habitat's `projectToPoly`).
 const PROJECT_EXTENTS: [f32; 3] = [2.0, 4.0, 2.0];
 
@@ -136,7 +138,11 @@ impl Drop for NavMesh {
         // SAFETY: both were allocated by Detour in `build` and are freed once; the query
         // refers to the navmesh, so it goes first.
         unsafe {
-            let q = self.query.get_mut().map_or(std::ptr::null_mut(), |q| q.0);
+            let q = self
+                .query
+                .get_mut()
+                .unwrap_or_else(std::sync::PoisonError::into_inner)
+                .0;
             if !q.is_null() {
                 rc::dtFreeNavMeshQuery(q);
             }
@@ -196,6 +202,9 @@ impl NavMesh {
     /// component) table and zero-area polygons disabled.
     pub fn build(mesh: &TriangleMesh, params: &NavMeshParams) -> Result<NavMesh, NavMeshError> {
         let fail = |step| NavMeshError::Build { step };
+        if mesh.validate().is_err() {
+            return Err(fail("checking the mesh (an index or a vertex is invalid)"));
+        }
         let verts: Vec<f32> = mesh
             .positions
             .iter()
@@ -247,6 +256,13 @@ impl NavMesh {
                 || s.dmesh.is_null()
             {
                 return Err(fail("allocation"));
+            }
+            // One tile over the scene's bounds: refuse a grid no house needs (a stray vertex
+            // kilometres away would ask Recast for gigabytes).
+            let cells = f64::from((bmax[0] - bmin[0]) / p.cell_size)
+                * f64::from((bmax[2] - bmin[2]) / p.cell_size);
+            if !(cells.is_finite() && cells <= MAX_GRID_CELLS) {
+                return Err(fail("sizing the grid (the scene spans more than 1 km²)"));
             }
             let (mut w, mut h) = (0, 0);
             rc::rcCalcGridSize(bmin.as_ptr(), bmax.as_ptr(), p.cell_size, &mut w, &mut h);
@@ -405,14 +421,42 @@ impl NavMesh {
             let header = &*t.header;
             let base = nav.getPolyRefBase(tile);
             let count = header.polyCount as usize;
-            let polys = std::slice::from_raw_parts(t.polys, count);
             let tverts = std::slice::from_raw_parts(t.verts, 3 * header.vertCount as usize);
             let links = std::slice::from_raw_parts(t.links, header.maxLinkCount as usize);
             let ground = |p: &rc::dtPoly| p.areaAndtype >> 6 == 0;
+            // Zero-area polygons are disabled first (habitat does so after building), so they
+            // cannot join two islands.
+            let mut shapes: Vec<Option<(Vec<Point3<f64>>, f64)>> = Vec::with_capacity(count);
+            let mut zero_area = Vec::new();
+            for (i, poly) in std::slice::from_raw_parts(t.polys, count)
+                .iter()
+                .enumerate()
+            {
+                if !ground(poly) {
+                    shapes.push(None);
+                    continue;
+                }
+                let vertices: Vec<Point3<f64>> = poly.verts[..poly.vertCount as usize]
+                    .iter()
+                    .map(|&v| from_recast(&tverts[3 * v as usize..3 * v as usize + 3]))
+                    .collect();
+                let area = polygon_area(&vertices);
+                if area < 1e-5 {
+                    zero_area.push(i);
+                    shapes.push(None);
+                } else {
+                    shapes.push(Some((vertices, area)));
+                }
+            }
+            // No slice of the polygons is alive while Detour writes their flags.
+            for i in zero_area {
+                nav.setPolyFlags(base | i as rc::dtPolyRef, DISABLED);
+            }
+            let polys = std::slice::from_raw_parts(t.polys, count);
             let mut island = vec![usize::MAX; count];
             let mut next_island = 0;
             for start in 0..count {
-                if island[start] != usize::MAX || !ground(&polys[start]) {
+                if island[start] != usize::MAX || shapes[start].is_none() {
                     continue;
                 }
                 island[start] = next_island;
@@ -425,6 +469,7 @@ impl NavMesh {
                         if link.ref_ != 0
                             && j < count
                             && island[j] == usize::MAX
+                            && shapes[j].is_some()
                             && polys[j].flags & WALK != 0
                         {
                             island[j] = next_island;
@@ -435,21 +480,11 @@ impl NavMesh {
                 }
                 next_island += 1;
             }
-            for (i, poly) in polys.iter().enumerate() {
-                if !ground(poly) {
+            for (i, shape) in shapes.into_iter().enumerate() {
+                let Some((vertices, area)) = shape else {
                     continue;
-                }
-                let vertices: Vec<Point3<f64>> = poly.verts[..poly.vertCount as usize]
-                    .iter()
-                    .map(|&v| from_recast(&tverts[3 * v as usize..3 * v as usize + 3]))
-                    .collect();
-                let area = polygon_area(&vertices);
-                let poly_ref = base | i as rc::dtPolyRef;
-                if area < 1e-5 {
-                    nav.setPolyFlags(poly_ref, DISABLED);
-                    continue;
-                }
-                self.island_of.insert(poly_ref, island[i]);
+                };
+                self.island_of.insert(base | i as rc::dtPolyRef, island[i]);
                 self.polygons.push(NavPolygon {
                     vertices,
                     island: island[i],
@@ -457,6 +492,14 @@ impl NavMesh {
                 });
             }
         }
+    }
+
+    /// The query object (a panic elsewhere while it was held leaves it usable: Detour keeps
+    /// no state between queries that a half-done one could corrupt).
+    fn lock(&self) -> std::sync::MutexGuard<'_, Query> {
+        self.query
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
     }
 
     /// The walkable polygons.
@@ -476,7 +519,7 @@ impl NavMesh {
     }
 
     fn project(&self, p: &Point3<f64>) -> Option<(rc::dtPolyRef, Point3<f64>)> {
-        let query = self.query.lock().ok()?;
+        let query = self.lock();
         let centre = to_recast(p);
         let mut poly: rc::dtPolyRef = 0;
         let mut nearest = [f32::NAN; 3];
@@ -528,7 +571,7 @@ impl NavMesh {
         if self.island_of.get(&ra)? != self.island_of.get(&rb)? {
             return None;
         }
-        let query = self.query.lock().ok()?;
+        let query = self.lock();
         let (sa, sb) = (to_recast(&pa), to_recast(&pb));
         let mut corridor = vec![0 as rc::dtPolyRef; MAX_PATH];
         let mut n = 0i32;
@@ -550,8 +593,8 @@ impl NavMesh {
             let mut points = vec![0f32; 3 * MAX_PATH];
             let mut count = 0i32;
             let status = (*query.0).findStraightPath(
-                to_recast(a).as_ptr(),
-                to_recast(b).as_ptr(),
+                sa.as_ptr(),
+                sb.as_ptr(),
                 corridor.as_ptr(),
                 n,
                 points.as_mut_ptr(),
@@ -586,7 +629,7 @@ impl NavMesh {
         if self.island_of.get(&ra)? != self.island_of.get(&rb)? {
             return None;
         }
-        let query = self.query.lock().ok()?;
+        let query = self.lock();
         let (sa, end) = (to_recast(&pa), to_recast(to));
         let mut result = [0f32; 3];
         let mut visited = [0 as rc::dtPolyRef; 256];
@@ -606,8 +649,9 @@ impl NavMesh {
             if failed(status) || n <= 0 {
                 return None;
             }
-            // No sliding: cut the straight move at the boundary edge it crosses nearest to
-            // `to` among the visited polygons' walls.
+            // No sliding: cut the straight move at the first wall edge of the visited polygons
+            // it leaves through (smallest parameter along the move). Edges the move enters
+            // through are skipped, so an agent standing on a wall can step away from it.
             let nav = &*self.nav;
             let mut best: Option<([f32; 3], f32)> = None;
             for &poly_ref in &visited[..n as usize] {
@@ -619,21 +663,36 @@ impl NavMesh {
                 }
                 let (t, p) = (&*tile, &*poly);
                 let nv = p.vertCount as usize;
+                let v = |k: usize| {
+                    let i = 3 * p.verts[k] as usize;
+                    std::slice::from_raw_parts(t.verts.add(i), 3)
+                };
+                // Orientation of the polygon in Recast's XZ plane, for the edges' outward side.
+                let turn: f32 = (0..nv)
+                    .map(|k| {
+                        let (a, b) = (v(k), v((k + 1) % nv));
+                        a[0] * b[2] - b[0] * a[2]
+                    })
+                    .sum();
                 for j in 0..nv {
                     if !is_wall(t, p, j, nav) {
                         continue;
                     }
-                    let v = |k: usize| {
-                        let i = 3 * p.verts[k] as usize;
-                        std::slice::from_raw_parts(t.verts.add(i), 3)
-                    };
                     let (vj, vi) = (v(j), v((j + 1) % nv));
-                    if let Some(s) = segment_cut(&sa, &end, vj, vi) {
-                        let hit = [0, 1, 2].map(|k| vj[k] + (vi[k] - vj[k]) * s);
-                        let d = (hit[0] - end[0]).hypot(hit[2] - end[2]);
-                        if best.is_none_or(|(_, bd)| d < bd) {
-                            best = Some((hit, d));
-                        }
+                    let edge = [vi[0] - vj[0], vi[2] - vj[2]];
+                    let outward = if turn > 0.0 {
+                        [edge[1], -edge[0]]
+                    } else {
+                        [-edge[1], edge[0]]
+                    };
+                    let step = [end[0] - sa[0], end[2] - sa[2]];
+                    if outward[0] * step[0] + outward[1] * step[1] <= 0.0 {
+                        continue;
+                    }
+                    if let Some((s, along)) = segment_cut(&sa, &end, vj, vi)
+                        && best.is_none_or(|(_, b)| along < b)
+                    {
+                        best = Some(([0, 1, 2].map(|k| vj[k] + (vi[k] - vj[k]) * s), along));
                     }
                 }
             }
@@ -677,9 +736,10 @@ unsafe fn is_wall(tile: &rc::dtMeshTile, poly: &rc::dtPoly, j: usize, nav: &rc::
     true
 }
 
-/// Parameter `s` along edge `(vj, vi)` where the move `(a, b)` crosses it in the horizontal
-/// plane (Recast's XZ), `None` when they do not cross (Detour's `dtIntersectSegSeg2D`).
-fn segment_cut(a: &[f32; 3], b: &[f32; 3], vj: &[f32], vi: &[f32]) -> Option<f32> {
+/// Parameters `(s along the edge (vj, vi), t along the move (a, b))` where the two cross in
+/// the horizontal plane (Recast's XZ), `None` when they do not (Detour's
+/// `dtIntersectSegSeg2D`).
+fn segment_cut(a: &[f32; 3], b: &[f32; 3], vj: &[f32], vi: &[f32]) -> Option<(f32, f32)> {
     let u = [b[0] - a[0], b[2] - a[2]];
     let v = [vi[0] - vj[0], vi[2] - vj[2]];
     let w = [a[0] - vj[0], a[2] - vj[2]];
@@ -689,7 +749,7 @@ fn segment_cut(a: &[f32; 3], b: &[f32; 3], vj: &[f32], vi: &[f32]) -> Option<f32
     }
     let s = (u[0] * w[1] - u[1] * w[0]) / d;
     let t = (v[0] * w[1] - v[1] * w[0]) / d;
-    ((0.0..=1.0).contains(&s) && (0.0..=1.0).contains(&t)).then_some(s)
+    ((0.0..=1.0).contains(&s) && (0.0..=1.0).contains(&t)).then_some((s, t))
 }
 
 /// Horizontal (XY) area of a planar polygon.
@@ -800,6 +860,21 @@ mod tests {
         let start = Point3::new(5.65, 2.5, 0.0);
         let end = nav.try_step(&start, &Point3::new(5.9, 2.5, 0.0));
         assert!(end.x < 5.85 && end.x > 5.7, "{end}");
+        // From the boundary, pushing on does not move, and stepping away (even at a slant) does.
+        let again = nav.try_step(&end, &Point3::new(end.x + 0.25, 2.5, end.z));
+        assert!((again - end).norm() < 1e-3, "{again} from {end}");
+        let back = nav.try_step(&end, &Point3::new(end.x - 0.2, 2.65, end.z));
+        assert!(
+            back.x < end.x - 0.19 && (back.y - 2.65).abs() < 1e-3,
+            "{back} from {end}"
+        );
+        // A slanted push into the wall stops where the move meets it: no sliding along it.
+        let slant = nav.try_step(&start, &Point3::new(5.9, 2.75, 0.0));
+        let at_wall = 2.5 + 0.25 * (end.x - start.x) / (5.9 - start.x);
+        assert!(
+            (slant.x - end.x).abs() < 0.02 && (slant.y - at_wall).abs() < 0.02,
+            "{slant}"
+        );
         assert!(nav.is_navigable(&Point3::new(3.0, 2.5, free.z)));
         assert!(!nav.is_navigable(&Point3::new(5.95, 2.5, 0.0)));
         assert!(nav.snap(&Point3::new(30.0, 30.0, 0.0)).is_none());

@@ -176,13 +176,19 @@ fn exported_episodes_read_back_from_the_official_layout() {
     assert!(head.episodes.is_empty());
     assert!(dir.join("val-mini/content/house-1004.json.gz").is_file());
     let back = EpisodeSet::load_dataset(&split).unwrap();
+    // Merged ids are `<content file>/<id>` (content files number episodes per scene).
     let mut ids: Vec<_> = back.episodes.iter().map(|e| e.episode_id.clone()).collect();
-    let mut want: Vec<_> = set.episodes.iter().map(|e| e.episode_id.clone()).collect();
+    let mut want: Vec<_> = set
+        .episodes
+        .iter()
+        .map(|e| format!("{}/{}", &e.scene_id[6..], e.episode_id))
+        .collect();
     ids.sort();
     want.sort();
     assert_eq!(ids, want);
     for e in &back.episodes {
-        let original = set.episode(&e.episode_id).unwrap();
+        let (_, id) = e.episode_id.split_once('/').unwrap();
+        let original = set.episode(id).unwrap();
         assert_eq!(e.start_position, original.start_position);
         assert_eq!(back.goals(e), set.goals(original));
         assert!(e.scene_id.starts_with("gamap/val-mini/house-"));
@@ -262,6 +268,25 @@ fn each_bad_scene_input_is_one_sentence_naming_the_problem() {
     let scene = load_scene(&tex, ReadOptions::default()).unwrap();
     assert_eq!(scene.render.triangles.len(), 1);
     assert_eq!(scene.render.textures[0].texel(1, 1), [200, 10, 10, 255]);
+
+    // A buffer outside the scene's folder, and a primitive naming an accessor that is not
+    // there (the glTF crate's validator would index it unchecked).
+    let outside = dir.join("outside.gltf");
+    std::fs::write(
+        &outside,
+        r#"{"asset":{"version":"2.0"},"buffers":[{"byteLength":4,"uri":"../../etc/passwd"}]}"#,
+    )
+    .unwrap();
+    let e = load_scene(&outside, ReadOptions::default()).unwrap_err();
+    assert!(sentence(&e).contains("not a relative path inside"), "{e}");
+    let dangling = dir.join("dangling.gltf");
+    std::fs::write(
+        &dangling,
+        r#"{"asset":{"version":"2.0"},"meshes":[{"primitives":[{"attributes":{"POSITION":5}}]}]}"#,
+    )
+    .unwrap();
+    let e = load_scene(&dangling, ReadOptions::default()).unwrap_err();
+    assert!(sentence(&e).contains("accessor 5"), "{e}");
 
     // An episode whose scene is not under the scenes folder.
     let e = resolve_scene(

@@ -91,8 +91,9 @@ pub fn bake_scene(scene: &Scene, name: &str, params: &BakeParams) -> MeshScene {
             let lo = [0, 1].map(|k| ab.iter().map(|c| c[k]).fold(f64::INFINITY, f64::min));
             let hi = [0, 1].map(|k| ab.iter().map(|c| c[k]).fold(f64::NEG_INFINITY, f64::max));
             let extent = [hi[0] - lo[0], hi[1] - lo[1]];
-            let t_edge = texel.max(extent[0].max(extent[1]) / (usable - 1.0));
-            let size = extent.map(|e| (e / t_edge).ceil() as u32 + 1 + 2 * PAD);
+            // Two texels of slack so rounding cannot make a chart wider than a page.
+            let t_edge = texel.max(extent[0].max(extent[1]) / (usable - 2.0));
+            let size = extent.map(|e| ((e / t_edge).ceil() as u32 + 1 + 2 * PAD).min(page));
             Chart {
                 tri: t,
                 origin: p[0],

@@ -714,8 +714,10 @@ fn wrap(i: i64, n: u32) -> i64 {
 /// Bilinear RGB sample at `uv` (texel centres at half-integers), REPEAT wrap.
 #[inline]
 fn bilinear(tex: &TextureImage, uv: [f32; 2]) -> [u8; 3] {
-    let x = uv[0] * tex.width as f32 - 0.5;
-    let y = uv[1] * tex.height as f32 - 0.5;
+    // Reduced into one period first (REPEAT), so no coordinate overflows an integer.
+    let (wf, hf) = (tex.width as f32, tex.height as f32);
+    let x = (uv[0] * wf - 0.5).rem_euclid(wf);
+    let y = (uv[1] * hf - 0.5).rem_euclid(hf);
     if !(x.is_finite() && y.is_finite()) {
         return [0; 3];
     }

@@ -30,6 +30,15 @@ const SUPPORTED_REQUIRED: [&str; 3] = [
     "KHR_materials_unlit",
 ];
 
+/// Largest buffer or image file read.
+const MAX_RESOURCE_BYTES: u64 = 4 << 30;
+
+/// Most vertices a scene may hold (HM3D's largest scans have a few million).
+const MAX_VERTICES: usize = 1 << 26;
+
+/// Most elements an accessor without a buffer view may declare (it reads as zeros).
+const MAX_IMPLICIT_ELEMENTS: usize = 1 << 24;
+
 /// Deepest node hierarchy followed (glTF has no limit; a cycle would recurse forever).
 const MAX_NODE_DEPTH: usize = 256;
 
@@ -157,6 +166,61 @@ fn prepare_json(json: &mut Value, path: &Path) -> Result<BTreeMap<usize, usize>,
             list.retain(|e| e.as_str() != Some("GOOGLE_texture_basis"));
         }
     }
+    // gltf-json's validation hooks index accessors by these references before checking them.
+    let accessor_count = json
+        .get("accessors")
+        .and_then(Value::as_array)
+        .map_or(0, Vec::len);
+    let primitives: Vec<&Value> = json
+        .get("meshes")
+        .and_then(Value::as_array)
+        .into_iter()
+        .flatten()
+        .filter_map(|m| m.get("primitives").and_then(Value::as_array))
+        .flatten()
+        .collect();
+    for p in &primitives {
+        let refs = p
+            .get("attributes")
+            .and_then(Value::as_object)
+            .into_iter()
+            .flat_map(|a| a.values())
+            .chain(p.get("indices"));
+        for r in refs {
+            if r.as_u64().is_none_or(|i| (i as usize) >= accessor_count) {
+                return Err(SceneFileError::Malformed {
+                    path: path.to_path_buf(),
+                    message: format!(
+                        "a mesh primitive names accessor {r}, and the file has {accessor_count}"
+                    ),
+                });
+            }
+        }
+    }
+    // The crate's `Image::source` unwraps these: an image from a buffer view names its MIME
+    // type (images are recognised by their bytes here, so any name serves), and an image has
+    // one of the two sources.
+    if let Some(images) = json.get_mut("images").and_then(Value::as_array_mut) {
+        for (i, image) in images.iter_mut().enumerate() {
+            let Some(image) = image.as_object_mut() else {
+                continue;
+            };
+            match (image.contains_key("bufferView"), image.contains_key("uri")) {
+                (true, _) => {
+                    image
+                        .entry("mimeType")
+                        .or_insert_with(|| Value::from("application/octet-stream"));
+                }
+                (false, true) => {}
+                (false, false) => {
+                    return Err(SceneFileError::Malformed {
+                        path: path.to_path_buf(),
+                        message: format!("image {i} has neither a uri nor a bufferView"),
+                    });
+                }
+            }
+        }
+    }
     // The spec requires POSITION accessors to carry min/max and the validator enforces it;
     // files in the wild omit them (assimp's test files do) and nothing here reads them, so
     // missing bounds are filled with a placeholder rather than refusing the file.
@@ -206,7 +270,29 @@ fn uri_bytes(uri: &str, base_dir: Option<&Path>) -> Result<Vec<u8>, String> {
             .map_err(|e| format!("its base64 does not decode ({e})"));
     }
     let base = base_dir.ok_or("an external file, and the bytes came without a folder")?;
-    let file: PathBuf = base.join(percent_decode(uri));
+    let relative = PathBuf::from(percent_decode(uri));
+    // glTF URIs are relative references; an absolute path or `..` would read files the
+    // scene does not own (and /dev/zero forever).
+    if relative.is_absolute()
+        || relative.components().any(|c| {
+            !matches!(
+                c,
+                std::path::Component::Normal(_) | std::path::Component::CurDir
+            )
+        })
+    {
+        return Err(format!(
+            "'{uri}' is not a relative path inside the scene's folder"
+        ));
+    }
+    let file = base.join(relative);
+    let meta = std::fs::metadata(&file).map_err(|e| format!("{}: {e}", file.display()))?;
+    if !meta.is_file() || meta.len() > MAX_RESOURCE_BYTES {
+        return Err(format!(
+            "{} is not a regular file of at most 4 GiB",
+            file.display()
+        ));
+    }
     std::fs::read(&file).map_err(|e| format!("{}: {e}", file.display()))
 }
 
@@ -280,7 +366,14 @@ fn check_bounds(doc: &gltf::Document, buffers: &[Vec<u8>]) -> Result<(), String>
     }
     for a in doc.accessors() {
         let check = |view: gltf::buffer::View, offset: usize, count: usize, size: usize| {
-            let stride = view.stride().unwrap_or(size).max(size);
+            let stride = view.stride().unwrap_or(size);
+            if stride < size {
+                return Err(format!(
+                    "accessor {} has {size}-byte elements in buffer view {} of stride {stride}",
+                    a.index(),
+                    view.index()
+                ));
+            }
             let need = if count == 0 {
                 Some(0)
             } else {
@@ -301,6 +394,14 @@ fn check_bounds(doc: &gltf::Document, buffers: &[Vec<u8>]) -> Result<(), String>
         };
         if let Some(view) = a.view() {
             check(view, a.offset(), a.count(), a.size())?;
+        } else if a.count() > MAX_IMPLICIT_ELEMENTS {
+            // An accessor without data is all zeros, as many as it says: bound what it may
+            // make the reader allocate.
+            return Err(format!(
+                "accessor {} declares {} elements and holds no data",
+                a.index(),
+                a.count()
+            ));
         }
         if let Some(sparse) = a.sparse() {
             let idx = sparse.indices();
@@ -530,6 +631,8 @@ fn read_scene(
             ) {
                 continue; // points and lines have no surface to see
             }
+            check_attribute_types(&prim)
+                .map_err(|m| malformed(format!("mesh {}: {m}", mesh.index())))?;
             let reader = prim.reader(|b| buffers.get(b.index()).map(Vec::as_slice));
             let Some(positions) = reader.read_positions() else {
                 return Err(malformed(format!(
@@ -545,6 +648,12 @@ fn read_scene(
                 Some(t) => t.into_f32().collect(),
                 None => vec![[0.0, 0.0]; positions.len()],
             };
+            if uvs.iter().flatten().any(|v| !v.is_finite()) {
+                return Err(malformed(format!(
+                    "mesh {} has a texture coordinate that is not a finite number",
+                    mesh.index()
+                )));
+            }
             if uvs.len() != positions.len() {
                 return Err(malformed(format!(
                     "mesh {}: {} texture coordinates for {} positions",
@@ -593,6 +702,11 @@ fn read_scene(
             let v0 = match shared_vertices.get(&key) {
                 Some(&v0) => v0,
                 None => {
+                    if out.mesh.positions.len() + positions.len() > MAX_VERTICES {
+                        return Err(malformed(format!(
+                            "the scene has more than {MAX_VERTICES} vertices"
+                        )));
+                    }
                     let v0 = out.mesh.positions.len() as u32;
                     for p in &positions {
                         let w = up.to_world(apply(&world, *p));
@@ -621,6 +735,49 @@ fn read_scene(
     }
     out.mesh.textures = std::mem::take(&mut images.textures);
     Ok(out)
+}
+
+/// The accessor types the reader can read (glTF 2.0 §3.7.2.1): POSITION VEC3 float; texture
+/// coordinates VEC2 float or normalized unsigned byte/short; indices unsigned scalars. The
+/// `gltf` reader assumes them and would panic on others.
+fn check_attribute_types(prim: &gltf::Primitive) -> Result<(), String> {
+    use gltf::accessor::{DataType, Dimensions};
+    for (semantic, a) in prim.attributes() {
+        let ok = match semantic {
+            gltf::Semantic::Positions => {
+                a.dimensions() == Dimensions::Vec3 && a.data_type() == DataType::F32
+            }
+            gltf::Semantic::TexCoords(_) => {
+                a.dimensions() == Dimensions::Vec2
+                    && match a.data_type() {
+                        DataType::F32 => true,
+                        DataType::U8 | DataType::U16 => a.normalized(),
+                        _ => false,
+                    }
+            }
+            _ => true,
+        };
+        if !ok {
+            return Err(format!(
+                "its {semantic:?} accessor {} is {:?} {:?}, which glTF does not allow",
+                a.index(),
+                a.dimensions(),
+                a.data_type()
+            ));
+        }
+    }
+    if let Some(a) = prim.indices()
+        && !(a.dimensions() == Dimensions::Scalar
+            && matches!(a.data_type(), DataType::U8 | DataType::U16 | DataType::U32))
+    {
+        return Err(format!(
+            "its index accessor {} is {:?} {:?}, not unsigned integers",
+            a.index(),
+            a.dimensions(),
+            a.data_type()
+        ));
+    }
+    Ok(())
 }
 
 /// The triangles of a primitive's index list.
