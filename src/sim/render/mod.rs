@@ -298,28 +298,9 @@ impl Renderer {
         depth_range: DepthRange,
         frame: &mut Frame,
     ) {
-        if frame.width != intrinsics.width || frame.height != intrinsics.height {
-            frame.resize(intrinsics.width, intrinsics.height);
-        }
-        let Some(view) = camera_view(intrinsics, world_from_camera) else {
-            frame.clear();
+        let Some(view) = visibility_pass(&self.mesh, intrinsics, world_from_camera, frame) else {
             return;
         };
-        if frame.tri.is_empty() {
-            return;
-        }
-        // Only the raster pass's inputs need clearing: the shading pass writes every pixel of
-        // the colour and label buffers.
-        frame.depth.fill(0.0);
-        frame.tri.fill(NO_TRI);
-        // The depth buffer holds 1/z during rasterization (0 = nothing yet).
-        raster::rasterize(
-            &self.mesh,
-            &view,
-            &mut frame.verts,
-            &mut frame.depth,
-            &mut frame.tri,
-        );
         self.shade_pass(&view, world_from_camera, depth_range, true, frame);
     }
 
@@ -425,6 +406,40 @@ impl Renderer {
             }
         }
     }
+}
+
+/// The visibility pass both renderers share: sizes `frame` to the intrinsics, then
+/// rasterizes `mesh`, leaving 1/z in `frame.depth` (0 = nothing) and triangle ids in
+/// `frame.tri`. `None` when there is nothing to shade: unusable intrinsics or pose (the frame
+/// is blanked) or a frame without pixels.
+fn visibility_pass(
+    mesh: &Mesh,
+    intrinsics: &Intrinsics,
+    world_from_camera: &Isometry3<f64>,
+    frame: &mut Frame,
+) -> Option<View> {
+    if frame.width != intrinsics.width || frame.height != intrinsics.height {
+        frame.resize(intrinsics.width, intrinsics.height);
+    }
+    let Some(view) = camera_view(intrinsics, world_from_camera) else {
+        frame.clear();
+        return None;
+    };
+    if frame.tri.is_empty() {
+        return None;
+    }
+    // Only the raster pass's inputs need clearing: the shading passes write every pixel of
+    // the colour and label buffers.
+    frame.depth.fill(0.0);
+    frame.tri.fill(NO_TRI);
+    raster::rasterize(
+        mesh,
+        &view,
+        &mut frame.verts,
+        &mut frame.depth,
+        &mut frame.tri,
+    );
+    Some(view)
 }
 
 /// The raster pass's camera, or `None` for unusable intrinsics or pose.

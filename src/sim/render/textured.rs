@@ -16,7 +16,7 @@ use crate::sim::mesh_scene::{InstanceSource, MeshScene, TextureImage, TriangleMe
 
 use super::mesh::{Mesh, PrimMesh, Tri};
 use super::raster::{self, NO_TRI, View};
-use super::{DepthRange, Frame, camera_view, take_depth};
+use super::{DepthRange, Frame, take_depth, visibility_pass};
 
 /// Edge of the cubic cells that group triangles for culling, metres: about a piece of
 /// furniture, so a view culls most of a house and a cluster's vertices are transformed once.
@@ -234,19 +234,51 @@ enum SemanticPass {
     RenderTriangles(Vec<u16>),
     /// A semantic mesh with the render mesh's very vertices and triangles (gamap's exports):
     /// the render pass's triangle ids serve, with each raster triangle's semantic texture map.
-    SharedGeometry {
-        uv: Vec<UvMap>,
-        texture_of: Vec<Option<usize>>,
-        textures: Vec<TextureImage>,
-        colours: HashMap<u32, u16>,
-    },
-    /// The semantic mesh, rasterized on its own; each raster triangle's texture.
+    SharedGeometry(SemanticTexture),
+    /// The semantic mesh, rasterized on its own.
     Mesh {
-        raster: RasterMesh,
-        texture_of: Vec<Option<usize>>,
-        textures: Vec<TextureImage>,
-        colours: HashMap<u32, u16>,
+        geometry: Mesh,
+        texture: SemanticTexture,
     },
+}
+
+/// How a texture-coded semantic mesh labels pixels: each raster triangle's texture map and
+/// texture, the textures, and texel colour to instance id.
+struct SemanticTexture {
+    uv: Vec<UvMap>,
+    texture_of: Vec<Option<usize>>,
+    textures: Vec<TextureImage>,
+    colours: HashMap<u32, u16>,
+}
+
+impl SemanticTexture {
+    /// The lookup for `uv` (one map per raster triangle) on the semantic `mesh`.
+    fn new(mesh: &TriangleMesh, uv: Vec<UvMap>, colours: &HashMap<u32, u16>) -> Self {
+        let texture_of = uv
+            .iter()
+            .map(|u| {
+                mesh.materials
+                    .get(u.material as usize)
+                    .and_then(|m| m.texture)
+            })
+            .collect();
+        SemanticTexture {
+            uv,
+            texture_of,
+            textures: mesh.textures.clone(),
+            colours: colours.clone(),
+        }
+    }
+
+    fn memory_bytes(&self) -> usize {
+        self.uv.len() * size_of::<UvMap>()
+            + texture_bytes(&self.textures)
+            + self.texture_of.len() * size_of::<Option<usize>>()
+    }
+}
+
+fn texture_bytes(textures: &[TextureImage]) -> usize {
+    textures.iter().map(|t| t.rgba.len()).sum()
 }
 
 /// A [`MeshScene`] prepared for rendering from any camera.
@@ -332,7 +364,7 @@ impl MeshRenderer {
                     && mesh.positions == scene.render.positions
                     && mesh.triangles == scene.render.triangles =>
             {
-                let uv: Vec<UvMap> = render
+                let uv = render
                     .source
                     .iter()
                     .map(|&t| {
@@ -343,37 +375,13 @@ impl MeshRenderer {
                         )
                     })
                     .collect();
-                let texture_of = uv
-                    .iter()
-                    .map(|u| {
-                        mesh.materials
-                            .get(u.material as usize)
-                            .and_then(|m| m.texture)
-                    })
-                    .collect();
-                SemanticPass::SharedGeometry {
-                    uv,
-                    texture_of,
-                    textures: mesh.textures.clone(),
-                    colours: colours.clone(),
-                }
+                SemanticPass::SharedGeometry(SemanticTexture::new(mesh, uv, colours))
             }
             InstanceSource::SemanticMesh { mesh, colours } => {
                 let raster = RasterMesh::build(mesh, sided(mesh));
-                let texture_of = raster
-                    .uv
-                    .iter()
-                    .map(|u| {
-                        mesh.materials
-                            .get(u.material as usize)
-                            .and_then(|m| m.texture)
-                    })
-                    .collect();
                 SemanticPass::Mesh {
-                    raster,
-                    texture_of,
-                    textures: mesh.textures.clone(),
-                    colours: colours.clone(),
+                    geometry: raster.mesh,
+                    texture: SemanticTexture::new(mesh, raster.uv, colours),
                 }
             }
         };
@@ -398,34 +406,23 @@ impl MeshRenderer {
     /// Bytes held by the prepared scene (vertices, triangles, maps, textures), for the
     /// memory figure of the benchmark.
     pub fn memory_bytes(&self) -> usize {
-        let raster = |r: &RasterMesh| {
-            r.mesh.verts.len() * size_of::<Point3<f64>>()
-                + r.mesh.tris.len() * size_of::<Tri>()
-                + r.mesh.prims.len() * size_of::<PrimMesh>()
-                + r.uv.len() * size_of::<UvMap>()
-                + r.source.len() * 4
+        let geometry = |m: &Mesh| {
+            m.verts.len() * size_of::<Point3<f64>>()
+                + m.tris.len() * size_of::<Tri>()
+                + m.prims.len() * size_of::<PrimMesh>()
         };
-        let textures = |t: &[TextureImage]| t.iter().map(|t| t.rgba.len()).sum::<usize>();
-        raster(&self.render)
-            + textures(&self.textures)
+        let render = geometry(&self.render.mesh)
+            + self.render.uv.len() * size_of::<UvMap>()
+            + self.render.source.len() * 4;
+        render
+            + texture_bytes(&self.textures)
             + match &self.semantic {
                 SemanticPass::RenderTriangles(ids) => ids.len() * 2,
-                SemanticPass::SharedGeometry {
-                    uv,
-                    textures: t,
-                    texture_of,
-                    ..
-                } => {
-                    uv.len() * size_of::<UvMap>()
-                        + textures(t)
-                        + texture_of.len() * size_of::<Option<usize>>()
-                }
+                SemanticPass::SharedGeometry(texture) => texture.memory_bytes(),
                 SemanticPass::Mesh {
-                    raster: r,
-                    textures: t,
-                    texture_of,
-                    ..
-                } => raster(r) + textures(t) + texture_of.len() * size_of::<Option<usize>>(),
+                    geometry: g,
+                    texture,
+                } => geometry(g) + texture.memory_bytes(),
             }
     }
 
@@ -452,26 +449,11 @@ impl MeshRenderer {
         profile: Option<&mut FrameProfile>,
     ) {
         let clock = std::time::Instant::now;
-        if frame.width != intrinsics.width || frame.height != intrinsics.height {
-            frame.resize(intrinsics.width, intrinsics.height);
-        }
-        let Some(view) = camera_view(intrinsics, world_from_camera) else {
-            frame.clear();
+        let t0 = clock();
+        let Some(view) = visibility_pass(&self.render.mesh, intrinsics, world_from_camera, frame)
+        else {
             return;
         };
-        if frame.tri.is_empty() {
-            return;
-        }
-        let t0 = clock();
-        frame.depth.fill(0.0);
-        frame.tri.fill(NO_TRI);
-        raster::rasterize(
-            &self.render.mesh,
-            &view,
-            &mut frame.verts,
-            &mut frame.depth,
-            &mut frame.tri,
-        );
         let t1 = clock();
         if matches!(self.semantic, SemanticPass::SharedGeometry { .. }) {
             frame.scratch_inv_z.clear();
@@ -543,12 +525,7 @@ impl MeshRenderer {
                     *inst = ids.get(t as usize).copied().unwrap_or(0);
                 }
             }
-            SemanticPass::SharedGeometry {
-                uv,
-                texture_of,
-                textures,
-                colours,
-            } => {
+            SemanticPass::SharedGeometry(texture) => {
                 // `render` kept the raster pass's 1/z in the scratch buffer (depth now holds
                 // the clipped z; instances ignore the depth range).
                 label_rows(
@@ -556,19 +533,11 @@ impl MeshRenderer {
                     rays,
                     &frame.tri,
                     &frame.scratch_inv_z,
-                    uv,
-                    texture_of,
-                    textures,
-                    colours,
+                    texture,
                     &mut frame.instance,
                 );
             }
-            SemanticPass::Mesh {
-                raster: mesh,
-                texture_of,
-                textures,
-                colours,
-            } => {
+            SemanticPass::Mesh { geometry, texture } => {
                 // The semantic mesh has its own geometry: its own raster pass, into the
                 // frame's scratch buffers (the colour pass is done with `tri`).
                 let n = frame.tri.len();
@@ -576,7 +545,7 @@ impl MeshRenderer {
                 frame.scratch_inv_z.resize(n, 0.0);
                 frame.tri.fill(NO_TRI);
                 raster::rasterize(
-                    &mesh.mesh,
+                    geometry,
                     view,
                     &mut frame.verts,
                     &mut frame.scratch_inv_z,
@@ -587,10 +556,7 @@ impl MeshRenderer {
                     rays,
                     &frame.tri,
                     &frame.scratch_inv_z,
-                    &mesh.uv,
-                    texture_of,
-                    textures,
-                    colours,
+                    texture,
                     &mut frame.instance,
                 );
             }
@@ -619,18 +585,20 @@ fn runs(row: &[u32]) -> impl Iterator<Item = std::ops::Range<usize>> + '_ {
 /// Instance ids from texture-coded triangles: the nearest texel of mip 0 at each pixel's
 /// surface point, its exact colour looked up (the last lookup is kept: neighbours mostly
 /// share a colour).
-#[allow(clippy::too_many_arguments)] // the pass's inputs, all borrowed from one renderer
 fn label_rows(
     view: &View,
     rays: &Rays,
     tri: &[u32],
     inv_z: &[f32],
-    uv: &[UvMap],
-    texture_of: &[Option<usize>],
-    textures: &[TextureImage],
-    colours: &HashMap<u32, u16>,
+    semantic: &SemanticTexture,
     instance: &mut [u16],
 ) {
+    let SemanticTexture {
+        uv,
+        texture_of,
+        textures,
+        colours,
+    } = semantic;
     let w = view.width;
     let mut last: Option<(u32, u16)> = None;
     for y in 0..view.height {

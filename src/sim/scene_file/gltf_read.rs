@@ -179,6 +179,10 @@ fn prepare_json(json: &mut Value, path: &Path) -> Result<BTreeMap<usize, usize>,
         .filter_map(|m| m.get("primitives").and_then(Value::as_array))
         .flatten()
         .collect();
+    let positions: Vec<u64> = primitives
+        .iter()
+        .filter_map(|p| p.pointer("/attributes/POSITION").and_then(Value::as_u64))
+        .collect();
     for p in &primitives {
         let refs = p
             .get("attributes")
@@ -224,15 +228,6 @@ fn prepare_json(json: &mut Value, path: &Path) -> Result<BTreeMap<usize, usize>,
     // The spec requires POSITION accessors to carry min/max and the validator enforces it;
     // files in the wild omit them (assimp's test files do) and nothing here reads them, so
     // missing bounds are filled with a placeholder rather than refusing the file.
-    let positions: Vec<u64> = json
-        .get("meshes")
-        .and_then(Value::as_array)
-        .into_iter()
-        .flatten()
-        .filter_map(|m| m.get("primitives").and_then(Value::as_array))
-        .flatten()
-        .filter_map(|p| p.pointer("/attributes/POSITION").and_then(Value::as_u64))
-        .collect();
     if let Some(accessors) = json.get_mut("accessors").and_then(Value::as_array_mut) {
         for i in positions {
             if let Some(a) = accessors.get_mut(i as usize).and_then(Value::as_object_mut) {
