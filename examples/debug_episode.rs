@@ -98,14 +98,13 @@ impl StepObserver for Printer {
         if let Some(d) = &t.detection {
             // What the detected pixels show, by category (privileged: this is a debugging aid).
             let mask = truth.instance_mask();
-            let scene = &truth.frame_truth().scene;
+            let categories = truth.frame_truth().categories;
             let mut counts = std::collections::BTreeMap::<String, usize>::new();
             for &i in &d.pixels {
                 let id = mask[i as usize];
-                let name = if id == 0 {
-                    "structure".to_string()
-                } else {
-                    format!("{:?}", scene.instances[id as usize - 1].category)
+                let name = match categories.get(usize::from(id)).copied().flatten() {
+                    Some(category) => format!("{category:?}"),
+                    None => "structure".to_string(),
                 };
                 *counts.entry(name).or_default() += 1;
             }

@@ -10,7 +10,6 @@ use crate::perception::patch::{CategoricalScorer, PatchScorer};
 use crate::perception::{AnyScorer, PerceptionError, PrivilegedScorer, Scorer, clip_model};
 use crate::perception::{DetectionQuery, LevelAggregation, PerceptionBackend};
 use crate::sim::env::FrameTruth;
-use crate::sim::scene::InstanceId;
 use crate::task::Category;
 
 /// The target as seen in one frame.
@@ -49,6 +48,10 @@ pub trait Detector: Send {
     fn last_scores(&self) -> Option<&[f32]> {
         None
     }
+
+    /// Where the target may lie, once the agent knows its floor (a scene file's storey is
+    /// not at height 0); detectors that ignore heights ignore it.
+    fn set_height_band(&mut self, _band: HeightBand) {}
 }
 
 fn valid_depth(observation: &Observation, i: usize) -> bool {
@@ -90,17 +93,17 @@ impl Detector for PrivilegedOracleDetector {
         let truth =
             truth.ok_or_else(|| PerceptionError::NeedsGroundTruth("oracle detector".into()))?;
         let is_target: Vec<bool> = truth
-            .scene
-            .instances
+            .categories
             .iter()
-            .map(|i| i.category == self.target)
+            .map(|c| *c == Some(self.target))
             .collect();
         let pixels: Vec<u32> = truth
             .instance_mask
             .iter()
             .enumerate()
             .filter(|(i, id)| {
-                **id != 0 && is_target[InstanceId(**id).index()] && valid_depth(observation, *i)
+                is_target.get(usize::from(**id)).copied().unwrap_or(false)
+                    && valid_depth(observation, *i)
             })
             .map(|(i, _)| i as u32)
             .collect();
@@ -154,9 +157,14 @@ const DETECTION_MAX_HEIGHT_M: f64 = 2.0;
 impl HeightBand {
     /// The band of a config: from the obstacle floor margin to [`DETECTION_MAX_HEIGHT_M`].
     pub fn from_config(config: &Config) -> Self {
+        Self::above(config.mapping.floor_z, config)
+    }
+
+    /// The band of a config above a floor at height `floor_z`.
+    pub fn above(floor_z: f64, config: &Config) -> Self {
         Self {
-            min_z: config.mapping.floor_z + config.mapping.obstacle_min_height,
-            max_z: config.mapping.floor_z + DETECTION_MAX_HEIGHT_M,
+            min_z: floor_z + config.mapping.obstacle_min_height,
+            max_z: floor_z + DETECTION_MAX_HEIGHT_M,
         }
     }
 
@@ -451,6 +459,10 @@ pub fn category_attribute(target: Category) -> AttributeSet {
 impl Detector for ZeroShotDetector {
     fn last_scores(&self) -> Option<&[f32]> {
         Some(&self.last_scores)
+    }
+
+    fn set_height_band(&mut self, band: HeightBand) {
+        self.band = band;
     }
 
     fn name(&self) -> String {

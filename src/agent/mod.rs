@@ -195,6 +195,8 @@ pub struct Agent {
     /// Places inspected (or found unreachable): not inspected again.
     inspected: Vec<Point2<f64>>,
     approach_failures: usize,
+    /// Height of the floor heights are measured from, set at the first observation.
+    floor_z: Option<f64>,
     last: Option<(Pose2, Action)>,
     steps: usize,
     spins_without_frontier: usize,
@@ -314,10 +316,33 @@ impl Agent {
             inspecting: None,
             inspected: Vec::new(),
             approach_failures: 0,
+            floor_z: None,
             last: None,
             steps: 0,
             spins_without_frontier: 0,
         })
+    }
+
+    /// Measures heights from the floor the agent starts on: the first camera height minus the
+    /// camera's mounting height (the robot's own specification, no ground truth). A built-in
+    /// house's floor is at 0; a scene file's storey may be anywhere. The map is 2D, so it
+    /// keeps the start's floor for the whole episode.
+    fn place_floor(&mut self, observation: &Observation) {
+        let camera_z = observation.world_from_camera.translation.vector.z;
+        let offset = camera_z - self.config.sim.camera_height;
+        let floor_z = self.config.mapping.floor_z + if offset.is_finite() { offset } else { 0.0 };
+        self.floor_z = Some(floor_z);
+        self.maps.set_floor_z(floor_z);
+        let band = self.height_band();
+        self.detector.set_height_band(band);
+    }
+
+    /// The detector's height band above the agent's floor.
+    fn height_band(&self) -> detector::HeightBand {
+        detector::HeightBand::above(
+            self.floor_z.unwrap_or(self.config.mapping.floor_z),
+            &self.config,
+        )
     }
 
     /// The attribute channels.
@@ -375,6 +400,9 @@ impl Agent {
         truth: Option<&FrameTruth<'_>>,
     ) -> Result<StepTrace, AgentError> {
         let t0 = Instant::now();
+        if self.floor_z.is_none() {
+            self.place_floor(observation);
+        }
         let pose = observation.pose;
         // Blocked forward steps are remembered by the planner (its collision patches grow with
         // repeats and are forgotten on recovery); marking them in the obstacle map as well would
@@ -514,7 +542,7 @@ impl Agent {
         if self.best_scores.len() != grid.len() {
             self.best_scores = vec![f32::NEG_INFINITY; grid.len()];
         }
-        let band = detector::HeightBand::from_config(&self.config);
+        let band = self.height_band();
         let w = obs.intrinsics.width as usize;
         for v in (0..obs.intrinsics.height as usize).step_by(BEST_SCORE_STRIDE) {
             for u in (0..w).step_by(BEST_SCORE_STRIDE) {

@@ -12,15 +12,14 @@ use gamap::eval::summary::write_summary;
 use gamap::sim::episode::load_split;
 use gamap::viz::run_keeping_failed_recording;
 
-use super::MethodArgs;
+use super::{EpisodesArgs, MethodArgs};
 
 #[derive(Args)]
 pub(crate) struct EvalArgs {
     #[command(subcommand)]
     pub(crate) action: Option<EvalAction>,
-    /// Split name or episode file path.
-    #[arg(long, default_value = "val-mini")]
-    pub(crate) split: String,
+    #[command(flatten)]
+    pub(crate) episodes: EpisodesArgs,
     /// Output folder (episodes.jsonl, summary.md, summary.json); rerun to resume.
     #[arg(long)]
     pub(crate) out: Option<PathBuf>,
@@ -84,7 +83,7 @@ pub(crate) enum EvalAction {
     },
     /// Measure the zero-shot detector's precision and first-detection accuracy over a grid of
     /// thresholds on a tuning split (never on val), and print the model's [detection] section.
-    CalibrateDetector(CalibrateArgs),
+    CalibrateDetector(Box<CalibrateArgs>),
 }
 
 #[derive(Args)]
@@ -144,7 +143,7 @@ pub(crate) fn calibrate_detector(args: CalibrateArgs) -> Result<()> {
 
 pub(crate) fn eval(args: EvalArgs) -> Result<()> {
     if let Some(EvalAction::CalibrateDetector(c)) = args.action {
-        return calibrate_detector(c);
+        return calibrate_detector(*c);
     }
     if let Some(EvalAction::Merge { out, dirs }) = args.action {
         let report = merge(&dirs, &out)?;
@@ -159,11 +158,11 @@ pub(crate) fn eval(args: EvalArgs) -> Result<()> {
         return Ok(());
     }
     let config = args.method.config()?;
-    let set = load_split(&args.split)?;
+    let set = args.episodes.load()?;
     let out = args.out.unwrap_or_else(|| {
         PathBuf::from(format!(
             "results/{}-{}-{}",
-            args.split.replace(['/', '.'], "_"),
+            args.episodes.label(),
             config.policy.method.name(),
             config.hash()
         ))

@@ -41,6 +41,12 @@ pub(crate) enum Command {
         /// Where the demo's Rerun recording goes (default: --record recordings/demo.rrd).
         #[command(flatten)]
         record: RecordArgs,
+        /// Another episode set than val-mini (e.g. HM3D's with --episodes and --scenes-dir).
+        #[command(flatten)]
+        episodes: EpisodesArgs,
+        /// Episode id (default: val-mini's 1004-2, or the first episode of another set).
+        #[arg(long)]
+        episode: Option<String>,
     },
     /// The built-in simulator.
     #[command(subcommand)]
@@ -67,6 +73,77 @@ pub(crate) enum Command {
     Ui(gamap::ui::cli::UiArgs),
 }
 
+/// Which episodes, and where their scenes are: shared by `run`, `eval` and `demo`.
+#[derive(Args, Clone)]
+pub(crate) struct EpisodesArgs {
+    /// Split name (val, val-mini, calib) or gamap episode file path.
+    #[arg(long, default_value = "val-mini")]
+    pub(crate) split: String,
+    /// An episode dataset in habitat's layout instead of --split: the split file
+    /// (`objectnav_hm3d_v2/val/val.json.gz`) with its `content/<scene>.json.gz` beside it.
+    /// Needs --scenes-dir.
+    #[arg(long, value_name = "PATH", conflicts_with = "split")]
+    pub(crate) episodes: Option<PathBuf>,
+    /// Folder the episodes' scene ids are paths in (habitat's `data/scene_datasets`; a
+    /// `data/scene_datasets/` prefix is dropped): the scenes are loaded from these files.
+    #[arg(long, value_name = "DIR")]
+    pub(crate) scenes_dir: Option<PathBuf>,
+    /// Up axis of the scene files, z or y (default: z for HM3D-named files, y otherwise).
+    #[arg(long, requires = "scenes_dir")]
+    pub(crate) up: Option<String>,
+}
+
+impl EpisodesArgs {
+    /// The episodes with their scene source.
+    pub(crate) fn load(&self) -> Result<gamap::sim::episode::EpisodeSet> {
+        use gamap::sim::episode::{EpisodeSet, load_split};
+        use gamap::sim::world::SceneSource;
+        let mut set = match &self.episodes {
+            Some(path) => {
+                if self.scenes_dir.is_none() {
+                    anyhow::bail!(
+                        "--episodes {} needs --scenes-dir DIR, the folder its scene ids are paths in (habitat's data/scene_datasets)",
+                        path.display()
+                    );
+                }
+                EpisodeSet::load_dataset(path)?
+            }
+            None => load_split(&self.split)?,
+        };
+        if let Some(dir) = &self.scenes_dir {
+            if !dir.is_dir() {
+                anyhow::bail!(
+                    "--scenes-dir {} is not a folder; pass the folder the episodes' scene ids are paths in",
+                    dir.display()
+                );
+            }
+            set.scenes = SceneSource::files(dir, parse_up(self.up.as_deref())?);
+        }
+        Ok(set)
+    }
+
+    /// A short name of the episodes for default output folders.
+    pub(crate) fn label(&self) -> String {
+        let name = match &self.episodes {
+            Some(path) => {
+                let stem = path
+                    .file_name()
+                    .map_or_else(String::new, |n| n.to_string_lossy().into_owned());
+                stem.trim_end_matches(".gz")
+                    .trim_end_matches(".json")
+                    .to_string()
+            }
+            None => self.split.clone(),
+        };
+        name.replace(['/', '.'], "_")
+    }
+}
+
+/// A scene file's up axis from `--up`.
+pub(crate) fn parse_up(text: Option<&str>) -> Result<Option<gamap::sim::mesh_scene::UpAxis>> {
+    text.map(str::parse).transpose().map_err(anyhow::Error::msg)
+}
+
 /// Choices shared by `run` and `eval`; each overrides the config file's value.
 #[derive(Args, Clone)]
 pub(crate) struct MethodArgs {
@@ -88,6 +165,10 @@ pub(crate) struct MethodArgs {
     /// Agent seed.
     #[arg(long)]
     pub(crate) seed: Option<u64>,
+    /// Agent radius of scene files' navmeshes, metres (default: the agent's 0.18, habitat's;
+    /// 0.15 for gamap's exported houses, see docs/scene-files.md).
+    #[arg(long, value_name = "M")]
+    pub(crate) navmesh_radius: Option<f64>,
 }
 
 impl MethodArgs {
@@ -111,6 +192,9 @@ impl MethodArgs {
         if let Some(seed) = self.seed {
             config.seed = seed;
         }
+        if let Some(r) = self.navmesh_radius {
+            config.sim.navmesh_radius = Some(r);
+        }
         config.validate()?;
         Ok(config)
     }
@@ -119,7 +203,12 @@ impl MethodArgs {
 /// Parses the command line and runs the subcommand.
 pub(crate) fn run_command_line() -> Result<()> {
     match Cli::parse().command {
-        Command::Demo { out, record } => demo(&out, record),
+        Command::Demo {
+            out,
+            record,
+            episodes,
+            episode,
+        } => demo(&out, record, &episodes, episode.as_deref()),
         Command::Sim(cmd) => sim(cmd),
         Command::Run(args) => run(&args),
         Command::Eval(args) => eval(*args),

@@ -12,18 +12,16 @@ use gamap::eval::runner::{Fanout, StepObserver};
 use gamap::observation::{Action, Observation};
 use gamap::perception::PerceptionBackend;
 use gamap::sim::env::Privileged;
-use gamap::sim::env::{SimConfig, Simulator};
-use gamap::sim::episode::load_split;
-use gamap::sim::map_image::episode_map_with_path;
+use gamap::sim::map_image::world_episode_map;
+use gamap::sim::world::World;
 
 use super::record::{RecordArgs, finish_recording};
-use super::{MethodArgs, save};
+use super::{EpisodesArgs, MethodArgs, save};
 
 #[derive(Args)]
 pub(crate) struct RunArgs {
-    /// Split name or episode file path.
-    #[arg(long, default_value = "val-mini")]
-    pub(crate) split: String,
+    #[command(flatten)]
+    pub(crate) episodes: EpisodesArgs,
     /// Episode id.
     #[arg(long)]
     pub(crate) episode: String,
@@ -35,7 +33,7 @@ pub(crate) struct RunArgs {
 
 pub(crate) fn run(args: &RunArgs) -> Result<()> {
     let config = args.method.config()?;
-    let set = load_split(&args.split)?;
+    let set = args.episodes.load()?;
     let episode = set.episode(&args.episode)?;
     let mut recorder = args.record.recorder(&episode.episode_id, &config)?;
     let observer = recorder.as_mut().map(|r| r as &mut dyn StepObserver);
@@ -114,12 +112,25 @@ pub(crate) fn describe_perception(config: &Config) -> String {
     format!("{scores}, {detection}")
 }
 
-pub(crate) fn demo(out: &std::path::Path, mut record: RecordArgs) -> Result<()> {
-    let set = load_split("val-mini")?;
+pub(crate) fn demo(
+    out: &std::path::Path,
+    mut record: RecordArgs,
+    episodes: &EpisodesArgs,
+    episode: Option<&str>,
+) -> Result<()> {
+    let set = episodes.load()?;
+    let built_in_default = episodes.episodes.is_none() && episodes.split == "val-mini";
     // A chair 6.3 m away that starts out of sight, so the map has to guide the search; one the
     // default (sim-clip, zero-shot detection) solves, so the demo shows a whole search. Failures
     // are for `gamap eval` and the result tables of docs/results.md (1004-0, a bed 9.8 m away, is one).
-    let episode = set.episode("1004-2")?;
+    let episode = match episode {
+        Some(id) => set.episode(id)?,
+        None if built_in_default && episodes.scenes_dir.is_none() => set.episode("1004-2")?,
+        None => set
+            .episodes
+            .first()
+            .context("the episode set has no episodes")?,
+    };
     let config = Config::default();
     if record.sink().is_none() {
         record.record = Some(PathBuf::from("recordings/demo.rrd"));
@@ -132,9 +143,8 @@ pub(crate) fn demo(out: &std::path::Path, mut record: RecordArgs) -> Result<()> 
     }
     let run = run_episode(&config, &set, episode, Some(&mut Fanout(observers)))?;
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
-    let sim = Simulator::for_scene(&episode.scene_id, SimConfig::default())?;
-    let truth = sim.privileged();
-    let map = episode_map_with_path(truth.house(), truth.nav(), &set, episode, &seen.path, 40.0);
+    let world = World::load(&set.scenes, &episode.scene_id, &config.sim)?;
+    let map = world_episode_map(&world, &set, episode, &seen.path, 40.0);
     save(&map, &out.join("map.png"))?;
     for (name, img) in [
         ("first_view.png", &seen.first_view),

@@ -12,10 +12,11 @@ use gamap::sim::env::{SimConfig, Simulator};
 use gamap::sim::episode::{EpisodeSet, load_split, split_path};
 use gamap::sim::generate::{SplitSpec, generate_split};
 use gamap::sim::house::generate_house;
-use gamap::sim::map_image::episode_map;
+use gamap::sim::map_image::world_episode_map;
 use gamap::sim::nav::{NavGrid, NavParams};
 use gamap::sim::render::{Frame, Renderer};
 use gamap::sim::shortest_path::PrivilegedShortestPathAgent;
+use gamap::sim::world::World;
 
 use super::save;
 
@@ -35,9 +36,8 @@ pub(crate) enum SimCommand {
     },
     /// Top-down map of an episode's house with its start, goals and view points.
     Map {
-        /// Split name or episode file path.
-        #[arg(long, default_value = "val-mini")]
-        split: String,
+        #[command(flatten)]
+        episodes: super::EpisodesArgs,
         /// Episode id (default: the split's first).
         #[arg(long)]
         episode: Option<String>,
@@ -62,9 +62,8 @@ pub(crate) enum SimCommand {
     },
     /// Run the privileged shortest-path agent over a split: the ceiling SR/SPL.
     Oracle {
-        /// Split name or episode file path.
-        #[arg(long, default_value = "val-mini")]
-        split: String,
+        #[command(flatten)]
+        episodes: super::EpisodesArgs,
     },
     /// Training patches for the project's own image-text model: views cut into the pyramid,
     /// square PNGs at the model's input size, ground-truth part/category fractions as JSONL.
@@ -187,11 +186,11 @@ pub(crate) fn sim(cmd: SimCommand) -> Result<()> {
             Ok(())
         }
         SimCommand::Map {
-            split,
+            episodes,
             episode,
             out,
         } => {
-            let set = load_split(&split)?;
+            let set = episodes.load()?;
             let episode = match episode {
                 Some(id) => set.episode(&id)?.clone(),
                 None => set
@@ -200,9 +199,8 @@ pub(crate) fn sim(cmd: SimCommand) -> Result<()> {
                     .context("the split has no episodes")?
                     .clone(),
             };
-            let sim = Simulator::for_scene(&episode.scene_id, SimConfig::default())?;
-            let truth = sim.privileged();
-            let image = episode_map(truth.house(), truth.nav(), &set, &episode, 40.0);
+            let world = World::load(&set.scenes, &episode.scene_id, &SimConfig::default())?;
+            let image = world_episode_map(&world, &set, &episode, &[], 40.0);
             save(&image, &out)?;
             println!(
                 "wrote {} (episode {}, target {})",
@@ -234,8 +232,8 @@ pub(crate) fn sim(cmd: SimCommand) -> Result<()> {
             Ok(())
         }
         SimCommand::Dataset(args) => dataset(&args),
-        SimCommand::Oracle { split } => {
-            let set = load_split(&split)?;
+        SimCommand::Oracle { episodes } => {
+            let set = episodes.load()?;
             let (mut success, mut spl, mut n) = (0usize, 0.0, 0usize);
             for episode in &set.episodes {
                 let m = run_shortest_path(&set, episode)?;
@@ -261,7 +259,8 @@ pub(crate) fn run_shortest_path(
     set: &EpisodeSet,
     episode: &gamap::sim::episode::Episode,
 ) -> Result<gamap::task::metrics::EpisodeMetrics> {
-    let mut sim = Simulator::for_scene(&episode.scene_id, SimConfig::default())?;
+    let mut sim =
+        Simulator::for_episode_scene(&set.scenes, &episode.scene_id, SimConfig::default())?;
     sim.reset(set, episode)?;
     let mut agent = PrivilegedShortestPathAgent::new();
     while !sim.is_done() {
@@ -409,9 +408,9 @@ pub(crate) fn render(args: &RenderArgs) -> Result<()> {
 }
 
 pub(crate) fn export(args: &ExportArgs) -> Result<()> {
-    use gamap::sim::episode::{house_seed, scene_file_stem};
+    use gamap::sim::episode::house_seed;
     use gamap::sim::render::BakeParams;
-    use gamap::sim::scene_file::export_house;
+    use gamap::sim::scene_file::export_split;
     if !(args.texel_cm.is_finite() && args.texel_cm >= 0.1 && args.texel_cm <= 20.0) {
         bail!("--texel-cm must be between 0.1 and 20 (centimetres per texel)");
     }
@@ -449,62 +448,31 @@ pub(crate) fn export(args: &ExportArgs) -> Result<()> {
         subdivide: args.subdivide,
         ..BakeParams::default()
     };
-    let scenes_dir = args.out.join("scene_datasets");
-    // HM3D's folder naming: `<5-digit index>-<scan id>/<scan id>.glb`.
-    let scene_id =
-        |seed: u64| format!("gamap/{split_name}/{seed:05}-house-{seed}/house-{seed}.glb");
     let t = Instant::now();
-    for &seed in &seeds {
-        let house = generate_house(seed);
-        let id = scene_id(seed);
-        let dir = scenes_dir.join(&id);
-        let dir = dir.parent().context("a scene id always has a folder")?;
-        let written = export_house(&house.scene, &scene_file_stem(&id), dir, &params)
-            .with_context(|| format!("cannot write the scene folder {}", dir.display()))?;
+    let written = export_split(&set, &split_name, &seeds, &args.out, &params)?;
+    for (seed, scene) in &written.scenes {
         println!(
             "house {seed}: {} triangles, {} texture pages -> {}",
-            written.triangles,
-            written.pages,
-            written.render.display()
+            scene.triangles,
+            scene.pages,
+            scene.render.display()
         );
     }
-    let subset = gamap::sim::episode::EpisodeSet {
-        episodes: set
-            .episodes
-            .iter()
-            .filter(|e| house_seed(&e.scene_id).is_some_and(|s| seeds.contains(&s)))
-            .cloned()
-            .collect(),
-        goals_by_category: set.goals_by_category.clone(),
-    };
-    let exported = subset.with_scene_ids(|old| house_seed(old).map_or(old.to_string(), scene_id));
-    let split_file = args
-        .out
-        .join("objectnav")
-        .join(&split_name)
-        .join(format!("{split_name}.json.gz"));
-    exported.save_dataset(&split_file)?;
     println!(
         "wrote {} scenes and {} episodes in {:.1} s; run them with\n  gamap eval --episodes {} --scenes-dir {}",
-        seeds.len(),
-        exported.episodes.len(),
+        written.scenes.len(),
+        written.episodes,
         t.elapsed().as_secs_f64(),
-        split_file.display(),
-        scenes_dir.display()
+        written.split_file.display(),
+        written.scenes_dir.display()
     );
     Ok(())
 }
 
 pub(crate) fn render_scene_file(path: &std::path::Path, args: &RenderArgs) -> Result<()> {
-    use gamap::sim::mesh_scene::UpAxis;
     use gamap::sim::render::MeshRenderer;
     use gamap::sim::scene_file::{ReadOptions, load_scene};
-    let up = match args.up.as_deref() {
-        None => None,
-        Some("z" | "Z") => Some(UpAxis::Z),
-        Some("y" | "Y") => Some(UpAxis::Y),
-        Some(other) => bail!("--up takes z or y, not '{other}'"),
-    };
+    let up = super::parse_up(args.up.as_deref())?;
     if !(args.width > 0 && args.height > 0 && args.hfov > 1.0 && args.hfov < 179.0) {
         bail!("image size must be positive and --hfov between 1 and 179 degrees");
     }

@@ -67,6 +67,7 @@ pub const RANGES: &[(&str, Bound)] = &[
     ("sim.turn_angle_deg", TURN_DEG),
     ("sim.max_steps", Bound::Closed(1.0, 100_000.0)),
     ("sim.success_distance", Bound::Closed(0.0, 10.0)),
+    ("sim.navmesh_radius", Bound::OpenBelow(0.0, 2.0)),
     ("sim.nav.cell_size", Bound::Closed(0.01, 1.0)),
     ("sim.nav.agent_radius", Bound::OpenBelow(0.0, 2.0)),
     ("sim.nav.agent_height", Bound::OpenBelow(0.0, 3.0)),
@@ -299,6 +300,7 @@ mod tests {
         let mut config = Config::default();
         config.detector.threshold = Some(0.3);
         config.detector.candidate_threshold = Some(0.2);
+        config.sim.navmesh_radius = Some(0.15);
         numeric_leaves(&config)
     }
 

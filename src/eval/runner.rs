@@ -154,7 +154,7 @@ pub fn run_episode_with(
     mut observer: Option<&mut dyn StepObserver>,
 ) -> Result<EpisodeRun, RunError> {
     let started = Instant::now();
-    let mut sim = Simulator::for_scene(&episode.scene_id, config.sim.clone())?;
+    let mut sim = Simulator::for_episode_scene(&set.scenes, &episode.scene_id, config.sim.clone())?;
     let mut observation = sim.reset(set, episode)?;
     let target = episode.category().map_err(SimError::from)?;
     let mut agent = Agent::new(config, target, attributes, observation.pose)?;

@@ -266,6 +266,11 @@ impl Maps {
         &self.grid
     }
 
+    /// Moves the floor that heights are measured from (the agent's storey in a scene file).
+    pub fn set_floor_z(&mut self, floor_z: f64) {
+        self.params.floor_z = floor_z;
+    }
+
     /// The parameters in use.
     pub fn params(&self) -> &MapParams {
         &self.params

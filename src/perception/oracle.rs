@@ -186,7 +186,7 @@ impl PrivilegedScorer for PrivilegedOracleScorer {
         }
         // Decide each (instance, part) pair once per frame, through a lookup table, not per pixel.
         let parts = PartKind::ALL.len() + 1;
-        let instances = truth.scene.instances.len() + 1;
+        let instances = truth.categories.len();
         let channels = self.matchers.len();
         let mut pyramid: Vec<Vec<Vec<f32>>> = (0..self.levels)
             .map(|k| vec![vec![0.0; channels]; 1 << (2 * k)])
@@ -195,12 +195,11 @@ impl PrivilegedScorer for PrivilegedOracleScorer {
         // Integral image of the match mask: any patch's hit count in four lookups.
         let mut integral = vec![0u32; (w + 1) * (h + 1)];
         for (c, matcher) in self.matchers.iter().enumerate() {
-            for (idx, inst) in truth.scene.instances.iter().enumerate() {
+            for (id, category) in truth.categories.iter().enumerate() {
+                let Some(category) = *category else { continue };
                 for p in 0..parts {
-                    table[(idx + 1) * parts + p] = matcher.matches(
-                        inst.category,
-                        u16::try_from(p).ok().and_then(PartKind::from_id),
-                    );
+                    table[id * parts + p] = matcher
+                        .matches(category, u16::try_from(p).ok().and_then(PartKind::from_id));
                 }
             }
             for v in 0..h {
@@ -299,10 +298,11 @@ mod tests {
         let (w, h) = (8usize, 8usize);
         let hits: Vec<bool> = (0..w * h).map(|i| i % w < 2 && i / w < 2).collect();
         let (scene, instance, part, obs) = frame(w, h, PartKind::Backrest, &hits);
+        let categories = scene.instance_categories();
         let truth = FrameTruth {
             instance_mask: &instance,
             part_mask: &part,
-            scene: &scene,
+            categories: &categories,
         };
         let mut oracle = PrivilegedOracleScorer::new(3, false);
         let attrs = AttributeSet::curated(Chair, 0, 2).unwrap(); // chair backrest, chair seat
@@ -337,10 +337,11 @@ mod tests {
         let mut rng = SimRng::new(4);
         let hits: Vec<bool> = (0..w * h).map(|_| rng.chance(0.3)).collect();
         let (scene, instance, part, obs) = frame(w, h, PartKind::Seat, &hits);
+        let categories = scene.instance_categories();
         let truth = FrameTruth {
             instance_mask: &instance,
             part_mask: &part,
-            scene: &scene,
+            categories: &categories,
         };
         let mut oracle = PrivilegedOracleScorer::new(4, false);
         oracle

@@ -2,16 +2,17 @@
 
 use std::sync::Arc;
 
-use nalgebra::Point2;
+use nalgebra::{Point2, Point3};
 use serde::{Deserialize, Serialize};
 
 use crate::geometry::{Intrinsics, Pose2, camera_from_agent, wrap_angle};
 use crate::observation::{Action, Observation};
-use crate::sim::episode::{Episode, EpisodeSet, house_seed};
-use crate::sim::house::{House, generate_house};
+use crate::sim::episode::{Episode, EpisodeSet, habitat_to_world};
+use crate::sim::house::House;
 use crate::sim::nav::{DistanceField, NavGrid, NavParams};
-use crate::sim::render::{DepthRange, Frame, Renderer, ViewRenderer};
+use crate::sim::render::{DepthRange, Frame, ViewRenderer};
 use crate::sim::scene::InstanceId;
+use crate::sim::world::{GoalDistance, SceneSource, World, WorldKind};
 use crate::task::Category;
 use crate::task::metrics::{EpisodeMetrics, MetricTracker, SUCCESS_DISTANCE};
 
@@ -41,6 +42,12 @@ pub struct SimConfig {
     pub success_distance: f64,
     /// Agent body and navigability grid.
     pub nav: NavParams,
+    /// Agent radius a scene file's navmesh is built with, metres; unset, the agent's
+    /// (`nav.agent_radius`, habitat's 0.18). Recast's conservative voxelisation keeps about
+    /// 0.04 m more clearance than the radius, so gamap's exported houses, whose episodes were
+    /// sampled for the built-in agent's 0.18 m clearance, match the built-in houses with 0.15.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub navmesh_radius: Option<f64>,
 }
 
 impl Default for SimConfig {
@@ -57,6 +64,7 @@ impl Default for SimConfig {
             max_steps: 500,
             success_distance: SUCCESS_DISTANCE,
             nav: NavParams::default(),
+            navmesh_radius: None,
         }
     }
 }
@@ -103,28 +111,48 @@ impl SimConfig {
 /// Why the simulator refused a request.
 #[derive(Debug, thiserror::Error)]
 pub enum SimError {
-    /// The scene is not a gamap house.
+    /// The scene is not a gamap house and no scenes folder was given.
     #[error(
-        "scene '{0}' is not a built-in gamap house (expected gamap/house-<seed>); real HM3D scenes need habitat-sim"
+        "scene '{0}' is not a built-in gamap house (expected gamap/house-<seed>); for scene files on disk pass --scenes-dir DIR with the episodes"
     )]
     UnknownScene(String),
+    /// A scene file that cannot be found or read.
+    #[error(transparent)]
+    SceneFile(#[from] crate::sim::scene_file::SceneFileError),
+    /// A scene that loaded, but whose navmesh cannot be built.
+    #[error("scene '{scene}': {source}")]
+    NavMesh {
+        /// The scene id.
+        scene: String,
+        /// Why Recast failed.
+        source: crate::sim::navmesh::NavMeshError,
+    },
+    /// A scene whose load failed for another episode of this process (the cached sentence).
+    #[error("{0}")]
+    SceneLoad(String),
     /// A start pose the agent cannot stand on.
     #[error(
-        "pose ({x:.2}, {y:.2}) is not a navigable floor position of house {seed}; pick a point inside a room, away from furniture"
+        "episode '{episode}' starts at ({x:.2}, {y:.2}, {z:.2}), which is not on the navigable floor of scene {scene} (nor within 0.1 m of it); check that the episode belongs to this scene, or fix its start position"
     )]
     NotNavigable {
-        /// House seed.
-        seed: u64,
+        /// The episode.
+        episode: String,
+        /// The scene id.
+        scene: String,
         /// World X.
         x: f64,
         /// World Y.
         y: f64,
+        /// World Z (the floor height the episode gives).
+        z: f64,
     },
     /// A category name the simulator does not know.
     #[error(transparent)]
     Category(#[from] crate::task::UnknownName),
     /// The episode's goals have no view point reachable in this house.
-    #[error("episode '{0}' has no reachable view point in its house; regenerate the split")]
+    #[error(
+        "episode '{0}' has no reachable view point in its scene; regenerate the split, or check that its goals belong to this scene"
+    )]
     Unreachable(String),
     /// `step` before `reset` or after the episode ended.
     #[error(
@@ -137,33 +165,35 @@ struct Active {
     episode_id: String,
     category: Category,
     pose: Pose2,
+    /// Height of the floor under the agent (the navmesh's; 0 in a built-in house).
+    floor_z: f64,
     view_points: Vec<Point2<f64>>,
     goal_instances: Vec<InstanceId>,
-    goal_field: DistanceField,
+    goal_distance: GoalDistance,
     tracker: MetricTracker,
     done: bool,
     called_stop: bool,
     labels: Frame,
 }
 
-/// One built-in house with its renderer and navigability, running one episode at a time.
+/// One scene with its renderer and navigability, running one episode at a time.
 pub struct Simulator {
-    house: Arc<House>,
-    renderer: Renderer,
-    nav: NavGrid,
+    world: Arc<World>,
     config: SimConfig,
     active: Option<Active>,
 }
 
 impl Simulator {
-    /// A simulator for `house` (tessellation and navigability are computed once here).
+    /// A simulator for a built-in `house` (tessellation and navigability are computed here).
     pub fn new(house: Arc<House>, config: SimConfig) -> Self {
-        let renderer = Renderer::new(&house.scene);
-        let nav = NavGrid::build(&house.scene, config.nav);
+        let world = Arc::new(World::house(house, config.nav));
+        Self::in_world(world, config)
+    }
+
+    /// A simulator in a world already built (shared with other simulators).
+    pub fn in_world(world: Arc<World>, config: SimConfig) -> Self {
         Self {
-            house,
-            renderer,
-            nav,
+            world,
             config,
             active: None,
         }
@@ -171,8 +201,18 @@ impl Simulator {
 
     /// A simulator for an episode's scene id (`gamap/house-<seed>`).
     pub fn for_scene(scene_id: &str, config: SimConfig) -> Result<Self, SimError> {
-        let seed = house_seed(scene_id).ok_or_else(|| SimError::UnknownScene(scene_id.into()))?;
-        Ok(Self::new(Arc::new(generate_house(seed)), config))
+        Self::for_episode_scene(&SceneSource::BuiltIn, scene_id, config)
+    }
+
+    /// A simulator for `scene_id` from `source` (built-in houses or a scenes folder); the
+    /// scene is loaded once per process while it is in use (see [`crate::sim::world::SceneCache`]).
+    pub fn for_episode_scene(
+        source: &SceneSource,
+        scene_id: &str,
+        config: SimConfig,
+    ) -> Result<Self, SimError> {
+        let world = World::load(source, scene_id, &config)?;
+        Ok(Self::in_world(world, config))
     }
 
     /// The settings.
@@ -183,37 +223,47 @@ impl Simulator {
     /// Starts `episode` (whose goals are in `set`) and returns the first observation.
     pub fn reset(&mut self, set: &EpisodeSet, episode: &Episode) -> Result<Observation, SimError> {
         let category = episode.category()?;
-        let pose = episode.start_pose();
-        if !self.nav.is_navigable(pose.position()) {
-            return Err(SimError::NotNavigable {
-                seed: self.house.seed,
-                x: pose.x,
-                y: pose.y,
-            });
-        }
-        let view_points = set.view_points(episode);
+        let mut pose = episode.start_pose();
+        let start = habitat_to_world(episode.start_position);
+        let placed = self
+            .world
+            .place(&start)
+            .ok_or_else(|| SimError::NotNavigable {
+                episode: episode.episode_id.clone(),
+                scene: self.world.scene_id().to_string(),
+                x: start.x,
+                y: start.y,
+                z: start.z,
+            })?;
+        (pose.x, pose.y) = (placed.x, placed.y);
+        let floor_z = placed.z;
+        let view_points_3d = set.view_points_3d(episode);
+        let view_points = view_points_3d.iter().map(|p| p.xy()).collect();
         let goal_instances = set
             .goals(episode)
             .iter()
             .map(|g| InstanceId(g.object_id as u16))
             .collect();
-        let goal_field = self.nav.distance_field(&view_points);
-        let start_distance = goal_field
-            .distance(pose.position())
+        let goal_distance = self.world.goal_distance(&view_points_3d);
+        let here = Point3::new(pose.x, pose.y, floor_z);
+        let start_distance = self
+            .world
+            .distance(&goal_distance, &here)
             .ok_or_else(|| SimError::Unreachable(episode.episode_id.clone()))?;
         let tracker = MetricTracker::new(
             pose.position(),
             start_distance,
             self.config.success_distance,
         );
-        let (obs, labels) = self.observe(pose, 0);
+        let (obs, labels) = self.observe(pose, floor_z, 0);
         self.active = Some(Active {
             episode_id: episode.episode_id.clone(),
             category,
             pose,
+            floor_z,
             view_points,
             goal_instances,
-            goal_field,
+            goal_distance,
             tracker,
             done: false,
             called_stop: false,
@@ -225,22 +275,26 @@ impl Simulator {
     /// Applies one action and returns the next observation.
     pub fn step(&mut self, action: Action) -> Result<Observation, SimError> {
         let config = &self.config;
-        let nav = &self.nav;
+        let world = &self.world;
         let active = self
             .active
             .as_mut()
             .filter(|a| !a.done)
             .ok_or(SimError::NotRunning)?;
         let mut pose = active.pose;
+        let mut floor_z = active.floor_z;
         match action {
             Action::Stop => active.called_stop = true,
             Action::MoveForward => {
                 let target = pose.position() + pose.forward() * config.forward_step;
-                // Habitat with sliding disabled: a blocked move leaves the agent in place.
-                if nav.move_is_free(pose.position(), target) {
-                    pose.x = target.x;
-                    pose.y = target.y;
-                }
+                // Habitat with sliding disabled: a blocked move stops at the obstacle.
+                let to = world.step_forward(
+                    &Point3::new(pose.x, pose.y, floor_z),
+                    &Point3::new(target.x, target.y, floor_z),
+                );
+                pose.x = to.x;
+                pose.y = to.y;
+                floor_z = to.z;
             }
             Action::TurnLeft => {
                 pose.yaw = wrap_angle(pose.yaw + config.turn_angle_deg.to_radians())
@@ -250,14 +304,14 @@ impl Simulator {
             }
         }
         active.pose = pose;
-        let distance = active
-            .goal_field
-            .distance(pose.position())
+        active.floor_z = floor_z;
+        let distance = world
+            .distance(&active.goal_distance, &Point3::new(pose.x, pose.y, floor_z))
             .unwrap_or(f64::INFINITY);
         active.tracker.step(pose.position(), distance);
         let steps = active.tracker.finish(false).steps;
         active.done = active.called_stop || steps >= config.max_steps;
-        let (obs, labels) = self.observe(pose, steps);
+        let (obs, labels) = self.observe(pose, floor_z, steps);
         if let Some(a) = self.active.as_mut() {
             a.labels = labels;
         }
@@ -274,12 +328,13 @@ impl Simulator {
         Privileged { sim: self }
     }
 
-    /// Renders the view from `pose`: the observation and the frame with its label buffers.
-    fn observe(&self, pose: Pose2, step: usize) -> (Observation, Frame) {
+    /// Renders the view from `pose` standing on `floor_z`: the observation and the frame with
+    /// its label buffers.
+    fn observe(&self, pose: Pose2, floor_z: f64, step: usize) -> (Observation, Frame) {
         let intrinsics = self.config.intrinsics();
-        let world_from_camera = camera_from_agent(&pose, self.config.camera_height, 0.0);
+        let world_from_camera = camera_from_agent(&pose, floor_z + self.config.camera_height, 0.0);
         let mut frame = Frame::new(intrinsics.width, intrinsics.height);
-        self.config.render_view(&self.renderer, &pose, &mut frame);
+        self.world.render(&self.config, &pose, floor_z, &mut frame);
         let obs = Observation {
             step,
             rgb: std::mem::take(&mut frame.rgb),
@@ -297,10 +352,11 @@ impl Simulator {
 pub struct FrameTruth<'a> {
     /// Instance id per pixel (`InstanceId.0`, 0 = none).
     pub instance_mask: &'a [u16],
-    /// Part id per pixel (`PartKind::id`, 0 = none).
+    /// Part id per pixel (`PartKind::id`, 0 = none; scene files have no parts).
     pub part_mask: &'a [u16],
-    /// The scene the ids refer to.
-    pub scene: &'a crate::sim::scene::Scene,
+    /// Category of each instance id, indexed by id (index 0, no instance, is `None`; so are
+    /// objects whose names map to no category).
+    pub categories: &'a [Option<Category>],
 }
 
 /// The simulator's ground truth. Only metrics, episode generation and components named
@@ -315,19 +371,25 @@ impl<'a> Privileged<'a> {
         &self.sim.config
     }
 
-    /// The house.
-    pub fn house(&self) -> &'a House {
-        &self.sim.house
+    /// The scene the episode runs in.
+    pub fn world(&self) -> &'a World {
+        &self.sim.world
     }
 
-    /// Navigability and geodesic distances.
-    pub fn nav(&self) -> &'a NavGrid {
-        &self.sim.nav
+    /// The built-in house, `None` for a scene file.
+    pub fn house(&self) -> Option<&'a House> {
+        match self.sim.world.kind() {
+            WorldKind::House { house, .. } => Some(house),
+            WorldKind::Mesh { .. } => None,
+        }
     }
 
-    /// The renderer (for ground-truth views from arbitrary poses).
-    pub fn renderer(&self) -> &'a Renderer {
-        &self.sim.renderer
+    /// The built-in house's navigability grid, `None` for a scene file.
+    pub fn nav(&self) -> Option<&'a NavGrid> {
+        match self.sim.world.kind() {
+            WorldKind::House { nav, .. } => Some(nav),
+            WorldKind::Mesh { .. } => None,
+        }
     }
 
     /// The running episode's id.
@@ -350,15 +412,41 @@ impl<'a> Privileged<'a> {
     pub fn distance_to_goal(&self) -> Option<f64> {
         let a = self.sim.active.as_ref()?;
         Some(
-            a.goal_field
-                .distance(a.pose.position())
+            self.distance_from(&a.pose.position(), a.floor_z)
                 .unwrap_or(f64::INFINITY),
         )
     }
 
-    /// The geodesic distance field to the goal view points.
+    /// Geodesic distance from `p`, standing on `floor_z`, to the nearest goal view point of
+    /// the running episode; `None` if none is reachable from there.
+    pub fn distance_from(&self, p: &Point2<f64>, floor_z: f64) -> Option<f64> {
+        let a = self.sim.active.as_ref()?;
+        self.sim
+            .world
+            .distance(&a.goal_distance, &Point3::new(p.x, p.y, floor_z))
+    }
+
+    /// Height of the floor under the agent (0 in a built-in house).
+    pub fn floor_z(&self) -> Option<f64> {
+        self.sim.active.as_ref().map(|a| a.floor_z)
+    }
+
+    /// Where MOVE_FORWARD from `pose` on `floor_z` would end (position and floor height),
+    /// as [`Simulator::step`] moves the agent.
+    pub fn forward_from(&self, pose: &Pose2, floor_z: f64) -> Point3<f64> {
+        let target = pose.position() + pose.forward() * self.sim.config.forward_step;
+        self.sim.world.step_forward(
+            &Point3::new(pose.x, pose.y, floor_z),
+            &Point3::new(target.x, target.y, floor_z),
+        )
+    }
+
+    /// The geodesic distance field to the goal view points (built-in houses only).
     pub fn goal_field(&self) -> Option<&'a DistanceField> {
-        self.sim.active.as_ref().map(|a| &a.goal_field)
+        self.sim
+            .active
+            .as_ref()
+            .and_then(|a| a.goal_distance.field())
     }
 
     /// The goal view points.
@@ -402,7 +490,7 @@ impl<'a> Privileged<'a> {
         FrameTruth {
             instance_mask: self.instance_mask(),
             part_mask: self.part_mask(),
-            scene: &self.sim.house.scene,
+            categories: self.sim.world.categories(),
         }
     }
 

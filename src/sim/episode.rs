@@ -132,6 +132,10 @@ pub struct EpisodeSet {
     /// Habitat's dataset layout, which keeps them in the content files).
     #[serde(default)]
     pub goals_by_category: BTreeMap<String, Vec<ObjectGoal>>,
+    /// Where the episodes' scenes are: built-in houses unless loaded with a scenes folder
+    /// (habitat-lab's `scenes_dir`). Not part of the file.
+    #[serde(skip)]
+    pub scenes: crate::sim::world::SceneSource,
 }
 
 /// Habitat `[x, y, z]` (Y up) to our world frame (Z up).
@@ -420,6 +424,15 @@ impl EpisodeSet {
         self.goals(episode)
             .iter()
             .flat_map(ObjectGoal::view_points_world)
+            .collect()
+    }
+
+    /// [`EpisodeSet::view_points`] with their floor heights (scenes of several storeys).
+    pub fn view_points_3d(&self, episode: &Episode) -> Vec<Point3<f64>> {
+        self.goals(episode)
+            .iter()
+            .flat_map(|g| &g.view_points)
+            .map(|v| habitat_to_world(v.agent_state.position))
             .collect()
     }
 }

@@ -4,9 +4,11 @@
 use image::RgbImage;
 use nalgebra::Point2;
 
-use crate::sim::episode::{Episode, EpisodeSet};
+use crate::sim::episode::{Episode, EpisodeSet, habitat_to_world};
 use crate::sim::house::House;
 use crate::sim::nav::NavGrid;
+use crate::sim::navmesh::NavMesh;
+use crate::sim::world::{World, WorldKind};
 
 fn blend(img: &mut RgbImage, x: u32, y: u32, color: [u8; 3], alpha: f32) {
     if x >= img.width() || y >= img.height() {
@@ -126,4 +128,146 @@ pub fn episode_map_with_path(
         );
     }
     img
+}
+
+/// The top-down picture of an episode with its trajectory, in any world: the house plan for a
+/// built-in house, the navmesh of the start's storey for a scene file.
+pub fn world_episode_map(
+    world: &World,
+    set: &EpisodeSet,
+    episode: &Episode,
+    path: &[Point2<f64>],
+    pixels_per_metre: f64,
+) -> RgbImage {
+    match world.kind() {
+        WorldKind::House { house, nav, .. } => {
+            episode_map_with_path(house, nav, set, episode, path, pixels_per_metre)
+        }
+        WorldKind::Mesh { navmesh, .. } => {
+            navmesh_episode_map(navmesh, set, episode, path, pixels_per_metre)
+        }
+    }
+}
+
+/// Polygons this far above or below the start belong to another storey and are not drawn.
+const STOREY_M: f64 = 1.0;
+/// Empty border around the drawn navmesh, metres.
+const MARGIN_M: f64 = 0.5;
+/// The largest picture drawn, pixels per side (a 100 m scan at 40 px/m would be 4,000).
+const MAX_SIDE_PX: f64 = 4096.0;
+
+/// The navmesh of the start's storey (pale green, islands the start is not on grey), the goal
+/// view points, the start pose and the trajectory, north (+Y) up.
+pub fn navmesh_episode_map(
+    navmesh: &NavMesh,
+    set: &EpisodeSet,
+    episode: &Episode,
+    path: &[Point2<f64>],
+    pixels_per_metre: f64,
+) -> RgbImage {
+    let start3 = habitat_to_world(episode.start_position);
+    let start_island = navmesh.island_at(&start3);
+    let storey: Vec<_> = navmesh
+        .polygons()
+        .iter()
+        .filter(|p| p.vertices.iter().any(|v| (v.z - start3.z).abs() < STOREY_M))
+        .collect();
+    let mut lo = Point2::new(start3.x, start3.y);
+    let mut hi = lo;
+    let points = storey
+        .iter()
+        .flat_map(|p| p.vertices.iter().map(|v| v.xy()))
+        .chain(set.view_points(episode))
+        .chain(path.iter().copied());
+    for q in points {
+        lo = Point2::new(lo.x.min(q.x), lo.y.min(q.y));
+        hi = Point2::new(hi.x.max(q.x), hi.y.max(q.y));
+    }
+    lo -= nalgebra::Vector2::repeat(MARGIN_M);
+    hi += nalgebra::Vector2::repeat(MARGIN_M);
+    let ppm = pixels_per_metre.min(MAX_SIDE_PX / (hi - lo).max());
+    let (w, h) = (
+        ((hi.x - lo.x) * ppm).ceil().max(1.0) as u32,
+        ((hi.y - lo.y) * ppm).ceil().max(1.0) as u32,
+    );
+    let to_pixel = |p: Point2<f64>| Point2::new((p.x - lo.x) * ppm, (hi.y - p.y) * ppm);
+    let mut img = RgbImage::from_pixel(w, h, image::Rgb([60, 60, 60]));
+    for poly in &storey {
+        let corners: Vec<Point2<f64>> = poly.vertices.iter().map(|v| to_pixel(v.xy())).collect();
+        let color = if Some(poly.island) == start_island {
+            [190, 230, 190]
+        } else {
+            [140, 140, 140]
+        };
+        fill_convex(&mut img, &corners, color);
+    }
+    let radius = (ppm * 0.03).max(1.0);
+    for v in set.view_points(episode) {
+        disc(&mut img, to_pixel(v), radius, [230, 40, 200]);
+    }
+    let start = episode.start_pose();
+    let p = to_pixel(start.position());
+    line(
+        &mut img,
+        p,
+        to_pixel(start.position() + start.forward() * 0.6),
+        (ppm * 0.06).max(2.0),
+        [20, 20, 20],
+    );
+    disc(&mut img, p, (ppm * 0.15).max(3.0), [255, 140, 0]);
+    disc(&mut img, p, (ppm * 0.08).max(1.5), [20, 20, 20]);
+    for pair in path.windows(2) {
+        line(
+            &mut img,
+            to_pixel(pair[0]),
+            to_pixel(pair[1]),
+            (ppm * 0.05).max(1.5),
+            [30, 60, 230],
+        );
+    }
+    if let Some(end) = path.last() {
+        disc(
+            &mut img,
+            to_pixel(*end),
+            (ppm * 0.1).max(2.5),
+            [30, 60, 230],
+        );
+    }
+    img
+}
+
+/// Fills a convex polygon (pixel coordinates): pixel centres on the inner side of every edge.
+fn fill_convex(img: &mut RgbImage, corners: &[Point2<f64>], color: [u8; 3]) {
+    if corners.len() < 3 {
+        return;
+    }
+    let (mut lo, mut hi) = (corners[0], corners[0]);
+    for c in corners {
+        lo = Point2::new(lo.x.min(c.x), lo.y.min(c.y));
+        hi = Point2::new(hi.x.max(c.x), hi.y.max(c.y));
+    }
+    let n = corners.len();
+    let area: f64 = (0..n)
+        .map(|i| {
+            let (a, b) = (corners[i], corners[(i + 1) % n]);
+            a.x * b.y - b.x * a.y
+        })
+        .sum();
+    let y0 = lo.y.floor().max(0.0) as u32;
+    let y1 = (hi.y.ceil() as u32).min(img.height());
+    let x0 = lo.x.floor().max(0.0) as u32;
+    let x1 = (hi.x.ceil() as u32).min(img.width());
+    for y in y0..y1 {
+        for x in x0..x1 {
+            let q = Point2::new(f64::from(x) + 0.5, f64::from(y) + 0.5);
+            let inside = (0..n).all(|i| {
+                let (a, b) = (corners[i], corners[(i + 1) % n]);
+                let cross = (b.x - a.x) * (q.y - a.y) - (b.y - a.y) * (q.x - a.x);
+                cross * area.signum() >= 0.0
+            });
+            if inside {
+                blend(img, x, y, color, 1.0);
+            }
+        }
+    }
 }

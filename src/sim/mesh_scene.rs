@@ -19,6 +19,19 @@ pub enum UpAxis {
     Y,
 }
 
+impl std::str::FromStr for UpAxis {
+    type Err = String;
+
+    /// `z` or `y` (either case), as `--up` takes it.
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "z" | "Z" => Ok(UpAxis::Z),
+            "y" | "Y" => Ok(UpAxis::Y),
+            other => Err(format!("--up takes z or y, not '{other}'")),
+        }
+    }
+}
+
 impl UpAxis {
     /// World point of a file point.
     pub fn to_world(self, p: [f32; 3]) -> [f32; 3] {

@@ -18,3 +18,4 @@ pub mod render;
 pub mod scene;
 pub mod scene_file;
 pub mod shortest_path;
+pub mod world;

@@ -556,10 +556,24 @@ impl NavMesh {
     /// with several end points): Detour's polygon corridor, then the straight path's summed 3D
     /// length; `None` when no target is reachable (another island, or off the navmesh).
     pub fn geodesic_distance(&self, a: &Point3<f64>, targets: &[Point3<f64>]) -> Option<f64> {
-        targets
-            .iter()
-            .filter_map(|b| self.path_length(a, b))
-            .min_by(f64::total_cmp)
+        // As habitat's multi-goal query: targets in order of straight-line distance, stopping
+        // once that lower bound of the path length reaches the best path found (exact, and
+        // most of an ObjectNav goal's hundred view points are never searched).
+        let mut order: Vec<(f64, &Point3<f64>)> =
+            targets.iter().map(|b| ((b - a).norm(), b)).collect();
+        order.sort_by(|x, y| x.0.total_cmp(&y.0));
+        let mut best: Option<f64> = None;
+        for (bound, b) in order {
+            if best.is_some_and(|d| bound >= d) {
+                break;
+            }
+            if let Some(d) = self.path_length(a, b)
+                && best.is_none_or(|x| d < x)
+            {
+                best = Some(d);
+            }
+        }
+        best
     }
 
     fn path_length(&self, a: &Point3<f64>, b: &Point3<f64>) -> Option<f64> {

@@ -279,6 +279,14 @@ impl Scene {
         }
     }
 
+    /// Category of each instance id, indexed by id (index 0, no instance, is `None`): the form
+    /// ground truth hands to privileged components for any scene.
+    pub fn instance_categories(&self) -> Vec<Option<crate::task::Category>> {
+        std::iter::once(None)
+            .chain(self.instances.iter().map(|i| Some(i.category)))
+            .collect()
+    }
+
     /// Adds an instance and returns its id.
     pub fn add_instance(
         &mut self,

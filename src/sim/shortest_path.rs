@@ -81,11 +81,10 @@ impl PrivilegedShortestPathAgent {
     fn replan(&mut self, truth: &Privileged<'_>, start: Pose2, arrive: f64) {
         self.plan.clear();
         self.expected.clear();
-        let Some(field) = truth.goal_field() else {
+        let Some(start_z) = truth.floor_z() else {
             return;
         };
         let config = truth.config();
-        let nav = truth.nav();
         let turn = config.turn_angle_deg.to_radians();
         let headings = (std::f64::consts::TAU / turn).round() as i64;
         let step = config.forward_step;
@@ -96,13 +95,24 @@ impl PrivilegedShortestPathAgent {
                 h,
             )
         };
-        let heuristic = |p: &Pose2| {
-            field
-                .distance(p.position())
-                .map(|d| (d - arrive).max(0.0) / step)
+        // Geodesic distance by position (every heading of a position shares it; on a navmesh
+        // each is a path query).
+        let distances = std::cell::RefCell::new(HashMap::new());
+        let distance = |p: &Pose2, z: f64| {
+            let k = (
+                (p.x * 100.0).round() as i64,
+                (p.y * 100.0).round() as i64,
+                (z * 100.0).round() as i64,
+            );
+            *distances
+                .borrow_mut()
+                .entry(k)
+                .or_insert_with(|| truth.distance_from(&p.position(), z))
         };
+        let heuristic = |p: &Pose2, z: f64| distance(p, z).map(|d| (d - arrive).max(0.0) / step);
 
         let mut poses = vec![start];
+        let mut floor = vec![start_z];
         let mut heading_of = vec![0i64];
         let mut parent: Vec<Option<(usize, Action)>> = vec![None];
         let mut best_g = vec![0.0];
@@ -110,7 +120,7 @@ impl PrivilegedShortestPathAgent {
         index.insert(key(&start, 0), 0usize);
         let mut open = BinaryHeap::new();
         open.push(Open {
-            f: heuristic(&start).unwrap_or(f64::INFINITY),
+            f: heuristic(&start, start_z).unwrap_or(f64::INFINITY),
             g: 0.0,
             node: 0,
         });
@@ -120,8 +130,8 @@ impl PrivilegedShortestPathAgent {
             if g > best_g[node] {
                 continue;
             }
-            let pose = poses[node];
-            if field.distance(pose.position()).is_some_and(|d| d < arrive) {
+            let (pose, z) = (poses[node], floor[node]);
+            if distance(&pose, z).is_some_and(|d| d < arrive) {
                 found = Some(node);
                 break;
             }
@@ -131,11 +141,14 @@ impl PrivilegedShortestPathAgent {
             }
             let h = heading_of[node];
             let mut successors = Vec::with_capacity(3);
-            let ahead = pose.position() + pose.forward() * step;
-            if nav.move_is_free(pose.position(), ahead) {
+            // A move that is cut short at a navmesh boundary still counts (it is where
+            // the simulator would put the agent); one that goes nowhere does not.
+            let ahead = truth.forward_from(&pose, z);
+            if (ahead.xy() - pose.position()).norm() > 1e-3 {
                 successors.push((
                     Action::MoveForward,
                     Pose2::new(ahead.x, ahead.y, pose.yaw),
+                    ahead.z,
                     h,
                     1.0,
                 ));
@@ -143,21 +156,26 @@ impl PrivilegedShortestPathAgent {
             successors.push((
                 Action::TurnLeft,
                 Pose2::new(pose.x, pose.y, wrap_angle(pose.yaw + turn)),
+                z,
                 (h + 1).rem_euclid(headings),
                 TURN_COST,
             ));
             successors.push((
                 Action::TurnRight,
                 Pose2::new(pose.x, pose.y, wrap_angle(pose.yaw - turn)),
+                z,
                 (h - 1).rem_euclid(headings),
                 TURN_COST,
             ));
-            for (action, next, nh, cost) in successors {
-                let Some(hn) = heuristic(&next) else { continue };
+            for (action, next, next_z, nh, cost) in successors {
+                let Some(hn) = heuristic(&next, next_z) else {
+                    continue;
+                };
                 let ng = g + cost;
                 let k = key(&next, nh);
                 let id = *index.entry(k).or_insert_with(|| {
                     poses.push(next);
+                    floor.push(next_z);
                     heading_of.push(nh);
                     parent.push(None);
                     best_g.push(f64::INFINITY);
@@ -167,6 +185,7 @@ impl PrivilegedShortestPathAgent {
                     best_g[id] = ng;
                     parent[id] = Some((node, action));
                     poses[id] = next;
+                    floor[id] = next_z;
                     open.push(Open {
                         f: ng + hn,
                         g: ng,

@@ -3,6 +3,7 @@
 use std::path::PathBuf;
 
 use crate::config::Config;
+use crate::sim::world::SceneSource;
 use crate::ui::state::PanelOptions;
 use crate::ui::worker::RecordTo;
 
@@ -15,6 +16,21 @@ pub struct UiArgs {
     /// Split name or episode file.
     #[arg(long, default_value = "val-mini")]
     pub split: String,
+    /// An episode dataset in habitat's layout (`val/val.json.gz` with `content/` beside it)
+    /// instead of --split; needs --scenes-dir.
+    #[arg(
+        long,
+        value_name = "PATH",
+        conflicts_with = "split",
+        requires = "scenes_dir"
+    )]
+    pub episodes: Option<PathBuf>,
+    /// Folder the episodes' scene ids are paths in (habitat's `data/scene_datasets`).
+    #[arg(long, value_name = "DIR")]
+    pub scenes_dir: Option<PathBuf>,
+    /// Up axis of the scene files, z or y (default: z for HM3D-named files, y otherwise).
+    #[arg(long, requires = "scenes_dir")]
+    pub up: Option<String>,
     /// A `gamap eval --out` folder: its results filter the episode list and its config.toml is
     /// loaded as the edited config and the A/B baseline.
     #[arg(long, value_name = "DIR")]
@@ -70,9 +86,21 @@ pub fn panel_options(args: &UiArgs, record: RecordTo) -> anyhow::Result<PanelOpt
         Some(path) => Config::load(path)?,
         None => Config::default(),
     };
+    let up = args
+        .up
+        .as_deref()
+        .map(str::parse)
+        .transpose()
+        .map_err(anyhow::Error::msg)?;
+    let scenes = match &args.scenes_dir {
+        Some(dir) => SceneSource::files(dir, up),
+        None => SceneSource::BuiltIn,
+    };
     Ok(PanelOptions {
         config,
         split: args.split.clone(),
+        dataset: args.episodes.clone(),
+        scenes,
         eval_dir: args.eval.clone(),
         episode: args.episode.clone(),
         record,

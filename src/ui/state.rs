@@ -12,6 +12,7 @@ use crate::config::Config;
 use crate::eval::failure::FailureType;
 use crate::eval::results::{EPISODES_FILE, EpisodeRecord, read_records};
 use crate::sim::episode::{Episode, EpisodeSet, load_split};
+use crate::sim::world::SceneSource;
 use crate::task::Category;
 use crate::ui::attrs;
 use crate::ui::worker::{Job, RecordTo, StepStatus, Waker, Worker, WorkerEvent};
@@ -162,6 +163,10 @@ pub struct PanelOptions {
     pub config: Config,
     /// Split name or episode file.
     pub split: String,
+    /// An episode dataset in habitat's layout, read instead of `split`.
+    pub dataset: Option<PathBuf>,
+    /// Where the episodes' scenes are (also for splits loaded in the panel).
+    pub scenes: SceneSource,
     /// A `gamap eval` output folder whose results filter the episode list.
     pub eval_dir: Option<PathBuf>,
     /// Episode to select at start.
@@ -181,6 +186,8 @@ pub struct PanelState {
     pub split: String,
     /// The loaded split.
     pub episodes: Arc<EpisodeSet>,
+    /// Where the episodes' scenes are.
+    pub scenes: SceneSource,
     /// The selected episode id.
     pub selected: Option<String>,
     /// The episode list's filter.
@@ -223,7 +230,13 @@ pub struct PanelState {
 impl PanelState {
     /// A panel on `options`; `waker` makes the window redraw when background work reports.
     pub fn new(options: PanelOptions, waker: Waker) -> Result<Self, String> {
-        let episodes = Arc::new(load_split(&options.split).map_err(|e| e.to_string())?);
+        let mut set = match &options.dataset {
+            Some(path) => EpisodeSet::load_dataset(path),
+            None => load_split(&options.split),
+        }
+        .map_err(|e| e.to_string())?;
+        set.scenes = options.scenes.clone();
+        let episodes = Arc::new(set);
         let prompts = Prompts::from_dir(options.config.llm.prompts_dir.as_deref())
             .map_err(|e| e.to_string())?;
         let first = episodes.episodes.first().map(|e| e.episode_id.clone());
@@ -237,6 +250,7 @@ impl PanelState {
             config: options.config,
             split: options.split,
             episodes,
+            scenes: options.scenes,
             selected: first,
             filter: EpisodeFilter::default(),
             eval: None,
@@ -491,7 +505,8 @@ impl PanelState {
 
     /// Switches the split (clears the selection and the eval filter).
     pub fn load_split(&mut self, split: &str) -> Result<(), String> {
-        let set = load_split(split).map_err(|e| e.to_string())?;
+        let mut set = load_split(split).map_err(|e| e.to_string())?;
+        set.scenes = self.scenes.clone();
         self.episodes = Arc::new(set);
         self.split = split.to_string();
         self.selected = self.episodes.episodes.first().map(|e| e.episode_id.clone());

@@ -210,3 +210,67 @@ fn a_closed_stdout_ends_quietly() {
     assert!(status.success(), "exit {status}: {stderr}");
     assert_eq!(stderr, "", "no message");
 }
+
+#[test]
+fn eval_runs_exported_scene_files_through_episodes_and_scenes_dir() {
+    let dir = temp_dir("scene-eval");
+    let _ = std::fs::remove_dir_all(&dir);
+    let out = dir.to_str().unwrap();
+    let (ok, stdout, stderr) = gamap(&[
+        "sim",
+        "export",
+        "--split",
+        "val-mini",
+        "--houses",
+        "1004",
+        "--texel-cm",
+        "5",
+        "--out",
+        out,
+    ]);
+    assert!(ok, "{stderr}");
+    assert!(stdout.contains("gamap eval --episodes"), "{stdout}");
+    let episodes = dir.join("objectnav/val-mini/val-mini.json.gz");
+    let scenes = dir.join("scene_datasets");
+    let results = dir.join("results");
+    let (ok, stdout, stderr) = gamap(&[
+        "eval",
+        "--episodes",
+        episodes.to_str().unwrap(),
+        "--scenes-dir",
+        scenes.to_str().unwrap(),
+        "--perception",
+        "oracle",
+        "--detector",
+        "oracle",
+        "--limit",
+        "1",
+        "--quiet",
+        "--out",
+        results.to_str().unwrap(),
+    ]);
+    assert!(ok, "{stderr}");
+    assert!(stdout.contains("1 episodes: 1 run now"), "{stdout}");
+    let records = std::fs::read_to_string(results.join("episodes.jsonl")).unwrap();
+    assert!(
+        records.contains("\"scene_id\":\"gamap/val-mini/01004-house-1004/house-1004.glb\""),
+        "{records}"
+    );
+    // The dataset without its scenes folder, and a scenes folder that does not exist.
+    let (ok, _, stderr) = gamap(&["eval", "--episodes", episodes.to_str().unwrap()]);
+    assert!(!ok);
+    assert!(stderr.contains("needs --scenes-dir"), "{stderr}");
+    assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
+    let (ok, _, stderr) = gamap(&[
+        "run",
+        "--episodes",
+        episodes.to_str().unwrap(),
+        "--scenes-dir",
+        dir.join("missing").to_str().unwrap(),
+        "--episode",
+        "house-1004/1004-0",
+    ]);
+    assert!(!ok);
+    assert!(stderr.contains("is not a folder"), "{stderr}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -14,6 +14,7 @@ mod navmesh;
 mod record_failures;
 mod results_reproduce;
 mod scene_files;
+mod scene_sim;
 mod sensor_faults;
 mod sim_clip_model;
 mod sim_dataset;

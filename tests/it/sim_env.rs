@@ -125,7 +125,7 @@ fn agent_never_overlaps_walls_or_furniture() {
                 blocked += 1;
             }
             // Independent check: the agent disc is clear of every upright box that blocks.
-            for prim in &truth.house().scene.primitives {
+            for prim in &truth.house().unwrap().scene.primitives {
                 let (lo, hi) = prim.world_aabb();
                 if hi.z < 0.1 || lo.z > 0.88 {
                     continue;
@@ -263,7 +263,10 @@ fn simulator_rejects_bad_requests_with_sentences() {
     );
     episode.start_position = [500.0, 0.0, 500.0];
     let err = sim.reset(&set, &episode).unwrap_err().to_string();
-    assert!(err.contains("not a navigable floor position"), "{err}");
+    assert!(
+        err.contains("is not on the navigable floor of scene gamap/house-"),
+        "{err}"
+    );
     episode.object_category = "unicorn".into();
     let err = sim.reset(&set, &episode).unwrap_err().to_string();
     assert!(err.contains("unknown category 'unicorn'"), "{err}");

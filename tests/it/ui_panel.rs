@@ -42,6 +42,8 @@ fn harness(
         PanelOptions {
             config,
             split: "val-mini".into(),
+            dataset: None,
+            scenes: Default::default(),
             eval_dir,
             episode: Some(EPISODE.into()),
             record,

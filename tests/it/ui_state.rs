@@ -58,6 +58,8 @@ fn panel() -> PanelState {
         PanelOptions {
             config: oracle_config(),
             split: "val-mini".into(),
+            dataset: None,
+            scenes: Default::default(),
             eval_dir: None,
             episode: None,
             record: RecordTo::Off,

@@ -318,3 +318,86 @@ pub fn export_house(
     std::fs::write(&out.table, format_semantic_txt(&entries))?;
     Ok(out)
 }
+
+/// A split's built-in houses written as a habitat dataset: HM3D-shaped scene folders and the
+/// episodes in the official layout, ready for `gamap eval --episodes … --scenes-dir …`.
+#[derive(Debug)]
+pub struct ExportedSplit {
+    /// The folder the episodes' scene ids are paths in (`<out>/scene_datasets`).
+    pub scenes_dir: PathBuf,
+    /// The split file (`<out>/objectnav/<split>/<split>.json.gz`, content files beside it).
+    pub split_file: PathBuf,
+    /// Each house's seed and files, in seed order.
+    pub scenes: Vec<(u64, ExportedScene)>,
+    /// How many episodes were written.
+    pub episodes: usize,
+}
+
+/// Why a split could not be exported.
+#[derive(Debug, thiserror::Error)]
+pub enum ExportError {
+    /// A scene folder could not be written.
+    #[error("cannot write the scene folder {dir}: {source}")]
+    Scene {
+        /// The folder.
+        dir: PathBuf,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// The episode files could not be written.
+    #[error(transparent)]
+    Episodes(#[from] crate::sim::episode::EpisodeError),
+}
+
+/// HM3D's scene id for an exported house: `gamap/<split>/<5-digit seed>-house-<seed>/house-<seed>.glb`
+/// (HM3D names folders `<index>-<scan id>/<scan id>.glb`).
+pub fn exported_scene_id(split_name: &str, seed: u64) -> String {
+    format!("gamap/{split_name}/{seed:05}-house-{seed}/house-{seed}.glb")
+}
+
+/// Writes the houses `seeds` of `set` (a built-in split called `split_name`) and their
+/// episodes under `out`: `scene_datasets/<scene id>` and `objectnav/<split>/`.
+pub fn export_split(
+    set: &crate::sim::episode::EpisodeSet,
+    split_name: &str,
+    seeds: &[u64],
+    out: &Path,
+    params: &BakeParams,
+) -> Result<ExportedSplit, ExportError> {
+    use crate::sim::episode::{EpisodeSet, house_seed, scene_file_stem};
+    let scenes_dir = out.join("scene_datasets");
+    let mut scenes = Vec::new();
+    for &seed in seeds {
+        let house = crate::sim::house::generate_house(seed);
+        let id = exported_scene_id(split_name, seed);
+        let file = scenes_dir.join(&id);
+        let dir = file.parent().unwrap_or(&scenes_dir).to_path_buf();
+        let written = export_house(&house.scene, &scene_file_stem(&id), &dir, params)
+            .map_err(|source| ExportError::Scene { dir, source })?;
+        scenes.push((seed, written));
+    }
+    let subset = EpisodeSet {
+        episodes: set
+            .episodes
+            .iter()
+            .filter(|e| house_seed(&e.scene_id).is_some_and(|s| seeds.contains(&s)))
+            .cloned()
+            .collect(),
+        goals_by_category: set.goals_by_category.clone(),
+        scenes: Default::default(),
+    };
+    let exported = subset.with_scene_ids(|old| {
+        house_seed(old).map_or(old.to_string(), |seed| exported_scene_id(split_name, seed))
+    });
+    let split_file = out
+        .join("objectnav")
+        .join(split_name)
+        .join(format!("{split_name}.json.gz"));
+    exported.save_dataset(&split_file)?;
+    Ok(ExportedSplit {
+        scenes_dir,
+        split_file,
+        scenes,
+        episodes: exported.episodes.len(),
+    })
+}

@@ -11,7 +11,10 @@ mod semantic_txt;
 
 use std::path::{Path, PathBuf};
 
-pub use export::{ExportedScene, export_house, glb_bytes, semantic_glb_bytes};
+pub use export::{
+    ExportError, ExportedScene, ExportedSplit, export_house, export_split, exported_scene_id,
+    glb_bytes, semantic_glb_bytes,
+};
 pub use gltf_read::{read_gltf, read_gltf_bytes};
 pub use semantic_txt::{SemanticEntry, format_semantic_txt, parse_semantic_txt};
 
