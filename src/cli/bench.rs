@@ -47,6 +47,9 @@ pub(crate) enum BenchCommand {
         /// (HM3D's semantic meshes are separate meshes).
         #[arg(long)]
         separate_semantic_pass: bool,
+        /// Draw every cluster in the view, hidden or not (the occlusion culling's baseline).
+        #[arg(long)]
+        no_occlusion_culling: bool,
     },
     /// The CLIP patch pyramid per frame (preprocessing + batched inference + aggregation),
     /// beside the Python onnxruntime peer on the same model and image.
@@ -146,6 +149,7 @@ pub(crate) fn bench_scene(
     z: f64,
     frames: usize,
     separate_semantic_pass: bool,
+    occlusion_culling: bool,
 ) -> Result<()> {
     use anyhow::Context;
     use gamap::sim::render::{FrameProfile, MeshRenderer};
@@ -157,7 +161,8 @@ pub(crate) fn bench_scene(
         MeshRenderer::with_separate_semantic_pass(&scene)
     } else {
         MeshRenderer::new(&scene)
-    };
+    }
+    .with_occlusion_culling(occlusion_culling);
     let load_s = t.elapsed().as_secs_f64();
     let bounds = scene.render.bounds();
     drop(scene);
@@ -218,7 +223,7 @@ pub(crate) fn bench_scene(
         renderer.memory_bytes() as f64 / (1024.0 * 1024.0),
     );
     println!(
-        "{} frames {}x{} (RGB, depth, instances) on one thread in {secs:.2} s: {:.1} frames/s ({:.2} ms/frame: raster {:.2} (cull, transform, rasterize), shade {:.2}, instances {:.2}); {:.0} % of clusters drawn",
+        "{} frames {}x{} (RGB, depth, instances) on one thread in {secs:.2} s: {:.1} frames/s ({:.2} ms/frame: raster {:.2} (cull, transform, rasterize), shade {:.2}, instances {:.2}); {:.0} % of clusters drawn, {:.0} % in view but hidden",
         poses.len(),
         intrinsics.width,
         intrinsics.height,
@@ -227,7 +232,8 @@ pub(crate) fn bench_scene(
         1000.0 * profile.raster_s / n,
         1000.0 * profile.shade_s / n,
         1000.0 * profile.semantic_s / n,
-        100.0 * profile.clusters_drawn as f64 / profile.clusters.max(1) as f64
+        100.0 * profile.clusters_drawn as f64 / profile.clusters.max(1) as f64,
+        100.0 * profile.clusters_occluded as f64 / profile.clusters.max(1) as f64
     );
     Ok(())
 }

@@ -382,3 +382,93 @@ pub fn navmesh_params(config: &SimConfig) -> NavMeshParams {
         ..NavMeshParams::default()
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn id(seed: u64) -> String {
+        crate::sim::episode::house_scene_id(seed)
+    }
+
+    #[test]
+    fn a_scene_is_loaded_once_and_shared_while_in_use() {
+        let cache = SceneCache::new(1);
+        let config = SimConfig::default();
+        let source = SceneSource::BuiltIn;
+        // Two threads asking at once wait for one load.
+        let (a, b) = std::thread::scope(|s| {
+            let t = s.spawn(|| cache.get(&source, &id(7), &config).unwrap());
+            let b = cache.get(&source, &id(7), &config).unwrap();
+            (t.join().unwrap(), b)
+        });
+        assert!(Arc::ptr_eq(&a, &b));
+        assert_eq!(a.scene_id(), id(7));
+        // Scenes in use are never evicted, however small `keep` is.
+        let c = cache.get(&source, &id(8), &config).unwrap();
+        let d = cache.get(&source, &id(9), &config).unwrap();
+        assert_eq!(cache.len(), 3);
+        assert!(Arc::ptr_eq(
+            &a,
+            &cache.get(&source, &id(7), &config).unwrap()
+        ));
+        // Once released, all but the most recently used `keep` go.
+        drop((a, b, c, d));
+        let e = cache.get(&source, &id(10), &config).unwrap();
+        assert_eq!(cache.len(), 1);
+        assert_eq!(e.scene_id(), id(10));
+        // Another agent body is another world.
+        let mut wide = config.clone();
+        wide.nav.agent_radius = 0.3;
+        let f = cache.get(&source, &id(10), &wide).unwrap();
+        assert!(!Arc::ptr_eq(&e, &f));
+    }
+
+    #[test]
+    fn a_failed_load_is_a_sentence_and_is_not_kept() {
+        let cache = SceneCache::new(4);
+        let e = cache
+            .get(
+                &SceneSource::BuiltIn,
+                "hm3d/val/x.basis.glb",
+                &SimConfig::default(),
+            )
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(e.contains("--scenes-dir"), "{e}");
+        assert!(cache.is_empty());
+        let dir = std::env::temp_dir().join(format!("gamap-world-{}", std::process::id()));
+        let e = cache
+            .get(
+                &SceneSource::files(&dir, None),
+                "data/scene_datasets/a/b.glb",
+                &SimConfig::default(),
+            )
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(e.contains("a/b.glb"), "{e}");
+        assert!(cache.is_empty());
+    }
+
+    #[test]
+    fn a_built_in_world_places_the_agent_on_its_grid_only() {
+        let world = World::house(Arc::new(generate_house(1004)), NavParams::default());
+        assert_eq!(world.categories()[0], None);
+        assert!(world.categories()[1..].iter().all(Option::is_some));
+        assert!(world.place(&Point3::new(-50.0, -50.0, 0.0)).is_none());
+        // A blocked move leaves the agent where it was; a free one takes it all the way.
+        let set = crate::sim::episode::load_split("val-mini").unwrap();
+        let e = set
+            .episodes
+            .iter()
+            .find(|e| e.scene_id == id(1004))
+            .unwrap();
+        let start = crate::sim::episode::habitat_to_world(e.start_position);
+        let placed = world.place(&start).unwrap();
+        assert_eq!((placed.x, placed.y, placed.z), (start.x, start.y, 0.0));
+        let through_wall = Point3::new(start.x + 40.0, start.y, 0.0);
+        assert_eq!(world.step_forward(&placed, &through_wall), placed);
+    }
+}

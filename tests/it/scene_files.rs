@@ -133,15 +133,45 @@ fn exported_houses_render_like_the_native_houses() {
         // from the render pass; rasterizing it on its own (HM3D's case) must agree exactly.
         let separate = MeshRenderer::with_separate_semantic_pass(&scene);
         let mut c = Frame::new(640, 480);
+        // Occlusion culling skips only hidden clusters: every pixel keeps its depth, and only
+        // exact depth ties may resolve to another triangle.
+        let every_cluster = MeshRenderer::new(&scene).with_occlusion_culling(false);
+        let mut d = Frame::new(640, 480);
         let mut house_total = Agreement::default();
+        let mut profile = gamap::sim::render::FrameProfile::default();
         for pose in &poses {
             config.render_view(&native, pose, &mut a);
-            config.render_view(&file, pose, &mut b);
+            file.render_profiled(
+                &config.intrinsics(),
+                &gamap::geometry::camera_from_agent(pose, config.camera_height, 0.0),
+                config.depth_range(),
+                &mut b,
+                Some(&mut profile),
+            );
             config.render_view(&separate, pose, &mut c);
+            config.render_view(&every_cluster, pose, &mut d);
             assert!(b.instance == c.instance && b.rgb == c.rgb, "pose {pose:?}");
+            assert!(
+                b.depth == d.depth,
+                "pose {pose:?}: occlusion culling changed a depth"
+            );
+            let ties = b
+                .instance
+                .iter()
+                .zip(&d.instance)
+                .filter(|(x, y)| x != y)
+                .count();
+            assert!(
+                ties * 10_000 <= b.instance.len(),
+                "pose {pose:?}: {ties} pixels differ"
+            );
             house_total.add(&a, &b);
             total.add(&a, &b);
         }
+        assert!(
+            profile.clusters_occluded > 0,
+            "house {seed}: no cluster was hidden, so the culling went untested"
+        );
         eprintln!(
             "house {seed}: {} poses, depth {:.4}, instances {:.4}, PSNR {:.1} dB",
             poses.len(),

@@ -70,6 +70,10 @@ pub struct Frame {
     verts: Vec<CamVert>,
     /// `1/z` of a second raster pass (a scene file's semantic mesh).
     scratch_inv_z: Vec<f32>,
+    /// Occlusion-culling tiles and cluster order of the scene-file renderer.
+    occlusion: raster::Occlusion,
+    /// The same for a separate semantic mesh's raster pass.
+    semantic_occlusion: raster::Occlusion,
 }
 
 impl fmt::Debug for Frame {
@@ -116,6 +120,8 @@ impl Frame {
             tri: vec![NO_TRI; n],
             verts: Vec::new(),
             scratch_inv_z: Vec::new(),
+            occlusion: raster::Occlusion::default(),
+            semantic_occlusion: raster::Occlusion::default(),
         }
     }
 
@@ -298,7 +304,8 @@ impl Renderer {
         depth_range: DepthRange,
         frame: &mut Frame,
     ) {
-        let Some(view) = visibility_pass(&self.mesh, intrinsics, world_from_camera, frame) else {
+        let Some(view) = visibility_pass(&self.mesh, intrinsics, world_from_camera, false, frame)
+        else {
             return;
         };
         self.shade_pass(&view, world_from_camera, depth_range, true, frame);
@@ -416,6 +423,7 @@ fn visibility_pass(
     mesh: &Mesh,
     intrinsics: &Intrinsics,
     world_from_camera: &Isometry3<f64>,
+    occlusion_culling: bool,
     frame: &mut Frame,
 ) -> Option<View> {
     if frame.width != intrinsics.width || frame.height != intrinsics.height {
@@ -432,13 +440,24 @@ fn visibility_pass(
     // the colour and label buffers.
     frame.depth.fill(0.0);
     frame.tri.fill(NO_TRI);
-    raster::rasterize(
-        mesh,
-        &view,
-        &mut frame.verts,
-        &mut frame.depth,
-        &mut frame.tri,
-    );
+    if occlusion_culling {
+        raster::rasterize_occluded(
+            mesh,
+            &view,
+            &mut frame.verts,
+            &mut frame.depth,
+            &mut frame.tri,
+            &mut frame.occlusion,
+        );
+    } else {
+        raster::rasterize(
+            mesh,
+            &view,
+            &mut frame.verts,
+            &mut frame.depth,
+            &mut frame.tri,
+        );
+    }
     Some(view)
 }
 

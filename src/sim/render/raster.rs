@@ -129,7 +129,8 @@ pub(super) fn visible_clusters(mesh: &Mesh, view: &View) -> (usize, usize) {
     (drawn, total)
 }
 
-/// Rasterizes every potentially visible triangle of `mesh` into `inv_z` / `ids`.
+/// Rasterizes every potentially visible triangle of `mesh` into `inv_z` / `ids`, in the
+/// mesh's order (the built-in renderer: its frames stay bit-identical).
 pub(super) fn rasterize(
     mesh: &Mesh,
     view: &View,
@@ -147,50 +148,193 @@ pub(super) fn rasterize(
         if pm.tris.is_empty() || !sphere_visible(pm, &r, &t, &side) {
             continue;
         }
-        for vi in pm.verts.clone() {
-            let p = r * mesh.verts[vi].coords + t;
-            let p = [p.x, p.y, p.z];
-            verts[vi] = CamVert {
-                p,
-                code: view.outcode(&p),
-            };
+        draw_cluster(mesh, pm, view, &r, verts, inv_z, ids);
+    }
+}
+
+/// Side of the occlusion tiles, pixels.
+const TILE: usize = 16;
+/// Scratch of [`rasterize_occluded`], kept in the frame to avoid reallocating.
+#[derive(Clone, Debug, Default)]
+pub(super) struct Occlusion {
+    /// Per tile, the smallest `1/z` of its pixels (its farthest surface); 0 while any pixel
+    /// is empty.
+    tiles: Vec<f32>,
+    /// Tiles a cluster may have drawn into since their value was computed.
+    dirty: Vec<bool>,
+    /// Frustum-visible clusters with their camera-frame centres, sorted near to far.
+    order: Vec<(f64, usize, [f64; 3])>,
+    /// Clusters culled as hidden in the last frame (the benchmark's measure).
+    pub culled: usize,
+    /// Clusters drawn in the last frame.
+    pub drawn: usize,
+}
+
+/// [`rasterize`] for large scenes: clusters front to back, each skipped when its bounding
+/// sphere's screen rectangle lies on tiles whose every pixel is already nearer than the
+/// sphere's nearest point (what walls hide in a house). The same surfaces win every pixel;
+/// only exact depth ties may resolve to another triangle than in mesh order.
+pub(super) fn rasterize_occluded(
+    mesh: &Mesh,
+    view: &View,
+    verts: &mut Vec<CamVert>,
+    inv_z: &mut [f32],
+    ids: &mut [u32],
+    occ: &mut Occlusion,
+) {
+    verts.clear();
+    verts.resize(mesh.verts.len(), CamVert::default());
+    let r = view.camera_from_world.rotation.to_rotation_matrix();
+    let t = view.camera_from_world.translation.vector;
+    let side = side_planes(view);
+    occ.order.clear();
+    for (i, pm) in mesh.prims.iter().enumerate() {
+        if pm.tris.is_empty() || !sphere_visible(pm, &r, &t, &side) {
+            continue;
         }
-        for ti in pm.tris.clone() {
-            let tri = &mesh.tris[ti];
-            // Back-face culling in world space: the camera must be strictly in front.
-            let d_cam = tri.offset - tri.normal.dot(&view.centre.coords);
-            if d_cam >= -1e-12 {
+        let c = r * pm.centre.coords + t;
+        occ.order.push((c.z, i, [c.x, c.y, c.z]));
+    }
+    occ.order.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let (tw, th) = (view.width.div_ceil(TILE), view.height.div_ceil(TILE));
+    occ.tiles.clear();
+    occ.tiles.resize(tw * th, 0.0);
+    occ.dirty.clear();
+    occ.dirty.resize(tw * th, false);
+    occ.culled = 0;
+    occ.drawn = 0;
+    let order = std::mem::take(&mut occ.order);
+    for &(_, i, c) in &order {
+        let pm = &mesh.prims[i];
+        let rect = screen_rect(view, c, pm.radius, tw, th);
+        if let Some((x0, x1, y0, y1)) = rect {
+            // A margin over float rounding of the per-pixel 1/z.
+            let nearest = (1.0 / (c[2] - pm.radius) * (1.0 + 1e-4)) as f32;
+            // Tiles are brought up to date only where a test reads them.
+            let hidden = (y0..=y1).all(|ty| {
+                (x0..=x1).all(|tx| {
+                    let k = ty * tw + tx;
+                    if occ.dirty[k] {
+                        occ.tiles[k] = farthest_in_tile(view, inv_z, tx, ty);
+                        occ.dirty[k] = false;
+                    }
+                    occ.tiles[k] > nearest
+                })
+            });
+            if hidden {
+                occ.culled += 1;
                 continue;
             }
-            let [a, b, c] = tri.idx.map(|i| verts[i as usize]);
-            if a.code & b.code & c.code != 0 {
-                continue;
-            }
-            // 1/z over the image: for the camera-frame plane n·p = d and pixel ray r(u, v),
-            // z = d / (n·r), so 1/z is affine in (u, v) and exact for the unclipped triangle.
-            let n = r * tri.normal;
-            let plane = [
-                n.x / (view.fx * d_cam),
-                n.y / (view.fy * d_cam),
-                (n.z - n.x * view.cx / view.fx - n.y * view.cy / view.fy) / d_cam,
-            ];
-            let mut poly = [(0i64, 0i64); MAX_POLY];
-            let count;
-            if a.code | b.code | c.code == 0 {
-                poly[0] = view.snap(&a.p);
-                poly[1] = view.snap(&b.p);
-                poly[2] = view.snap(&c.p);
-                count = 3;
-            } else {
-                let mut pts = [[0.0; 3]; MAX_POLY];
-                let n = clip(view, [a.p, b.p, c.p], &mut pts);
-                for k in 0..n {
-                    poly[k] = view.snap(&pts[k]);
-                }
-                count = n;
-            }
-            fill_polygon(&mut poly, count, plane, ti as u32, view, inv_z, ids);
         }
+        draw_cluster(mesh, pm, view, &r, verts, inv_z, ids);
+        occ.drawn += 1;
+        // What the cluster drew lies inside its rectangle (or anywhere, if it reached the
+        // near plane).
+        let (x0, x1, y0, y1) = rect.unwrap_or((0, tw - 1, 0, th - 1));
+        for ty in y0..=y1 {
+            occ.dirty[ty * tw + x0..=ty * tw + x1].fill(true);
+        }
+    }
+    occ.order = order;
+}
+
+/// The tiles `(x0, x1, y0, y1)` (inclusive) a sphere at camera-frame `c` with radius `radius`
+/// can cover, `None` when the sphere reaches the near plane (no test then).
+fn screen_rect(
+    view: &View,
+    c: [f64; 3],
+    radius: f64,
+    tw: usize,
+    th: usize,
+) -> Option<(usize, usize, usize, usize)> {
+    let (z_near, z_far) = (c[2] - radius, c[2] + radius);
+    if z_near <= NEAR {
+        return None;
+    }
+    // x/z over the sphere is at most (x + r) / z_near for a positive numerator and at most
+    // (x + r) / z_far for a negative one; taking both bounds covers either case.
+    let bound = |a: f64| [a / z_near, a / z_far];
+    let [ux0, ux1] = bound(c[0] - radius);
+    let [uy0, uy1] = bound(c[1] - radius);
+    let [vx0, vx1] = bound(c[0] + radius);
+    let [vy0, vy1] = bound(c[1] + radius);
+    let u0 = view.fx * ux0.min(ux1) + view.cx;
+    let u1 = view.fx * vx0.max(vx1) + view.cx;
+    let v0 = view.fy * uy0.min(uy1) + view.cy;
+    let v1 = view.fy * vy0.max(vy1) + view.cy;
+    let tile = |p: f64, n: usize| ((p.floor().max(0.0) as usize) / TILE).min(n - 1);
+    if u1 < 0.0 || v1 < 0.0 || u0 >= view.width as f64 || v0 >= view.height as f64 {
+        return None;
+    }
+    Some((tile(u0, tw), tile(u1, tw), tile(v0, th), tile(v1, th)))
+}
+
+/// The smallest `1/z` (farthest surface, 0 for an empty pixel) of tile `(tx, ty)`.
+fn farthest_in_tile(view: &View, inv_z: &[f32], tx: usize, ty: usize) -> f32 {
+    let cols = tx * TILE..((tx + 1) * TILE).min(view.width);
+    let mut far = f32::INFINITY;
+    for y in ty * TILE..((ty + 1) * TILE).min(view.height) {
+        for &z in &inv_z[y * view.width + cols.start..y * view.width + cols.end] {
+            far = far.min(z);
+        }
+    }
+    far
+}
+
+/// Transforms one cluster's vertices and rasterizes its front-facing triangles.
+fn draw_cluster(
+    mesh: &Mesh,
+    pm: &PrimMesh,
+    view: &View,
+    r: &nalgebra::Rotation3<f64>,
+    verts: &mut [CamVert],
+    inv_z: &mut [f32],
+    ids: &mut [u32],
+) {
+    let t = view.camera_from_world.translation.vector;
+    for vi in pm.verts.clone() {
+        let p = r * mesh.verts[vi].coords + t;
+        let p = [p.x, p.y, p.z];
+        verts[vi] = CamVert {
+            p,
+            code: view.outcode(&p),
+        };
+    }
+    for ti in pm.tris.clone() {
+        let tri = &mesh.tris[ti];
+        // Back-face culling in world space: the camera must be strictly in front.
+        let d_cam = tri.offset - tri.normal.dot(&view.centre.coords);
+        if d_cam >= -1e-12 {
+            continue;
+        }
+        let [a, b, c] = tri.idx.map(|i| verts[i as usize]);
+        if a.code & b.code & c.code != 0 {
+            continue;
+        }
+        // 1/z over the image: for the camera-frame plane n·p = d and pixel ray r(u, v),
+        // z = d / (n·r), so 1/z is affine in (u, v) and exact for the unclipped triangle.
+        let n = r * tri.normal;
+        let plane = [
+            n.x / (view.fx * d_cam),
+            n.y / (view.fy * d_cam),
+            (n.z - n.x * view.cx / view.fx - n.y * view.cy / view.fy) / d_cam,
+        ];
+        let mut poly = [(0i64, 0i64); MAX_POLY];
+        let count;
+        if a.code | b.code | c.code == 0 {
+            poly[0] = view.snap(&a.p);
+            poly[1] = view.snap(&b.p);
+            poly[2] = view.snap(&c.p);
+            count = 3;
+        } else {
+            let mut pts = [[0.0; 3]; MAX_POLY];
+            let n = clip(view, [a.p, b.p, c.p], &mut pts);
+            for k in 0..n {
+                poly[k] = view.snap(&pts[k]);
+            }
+            count = n;
+        }
+        fill_polygon(&mut poly, count, plane, ti as u32, view, inv_z, ids);
     }
 }
 

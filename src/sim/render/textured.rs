@@ -33,8 +33,10 @@ pub struct FrameProfile {
     pub shade_s: f64,
     /// The instance buffer (the semantic mesh's raster pass and colour lookup), seconds.
     pub semantic_s: f64,
-    /// Clusters that passed culling, summed over frames.
+    /// Clusters drawn (in the view and not hidden), summed over frames.
     pub clusters_drawn: usize,
+    /// Clusters in the view but hidden behind nearer surfaces, summed over frames.
+    pub clusters_occluded: usize,
     /// Clusters considered, summed over frames.
     pub clusters: usize,
 }
@@ -289,6 +291,8 @@ pub struct MeshRenderer {
     semantic: SemanticPass,
     /// sRGB byte to linear, for base-colour factors.
     to_linear: [f32; 256],
+    /// Clusters front to back, skipping those hidden behind nearer surfaces.
+    occlusion_culling: bool,
 }
 
 impl std::fmt::Debug for MeshRenderer {
@@ -323,6 +327,13 @@ impl MeshRenderer {
     /// [`MeshScene::validate`] (loaders and the baker guarantee it).
     pub fn new(scene: &MeshScene) -> MeshRenderer {
         Self::build(scene, true)
+    }
+
+    /// The same renderer with occlusion culling on or off (on by default; off draws every
+    /// cluster in the view in file order: the benchmark's baseline, the tests' reference).
+    pub fn with_occlusion_culling(mut self, on: bool) -> MeshRenderer {
+        self.occlusion_culling = on;
+        self
     }
 
     /// [`MeshRenderer::new`] that rasterizes a semantic mesh on its own even when it shares
@@ -395,6 +406,7 @@ impl MeshRenderer {
             textures: scene.render.textures.clone(),
             semantic,
             to_linear,
+            occlusion_culling: true,
         }
     }
 
@@ -450,8 +462,13 @@ impl MeshRenderer {
     ) {
         let clock = std::time::Instant::now;
         let t0 = clock();
-        let Some(view) = visibility_pass(&self.render.mesh, intrinsics, world_from_camera, frame)
-        else {
+        let Some(view) = visibility_pass(
+            &self.render.mesh,
+            intrinsics,
+            world_from_camera,
+            self.occlusion_culling,
+            frame,
+        ) else {
             return;
         };
         let t1 = clock();
@@ -469,8 +486,13 @@ impl MeshRenderer {
             p.raster_s += (t1 - t0).as_secs_f64();
             p.shade_s += (t2 - t1).as_secs_f64();
             p.semantic_s += t2.elapsed().as_secs_f64();
-            let (drawn, total) = raster::visible_clusters(&self.render.mesh, &view);
-            p.clusters_drawn += drawn;
+            let (in_view, total) = raster::visible_clusters(&self.render.mesh, &view);
+            if self.occlusion_culling {
+                p.clusters_drawn += frame.occlusion.drawn;
+                p.clusters_occluded += frame.occlusion.culled;
+            } else {
+                p.clusters_drawn += in_view;
+            }
             p.clusters += total;
         }
     }
@@ -544,13 +566,27 @@ impl MeshRenderer {
                 frame.scratch_inv_z.clear();
                 frame.scratch_inv_z.resize(n, 0.0);
                 frame.tri.fill(NO_TRI);
-                raster::rasterize(
-                    geometry,
-                    view,
-                    &mut frame.verts,
-                    &mut frame.scratch_inv_z,
-                    &mut frame.tri,
-                );
+                // The colour pass's counts are the profile's; the semantic pass culls alike.
+                if self.occlusion_culling {
+                    let mut occlusion = std::mem::take(&mut frame.semantic_occlusion);
+                    raster::rasterize_occluded(
+                        geometry,
+                        view,
+                        &mut frame.verts,
+                        &mut frame.scratch_inv_z,
+                        &mut frame.tri,
+                        &mut occlusion,
+                    );
+                    frame.semantic_occlusion = occlusion;
+                } else {
+                    raster::rasterize(
+                        geometry,
+                        view,
+                        &mut frame.verts,
+                        &mut frame.scratch_inv_z,
+                        &mut frame.tri,
+                    );
+                }
                 label_rows(
                     view,
                     rays,
