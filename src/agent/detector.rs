@@ -102,7 +102,8 @@ impl Detector for PrivilegedOracleDetector {
             .iter()
             .enumerate()
             .filter(|(i, id)| {
-                is_target.get(usize::from(**id)).copied().unwrap_or(false)
+                **id != 0
+                    && is_target.get(usize::from(**id)).copied().unwrap_or(false)
                     && valid_depth(observation, *i)
             })
             .map(|(i, _)| i as u32)

@@ -122,7 +122,8 @@ impl EpisodesArgs {
         Ok(set)
     }
 
-    /// A short name of the episodes for default output folders.
+    /// A short name of the episodes for default output folders; scene files are marked so
+    /// their records never land in a built-in split's folder (`val.json.gz` would be `val`).
     pub(crate) fn label(&self) -> String {
         let name = match &self.episodes {
             Some(path) => {
@@ -135,7 +136,12 @@ impl EpisodesArgs {
             }
             None => self.split.clone(),
         };
-        name.replace(['/', '.'], "_")
+        let name = name.replace(['/', '.'], "_");
+        if self.scenes_dir.is_some() {
+            format!("files-{name}")
+        } else {
+            name
+        }
     }
 }
 

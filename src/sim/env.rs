@@ -132,7 +132,7 @@ pub enum SimError {
     SceneLoad(String),
     /// A start pose the agent cannot stand on.
     #[error(
-        "episode '{episode}' starts at ({x:.2}, {y:.2}, {z:.2}), which is not on the navigable floor of scene {scene} (nor within 0.1 m of it); check that the episode belongs to this scene, or fix its start position"
+        "episode '{episode}' starts at ({x:.2}, {y:.2}, {z:.2}), which is not on the navigable floor of scene {scene}; check that the episode belongs to this scene, or fix its start position"
     )]
     NotNavigable {
         /// The episode.

@@ -142,7 +142,8 @@ impl World {
             .max()
             .unwrap_or(0);
         let mut categories = vec![None; top + 1];
-        for o in &scene.objects {
+        // Id 0 is "no object" whatever a table says (it would make the background a goal).
+        for o in scene.objects.iter().filter(|o| o.id != 0) {
             categories[usize::from(o.id)] = o.category;
         }
         Ok(World {
@@ -278,9 +279,9 @@ struct CacheKey {
 }
 
 static SCENES: std::sync::LazyLock<SceneCache> = std::sync::LazyLock::new(|| {
-    // One scene per worker thread of a typical run, and one spare.
-    let cores = std::thread::available_parallelism().map_or(2, usize::from);
-    SceneCache::new(cores + 1)
+    // Beyond the scenes in use (one per worker), two: an HM3D scan holds hundreds of MiB, and
+    // the harness runs a scene's episodes one after another.
+    SceneCache::new(2)
 });
 
 impl SceneCache {
@@ -313,14 +314,15 @@ impl SceneCache {
                 None => Slot::default(),
             };
             state.slots.push_back((key.clone(), slot.clone()));
-            // Drop the least recently used scenes nobody holds, beyond `keep`.
+            // Drop the least recently used scenes nobody holds, beyond `keep`. A slot is held
+            // while anyone has its handle (a load in progress, a caller between the lock and
+            // its clone of the world: the one just pushed is held by this call) or its world.
             let mut excess = state.slots.len().saturating_sub(self.keep);
             state.slots.retain(|(_, s)| {
-                let in_use = s
-                    .get()
-                    .is_some_and(|r| r.as_ref().is_ok_and(|w| Arc::strong_count(w) > 1));
-                let loading = s.get().is_none() && Arc::strong_count(s) > 1;
-                if excess > 0 && !in_use && !loading {
+                let held = Arc::strong_count(s) > 1
+                    || s.get()
+                        .is_some_and(|r| r.as_ref().is_ok_and(|w| Arc::strong_count(w) > 1));
+                if excess > 0 && !held {
                     excess -= 1;
                     false
                 } else {
@@ -337,8 +339,9 @@ impl SceneCache {
         match loaded {
             Ok(world) => Ok(world.clone()),
             Err(message) => {
+                // Only this slot: a retry may already have put a new one under the same key.
                 let mut state = self.state.lock().unwrap_or_else(PoisonError::into_inner);
-                state.slots.retain(|(k, _)| *k != key);
+                state.slots.retain(|(_, s)| !Arc::ptr_eq(s, &slot));
                 Err(SimError::SceneLoad(message.clone()))
             }
         }
@@ -425,6 +428,21 @@ mod tests {
     }
 
     #[test]
+    fn the_scene_asked_for_is_never_the_one_evicted() {
+        let cache = SceneCache::new(1);
+        let config = SimConfig::default();
+        let source = SceneSource::BuiltIn;
+        let held = [7, 8].map(|seed| cache.get(&source, &id(seed), &config).unwrap());
+        // Loaded, released, asked for again while two others are held and `keep` is 1: it is
+        // the least recently used unheld scene only after this call, never during it.
+        drop(cache.get(&source, &id(9), &config).unwrap());
+        let again = Arc::downgrade(&cache.get(&source, &id(9), &config).unwrap());
+        assert_eq!(cache.len(), 3);
+        assert!(again.upgrade().is_some(), "the cache still holds it");
+        drop(held);
+    }
+
+    #[test]
     fn a_failed_load_is_a_sentence_and_is_not_kept() {
         let cache = SceneCache::new(4);
         let e = cache
@@ -470,5 +488,13 @@ mod tests {
         assert_eq!((placed.x, placed.y, placed.z), (start.x, start.y, 0.0));
         let through_wall = Point3::new(start.x + 40.0, start.y, 0.0);
         assert_eq!(world.step_forward(&placed, &through_wall), placed);
+        let free = (0..12)
+            .map(|k| {
+                let a = f64::from(k) * std::f64::consts::PI / 6.0;
+                Point3::new(start.x + 0.25 * a.cos(), start.y + 0.25 * a.sin(), 0.0)
+            })
+            .find(|p| world.place(p).is_some() && world.step_forward(&placed, p) != placed)
+            .expect("some 0.25 m step from the start is free");
+        assert_eq!(world.step_forward(&placed, &free), free);
     }
 }

@@ -93,6 +93,10 @@ pub fn panel_options(args: &UiArgs, record: RecordTo) -> anyhow::Result<PanelOpt
         .transpose()
         .map_err(anyhow::Error::msg)?;
     let scenes = match &args.scenes_dir {
+        Some(dir) if !dir.is_dir() => anyhow::bail!(
+            "--scenes-dir {} is not a folder; pass the folder the episodes' scene ids are paths in",
+            dir.display()
+        ),
         Some(dir) => SceneSource::files(dir, up),
         None => SceneSource::BuiltIn,
     };

@@ -165,7 +165,7 @@ pub struct PanelOptions {
     pub split: String,
     /// An episode dataset in habitat's layout, read instead of `split`.
     pub dataset: Option<PathBuf>,
-    /// Where the episodes' scenes are (also for splits loaded in the panel).
+    /// Where the episodes' scenes are (splits loaded in the panel are built-in).
     pub scenes: SceneSource,
     /// A `gamap eval` output folder whose results filter the episode list.
     pub eval_dir: Option<PathBuf>,
@@ -186,8 +186,6 @@ pub struct PanelState {
     pub split: String,
     /// The loaded split.
     pub episodes: Arc<EpisodeSet>,
-    /// Where the episodes' scenes are.
-    pub scenes: SceneSource,
     /// The selected episode id.
     pub selected: Option<String>,
     /// The episode list's filter.
@@ -250,7 +248,6 @@ impl PanelState {
             config: options.config,
             split: options.split,
             episodes,
-            scenes: options.scenes,
             selected: first,
             filter: EpisodeFilter::default(),
             eval: None,
@@ -505,8 +502,8 @@ impl PanelState {
 
     /// Switches the split (clears the selection and the eval filter).
     pub fn load_split(&mut self, split: &str) -> Result<(), String> {
-        let mut set = load_split(split).map_err(|e| e.to_string())?;
-        set.scenes = self.scenes.clone();
+        // A split typed in the panel is a built-in one (scene files come with --episodes).
+        let set = load_split(split).map_err(|e| e.to_string())?;
         self.episodes = Arc::new(set);
         self.split = split.to_string();
         self.selected = self.episodes.episodes.first().map(|e| e.episode_id.clone());

@@ -206,10 +206,15 @@ pub(super) fn rasterize_occluded(
     let order = std::mem::take(&mut occ.order);
     for &(_, i, c) in &order {
         let pm = &mesh.prims[i];
-        let rect = screen_rect(view, c, pm.radius, tw, th);
+        let rect = match screen_rect(view, c, pm.radius, tw, th) {
+            // The sphere projects beside the image: nothing of it can be drawn.
+            Footprint::Outside => continue,
+            Footprint::Tiles(rect) => Some(rect),
+            Footprint::Unknown => None,
+        };
         if let Some((x0, x1, y0, y1)) = rect {
             // A margin over float rounding of the per-pixel 1/z.
-            let nearest = (1.0 / (c[2] - pm.radius) * (1.0 + 1e-4)) as f32;
+            let nearest = (1.0 / (c[2] - pm.radius) * (1.0 + 1e-3)) as f32;
             // Tiles are brought up to date only where a test reads them.
             let hidden = (y0..=y1).all(|ty| {
                 (x0..=x1).all(|tx| {
@@ -238,18 +243,22 @@ pub(super) fn rasterize_occluded(
     occ.order = order;
 }
 
-/// The tiles `(x0, x1, y0, y1)` (inclusive) a sphere at camera-frame `c` with radius `radius`
-/// can cover, `None` when the sphere reaches the near plane (no test then).
-fn screen_rect(
-    view: &View,
-    c: [f64; 3],
-    radius: f64,
-    tw: usize,
-    th: usize,
-) -> Option<(usize, usize, usize, usize)> {
+/// Where a cluster's bounding sphere can appear on the image.
+enum Footprint {
+    /// On the tiles `(x0, x1, y0, y1)`, inclusive.
+    Tiles((usize, usize, usize, usize)),
+    /// Nowhere on the image.
+    Outside,
+    /// Not bounded: the sphere reaches the near plane.
+    Unknown,
+}
+
+/// The tiles a sphere at camera-frame `c` with radius `radius` can cover, with a pixel of
+/// margin for vertex snapping.
+fn screen_rect(view: &View, c: [f64; 3], radius: f64, tw: usize, th: usize) -> Footprint {
     let (z_near, z_far) = (c[2] - radius, c[2] + radius);
     if z_near <= NEAR {
-        return None;
+        return Footprint::Unknown;
     }
     // x/z over the sphere is at most (x + r) / z_near for a positive numerator and at most
     // (x + r) / z_far for a negative one; taking both bounds covers either case.
@@ -258,15 +267,15 @@ fn screen_rect(
     let [uy0, uy1] = bound(c[1] - radius);
     let [vx0, vx1] = bound(c[0] + radius);
     let [vy0, vy1] = bound(c[1] + radius);
-    let u0 = view.fx * ux0.min(ux1) + view.cx;
-    let u1 = view.fx * vx0.max(vx1) + view.cx;
-    let v0 = view.fy * uy0.min(uy1) + view.cy;
-    let v1 = view.fy * vy0.max(vy1) + view.cy;
-    let tile = |p: f64, n: usize| ((p.floor().max(0.0) as usize) / TILE).min(n - 1);
+    let u0 = view.fx * ux0.min(ux1) + view.cx - 1.0;
+    let u1 = view.fx * vx0.max(vx1) + view.cx + 1.0;
+    let v0 = view.fy * uy0.min(uy1) + view.cy - 1.0;
+    let v1 = view.fy * vy0.max(vy1) + view.cy + 1.0;
     if u1 < 0.0 || v1 < 0.0 || u0 >= view.width as f64 || v0 >= view.height as f64 {
-        return None;
+        return Footprint::Outside;
     }
-    Some((tile(u0, tw), tile(u1, tw), tile(v0, th), tile(v1, th)))
+    let tile = |p: f64, n: usize| ((p.floor().max(0.0) as usize) / TILE).min(n - 1);
+    Footprint::Tiles((tile(u0, tw), tile(u1, tw), tile(v0, th), tile(v1, th)))
 }
 
 /// The smallest `1/z` (farthest surface, 0 for an empty pixel) of tile `(tx, ty)`.
