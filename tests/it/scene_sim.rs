@@ -236,3 +236,148 @@ fn bad_episodes_on_scene_files_are_one_sentence() {
     assert!(e.contains("--scenes-dir"), "{e}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Two floors 1 m apart joined by a ramp, 2 m wide along +X: the lower floor x ∈ [0, 4] at
+/// z = 0, the ramp x ∈ [4, 8] rising to z = 1 (14°, walkable), the upper floor x ∈ [8, 12].
+fn two_storeys() -> MeshScene {
+    use gamap::sim::mesh_scene::{FlatMaterial, TriangleMesh};
+    let profile = [(0.0f32, 0.0f32), (4.0, 0.0), (8.0, 1.0), (12.0, 1.0)];
+    let mut positions = Vec::new();
+    for (x, z) in profile {
+        positions.push([x, 0.0, z]);
+        positions.push([x, 2.0, z]);
+    }
+    let mut triangles = Vec::new();
+    for k in 0..3u32 {
+        let (a, b, c, d) = (2 * k, 2 * k + 1, 2 * k + 2, 2 * k + 3);
+        // Counter-clockwise seen from above: the faces look up.
+        triangles.push([a, c, d]);
+        triangles.push([a, d, b]);
+    }
+    let n = triangles.len();
+    MeshScene {
+        name: "two-storeys".into(),
+        render: TriangleMesh {
+            uvs: vec![[0.0, 0.0]; positions.len()],
+            positions,
+            triangles,
+            triangle_materials: vec![0; n],
+            materials: vec![FlatMaterial::default()],
+            textures: vec![],
+        },
+        instances: InstanceSource::Triangles(vec![0; n]),
+        objects: vec![],
+    }
+}
+
+fn habitat(x: f64, y: f64, z: f64) -> [f64; 3] {
+    gamap::sim::episode::world_to_habitat(&nalgebra::Point3::new(x, y, z))
+}
+
+#[test]
+fn the_agent_walks_up_a_ramp_to_the_next_storey() {
+    use gamap::sim::episode::{AgentState, Episode, EpisodeInfo, ObjectGoal, ViewPoint};
+    let world = Arc::new(
+        World::mesh(
+            "two-storeys.glb",
+            two_storeys(),
+            &navmesh_params(&SimConfig::default()),
+        )
+        .unwrap(),
+    );
+    let facing_x = gamap::sim::episode::yaw_to_habitat_rotation(0.0);
+    let mut set = EpisodeSet::default();
+    set.episodes.push(Episode {
+        episode_id: "up".into(),
+        scene_id: "two-storeys.glb".into(),
+        start_position: habitat(1.0, 1.0, 0.0),
+        start_rotation: facing_x,
+        object_category: "chair".into(),
+        info: EpisodeInfo::default(),
+    });
+    set.goals_by_category.insert(
+        "two-storeys.glb_chair".into(),
+        vec![ObjectGoal {
+            object_id: 1,
+            object_category: "chair".into(),
+            position: habitat(11.0, 1.0, 1.5),
+            object_name: None,
+            view_points: vec![ViewPoint {
+                agent_state: AgentState {
+                    position: habitat(10.5, 1.0, 1.0),
+                    rotation: facing_x,
+                },
+                iou: None,
+            }],
+        }],
+    );
+    let mut sim = Simulator::in_world(world.clone(), SimConfig::default());
+    let first = sim.reset(&set, &set.episodes[0]).unwrap();
+    // Detour's straight path has corners only where the path turns, so on this straight
+    // corridor the geodesic is the 3D chord from start to view point, as habitat measures it
+    // (not the 9.62 m along the surface).
+    let chord = (9.5f64.powi(2) + 1.0).sqrt();
+    let d0 = sim.privileged().distance_to_goal().unwrap();
+    assert!(
+        (d0 - chord).abs() < 0.02,
+        "geodesic {d0:.3} m, chord {chord:.3} m"
+    );
+    // The agent stands on the navmesh, as in habitat: Recast keeps heights in 0.2 m cells, so
+    // the navmesh lies up to a cell (plus the detail mesh's error) above the floor.
+    let z0 = sim.privileged().floor_z().unwrap();
+    assert!((0.0..0.25).contains(&z0), "start floor at {z0:.3} m");
+    assert!((first.world_from_camera.translation.z - z0 - 0.88).abs() < 1e-9);
+    // The true floor under x.
+    let floor = |x: f64| ((x - 4.0) / 4.0).clamp(0.0, 1.0);
+    let mut track = vec![(first.pose.x, z0)];
+    let mut last = first;
+    for _ in 0..40 {
+        if sim.privileged().distance_to_goal().unwrap() < 0.2 {
+            break;
+        }
+        last = sim.step(Action::MoveForward).unwrap();
+        track.push((last.pose.x, sim.privileged().floor_z().unwrap()));
+    }
+    // The agent's feet follow the navmesh surface up the ramp, and the camera rides 0.88 m
+    // above them. That surface is Recast's: heights in 0.2 m cells, then a detail mesh within
+    // one cell of them (habitat's settings), so it lies up to ~0.4 m above the true floor
+    // (0.23–0.39 m here: on large flat polygons the agent's camera is that much higher than
+    // 0.88 m above the floor, as it would be in habitat-sim).
+    for &(x, z) in &track {
+        let above = z - floor(x);
+        assert!(
+            (0.0..0.45).contains(&above),
+            "at x = {x:.2}: {above:.3} m above the floor; {track:?}"
+        );
+    }
+    let (x_end, top) = *track.last().unwrap();
+    assert!(x_end > 8.0 && top > 1.0, "ends a storey up: {track:?}");
+    assert!((last.world_from_camera.translation.z - top - 0.88).abs() < 1e-9);
+    assert!(sim.privileged().distance_to_goal().unwrap() < 0.2);
+
+    // Starts beside the navmesh: 6 cm off its edge (Recast keeps ~0.22 m from the open side)
+    // is moved onto it, 30 cm off is refused with the sentence.
+    let edge_y = (0..=100)
+        .map(|k| 0.5 - f64::from(k) * 0.005)
+        .take_while(|y| {
+            world
+                .place(&nalgebra::Point3::new(1.0, *y, 0.0))
+                .is_some_and(|p| (p.y - y).abs() < 1e-6)
+        })
+        .last()
+        .unwrap();
+    for (off, accepted) in [(0.06, true), (0.3, false)] {
+        let mut moved = set.clone();
+        moved.episodes[0].start_position = habitat(1.0, edge_y - off, 0.0);
+        let mut sim = Simulator::in_world(world.clone(), SimConfig::default());
+        let result = sim.reset(&moved, &moved.episodes[0]);
+        assert_eq!(
+            result.is_ok(),
+            accepted,
+            "{off} m off the edge at y = {edge_y:.3}"
+        );
+        if let Err(e) = result {
+            assert!(e.to_string().contains("not on the navigable floor"), "{e}");
+        }
+    }
+}
