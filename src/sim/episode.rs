@@ -393,6 +393,12 @@ impl EpisodeSet {
                     e.episode_id
                 )
             })?;
+            if let Some(g) = goals.iter().find(|g| g.object_id > u64::from(u16::MAX)) {
+                return Err(format!(
+                    "goal object id {} under '{key}' is above 65535, the largest instance id gamap's 16-bit instance buffers hold",
+                    g.object_id
+                ));
+            }
             if goals.iter().all(|g| g.view_points.is_empty()) {
                 return Err(format!(
                     "the goals under '{key}' have no view points, so episode '{}' cannot be scored",
@@ -523,6 +529,21 @@ mod tests {
             }],
         );
         set
+    }
+
+    #[test]
+    fn goal_ids_beyond_the_instance_buffers_are_refused() {
+        let mut set = sample_set();
+        for goals in set.goals_by_category.values_mut() {
+            goals[0].object_id = 70_000;
+        }
+        let e = set.validate().unwrap_err();
+        assert!(e.contains("70000") && e.contains("above 65535"), "{e}");
+        let mut fine = sample_set();
+        for goals in fine.goals_by_category.values_mut() {
+            goals[0].object_id = 65_535;
+        }
+        assert_eq!(fine.validate(), Ok(()));
     }
 
     #[test]
