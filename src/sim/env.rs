@@ -286,12 +286,7 @@ impl Simulator {
         match action {
             Action::Stop => active.called_stop = true,
             Action::MoveForward => {
-                let target = pose.position() + pose.forward() * config.forward_step;
-                // Habitat with sliding disabled: a blocked move stops at the obstacle.
-                let to = world.step_forward(
-                    &Point3::new(pose.x, pose.y, floor_z),
-                    &Point3::new(target.x, target.y, floor_z),
-                );
+                let to = move_forward(world, config, &pose, floor_z);
                 pose.x = to.x;
                 pose.y = to.y;
                 floor_z = to.z;
@@ -345,6 +340,16 @@ impl Simulator {
         };
         (obs, frame)
     }
+}
+
+/// Where MOVE_FORWARD from `pose`, standing on `floor_z`, ends: the world's move without
+/// sliding (a blocked move stops at the obstacle, as habitat's with sliding disabled).
+fn move_forward(world: &World, config: &SimConfig, pose: &Pose2, floor_z: f64) -> Point3<f64> {
+    let target = pose.position() + pose.forward() * config.forward_step;
+    world.step_forward(
+        &Point3::new(pose.x, pose.y, floor_z),
+        &Point3::new(target.x, target.y, floor_z),
+    )
 }
 
 /// Ground-truth labels of one observation. Only *privileged* components may read it.
@@ -434,11 +439,7 @@ impl<'a> Privileged<'a> {
     /// Where MOVE_FORWARD from `pose` on `floor_z` would end (position and floor height),
     /// as [`Simulator::step`] moves the agent.
     pub fn forward_from(&self, pose: &Pose2, floor_z: f64) -> Point3<f64> {
-        let target = pose.position() + pose.forward() * self.sim.config.forward_step;
-        self.sim.world.step_forward(
-            &Point3::new(pose.x, pose.y, floor_z),
-            &Point3::new(target.x, target.y, floor_z),
-        )
+        move_forward(&self.sim.world, &self.sim.config, pose, floor_z)
     }
 
     /// The geodesic distance field to the goal view points (built-in houses only).

@@ -64,38 +64,72 @@ pub fn episode_map(
             }
         }
     }
+    draw_goals_and_start(
+        &mut img,
+        |p| map.world_to_pixel(p),
+        pixels_per_metre,
+        set,
+        episode,
+    );
+    img
+}
+
+/// Every goal view point of the episode's target, and the start pose as a dot with a heading
+/// line, at `pixels_per_metre` through `to_pixel`.
+fn draw_goals_and_start(
+    img: &mut RgbImage,
+    to_pixel: impl Fn(Point2<f64>) -> Point2<f64>,
+    pixels_per_metre: f64,
+    set: &EpisodeSet,
+    episode: &Episode,
+) {
     for v in set.view_points(episode) {
-        let p = map.world_to_pixel(v);
         disc(
-            &mut img,
-            p,
+            img,
+            to_pixel(v),
             (pixels_per_metre * 0.03).max(1.0),
             [230, 40, 200],
         );
     }
     let start = episode.start_pose();
-    let p = map.world_to_pixel(start.position());
-    let tip = map.world_to_pixel(start.position() + start.forward() * 0.6);
+    let p = to_pixel(start.position());
+    let tip = to_pixel(start.position() + start.forward() * 0.6);
     line(
-        &mut img,
+        img,
         p,
         tip,
         (pixels_per_metre * 0.06).max(2.0),
         [20, 20, 20],
     );
-    disc(
-        &mut img,
-        p,
-        (pixels_per_metre * 0.15).max(3.0),
-        [255, 140, 0],
-    );
-    disc(
-        &mut img,
-        p,
-        (pixels_per_metre * 0.08).max(1.5),
-        [20, 20, 20],
-    );
-    img
+    disc(img, p, (pixels_per_metre * 0.15).max(3.0), [255, 140, 0]);
+    disc(img, p, (pixels_per_metre * 0.08).max(1.5), [20, 20, 20]);
+}
+
+/// The agent's trajectory and where it ended.
+fn draw_path(
+    img: &mut RgbImage,
+    to_pixel: impl Fn(Point2<f64>) -> Point2<f64>,
+    pixels_per_metre: f64,
+    path: &[Point2<f64>],
+) {
+    let width = (pixels_per_metre * 0.05).max(1.5);
+    for pair in path.windows(2) {
+        line(
+            img,
+            to_pixel(pair[0]),
+            to_pixel(pair[1]),
+            width,
+            [30, 60, 230],
+        );
+    }
+    if let Some(end) = path.last() {
+        disc(
+            img,
+            to_pixel(*end),
+            (pixels_per_metre * 0.1).max(2.5),
+            [30, 60, 230],
+        );
+    }
 }
 
 /// [`episode_map`] with the agent's trajectory drawn over it.
@@ -109,24 +143,7 @@ pub fn episode_map_with_path(
 ) -> RgbImage {
     let mut img = episode_map(house, nav, set, episode, pixels_per_metre);
     let map = house.top_down_map(pixels_per_metre);
-    let width = (pixels_per_metre * 0.05).max(1.5);
-    for pair in path.windows(2) {
-        line(
-            &mut img,
-            map.world_to_pixel(pair[0]),
-            map.world_to_pixel(pair[1]),
-            width,
-            [30, 60, 230],
-        );
-    }
-    if let Some(end) = path.last() {
-        disc(
-            &mut img,
-            map.world_to_pixel(*end),
-            (pixels_per_metre * 0.1).max(2.5),
-            [30, 60, 230],
-        );
-    }
+    draw_path(&mut img, |p| map.world_to_pixel(p), pixels_per_metre, path);
     img
 }
 
@@ -201,38 +218,8 @@ pub fn navmesh_episode_map(
         };
         fill_convex(&mut img, &corners, color);
     }
-    let radius = (ppm * 0.03).max(1.0);
-    for v in set.view_points(episode) {
-        disc(&mut img, to_pixel(v), radius, [230, 40, 200]);
-    }
-    let start = episode.start_pose();
-    let p = to_pixel(start.position());
-    line(
-        &mut img,
-        p,
-        to_pixel(start.position() + start.forward() * 0.6),
-        (ppm * 0.06).max(2.0),
-        [20, 20, 20],
-    );
-    disc(&mut img, p, (ppm * 0.15).max(3.0), [255, 140, 0]);
-    disc(&mut img, p, (ppm * 0.08).max(1.5), [20, 20, 20]);
-    for pair in path.windows(2) {
-        line(
-            &mut img,
-            to_pixel(pair[0]),
-            to_pixel(pair[1]),
-            (ppm * 0.05).max(1.5),
-            [30, 60, 230],
-        );
-    }
-    if let Some(end) = path.last() {
-        disc(
-            &mut img,
-            to_pixel(*end),
-            (ppm * 0.1).max(2.5),
-            [30, 60, 230],
-        );
-    }
+    draw_goals_and_start(&mut img, to_pixel, ppm, set, episode);
+    draw_path(&mut img, to_pixel, ppm, path);
     img
 }
 
