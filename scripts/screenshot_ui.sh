@@ -1,14 +1,18 @@
 #!/usr/bin/env bash
 # The pictures of the panel in docs/panel.md:
 #   docs/ui_panel.png   the panel (`gamap ui`) under Xvfb, eframe's OpenGL backend on Mesa
-#                       llvmpipe, after it ran one episode (`--run --screenshot`);
+#                       llvmpipe, after it ran one episode (`--run --screenshot`), with the
+#                       preview on step PREVIEW_STEP of that run, pinned (Compare), after the
+#                       edit EDIT (`--preview-step`, `--edit`);
 #   docs/ui_viewer.png  the .rrd that run wrote, in the stock Rerun web viewer
 #                       (scripts/screenshot_recording.sh: headless Chromium).
 #
 #   scripts/screenshot_ui.sh [EPISODE] [STEP]     (defaults: 1000-0, the run's last step)
 #
 # Env: GAMAP (default: the release binary under $CARGO_TARGET_DIR or target/), EVAL (a
-# `gamap eval --out` folder to open, so the episode list shows its outcomes).
+# `gamap eval --out` folder to open, so the episode list shows its outcomes), PREVIEW_STEP
+# (default 10), EDIT (default "geometric 1=screen"), PANEL_ONLY=1 (skip the viewer picture,
+# which needs headless Chromium).
 # Needs Xvfb (apt-get install xvfb) and Mesa's libGL (libgl1-mesa-dri).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -40,7 +44,9 @@ for _ in $(seq 50); do [ -e "/tmp/.X11-unix/X$D" ] && break; sleep 0.1; done
 EVAL_ARGS=()
 [ -n "${EVAL:-}" ] && EVAL_ARGS=(--eval "$EVAL")
 DISPLAY=":$D" LIBGL_ALWAYS_SOFTWARE=1 "$GAMAP" ui --episode "$EPISODE" "${EVAL_ARGS[@]}" \
-  --record-dir "$SCRATCH/recordings" --run --screenshot docs/ui_panel.png | tee "$SCRATCH/ui.out"
+  --record-dir "$SCRATCH/recordings" --run --preview-step "${PREVIEW_STEP:-10}" \
+  --edit "${EDIT:-geometric 1=screen}" --screenshot docs/ui_panel.png | tee "$SCRATCH/ui.out"
+[ "${PANEL_ONLY:-0}" = 1 ] && exit 0
 RRD=$(ls "$SCRATCH"/recordings/*.rrd | head -1)
 [ -f "$RRD" ] || { echo "screenshot_ui: the panel wrote no recording" >&2; exit 1; }
 if [ -z "$STEP" ]; then

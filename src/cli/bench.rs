@@ -54,6 +54,19 @@ pub(crate) enum BenchCommand {
     /// The CLIP patch pyramid per frame (preprocessing + batched inference + aggregation),
     /// beside the Python onnxruntime peer on the same model and image.
     Perception(BenchPerceptionArgs),
+    /// The panel's live preview: from an edit (attribute, L, scorer) to its heat maps, on the
+    /// default model, beside re-running the whole episode (the loop the preview replaces).
+    Preview {
+        /// Split of the episode.
+        #[arg(long, default_value = "val-mini")]
+        split: String,
+        /// The episode whose start view is previewed.
+        #[arg(long, default_value = "1004-2")]
+        episode: String,
+        /// Timed edits of each kind.
+        #[arg(long, default_value_t = 30)]
+        edits: usize,
+    },
 }
 
 #[derive(Args)]
@@ -85,6 +98,118 @@ pub(crate) struct BenchPerceptionArgs {
     /// Skip the Python peer.
     #[arg(long)]
     pub(crate) no_peer: bool,
+}
+
+/// Edit-to-heat-map times of the panel's preview (see [`BenchCommand::Preview`]).
+pub(crate) fn bench_preview(split: &str, episode_id: &str, edits: usize) -> Result<()> {
+    use gamap::config::Config;
+    use gamap::perception::bench::Summary;
+    use gamap::perception::{ScorerKind, clip_model};
+    use gamap::ui::{PanelOptions, PanelState, RecordTo};
+
+    let config = Config::default();
+    let mut panel = PanelState::new(
+        PanelOptions {
+            config: config.clone(),
+            split: split.to_string(),
+            dataset: None,
+            scenes: Default::default(),
+            eval_dir: None,
+            episode: Some(episode_id.to_string()),
+            record: RecordTo::Off,
+        },
+        std::sync::Arc::new(|| {}),
+    )
+    .map_err(anyhow::Error::msg)?;
+    let shown = |panel: &mut PanelState| -> Result<f64> {
+        panel.wait_preview();
+        if let Some(e) = &panel.preview.error {
+            anyhow::bail!("the preview failed: {e}");
+        }
+        let view = panel
+            .preview
+            .view
+            .as_ref()
+            .expect("a preview after waiting");
+        Ok(view.timings.edit_to_maps_s * 1e3)
+    };
+    let first = shown(&mut panel)?;
+    let model = clip_model(&config.perception)?;
+    let base = panel.current_set().cloned().expect("a working set");
+    let words = [
+        "sitting", "resting", "lounging", "sleeping", "watching", "backrest", "seat",
+    ];
+    // (name, edit) pairs; every attribute edit is a phrase never encoded before (the numbered
+    // suffix), as a user typing a new one.
+    let mut times: Vec<(&str, Vec<f64>)> = vec![
+        ("attribute edit (one new phrase)", Vec::new()),
+        ("N_g edit (a channel dropped or added)", Vec::new()),
+        ("L edit, image encoder run again", Vec::new()),
+        ("scorer edit (patch ↔ both: Grad-CAM)", Vec::new()),
+    ];
+    for i in 0..edits {
+        let phrase = format!("{} {i}", words[i % words.len()]);
+        panel.edit_set(|s| s.affordances[0] = phrase.clone());
+        times[0].1.push(shown(&mut panel)?);
+
+        panel.edit_set(|s| {
+            if s.geometric.len() == base.geometric.len() {
+                s.geometric.pop();
+            } else {
+                s.geometric = base.geometric.clone();
+            }
+        });
+        times[1].1.push(shown(&mut panel)?);
+
+        // A level count whose pyramid is not cached: the image encoder runs, as on a new frame.
+        model.clear_pyramid_cache();
+        panel.config.perception.levels = if i % 2 == 0 { 4 } else { 3 };
+        times[2].1.push(shown(&mut panel)?);
+
+        panel.config.perception.scorer = if i % 2 == 0 {
+            ScorerKind::Both
+        } else {
+            ScorerKind::Patch
+        };
+        times[3].1.push(shown(&mut panel)?);
+    }
+    println!(
+        "preview of {episode_id}'s start view (model {}, {} ONNX Runtime threads; first preview {first:.0} ms: render, model load, pyramid)",
+        config.perception.model, config.perception.threads
+    );
+    println!(
+        "{:<42} {:>8} {:>8} {:>8}",
+        "edit → heat maps", "median", "p90", "max"
+    );
+    for (name, t) in &times {
+        let s = Summary::of(t);
+        let max = t.iter().copied().fold(0.0, f64::max);
+        println!(
+            "{name:<42} {:>6.0} ms {:>5.0} ms {:>5.0} ms",
+            s.median, s.p90, max
+        );
+    }
+    let all: Vec<f64> = times.iter().flat_map(|(_, t)| t.iter().copied()).collect();
+    let s = Summary::of(&all);
+    println!(
+        "{:<42} {:>6.0} ms {:>5.0} ms   ({} edits)",
+        "all edits",
+        s.median,
+        s.p90,
+        all.len()
+    );
+    // The peer: seeing an edit's effect by running the episode again (the loop before the
+    // preview), with the same config.
+    let set = gamap::sim::episode::load_split(split)?;
+    let episode = set.episode(episode_id)?;
+    let t0 = Instant::now();
+    let run = gamap::eval::runner::run_episode(&panel.effective_config(), &set, episode, None)?;
+    println!(
+        "peer: re-running {episode_id} with the edited config: {:.1} s ({} steps)",
+        t0.elapsed().as_secs_f64(),
+        run.record.steps
+    );
+    Ok(())
 }
 
 pub(crate) fn bench_render(house_seed: u64, frames: usize) -> Result<()> {

@@ -116,12 +116,25 @@ impl Scorer for GradientScorer {
     }
 
     fn score(&mut self, observation: &Observation) -> Result<ScoreOutput, PerceptionError> {
+        let (w, h) = frame_size(observation)?;
+        self.score_rgb(&observation.rgb, w, h)
+    }
+}
+
+impl GradientScorer {
+    /// Scores one RGB8 frame (`w × h`, tightly packed): the panel's preview scores frames
+    /// that are not observations.
+    pub fn score_rgb(
+        &self,
+        rgb: &[u8],
+        w: usize,
+        h: usize,
+    ) -> Result<ScoreOutput, PerceptionError> {
         if self.texts.is_empty() {
             return Err(PerceptionError::NoAttributes);
         }
-        let (w, h) = frame_size(observation)?;
-        let frame = RgbRegion::full(&observation.rgb, w, h)
-            .map_err(|e| PerceptionError::BadFrame(e.to_string()))?;
+        let frame =
+            RgbRegion::full(rgb, w, h).map_err(|e| PerceptionError::BadFrame(e.to_string()))?;
         let pre = self.model.preprocessor();
         let mut pixels = vec![0f32; 3 * pre.size() * pre.size()];
         pre.preprocess_into(&frame, &mut pixels)

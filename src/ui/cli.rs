@@ -53,6 +53,13 @@ pub struct UiArgs {
     /// Once no run is going, save a PNG of the window to FILE and quit (for documentation).
     #[arg(long, value_name = "FILE.png")]
     pub screenshot: Option<PathBuf>,
+    /// After the runs, preview this step of the first run (scripted screenshots).
+    #[arg(long, value_name = "N")]
+    pub preview_step: Option<usize>,
+    /// Then pin the preview (Compare) and edit an attribute: "geometric 2=screen" (scripted
+    /// screenshots).
+    #[arg(long, value_name = "LIST N=TEXT")]
+    pub edit: Option<String>,
 }
 
 /// Where runs go: `--connect`, `--record-dir`, `--no-viewer`, or by default a spawned viewer
@@ -124,6 +131,8 @@ pub fn main(args: &UiArgs) -> anyhow::Result<()> {
     let script = crate::ui::panel::WindowScript {
         run_on_start: args.run,
         screenshot: args.screenshot.clone(),
+        preview_step: args.preview_step,
+        edit: args.edit.clone(),
     };
     crate::ui::panel::run_window(options, script).map_err(anyhow::Error::msg)
 }

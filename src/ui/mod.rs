@@ -5,6 +5,7 @@
 //! The logic lives in plain types so it can be tested without a window:
 //! - [`attrs`]: attribute-set operations (reset to the cached set, ask the LLM again).
 //! - [`worker`]: the episode worker thread (run, pause, step, cancel) and its events.
+//! - [`preview`]: the live preview's thread (one frame re-scored after every edit) and state.
 //! - [`state`]: [`PanelState`](state::PanelState), everything the panel shows and edits.
 //! - [`cli`]: `gamap ui`'s arguments.
 //! - `panel` (feature `ui`): the egui drawing of a `PanelState` and the eframe window.
@@ -13,6 +14,7 @@ pub mod attrs;
 pub mod cli;
 #[cfg(feature = "ui")]
 pub mod panel;
+pub mod preview;
 pub mod state;
 pub mod worker;
 

@@ -15,6 +15,7 @@ use crate::mapping::TemporalFusion;
 use crate::perception::{LevelAggregation, PerceptionBackend, ScorerKind};
 use crate::task::Category;
 use crate::ui::attrs::provenance_label;
+use crate::ui::preview::{FrameChoice, Picture, PreviewView};
 use crate::ui::state::{OutcomeFilter, PanelOptions, PanelState, Side};
 
 const ERROR: Color32 = Color32::from_rgb(0xE0, 0x40, 0x40);
@@ -44,20 +45,35 @@ impl PanelState {
             ui.label(format!("note: {}", self.message));
         }
         ui.separator();
-        egui::ScrollArea::vertical()
-            .auto_shrink([false, false])
+        // The preview in a panel of its own on the right, beside the attribute editor: an edit
+        // on the left is seen on the right, and maps arriving there never move the form's
+        // widgets.
+        let preview_width = (ui.available_width() * 0.42).max(400.0);
+        egui::Panel::right("gamap preview panel")
+            .resizable(true)
+            .default_size(preview_width)
             .show(ui, |ui| {
-                ui.columns(2, |cols| {
-                    self.attributes_ui(&mut cols[0]);
-                    self.method_ui(&mut cols[0]);
-                    self.files_ui(&mut cols[0]);
-                    self.episodes_ui(&mut cols[1]);
-                    self.runs_ui(&mut cols[1]);
-                    self.ab_ui(&mut cols[1]);
-                });
+                egui::ScrollArea::vertical()
+                    .id_salt("preview scroll")
+                    .auto_shrink([false, false])
+                    .show(ui, |ui| self.preview_ui(ui));
             });
+        egui::CentralPanel::default().show(ui, |ui| {
+            egui::ScrollArea::vertical()
+                .auto_shrink([false, false])
+                .show(ui, |ui| {
+                    ui.columns(2, |cols| {
+                        self.attributes_ui(&mut cols[0]);
+                        self.method_ui(&mut cols[0]);
+                        self.files_ui(&mut cols[0]);
+                        self.episodes_ui(&mut cols[1]);
+                        self.runs_ui(&mut cols[1]);
+                        self.ab_ui(&mut cols[1]);
+                    });
+                });
+        });
         // Keep the status line moving while a run goes (the worker also wakes the window).
-        if self.busy() || self.llm_busy() {
+        if self.busy() || self.llm_busy() || self.preview.pending() {
             ui.ctx()
                 .request_repaint_after(std::time::Duration::from_millis(100));
         }
@@ -169,6 +185,7 @@ impl PanelState {
                 {
                     self.refresh_sets();
                 }
+                let prompts_before = self.prompts.clone();
                 egui::CollapsingHeader::new("Prompt templates").show(ui, |ui| {
                     for (name, text) in [
                         ("system prompt", &mut self.prompts.system),
@@ -181,6 +198,9 @@ impl PanelState {
                     }
                     ui.label("placeholders: {target}, {n}; saved beside the config on Save config");
                 });
+                if self.prompts != prompts_before {
+                    self.prompts_edited();
+                }
             });
     }
 
@@ -468,6 +488,178 @@ impl PanelState {
             });
     }
 
+    fn preview_ui(&mut self, ui: &mut egui::Ui) {
+        egui::CollapsingHeader::new("Preview")
+            .default_open(true)
+            .show(ui, |ui| {
+                self.preview_frame_controls(ui);
+                ui.horizontal(|ui| {
+                    if ui.button("Run from here").clicked() {
+                        self.report(|s| s.run_from_preview().map(|_| ()));
+                    }
+                    if self.preview.pinned.is_some() {
+                        if ui.button("Clear compare").clicked() {
+                            self.preview.unpin();
+                        }
+                    } else if ui
+                        .add_enabled(self.preview.view.is_some(), egui::Button::new("Compare"))
+                        .on_hover_text("keep these maps; the next edits show beside them")
+                        .clicked()
+                    {
+                        self.preview.pin();
+                    }
+                    if self.preview.pending() {
+                        ui.spinner();
+                        ui.label("re-scoring …");
+                    }
+                });
+                if self.config.perception.backend == crate::perception::PerceptionBackend::Oracle {
+                    ui.label(format!(
+                        "the oracle perception reads ground truth and has nothing to tune; the preview scores with the CLIP model '{}'",
+                        self.config.perception.model
+                    ));
+                }
+                if let Some(e) = &self.preview.error {
+                    ui.colored_label(ERROR, format!("preview: {e}"));
+                }
+                let Some(view) = self.preview.view.clone() else {
+                    return;
+                };
+                let t = view.timings;
+                ui.label(format!(
+                    "{} · target {} · L = {}, level {}, scorer {} · re-scored in {:.0} ms from the edit (frame {:.0} ms, scoring {:.0} ms, pictures {:.0} ms)",
+                    view.label,
+                    view.scoring.target,
+                    view.scoring.perception.levels,
+                    view.scoring.perception.level_aggregation.name(),
+                    view.scoring.perception.scorer.name(),
+                    t.edit_to_maps_s * 1e3,
+                    t.frame_s * 1e3,
+                    t.score_s * 1e3,
+                    t.pictures_s * 1e3,
+                ));
+                let textures = view_textures(ui.ctx(), "live", &view);
+                let half = ((ui.available_width() - 16.0) / 2.0).clamp(160.0, 280.0);
+                ui.horizontal(|ui| {
+                    ui.vertical(|ui| {
+                        ui.label("frame");
+                        image(ui, &textures.frame, half);
+                    });
+                    if let Some(map) = &textures.ga_map {
+                        ui.vertical(|ui| {
+                            ui.label("GA map as of this step (frontiers cyan, chosen magenta)");
+                            // Fitted into the frame's box: explored areas can be long and thin.
+                            let [w, h] = map.size();
+                            let scale = (half / w.max(1) as f32).min(half * 0.75 / h.max(1) as f32);
+                            ui.add(egui::Image::new((
+                                map.id(),
+                                egui::vec2(w as f32 * scale, h as f32 * scale),
+                            )));
+                        });
+                    }
+                });
+                let pinned = self.preview.pinned.clone();
+                let before = pinned.as_ref().map(|p| (p, view_textures(ui.ctx(), "pinned", p)));
+                for (k, scorer) in view.scorers.iter().enumerate() {
+                    if let Some((p, tex)) = &before
+                        && let Some(old) = p.scorers.iter().find(|s| s.scorer == scorer.scorer)
+                        && let Some(heat) = tex.heat.get(p.scorers.iter().position(|s| s.scorer == scorer.scorer).unwrap_or(0))
+                    {
+                        ui.label(RichText::new(format!("{} before (pinned: {})", old.scorer, p.label)).strong());
+                        heat_row(ui, &p.channels, &old.max, heat);
+                    }
+                    let title = if before.is_some() {
+                        format!("{} now", scorer.scorer)
+                    } else {
+                        scorer.scorer.clone()
+                    };
+                    ui.label(RichText::new(title).strong());
+                    heat_row(ui, &view.channels, &scorer.max, &textures.heat[k]);
+                    if let Some(levels) = &scorer.pyramid {
+                        pyramid_ui(ui, &view.channels, levels);
+                    }
+                }
+                ui.label(
+                    RichText::new("colour scale: score 0 to 1 (viridis, as in the recordings); grey: no score")
+                        .small(),
+                );
+            });
+    }
+
+    fn preview_frame_controls(&mut self, ui: &mut egui::Ui) {
+        let choice = self.preview_choice();
+        ui.horizontal(|ui| {
+            ui.label("frame:");
+            let start =
+                matches!(choice, Some(FrameChoice::Start { .. })) && self.preview.choice.is_none();
+            if ui
+                .selectable_label(start, "start view of the selected episode")
+                .clicked()
+            {
+                self.preview_start_view();
+            }
+        });
+        let runs: Vec<(u64, String, usize)> = self
+            .runs
+            .iter()
+            .rev()
+            .filter(|r| !r.steps.is_empty())
+            .map(|r| {
+                (
+                    r.id,
+                    format!("run {} ({})", r.id, r.episode_id),
+                    r.steps.len(),
+                )
+            })
+            .collect();
+        if !runs.is_empty() {
+            let (mut run_id, mut step) = match choice {
+                Some(FrameChoice::Step { run_id, step }) => (run_id, step),
+                _ => (runs[0].0, 0),
+            };
+            let shown = (run_id, step);
+            ui.horizontal(|ui| {
+                egui::ComboBox::from_label("preview run")
+                    .selected_text(
+                        runs.iter()
+                            .find(|r| r.0 == run_id)
+                            .map_or("?".to_string(), |r| r.1.clone()),
+                    )
+                    .show_ui(ui, |ui| {
+                        for (id, text, _) in &runs {
+                            ui.selectable_value(&mut run_id, *id, text.as_str());
+                        }
+                    });
+                let last = runs
+                    .iter()
+                    .find(|r| r.0 == run_id)
+                    .map_or(0, |r| r.2.saturating_sub(1));
+                step = step.min(last);
+                if ui.button("previous step").clicked() {
+                    step = step.saturating_sub(1);
+                }
+                ui.add(egui::Slider::new(&mut step, 0..=last).text("step"));
+                if ui.button("next step").clicked() {
+                    step = (step + 1).min(last);
+                }
+                let show = !matches!(choice, Some(FrameChoice::Step { .. }))
+                    && ui.button("show this step").clicked();
+                if show || (run_id, step) != shown {
+                    self.preview_step(run_id, step);
+                }
+            });
+        }
+        ui.horizontal(|ui| {
+            let label = ui.label("image file");
+            ui.add(egui::TextEdit::singleline(&mut self.preview.file_path).desired_width(260.0))
+                .labelled_by(label.id);
+            if ui.button("Preview image").clicked() {
+                let path = PathBuf::from(self.preview.file_path.trim());
+                self.preview_file(&path);
+            }
+        });
+    }
+
     fn report(&mut self, action: impl FnOnce(&mut Self) -> Result<(), String>) {
         if let Err(e) = action(self) {
             self.message = e;
@@ -506,6 +698,140 @@ fn apply_row_edit(set: &mut crate::attributes::AttributeSet, edit: RowEdit) {
     }
 }
 
+/// The egui textures of one preview (made once per result, kept in egui's memory).
+struct ViewTextures {
+    generation: u64,
+    frame: egui::TextureHandle,
+    ga_map: Option<egui::TextureHandle>,
+    /// `heat[scorer][channel]`.
+    heat: Vec<Vec<egui::TextureHandle>>,
+}
+
+fn texture(ctx: &egui::Context, name: String, p: &Picture) -> egui::TextureHandle {
+    let image = egui::ColorImage::from_rgb([p.width, p.height], &p.rgb);
+    ctx.load_texture(name, image, egui::TextureOptions::NEAREST)
+}
+
+fn view_textures(ctx: &egui::Context, slot: &str, view: &PreviewView) -> Arc<ViewTextures> {
+    let id = egui::Id::new(("gamap preview textures", slot));
+    let cached: Option<Arc<ViewTextures>> = ctx.data(|d| d.get_temp(id));
+    if let Some(t) = cached.filter(|t| t.generation == view.generation) {
+        return t;
+    }
+    let textures = Arc::new(ViewTextures {
+        generation: view.generation,
+        frame: texture(ctx, format!("preview {slot} frame"), &view.frame),
+        ga_map: view
+            .ga_map
+            .as_ref()
+            .map(|m| texture(ctx, format!("preview {slot} GA map"), m)),
+        heat: view
+            .scorers
+            .iter()
+            .map(|s| {
+                s.heat
+                    .iter()
+                    .enumerate()
+                    .map(|(c, p)| texture(ctx, format!("preview {slot} {} {c}", s.scorer), p))
+                    .collect()
+            })
+            .collect(),
+    });
+    ctx.data_mut(|d| d.insert_temp(id, Arc::clone(&textures)));
+    textures
+}
+
+/// A texture `width` points wide, its aspect kept.
+fn image(ui: &mut egui::Ui, texture: &egui::TextureHandle, width: f32) {
+    let [w, h] = texture.size();
+    let height = width * h as f32 / w.max(1) as f32;
+    ui.add(egui::Image::new((texture.id(), egui::vec2(width, height))));
+}
+
+/// One heat map per channel, each under its phrase and highest score, as wide as the row
+/// allows.
+fn heat_row(ui: &mut egui::Ui, channels: &[String], max: &[f32], heat: &[egui::TextureHandle]) {
+    let n = heat.len().max(1) as f32;
+    let gap = ui.spacing().item_spacing.x;
+    // A few points spare for the scroll bar.
+    let width = ((ui.available_width() - 12.0 - gap * (n - 1.0)) / n).clamp(110.0, 320.0);
+    ui.horizontal_wrapped(|ui| {
+        for (c, tex) in heat.iter().enumerate() {
+            ui.vertical(|ui| {
+                ui.set_max_width(width);
+                ui.label(
+                    RichText::new(format!(
+                        "{} (max {:.2})",
+                        channels.get(c).map_or("?", String::as_str),
+                        max.get(c).copied().unwrap_or(f32::NAN)
+                    ))
+                    .small(),
+                );
+                let [w, h] = tex.size();
+                let size = egui::vec2(width, width * h as f32 / w.max(1) as f32);
+                ui.add(egui::Image::new((tex.id(), size)));
+            });
+        }
+    });
+}
+
+/// The patch pyramid of one channel (picked in a combo box), level by level, each patch in its
+/// score's colour with the score written on it.
+fn pyramid_ui(ui: &mut egui::Ui, channels: &[String], levels: &[Vec<Vec<f32>>]) {
+    let id = egui::Id::new("gamap preview pyramid channel");
+    let mut channel: usize = ui.ctx().data(|d| d.get_temp(id)).unwrap_or(0);
+    channel = channel.min(channels.len().saturating_sub(1));
+    ui.horizontal(|ui| {
+        ui.label("patch pyramid of");
+        egui::ComboBox::from_id_salt("pyramid channel")
+            .selected_text(channels.get(channel).map_or("?", String::as_str))
+            .show_ui(ui, |ui| {
+                for (c, name) in channels.iter().enumerate() {
+                    ui.selectable_value(&mut channel, c, name.as_str());
+                }
+            });
+    });
+    ui.ctx().data_mut(|d| d.insert_temp(id, channel));
+    let gap = ui.spacing().item_spacing.x;
+    let width = ((ui.available_width() - 12.0 - gap * (levels.len() as f32 - 1.0))
+        / levels.len().max(1) as f32)
+        .clamp(120.0, 240.0);
+    ui.horizontal(|ui| {
+        for (k, level) in levels.iter().enumerate() {
+            let n = 1usize << k;
+            let size = egui::vec2(width, width * 0.75);
+            ui.vertical(|ui| {
+                ui.label(format!("level {} ({} patches)", k + 1, n * n));
+                let (rect, _) = ui.allocate_exact_size(size, egui::Sense::hover());
+                let painter = ui.painter_at(rect);
+                let (pw, ph) = (size.x / n as f32, size.y / n as f32);
+                for (p, scores) in level.iter().enumerate() {
+                    let (row, col) = (p / n, p % n);
+                    let v = scores.get(channel).copied().unwrap_or(f32::NAN);
+                    let [r, g, b] = crate::viz::score_color(v);
+                    let cell = egui::Rect::from_min_size(
+                        rect.min + egui::vec2(col as f32 * pw, row as f32 * ph),
+                        egui::vec2(pw, ph),
+                    );
+                    painter.rect_filled(cell.shrink(0.5), 0.0, Color32::from_rgb(r, g, b));
+                    let text = if v > 0.5 {
+                        Color32::BLACK
+                    } else {
+                        Color32::WHITE
+                    };
+                    painter.text(
+                        cell.center(),
+                        egui::Align2::CENTER_CENTER,
+                        format!("{v:.2}"),
+                        egui::FontId::proportional(if n > 4 { 9.0 } else { 12.0 }),
+                        text,
+                    );
+                }
+            });
+        }
+    });
+}
+
 fn labelled_text(ui: &mut egui::Ui, name: &str, text: &mut String) {
     ui.horizontal(|ui| {
         let label = ui.label(name);
@@ -522,6 +848,44 @@ pub struct WindowScript {
     /// Once no run is going (after the first, with `run_on_start`), save a PNG of the window
     /// here and close it.
     pub screenshot: Option<PathBuf>,
+    /// After the runs: preview this step of the first run.
+    pub preview_step: Option<usize>,
+    /// After that: pin the preview ("Compare") and make this edit, e.g. `geometric 2=screen`.
+    pub edit: Option<String>,
+}
+
+/// Applies `"affordance N=TEXT"` or `"geometric N=TEXT"` to the shown target's set.
+fn scripted_edit(state: &mut PanelState, edit: &str) -> Result<(), String> {
+    let bad = || {
+        format!(
+            "--edit '{edit}' is not LIST N=TEXT, e.g. 'geometric 2=screen' (LIST: affordance or geometric, N from 1)"
+        )
+    };
+    let (label, text) = edit.split_once('=').ok_or_else(bad)?;
+    let (list, n) = label.trim().split_once(' ').ok_or_else(bad)?;
+    let kind = match list {
+        "affordance" => Kind::Affordance,
+        "geometric" => Kind::Geometric,
+        _ => return Err(bad()),
+    };
+    let i = n
+        .trim()
+        .parse::<usize>()
+        .ok()
+        .filter(|&n| n >= 1)
+        .ok_or_else(bad)?
+        - 1;
+    let len = state.current_set().map_or(0, |s| match kind {
+        Kind::Affordance => s.affordances.len(),
+        Kind::Geometric => s.geometric.len(),
+    });
+    if i >= len {
+        return Err(format!(
+            "--edit '{edit}': the {list} list has {len} entries"
+        ));
+    }
+    state.edit_set(|s| apply_row_edit(s, RowEdit::Text(kind, i, text.to_string())));
+    Ok(())
 }
 
 /// The eframe window around a [`PanelState`].
@@ -529,6 +893,8 @@ pub struct PanelApp {
     state: PanelState,
     script: WindowScript,
     started: bool,
+    /// Scripted preview steps done: 1 = the step shown, 2 = the edit made.
+    previewed: u8,
     idle_frames: usize,
     shot_requested: bool,
 }
@@ -568,12 +934,34 @@ impl PanelApp {
             return;
         }
         // A few quiet frames after the runs end, so the picture shows their final state.
-        if self.state.busy() || self.state.runs.iter().any(|r| !r.finished()) {
+        let running = self.state.busy() || self.state.runs.iter().any(|r| !r.finished());
+        if running || self.state.preview.pending() {
             self.idle_frames = 0;
         } else {
             self.idle_frames += 1;
         }
-        if self.idle_frames > 5 && !self.shot_requested {
+        if !running && self.idle_frames > 2 {
+            if self.previewed == 0 {
+                self.previewed = 1;
+                if let (Some(step), Some(run)) = (self.script.preview_step, self.state.runs.first())
+                {
+                    let id = run.id;
+                    self.state.preview_step(id, step);
+                    self.idle_frames = 0;
+                }
+            } else if self.previewed == 1 {
+                self.previewed = 2;
+                if let Some(edit) = self.script.edit.clone() {
+                    self.state.preview.pin();
+                    if let Err(e) = scripted_edit(&mut self.state, &edit) {
+                        eprintln!("{e}");
+                        self.state.message = e;
+                    }
+                    self.idle_frames = 0;
+                }
+            }
+        }
+        if self.idle_frames > 5 && self.previewed == 2 && !self.shot_requested {
             self.shot_requested = true;
             ctx.send_viewport_cmd(egui::ViewportCommand::Screenshot(egui::UserData::default()));
         }
@@ -593,7 +981,12 @@ pub fn run_window(options: PanelOptions, script: WindowScript) -> Result<(), Str
     let native = eframe::NativeOptions {
         viewport: egui::ViewportBuilder::default()
             .with_title("gamap panel")
-            .with_inner_size([1280.0, 900.0]),
+            // Scripted screenshots fill the 1400×1000 Xvfb screen of scripts/screenshot_ui.sh.
+            .with_inner_size(if script.screenshot.is_some() {
+                [1400.0, 1000.0]
+            } else {
+                [1280.0, 900.0]
+            }),
         renderer: eframe::Renderer::Glow,
         ..Default::default()
     };
@@ -608,6 +1001,7 @@ pub fn run_window(options: PanelOptions, script: WindowScript) -> Result<(), Str
                 state,
                 script,
                 started: false,
+                previewed: 0,
                 idle_frames: 0,
                 shot_requested: false,
             }) as Box<dyn eframe::App>)

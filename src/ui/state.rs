@@ -11,10 +11,12 @@ use crate::attributes::{AttributeSet, Provenance};
 use crate::config::Config;
 use crate::eval::failure::FailureType;
 use crate::eval::results::{EPISODES_FILE, EpisodeRecord, read_records};
+use crate::sim::env::SimConfig;
 use crate::sim::episode::{Episode, EpisodeSet, load_split};
 use crate::sim::world::SceneSource;
 use crate::task::Category;
 use crate::ui::attrs;
+use crate::ui::preview::{FrameChoice, FrameSource, PreviewState, ScoringSpec, StepSnapshot};
 use crate::ui::worker::{Job, RecordTo, StepStatus, Waker, Worker, WorkerEvent};
 
 /// Which outcomes the episode list shows (from the loaded eval results).
@@ -95,7 +97,17 @@ pub struct RunRow {
     pub error: Option<String>,
     /// Where the recording went.
     pub recording: Option<String>,
+    /// The split the episode is in (the preview renders its steps again).
+    pub set: Arc<EpisodeSet>,
+    /// The simulator settings it ran under.
+    pub sim: SimConfig,
+    /// What the preview keeps of each step so far (dropped for all but the newest
+    /// [`KEEP_RUN_STEPS`] runs).
+    pub steps: Vec<StepSnapshot>,
 }
+
+/// How many runs keep their step snapshots for the preview's step slider (~10 kB a step).
+pub const KEEP_RUN_STEPS: usize = 10;
 
 impl RunRow {
     /// Whether it ended (with a record or an error).
@@ -206,6 +218,8 @@ pub struct PanelState {
     pub runs: Vec<RunRow>,
     /// The latest step of the current run.
     pub live: Option<StepStatus>,
+    /// The step [`PanelState::wait_step`] returned last.
+    last_waited_step: Option<StepStatus>,
     /// Where runs are recorded.
     pub record: RecordTo,
     /// The last message for the user (saved, loaded, errors of file actions).
@@ -220,6 +234,8 @@ pub struct PanelState {
     pub attrs_path: String,
     /// Path typed for loading eval results.
     pub eval_path: String,
+    /// The live preview: one frame scored with the edited attributes and method.
+    pub preview: PreviewState,
     worker: Worker,
     waker: Waker,
     next_run: u64,
@@ -258,6 +274,7 @@ impl PanelState {
             ab: Vec::new(),
             runs: Vec::new(),
             live: None,
+            last_waited_step: None,
             record: options.record,
             message: String::new(),
             llm_job: None,
@@ -268,6 +285,7 @@ impl PanelState {
                 .eval_dir
                 .as_ref()
                 .map_or(String::new(), |d| d.display().to_string()),
+            preview: PreviewState::new(Arc::clone(&waker)),
             worker: Worker::start(Arc::clone(&waker)),
             waker,
             next_run: 1,
@@ -369,6 +387,34 @@ impl PanelState {
     pub fn refresh_sets(&mut self) {
         self.sets.retain(|_, s| s.provenance == Provenance::Edited);
         self.ensure_set(self.target);
+    }
+
+    /// After a prompt template changed: under the LLM source, an unedited set is taken again
+    /// from the cached answer for the new prompts (so the preview re-scores with it); with no
+    /// answer cached for them, the set stays and the note says to ask.
+    pub fn prompts_edited(&mut self) {
+        if self.config.attributes.source != crate::attributes::AttributeSource::Llm
+            || self
+                .current_set()
+                .is_some_and(|s| s.provenance == Provenance::Edited)
+        {
+            return;
+        }
+        match attrs::source_set(&self.config, &self.prompts, self.target) {
+            Ok(set) => {
+                self.message = format!(
+                    "the edited prompts have a cached answer for {}: using it",
+                    set.target
+                );
+                self.sets.insert(set.target.clone(), set);
+            }
+            Err(_) => {
+                self.message = format!(
+                    "no cached LLM answer for {} with the edited prompts: press \"Ask the LLM again\" to use them",
+                    self.target.name()
+                );
+            }
+        }
     }
 
     /// Asks the LLM (on a thread) for the shown target with the edited prompts.
@@ -532,7 +578,15 @@ impl PanelState {
             record: None,
             error: None,
             recording: None,
+            set: Arc::clone(&self.episodes),
+            sim: config.sim.clone(),
+            steps: Vec::new(),
         });
+        // Only the newest runs keep their steps for the preview.
+        let keep_from = self.runs.len().saturating_sub(KEEP_RUN_STEPS);
+        for row in &mut self.runs[..keep_from] {
+            row.steps = Vec::new();
+        }
         (id, name)
     }
 
@@ -715,7 +769,8 @@ impl PanelState {
             .collect()
     }
 
-    /// Takes in the worker's and the LLM's reports; call once per frame.
+    /// Takes in the worker's, the preview's and the LLM's reports, and asks for a new preview
+    /// if an edit changed what it shows; call once per frame.
     pub fn poll(&mut self) {
         for event in self.worker.poll() {
             self.apply(event);
@@ -726,6 +781,127 @@ impl PanelState {
             self.llm_job = None;
             self.apply_llm(result);
         }
+        self.preview.poll();
+        self.update_preview();
+    }
+
+    // ---- preview ----
+
+    /// The frame the preview shows: the user's choice, else the selected episode's start view.
+    pub fn preview_choice(&self) -> Option<FrameChoice> {
+        self.preview.choice.clone().or_else(|| {
+            self.selected.as_ref().map(|id| FrameChoice::Start {
+                episode_id: id.clone(),
+            })
+        })
+    }
+
+    /// How the chosen frame is produced, or why it cannot be.
+    pub fn preview_source(&self, choice: &FrameChoice) -> Result<FrameSource, String> {
+        match choice {
+            FrameChoice::Start { episode_id } => Ok(FrameSource::Start {
+                set: Arc::clone(&self.episodes),
+                episode_id: episode_id.clone(),
+                sim: self.config.sim.clone(),
+            }),
+            FrameChoice::Step { run_id, step } => {
+                let row = self
+                    .runs
+                    .iter()
+                    .find(|r| r.id == *run_id)
+                    .ok_or_else(|| format!("run {run_id} is not in the panel's history"))?;
+                let snapshot = row
+                    .steps
+                    .iter()
+                    .find(|s| s.step == *step)
+                    .ok_or_else(|| {
+                        format!(
+                            "run {run_id} has no step {step} kept (only the newest {KEEP_RUN_STEPS} runs keep their steps)"
+                        )
+                    })?;
+                Ok(FrameSource::Step {
+                    set: Arc::clone(&row.set),
+                    episode_id: row.episode_id.clone(),
+                    sim: row.sim.clone(),
+                    snapshot: snapshot.clone(),
+                })
+            }
+            FrameChoice::File(path) => Ok(FrameSource::File(path.clone())),
+        }
+    }
+
+    /// What the preview scores with: the shown target's working set and the edited
+    /// perception settings.
+    pub fn preview_scoring(&self) -> Option<ScoringSpec> {
+        let set = self.current_set()?;
+        Some(ScoringSpec {
+            target: set.target.clone(),
+            affordances: set.affordances.clone(),
+            geometric: set.geometric.clone(),
+            perception: self.config.perception.clone(),
+        })
+    }
+
+    /// Asks the preview thread for the chosen frame under the current edits, if that differs
+    /// from what it was asked last (every edit that changes the channels or the scoring does).
+    pub fn update_preview(&mut self) {
+        let (Some(choice), Some(scoring)) = (self.preview_choice(), self.preview_scoring()) else {
+            return;
+        };
+        match self.preview_source(&choice) {
+            Ok(source) => {
+                self.preview.request(choice, source, scoring);
+            }
+            Err(e) => self.preview.error = Some(e),
+        }
+    }
+
+    /// Blocks until the preview shows the current edits (tests, benchmarks, scripts).
+    pub fn wait_preview(&mut self) {
+        self.poll();
+        self.preview.wait();
+    }
+
+    /// Shows step `step` of run `run_id` in the preview.
+    pub fn preview_step(&mut self, run_id: u64, step: usize) {
+        self.preview.choice = Some(FrameChoice::Step { run_id, step });
+    }
+
+    /// Shows the selected episode's start view (and follows the selection).
+    pub fn preview_start_view(&mut self) {
+        self.preview.choice = None;
+    }
+
+    /// Shows an image file.
+    pub fn preview_file(&mut self, path: &Path) {
+        self.preview.choice = Some(FrameChoice::File(path.to_path_buf()));
+    }
+
+    /// "Run from here": runs the previewed frame's episode again with the edited config, from
+    /// its start (the agent builds its map from the first step, so a run cannot begin mid-way
+    /// with the same state).
+    pub fn run_from_preview(&mut self) -> Result<u64, String> {
+        let episode_id = match self.preview_choice() {
+            Some(FrameChoice::Start { episode_id }) => episode_id,
+            Some(FrameChoice::Step { run_id, .. }) => self
+                .runs
+                .iter()
+                .find(|r| r.id == run_id)
+                .map(|r| r.episode_id.clone())
+                .ok_or_else(|| format!("run {run_id} is not in the panel's history"))?,
+            Some(FrameChoice::File(_)) => {
+                return Err("an image file belongs to no episode: preview a run's step or an episode's start view to run it".into());
+            }
+            None => return Err("select an episode first".into()),
+        };
+        if self.episodes.episode(&episode_id).is_err() {
+            return Err(format!(
+                "episode {episode_id} is not in the loaded split {}; load its split again to run it",
+                self.split
+            ));
+        }
+        self.select(&episode_id);
+        self.run_selected()
     }
 
     /// Blocks until every queued run has ended, applying their events (tests, scripts).
@@ -739,12 +915,20 @@ impl PanelState {
         }
     }
 
-    /// Blocks until the next step report (tests of Pause/Step).
+    /// Blocks until a step report that no earlier call returned (tests of Pause/Step): the
+    /// newest one if a frame's [`PanelState::poll`] already took it in, else the next.
     pub fn wait_step(&mut self) -> Option<StepStatus> {
+        if let Some(s) = &self.live
+            && self.last_waited_step.as_ref() != Some(s)
+        {
+            self.last_waited_step = Some(s.clone());
+            return Some(s.clone());
+        }
         loop {
             match self.worker.wait_event()? {
                 WorkerEvent::Step(s) => {
                     self.live = Some(s.clone());
+                    self.last_waited_step = Some(s.clone());
                     return Some(s);
                 }
                 other => {
@@ -763,6 +947,11 @@ impl PanelState {
             WorkerEvent::Started { run_id, channels } => {
                 if let Some(row) = self.runs.iter_mut().find(|r| r.id == run_id) {
                     row.channels = channels;
+                }
+            }
+            WorkerEvent::Snapshot { run_id, snapshot } => {
+                if let Some(row) = self.runs.iter_mut().find(|r| r.id == run_id) {
+                    row.steps.push(*snapshot);
                 }
             }
             WorkerEvent::Step(s) => self.live = Some(s),

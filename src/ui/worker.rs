@@ -16,6 +16,9 @@ use crate::eval::runner::{RunError, StepObserver, attributes_for, run_episode_wi
 use crate::observation::{Action, Observation};
 use crate::sim::env::Privileged;
 use crate::sim::episode::{Episode, EpisodeSet};
+use crate::ui::preview::StepSnapshot;
+use crate::viz::pictures::ga_map_picture;
+use crate::viz::recorder::png_rgb;
 use crate::viz::{RecorderOptions, RerunRecorder, Sink, recording_file_name};
 
 /// Where the panel's runs are recorded.
@@ -77,6 +80,13 @@ pub enum WorkerEvent {
         run_id: u64,
         /// The channels the agent scores, affordances first.
         channels: Vec<String>,
+    },
+    /// What the preview keeps of a step (sent just before its [`WorkerEvent::Step`]).
+    Snapshot {
+        /// Run id.
+        run_id: u64,
+        /// The step's pose, map and frontiers.
+        snapshot: Box<StepSnapshot>,
     },
     /// A step was taken.
     Step(StepStatus),
@@ -253,6 +263,12 @@ impl StepObserver for WorkerObserver<'_> {
             .filter_map(|f| f.value)
             .fold(None, |m: Option<f32>, v| Some(m.map_or(v, |m| m.max(v))));
         self.events
+            .send(WorkerEvent::Snapshot {
+                run_id: self.run_id,
+                snapshot: Box::new(snapshot(trace, agent, truth, best)),
+            })
+            .ok();
+        self.events
             .send(WorkerEvent::Step(StepStatus {
                 run_id: self.run_id,
                 step: trace.step,
@@ -289,6 +305,35 @@ impl StepObserver for WorkerObserver<'_> {
 
     fn cancelled(&self) -> bool {
         self.cancelled
+    }
+}
+
+/// The preview's copy of a step: the simulator's pose (to render the frame again) and the
+/// agent's GA map with its frontiers as of this step.
+fn snapshot(
+    trace: &StepTrace,
+    agent: &Agent,
+    truth: &Privileged<'_>,
+    best_frontier_value: Option<f32>,
+) -> StepSnapshot {
+    let frontiers: Vec<_> = trace.frontiers.iter().map(|f| f.frontier.clone()).collect();
+    let pose = truth.pose().unwrap_or(trace.pose);
+    let picture = ga_map_picture(
+        agent.maps(),
+        &frontiers,
+        trace.chosen_frontier,
+        Some(pose.position()),
+    );
+    let png = png_rgb(picture.as_raw(), picture.width(), picture.height()).unwrap_or_default();
+    StepSnapshot {
+        step: trace.step,
+        pose,
+        floor_z: truth.floor_z().unwrap_or(0.0),
+        action: trace.action,
+        mode: trace.mode,
+        frontiers: trace.frontiers.len(),
+        best_frontier_value,
+        ga_map_png: png.into(),
     }
 }
 

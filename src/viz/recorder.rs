@@ -870,7 +870,7 @@ fn grow(b: CellBox, margin: usize, grid: &GridSpec) -> CellBox {
 
 /// The frame as a PNG (fast compression: the recorder runs every step); `None` if the buffer does
 /// not match the size, which then goes raw.
-fn png_rgb(rgb: &[u8], w: u32, h: u32) -> Option<Vec<u8>> {
+pub(crate) fn png_rgb(rgb: &[u8], w: u32, h: u32) -> Option<Vec<u8>> {
     encode_png(rgb, w, h, image::ExtendedColorType::Rgb8)
 }
 

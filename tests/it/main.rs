@@ -22,4 +22,6 @@ mod sim_env;
 mod sweep;
 #[cfg(feature = "ui")]
 mod ui_panel;
+#[cfg(feature = "ui")]
+mod ui_preview;
 mod ui_state;

@@ -263,8 +263,10 @@ fn answers(request: &crate::support::http::Request, _: usize) -> crate::support:
     let question = body["messages"][1]["content"].as_str().unwrap_or_default();
     let content = if question.contains("affordance") {
         "1. **Sitting**: a chair holds a seated person."
-    } else {
+    } else if question.contains("Name only parts you can see.") {
         "1. **Backrest** - upright support.\n2. **Seat** - flat surface.\n3. **Legs** - four supports."
+    } else {
+        "1. **Seat** - flat surface.\n2. **Armrest** - for the arms.\n3. **Legs** - four supports."
     };
     crate::support::http::Reply::json(&serde_json::json!({
         "id": "chatcmpl-1",
@@ -319,6 +321,12 @@ fn ask_the_llm_with_edited_prompts_and_the_saved_config_finds_the_answer() {
     let requests = server.requests();
     assert_eq!(requests.len(), 2);
     assert!(requests[1].text().contains("Name only parts you can see."));
+    // The preview scores the answer's channels.
+    h.state_mut().wait_preview();
+    assert_eq!(
+        h.state().preview.view.as_ref().unwrap().channels,
+        ["sitting", "backrest", "seat", "legs"]
+    );
 
     // Saved, the config names the edited prompts, and resolving it (what `gamap run` does)
     // reads the panel's answer from the cache instead of asking again.
@@ -338,6 +346,37 @@ fn ask_the_llm_with_edited_prompts_and_the_saved_config_finds_the_answer() {
         }
     );
     assert_eq!(server.requests().len(), 2);
+
+    // The prompt edited back: nothing cached for it, so the set stays and the note says to
+    // ask; the answer then re-scores the preview; editing the prompt again to the first
+    // version takes its cached answer, and the preview follows.
+    let edited = h.state().prompts.geometric.clone();
+    let original = edited.replace(" Name only parts you can see.", "");
+    h.state_mut().prompts.geometric = original.clone();
+    h.state_mut().prompts_edited();
+    assert!(
+        h.state().message.contains("no cached LLM answer"),
+        "{}",
+        h.state().message
+    );
+    assert_eq!(h.state().current_set().unwrap().geometric[0], "backrest");
+    h.get_by_label("Ask the LLM again").click();
+    h.step();
+    h.state_mut().wait_llm();
+    h.state_mut().wait_preview();
+    assert_eq!(
+        h.state().preview.view.as_ref().unwrap().channels,
+        ["sitting", "seat", "armrest", "legs"]
+    );
+    h.state_mut().prompts.geometric = edited;
+    h.state_mut().prompts_edited();
+    h.state_mut().wait_preview();
+    assert_eq!(
+        h.state().preview.view.as_ref().unwrap().channels,
+        ["sitting", "backrest", "seat", "legs"]
+    );
+    assert_eq!(server.requests().len(), 4);
+    h.run_ok();
 
     // An edit, then "Reset to cached set" brings the cached answer back.
     retype(&mut h, "affordance 1", "perching");
