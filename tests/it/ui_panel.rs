@@ -33,7 +33,7 @@ fn tempdir(name: &str) -> PathBuf {
     dir
 }
 
-fn harness(
+pub(crate) fn harness(
     config: Config,
     eval_dir: Option<PathBuf>,
     record: RecordTo,
@@ -59,7 +59,7 @@ fn harness(
 }
 
 /// Replaces the text of the field labelled `label`.
-fn retype(h: &mut Harness<'_, PanelState>, label: &str, text: &str) {
+pub(crate) fn retype(h: &mut Harness<'_, PanelState>, label: &str, text: &str) {
     h.get_by_label(label).focus();
     h.run_ok();
     h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::A);

@@ -2,8 +2,6 @@
 //! map and no other; a slow answer to an older edit never replaces a newer one; the step slider
 //! shows the frame of that step; compare, image files and "Run from here".
 
-use std::sync::Arc;
-
 use egui_kittest::Harness;
 use egui_kittest::kittest::Queryable;
 use gamap::attributes::{AttributeSet, Provenance};
@@ -12,38 +10,16 @@ use gamap::perception::{PerceptionBackend, Scorer};
 use gamap::sim::env::Simulator;
 use gamap::sim::episode::load_split;
 use gamap::ui::preview::{FrameChoice, heat_picture};
-use gamap::ui::{PanelOptions, PanelState, RecordTo};
+use gamap::ui::{PanelState, RecordTo};
+
+use crate::ui_panel::retype;
 
 /// The val-mini episode the panel tests use (a chair near the start: its runs take seconds).
 const EPISODE: &str = "1000-0";
 
+/// The panel tests' harness on the default config (sim-clip perception), nothing recorded.
 fn harness(config: Config) -> Harness<'static, PanelState> {
-    let state = PanelState::new(
-        PanelOptions {
-            config,
-            split: "val-mini".into(),
-            dataset: None,
-            scenes: Default::default(),
-            eval_dir: None,
-            episode: Some(EPISODE.into()),
-            record: RecordTo::Off,
-        },
-        Arc::new(|| {}),
-    )
-    .expect("the panel starts");
-    let mut h = Harness::builder()
-        .with_size([1600.0, 4000.0])
-        .build_ui_state(|ui, s: &mut PanelState| s.ui(ui), state);
-    h.run_ok();
-    h
-}
-
-fn retype(h: &mut Harness<'_, PanelState>, label: &str, text: &str) {
-    h.get_by_label(label).focus();
-    h.run_ok();
-    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::A);
-    h.get_by_label(label).type_text(text);
-    h.run_ok();
+    crate::ui_panel::harness(config, None, RecordTo::Off)
 }
 
 /// Waits for the preview of the current edits and draws it.
