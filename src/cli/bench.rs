@@ -117,6 +117,7 @@ pub(crate) fn bench_preview(split: &str, episode_id: &str, edits: usize) -> Resu
             eval_dir: None,
             episode: Some(episode_id.to_string()),
             record: RecordTo::Off,
+            open_at_decisive: false,
         },
         std::sync::Arc::new(|| {}),
     )

@@ -155,6 +155,121 @@ pub fn classify(facts: &EpisodeFacts) -> Option<FailureType> {
     Some(FailureType::Planning)
 }
 
+/// What happened at a step that decided a failed episode.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DecisiveKind {
+    /// A missed detection: the goal first in view (enough pixels to detect), never detected.
+    GoalFirstInView,
+    /// A missed detection: the step the goal filled most of the view (the best chance).
+    GoalMostInView,
+    /// A false stop: the detection the agent stopped on (not the goal).
+    FalseDetection,
+    /// The STOP called on that false detection, or far from a goal after a true detection.
+    Stopped,
+    /// A planning failure: the goal truly detected for the first time.
+    GoalDetected,
+    /// The first step of the final stretch without progress: the planner gave up there.
+    Stuck,
+    /// The step limit reached.
+    OutOfSteps,
+}
+
+impl DecisiveKind {
+    /// A short sentence for recordings and the panel.
+    pub fn describe(self) -> &'static str {
+        match self {
+            DecisiveKind::GoalFirstInView => "the goal first in view, never detected",
+            DecisiveKind::GoalMostInView => "the goal most in view, not detected",
+            DecisiveKind::FalseDetection => "the false detection the agent stopped on",
+            DecisiveKind::Stopped => "STOP far from the goal",
+            DecisiveKind::GoalDetected => "the goal detected, then not reached",
+            DecisiveKind::Stuck => "no progress from here on: the planner gave up",
+            DecisiveKind::OutOfSteps => "out of steps",
+        }
+    }
+}
+
+/// A step that decided a failed episode.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct DecisiveStep {
+    /// The step (0 = the first frame).
+    pub step: usize,
+    /// What happened there.
+    pub kind: DecisiveKind,
+}
+
+/// Per-step ground truth the runner notes for [`decisive_steps`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct StepLog {
+    /// The first step with the goal in view (at least the runner's visibility threshold).
+    pub first_visible: Option<usize>,
+    /// The step with the most goal pixels in view, and how many (first of ties).
+    pub most_visible: Option<(usize, usize)>,
+    /// The first step whose detection was on a goal.
+    pub first_true_detection: Option<usize>,
+    /// The last step with a detection, and whether it was on a goal.
+    pub last_detection: Option<(usize, bool)>,
+    /// The step at which STOP was chosen.
+    pub stop: Option<usize>,
+    /// The first step of the final window without progress, when the agent ended stuck.
+    pub stuck_from: Option<usize>,
+    /// The last step of the episode.
+    pub last: usize,
+}
+
+/// The step(s) that decided a failed episode, by its failure type (none on success): a false
+/// stop's detection and STOP; a missed detection's first and best view of the goal; a planning
+/// failure's first true detection (if any) and where it gave up (stuck, stopped, or out of
+/// steps); an exploration failure's end.
+pub fn decisive_steps(facts: &EpisodeFacts, log: &StepLog) -> Vec<DecisiveStep> {
+    use DecisiveKind::*;
+    let at = |step: usize, kind| DecisiveStep { step, kind };
+    let end = || match (log.stuck_from, log.stop) {
+        (Some(s), _) => at(s, Stuck),
+        (None, Some(s)) => at(s, Stopped),
+        (None, None) => at(log.last, OutOfSteps),
+    };
+    let mut steps = match classify(facts) {
+        None => return Vec::new(),
+        Some(FailureType::Detection) if facts.called_stop && facts.stopped_on_false_detection => {
+            let stop = log.stop.unwrap_or(log.last);
+            let mut v = Vec::new();
+            if let Some((s, false)) = log.last_detection {
+                v.push(at(s, FalseDetection));
+            }
+            v.push(at(stop, Stopped));
+            v
+        }
+        Some(FailureType::Detection) => {
+            let mut v: Vec<_> = log
+                .first_visible
+                .map(|s| at(s, GoalFirstInView))
+                .into_iter()
+                .collect();
+            if let Some((s, _)) = log.most_visible
+                && Some(s) != log.first_visible
+            {
+                v.push(at(s, GoalMostInView));
+            }
+            v
+        }
+        Some(FailureType::Planning) => {
+            let mut v: Vec<_> = log
+                .first_true_detection
+                .map(|s| at(s, GoalDetected))
+                .into_iter()
+                .collect();
+            v.push(end());
+            v
+        }
+        Some(FailureType::Exploration) => vec![end()],
+    };
+    steps.sort_by_key(|d| d.step);
+    steps.dedup();
+    steps
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -267,6 +382,90 @@ mod tests {
         assert_eq!(
             classify(&facts(false, true, true, true, false, false)),
             Some(Planning)
+        );
+    }
+
+    #[test]
+    fn decisive_steps_by_failure_type() {
+        use DecisiveKind::*;
+        let log = StepLog {
+            first_visible: Some(12),
+            most_visible: Some((20, 900)),
+            first_true_detection: Some(22),
+            last_detection: Some((40, false)),
+            stop: Some(41),
+            stuck_from: None,
+            last: 41,
+        };
+        let at = |step, kind| DecisiveStep { step, kind };
+        // Success: nothing decided a failure.
+        assert!(decisive_steps(&facts(true, true, true, true, false, false), &log).is_empty());
+        // A false stop: the detection it acted on and the STOP.
+        assert_eq!(
+            decisive_steps(&facts(false, true, true, true, true, false), &log),
+            [at(40, FalseDetection), at(41, Stopped)]
+        );
+        // A missed detection: the goal first in view, and most in view.
+        assert_eq!(
+            decisive_steps(&facts(false, false, true, false, false, false), &log),
+            [at(12, GoalFirstInView), at(20, GoalMostInView)]
+        );
+        // ... once only, when both are the same step.
+        let same = StepLog {
+            most_visible: Some((12, 300)),
+            ..log
+        };
+        assert_eq!(
+            decisive_steps(&facts(false, false, true, false, false, false), &same),
+            [at(12, GoalFirstInView)]
+        );
+        // Planning: detected at 22, then stopped short at 41; or stuck from 30; or out of steps.
+        assert_eq!(
+            decisive_steps(&facts(false, true, true, true, false, false), &log),
+            [at(22, GoalDetected), at(41, Stopped)]
+        );
+        let stuck = StepLog {
+            stuck_from: Some(30),
+            stop: None,
+            last: 499,
+            ..log
+        };
+        assert_eq!(
+            decisive_steps(&facts(false, false, true, true, false, true), &stuck),
+            [at(22, GoalDetected), at(30, Stuck)]
+        );
+        let out = StepLog {
+            stop: None,
+            last: 499,
+            ..log
+        };
+        assert_eq!(
+            decisive_steps(&facts(false, false, true, true, false, false), &out),
+            [at(22, GoalDetected), at(499, OutOfSteps)]
+        );
+        // Never visible and stuck (planning): only where it stuck.
+        let blind = StepLog {
+            first_visible: None,
+            most_visible: None,
+            first_true_detection: None,
+            ..stuck
+        };
+        assert_eq!(
+            decisive_steps(&facts(false, false, false, false, false, true), &blind),
+            [at(30, Stuck)]
+        );
+        // Exploration: the end of the episode.
+        let unseen = StepLog {
+            stuck_from: None,
+            ..blind
+        };
+        assert_eq!(
+            decisive_steps(&facts(false, false, false, false, false, false), &unseen),
+            [at(499, OutOfSteps)]
+        );
+        assert_eq!(
+            serde_json::to_string(&at(12, GoalFirstInView)).unwrap(),
+            r#"{"step":12,"kind":"goal_first_in_view"}"#
         );
     }
 

@@ -14,7 +14,7 @@ use std::sync::Mutex;
 
 use serde::{Deserialize, Serialize};
 
-use crate::eval::failure::FailureType;
+use crate::eval::failure::{DecisiveStep, FailureType};
 use crate::sim::episode::Episode;
 use crate::task::metrics::EpisodeMetrics;
 
@@ -66,6 +66,10 @@ pub struct EpisodeRecord {
     /// A timing: merge ignores it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub step_ms_mean: Option<f64>,
+    /// The step(s) that decided a failure ([`crate::eval::failure::decisive_steps`]); empty on
+    /// success, and absent in files written before it was recorded.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub decisive: Vec<DecisiveStep>,
     /// Method-specific facts.
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub extra: BTreeMap<String, serde_json::Value>,
@@ -102,6 +106,7 @@ impl EpisodeRecord {
             seconds,
             perception_ms_mean: None,
             step_ms_mean: None,
+            decisive: Vec::new(),
             extra: BTreeMap::new(),
         }
     }
@@ -498,6 +503,7 @@ pub(crate) mod tests {
             seconds: 0.1,
             perception_ms_mean: None,
             step_ms_mean: None,
+            decisive: Vec::new(),
             extra: BTreeMap::new(),
         }
     }

@@ -7,7 +7,7 @@ use crate::agent::{Agent, AgentError, StepTrace};
 use crate::attributes::AttributeSource;
 use crate::attributes::{AttributeError, AttributeSet, Provenance, resolve_memoized};
 use crate::config::{Config, Method};
-use crate::eval::failure::{EpisodeFacts, classify, detection_hits_goal};
+use crate::eval::failure::{EpisodeFacts, StepLog, classify, decisive_steps, detection_hits_goal};
 use crate::eval::results::EpisodeRecord;
 use crate::observation::{Action, Observation};
 use crate::sim::env::{Privileged, SimError, Simulator};
@@ -165,6 +165,7 @@ pub fn run_episode_with(
         .collect();
 
     let mut facts = EpisodeFacts::default();
+    let mut log = StepLog::default();
     let mut last_detection_true = None;
     let mut positions = Vec::new();
     // Sums of per-frame perception and step times, seconds, for the record's means.
@@ -185,6 +186,12 @@ pub fn run_episode_with(
                 .filter(|(id, d)| goal_ids.contains(id) && **d > 0.0)
                 .count();
             facts.target_ever_visible |= visible >= VISIBLE_PIXELS;
+            if visible >= VISIBLE_PIXELS {
+                log.first_visible.get_or_insert(trace.step);
+                if log.most_visible.is_none_or(|(_, most)| visible > most) {
+                    log.most_visible = Some((trace.step, visible));
+                }
+            }
             if let Some(d) = &trace.detection {
                 let mask = truth.instance_mask();
                 let true_detection =
@@ -192,6 +199,10 @@ pub fn run_episode_with(
                 facts.target_ever_detected |= true_detection;
                 last_detection_true = Some(true_detection);
                 detection_frames[usize::from(true_detection)] += 1;
+                if true_detection {
+                    log.first_true_detection.get_or_insert(trace.step);
+                }
+                log.last_detection = Some((trace.step, true_detection));
             }
             if let Some(obs) = observer.as_deref_mut() {
                 obs.on_step(&observation, &trace, &agent, &truth);
@@ -201,8 +212,10 @@ pub fn run_episode_with(
             }
         }
         positions.push(observation.pose.position());
+        log.last = trace.step;
         if trace.action == Action::Stop {
             facts.stopped_on_false_detection = last_detection_true == Some(false);
+            log.stop = Some(trace.step);
         }
         observation = sim.step(trace.action)?;
         if sim.is_done() {
@@ -218,6 +231,19 @@ pub fn run_episode_with(
             .windows(STUCK_WINDOW)
             .last()
             .is_some_and(|w| w.iter().all(|p| (p - w[0]).norm() < STUCK_PROGRESS_M));
+    if facts.stuck {
+        // Back from the last window to where the stretch without progress began.
+        let within = |i: usize| {
+            positions[i..]
+                .iter()
+                .all(|p| (p - positions[i]).norm() < STUCK_PROGRESS_M)
+        };
+        let mut from = positions.len() - STUCK_WINDOW;
+        while from > 0 && within(from - 1) {
+            from -= 1;
+        }
+        log.stuck_from = Some(from);
+    }
     let failure = classify(&facts);
     let mut record = EpisodeRecord::new(
         episode,
@@ -232,6 +258,7 @@ pub fn run_episode_with(
     let frames = positions.len().max(1) as f64;
     record.perception_ms_mean = Some(1000.0 * perception_s / frames);
     record.step_ms_mean = Some(1000.0 * step_s / frames);
+    record.decisive = decisive_steps(&facts, &log);
     // Why a detection failure failed: a STOP at a false detection, or never detecting a goal
     // that was in view; and how often the detector fired on and off the goal.
     record.extra.insert(

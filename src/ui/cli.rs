@@ -35,9 +35,13 @@ pub struct UiArgs {
     /// loaded as the edited config and the A/B baseline.
     #[arg(long, value_name = "DIR")]
     pub eval: Option<PathBuf>,
-    /// Episode to select at start.
+    /// Episode to select at start; with --eval, a failed one is replayed under the eval's
+    /// config and paused at its decisive step (unless --no-replay).
     #[arg(long)]
     pub episode: Option<String>,
+    /// With --eval and --episode: only select the episode, do not replay it.
+    #[arg(long)]
+    pub no_replay: bool,
     /// Stream every run to the Rerun viewer or server at this URL.
     #[arg(long, value_name = "URL", conflicts_with_all = ["record_dir", "no_viewer"])]
     pub connect: Option<String>,
@@ -115,6 +119,7 @@ pub fn panel_options(args: &UiArgs, record: RecordTo) -> anyhow::Result<PanelOpt
         eval_dir: args.eval.clone(),
         episode: args.episode.clone(),
         record,
+        open_at_decisive: !args.no_replay,
     })
 }
 

@@ -387,6 +387,22 @@ impl PanelState {
                 if let Some(id) = clicked {
                     self.select(&id);
                 }
+                let decisive = self
+                    .selected
+                    .as_deref()
+                    .and_then(|id| self.eval_record(id))
+                    .map(|r| r.decisive.clone())
+                    .unwrap_or_default();
+                if !decisive.is_empty() {
+                    let text: Vec<String> = decisive
+                        .iter()
+                        .map(|d| format!("step {}: {}", d.step, d.kind.describe()))
+                        .collect();
+                    ui.label(format!("decisive: {}", text.join("; ")));
+                    if ui.button("Open at decisive step").clicked() {
+                        self.report(|s| s.open_at_decisive().map(|_| ()));
+                    }
+                }
             });
     }
 
@@ -425,6 +441,7 @@ impl PanelState {
                         Side::Single => "",
                         Side::Before => "A ",
                         Side::After => "B ",
+                        Side::Replay => "replay ",
                     };
                     ui.label(format!("{side}{}", row.outcome_text()));
                     ui.label(

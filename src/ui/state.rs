@@ -74,6 +74,8 @@ pub enum Side {
     Before,
     /// The edited config (B).
     After,
+    /// An eval's failure replayed under the eval's config, paused at its decisive step.
+    Replay,
 }
 
 /// One run the panel started.
@@ -185,6 +187,9 @@ pub struct PanelOptions {
     pub episode: Option<String>,
     /// Where runs are recorded.
     pub record: RecordTo,
+    /// With `eval_dir` and `episode`: if the eval failed that episode, replay it under the
+    /// eval's config and pause at its first decisive step.
+    pub open_at_decisive: bool,
 }
 
 /// The panel's whole state.
@@ -297,6 +302,13 @@ impl PanelState {
         if let Some(id) = &options.episode {
             state.episodes.episode(id).map_err(|e| e.to_string())?;
             state.select(id);
+            if options.open_at_decisive
+                && state
+                    .eval_record(id)
+                    .is_some_and(|r| !r.decisive.is_empty())
+            {
+                state.open_at_decisive()?;
+            }
         }
         state.ensure_set(state.target);
         Ok(state)
@@ -597,13 +609,24 @@ impl PanelState {
         side: Side,
         start_paused: bool,
     ) -> Result<u64, String> {
+        self.submit_pausing_at(episode, config, side, start_paused, None)
+    }
+
+    fn submit_pausing_at(
+        &mut self,
+        episode: Episode,
+        config: Config,
+        side: Side,
+        start_paused: bool,
+        pause_at: Option<usize>,
+    ) -> Result<u64, String> {
         // The panel's edits get the same range check as a config file.
         config.validate().map_err(|e| e.to_string())?;
         let attributes = episode
             .category()
             .ok()
             .and_then(|c| self.sets.get(c.name()))
-            .filter(|_| side != Side::Before)
+            .filter(|_| !matches!(side, Side::Before | Side::Replay))
             .cloned();
         let (run_id, recording_name) = self.new_run(&episode, &config, side);
         let job = Job {
@@ -615,6 +638,7 @@ impl PanelState {
             recording_name,
             record: self.record.clone(),
             start_paused,
+            pause_at,
         };
         self.worker.submit(job).map(|()| run_id)
     }
@@ -632,6 +656,33 @@ impl PanelState {
         let episode = self.selected_episode()?;
         self.worker.resume();
         self.submit(episode, self.effective_config(), Side::Single, false)
+    }
+
+    /// Replays the selected episode's eval failure under the eval's config (the baseline A)
+    /// and pauses at its first decisive step, which the preview then shows; the run reproduces
+    /// the eval's record, so Step and Resume go on from there as it went.
+    pub fn open_at_decisive(&mut self) -> Result<u64, String> {
+        let episode = self.selected_episode()?;
+        let record = self
+            .eval_record(&episode.episode_id)
+            .ok_or("load the eval results of this episode first")?;
+        let Some(first) = record.decisive.first().copied() else {
+            return Err(format!(
+                "the eval record of {} names no decisive step (it succeeded, or was written before gamap recorded them)",
+                episode.episode_id
+            ));
+        };
+        let step = first.step;
+        self.worker.cancel_all();
+        self.worker.resume();
+        let baseline = self.baseline.clone();
+        let run_id = self.submit_pausing_at(episode, baseline, Side::Replay, false, Some(step))?;
+        self.preview_step(run_id, step);
+        self.message = format!(
+            "replaying to step {step} ({}), then pausing",
+            first.kind.describe()
+        );
+        Ok(run_id)
     }
 
     /// Pauses the current run after its step.
@@ -848,6 +899,14 @@ impl PanelState {
         let (Some(choice), Some(scoring)) = (self.preview_choice(), self.preview_scoring()) else {
             return;
         };
+        // A step the run has not reached yet (a replay on its way to it): wait for it.
+        if let FrameChoice::Step { run_id, step } = &choice
+            && let Some(row) = self.runs.iter().find(|r| r.id == *run_id)
+            && !row.finished()
+            && row.steps.last().is_none_or(|s| s.step < *step)
+        {
+            return;
+        }
         match self.preview_source(&choice) {
             Ok(source) => {
                 self.preview.request(choice, source, scoring);

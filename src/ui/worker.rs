@@ -69,6 +69,8 @@ pub struct Job {
     pub record: RecordTo,
     /// Start paused at step 0 (the Step button on an idle panel).
     pub start_paused: bool,
+    /// Pause when this step is reached (a failure replayed to its decisive step).
+    pub pause_at: Option<usize>,
 }
 
 /// What the worker reports.
@@ -239,6 +241,7 @@ impl Drop for Worker {
 /// The observer of a worker run: recorder, status events, pause/step/cancel.
 struct WorkerObserver<'a> {
     run_id: u64,
+    pause_at: Option<usize>,
     recorder: Option<RerunRecorder>,
     control: &'a Control,
     events: &'a Sender<WorkerEvent>,
@@ -254,6 +257,12 @@ impl StepObserver for WorkerObserver<'_> {
         agent: &Agent,
         truth: &Privileged<'_>,
     ) {
+        if self.pause_at == Some(trace.step) {
+            // Paused before the step is reported, so whoever sees the report sees the pause.
+            let mut c = self.control.lock();
+            c.paused = true;
+            c.step_budget = 0;
+        }
         if let Some(r) = self.recorder.as_mut() {
             r.on_step(observation, trace, agent, truth);
         }
@@ -432,6 +441,7 @@ fn run_one(
     };
     let mut observer = WorkerObserver {
         run_id: job.run_id,
+        pause_at: job.pause_at,
         recorder,
         control,
         events,

@@ -10,7 +10,7 @@ use crate::viz::rerun;
 use rerun::blueprint::components::PanelState;
 use rerun::blueprint::{
     Blueprint, BlueprintPanel, ContainerLike, Grid, Horizontal, SelectionPanel, Spatial2DView,
-    Spatial3DView, Tabs, TextDocumentView, TimePanel, TimeSeriesView, Vertical,
+    Spatial3DView, Tabs, TextDocumentView, TextLogView, TimePanel, TimeSeriesView, Vertical,
 };
 
 use rerun::Boxes2D;
@@ -93,6 +93,12 @@ fn text(name: &str, path: &str) -> TextDocumentView {
         .with_contents([entity(path)])
 }
 
+fn decisive_log() -> TextLogView {
+    TextLogView::new("Decisive steps")
+        .with_origin(paths::EPISODE_DECISIVE)
+        .with_contents([entity(paths::EPISODE_DECISIVE)])
+}
+
 fn share_grid(views: Vec<ContainerLike>, name: &str) -> Grid {
     // Roughly square: 2 columns up to 4 views, 3 up to 9, then 4.
     let columns = match views.len() {
@@ -122,14 +128,16 @@ pub fn default_blueprint(spec: &LayoutSpec<'_>) -> Blueprint {
         .into(),
         Vertical::new([
             world_view("World", false).into(),
+            // The decisive steps of a failure: points on this plot, lines in the log below.
             plot(
-                "Distance to goal (m, privileged)",
-                &[paths::PLOT_DISTANCE_TO_GOAL],
+                "Distance to goal (m, privileged) and decisive steps",
+                &[paths::PLOT_DISTANCE_TO_GOAL, paths::PLOT_DECISIVE],
             )
             .into(),
             plot("Best frontier value", &[paths::PLOT_BEST_FRONTIER]).into(),
+            decisive_log().into(),
         ])
-        .with_row_shares([2.0, 1.0, 1.0])
+        .with_row_shares([2.0, 1.0, 1.0, 0.6])
         .into(),
     ])
     .with_name("Overview")
@@ -207,7 +215,11 @@ pub fn default_blueprint(spec: &LayoutSpec<'_>) -> Blueprint {
     .with_grid_columns(2);
 
     let episode = Horizontal::new([
-        text("Outcome", paths::EPISODE_OUTCOME).into(),
+        Vertical::new([
+            text("Outcome", paths::EPISODE_OUTCOME).into(),
+            decisive_log().into(),
+        ])
+        .into(),
         text("Attributes", paths::EPISODE_ATTRIBUTES).into(),
         text("Config", paths::EPISODE_CONFIG).into(),
     ])

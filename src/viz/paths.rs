@@ -68,6 +68,10 @@ pub const EPISODE_CONFIG: &str = "episode/config";
 pub const EPISODE_ATTRIBUTES: &str = "episode/attributes";
 /// The outcome (success, SPL, failure type), at the last step.
 pub const EPISODE_OUTCOME: &str = "episode/outcome";
+/// The steps that decided a failure: a text log entry at each (at the end of the episode).
+pub const EPISODE_DECISIVE: &str = "episode/decisive";
+/// The same steps as points on the step timeline, at the distance to the goal there.
+pub const PLOT_DECISIVE: &str = "plots/decisive_step";
 
 /// Ground-truth instance ids of the frame (privileged).
 pub const GT_INSTANCE: &str = "gt/instance";

@@ -14,8 +14,8 @@ use nalgebra::Point2;
 use rerun::{
     Arrows2D, Boxes2D, ChannelDatatype, Clear, Color, DepthImage, EncodedImage, Image, ImageFormat,
     LineStrips2D, LineStrips3D, MediaType, Pinhole, Points2D, Points3D, Quaternion,
-    RecordingStream, RecordingStreamBuilder, Scalars, SegmentationImage, TextDocument, Transform3D,
-    ViewCoordinates, blueprint::BlueprintActivation,
+    RecordingStream, RecordingStreamBuilder, Scalars, SegmentationImage, SeriesPoints,
+    TextDocument, TextLog, Transform3D, ViewCoordinates, blueprint::BlueprintActivation,
 };
 
 use crate::agent::{Agent, StepTrace};
@@ -138,6 +138,8 @@ pub struct RerunRecorder {
     started: bool,
     stats: RecorderStats,
     last_step_ms: Option<f64>,
+    /// The (privileged) distance to the goal logged at each step, for the decisive markers.
+    distances: Vec<(usize, f64)>,
     error: Option<String>,
 }
 
@@ -204,6 +206,7 @@ impl RerunRecorder {
             started: false,
             stats: RecorderStats::default(),
             last_step_ms: None,
+            distances: Vec::new(),
             error: None,
         };
         if enabled {
@@ -752,6 +755,7 @@ impl StepObserver for RerunRecorder {
         }
         if let Some(d) = truth.distance_to_goal().filter(|d| d.is_finite()) {
             self.log(paths::PLOT_DISTANCE_TO_GOAL, &Scalars::single(d));
+            self.distances.push((trace.step, d));
         }
         self.log(
             paths::PLOT_STEP_TIME,
@@ -793,6 +797,47 @@ impl StepObserver for RerunRecorder {
             paths::EPISODE_OUTCOME,
             &TextDocument::new(text).with_media_type(MediaType::markdown()),
         );
+        self.log_decisive(record);
+    }
+}
+
+impl RerunRecorder {
+    /// The steps that decided a failure, at those steps: a warning in the text log and a point
+    /// on the distance-to-goal plot (where the distance is known; else at 0).
+    fn log_decisive(&mut self, record: &EpisodeRecord) {
+        if record.decisive.is_empty() {
+            return;
+        }
+        let r = self.rec.log_static(
+            paths::PLOT_DECISIVE,
+            &SeriesPoints::new()
+                .with_colors([Color::from_rgb(230, 40, 40)])
+                .with_names(["decisive step"])
+                .with_marker_sizes([6.0]),
+        );
+        self.note(r);
+        let failure = record
+            .failure
+            .map_or_else(|| "unknown".to_string(), |f| f.to_string());
+        for d in &record.decisive {
+            self.rec
+                .set_time_sequence(paths::STEP_TIMELINE, d.step as i64);
+            let text = format!(
+                "decisive step {} of this {failure} failure: {}",
+                d.step,
+                d.kind.describe()
+            );
+            self.log(
+                paths::EPISODE_DECISIVE,
+                &TextLog::new(text).with_level(rerun::components::TextLogLevel::WARN),
+            );
+            let at = self
+                .distances
+                .iter()
+                .find(|(s, _)| *s == d.step)
+                .map_or(0.0, |(_, v)| *v);
+            self.log(paths::PLOT_DECISIVE, &Scalars::single(at));
+        }
     }
 }
 

@@ -287,6 +287,18 @@ fn short_episode_recording_holds_every_entity_per_step() {
     // The outcome, once, at the last step.
     let outcome = steps_of(paths::EPISODE_OUTCOME);
     assert_eq!(outcome, BTreeSet::from([n as i64 - 1]));
+    // 15 steps are too few to find the goal: the steps that decided the failure are marked,
+    // a log line and a plot point each, at those steps.
+    assert!(!run.record.success);
+    let decisive: BTreeSet<i64> = run.record.decisive.iter().map(|d| d.step as i64).collect();
+    assert!(!decisive.is_empty(), "{:?}", run.record);
+    assert_eq!(steps_of(paths::EPISODE_DECISIVE), decisive);
+    assert_eq!(steps_of(paths::PLOT_DECISIVE), decisive);
+    assert_eq!(
+        entities[paths::PLOT_DECISIVE].static_rows,
+        1,
+        "its point style"
+    );
 
     check_blueprint(&blueprint, &entities, &segments, true, &[]);
 }
@@ -308,15 +320,18 @@ fn check_blueprint(
     );
     assert!(blueprint.activated, "the blueprint is activated");
     assert!(blueprint.views.len() >= 10, "{:?}", blueprint.views);
+    // Logged only for a failed episode.
+    let failure_only = [paths::EPISODE_DECISIVE, paths::PLOT_DECISIVE];
     let exists = |p: &str, subtree: bool| {
         entities.contains_key(p)
             || logged_when_defined.contains(&p)
+            || failure_only.contains(&p)
             || (subtree && entities.keys().any(|e| e.starts_with(&format!("{p}/"))))
     };
     let mut shown: BTreeSet<String> = BTreeSet::new();
     for view in &blueprint.views {
         assert!(
-            ["2D", "3D", "TimeSeries", "TextDocument"].contains(&view.class.as_str()),
+            ["2D", "3D", "TimeSeries", "TextDocument", "TextLog"].contains(&view.class.as_str()),
             "{view:?}"
         );
         let origin = view.origin.trim_start_matches('/');
@@ -368,6 +383,8 @@ fn check_blueprint(
         paths::EPISODE_CONFIG,
         paths::EPISODE_ATTRIBUTES,
         paths::EPISODE_OUTCOME,
+        paths::EPISODE_DECISIVE,
+        paths::PLOT_DECISIVE,
     ]
     .map(String::from)
     .to_vec();

@@ -5,12 +5,18 @@
 use std::path::Path;
 
 use gamap::config::Config;
+use gamap::eval::failure::DecisiveKind;
 use gamap::eval::runner::run_episode;
 use gamap::sim::episode::load_split;
 use serde_json::Value;
 
 /// Fields that measure the machine, not the episode.
 const TIMINGS: [&str; 3] = ["seconds", "perception_ms_mean", "step_ms_mean"];
+
+/// Analysis fields added to records after the committed results were made (derived from the
+/// same run; the agent's behaviour is unchanged): compared only where the committed line has
+/// them.
+const ADDED_LATER: [&str; 1] = ["decisive"];
 
 /// Episodes chosen to cover each outcome: successes, missed detections and false stops,
 /// planning failures; short and long (up to 79 steps), exploring and not.
@@ -49,12 +55,38 @@ fn reproduce(method: &str, ids: &[&str]) {
         let run = run_episode(&config, &set, episode, None).unwrap();
         // Through the same text form as the committed line (serde_json's float parsing may be
         // one unit in the last place off, the same way for the same text).
-        let new: Value =
+        let mut new: Value =
             serde_json::from_str(&serde_json::to_string(&run.record).unwrap()).unwrap();
+        for key in ADDED_LATER {
+            if old.get(key).is_none()
+                && let Value::Object(map) = &mut new
+            {
+                map.remove(key);
+            }
+        }
         assert_eq!(
             without_timings(new),
             without_timings(old.clone()),
             "{method} episode {id} no longer reproduces its committed record"
+        );
+        // Every failure names the steps that decided it, of the kinds its detail implies.
+        let r = &run.record;
+        assert_eq!(
+            r.success,
+            r.decisive.is_empty(),
+            "{method} {id}: {:?}",
+            r.decisive
+        );
+        let kinds: Vec<DecisiveKind> = r.decisive.iter().map(|d| d.kind).collect();
+        match r.extra.get("failure_detail").and_then(Value::as_str) {
+            Some("missed") => assert_eq!(kinds[0], DecisiveKind::GoalFirstInView, "{id}"),
+            Some("false-stop") => assert_eq!(kinds.last(), Some(&DecisiveKind::Stopped), "{id}"),
+            _ => {}
+        }
+        assert!(
+            r.decisive.iter().all(|d| d.step < r.steps),
+            "{id}: {:?}",
+            r.decisive
         );
     }
 }

@@ -47,6 +47,7 @@ pub(crate) fn harness(
             eval_dir,
             episode: Some(EPISODE.into()),
             record,
+            open_at_decisive: false,
         },
         Arc::new(|| {}),
     )

@@ -289,3 +289,92 @@ fn an_image_file_is_scored_and_a_bad_one_is_one_sentence() {
     h.get_by_label_contains("preview: cannot read");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn a_failed_eval_episode_opens_replayed_and_paused_at_its_decisive_step() {
+    use gamap::eval::runner::run_episode;
+    use gamap::ui::PanelOptions;
+    // An eval that fails episode 1004-0: 20 steps are too few to reach its goal.
+    let mut config = Config::default();
+    config.perception.backend = PerceptionBackend::Oracle;
+    config.detector.kind = DetectorKind::Oracle;
+    config.sim.max_steps = 20;
+    let set = load_split("val-mini").unwrap();
+    let id = "1004-0";
+    let run = run_episode(&config, &set, set.episode(id).unwrap(), None).unwrap();
+    assert!(!run.record.success);
+    let first = *run
+        .record
+        .decisive
+        .first()
+        .expect("a failure names its decisive steps");
+    let dir = std::env::temp_dir().join(format!("gamap-ui-decisive-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("config.toml"), config.to_toml()).unwrap();
+    std::fs::write(
+        dir.join("episodes.jsonl"),
+        format!("{}\n", serde_json::to_string(&run.record).unwrap()),
+    )
+    .unwrap();
+
+    let state = PanelState::new(
+        PanelOptions {
+            config: Config::default(),
+            split: "val-mini".into(),
+            dataset: None,
+            scenes: Default::default(),
+            eval_dir: Some(dir.clone()),
+            episode: Some(id.into()),
+            record: RecordTo::Off,
+            open_at_decisive: true,
+        },
+        std::sync::Arc::new(|| {}),
+    )
+    .expect("the panel starts");
+    let mut h = Harness::builder()
+        .with_size([1600.0, 2400.0])
+        .build_ui_state(|ui, s: &mut PanelState| s.ui(ui), state);
+    // The replay pauses at the decisive step.
+    loop {
+        let s = h
+            .state_mut()
+            .wait_step()
+            .expect("the replay reaches the step");
+        if s.step == first.step {
+            break;
+        }
+        assert!(s.step < first.step, "it went past step {}", first.step);
+    }
+    assert!(h.state().paused());
+    let replay = h.state().runs[0].clone();
+    assert_eq!(replay.side, gamap::ui::state::Side::Replay);
+    assert_eq!(replay.config_hash, config.hash());
+    wait_preview(&mut h);
+    let view = h.state().preview.view.clone().unwrap();
+    assert!(
+        view.label
+            .starts_with(&format!("{id} step {} (", first.step)),
+        "{}",
+        view.label
+    );
+    h.get_by_label_contains(&format!(
+        "decisive: step {}: {}",
+        first.step,
+        first.kind.describe()
+    ));
+    h.get_by_label("Open at decisive step");
+    // Resumed, it ends as the eval's run did.
+    h.get_by_label("Resume").click();
+    h.run_ok();
+    h.state_mut().wait_idle();
+    let record = h.state().runs[0]
+        .record
+        .clone()
+        .expect("the replay finished");
+    assert!(
+        record.same_result(&run.record),
+        "{record:?}\n{:?}",
+        run.record
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}

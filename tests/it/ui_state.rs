@@ -42,6 +42,7 @@ fn record(
         seconds: 0.1,
         perception_ms_mean: None,
         step_ms_mean: None,
+        decisive: Vec::new(),
         extra: BTreeMap::new(),
     }
 }
@@ -63,6 +64,7 @@ fn panel() -> PanelState {
             eval_dir: None,
             episode: None,
             record: RecordTo::Off,
+            open_at_decisive: false,
         },
         Arc::new(|| {}),
     )
