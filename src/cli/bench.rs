@@ -199,16 +199,24 @@ pub(crate) fn bench_preview(split: &str, episode_id: &str, edits: usize) -> Resu
         s.p90,
         all.len()
     );
-    // The peer: seeing an edit's effect by running the episode again (the loop before the
-    // preview), with the same config.
-    let set = gamap::sim::episode::load_split(split)?;
-    let episode = set.episode(episode_id)?;
+    // The peer: seeing an edit's effect by running the episode again in the panel (the loop
+    // before the preview), with the same config; it also measures what the panel keeps of it.
     let t0 = Instant::now();
-    let run = gamap::eval::runner::run_episode(&panel.effective_config(), &set, episode, None)?;
+    panel.run_selected().map_err(anyhow::Error::msg)?;
+    panel.wait_idle();
+    let row = panel.runs.last().expect("the run just made");
+    let bytes: usize = row.steps.iter().map(|s| s.ga_map_png.len()).sum();
     println!(
-        "peer: re-running {episode_id} with the edited config: {:.1} s ({} steps)",
+        "peer: re-running {episode_id} in the panel with the edited config: {:.1} s ({} steps; the preview keeps {:.1} kB a step, {:.1} kB at most)",
         t0.elapsed().as_secs_f64(),
-        run.record.steps
+        row.steps.len(),
+        bytes as f64 / row.steps.len().max(1) as f64 / 1e3,
+        row.steps
+            .iter()
+            .map(|s| s.ga_map_png.len())
+            .max()
+            .unwrap_or(0) as f64
+            / 1e3,
     );
     Ok(())
 }

@@ -225,10 +225,14 @@ pub struct StepLog {
 pub fn decisive_steps(facts: &EpisodeFacts, log: &StepLog) -> Vec<DecisiveStep> {
     use DecisiveKind::*;
     let at = |step: usize, kind| DecisiveStep { step, kind };
-    let end = || match (log.stuck_from, log.stop) {
-        (Some(s), _) => at(s, Stuck),
-        (None, Some(s)) => at(s, Stopped),
-        (None, None) => at(log.last, OutOfSteps),
+    // Where it gave up: stuck from a step, and/or a STOP; else the step limit.
+    let end = || -> Vec<DecisiveStep> {
+        let mut v: Vec<_> = log.stuck_from.map(|s| at(s, Stuck)).into_iter().collect();
+        v.extend(log.stop.map(|s| at(s, Stopped)));
+        if v.is_empty() {
+            v.push(at(log.last, OutOfSteps));
+        }
+        v
     };
     let mut steps = match classify(facts) {
         None => return Vec::new(),
@@ -254,16 +258,19 @@ pub fn decisive_steps(facts: &EpisodeFacts, log: &StepLog) -> Vec<DecisiveStep> 
             }
             v
         }
+        // Never in view (stuck, rule 3): only where it gave up, even if a detection touched a
+        // few goal pixels.
+        Some(FailureType::Planning) if !facts.target_ever_visible => end(),
         Some(FailureType::Planning) => {
             let mut v: Vec<_> = log
                 .first_true_detection
                 .map(|s| at(s, GoalDetected))
                 .into_iter()
                 .collect();
-            v.push(end());
+            v.extend(end());
             v
         }
-        Some(FailureType::Exploration) => vec![end()],
+        Some(FailureType::Exploration) => end(),
     };
     steps.sort_by_key(|d| d.step);
     steps.dedup();
@@ -433,6 +440,25 @@ mod tests {
         assert_eq!(
             decisive_steps(&facts(false, false, true, true, false, true), &stuck),
             [at(22, GoalDetected), at(30, Stuck)]
+        );
+        // Stuck from 30, then a STOP at 41: both.
+        let stuck_then_stop = StepLog {
+            stop: Some(41),
+            last: 41,
+            ..stuck
+        };
+        assert_eq!(
+            decisive_steps(
+                &facts(false, true, true, true, false, true),
+                &stuck_then_stop
+            ),
+            [at(22, GoalDetected), at(30, Stuck), at(41, Stopped)]
+        );
+        // Never in view but stuck (rule 3), though a detection touched a few goal pixels:
+        // only where it gave up.
+        assert_eq!(
+            decisive_steps(&facts(false, false, false, true, false, true), &stuck),
+            [at(30, Stuck)]
         );
         let out = StepLog {
             stop: None,

@@ -146,11 +146,17 @@ impl EpisodeRecord {
 
     /// Whether two records describe the same result: every field but the timings must agree.
     pub fn same_result(&self, other: &EpisodeRecord) -> bool {
+        // `decisive` is analysis added later: a record written before it existed still
+        // describes the same result.
+        let either_lacks_decisive = self.decisive.is_empty() || other.decisive.is_empty();
         let strip = |r: &EpisodeRecord| {
             let mut v = serde_json::to_value(r).expect("records always serialise");
             if let Some(o) = v.as_object_mut() {
                 for timing in ["seconds", "perception_ms_mean", "step_ms_mean"] {
                     o.remove(timing);
+                }
+                if either_lacks_decisive {
+                    o.remove("decisive");
                 }
             }
             v
@@ -652,5 +658,16 @@ pub(crate) mod tests {
         let mut c = a.clone();
         c.extra.insert("k".into(), serde_json::json!("v"));
         assert!(!a.same_result(&c));
+        // Decisive steps are compared only when both records have them (older files lack them).
+        use crate::eval::failure::{DecisiveKind, DecisiveStep};
+        let mut d = a.clone();
+        d.decisive = vec![DecisiveStep {
+            step: 3,
+            kind: DecisiveKind::OutOfSteps,
+        }];
+        assert!(a.same_result(&d) && d.same_result(&a));
+        let mut e = d.clone();
+        e.decisive[0].step = 4;
+        assert!(!d.same_result(&e));
     }
 }

@@ -119,7 +119,9 @@ pub fn panel_options(args: &UiArgs, record: RecordTo) -> anyhow::Result<PanelOpt
         eval_dir: args.eval.clone(),
         episode: args.episode.clone(),
         record,
-        open_at_decisive: !args.no_replay,
+        // A scripted window (--run, --screenshot) waits for its runs to end: a replay paused
+        // at its decisive step never would.
+        open_at_decisive: !args.no_replay && !args.run && args.screenshot.is_none(),
     })
 }
 

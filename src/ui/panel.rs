@@ -525,7 +525,10 @@ impl PanelState {
                     {
                         self.preview.pin();
                     }
-                    if self.preview.pending() {
+                    if let Some(w) = &self.preview.waiting {
+                        ui.spinner();
+                        ui.label(w.as_str());
+                    } else if self.preview.pending() {
                         ui.spinner();
                         ui.label("re-scoring …");
                     }
@@ -634,34 +637,45 @@ impl PanelState {
                 Some(FrameChoice::Step { run_id, step }) => (run_id, step),
                 _ => (runs[0].0, 0),
             };
-            let shown = (run_id, step);
+            let on_step = matches!(choice, Some(FrameChoice::Step { .. }));
             ui.horizontal(|ui| {
+                // Only the user's input changes the choice: a replay on its way to a step it has
+                // not reached yet keeps that step chosen.
+                let mut changed = false;
                 egui::ComboBox::from_label("preview run")
                     .selected_text(
                         runs.iter()
                             .find(|r| r.0 == run_id)
-                            .map_or("?".to_string(), |r| r.1.clone()),
+                            .map_or(format!("run {run_id}"), |r| r.1.clone()),
                     )
                     .show_ui(ui, |ui| {
                         for (id, text, _) in &runs {
-                            ui.selectable_value(&mut run_id, *id, text.as_str());
+                            changed |= ui
+                                .selectable_value(&mut run_id, *id, text.as_str())
+                                .changed();
                         }
                     });
-                let last = runs
+                let kept = runs
                     .iter()
                     .find(|r| r.0 == run_id)
                     .map_or(0, |r| r.2.saturating_sub(1));
-                step = step.min(last);
+                if changed {
+                    step = step.min(kept);
+                }
                 if ui.button("previous step").clicked() {
-                    step = step.saturating_sub(1);
+                    step = step.saturating_sub(1).min(kept);
+                    changed = true;
                 }
-                ui.add(egui::Slider::new(&mut step, 0..=last).text("step"));
+                let top = kept.max(step);
+                changed |= ui
+                    .add(egui::Slider::new(&mut step, 0..=top).text("step"))
+                    .changed();
                 if ui.button("next step").clicked() {
-                    step = (step + 1).min(last);
+                    step = (step + 1).min(kept);
+                    changed = true;
                 }
-                let show = !matches!(choice, Some(FrameChoice::Step { .. }))
-                    && ui.button("show this step").clicked();
-                if show || (run_id, step) != shown {
+                let show = !on_step && ui.button("show this step").clicked();
+                if changed || show {
                     self.preview_step(run_id, step);
                 }
             });

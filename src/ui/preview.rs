@@ -456,22 +456,21 @@ pub fn produce_frame(source: &FrameSource) -> Result<(Picture, Option<Picture>, 
                 World::load(&set.scenes, &episode.scene_id, sim).map_err(|e| e.to_string())?;
             let mut frame = Frame::new(sim.width, sim.height);
             world.render(sim, &snapshot.pose, snapshot.floor_z, &mut frame);
+            // A map that could not be kept (empty) or read leaves the frame without it.
             let ga_map =
                 image::load_from_memory_with_format(&snapshot.ga_map_png, image::ImageFormat::Png)
-                    .map_err(|e| {
-                        format!("the GA map of step {} cannot be read: {e}", snapshot.step)
-                    })?
-                    .to_rgb8();
+                    .ok()
+                    .map(|m| m.to_rgb8());
             Ok((
                 Picture {
                     width: frame.width as usize,
                     height: frame.height as usize,
                     rgb: std::mem::take(&mut frame.rgb),
                 },
-                Some(Picture {
-                    width: ga_map.width() as usize,
-                    height: ga_map.height() as usize,
-                    rgb: ga_map.into_raw(),
+                ga_map.map(|m| Picture {
+                    width: m.width() as usize,
+                    height: m.height() as usize,
+                    rgb: m.into_raw(),
                 }),
                 format!(
                     "{episode_id} step {} ({}, {})",
@@ -625,6 +624,10 @@ pub struct PreviewState {
     pub discarded: usize,
     /// Path typed for an image file.
     pub file_path: String,
+    /// What the preview waits for before it can ask (a run to reach the chosen step).
+    pub waiting: Option<String>,
+    /// The frame the panel shows now: answers for any other are dropped.
+    expected: Option<FrameChoice>,
 }
 
 /// What identifies a frame source beyond its choice (a start view under other camera settings
@@ -645,6 +648,8 @@ impl PreviewState {
             answered: None,
             discarded: 0,
             file_path: String::new(),
+            waiting: None,
+            expected: None,
         }
     }
 
@@ -732,9 +737,21 @@ impl PreviewState {
         self.worker.wait().map(|r| self.apply(r))
     }
 
-    /// Applies one answer: shown if it answers the newest request, dropped otherwise.
+    /// The frame the panel shows from now on (answers for another frame are dropped).
+    pub fn expect(&mut self, choice: &FrameChoice) {
+        if self.expected.as_ref() != Some(choice) {
+            self.expected = Some(choice.clone());
+        }
+    }
+
+    /// Applies one answer: shown if it answers the newest request for the frame shown now,
+    /// dropped otherwise.
     pub fn apply(&mut self, result: PreviewResult) -> bool {
-        if Some(result.generation) != self.requested_generation() {
+        let other_frame = match (&result.view, &self.expected) {
+            (Ok(view), Some(expected)) => view.choice != *expected,
+            _ => false,
+        };
+        if Some(result.generation) != self.requested_generation() || other_frame {
             self.discarded += 1;
             return false;
         }

@@ -673,10 +673,22 @@ impl PanelState {
             ));
         };
         let step = first.step;
+        let record_hash = record.config_hash.clone();
+        // The eval's own config: only it reproduces the record (and its decisive step).
+        let config =
+            self.eval.as_ref().and_then(|e| e.config.clone()).ok_or(
+                "the eval folder has no readable config.toml, so its run cannot be replayed",
+            )?;
+        if config.hash() != record_hash {
+            return Err(format!(
+                "the eval record of {} was made under config {record_hash}, not the folder's config.toml ({}): it cannot be replayed",
+                episode.episode_id,
+                config.hash()
+            ));
+        }
         self.worker.cancel_all();
         self.worker.resume();
-        let baseline = self.baseline.clone();
-        let run_id = self.submit_pausing_at(episode, baseline, Side::Replay, false, Some(step))?;
+        let run_id = self.submit_pausing_at(episode, config, Side::Replay, false, Some(step))?;
         self.preview_step(run_id, step);
         self.message = format!(
             "replaying to step {step} ({}), then pausing",
@@ -899,14 +911,18 @@ impl PanelState {
         let (Some(choice), Some(scoring)) = (self.preview_choice(), self.preview_scoring()) else {
             return;
         };
+        // Answers for another frame are stale from here on, even before a request is made.
+        self.preview.expect(&choice);
         // A step the run has not reached yet (a replay on its way to it): wait for it.
         if let FrameChoice::Step { run_id, step } = &choice
             && let Some(row) = self.runs.iter().find(|r| r.id == *run_id)
             && !row.finished()
             && row.steps.last().is_none_or(|s| s.step < *step)
         {
+            self.preview.waiting = Some(format!("waiting for run {run_id} to reach step {step}"));
             return;
         }
+        self.preview.waiting = None;
         match self.preview_source(&choice) {
             Ok(source) => {
                 self.preview.request(choice, source, scoring);
@@ -1009,7 +1025,9 @@ impl PanelState {
                 }
             }
             WorkerEvent::Snapshot { run_id, snapshot } => {
-                if let Some(row) = self.runs.iter_mut().find(|r| r.id == run_id) {
+                // Only the newest runs keep their steps (an A/B batch queues many at once).
+                let keep_from = self.runs.len().saturating_sub(KEEP_RUN_STEPS);
+                if let Some(row) = self.runs[keep_from..].iter_mut().find(|r| r.id == run_id) {
                     row.steps.push(*snapshot);
                 }
             }

@@ -326,12 +326,14 @@ fn snapshot(
     best_frontier_value: Option<f32>,
 ) -> StepSnapshot {
     let frontiers: Vec<_> = trace.frontiers.iter().map(|f| f.frontier.clone()).collect();
+    // The agent's map with the agent where it believes it is; the frame is rendered again
+    // from the simulator's pose.
     let pose = truth.pose().unwrap_or(trace.pose);
     let picture = ga_map_picture(
         agent.maps(),
         &frontiers,
         trace.chosen_frontier,
-        Some(pose.position()),
+        Some(trace.pose.position()),
     );
     let png = png_rgb(picture.as_raw(), picture.width(), picture.height()).unwrap_or_default();
     StepSnapshot {

@@ -334,17 +334,30 @@ fn a_failed_eval_episode_opens_replayed_and_paused_at_its_decisive_step() {
     let mut h = Harness::builder()
         .with_size([1600.0, 2400.0])
         .build_ui_state(|ui, s: &mut PanelState| s.ui(ui), state);
-    // The replay pauses at the decisive step.
+    // The replay pauses at the decisive step, with the window drawing all the while (the
+    // preview must keep the step chosen while the run has not reached it).
+    let started = std::time::Instant::now();
     loop {
-        let s = h
-            .state_mut()
-            .wait_step()
-            .expect("the replay reaches the step");
-        if s.step == first.step {
+        h.run_ok();
+        let at = h.state().live.as_ref().map(|s| s.step);
+        assert!(
+            at.is_none_or(|s| s <= first.step),
+            "it went past step {}",
+            first.step
+        );
+        if h.state().paused() && at == Some(first.step) {
             break;
         }
-        assert!(s.step < first.step, "it went past step {}", first.step);
+        assert!(started.elapsed().as_secs() < 120, "the replay never paused");
+        std::thread::sleep(std::time::Duration::from_millis(5));
     }
+    assert_eq!(
+        h.state().preview.choice,
+        Some(FrameChoice::Step {
+            run_id: h.state().runs[0].id,
+            step: first.step
+        })
+    );
     assert!(h.state().paused());
     let replay = h.state().runs[0].clone();
     assert_eq!(replay.side, gamap::ui::state::Side::Replay);
