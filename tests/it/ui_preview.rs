@@ -391,3 +391,33 @@ fn a_failed_eval_episode_opens_replayed_and_paused_at_its_decisive_step() {
     );
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn an_answer_for_the_frame_left_is_dropped_while_the_next_one_waits_for_its_step() {
+    let mut config = Config::default();
+    config.detector.kind = DetectorKind::Oracle;
+    let mut h = harness(config);
+    wait_preview(&mut h);
+    let state = h.state_mut();
+    let shown = state.preview.view.as_ref().unwrap().generation;
+    // An edit re-scores the start view; the thread takes it ...
+    state.edit_set(|s| s.affordances[0] = "resting".into());
+    state.update_preview();
+    let pending = state.preview.requested_generation().unwrap();
+    state.preview.wait_taken(pending);
+    // ... and meanwhile the user picks step 5 of a run that is paused at step 0.
+    state.step().unwrap();
+    let at = state.wait_step().expect("a first step");
+    assert_eq!(at.step, 0);
+    state.preview_step(at.run_id, 5);
+    state.update_preview();
+    assert_eq!(
+        state.preview.waiting.as_deref(),
+        Some(format!("waiting for run {} to reach step 5", at.run_id).as_str())
+    );
+    // The start view's answer comes: it is not the frame shown now, so it is dropped.
+    assert_eq!(state.preview.wait_one(), Some(false));
+    assert_eq!(state.preview.view.as_ref().unwrap().generation, shown);
+    state.cancel();
+    state.wait_idle();
+}
