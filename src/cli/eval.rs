@@ -81,6 +81,15 @@ pub(crate) enum EvalAction {
         #[arg(required = true)]
         dirs: Vec<PathBuf>,
     },
+    /// Compare eval folders with the first, episode by episode: exact McNemar on success, the
+    /// paired t test on SPL, all shared episodes and each category apart.
+    Compare {
+        /// The reference folder (A).
+        base: PathBuf,
+        /// The folders compared with it (B).
+        #[arg(required = true)]
+        others: Vec<PathBuf>,
+    },
     /// Measure the zero-shot detector's precision and first-detection accuracy over a grid of
     /// thresholds on a tuning split (never on val), and print the model's [detection] section.
     CalibrateDetector(Box<CalibrateArgs>),
@@ -141,9 +150,78 @@ pub(crate) fn calibrate_detector(args: CalibrateArgs) -> Result<()> {
     Ok(())
 }
 
+/// `gamap eval compare`: one table per folder against the base.
+fn compare(base: &std::path::Path, others: &[PathBuf]) -> Result<()> {
+    use gamap::eval::paired::{compare, format_p};
+    use gamap::eval::results::{EPISODES_FILE, read_records};
+    let read = |dir: &std::path::Path| -> Result<Vec<gamap::eval::results::EpisodeRecord>> {
+        let records = read_records(&dir.join(EPISODES_FILE))?.records;
+        if records.is_empty() {
+            anyhow::bail!(
+                "{} has no records; give folders that `gamap eval --out` wrote",
+                dir.join(EPISODES_FILE).display()
+            );
+        }
+        Ok(records)
+    };
+    let a = read(base)?;
+    let mut categories: Vec<String> = a.iter().map(|r| r.category.clone()).collect();
+    categories.sort();
+    categories.dedup();
+    for other in others {
+        let b = read(other)?;
+        println!(
+            "A = {}, B = {}
+",
+            base.display(),
+            other.display()
+        );
+        println!(
+            "| episodes | pairs | SR A | SR B | only A | only B | McNemar p | SPL B − A [95 % CI] | paired t p |"
+        );
+        println!("|---|---|---|---|---|---|---|---|---|");
+        let rows = std::iter::once(("all".to_string(), None))
+            .chain(categories.iter().map(|c| (c.clone(), Some(c.clone()))));
+        for (name, category) in rows {
+            let c = compare(&a, &b, |r| {
+                category.as_ref().is_none_or(|k| &r.category == k)
+            });
+            if c.pairs == 0 {
+                continue;
+            }
+            let pct = |s: usize| 100.0 * s as f64 / c.pairs as f64;
+            let d = &c.spl_difference;
+            let ci = match (d.low, d.high) {
+                (Some(l), Some(h)) => format!(
+                    "{:+.1} [{:+.1}, {:+.1}]",
+                    100.0 * d.mean,
+                    100.0 * l,
+                    100.0 * h
+                ),
+                _ => format!("{:+.1}", 100.0 * d.mean),
+            };
+            println!(
+                "| {name} | {} | {:.1} | {:.1} | {} | {} | {} | {ci} | {} |",
+                c.pairs,
+                pct(c.successes[0]),
+                pct(c.successes[1]),
+                c.only_a,
+                c.only_b,
+                format_p(c.mcnemar_p),
+                c.spl_p.map_or("-".into(), format_p),
+            );
+        }
+        println!();
+    }
+    Ok(())
+}
+
 pub(crate) fn eval(args: EvalArgs) -> Result<()> {
     if let Some(EvalAction::CalibrateDetector(c)) = args.action {
         return calibrate_detector(*c);
+    }
+    if let Some(EvalAction::Compare { base, others }) = args.action {
+        return compare(&base, &others);
     }
     if let Some(EvalAction::Merge { out, dirs }) = args.action {
         let report = merge(&dirs, &out)?;

@@ -274,3 +274,35 @@ fn eval_runs_exported_scene_files_through_episodes_and_scenes_dir() {
     assert!(stderr.contains("is not a folder"), "{stderr}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn eval_compare_pairs_the_committed_val_runs_episode_by_episode() {
+    let root = env!("CARGO_MANIFEST_DIR");
+    let dir = |m: &str| format!("{root}/docs/results/val/{m}");
+    let (ok, stdout, stderr) = gamap(&[
+        "eval",
+        "compare",
+        &dir("gamap"),
+        &dir("nearest-frontier"),
+        &dir("categorical"),
+    ]);
+    assert!(ok, "{stderr}");
+    // The README's figures, computed before this command existed: GAMap solves 45 episodes
+    // FbE does not and FbE 27 GAMap does not (exact McNemar p = 0.044); against CoW, 51 and 18.
+    assert!(
+        stdout.contains("| all | 300 | 60.3 | 54.3 | 45 | 27 | 0.044 |"),
+        "{stdout}"
+    );
+    assert!(
+        stdout.contains("| all | 300 | 60.3 | 49.3 | 51 | 18 | < 0.001 |"),
+        "{stdout}"
+    );
+    // The held-out sofa apart: 7, 10 and 3 of 50.
+    assert!(stdout.contains("| sofa | 50 | 14.0 | 20.0 |"), "{stdout}");
+    assert!(stdout.contains("| sofa | 50 | 14.0 | 6.0 |"), "{stdout}");
+
+    let empty = temp_dir("compare-empty");
+    let (ok, _, stderr) = gamap(&["eval", "compare", &dir("gamap"), empty.to_str().unwrap()]);
+    assert!(!ok);
+    assert!(stderr.contains("episodes.jsonl"), "{stderr}");
+}
