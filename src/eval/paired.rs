@@ -7,7 +7,7 @@
 
 use std::collections::BTreeMap;
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::eval::results::EpisodeRecord;
 use crate::eval::summary::MeanInterval;
@@ -117,7 +117,7 @@ pub fn t_two_sided_p(t: f64, dof: f64) -> f64 {
 }
 
 /// One run against another over their shared episodes.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct PairedComparison {
     /// Episodes both runs have.
     pub pairs: usize,

@@ -25,6 +25,7 @@ use crate::attributes::curated_lists;
 use crate::config::{Config, Method};
 use crate::eval::folder::{CONFIG_TOML, FolderError, FolderOptions, FolderRun, run_folder};
 use crate::eval::harness::{HarnessError, Progress, RunReport};
+use crate::eval::paired::{PairedComparison, compare, format_p};
 use crate::eval::results::{
     EPISODES_FILE, EpisodeRecord, ResultsError, read_records, write_atomic,
 };
@@ -557,6 +558,37 @@ pub struct IndexEntry {
     /// Why the config is not the overrides' face value, if it is not.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub note: Option<String>,
+    /// The point against the sweep's default point (the base config), episode by episode:
+    /// A = the default, B = this point. Absent for the default itself, or with no default point.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub vs_default: Option<PairedComparison>,
+    /// The same on the held-out sofa's episodes only.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub vs_default_sofa: Option<PairedComparison>,
+}
+
+/// Pairs every point with the point of the base config (`base_hash`), if the sweep has one:
+/// exact McNemar on success and the paired t test on SPL, all episodes and the held-out sofa's
+/// apart. `records[i]` are the records of `points[i]`.
+pub fn pair_with_default(
+    points: &mut [IndexEntry],
+    records: &[Vec<EpisodeRecord>],
+    base_hash: &str,
+) {
+    let Some(default) = points.iter().position(|p| p.config_hash == base_hash) else {
+        return;
+    };
+    let base = records[default].clone();
+    let sofa = Category::Sofa.name();
+    for (i, (point, mine)) in points.iter_mut().zip(records).enumerate() {
+        if i == default {
+            continue;
+        }
+        let all = compare(&base, mine, |_| true);
+        let held_out = compare(&base, mine, |r| r.category == sofa);
+        point.vs_default = (all.pairs > 0).then_some(all);
+        point.vs_default_sofa = (held_out.pairs > 0).then_some(held_out);
+    }
 }
 
 /// `sweep.json`.
@@ -633,6 +665,8 @@ pub fn index_entry(
         },
         failures,
         note,
+        vs_default: None,
+        vs_default_sofa: None,
     }
 }
 
@@ -692,13 +726,35 @@ impl SweepIndex {
                 f.unclassified.count
             ));
         }
+        if self.points.iter().any(|p| p.vs_default.is_some()) {
+            out.push_str(
+                "\nAgainst the default point, episode by episode (exact McNemar on success, paired t on SPL):\n\n| point | pairs | only point / only default | McNemar p | SPL point − default, points [95% CI] | paired t p | sofa: only point / only default, p |\n|---|---|---|---|---|---|---|\n",
+            );
+            for p in &self.points {
+                let Some(c) = &p.vs_default else { continue };
+                let d = &c.spl_difference;
+                let sofa = p.vs_default_sofa.as_ref().map_or("-".into(), |s| {
+                    format!("{} / {}, {}", s.only_b, s.only_a, format_p(s.mcnemar_p))
+                });
+                out.push_str(&format!(
+                    "| {} | {} | {} / {} | {} | {} | {} | {sofa} |\n",
+                    p.name,
+                    c.pairs,
+                    c.only_b,
+                    c.only_a,
+                    format_p(c.mcnemar_p),
+                    ci(d, 100.0),
+                    c.spl_p.map_or("-".into(), format_p),
+                ));
+            }
+        }
         out
     }
 
     /// The index as CSV: a header and one row per point; missing numbers are empty cells.
     pub fn to_csv(&self) -> String {
         let mut out = String::from(
-            "name,group,method,config_hash,na,ng,levels,level_aggregation,fusion,scorer,n,successes,sr,sr_low,sr_high,spl,spl_low,spl_high,soft_spl,dts,perception_ms,perception_ms_low,perception_ms_high,step_ms,step_ms_low,step_ms_high,seconds_per_episode,detection,planning,exploration,unclassified\n",
+            "name,group,method,config_hash,na,ng,levels,level_aggregation,fusion,scorer,n,successes,sr,sr_low,sr_high,spl,spl_low,spl_high,soft_spl,dts,perception_ms,perception_ms_low,perception_ms_high,step_ms,step_ms_low,step_ms_high,seconds_per_episode,detection,planning,exploration,unclassified,vs_default_pairs,vs_default_only_point,vs_default_only_default,vs_default_mcnemar_p,vs_default_spl_diff,vs_default_spl_diff_low,vs_default_spl_diff_high,vs_default_spl_p,sofa_pairs,sofa_only_point,sofa_only_default,sofa_mcnemar_p\n",
         );
         let opt = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v}"));
         let timing = |m: &Option<MeanInterval>| match m {
@@ -741,6 +797,30 @@ impl SweepIndex {
                 p.failures.exploration.count.to_string(),
                 p.failures.unclassified.count.to_string(),
             ];
+            let paired = |c: &Option<PairedComparison>, full: bool| -> Vec<String> {
+                match c {
+                    Some(c) if full => vec![
+                        c.pairs.to_string(),
+                        c.only_b.to_string(),
+                        c.only_a.to_string(),
+                        format!("{}", c.mcnemar_p),
+                        format!("{}", c.spl_difference.mean),
+                        opt(c.spl_difference.low),
+                        opt(c.spl_difference.high),
+                        opt(c.spl_p),
+                    ],
+                    Some(c) => vec![
+                        c.pairs.to_string(),
+                        c.only_b.to_string(),
+                        c.only_a.to_string(),
+                        format!("{}", c.mcnemar_p),
+                    ],
+                    None => vec![String::new(); if full { 8 } else { 4 }],
+                }
+            };
+            let mut row = row.to_vec();
+            row.extend(paired(&p.vs_default, true));
+            row.extend(paired(&p.vs_default_sofa, false));
             out.push_str(&row.join(","));
             out.push('\n');
         }
@@ -886,6 +966,7 @@ pub fn build_index(
     names.extend(others);
     let mut groups: Vec<String> = Vec::new();
     let mut points = Vec::new();
+    let mut point_records = Vec::new();
     for name in names {
         let dir = out.join(&name);
         let point_path = dir.join(POINT_JSON);
@@ -908,7 +989,15 @@ pub fn build_index(
             &config,
             &records,
         ));
+        let hash = config.hash();
+        point_records.push(
+            records
+                .into_iter()
+                .filter(|r| r.config_hash == hash)
+                .collect::<Vec<_>>(),
+        );
     }
+    pair_with_default(&mut points, &point_records, &base.hash());
     Ok(SweepIndex {
         split: split.to_string(),
         base_config_hash: base.hash(),
@@ -1182,6 +1271,92 @@ mod tests {
         let cat = plan(&base, &[grid("guidance=categorical,na=0,ng=0")]).unwrap();
         assert_eq!(cat[0].config.policy.method, Method::Categorical);
         assert_eq!(cat[0].note, None);
+    }
+
+    #[test]
+    fn points_are_paired_with_the_default_point_episode_by_episode() {
+        let base = Config::default();
+        let mut other = base.clone();
+        other.perception.levels = 1;
+        let (bh, oh) = (base.hash(), other.hash());
+        let rec = |id: &str, hash: &str, success: bool, spl: f64, category: &str| {
+            let mut r = record(id, hash, success);
+            r.spl = spl;
+            r.category = category.into();
+            r
+        };
+        // The default solves e1, e2, s1; the point e1, e3, s2 (s* are sofas).
+        let default = vec![
+            rec("e1", &bh, true, 0.8, "chair"),
+            rec("e2", &bh, true, 0.6, "bed"),
+            rec("e3", &bh, false, 0.0, "bed"),
+            rec("s1", &bh, true, 0.5, "sofa"),
+            rec("s2", &bh, false, 0.0, "sofa"),
+        ];
+        let point = vec![
+            rec("e1", &oh, true, 0.7, "chair"),
+            rec("e2", &oh, false, 0.0, "bed"),
+            rec("e3", &oh, true, 0.4, "bed"),
+            rec("s1", &oh, false, 0.0, "sofa"),
+            rec("s2", &oh, true, 0.3, "sofa"),
+        ];
+        let none = BTreeMap::new();
+        let mut points = vec![
+            index_entry("levels3", "levels", none.clone(), None, &base, &default),
+            index_entry("levels1", "levels", none, None, &other, &point),
+        ];
+        pair_with_default(&mut points, &[default, point], &bh);
+        assert!(
+            points[0].vs_default.is_none(),
+            "the default is not paired with itself"
+        );
+        let all = points[1].vs_default.as_ref().unwrap();
+        assert_eq!((all.pairs, all.only_a, all.only_b), (5, 2, 2));
+        assert_eq!(all.mcnemar_p, 1.0);
+        // SPL differences −0.1, −0.6, +0.4, −0.5, +0.3: mean −0.1.
+        assert!((all.spl_difference.mean + 0.1).abs() < 1e-12);
+        let sofa = points[1].vs_default_sofa.as_ref().unwrap();
+        assert_eq!((sofa.pairs, sofa.only_a, sofa.only_b), (2, 1, 1));
+
+        let index = SweepIndex {
+            split: "val-mini".into(),
+            base_config_hash: bh.clone(),
+            confidence: CONFIDENCE,
+            groups: vec!["levels".into()],
+            points,
+        };
+        let md = index.to_markdown();
+        assert!(
+            md.contains("| levels1 | 5 | 2 / 2 | 1.000 | -10.0 ["),
+            "{md}"
+        );
+        assert!(md.contains("| 1 / 1, 1.000 |"), "{md}");
+        let csv = index.to_csv();
+        let lines: Vec<&str> = csv.lines().collect();
+        let header: Vec<&str> = lines[0].split(',').collect();
+        for line in &lines[1..] {
+            assert_eq!(line.split(',').count(), header.len());
+        }
+        let row: Vec<&str> = lines[2].split(',').collect();
+        let col = |name: &str| row[header.iter().position(|h| *h == name).unwrap()];
+        assert_eq!(col("vs_default_pairs"), "5");
+        assert_eq!(col("vs_default_only_point"), "2");
+        assert_eq!(col("sofa_only_default"), "1");
+        // The default's own row has empty cells there; an old sweep.json without the fields reads.
+        let first: Vec<&str> = lines[1].split(',').collect();
+        assert_eq!(
+            first[header
+                .iter()
+                .position(|h| *h == "vs_default_pairs")
+                .unwrap()],
+            ""
+        );
+        let mut old = serde_json::to_value(&index).unwrap();
+        for p in old["points"].as_array_mut().unwrap() {
+            p.as_object_mut().unwrap().remove("vs_default");
+        }
+        let back: SweepIndex = serde_json::from_value(old).unwrap();
+        assert!(back.points[1].vs_default.is_none());
     }
 
     #[test]
