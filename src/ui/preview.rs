@@ -30,7 +30,7 @@ use crate::sim::episode::EpisodeSet;
 use crate::sim::render::Frame;
 use crate::sim::world::World;
 use crate::ui::worker::Waker;
-use crate::viz::score_color;
+use crate::viz::pictures::score_channel_rgb;
 
 /// Heat maps are drawn every `HEAT_STRIDE`-th pixel of the frame (320×240 for the agent's
 /// 640×480 camera): finer than the finest pyramid patch, a quarter of the work.
@@ -155,6 +155,8 @@ pub struct PreviewRequest {
     pub choice: FrameChoice,
     /// How to produce it.
     pub source: FrameSource,
+    /// The source's cache key ([`source_key`]), computed once by the panel.
+    pub key: String,
     /// What to score it with.
     pub scoring: ScoringSpec,
     /// When the edit that caused it was seen.
@@ -378,15 +380,14 @@ fn compute(
     cache: &mut Option<FrameCache>,
 ) -> Result<PreviewView, String> {
     let t0 = Instant::now();
-    let key = source_key(&request.source);
     let hit = cache
         .as_ref()
-        .is_some_and(|c| c.key == key && c.choice == request.choice);
+        .is_some_and(|c| c.key == request.key && c.choice == request.choice);
     if !hit {
         let (frame, ga_map, label) = produce_frame(&request.source)?;
         *cache = Some(FrameCache {
             choice: request.choice.clone(),
-            key,
+            key: request.key.clone(),
             frame: Arc::new(frame),
             ga_map: ga_map.map(Arc::new),
             label,
@@ -567,20 +568,8 @@ pub fn score_frame(
 
 /// One channel of a score image as a heat map, every [`HEAT_STRIDE`]-th pixel.
 pub fn heat_picture(image: &ScoreImage, channel: usize) -> Picture {
-    let s = HEAT_STRIDE;
-    let (w, h) = (image.width.div_ceil(s), image.height.div_ceil(s));
-    let values = image.channel(channel);
-    let mut rgb = Vec::with_capacity(w * h * 3);
-    for y in 0..h {
-        for x in 0..w {
-            rgb.extend_from_slice(&score_color(values[y * s * image.width + x * s]));
-        }
-    }
-    Picture {
-        width: w,
-        height: h,
-        rgb,
-    }
+    let (rgb, width, height) = score_channel_rgb(image, channel, HEAT_STRIDE);
+    Picture { width, height, rgb }
 }
 
 fn scorer_view(scorer: String, out: ScoreOutput) -> ScorerView {
@@ -675,6 +664,7 @@ impl PreviewState {
             generation,
             choice: choice.clone(),
             source,
+            key: key.clone(),
             scoring: scoring.clone(),
             submitted: Instant::now(),
         };
@@ -739,9 +729,7 @@ impl PreviewState {
 
     /// The frame the panel shows from now on (answers for another frame are dropped).
     pub fn expect(&mut self, choice: &FrameChoice) {
-        if self.expected.as_ref() != Some(choice) {
-            self.expected = Some(choice.clone());
-        }
+        self.expected = Some(choice.clone());
     }
 
     /// Applies one answer: shown if it answers the newest request for the frame shown now,

@@ -325,13 +325,12 @@ fn snapshot(
     truth: &Privileged<'_>,
     best_frontier_value: Option<f32>,
 ) -> StepSnapshot {
-    let frontiers: Vec<_> = trace.frontiers.iter().map(|f| f.frontier.clone()).collect();
     // The agent's map with the agent where it believes it is; the frame is rendered again
     // from the simulator's pose.
     let pose = truth.pose().unwrap_or(trace.pose);
     let picture = ga_map_picture(
         agent.maps(),
-        &frontiers,
+        trace.frontiers.iter().map(|f| &f.frontier),
         trace.chosen_frontier,
         Some(trace.pose.position()),
     );

@@ -4,12 +4,37 @@
 use nalgebra::Point2;
 
 use crate::mapping::{Cell, Frontier, Maps};
+use crate::perception::ScoreImage;
 use crate::viz::recorder::score_color;
 
 /// The GA score (mean over channels) over the explored area, north up, two pixels per cell:
 /// black = unknown, grey = explored but never scored, white = obstacle.
 pub fn ga_map_image(maps: &Maps) -> image::RgbImage {
-    ga_map_picture(maps, &[], None, None)
+    ga_map_picture(maps, std::iter::empty(), None, None)
+}
+
+/// Channel `channel` of a score image in [`score_color`]'s fixed scale, every `stride`-th pixel
+/// in both directions: the RGB8 bytes and their width and height (the recorder's score images
+/// and the panel's heat maps).
+pub fn score_channel_rgb(
+    image: &ScoreImage,
+    channel: usize,
+    stride: usize,
+) -> (Vec<u8>, usize, usize) {
+    let s = stride.max(1);
+    let (w, h) = (image.width.div_ceil(s), image.height.div_ceil(s));
+    let values = image.channel(channel);
+    let mut rgb = Vec::with_capacity(w * h * 3);
+    for y in 0..h {
+        for x in 0..w {
+            let v = values
+                .get(y * s * image.width + x * s)
+                .copied()
+                .unwrap_or(f32::NAN);
+            rgb.extend_from_slice(&score_color(v));
+        }
+    }
+    (rgb, w, h)
 }
 
 /// Frontier cells in the map pictures: cyan, the chosen frontier's magenta.
@@ -20,9 +45,9 @@ const AGENT: [u8; 3] = [255, 40, 40];
 
 /// [`ga_map_image`] with a step's frontiers (`chosen` indexes `frontiers`) and the agent's
 /// position drawn on it: the panel's GA map "as of that step".
-pub fn ga_map_picture(
+pub fn ga_map_picture<'a>(
     maps: &Maps,
-    frontiers: &[Frontier],
+    frontiers: impl IntoIterator<Item = &'a Frontier>,
     chosen: Option<usize>,
     agent: Option<Point2<f64>>,
 ) -> image::RgbImage {
@@ -54,7 +79,7 @@ pub fn ga_map_picture(
         (b.col_min..=b.col_max).contains(&c.col).then_some(())?;
         Some(((c.col - b.col_min) as u32, (b.row_max - c.row) as u32))
     };
-    for (k, f) in frontiers.iter().enumerate() {
+    for (k, f) in frontiers.into_iter().enumerate() {
         let colour = if Some(k) == chosen {
             CHOSEN_FRONTIER
         } else {

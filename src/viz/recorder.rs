@@ -489,19 +489,8 @@ impl RerunRecorder {
     fn log_score_images(&mut self, method: &str, out: &ScoreOutput) {
         let img = &out.image;
         let s = self.options.score_stride;
-        let (sw, sh) = (img.width.div_ceil(s), img.height.div_ceil(s));
         for c in 0..img.channels {
-            let channel = img.channel(c);
-            let mut rgb = Vec::with_capacity(sw * sh * 3);
-            for y in 0..sh {
-                for x in 0..sw {
-                    let v = channel
-                        .get(y * s * img.width + x * s)
-                        .copied()
-                        .unwrap_or(f32::NAN);
-                    rgb.extend_from_slice(&score_color(v));
-                }
-            }
+            let (rgb, sw, sh) = crate::viz::pictures::score_channel_rgb(img, c, s);
             let segment = self.segment(c);
             let path = paths::scoring(method, &segment);
             // Scaled back to the camera's pixel size, so hovering reads camera pixels and the
