@@ -263,7 +263,7 @@ fn manifest_seeds() -> &'static [Vec<u8>] {
     SEEDS.get_or_init(|| {
         seeds(|| {
             vec![
-                read("models/sim-clip/model.toml"),
+                read("models/sim-clip-2/model.toml"),
                 read("tests/fixtures/clip-tiny/model.toml"),
             ]
         })

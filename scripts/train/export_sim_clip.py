@@ -158,7 +158,7 @@ def write_manifest(out: Path, *, dim, size, grid, mean, std, logit_scale, made_b
         return "[" + ", ".join(repr(float(x)) for x in xs) + "]"
 
     lines = [
-        'name = "sim-clip"',
+        f"name = {json.dumps(out.resolve().name)}",  # the directory's name, as configs name it
         f"description = {json.dumps(description)}",
         f"embedding_dim = {dim}",
         "# Multiplier CLIP applies to cosines before a softmax (exp of the learned log scale).",
@@ -207,7 +207,8 @@ def main(argv=None) -> int:
     torch.set_num_threads(2)
     torch.set_grad_enabled(False)
     ckpt = torch.load(args.run / "ckpt.pt", weights_only=False)
-    model = tsc.SimClip(np.asarray(ckpt["table"]), len(ckpt["vocab"]), ckpt["dim"], ckpt["width"])
+    model = tsc.SimClip(np.asarray(ckpt["table"]), len(ckpt["vocab"]), ckpt["dim"], ckpt["width"],
+                        ckpt.get("blocks", 1))
     model.load_state_dict(ckpt["state_dict"])
     model.eval()
     size, dim, grid = ckpt["size"], ckpt["dim"], ckpt["grid"]
@@ -234,7 +235,8 @@ def main(argv=None) -> int:
     metrics.pop("concept_stats", None)
     (out / "eval.json").write_text(json.dumps(metrics, indent=1) + "\n")
     made_by = args.made_by or f"scripts/train/export_sim_clip.py --run {args.run} --out {out}"
-    description = ("Small image-text dual encoder (5-block CNN on 64x64 patches, bag-of-BPE-token "
+    n_blocks = 4 + ckpt.get("blocks", 1)
+    description = (f"Small image-text dual encoder ({n_blocks}-block CNN on {size}x{size} patches, bag-of-BPE-token "
                    "text tower) trained by gamap on its own simulator's renders; sofa held out "
                    "(its name is unknown to the model). Not a general-purpose CLIP.")
     write_manifest(out, dim=dim, size=size, grid=grid, mean=ckpt["mean"], std=ckpt["std"],

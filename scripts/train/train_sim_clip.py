@@ -277,12 +277,13 @@ class Residual(nn.Module):
 class ImageTower(nn.Module):
     """S x S -> A [N, C, S/8, S/8] (the Grad-CAM layer) -> GAP -> linear -> D."""
 
-    def __init__(self, dim: int, width: int = 24):
+    def __init__(self, dim: int, width: int = 24, blocks: int = 1):
         super().__init__()
         w = width
+        # `blocks` residual blocks at the last (S/8) stage: capacity where it is cheapest.
         self.features = nn.Sequential(
             conv_bn(3, w, 2), conv_bn(w, 2 * w, 2), Residual(2 * w),
-            conv_bn(2 * w, 4 * w, 2), Residual(4 * w))
+            conv_bn(2 * w, 4 * w, 2), *[Residual(4 * w) for _ in range(blocks)])
         self.proj = nn.Linear(4 * w, dim)
 
     def feature_map(self, x):
@@ -321,9 +322,10 @@ class TextTower(nn.Module):
 
 
 class SimClip(nn.Module):
-    def __init__(self, table: np.ndarray, n_tokens: int, dim: int = 128, width: int = 24):
+    def __init__(self, table: np.ndarray, n_tokens: int, dim: int = 128, width: int = 24,
+                 blocks: int = 1):
         super().__init__()
-        self.image = ImageTower(dim, width)
+        self.image = ImageTower(dim, width, blocks)
         self.text = TextTower(table, n_tokens, dim)
         self.log_scale = nn.Parameter(torch.tensor(math.log(10.0)))
         self.bias = nn.Parameter(torch.tensor(-4.0))
@@ -494,6 +496,8 @@ def main(argv=None) -> int:
     ap.add_argument("--lr", type=float, default=2e-3)
     ap.add_argument("--weight-decay", type=float, default=0.02)
     ap.add_argument("--width", type=int, default=24, help="CNN base width")
+    ap.add_argument("--blocks", type=int, default=1,
+                    help="residual blocks at the last (S/8) stage of the CNN")
     ap.add_argument("--dim", type=int, default=128, help="embedding dimension D")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=2)
@@ -502,6 +506,10 @@ def main(argv=None) -> int:
     ap.add_argument("--structure-weight", type=float, default=0.35,
                     help="relative draw weight of patches showing no object")
     ap.add_argument("--eval-every", type=int, default=0, help="quick held-out eval every N steps")
+    ap.add_argument("--checkpoint-every", type=int, default=100,
+                    help="save the resumable training state (OUT/resume.pt) every N steps")
+    ap.add_argument("--restart", action="store_true",
+                    help="ignore OUT/resume.pt and train from step 0")
     args = ap.parse_args(argv)
 
     torch.set_num_threads(args.threads)
@@ -541,7 +549,7 @@ def main(argv=None) -> int:
     pos_w = torch.tensor(np.clip(np.sqrt(n_neg / np.maximum(n_pos, 1)), 1, 20), dtype=torch.float32)
     stats = {c[0]: {"train_pos": int(n_pos[k]), "train_neg": int(n_neg[k])} for k, c in enumerate(CONCEPTS)}
 
-    model = SimClip(table, len(vocab), args.dim, args.width)
+    model = SimClip(table, len(vocab), args.dim, args.width, args.blocks)
     n_params = sum(p.numel() for p in model.parameters())
     print(f"model: {n_params} parameters", flush=True)
     decay, no_decay = [], []
@@ -574,9 +582,41 @@ def main(argv=None) -> int:
     log = []
     order = rng.choice(train_idx, size=len(train_idx), p=p_draw)
     pos = 0
-    t_train = time.time()
+    start_step, done_s = 0, 0.0
+    resume_path = args.out / "resume.pt"
+    # What must match for a saved state to continue this run (everything that shapes it).
+    run_key = {k: str(v) for k, v in vars(args).items()
+               if k not in ("out", "threads", "eval_every", "checkpoint_every", "restart")}
+    if resume_path.exists() and not args.restart:
+        state = torch.load(resume_path, weights_only=False)
+        if state["run_key"] != run_key:
+            diff = sorted(k for k in run_key if state["run_key"].get(k) != run_key[k])
+            print(f"error: {resume_path} was saved by a run with other settings ({', '.join(diff)}): "
+                  "pass the same arguments to resume it, or --restart to train from step 0",
+                  file=sys.stderr)
+            return 2
+        model.load_state_dict(state["model"])
+        opt.load_state_dict(state["opt"])
+        sched.load_state_dict(state["sched"])
+        rng.bit_generator.state = state["numpy_rng"]
+        torch.set_rng_state(state["torch_rng"])
+        order, pos, log = state["order"], state["pos"], state["log"]
+        start_step, done_s = state["step"], state["elapsed_s"]
+        print(f"resumed from {resume_path} at step {start_step} ({done_s:.0f} s trained before)",
+              flush=True)
+
+    def save_state(next_step: int, elapsed: float) -> None:
+        tmp = resume_path.with_suffix(".tmp")
+        torch.save({"run_key": run_key, "step": next_step, "elapsed_s": elapsed,
+                    "model": model.state_dict(), "opt": opt.state_dict(),
+                    "sched": sched.state_dict(), "numpy_rng": rng.bit_generator.state,
+                    "torch_rng": torch.get_rng_state(), "order": order, "pos": pos,
+                    "log": log}, tmp)
+        os.replace(tmp, resume_path)  # atomic: an interrupted save keeps the previous state
+
+    t_train = time.time() - done_s
     model.train()
-    for step in range(args.steps):
+    for step in range(start_step, args.steps):
         if pos + args.batch > len(order):
             order, pos = rng.choice(train_idx, size=len(train_idx), p=p_draw), 0
         idx = order[pos:pos + args.batch]
@@ -623,6 +663,8 @@ def main(argv=None) -> int:
             m = evaluate(model, tok, [records[i] for i in sub], images[sub], mean, std)
             print(f"  eval: mean concept AUC {m['mean_concept_auc']} top1 {m['top1_precision']}", flush=True)
             model.train()
+        if args.checkpoint_every and (step + 1) % args.checkpoint_every == 0 and step + 1 < args.steps:
+            save_state(step + 1, time.time() - t_train)
     train_s = time.time() - t_train
     print(f"trained {args.steps} steps in {train_s:.0f} s", flush=True)
 
@@ -636,6 +678,7 @@ def main(argv=None) -> int:
         "size": int(images.shape[1]),
         "dim": args.dim,
         "width": args.width,
+        "blocks": args.blocks,
         "grid": int(images.shape[1]) // 8,
         "args": {k: str(v) for k, v in vars(args).items()},
         "concepts": [c[0] for c in CONCEPTS],
@@ -657,6 +700,7 @@ def main(argv=None) -> int:
     metrics["concept_stats"] = stats
     (args.out / "metrics.json").write_text(json.dumps(metrics, indent=1) + "\n")
     (args.out / "train_log.json").write_text(json.dumps(log, indent=1) + "\n")
+    resume_path.unlink(missing_ok=True)  # the run is complete: a rerun starts afresh
     print(json.dumps({k: metrics[k] for k in ("mean_concept_auc", "top1_precision", "top1_by_level")}))
     print(json.dumps(metrics["goal_auc"], indent=1))
     print(json.dumps(metrics["heldout_sofa"], indent=1))

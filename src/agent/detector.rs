@@ -206,7 +206,8 @@ impl ZeroShotDetector {
         {
             PerceptionBackend::Oracle => {
                 let phrases = detection_attributes(target, attributes, use_name, use_attributes);
-                let mut s = PrivilegedOracleScorer::new(levels, false);
+                let max = detector.level_aggregation == LevelAggregation::Max;
+                let mut s = PrivilegedOracleScorer::new(levels, max);
                 s.set_attributes(&phrases)?;
                 let channels = phrases.channels().len();
                 (
@@ -253,7 +254,7 @@ impl ZeroShotDetector {
                     negatives.push(phrase);
                     texts.push(embedding);
                 }
-                let mut s = PatchScorer::new(model, levels, LevelAggregation::Average);
+                let mut s = PatchScorer::new(model, levels, detector.level_aggregation);
                 s.set_text_embeddings(texts)?;
                 (AnyScorer::ZeroShot(Box::new(s)), threshold, query_channels)
             }
@@ -343,12 +344,16 @@ fn calibrated_threshold(
 ) -> Result<f32, PerceptionError> {
     let manifest = model.manifest();
     let dir = model.dir().display();
-    let wanted = (detector.query, detector.levels.max(1), detector.min_pixels);
-    if let Some(d) = manifest
-        .detection
-        .iter()
-        .find(|d| (d.query, d.levels, d.min_pixels) == wanted && d.negatives == detector.negatives)
-    {
+    let wanted = (
+        detector.query,
+        detector.levels.max(1),
+        detector.level_aggregation,
+        detector.min_pixels,
+    );
+    if let Some(d) = manifest.detection.iter().find(|d| {
+        (d.query, d.levels, d.level_aggregation, d.min_pixels) == wanted
+            && d.negatives == detector.negatives
+    }) {
         return Ok(d.threshold);
     }
     if manifest.detection.is_empty() {
@@ -361,19 +366,21 @@ fn calibrated_threshold(
         .iter()
         .map(|d| {
             format!(
-                "\"{}\" with {} levels, {} pixels and {} negatives",
+                "\"{}\" with {} levels ({}), {} pixels and {} negatives",
                 d.query.name(),
                 d.levels,
+                d.level_aggregation.name(),
                 d.min_pixels,
                 d.negatives.len()
             )
         })
         .collect();
     Err(PerceptionError::Backend(format!(
-        "model {dir} has detection thresholds only for {}, not for query \"{}\" with {} levels, {} pixels and these {} negatives: use one of those [detector] settings (the negatives exactly as calibrated), set [detector] threshold, or recalibrate with `gamap eval calibrate-detector`",
+        "model {dir} has detection thresholds only for {}, not for query \"{}\" with {} levels ({}), {} pixels and these {} negatives: use one of those [detector] settings (the negatives exactly as calibrated), set [detector] threshold, or recalibrate with `gamap eval calibrate-detector`",
         known.join("; "),
         detector.query.name(),
         detector.levels,
+        detector.level_aggregation.name(),
         detector.min_pixels,
         detector.negatives.len()
     )))

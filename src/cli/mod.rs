@@ -44,7 +44,7 @@ pub(crate) enum Command {
         /// Another episode set than val-mini (e.g. HM3D's with --episodes and --scenes-dir).
         #[command(flatten)]
         episodes: EpisodesArgs,
-        /// Episode id (default: val-mini's 1004-2, or the first episode of another set).
+        /// Episode id (default: val-mini's 1007-2, or the first episode of another set).
         #[arg(long)]
         episode: Option<String>,
     },

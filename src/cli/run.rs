@@ -120,12 +120,13 @@ pub(crate) fn demo(
 ) -> Result<()> {
     let set = episodes.load()?;
     let built_in_default = episodes.episodes.is_none() && episodes.split == "val-mini";
-    // A chair 6.3 m away that starts out of sight, so the map has to guide the search; one the
-    // default (sim-clip, zero-shot detection) solves, so the demo shows a whole search. Failures
-    // are for `gamap eval` and the result tables of docs/results.md (1004-0, a bed 9.8 m away, is one).
+    // A plant 6.8 m away along the floor, so the map has to guide the search; one the default
+    // (sim-clip-2, zero-shot detection) solves, so the demo shows a whole search (SPL 0.824 in
+    // 66 steps). Failures are for `gamap eval` and the result tables of docs/results.md. Until
+    // 2026-12-18 (sim-clip) it was 1004-2, a chair the new default misses.
     let episode = match episode {
         Some(id) => set.episode(id)?,
-        None if built_in_default && episodes.scenes_dir.is_none() => set.episode("1004-2")?,
+        None if built_in_default && episodes.scenes_dir.is_none() => set.episode("1007-2")?,
         None => set
             .episodes
             .first()

@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::attributes::{AttributesConfig, LlmConfig, Settings as AttributeSettings};
 use crate::mapping::{FrontierParams, MapParams};
-use crate::perception::{DetectionQuery, PerceptionBackend, PerceptionConfig};
+use crate::perception::{DetectionQuery, LevelAggregation, PerceptionBackend, PerceptionConfig};
 use crate::planning::PlannerParams;
 use crate::sim::env::SimConfig;
 use crate::task::named_enum;
@@ -115,6 +115,12 @@ pub struct DetectorConfig {
     /// Zero-shot detector: pyramid levels of its patch scorer (level 3 = 16 patches, which is
     /// what localises the target; 1 would mark the whole frame).
     pub levels: usize,
+    /// Zero-shot detector: how a pixel's patch scores over the levels combine. `max` lets a
+    /// small target that fills one fine patch be detected; the average dilutes it with the
+    /// whole frame's score. The model's thresholds are calibrated per choice. Not written
+    /// when it is the average, so configs from before the choice keep their hash.
+    #[serde(skip_serializing_if = "LevelAggregation::is_average")]
+    pub level_aggregation: LevelAggregation,
     /// Zero-shot detector: a pixel is on the target when its score is at least this. Unset
     /// means the model's calibrated `[detection] threshold` (`gamap eval calibrate-detector`),
     /// or 0.5 with the oracle backend, whose scores are label fractions.
@@ -147,9 +153,10 @@ pub struct DetectorConfig {
     pub last_resort: bool,
 }
 
-/// A negative vocabulary for the zero-shot detector (`[detector] negatives`, off by default):
+/// The zero-shot detector's default negative vocabulary (`[detector] negatives`; empty turns the
+/// contrast off):
 /// structure and common household objects, the goal categories among them (each target drops
-/// its own name). `models/sim-clip` has thresholds calibrated with exactly this list.
+/// its own name). `models/sim-clip-2` has thresholds calibrated with exactly this list.
 pub const DEFAULT_NEGATIVES: [&str; 24] = [
     "a wall",
     "the floor",
@@ -184,14 +191,15 @@ impl Default for DetectorConfig {
             min_pixels: 200,
             query: DetectionQuery::NameAndAttributes,
             levels: 3,
+            level_aggregation: LevelAggregation::Average,
             threshold: None,
             candidate_threshold: None,
             stop_distance_m: 0.8,
-            // Both off by default: on the calib split they cost SR with sim-clip, whose
-            // per-frame recall is too low to confirm a target and whose cosines are not
-            // comparable across prompts (docs/results.md, "Confirming detections").
+            // Measured on the calib split with sim-clip-2 (docs/results.md, "Confirming
+            // detections"): the negatives win (SR 71.7 against 66.7, SPL 39.6 against 36.0);
+            // confirming before STOP costs SR (63.3), as it did with sim-clip.
             confirm_before_stop: false,
-            negatives: Vec::new(),
+            negatives: DEFAULT_NEGATIVES.iter().map(|s| s.to_string()).collect(),
             last_resort: true,
         }
     }

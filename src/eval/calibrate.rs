@@ -120,10 +120,28 @@ pub struct QueryCalibration {
     pub best: usize,
 }
 
+/// The frame precision the detector's headline figure is read at: recall where at least 90 %
+/// of the frames it fires on are right (issue 18's measure, in the model card).
+pub const HEADLINE_PRECISION: f64 = 0.9;
+
 impl QueryCalibration {
     /// The chosen row.
     pub fn best_row(&self) -> &ThresholdRow {
         &self.rows[self.best]
+    }
+
+    /// The row with the highest per-frame recall among those that fire at least once with a
+    /// precision of at least `precision` (ties to the higher threshold); `None` when no
+    /// threshold reaches it.
+    pub fn recall_at_precision(&self, precision: f64) -> Option<&ThresholdRow> {
+        self.rows
+            .iter()
+            .filter(|r| r.detections > 0 && r.precision() >= precision)
+            .max_by(|a, b| {
+                a.recall()
+                    .total_cmp(&b.recall())
+                    .then(a.threshold.total_cmp(&b.threshold))
+            })
     }
 }
 
@@ -154,6 +172,10 @@ impl Calibration {
                 .collect();
             format!("negatives = [{}]\n", quoted.join(", "))
         };
+        let aggregation = match config.detector.level_aggregation {
+            crate::perception::LevelAggregation::Average => String::new(),
+            other => format!("level_aggregation = \"{}\"\n", other.name()),
+        };
         let mut out = format!(
             "# add to the model's model.toml (the default [detector] query is {}):\n",
             config.detector.query.name()
@@ -161,7 +183,7 @@ impl Calibration {
         for q in &self.queries {
             let row = q.best_row();
             out.push_str(&format!(
-                "[[detection]]\nquery = \"{}\"\nlevels = {}\nmin_pixels = {}\nthreshold = {:.3}\n{negatives}calibrated_by = \"gamap eval calibrate-detector --split {split}: {} episodes, {} frames; first detection on the goal in {} episodes, elsewhere in {}, none in {}; frame precision {:.3}, recall {:.3}\"\n",
+                "[[detection]]\nquery = \"{}\"\nlevels = {}\n{aggregation}min_pixels = {}\nthreshold = {:.3}\n{negatives}calibrated_by = \"gamap eval calibrate-detector --split {split}: {} episodes, {} frames; first detection on the goal in {} episodes, elsewhere in {}, none in {}; frame precision {:.3}, recall {:.3}\"\n",
                 q.query.name(),
                 q.levels,
                 q.min_pixels,
@@ -192,6 +214,22 @@ impl Calibration {
             "1st wrong",
             "never"
         );
+        for q in &self.queries {
+            let p = HEADLINE_PRECISION;
+            out.push_str(&match q.recall_at_precision(p) {
+                Some(r) => format!(
+                    "{}: per-frame recall {:.3} at precision >= {p} (threshold {:.3}, precision {:.3})\n",
+                    q.query.name(),
+                    r.recall(),
+                    r.threshold,
+                    r.precision()
+                ),
+                None => format!(
+                    "{}: no threshold of the grid reaches precision {p}\n",
+                    q.query.name()
+                ),
+            });
+        }
         for q in &self.queries {
             for (k, r) in q.rows.iter().enumerate() {
                 out.push_str(&format!(
@@ -578,6 +616,17 @@ mod tests {
         assert_eq!(q.rows[0].correct_detections, 2);
         assert!((q.rows[1].recall() - 1.0).abs() < 1e-12);
         assert_eq!(c.frames, 3);
+        // Precision: 2/3, 2/2, 1/1; recall over the 2 visible frames: 1, 1, 0.5. At 0.9 the
+        // best recall is row 1's (row 0 is too imprecise, row 2 recalls less).
+        let r = q.recall_at_precision(0.9).expect("a row reaches 0.9");
+        assert_eq!(r.threshold, 0.2);
+        assert_eq!(q.recall_at_precision(0.5).map(|r| r.threshold), Some(0.2));
+        let none = QueryCalibration {
+            rows: vec![q.rows[0].clone()],
+            best: 0,
+            ..q.clone()
+        };
+        assert!(none.recall_at_precision(0.9).is_none());
     }
 
     #[test]

@@ -69,9 +69,16 @@ named_enum! {
     }
 }
 
+impl LevelAggregation {
+    /// The paper's aggregation (serde's test for leaving the detector's choice unwritten).
+    pub fn is_average(&self) -> bool {
+        *self == Self::Average
+    }
+}
+
 /// The model the built-in default runs: the image-text model trained on the simulator and
-/// shipped in `models/sim-clip` (real CLIP: `model = "clip-vit-b32"` after `gamap models fetch`).
-pub const DEFAULT_MODEL: &str = "sim-clip";
+/// shipped in `models/sim-clip-2` (real CLIP: `model = "clip-vit-b32"` after `gamap models fetch`).
+pub const DEFAULT_MODEL: &str = "sim-clip-2";
 
 impl Default for PerceptionConfig {
     fn default() -> Self {

@@ -1,6 +1,7 @@
-//! The committed val results (`docs/results/val/<method>/`) reproduce: a sample of their
-//! episodes, run again with the folder's own `config.toml`, gives the same record field for
-//! field (wall-clock timings aside). Guards every change that must not alter behaviour.
+//! The committed val results (`docs/results/val/<method>/`, made with the previous default
+//! model sim-clip, and `docs/results/val-sim-clip-2/<method>/`, the default's) reproduce: a
+//! sample of their episodes, run again with the folder's own `config.toml`, gives the same
+//! record field for field (wall-clock timings aside). Guards every change that must not alter behaviour.
 
 use std::path::Path;
 
@@ -35,9 +36,17 @@ fn without_timings(mut v: Value) -> Value {
     v
 }
 
+/// The default's val records (`models/sim-clip-2`): a success, a false stop, a planning
+/// near miss and a missed detection (192 steps).
+const SAMPLE_SIM_CLIP_2: [&str; 4] = ["1010-3", "1010-0", "1031-1", "1031-3"];
+
 fn reproduce(method: &str, ids: &[&str]) {
+    reproduce_in("docs/results/val", method, ids);
+}
+
+fn reproduce_in(folder: &str, method: &str, ids: &[&str]) {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("docs/results/val")
+        .join(folder)
         .join(method);
     let config = Config::load(&dir.join("config.toml")).expect("the committed config loads");
     let committed: Vec<Value> = std::fs::read_to_string(dir.join("episodes.jsonl"))
@@ -107,9 +116,21 @@ fn committed_cow_val_records_reproduce() {
 }
 
 #[test]
+fn committed_gamap_val_records_of_the_default_model_reproduce() {
+    reproduce_in("docs/results/val-sim-clip-2", "gamap", &SAMPLE_SIM_CLIP_2);
+}
+
+/// The default config is the one the newest committed results (`docs/results/val-sim-clip-2`)
+/// were made with; `docs/results/val` holds the previous default's (sim-clip, config
+/// `0681289f862b9ce6`), which its own `config.toml` still reproduces with `models/sim-clip`.
+#[test]
 fn the_default_config_is_the_one_the_committed_results_were_made_with() {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/results/val/gamap");
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/results/val-sim-clip-2/gamap");
     let committed = Config::load(&dir.join("config.toml")).unwrap();
     assert_eq!(committed, Config::default());
-    assert_eq!(Config::default().hash(), "0681289f862b9ce6");
+    assert_eq!(Config::default().hash(), "c9737763cd919eef");
+    let previous = Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/results/val/gamap");
+    let previous = Config::load(&previous.join("config.toml")).unwrap();
+    assert_eq!(previous.hash(), "0681289f862b9ce6");
+    assert_eq!(previous.perception.model, "sim-clip");
 }

@@ -1,4 +1,4 @@
-//! The shipped simulator-trained model (`models/sim-clip`), loaded through the normal model
+//! The shipped simulator-trained model (`models/sim-clip-2`), loaded through the normal model
 //! directory, tells a chair's backrest from a screen and leaves on renders of evaluation houses
 //! it was never trained on (training used houses 0–399; these are `val` houses 1000+).
 
@@ -18,7 +18,7 @@ const MIN_BACKREST: f64 = 0.25;
 
 #[test]
 fn most_chair_backrest_patches_score_backrest_above_screen_and_leaves() {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("models/sim-clip");
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("models/sim-clip-2");
     let dir = resolve_model_dir(dir.to_str().unwrap()).expect("the shipped model directory");
     let model = Arc::new(
         ClipModel::load(&dir, 2, gamap::perception::Precision::Fp32)
@@ -106,6 +106,7 @@ fn the_default_config_detects_with_the_models_calibrated_thresholds() {
             .find(|d| {
                 d.query == q
                     && d.levels == 3
+                    && d.level_aggregation == config.detector.level_aggregation
                     && d.min_pixels == 200
                     && d.negatives == config.detector.negatives
             })
@@ -134,6 +135,29 @@ fn the_default_config_detects_with_the_models_calibrated_thresholds() {
     let d = ZeroShotDetector::from_config(&cow, Category::Chair, &attributes).unwrap();
     assert_eq!(d.threshold(), threshold_of(DetectionQuery::Name));
     assert!(d.name().contains("name)"), "{}", d.name());
+
+    // The level max has its own calibration (without negatives); with the default negatives
+    // it has none, and the refusal names the aggregation.
+    let mut max = config.clone();
+    max.detector.level_aggregation = gamap::perception::LevelAggregation::Max;
+    let err = ZeroShotDetector::from_config(&max, Category::Chair, &attributes)
+        .err()
+        .expect("max with negatives is not calibrated")
+        .to_string();
+    assert!(err.contains("3 levels (max)"), "{err}");
+    max.detector.negatives.clear();
+    let d = ZeroShotDetector::from_config(&max, Category::Chair, &attributes).unwrap();
+    let max_entry = manifest
+        .detection
+        .iter()
+        .find(|e| {
+            e.query == config.detector.query
+                && e.level_aggregation == gamap::perception::LevelAggregation::Max
+                && e.negatives.is_empty()
+        })
+        .expect("a level-max calibration");
+    assert_eq!(d.threshold(), max_entry.threshold);
+    assert_ne!(max_entry.threshold, threshold_of(config.detector.query));
 
     // Settings the model was not calibrated for are refused, unless a threshold is given.
     let mut other = config.clone();
@@ -229,7 +253,7 @@ fn a_pixel_is_detected_only_where_its_finest_patch_scores_the_query_above_every_
     assert_eq!(contrastive.negatives(), ["a wall", "a tv"]);
 
     // The reference: the same phrases through a plain patch scorer.
-    let dir = resolve_model_dir("sim-clip").unwrap();
+    let dir = resolve_model_dir("sim-clip-2").unwrap();
     let model = Arc::new(ClipModel::load(&dir, 2, gamap::perception::Precision::Fp32).unwrap());
     let mut reference = PatchScorer::new(model, 3, LevelAggregation::Average);
     reference
@@ -239,12 +263,13 @@ fn a_pixel_is_detected_only_where_its_finest_patch_scores_the_query_above_every_
         })
         .unwrap();
 
-    let set = load_split("val-mini").unwrap();
-    let episode = set.episode("1004-2").unwrap();
+    // A chair 1.8 m from the start, and a full turn: walls win most patches, the chair some.
+    let set = load_split("val").unwrap();
+    let episode = set.episode("1000-0").unwrap();
     let mut sim = Simulator::for_scene(&episode.scene_id, Config::default().sim).unwrap();
     let mut o = sim.reset(&set, episode).unwrap();
     let (mut beaten, mut kept) = (0, 0);
-    for _ in 0..6 {
+    for _ in 0..12 {
         let with = contrastive.score_frame(&o, None).unwrap();
         let without = plain.score_frame(&o, None).unwrap();
         let out = reference.score(&o).unwrap();
@@ -286,20 +311,42 @@ fn candidate_pixels_pass_the_lower_threshold_and_strong_ones_the_confirmation_th
     use gamap::sim::episode::load_split;
     use gamap::task::Category;
 
-    // Thresholds between the frames' best scores (0.42 and 0.45 in the first turns; the
-    // negatives rule out most patches), so both kinds of detection occur.
-    let (candidate, strong) = (0.40, 0.435);
+    // A chair 1.8 m from the start, seen over a full turn.
+    let set = load_split("val").unwrap();
+    let episode = set.episode("1000-0").unwrap();
+    let min_pixels = Config::default().detector.min_pixels;
+    // Thresholds between the frames' own scores, so that both kinds of detection occur: each
+    // frame's `min_pixels`-th best in-band score (what a threshold must not exceed for the
+    // frame to detect), the best frame's as the confirmation threshold and the median frame's
+    // as the candidate one. The scores do not depend on the thresholds.
+    // Without negatives (they are another test's subject): plain query scores.
+    let mut probe = detector_for(Category::Chair, |c| c.detector.negatives.clear());
+    let mut sim = Simulator::for_scene(&episode.scene_id, Config::default().sim).unwrap();
+    let mut o = sim.reset(&set, episode).unwrap();
+    let mut reach = Vec::new();
+    for _ in 0..12 {
+        let scores = probe.score_frame(&o, None).unwrap();
+        let mut in_band: Vec<f32> = (0..scores.len())
+            .filter(|&i| probe.band().contains(&o, i) && scores[i].is_finite())
+            .map(|i| scores[i])
+            .collect();
+        in_band.sort_by(|a, b| b.total_cmp(a));
+        if let Some(&s) = in_band.get(min_pixels - 1) {
+            reach.push(s);
+        }
+        o = sim.step(Action::TurnLeft).unwrap();
+    }
+    reach.sort_by(|a, b| b.total_cmp(a));
+    let (strong, candidate) = (reach[0], reach[reach.len() / 2]);
+    assert!(candidate < strong, "the frames' scores differ: {reach:?}");
     let mut detector = detector_for(Category::Chair, |c| {
+        c.detector.negatives.clear();
         c.detector.threshold = Some(strong);
         c.detector.candidate_threshold = Some(candidate);
     });
     assert_eq!(detector.candidate_threshold(), candidate);
-    // A chair 1.8 m from the start.
-    let set = load_split("val").unwrap();
-    let episode = set.episode("1000-0").unwrap();
     let mut sim = Simulator::for_scene(&episode.scene_id, Config::default().sim).unwrap();
     let mut o = sim.reset(&set, episode).unwrap();
-    let min_pixels = Config::default().detector.min_pixels;
     let (mut candidates_only, mut both) = (0, 0);
     for _ in 0..12 {
         let scores = detector.score_frame(&o, None).unwrap();

@@ -8,8 +8,8 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::perception::DetectionQuery;
 use crate::perception::clip::ModelError;
+use crate::perception::{DetectionQuery, LevelAggregation};
 
 /// The manifest file's name inside a model directory.
 pub const MANIFEST_FILE: &str = "model.toml";
@@ -113,6 +113,10 @@ pub struct DetectionSection {
     pub query: DetectionQuery,
     /// Pyramid levels of the detection scorer.
     pub levels: usize,
+    /// How the levels' patch scores combine (`[detector] level_aggregation`; average when
+    /// absent, as calibrations made before the choice existed were).
+    #[serde(default = "average_levels")]
+    pub level_aggregation: LevelAggregation,
     /// Fewest pixels at or above the threshold that make a detection.
     pub min_pixels: usize,
     /// The per-pixel score threshold.
@@ -124,6 +128,10 @@ pub struct DetectionSection {
     /// The command that produced it, and its figures (free-form).
     #[serde(default)]
     pub calibrated_by: String,
+}
+
+fn average_levels() -> LevelAggregation {
+    LevelAggregation::Average
 }
 
 /// `[int8]`: dynamically quantised encoder graphs, used with `precision = "int8"`.
@@ -280,6 +288,15 @@ licence = "MIT"
         assert_eq!(m.detection.len(), 2);
         assert_eq!(m.detection[1].query, DetectionQuery::NameAndAttributes);
         assert_eq!(m.detection[1].threshold, 0.55);
+        // Calibrations from before the choice existed are of the level average.
+        assert_eq!(m.detection[0].level_aggregation, LevelAggregation::Average);
+        let max = with.replace(
+            "query = \"name\"\nlevels = 3\n",
+            "query = \"name\"\nlevels = 3\nlevel_aggregation = \"max\"\n",
+        );
+        let m = Manifest::parse(&max, Path::new("model.toml")).unwrap();
+        assert_eq!(m.detection[0].level_aggregation, LevelAggregation::Max);
+        assert_eq!(m.detection[1].level_aggregation, LevelAggregation::Average);
         assert!(
             Manifest::parse(TINY, Path::new("model.toml"))
                 .unwrap()
