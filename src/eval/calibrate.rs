@@ -202,18 +202,7 @@ impl Calibration {
 
     /// A readable table of every query's rows.
     pub fn table(&self) -> String {
-        let mut out = format!(
-            "{} episodes, {} frames\n{:<20} {:>9} {:>10} {:>10} {:>10} {:>10} {:>8}\n",
-            self.episodes,
-            self.frames,
-            "query",
-            "threshold",
-            "precision",
-            "recall",
-            "1st right",
-            "1st wrong",
-            "never"
-        );
+        let mut out = format!("{} episodes, {} frames\n", self.episodes, self.frames);
         for q in &self.queries {
             let p = HEADLINE_PRECISION;
             out.push_str(&match q.recall_at_precision(p) {
@@ -230,6 +219,10 @@ impl Calibration {
                 ),
             });
         }
+        out.push_str(&format!(
+            "{:<20} {:>9} {:>10} {:>10} {:>10} {:>10} {:>8}\n",
+            "query", "threshold", "precision", "recall", "1st right", "1st wrong", "never"
+        ));
         for q in &self.queries {
             for (k, r) in q.rows.iter().enumerate() {
                 out.push_str(&format!(
@@ -621,6 +614,13 @@ mod tests {
         let r = q.recall_at_precision(0.9).expect("a row reaches 0.9");
         assert_eq!(r.threshold, 0.2);
         assert_eq!(q.recall_at_precision(0.5).map(|r| r.threshold), Some(0.2));
+        let table = c.table();
+        assert!(
+            table.contains(
+                "name: per-frame recall 1.000 at precision >= 0.9 (threshold 0.200, precision 1.000)"
+            ),
+            "{table}"
+        );
         let none = QueryCalibration {
             rows: vec![q.rows[0].clone()],
             best: 0,
