@@ -172,9 +172,12 @@ impl Calibration {
                 .collect();
             format!("negatives = [{}]\n", quoted.join(", "))
         };
-        let aggregation = match config.detector.level_aggregation {
-            crate::perception::LevelAggregation::Average => String::new(),
-            other => format!("level_aggregation = \"{}\"\n", other.name()),
+        // Written only when not the average, as the config and manifest leave the average out.
+        let aggregation = config.detector.level_aggregation;
+        let aggregation = if aggregation.is_average() {
+            String::new()
+        } else {
+            format!("level_aggregation = \"{}\"\n", aggregation.name())
         };
         let mut out = format!(
             "# add to the model's model.toml (the default [detector] query is {}):\n",
