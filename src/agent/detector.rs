@@ -5,10 +5,14 @@ use crate::attributes::{AttributeSet, Provenance};
 use crate::config::{Config, DetectorConfig, Method};
 use crate::geometry::patch_bounds;
 use crate::perception::clip::ClipModel;
+use crate::perception::gradient::upsample_to_frame;
 use crate::perception::oracle::PrivilegedOracleScorer;
 use crate::perception::patch::{CategoricalScorer, PatchScorer};
+use crate::perception::preprocess::RgbRegion;
 use crate::perception::{AnyScorer, PerceptionError, PrivilegedScorer, Scorer, clip_model};
-use crate::perception::{DetectionQuery, LevelAggregation, PerceptionBackend};
+use crate::perception::{
+    DetectionLocalisation, DetectionQuery, LevelAggregation, PerceptionBackend,
+};
 use crate::sim::env::FrameTruth;
 use crate::task::Category;
 
@@ -130,6 +134,9 @@ pub struct ZeroShotDetector {
     /// The scorer's first `query_channels` channels are the query; the rest are negatives.
     query_channels: usize,
     negatives: Vec<String>,
+    /// `[detector] localisation = "grad-cam"` with a CLIP model: the model and the query's
+    /// embeddings.
+    grad_cam: Option<GradCamLocaliser>,
     last_scores: Vec<f32>,
 }
 
@@ -202,6 +209,7 @@ impl ZeroShotDetector {
         }
         let levels = detector.levels.max(1);
         let mut negatives = Vec::new();
+        let mut grad_cam = None;
         let (scorer, threshold, query_channels): (AnyScorer, f32, usize) = match perception.backend
         {
             PerceptionBackend::Oracle => {
@@ -218,6 +226,13 @@ impl ZeroShotDetector {
             }
             PerceptionBackend::Clip => {
                 let model = clip_model(perception)?;
+                let localise = detector.localisation == DetectionLocalisation::GradCam;
+                if localise && !model.has_gradient() {
+                    return Err(PerceptionError::Backend(format!(
+                        "[detector] localisation = \"grad-cam\" needs a model with a gradient graph, and {} has none: set [detector] localisation = \"patch\" or use a model whose model.toml has a [gradient] section",
+                        model.dir().display()
+                    )));
+                }
                 let mut name = CategoricalScorer::new(model.clone(), 1, LevelAggregation::Average);
                 name.set_attributes(&category_attribute(target))?;
                 let name = name.text_embeddings().to_vec();
@@ -248,6 +263,12 @@ impl ZeroShotDetector {
                     texts.extend(attrs.text_embeddings().iter().cloned());
                 }
                 let query_channels = texts.len();
+                if localise {
+                    grad_cam = Some(GradCamLocaliser {
+                        model: model.clone(),
+                        query: texts.clone(),
+                    });
+                }
                 for (phrase, embedding) in
                     usable_negatives(&model, target, &name, &detector.negatives)?
                 {
@@ -271,6 +292,7 @@ impl ZeroShotDetector {
             band: HeightBand::from_config(config),
             query_channels,
             negatives,
+            grad_cam,
             last_scores: Vec::new(),
         })
     }
@@ -333,8 +355,125 @@ impl ZeroShotDetector {
                 }
             }
         }
+        if let Some(grad_cam) = &self.grad_cam
+            && let Some(finest) = out.pyramid.as_ref().and_then(|p| p.last())
+        {
+            let side = (finest.len() as f64).sqrt().round() as usize;
+            let frame = RgbRegion::full(&observation.rgb, image.width, image.height)
+                .map_err(|e| PerceptionError::BadFrame(e.to_string()))?;
+            grad_cam.localise(&frame, side, self.candidate_threshold, &mut mean)?;
+        }
         Ok(mean)
     }
+}
+
+/// Grad-CAM localisation: a pixel of a detected patch whose relevance is at least this share of
+/// the patch's peak keeps its score (it is where the model looked); the others keep only their
+/// relevance's share of it. Multiplying every pixel (the gradient scorer's rule) would leave
+/// only the peak of a patch scoring just above the threshold.
+const GRAD_CAM_KEEP: f32 = 0.5;
+
+/// `[detector] localisation = "grad-cam"`: the model whose gradient graph points inside a
+/// patch, and the query's embeddings (name and/or attributes, not the negatives).
+struct GradCamLocaliser {
+    model: std::sync::Arc<ClipModel>,
+    query: Vec<Vec<f32>>,
+}
+
+impl GradCamLocaliser {
+    /// Every finest patch (of `side × side`) with a pixel at or above `floor` is run through
+    /// the gradient graph with the query; `R` is the relevance averaged over the query's
+    /// channels (each over its own max, so no phrase dominates), over its max, placed on the
+    /// patch through the encoder's centre crop. A positive pixel score with `R` below
+    /// [`GRAD_CAM_KEEP`] becomes `score · R`; the others stay. A patch whose relevance is zero
+    /// everywhere (the model found nothing to point at) drops to 0.
+    fn localise(
+        &self,
+        frame: &RgbRegion<'_>,
+        side: usize,
+        floor: f32,
+        scores: &mut [f32],
+    ) -> Result<(), PerceptionError> {
+        localise_with_grad_cam(&self.model, &self.query, frame, side, floor, scores)
+    }
+}
+
+fn localise_with_grad_cam(
+    model: &ClipModel,
+    query: &[Vec<f32>],
+    frame: &RgbRegion<'_>,
+    side: usize,
+    floor: f32,
+    scores: &mut [f32],
+) -> Result<(), PerceptionError> {
+    let (width, height) = (frame.width(), frame.height());
+    let patches: Vec<(usize, usize, usize, usize)> = (0..side * side)
+        .map(|i| patch_bounds(width, height, side, i / side, i % side))
+        .filter(|&(r0, r1, c0, c1)| {
+            (r0..r1).any(|r| {
+                scores[r * width + c0..r * width + c1]
+                    .iter()
+                    .any(|s| s.is_finite() && *s >= floor)
+            })
+        })
+        .collect();
+    if patches.is_empty() || query.is_empty() {
+        return Ok(());
+    }
+    let pre = model.preprocessor();
+    let per = 3 * pre.size() * pre.size();
+    let mut batch = vec![0f32; patches.len() * per];
+    for (out, &(r0, r1, c0, c1)) in batch.chunks_exact_mut(per).zip(&patches) {
+        let region = frame
+            .crop(c0, r0, c1 - c0, r1 - r0)
+            .map_err(|e| PerceptionError::BadFrame(e.to_string()))?;
+        pre.preprocess_into(&region, out)
+            .map_err(|e| PerceptionError::BadFrame(e.to_string()))?;
+    }
+    let texts: Vec<&[f32]> = query.iter().map(Vec::as_slice).collect();
+    let cam = model.gradcam(&batch, patches.len(), &texts)?;
+    let query = texts.len();
+    let g = cam.grid;
+    let mut weight = Vec::new();
+    for (j, &(r0, r1, c0, c1)) in patches.iter().enumerate() {
+        let maps = &cam.relevance[j * query * g * g..(j + 1) * query * g * g];
+        let relevance = combined_relevance(maps, g);
+        let (pw, ph) = (c1 - c0, r1 - r0);
+        weight.resize(pw * ph, 0.0);
+        upsample_to_frame(&relevance, g, &pre.geometry(pw, ph), pw, ph, &mut weight);
+        for r in r0..r1 {
+            let row = &mut scores[r * width + c0..r * width + c1];
+            for (s, w) in row
+                .iter_mut()
+                .zip(&weight[(r - r0) * pw..(r - r0 + 1) * pw])
+            {
+                if s.is_finite() && *s > 0.0 && *w < GRAD_CAM_KEEP {
+                    *s *= w;
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// One relevance map in [0, 1] from a patch's per-channel Grad-CAM maps (`channels × g × g`,
+/// non-negative): each map over its own max (maps that are zero everywhere are left out),
+/// averaged, then over the average's max. All zeros when every map is.
+fn combined_relevance(maps: &[f32], g: usize) -> Vec<f32> {
+    let mut sum = vec![0f32; g * g];
+    for map in maps.chunks_exact(g * g) {
+        let max = map.iter().copied().fold(0f32, f32::max);
+        if max > 0.0 {
+            for (s, r) in sum.iter_mut().zip(map) {
+                *s += r.max(0.0) / max;
+            }
+        }
+    }
+    let max = sum.iter().copied().fold(0f32, f32::max);
+    if max > 0.0 {
+        sum.iter_mut().for_each(|s| *s /= max);
+    }
+    sum
 }
 
 /// The threshold a CLIP model's manifest records for these detector settings.
@@ -348,10 +487,17 @@ fn calibrated_threshold(
         detector.query,
         detector.levels.max(1),
         detector.level_aggregation,
+        detector.localisation,
         detector.min_pixels,
     );
     if let Some(d) = manifest.detection.iter().find(|d| {
-        (d.query, d.levels, d.level_aggregation, d.min_pixels) == wanted
+        (
+            d.query,
+            d.levels,
+            d.level_aggregation,
+            d.localisation,
+            d.min_pixels,
+        ) == wanted
             && d.negatives == detector.negatives
     }) {
         return Ok(d.threshold);
@@ -366,21 +512,23 @@ fn calibrated_threshold(
         .iter()
         .map(|d| {
             format!(
-                "\"{}\" with {} levels ({}), {} pixels and {} negatives",
+                "\"{}\" with {} levels ({}, {} localisation), {} pixels and {} negatives",
                 d.query.name(),
                 d.levels,
                 d.level_aggregation.name(),
+                d.localisation.name(),
                 d.min_pixels,
                 d.negatives.len()
             )
         })
         .collect();
     Err(PerceptionError::Backend(format!(
-        "model {dir} has detection thresholds only for {}, not for query \"{}\" with {} levels ({}), {} pixels and these {} negatives: use one of those [detector] settings (the negatives exactly as calibrated), set [detector] threshold, or recalibrate with `gamap eval calibrate-detector`",
+        "model {dir} has detection thresholds only for {}, not for query \"{}\" with {} levels ({}, {} localisation), {} pixels and these {} negatives: use one of those [detector] settings (the negatives exactly as calibrated), set [detector] threshold, or recalibrate with `gamap eval calibrate-detector`",
         known.join("; "),
         detector.query.name(),
         detector.levels,
         detector.level_aggregation.name(),
+        detector.localisation.name(),
         detector.min_pixels,
         detector.negatives.len()
     )))
@@ -512,5 +660,24 @@ impl Detector for ZeroShotDetector {
             confidence,
             strong_pixels,
         }))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::combined_relevance;
+
+    #[test]
+    fn relevance_maps_are_each_scaled_to_their_max_then_averaged() {
+        // Two 2×2 maps: the first peaks at cell 0 (max 4), the second at cell 3 (max 1), so
+        // unscaled the first would drown the second. Scaled: [1, .5, 0, 0] and [0, 0, .5, 1];
+        // mean [.5, .25, .25, .5]; over its max: [1, .5, .5, 1].
+        let maps = [4.0, 2.0, 0.0, 0.0, 0.0, 0.0, 0.5, 1.0];
+        assert_eq!(combined_relevance(&maps, 2), vec![1.0, 0.5, 0.5, 1.0]);
+        // A map that is zero everywhere says nothing and is left out of the mean.
+        let maps = [0.0, 0.0, 0.0, 0.0, 0.0, 2.0, 1.0, 0.0];
+        assert_eq!(combined_relevance(&maps, 2), vec![0.0, 1.0, 0.5, 0.0]);
+        // All zero: all zero (the patch then drops out of the detection).
+        assert_eq!(combined_relevance(&[0.0; 8], 2), vec![0.0; 4]);
     }
 }

@@ -54,6 +54,20 @@ pub(crate) enum BenchCommand {
     /// The CLIP patch pyramid per frame (preprocessing + batched inference + aggregation),
     /// beside the Python onnxruntime peer on the same model and image.
     Perception(BenchPerceptionArgs),
+    /// The zero-shot detector per frame with the whole-patch localisation and with Grad-CAM
+    /// inside the detected patches, on the frames of an episode as the default agent runs it,
+    /// the two in the same run: the encoder's time and the localisation's extra time apart.
+    Detector {
+        /// Split of the episode.
+        #[arg(long, default_value = "val")]
+        split: String,
+        /// The episode whose frames are scored (default: a chair 1.8 m away).
+        #[arg(long, default_value = "1000-0")]
+        episode: String,
+        /// Timed passes over the episode's frames.
+        #[arg(long, default_value_t = 3)]
+        reps: usize,
+    },
     /// The panel's live preview: from an edit (attribute, L, scorer) to its heat maps, on the
     /// default model, beside re-running the whole episode (the loop the preview replaces).
     Preview {
@@ -98,6 +112,97 @@ pub(crate) struct BenchPerceptionArgs {
     /// Skip the Python peer.
     #[arg(long)]
     pub(crate) no_peer: bool,
+}
+
+/// Detector times per frame, whole patch against Grad-CAM (see [`BenchCommand::Detector`]).
+pub(crate) fn bench_detector(split: &str, episode_id: &str, reps: usize) -> Result<()> {
+    use gamap::agent::{Agent, Detector, StepTrace, ZeroShotDetector};
+    use gamap::config::Config;
+    use gamap::eval::runner::{StepObserver, attributes_for, run_episode};
+    use gamap::perception::DetectionLocalisation;
+    use gamap::perception::bench::Summary;
+    use gamap::sim::env::Privileged;
+    use gamap::sim::episode::load_split;
+
+    /// Keeps every frame the agent saw.
+    struct Frames(Vec<gamap::Observation>);
+    impl StepObserver for Frames {
+        fn on_step(
+            &mut self,
+            o: &gamap::Observation,
+            _: &StepTrace,
+            _: &Agent,
+            _: &Privileged<'_>,
+        ) {
+            self.0.push(o.clone());
+        }
+    }
+
+    let set = load_split(split)?;
+    let episode = set.episode(episode_id)?;
+    let base = Config::default();
+    let target = episode.category()?;
+    let attributes = attributes_for(&base, episode)?;
+    let detector = |localisation| -> Result<ZeroShotDetector> {
+        let mut config = base.clone();
+        config.detector.localisation = localisation;
+        Ok(ZeroShotDetector::from_config(&config, target, &attributes)?)
+    };
+    let mut patch = detector(DetectionLocalisation::Patch)?;
+    let mut cam = detector(DetectionLocalisation::GradCam)?;
+    // The frames of the episode as the default agent runs it (the target comes into view).
+    let mut frames = Frames(Vec::new());
+    run_episode(&base, &set, episode, Some(&mut frames))?;
+    let frames = frames.0;
+    // Per frame: the whole-patch detector first (it runs the image encoder; the model keeps the
+    // frame's patch embeddings), then both again on the cached embeddings, so the difference
+    // of the last two is what Grad-CAM adds; frames where it changed a score are where it ran.
+    let model = gamap::perception::clip_model(&base.perception)?;
+    let (mut cold, mut warm, mut with_cam) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut ran, mut fired) = (0, 0);
+    for _ in 0..reps.max(1) {
+        for o in &frames {
+            model.clear_pyramid_cache();
+            let t = Instant::now();
+            patch.detect(o, None)?;
+            cold.push(t.elapsed().as_secs_f64() * 1e3);
+            let t = Instant::now();
+            patch.detect(o, None)?;
+            let w = t.elapsed().as_secs_f64() * 1e3;
+            let t = Instant::now();
+            fired += cam.detect(o, None)?.is_some() as usize;
+            let c = t.elapsed().as_secs_f64() * 1e3;
+            if patch.last_scores() != cam.last_scores() {
+                ran += 1;
+                warm.push(w);
+                with_cam.push(c);
+            }
+        }
+    }
+    let n = frames.len() * reps.max(1);
+    let cold = Summary::of(&cold);
+    println!(
+        "detector on {n} frames of {episode_id} ({}, the default agent's run), model {}: whole patch {:.1} ms a frame with the image encoder",
+        target.name(),
+        model.name(),
+        cold.median,
+    );
+    if ran == 0 {
+        println!(
+            "grad-cam localised no frame (no patch reached the candidate threshold): pick another episode"
+        );
+        return Ok(());
+    }
+    let (warm, with_cam) = (Summary::of(&warm), Summary::of(&with_cam));
+    println!(
+        "on the {ran} frames grad-cam localised ({fired} of all {n} detected with it): whole patch {:.1} ms, grad-cam {:.1} ms on cached embeddings (p90 {:.1} / {:.1}): {:+.1} ms a localised frame",
+        warm.median,
+        with_cam.median,
+        warm.p90,
+        with_cam.p90,
+        with_cam.median - warm.median
+    );
+    Ok(())
 }
 
 /// Edit-to-heat-map times of the panel's preview (see [`BenchCommand::Preview`]).

@@ -15,7 +15,9 @@ use clap::{Args, Parser, Subcommand};
 
 use gamap::config::Config;
 
-use bench::{BenchCommand, bench_perception, bench_preview, bench_render, bench_scene};
+use bench::{
+    BenchCommand, bench_detector, bench_perception, bench_preview, bench_render, bench_scene,
+};
 use eval::{EvalArgs, SweepArgs, eval, sweep};
 use models::{AttrsArgs, ModelsCommand, attrs, models};
 use record::RecordArgs;
@@ -226,6 +228,11 @@ pub(crate) fn run_command_line() -> Result<()> {
         Command::Score(args) => score(&args),
         Command::Bench(BenchCommand::Render { house, frames }) => bench_render(house, frames),
         Command::Bench(BenchCommand::Perception(args)) => bench_perception(&args),
+        Command::Bench(BenchCommand::Detector {
+            split,
+            episode,
+            reps,
+        }) => bench_detector(&split, &episode, reps),
         Command::Bench(BenchCommand::Preview {
             split,
             episode,

@@ -9,7 +9,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::attributes::{AttributesConfig, LlmConfig, Settings as AttributeSettings};
 use crate::mapping::{FrontierParams, MapParams};
-use crate::perception::{DetectionQuery, LevelAggregation, PerceptionBackend, PerceptionConfig};
+use crate::perception::{
+    DetectionLocalisation, DetectionQuery, LevelAggregation, PerceptionBackend, PerceptionConfig,
+};
 use crate::planning::PlannerParams;
 use crate::sim::env::SimConfig;
 use crate::task::named_enum;
@@ -132,6 +134,16 @@ pub struct DetectorConfig {
     /// a closer look for recall. Unset: `threshold`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub candidate_threshold: Option<f32>,
+    /// Zero-shot detector with a CLIP model: where inside a high-scoring patch the target's
+    /// pixels are. `patch` takes the whole finest patch (160×120 px of a 640×480 frame, which
+    /// also covers the table in front and the wall behind); `grad-cam` runs every finest patch
+    /// at or above the candidate threshold through the model's gradient graph with the query,
+    /// and a pixel whose Grad-CAM relevance is under half the patch's peak keeps only that
+    /// share of its score, so the detection keeps the part the model looked at. Needs a model with a
+    /// gradient graph; thresholds are calibrated per choice; the privileged oracle backend
+    /// ignores it. Always written to files (a missing key means the default), but left out of
+    /// [`Config::hash`] when it is `patch`, so configs from before the choice keep their hash.
+    pub localisation: DetectionLocalisation,
     /// STOP when the agent is this close (horizontally) to a detected target point, metres.
     /// Success needs a view point within 0.1 m, and view points reach 1 m from the object.
     pub stop_distance_m: f64,
@@ -192,6 +204,10 @@ impl Default for DetectorConfig {
             query: DetectionQuery::NameAndAttributes,
             levels: 3,
             level_aggregation: LevelAggregation::Average,
+            // Measured on the calib split with sim-clip-2 (docs/results.md, "Grad-CAM inside the
+            // patch"): per-frame recall at precision >= 0.9 0.57 against 0.23; GAMap SR 73.3
+            // against 71.7, SPL 43.6 against 39.6 (fewer STOPs short of the goal).
+            localisation: DetectionLocalisation::GradCam,
             threshold: None,
             candidate_threshold: None,
             stop_distance_m: 0.8,
@@ -252,6 +268,10 @@ pub enum ConfigError {
     },
 }
 
+/// `[detector] localisation = "patch"` as it appears in a config's compact JSON, which
+/// [`Config::hash`] leaves out.
+const PATCH_LOCALISATION_JSON: &str = ",\"localisation\":\"patch\"";
+
 impl Config {
     /// The sections attribute resolution reads (`[attributes]`, `[llm]`).
     pub fn attribute_settings(&self) -> AttributeSettings<'_> {
@@ -311,6 +331,10 @@ impl Config {
     /// result so runs of different configs never mix.
     pub fn hash(&self) -> String {
         let json = serde_json::to_string(self).expect("configs always serialise");
+        // Configs from before `[detector] localisation` existed were all of the whole patch,
+        // and hashed without the key. (Inside a JSON string the quotes would be escaped, so
+        // only the field itself can match.)
+        let json = json.replacen(PATCH_LOCALISATION_JSON, "", 1);
         let mut h: u64 = 0xCBF2_9CE4_8422_2325;
         for b in json.bytes() {
             h ^= u64::from(b);
@@ -324,6 +348,33 @@ impl Config {
 mod tests {
     use super::*;
     use crate::perception::{DEFAULT_MODEL, Precision, ScorerKind};
+
+    #[test]
+    fn the_localisation_is_always_written_and_hashed_only_when_not_the_whole_patch() {
+        let grad_cam = Config::default();
+        assert_eq!(
+            grad_cam.detector.localisation,
+            DetectionLocalisation::GradCam
+        );
+        let mut patch = grad_cam.clone();
+        patch.detector.localisation = DetectionLocalisation::Patch;
+        // Files round-trip either choice (a missing key would read as the default).
+        for c in [&grad_cam, &patch] {
+            let text = c.to_toml();
+            assert!(text.contains("localisation = "), "{text}");
+            assert_eq!(&Config::from_toml(&text).unwrap(), c);
+        }
+        // The whole patch hashes as the same config did before the key existed: FNV-1a of
+        // its JSON with the field cut out, computed here on the text independently.
+        let json = serde_json::to_string(&patch).unwrap();
+        let without = json.replace(",\"localisation\":\"patch\"", "");
+        assert_ne!(json, without);
+        let fnv = without.bytes().fold(0xCBF2_9CE4_8422_2325u64, |h, b| {
+            (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01B3)
+        });
+        assert_eq!(patch.hash(), format!("{fnv:016x}"));
+        assert_ne!(patch.hash(), grad_cam.hash());
+    }
 
     #[test]
     fn defaults_are_the_papers() {

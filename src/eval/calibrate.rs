@@ -179,6 +179,12 @@ impl Calibration {
         } else {
             format!("level_aggregation = \"{}\"\n", aggregation.name())
         };
+        let localisation = config.detector.localisation;
+        let localisation = if localisation.is_patch() {
+            String::new()
+        } else {
+            format!("localisation = \"{}\"\n", localisation.name())
+        };
         let mut out = format!(
             "# add to the model's model.toml (the default [detector] query is {}):\n",
             config.detector.query.name()
@@ -186,7 +192,7 @@ impl Calibration {
         for q in &self.queries {
             let row = q.best_row();
             out.push_str(&format!(
-                "[[detection]]\nquery = \"{}\"\nlevels = {}\n{aggregation}min_pixels = {}\nthreshold = {:.3}\n{negatives}calibrated_by = \"gamap eval calibrate-detector --split {split}: {} episodes, {} frames; first detection on the goal in {} episodes, elsewhere in {}, none in {}; frame precision {:.3}, recall {:.3}\"\n",
+                "[[detection]]\nquery = \"{}\"\nlevels = {}\n{aggregation}{localisation}min_pixels = {}\nthreshold = {:.3}\n{negatives}calibrated_by = \"gamap eval calibrate-detector --split {split}: {} episodes, {} frames; first detection on the goal in {} episodes, elsewhere in {}, none in {}; frame precision {:.3}, recall {:.3}\"\n",
                 q.query.name(),
                 q.levels,
                 q.min_pixels,
@@ -630,6 +636,35 @@ mod tests {
             ..q.clone()
         };
         assert!(none.recall_at_precision(0.9).is_none());
+
+        // The printed sections read back as the manifest's, with the settings they hold for
+        // (the non-default aggregation and localisation written, the negatives listed).
+        let mut settings = Config::default();
+        settings.detector.level_aggregation = crate::perception::LevelAggregation::Max;
+        settings.detector.localisation = crate::perception::DetectionLocalisation::GradCam;
+        #[derive(Deserialize)]
+        struct Sections {
+            detection: Vec<crate::perception::clip::manifest::DetectionSection>,
+        }
+        let parsed: Sections = toml::from_str(&c.manifest_entries(&settings, "calib")).unwrap();
+        let d = &parsed.detection[0];
+        assert_eq!(
+            (d.query, d.level_aggregation, d.localisation, d.threshold),
+            (
+                DetectionQuery::Name,
+                settings.detector.level_aggregation,
+                settings.detector.localisation,
+                0.2
+            )
+        );
+        assert_eq!(d.negatives, settings.detector.negatives);
+        // The level average and the whole patch are left out, and read back as themselves.
+        let mut settings = config.clone();
+        settings.detector.localisation = crate::perception::DetectionLocalisation::Patch;
+        let plain = c.manifest_entries(&settings, "calib");
+        assert!(!plain.contains("localisation") && !plain.contains("level_aggregation"));
+        let parsed: Sections = toml::from_str(&plain).unwrap();
+        assert!(parsed.detection[0].localisation.is_patch());
     }
 
     #[test]

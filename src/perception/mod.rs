@@ -24,8 +24,8 @@ pub use patch::{CategoricalScorer, PatchScorer};
 pub use scorer::{AnyScorer, NamedScores, PerceptionError, PrivilegedScorer, ScoreOutput, Scorer};
 
 pub use params::{
-    DEFAULT_MODEL, DetectionQuery, LevelAggregation, PerceptionBackend, PerceptionConfig,
-    Precision, ScorerKind,
+    DEFAULT_MODEL, DetectionLocalisation, DetectionQuery, LevelAggregation, PerceptionBackend,
+    PerceptionConfig, Precision, ScorerKind,
 };
 
 /// Per-pixel attribute scores, `channels × height × width`, channel-major.

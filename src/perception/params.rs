@@ -76,6 +76,24 @@ impl LevelAggregation {
     }
 }
 
+named_enum! {
+    /// Where, inside a patch that scores high for the target, the zero-shot detector puts the
+    /// target's pixels (`[detector] localisation`).
+    DetectionLocalisation("detection localisation") {
+        /// Every pixel of the patch.
+        Patch => "patch",
+        /// The pixels the model's Grad-CAM relevance points at inside the finest patch.
+        GradCam => "grad-cam" | "gradcam",
+    }
+}
+
+impl DetectionLocalisation {
+    /// True for the whole-patch choice (the one left out of serialised configs and manifests).
+    pub fn is_patch(&self) -> bool {
+        *self == Self::Patch
+    }
+}
+
 /// The model the built-in default runs: the image-text model trained on the simulator and
 /// shipped in `models/sim-clip-2` (real CLIP: `model = "clip-vit-b32"` after `gamap models fetch`).
 pub const DEFAULT_MODEL: &str = "sim-clip-2";

@@ -715,3 +715,38 @@ fn the_pyramid_cache_returns_exactly_what_a_fresh_encoding_gives() {
     let (again, _) = patch.score_rgb(&rgb, w, h).unwrap();
     assert_eq!(again.pyramid, first.pyramid);
 }
+
+#[test]
+fn grad_cam_localisation_without_a_gradient_graph_is_refused_in_one_sentence() {
+    use gamap::config::Config;
+    use gamap::perception::DetectionLocalisation;
+    use gamap::task::Category;
+
+    let d = edited_model("nogradient", |t| {
+        let start = t.find("[gradient]").unwrap();
+        let end = t.find("[provenance]").unwrap();
+        format!("{}{}", &t[..start], &t[end..])
+    });
+    let mut config = Config::default();
+    config.perception.model = d.display().to_string();
+    config.detector.threshold = Some(0.5);
+    config.detector.negatives.clear();
+    config.detector.localisation = DetectionLocalisation::Patch;
+    let attributes = AttributeSet::curated(Category::Chair, 1, 3).unwrap();
+    // The whole patch needs no gradient graph...
+    assert!(
+        gamap::agent::ZeroShotDetector::from_config(&config, Category::Chair, &attributes).is_ok()
+    );
+    // ... Grad-CAM does, and the refusal says what to change.
+    config.detector.localisation = DetectionLocalisation::GradCam;
+    let err = gamap::agent::ZeroShotDetector::from_config(&config, Category::Chair, &attributes)
+        .err()
+        .expect("refused")
+        .to_string();
+    assert!(
+        err.contains("localisation = \"patch\"")
+            && err.contains("[gradient]")
+            && err.contains(&d.display().to_string()),
+        "{err}"
+    );
+}

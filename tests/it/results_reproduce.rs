@@ -1,5 +1,6 @@
-//! The committed val results (`docs/results/val/<method>/`, made with the previous default
-//! model sim-clip, and `docs/results/val-sim-clip-2/<method>/`, the default's) reproduce: a
+//! The committed val results (`docs/results/val/<method>/`, made with the first default
+//! model sim-clip, `docs/results/val-sim-clip-2/<method>/`, sim-clip-2 with whole-patch
+//! detection, and `docs/results/val-grad-cam/<method>/`, the default's) reproduce: a
 //! sample of their episodes, run again with the folder's own `config.toml`, gives the same
 //! record field for field (wall-clock timings aside). Guards every change that must not alter behaviour.
 
@@ -36,9 +37,13 @@ fn without_timings(mut v: Value) -> Value {
     v
 }
 
-/// The default's val records (`models/sim-clip-2`): a success, a false stop, a planning
+/// sim-clip-2's val records with whole-patch detection: a success, a false stop, a planning
 /// near miss and a missed detection (192 steps).
 const SAMPLE_SIM_CLIP_2: [&str; 4] = ["1010-3", "1010-0", "1031-1", "1031-3"];
+
+/// The default's val records (Grad-CAM localisation): a success, a false stop on a sofa after
+/// 4 steps, a sofa STOP 1.8 m short, and a missed toilet (192 steps).
+const SAMPLE_GRAD_CAM: [&str; 4] = ["1010-3", "1036-2", "1043-4", "1031-3"];
 
 fn reproduce(method: &str, ids: &[&str]) {
     reproduce_in("docs/results/val", method, ids);
@@ -120,17 +125,25 @@ fn committed_gamap_val_records_of_the_default_model_reproduce() {
     reproduce_in("docs/results/val-sim-clip-2", "gamap", &SAMPLE_SIM_CLIP_2);
 }
 
-/// The default config is the one the newest committed results (`docs/results/val-sim-clip-2`)
-/// were made with; `docs/results/val` holds the previous default's (sim-clip, config
-/// `0681289f862b9ce6`), which its own `config.toml` still reproduces with `models/sim-clip`.
+#[test]
+fn committed_gamap_val_records_of_the_default_config_reproduce() {
+    reproduce_in("docs/results/val-grad-cam", "gamap", &SAMPLE_GRAD_CAM);
+}
+
+/// The default config is the one the newest committed results (`docs/results/val-grad-cam`)
+/// were made with; `docs/results/val-sim-clip-2` holds the previous default's (whole-patch
+/// localisation, config `c9737763cd919eef`) and `docs/results/val` the one before (sim-clip,
+/// `0681289f862b9ce6`), each reproduced through its own `config.toml`.
 #[test]
 fn the_default_config_is_the_one_the_committed_results_were_made_with() {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/results/val-sim-clip-2/gamap");
-    let committed = Config::load(&dir.join("config.toml")).unwrap();
-    assert_eq!(committed, Config::default());
-    assert_eq!(Config::default().hash(), "c9737763cd919eef");
-    let previous = Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/results/val/gamap");
-    let previous = Config::load(&previous.join("config.toml")).unwrap();
-    assert_eq!(previous.hash(), "0681289f862b9ce6");
-    assert_eq!(previous.perception.model, "sim-clip");
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/results");
+    let load = |folder: &str| Config::load(&root.join(folder).join("config.toml")).unwrap();
+    assert_eq!(load("val-grad-cam/gamap"), Config::default());
+    assert_eq!(Config::default().hash(), "26d7b36a3d0394cf");
+    let previous = load("val-sim-clip-2/gamap");
+    assert_eq!(previous.hash(), "c9737763cd919eef");
+    assert!(previous.detector.localisation.is_patch());
+    let first = load("val/gamap");
+    assert_eq!(first.hash(), "0681289f862b9ce6");
+    assert_eq!(first.perception.model, "sim-clip");
 }

@@ -107,6 +107,7 @@ fn the_default_config_detects_with_the_models_calibrated_thresholds() {
                 d.query == q
                     && d.levels == 3
                     && d.level_aggregation == config.detector.level_aggregation
+                    && d.localisation == config.detector.localisation
                     && d.min_pixels == 200
                     && d.negatives == config.detector.negatives
             })
@@ -136,15 +137,21 @@ fn the_default_config_detects_with_the_models_calibrated_thresholds() {
     assert_eq!(d.threshold(), threshold_of(DetectionQuery::Name));
     assert!(d.name().contains("name)"), "{}", d.name());
 
-    // The level max has its own calibration (without negatives); with the default negatives
-    // it has none, and the refusal names the aggregation.
-    let mut max = config.clone();
+    // The whole patch has its own calibration, at another threshold.
+    let mut patch = config.clone();
+    patch.detector.localisation = gamap::perception::DetectionLocalisation::Patch;
+    let d = ZeroShotDetector::from_config(&patch, Category::Chair, &attributes).unwrap();
+    assert_ne!(d.threshold(), threshold_of(config.detector.query));
+
+    // The level max has its own calibration (whole patch, without negatives); with the
+    // default negatives it has none, and the refusal names the aggregation.
+    let mut max = patch.clone();
     max.detector.level_aggregation = gamap::perception::LevelAggregation::Max;
     let err = ZeroShotDetector::from_config(&max, Category::Chair, &attributes)
         .err()
         .expect("max with negatives is not calibrated")
         .to_string();
-    assert!(err.contains("3 levels (max)"), "{err}");
+    assert!(err.contains("3 levels (max, patch localisation)"), "{err}");
     max.detector.negatives.clear();
     let d = ZeroShotDetector::from_config(&max, Category::Chair, &attributes).unwrap();
     let max_entry = manifest
@@ -376,5 +383,82 @@ fn candidate_pixels_pass_the_lower_threshold_and_strong_ones_the_confirmation_th
     assert!(
         both > 0 && candidates_only > 0,
         "strong {both}, candidate-only {candidates_only}: pick thresholds that show both"
+    );
+}
+
+#[test]
+fn grad_cam_localisation_keeps_the_part_of_a_detected_patch_that_shows_the_target() {
+    use gamap::config::Config;
+    use gamap::observation::Action;
+    use gamap::perception::DetectionLocalisation;
+    use gamap::sim::env::Simulator;
+    use gamap::sim::episode::load_split;
+    use gamap::task::Category;
+
+    // The same detector twice, the whole patch against Grad-CAM inside it; a fixed threshold
+    // (this test is about where the pixels go, not the calibration).
+    let make = |localisation| {
+        detector_for(Category::Chair, |c| {
+            c.detector.localisation = localisation;
+            c.detector.threshold = Some(0.4);
+            // Without negatives (another test's subject), so that whole patches fire.
+            c.detector.negatives.clear();
+        })
+    };
+    let mut patch = make(DetectionLocalisation::Patch);
+    let mut cam = make(DetectionLocalisation::GradCam);
+    let floor = cam.candidate_threshold();
+
+    // A chair 1.8 m from the start, and a full turn.
+    let set = load_split("val").unwrap();
+    let episode = set.episode("1000-0").unwrap();
+    let goal_ids: Vec<u16> = set
+        .goals(episode)
+        .iter()
+        .map(|g| g.object_id as u16)
+        .collect();
+    let mut sim = Simulator::for_scene(&episode.scene_id, Config::default().sim).unwrap();
+    let mut o = sim.reset(&set, episode).unwrap();
+    // Detected pixels (at or above the threshold), and those of them on the chair.
+    let (mut patch_hits, mut patch_all, mut cam_hits, mut cam_all) = (0usize, 0usize, 0, 0);
+    let mut reweighed = 0;
+    for _ in 0..12 {
+        let whole = patch.score_frame(&o, None).unwrap();
+        let refined = cam.score_frame(&o, None).unwrap();
+        let mask = sim.privileged().instance_mask().to_vec();
+        for (i, (&w, &r)) in whole.iter().zip(&refined).enumerate() {
+            // The invariant: a patch reaching the candidate threshold keeps its score times a
+            // weight in [0, 1]; everything else is untouched.
+            if w.is_finite() && w > 0.0 && w >= floor {
+                assert!(r <= w + 1e-6 && r >= 0.0, "pixel {i}: {r} from {w}");
+                if r < w {
+                    reweighed += 1;
+                }
+            } else {
+                // (Scores are constant over a finest patch: its pixels share all their patches.)
+                assert_eq!(r, w, "pixel {i}");
+            }
+            let on_chair = goal_ids.contains(&mask[i]);
+            if w >= patch.threshold() {
+                patch_all += 1;
+                patch_hits += on_chair as usize;
+            }
+            if r >= cam.threshold() {
+                cam_all += 1;
+                cam_hits += on_chair as usize;
+            }
+        }
+        o = sim.step(Action::TurnLeft).unwrap();
+    }
+    assert!(
+        reweighed > 0 && patch_all > 0 && cam_all > 0,
+        "reweighed {reweighed}, patch {patch_hits}/{patch_all}, grad-cam {cam_hits}/{cam_all}"
+    );
+    let share = |hits: usize, all: usize| hits as f64 / all as f64;
+    // Grad-CAM keeps fewer pixels, and a larger share of them show the chair.
+    assert!(cam_all < patch_all, "{cam_all} vs {patch_all}");
+    assert!(
+        share(cam_hits, cam_all) > share(patch_hits, patch_all),
+        "on the chair: grad-cam {cam_hits}/{cam_all}, patch {patch_hits}/{patch_all}"
     );
 }

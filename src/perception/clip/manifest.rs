@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::perception::clip::ModelError;
-use crate::perception::{DetectionQuery, LevelAggregation};
+use crate::perception::{DetectionLocalisation, DetectionQuery, LevelAggregation};
 
 /// The manifest file's name inside a model directory.
 pub const MANIFEST_FILE: &str = "model.toml";
@@ -117,6 +117,10 @@ pub struct DetectionSection {
     /// absent, as calibrations made before the choice existed were).
     #[serde(default = "average_levels")]
     pub level_aggregation: LevelAggregation,
+    /// Where the target's pixels lie inside a high-scoring patch (`[detector] localisation`;
+    /// the whole patch when absent, as calibrations made before the choice were).
+    #[serde(default = "whole_patch")]
+    pub localisation: DetectionLocalisation,
     /// Fewest pixels at or above the threshold that make a detection.
     pub min_pixels: usize,
     /// The per-pixel score threshold.
@@ -132,6 +136,10 @@ pub struct DetectionSection {
 
 fn average_levels() -> LevelAggregation {
     LevelAggregation::Average
+}
+
+fn whole_patch() -> DetectionLocalisation {
+    DetectionLocalisation::Patch
 }
 
 /// `[int8]`: dynamically quantised encoder graphs, used with `precision = "int8"`.
@@ -297,6 +305,15 @@ licence = "MIT"
         let m = Manifest::parse(&max, Path::new("model.toml")).unwrap();
         assert_eq!(m.detection[0].level_aggregation, LevelAggregation::Max);
         assert_eq!(m.detection[1].level_aggregation, LevelAggregation::Average);
+        // Likewise the whole-patch localisation, and Grad-CAM where written.
+        assert_eq!(m.detection[0].localisation, DetectionLocalisation::Patch);
+        let cam = with.replace(
+            "query = \"name\"\nlevels = 3\n",
+            "query = \"name\"\nlevels = 3\nlocalisation = \"grad-cam\"\n",
+        );
+        let m = Manifest::parse(&cam, Path::new("model.toml")).unwrap();
+        assert_eq!(m.detection[0].localisation, DetectionLocalisation::GradCam);
+        assert_eq!(m.detection[1].localisation, DetectionLocalisation::Patch);
         assert!(
             Manifest::parse(TINY, Path::new("model.toml"))
                 .unwrap()
