@@ -508,9 +508,25 @@ impl Agent {
         Ok(trace)
     }
 
-    /// Floor points of a detection's pixels (at most [`TARGET_POINTS_PER_FRAME`]); none when
+    /// Floor points of a detection's pixels (at most [`TARGET_POINTS_PER_FRAME`], the nearest
+    /// `drop_nearest_fraction` of them left out); none when
     /// they mostly fall on a place already rejected, and never the points that do.
     fn detection_points(&self, obs: &Observation, pixels: &[u32]) -> Vec<Point2<f64>> {
+        let fraction = self.config.detector.drop_nearest_fraction;
+        let kept_by_depth: Vec<u32>;
+        let pixels = if fraction > 0.0 {
+            // Nearest first (a stable sort: equal depths keep their raster order).
+            let mut by_depth: Vec<(f32, u32)> = pixels
+                .iter()
+                .map(|&i| (obs.depth.get(i as usize).copied().unwrap_or(f32::NAN), i))
+                .collect();
+            by_depth.sort_by(|a, b| a.0.total_cmp(&b.0));
+            let dropped = (by_depth.len() as f64 * fraction).floor() as usize;
+            kept_by_depth = by_depth[dropped..].iter().map(|p| p.1).collect();
+            &kept_by_depth[..]
+        } else {
+            pixels
+        };
         let stride = (pixels.len() / TARGET_POINTS_PER_FRAME).max(1);
         let all: Vec<Point2<f64>> = pixels
             .iter()

@@ -147,6 +147,13 @@ pub struct DetectorConfig {
     /// STOP when the agent is this close (horizontally) to a detected target point, metres.
     /// Success needs a view point within 0.1 m, and view points reach 1 m from the object.
     pub stop_distance_m: f64,
+    /// Share of a detection's pixels, nearest first (by depth), left out of the target's
+    /// points: a few stray near pixels (a wall edge at the frame's margin, the near corner of
+    /// a patch) otherwise make the agent stop at once, since it stops by the nearest target
+    /// point. 0 keeps every pixel; 0.1 is the quantile the evaluation judges a detection by
+    /// (`eval::failure::NEAREST_FRACTION`). Left out of [`Config::hash`] when 0, so configs
+    /// from before the choice keep their hash.
+    pub drop_nearest_fraction: f64,
     /// STOP only at a confirmed target: detected again as the agent came closer, and not
     /// contradicted by frames that showed its place without detecting it (`agent::confirm`);
     /// a refuted target is dropped and its place ignored from then on.
@@ -211,6 +218,7 @@ impl Default for DetectorConfig {
             threshold: None,
             candidate_threshold: None,
             stop_distance_m: 0.8,
+            drop_nearest_fraction: 0.0,
             // Measured on the calib split with sim-clip-2 (docs/results.md, "Confirming
             // detections"): the negatives win (SR 71.7 against 66.7, SPL 39.6 against 36.0);
             // confirming before STOP costs SR (63.3), as it did with sim-clip.
@@ -271,6 +279,10 @@ pub enum ConfigError {
 /// `[detector] localisation = "patch"` as it appears in a config's compact JSON, which
 /// [`Config::hash`] leaves out.
 const PATCH_LOCALISATION_JSON: &str = ",\"localisation\":\"patch\"";
+
+/// `[detector] drop_nearest_fraction = 0` as it appears in a config's compact JSON, which
+/// [`Config::hash`] leaves out (configs from before the choice kept every pixel).
+const NO_NEAREST_DROPPED_JSON: &str = ",\"drop_nearest_fraction\":0.0";
 
 impl Config {
     /// The sections attribute resolution reads (`[attributes]`, `[llm]`).
@@ -335,6 +347,7 @@ impl Config {
         // and hashed without the key. (Inside a JSON string the quotes would be escaped, so
         // only the field itself can match.)
         let json = json.replacen(PATCH_LOCALISATION_JSON, "", 1);
+        let json = json.replacen(NO_NEAREST_DROPPED_JSON, "", 1);
         let mut h: u64 = 0xCBF2_9CE4_8422_2325;
         for b in json.bytes() {
             h ^= u64::from(b);
@@ -367,13 +380,24 @@ mod tests {
         // The whole patch hashes as the same config did before the key existed: FNV-1a of
         // its JSON with the field cut out, computed here on the text independently.
         let json = serde_json::to_string(&patch).unwrap();
-        let without = json.replace(",\"localisation\":\"patch\"", "");
-        assert_ne!(json, without);
+        let without = json
+            .replace(",\"localisation\":\"patch\"", "")
+            .replace(",\"drop_nearest_fraction\":0.0", "");
+        assert_eq!(json.len() - without.len(), 23 + 28);
         let fnv = without.bytes().fold(0xCBF2_9CE4_8422_2325u64, |h, b| {
             (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01B3)
         });
         assert_eq!(patch.hash(), format!("{fnv:016x}"));
         assert_ne!(patch.hash(), grad_cam.hash());
+        // Dropping near pixels is hashed like any other value once it is not 0.
+        let mut dropping = grad_cam.clone();
+        dropping.detector.drop_nearest_fraction = 0.1;
+        assert!(
+            serde_json::to_string(&dropping)
+                .unwrap()
+                .contains("\"drop_nearest_fraction\":0.1")
+        );
+        assert_ne!(dropping.hash(), grad_cam.hash());
     }
 
     #[test]

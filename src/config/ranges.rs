@@ -130,6 +130,7 @@ pub const RANGES: &[(&str, Bound)] = &[
     ("detector.threshold", SCORE),
     ("detector.candidate_threshold", SCORE),
     ("detector.stop_distance_m", METRES),
+    ("detector.drop_nearest_fraction", Bound::Closed(0.0, 0.9)),
 ];
 
 /// A config value outside its range, or two values that contradict each other.

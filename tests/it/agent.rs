@@ -483,3 +483,79 @@ fn mode_names_are_their_serialized_names() {
     }
     assert_eq!(Inspect.name(), "inspect");
 }
+
+/// Reports, from the first frame after the look-around, the pixels 2–3 m away in the image's
+/// middle band plus a few stray near ones (floor pixels under 1.6 m, 5 % as many), as a patch
+/// detector's near corner would.
+struct StrayNearDetector;
+
+impl gamap::agent::Detector for StrayNearDetector {
+    fn name(&self) -> String {
+        "stray-near".into()
+    }
+
+    fn detect(
+        &mut self,
+        o: &Observation,
+        _truth: Option<&gamap::sim::env::FrameTruth<'_>>,
+    ) -> Result<Option<gamap::agent::Detection>, gamap::perception::PerceptionError> {
+        if o.step < 12 {
+            return Ok(None);
+        }
+        let w = o.intrinsics.width as usize;
+        let central = |i: usize| (240..400).contains(&(i % w));
+        let mut pixels: Vec<u32> = (0..o.depth.len())
+            .filter(|&i| {
+                central(i) && (200..280).contains(&(i / w)) && (2.0..3.0).contains(&o.depth[i])
+            })
+            .map(|i| i as u32)
+            .collect();
+        let stray = pixels.len() / 20;
+        pixels.extend(
+            (0..o.depth.len())
+                .filter(|&i| central(i) && (0.5..1.6).contains(&o.depth[i]))
+                .take(stray)
+                .map(|i| i as u32),
+        );
+        if pixels.len() < 2000 {
+            return Ok(None);
+        }
+        Ok(Some(gamap::agent::Detection {
+            strong_pixels: pixels.clone(),
+            pixels,
+            confidence: 1.0,
+        }))
+    }
+}
+
+#[test]
+fn the_nearest_pixels_of_a_detection_can_be_left_out_of_the_target() {
+    // The nearest target point after the first detection, with and without dropping the
+    // nearest 10 % of the detection's pixels.
+    let nearest = |fraction: f64| {
+        let mut first = None;
+        drive_watching(
+            |c| c.detector.drop_nearest_fraction = fraction,
+            Box::new(StrayNearDetector),
+            &mut StrayNearDetector,
+            80,
+            |t, _| {
+                if first.is_none() && !t.target_points.is_empty() {
+                    let p = t.pose.position();
+                    first = t
+                        .target_points
+                        .iter()
+                        .map(|q| (q - p).norm())
+                        .reduce(f64::min);
+                }
+            },
+        );
+        first.expect("a detection after the look-around")
+    };
+    let all = nearest(0.0);
+    let dropped = nearest(0.1);
+    // Kept, the stray floor pixels (under 1.6 m) are the nearest target points; dropped (they
+    // are under 5 % of the pixels), the nearest is in the 2–3 m band.
+    assert!(all < 1.7, "{all}");
+    assert!(dropped > 1.9, "{dropped}");
+}
