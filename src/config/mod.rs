@@ -152,7 +152,8 @@ pub struct DetectorConfig {
     /// a patch) otherwise make the agent stop at once, since it stops by the nearest target
     /// point. 0 keeps every pixel; 0.1 is the quantile the evaluation judges a detection by
     /// (`eval::failure::NEAREST_FRACTION`). Left out of [`Config::hash`] when 0, so configs
-    /// from before the choice keep their hash.
+    /// from before the choice keep their hash. On `calib` with Grad-CAM, 0.1 gave SR 80.0
+    /// against 73.3 and SPL 50.2 against 43.6 (docs/results.md); off until `val` is re-run.
     pub drop_nearest_fraction: f64,
     /// STOP only at a confirmed target: detected again as the agent came closer, and not
     /// contradicted by frames that showed its place without detecting it (`agent::confirm`);
