@@ -394,66 +394,56 @@ impl GradCamLocaliser {
         floor: f32,
         scores: &mut [f32],
     ) -> Result<(), PerceptionError> {
-        localise_with_grad_cam(&self.model, &self.query, frame, side, floor, scores)
-    }
-}
-
-fn localise_with_grad_cam(
-    model: &ClipModel,
-    query: &[Vec<f32>],
-    frame: &RgbRegion<'_>,
-    side: usize,
-    floor: f32,
-    scores: &mut [f32],
-) -> Result<(), PerceptionError> {
-    let (width, height) = (frame.width(), frame.height());
-    let patches: Vec<(usize, usize, usize, usize)> = (0..side * side)
-        .map(|i| patch_bounds(width, height, side, i / side, i % side))
-        .filter(|&(r0, r1, c0, c1)| {
-            (r0..r1).any(|r| {
-                scores[r * width + c0..r * width + c1]
-                    .iter()
-                    .any(|s| s.is_finite() && *s >= floor)
+        let (model, query) = (&self.model, &self.query);
+        let (width, height) = (frame.width(), frame.height());
+        let patches: Vec<(usize, usize, usize, usize)> = (0..side * side)
+            .map(|i| patch_bounds(width, height, side, i / side, i % side))
+            .filter(|&(r0, r1, c0, c1)| {
+                (r0..r1).any(|r| {
+                    scores[r * width + c0..r * width + c1]
+                        .iter()
+                        .any(|s| s.is_finite() && *s >= floor)
+                })
             })
-        })
-        .collect();
-    if patches.is_empty() || query.is_empty() {
-        return Ok(());
-    }
-    let pre = model.preprocessor();
-    let per = 3 * pre.size() * pre.size();
-    let mut batch = vec![0f32; patches.len() * per];
-    for (out, &(r0, r1, c0, c1)) in batch.chunks_exact_mut(per).zip(&patches) {
-        let region = frame
-            .crop(c0, r0, c1 - c0, r1 - r0)
-            .map_err(|e| PerceptionError::BadFrame(e.to_string()))?;
-        pre.preprocess_into(&region, out)
-            .map_err(|e| PerceptionError::BadFrame(e.to_string()))?;
-    }
-    let texts: Vec<&[f32]> = query.iter().map(Vec::as_slice).collect();
-    let cam = model.gradcam(&batch, patches.len(), &texts)?;
-    let query = texts.len();
-    let g = cam.grid;
-    let mut weight = Vec::new();
-    for (j, &(r0, r1, c0, c1)) in patches.iter().enumerate() {
-        let maps = &cam.relevance[j * query * g * g..(j + 1) * query * g * g];
-        let relevance = combined_relevance(maps, g);
-        let (pw, ph) = (c1 - c0, r1 - r0);
-        weight.resize(pw * ph, 0.0);
-        upsample_to_frame(&relevance, g, &pre.geometry(pw, ph), pw, ph, &mut weight);
-        for r in r0..r1 {
-            let row = &mut scores[r * width + c0..r * width + c1];
-            for (s, w) in row
-                .iter_mut()
-                .zip(&weight[(r - r0) * pw..(r - r0 + 1) * pw])
-            {
-                if s.is_finite() && *s > 0.0 && *w < GRAD_CAM_KEEP {
-                    *s *= w;
+            .collect();
+        if patches.is_empty() || query.is_empty() {
+            return Ok(());
+        }
+        let pre = model.preprocessor();
+        let per = 3 * pre.size() * pre.size();
+        let mut batch = vec![0f32; patches.len() * per];
+        for (out, &(r0, r1, c0, c1)) in batch.chunks_exact_mut(per).zip(&patches) {
+            let region = frame
+                .crop(c0, r0, c1 - c0, r1 - r0)
+                .map_err(|e| PerceptionError::BadFrame(e.to_string()))?;
+            pre.preprocess_into(&region, out)
+                .map_err(|e| PerceptionError::BadFrame(e.to_string()))?;
+        }
+        let texts: Vec<&[f32]> = query.iter().map(Vec::as_slice).collect();
+        let cam = model.gradcam(&batch, patches.len(), &texts)?;
+        let query = texts.len();
+        let g = cam.grid;
+        let mut weight = Vec::new();
+        for (j, &(r0, r1, c0, c1)) in patches.iter().enumerate() {
+            let maps = &cam.relevance[j * query * g * g..(j + 1) * query * g * g];
+            let relevance = combined_relevance(maps, g);
+            let (pw, ph) = (c1 - c0, r1 - r0);
+            weight.resize(pw * ph, 0.0);
+            upsample_to_frame(&relevance, g, &pre.geometry(pw, ph), pw, ph, &mut weight);
+            for r in r0..r1 {
+                let row = &mut scores[r * width + c0..r * width + c1];
+                for (s, w) in row
+                    .iter_mut()
+                    .zip(&weight[(r - r0) * pw..(r - r0 + 1) * pw])
+                {
+                    if s.is_finite() && *s > 0.0 && *w < GRAD_CAM_KEEP {
+                        *s *= w;
+                    }
                 }
             }
         }
+        Ok(())
     }
-    Ok(())
 }
 
 /// One relevance map in [0, 1] from a patch's per-channel Grad-CAM maps (`channels × g × g`,

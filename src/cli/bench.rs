@@ -116,6 +116,7 @@ pub(crate) struct BenchPerceptionArgs {
 
 /// Detector times per frame, whole patch against Grad-CAM (see [`BenchCommand::Detector`]).
 pub(crate) fn bench_detector(split: &str, episode_id: &str, reps: usize) -> Result<()> {
+    let reps = reps.max(1);
     use gamap::agent::{Agent, Detector, StepTrace, ZeroShotDetector};
     use gamap::config::Config;
     use gamap::eval::runner::{StepObserver, attributes_for, run_episode};
@@ -160,7 +161,7 @@ pub(crate) fn bench_detector(split: &str, episode_id: &str, reps: usize) -> Resu
     let model = gamap::perception::clip_model(&base.perception)?;
     let (mut cold, mut warm, mut with_cam) = (Vec::new(), Vec::new(), Vec::new());
     let (mut ran, mut fired) = (0, 0);
-    for _ in 0..reps.max(1) {
+    for _ in 0..reps {
         for o in &frames {
             model.clear_pyramid_cache();
             let t = Instant::now();
@@ -179,7 +180,7 @@ pub(crate) fn bench_detector(split: &str, episode_id: &str, reps: usize) -> Resu
             }
         }
     }
-    let n = frames.len() * reps.max(1);
+    let n = frames.len() * reps;
     let cold = Summary::of(&cold);
     println!(
         "detector on {n} frames of {episode_id} ({}, the default agent's run), model {}: whole patch {:.1} ms a frame with the image encoder",
