@@ -65,6 +65,10 @@ pub(crate) struct SweepArgs {
     /// No progress line.
     #[arg(long)]
     pub(crate) quiet: bool,
+    /// An eval folder of the same split (repeatable): a point of its config takes its records
+    /// instead of running them again (the same config gives the same record).
+    #[arg(long, value_name = "EVAL_DIR")]
+    pub(crate) reuse: Vec<PathBuf>,
     /// The base config every point starts from.
     #[command(flatten)]
     pub(crate) method: MethodArgs,
@@ -312,18 +316,23 @@ pub(crate) fn eval(args: EvalArgs) -> Result<()> {
 }
 
 pub(crate) fn sweep(args: &SweepArgs) -> Result<()> {
-    Ok(gamap::eval::sweep::cli(
-        &args.method.config()?,
-        &args.axes,
-        &args.split,
-        &args.out,
-        args.jobs
+    let options = gamap::eval::sweep::SweepOptions {
+        split: &args.split,
+        jobs: args
+            .jobs
             .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
-        args.limit,
-        if args.quiet {
+        progress: if args.quiet {
             Progress::Quiet
         } else {
             Progress::Auto
         },
+        reuse: &args.reuse,
+    };
+    Ok(gamap::eval::sweep::cli(
+        &args.method.config()?,
+        &args.axes,
+        &args.out,
+        args.limit,
+        &options,
     )?)
 }

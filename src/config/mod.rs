@@ -150,10 +150,11 @@ pub struct DetectorConfig {
     /// Share of a detection's pixels, nearest first (by depth), left out of the target's
     /// points: a few stray near pixels (a wall edge at the frame's margin, the near corner of
     /// a patch) otherwise make the agent stop at once, since it stops by the nearest target
-    /// point. 0 keeps every pixel; 0.1 is the quantile the evaluation judges a detection by
-    /// (`eval::failure::NEAREST_FRACTION`). Left out of [`Config::hash`] when 0, so configs
-    /// from before the choice keep their hash. On `calib` with Grad-CAM, 0.1 gave SR 80.0
-    /// against 73.3 and SPL 50.2 against 43.6 (docs/results.md); off until `val` is re-run.
+    /// point; and the nearest detected pixels are the likeliest to lie off the object (a
+    /// table in front of the sofa). 0 keeps every pixel (the evaluation judges a detection by its 0.1
+    /// quantile, `eval::failure::NEAREST_FRACTION`). Left out of [`Config::hash`] when 0, so configs
+    /// from before the choice keep their hash (and files from before it must name 0, since
+    /// a missing key reads as the default).
     pub drop_nearest_fraction: f64,
     /// STOP only at a confirmed target: detected again as the agent came closer, and not
     /// contradicted by frames that showed its place without detecting it (`agent::confirm`);
@@ -219,7 +220,11 @@ impl Default for DetectorConfig {
             threshold: None,
             candidate_threshold: None,
             stop_distance_m: 0.8,
-            drop_nearest_fraction: 0.0,
+            // Measured on the calib split with Grad-CAM (docs/results.md, "Leaving the nearest
+            // pixels out"): 0, 0.1, 0.25, 0.4, 0.55, 0.7 gave SR 73.3, 80.0, 86.7, 90.0, 88.3,
+            // 90.0 and SPL 43.6, 50.2, 52.4, 54.4, 51.9, 47.6 (fewer STOPs short of the goal
+            // or on the table in front of it).
+            drop_nearest_fraction: 0.4,
             // Measured on the calib split with sim-clip-2 (docs/results.md, "Confirming
             // detections"): the negatives win (SR 71.7 against 66.7, SPL 39.6 against 36.0);
             // confirming before STOP costs SR (63.3), as it did with sim-clip.
@@ -364,22 +369,26 @@ mod tests {
     use crate::perception::{DEFAULT_MODEL, Precision, ScorerKind};
 
     #[test]
-    fn the_localisation_is_always_written_and_hashed_only_when_not_the_whole_patch() {
-        let grad_cam = Config::default();
+    fn the_localisation_and_near_drop_are_always_written_and_hashed_only_when_not_the_old_way() {
+        let default = Config::default();
         assert_eq!(
-            grad_cam.detector.localisation,
+            default.detector.localisation,
             DetectionLocalisation::GradCam
         );
+        assert_eq!(default.detector.drop_nearest_fraction, 0.4);
+        let mut grad_cam = default.clone();
+        grad_cam.detector.drop_nearest_fraction = 0.0;
         let mut patch = grad_cam.clone();
         patch.detector.localisation = DetectionLocalisation::Patch;
-        // Files round-trip either choice (a missing key would read as the default).
-        for c in [&grad_cam, &patch] {
+        // Files round-trip every choice (a missing key would read as the default).
+        for c in [&default, &grad_cam, &patch] {
             let text = c.to_toml();
             assert!(text.contains("localisation = "), "{text}");
+            assert!(text.contains("drop_nearest_fraction = "), "{text}");
             assert_eq!(&Config::from_toml(&text).unwrap(), c);
         }
-        // The whole patch hashes as the same config did before the key existed: FNV-1a of
-        // its JSON with the field cut out, computed here on the text independently.
+        // The whole patch keeping every pixel hashes as the same config did before the keys
+        // existed: FNV-1a of its JSON with the fields cut out, computed here independently.
         let json = serde_json::to_string(&patch).unwrap();
         let without = json
             .replace(",\"localisation\":\"patch\"", "")
@@ -390,15 +399,13 @@ mod tests {
         });
         assert_eq!(patch.hash(), format!("{fnv:016x}"));
         assert_ne!(patch.hash(), grad_cam.hash());
-        // Dropping near pixels is hashed like any other value once it is not 0.
-        let mut dropping = grad_cam.clone();
-        dropping.detector.drop_nearest_fraction = 0.1;
+        // Dropping near pixels (the default) is hashed like any other value once it is not 0.
         assert!(
-            serde_json::to_string(&dropping)
+            serde_json::to_string(&default)
                 .unwrap()
-                .contains("\"drop_nearest_fraction\":0.1")
+                .contains("\"drop_nearest_fraction\":0.4")
         );
-        assert_ne!(dropping.hash(), grad_cam.hash());
+        assert_ne!(default.hash(), grad_cam.hash());
     }
 
     #[test]

@@ -14,9 +14,15 @@
 //! Axes are grouped: the axes of one group are crossed (a product grid); separate groups run
 //! one after the other, not crossed, so `na × ng` and `levels` can share one folder. Resume is
 //! the harness's own: each point skips the episodes its `episodes.jsonl` already holds.
+//!
+//! A point whose config was already run, by an earlier point (the base config is a point of
+//! most groups: `na1-ng3`, `levels3`, `fusion_max`, ...) or in a `--reuse` eval folder, takes
+//! those records instead of running the episodes again: the same config gives the same record
+//! (every random choice is seeded). Its folder is still a whole eval folder of its own.
 
-use std::collections::{BTreeMap, HashSet};
+use std::collections::{BTreeMap, HashMap, HashSet};
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 use serde::{Deserialize, Serialize};
 
@@ -343,6 +349,11 @@ pub enum SweepError {
         /// Split of this run.
         new: String,
     },
+    /// A `--reuse` folder that is not an eval folder.
+    #[error(
+        "--reuse {0} is not an eval folder (it has no config.toml); pass a folder `gamap eval --out` or `gamap sweep` wrote"
+    )]
+    BadReuse(PathBuf),
     /// A saved file cannot be read.
     #[error(
         "cannot use {path}: {message}; delete it if it is damaged (results in episodes.jsonl are kept)"
@@ -837,6 +848,40 @@ pub struct SweepOptions<'a> {
     pub jobs: usize,
     /// Progress line of each point's run.
     pub progress: Progress,
+    /// Eval folders (of the same split) whose records a point of the same config takes
+    /// instead of running them again.
+    pub reuse: &'a [PathBuf],
+}
+
+/// What one point's run did.
+#[derive(Clone, Debug)]
+pub struct PointRun {
+    /// The harness's report; episodes taken from another run count as run now.
+    pub report: RunReport,
+    /// How many of the records run now were taken from `reused_from`.
+    pub reused: usize,
+    /// The earlier point or `--reuse` folder of the same config they came from.
+    pub reused_from: Option<String>,
+}
+
+/// Records already made, per config hash: where they came from, and each by episode id.
+type MadeRecords = HashMap<String, (String, HashMap<String, EpisodeRecord>)>;
+
+/// Adds the records of `config_hash` in `dir` to `made` (keeping records already there).
+fn remember_records(
+    made: &mut MadeRecords,
+    config_hash: &str,
+    source: &str,
+    dir: &Path,
+) -> Result<(), SweepError> {
+    let records = read_records(&dir.join(EPISODES_FILE))?.records;
+    let (_, by_episode) = made
+        .entry(config_hash.to_string())
+        .or_insert_with(|| (source.to_string(), HashMap::new()));
+    for r in records.into_iter().filter(|r| r.config_hash == config_hash) {
+        by_episode.entry(r.episode_id.clone()).or_insert(r);
+    }
+    Ok(())
 }
 
 /// What a sweep did.
@@ -1007,8 +1052,9 @@ pub fn build_index(
     })
 }
 
-/// Runs every point over `episodes` into `out/<point>/`, resuming what is there, then writes
-/// each point's summary and the sweep index. `on_point` hears of each finished point.
+/// Runs every point over `episodes` into `out/<point>/`, resuming what is there and taking the
+/// records of a config already run (an earlier point, `options.reuse`), then writes each
+/// point's summary and the sweep index. `on_point` hears of each finished point.
 ///
 /// An episode that fails is reported in its point's [`RunReport`] and retried by the next run;
 /// the sweep goes on with the other points.
@@ -1022,9 +1068,14 @@ pub fn run_sweep<F>(
     mut on_point: F,
 ) -> Result<SweepReport, SweepError>
 where
-    F: FnMut(usize, &Point, &RunReport),
+    F: FnMut(usize, &Point, &PointRun),
 {
     check_folder(base, points, out, options.split)?;
+    let mut made = MadeRecords::new();
+    for dir in options.reuse {
+        let hash = read_config(&dir.join(CONFIG_TOML))?.hash();
+        remember_records(&mut made, &hash, &dir.display().to_string(), dir)?;
+    }
     std::fs::create_dir_all(out).map_err(|source| SweepError::Io {
         path: out.to_path_buf(),
         source,
@@ -1046,12 +1097,33 @@ where
             jobs: options.jobs,
             progress: options.progress,
         };
+        let hash = point.config.hash();
+        let known = made.get(&hash);
+        let reused = AtomicUsize::new(0);
         let FolderRun { report, .. } =
             run_folder(&point.config, episodes, &dir, &folder_options, |episode| {
+                let same = known
+                    .and_then(|(_, by_episode)| by_episode.get(&episode.episode_id))
+                    // The same id in another split would be another episode.
+                    .filter(|r| {
+                        r.scene_id == episode.scene_id
+                            && episode.category().is_ok_and(|c| c.name() == r.category)
+                    });
+                if let Some(record) = same {
+                    reused.fetch_add(1, Ordering::Relaxed);
+                    return Ok(record.clone());
+                }
                 run_episode(&point.config, set, episode, None).map(|run| run.record)
             })?;
-        on_point(i, point, &report);
-        runs.push((point.name.clone(), report));
+        let reused = reused.into_inner();
+        let run = PointRun {
+            reused_from: (reused > 0).then(|| known.map(|k| k.0.clone())).flatten(),
+            reused,
+            report,
+        };
+        on_point(i, point, &run);
+        runs.push((point.name.clone(), run.report));
+        remember_records(&mut made, &hash, &point.name, &dir)?;
     }
     let index = build_index(out, options.split, base, points)?;
     let json = serde_json::to_string_pretty(&index).expect("the index always serialises");
@@ -1065,12 +1137,11 @@ where
 pub fn cli(
     base: &Config,
     axes: &[String],
-    split: &str,
     out: &Path,
-    jobs: usize,
     limit: Option<usize>,
-    progress: Progress,
+    options: &SweepOptions<'_>,
 ) -> Result<(), SweepError> {
+    let split = options.split;
     let grids = axes
         .iter()
         .map(|a| a.parse::<Grid>())
@@ -1085,11 +1156,11 @@ pub fn cli(
         .take(limit.unwrap_or(usize::MAX))
         .cloned()
         .collect();
-    let options = SweepOptions {
-        split,
-        jobs,
-        progress,
-    };
+    for dir in options.reuse {
+        if !dir.join(CONFIG_TOML).is_file() {
+            return Err(SweepError::BadReuse(dir.clone()));
+        }
+    }
     let total = points.len();
     let report = run_sweep(
         base,
@@ -1097,8 +1168,9 @@ pub fn cli(
         &set,
         &episodes,
         out,
-        &options,
-        |i, point, run| {
+        options,
+        |i, point, point_run| {
+            let run = &point_run.report;
             for failure in &run.failed {
                 eprintln!(
                     "point {}: episode {} failed: {}",
@@ -1110,8 +1182,18 @@ pub fn cli(
                 .as_deref()
                 .map(|n| format!("\n    note: {n}"))
                 .unwrap_or_default();
+            let reused = point_run
+                .reused_from
+                .as_deref()
+                .map(|from| {
+                    format!(
+                        " ({} of them taken from {from}, the same config)",
+                        point_run.reused
+                    )
+                })
+                .unwrap_or_default();
             println!(
-                "[{}/{total}] {}: {} episodes, {} run now, {} already done, {} failed, {:.1} s{note}",
+                "[{}/{total}] {}: {} episodes, {} run now{reused}, {} already done, {} failed, {:.1} s{note}",
                 i + 1,
                 point.name,
                 run.total,

@@ -1,6 +1,7 @@
 //! The committed val results (`docs/results/val/<method>/`, made with the first default
 //! model sim-clip, `docs/results/val-sim-clip-2/<method>/`, sim-clip-2 with whole-patch
-//! detection, and `docs/results/val-grad-cam/<method>/`, the default's) reproduce: a
+//! detection, `docs/results/val-grad-cam/<method>/`, Grad-CAM keeping every detected pixel,
+//! and `docs/results/val-drop-nearest/<method>/`, the default's) reproduce: a
 //! sample of their episodes, run again with the folder's own `config.toml`, gives the same
 //! record field for field (wall-clock timings aside). Guards every change that must not alter behaviour.
 
@@ -41,9 +42,14 @@ fn without_timings(mut v: Value) -> Value {
 /// near miss and a missed detection (192 steps).
 const SAMPLE_SIM_CLIP_2: [&str; 4] = ["1010-3", "1010-0", "1031-1", "1031-3"];
 
-/// The default's val records (Grad-CAM localisation): a success, a false stop on a sofa after
+/// The previous default's val records (Grad-CAM localisation, every pixel kept): a success, a false stop on a sofa after
 /// 4 steps, a sofa STOP 1.8 m short, and a missed toilet (192 steps).
 const SAMPLE_GRAD_CAM: [&str; 4] = ["1010-3", "1036-2", "1043-4", "1031-3"];
+
+/// The default's val records (Grad-CAM, the nearest 40 % of a detection's pixels left out of
+/// the target): a sofa found in 18 steps (1.8 m short before), a false stop on a sofa after 4
+/// steps, a sofa STOP short of its view points, and a missed toilet (192 steps).
+const SAMPLE_DROP_NEAREST: [&str; 4] = ["1043-4", "1036-2", "1037-4", "1031-3"];
 
 fn reproduce(method: &str, ids: &[&str]) {
     reproduce_in("docs/results/val", method, ids);
@@ -126,20 +132,33 @@ fn committed_gamap_val_records_of_the_default_model_reproduce() {
 }
 
 #[test]
-fn committed_gamap_val_records_of_the_default_config_reproduce() {
+fn committed_gamap_val_records_of_grad_cam_keeping_every_pixel_reproduce() {
     reproduce_in("docs/results/val-grad-cam", "gamap", &SAMPLE_GRAD_CAM);
 }
 
-/// The default config is the one the newest committed results (`docs/results/val-grad-cam`)
-/// were made with; `docs/results/val-sim-clip-2` holds the previous default's (whole-patch
-/// localisation, config `c9737763cd919eef`) and `docs/results/val` the one before (sim-clip,
-/// `0681289f862b9ce6`), each reproduced through its own `config.toml`.
+#[test]
+fn committed_gamap_val_records_of_the_default_config_reproduce() {
+    reproduce_in(
+        "docs/results/val-drop-nearest",
+        "gamap",
+        &SAMPLE_DROP_NEAREST,
+    );
+}
+
+/// The default config is the one the newest committed results (`docs/results/val-drop-nearest`)
+/// were made with; `docs/results/val-grad-cam` holds the previous default's (every detected
+/// pixel in the target, config `26d7b36a3d0394cf`), `docs/results/val-sim-clip-2` the one
+/// before (whole-patch localisation, `c9737763cd919eef`) and `docs/results/val` the first
+/// (sim-clip, `0681289f862b9ce6`), each reproduced through its own `config.toml`.
 #[test]
 fn the_default_config_is_the_one_the_committed_results_were_made_with() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/results");
     let load = |folder: &str| Config::load(&root.join(folder).join("config.toml")).unwrap();
-    assert_eq!(load("val-grad-cam/gamap"), Config::default());
-    assert_eq!(Config::default().hash(), "26d7b36a3d0394cf");
+    assert_eq!(load("val-drop-nearest/gamap"), Config::default());
+    assert_eq!(Config::default().hash(), "e489ccbe861a190a");
+    let grad_cam = load("val-grad-cam/gamap");
+    assert_eq!(grad_cam.hash(), "26d7b36a3d0394cf");
+    assert_eq!(grad_cam.detector.drop_nearest_fraction, 0.0);
     let previous = load("val-sim-clip-2/gamap");
     assert_eq!(previous.hash(), "c9737763cd919eef");
     assert!(previous.detector.localisation.is_patch());

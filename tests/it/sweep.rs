@@ -284,6 +284,137 @@ fn sweep_writes_point_folders_and_index_resumes_and_refuses_a_changed_base() {
     std::fs::remove_dir_all(dir).ok();
 }
 
+/// Whether two JSON values are equal, numbers to 12 significant digits (serde_json's float
+/// parsing may be one unit in the last place off, so a record read and written again can
+/// differ there).
+fn same_json(a: &Value, b: &Value) -> bool {
+    match (a, b) {
+        (Value::Number(x), Value::Number(y)) => {
+            let (x, y) = (x.as_f64().unwrap(), y.as_f64().unwrap());
+            (x - y).abs() <= 1e-12 * x.abs().max(y.abs())
+        }
+        (Value::Array(x), Value::Array(y)) => {
+            x.len() == y.len() && x.iter().zip(y).all(|(x, y)| same_json(x, y))
+        }
+        (Value::Object(x), Value::Object(y)) => {
+            x.len() == y.len()
+                && x.iter()
+                    .all(|(k, v)| y.get(k).is_some_and(|w| same_json(v, w)))
+        }
+        _ => a == b,
+    }
+}
+
+fn records(path: &Path) -> Vec<Value> {
+    lines(path)
+        .iter()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
+/// A point whose config an earlier point or a `--reuse` eval folder already ran takes those
+/// records instead of running the episodes again (timings included: they were not re-run),
+/// and they are the records a run of its own gives.
+#[test]
+fn points_of_a_config_already_run_take_its_records() {
+    let dir = temp_dir("reuse");
+    let config = base_config(&dir, 40);
+    let eval_dir = dir.join("eval");
+    ok(&gamap()
+        .args(["eval", "--split", "val-mini", "--limit", "2", "--jobs", "1"])
+        .args(["--quiet", "--method", "gamap", "--config"])
+        .arg(&config)
+        .arg("--out")
+        .arg(&eval_dir)
+        .output()
+        .unwrap());
+    // na1-ng3 and levels3 are the base config itself; na0-ng1 is not.
+    let axes = [
+        "--axes",
+        "na=1,ng=3",
+        "--axes",
+        "levels=3",
+        "--axes",
+        "na=0,ng=1",
+    ];
+    let run = |out: &Path, reuse: Option<&Path>| {
+        let mut c = gamap();
+        c.args([
+            "sweep", "--split", "val-mini", "--limit", "2", "--jobs", "1",
+        ])
+        .args(axes)
+        .arg("--config")
+        .arg(&config)
+        .arg("--out")
+        .arg(out);
+        if let Some(r) = reuse {
+            c.arg("--reuse").arg(r);
+        }
+        ok(&c.output().unwrap())
+    };
+    let out = dir.join("sweep");
+    let text = run(&out, Some(&eval_dir));
+    let from_eval = format!(
+        "[1/3] na1-ng3: 2 episodes, 2 run now (2 of them taken from {}, the same config)",
+        eval_dir.display()
+    );
+    assert!(text.contains(&from_eval), "{text}");
+    // The same config's records, wherever they were first found.
+    let from_eval = from_eval.replace("[1/3] na1-ng3", "[2/3] levels3");
+    assert!(text.contains(&from_eval), "{text}");
+    assert!(
+        text.contains("[3/3] na0-ng1: 2 episodes, 2 run now, 0 already"),
+        "{text}"
+    );
+    let eval_records = records(&eval_dir.join("episodes.jsonl"));
+    for point in ["na1-ng3", "levels3"] {
+        let taken = records(&out.join(point).join("episodes.jsonl"));
+        assert_eq!(taken.len(), 2, "{point}");
+        assert!(
+            taken
+                .iter()
+                .zip(&eval_records)
+                .all(|(a, b)| same_json(a, b)),
+            "{point}: {taken:?}"
+        );
+    }
+    // Without --reuse the first point runs, and the second takes its records.
+    let fresh = dir.join("fresh");
+    let text = run(&fresh, None);
+    assert!(
+        text.contains("[1/3] na1-ng3: 2 episodes, 2 run now, 0 already"),
+        "{text}"
+    );
+    assert!(
+        text.contains("(2 of them taken from na1-ng3, the same config)"),
+        "{text}"
+    );
+    let own: Vec<String> = lines(&fresh.join("na1-ng3/episodes.jsonl"));
+    for (line, reused) in own.iter().zip(&eval_records) {
+        let mut reused = reused.clone();
+        for timing in ["seconds", "perception_ms_mean", "step_ms_mean"] {
+            reused.as_object_mut().unwrap().remove(timing);
+        }
+        assert!(same_json(&result_part(line), &reused), "{line}");
+    }
+    // A folder that is not an eval folder is refused in one sentence.
+    let output = gamap()
+        .args([
+            "sweep", "--split", "val-mini", "--limit", "1", "--axes", "levels=3",
+        ])
+        .arg("--reuse")
+        .arg(dir.join("nowhere"))
+        .arg("--out")
+        .arg(dir.join("refused"))
+        .output()
+        .unwrap();
+    assert!(!output.status.success());
+    let err = String::from_utf8_lossy(&output.stderr);
+    assert!(err.contains("is not an eval folder"), "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    std::fs::remove_dir_all(dir).ok();
+}
+
 #[test]
 fn bad_sweep_arguments_fail_fast_with_one_sentence() {
     let dir = temp_dir("bad");
@@ -323,6 +454,10 @@ fn the_committed_sweep_fixture_matches_its_folders() {
     assert_eq!(groups, ["na+ng", "levels", "guidance"]);
     assert_eq!(index.points.len(), 8);
     for p in &index.points {
+        // Each point's config file still names its records' config (keys added since, like
+        // `[detector] drop_nearest_fraction`, are written out), so a rerun resumes the folder.
+        let config = gamap::config::Config::load(&root.join(&p.name).join("config.toml")).unwrap();
+        assert_eq!(config.hash(), p.config_hash, "{}", p.name);
         let recs: Vec<Value> = lines(&root.join(&p.name).join("episodes.jsonl"))
             .iter()
             .map(|l| serde_json::from_str(l).unwrap())
