@@ -7,9 +7,9 @@
 //! - `<point>/`: one normal `gamap eval` folder per grid point (`episodes.jsonl`, `config.toml`,
 //!   `summary.md`, `summary.json`) plus `point.json` (its group and overrides). Point names
 //!   join the overrides: `na1-ng3`, `levels2`, `fusion_average`, `guidance_categorical`.
-//! - `sweep.json` / `sweep.csv`: one entry per point folder: overrides, the effective axis
-//!   values, config hash, SR / SPL / SoftSPL / DTS with 95 % intervals, per-frame times and
-//!   failure counts.
+//! - `sweep.json` / `sweep.csv` (rewritten after every point): one entry per point folder:
+//!   overrides, the effective axis values, config hash, SR / SPL / SoftSPL / DTS with 95 %
+//!   intervals, per-frame times and failure counts.
 //!
 //! Axes are grouped: the axes of one group are crossed (a product grid); separate groups run
 //! one after the other, not crossed, so `na × ng` and `levels` can share one folder. Resume is
@@ -1053,8 +1053,8 @@ pub fn build_index(
 }
 
 /// Runs every point over `episodes` into `out/<point>/`, resuming what is there and taking the
-/// records of a config already run (an earlier point, `options.reuse`), then writes each
-/// point's summary and the sweep index. `on_point` hears of each finished point.
+/// records of a config already run (an earlier point, `options.reuse`); writes each point's
+/// summary, and the sweep index after every point. `on_point` hears of each finished point.
 ///
 /// An episode that fails is reported in its point's [`RunReport`] and retried by the next run;
 /// the sweep goes on with the other points.
@@ -1121,15 +1121,28 @@ where
             reused,
             report,
         };
+        remember_records(&mut made, &hash, &point.name, &dir)?;
+        // After every point, so that a long sweep stopped part way has an index of what it did.
+        write_index(out, options.split, base, &points[..=i])?;
         on_point(i, point, &run);
         runs.push((point.name.clone(), run.report));
-        remember_records(&mut made, &hash, &point.name, &dir)?;
     }
-    let index = build_index(out, options.split, base, points)?;
+    let index = write_index(out, options.split, base, points)?;
+    Ok(SweepReport { runs, index })
+}
+
+/// Builds the index of `out` (see [`build_index`]) and writes `sweep.json` and `sweep.csv`.
+fn write_index(
+    out: &Path,
+    split: &str,
+    base: &Config,
+    points: &[Point],
+) -> Result<SweepIndex, SweepError> {
+    let index = build_index(out, split, base, points)?;
     let json = serde_json::to_string_pretty(&index).expect("the index always serialises");
     write(&out.join(SWEEP_JSON), json.as_bytes())?;
     write(&out.join(SWEEP_CSV), index.to_csv().as_bytes())?;
-    Ok(SweepReport { runs, index })
+    Ok(index)
 }
 
 /// `gamap sweep`: parses the `--axes` groups, runs the sweep over the first `limit` episodes of

@@ -415,6 +415,58 @@ fn points_of_a_config_already_run_take_its_records() {
     std::fs::remove_dir_all(dir).ok();
 }
 
+/// The index is written after every point, so a sweep stopped part way (hours into a full
+/// split) has `sweep.json` / `sweep.csv` for the points it finished.
+#[test]
+fn the_index_lists_each_point_as_soon_as_it_is_done() {
+    use gamap::eval::harness::Progress;
+    use gamap::eval::sweep::{Grid, SweepOptions, plan, run_sweep};
+    let dir = temp_dir("index");
+    let base = gamap::config::Config::load(&base_config(&dir, 40)).unwrap();
+    let grids: Vec<Grid> = ["na=0,ng=0..1"]
+        .iter()
+        .map(|g| g.parse().unwrap())
+        .collect();
+    let points = plan(&base, &grids).unwrap();
+    let set = gamap::sim::episode::load_split("val-mini").unwrap();
+    let episodes = &set.episodes[..1];
+    let out = dir.join("sweep");
+    let options = SweepOptions {
+        split: "val-mini",
+        jobs: 1,
+        progress: Progress::Quiet,
+        reuse: &[],
+    };
+    let mut seen = Vec::new();
+    run_sweep(
+        &base,
+        &points,
+        &set,
+        episodes,
+        &out,
+        &options,
+        |i, point, _| {
+            let index = json(&out.join("sweep.json"));
+            let names: Vec<String> = index["points"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|p| p["name"].as_str().unwrap().to_string())
+                .collect();
+            assert_eq!(names.last(), Some(&point.name), "after point {i}");
+            assert_eq!(
+                lines(&out.join("sweep.csv")).len(),
+                i + 2,
+                "header + points"
+            );
+            seen.push(names);
+        },
+    )
+    .unwrap();
+    assert_eq!(seen, [vec!["na0-ng0"], vec!["na0-ng0", "na0-ng1"]]);
+    std::fs::remove_dir_all(dir).ok();
+}
+
 #[test]
 fn bad_sweep_arguments_fail_fast_with_one_sentence() {
     let dir = temp_dir("bad");
