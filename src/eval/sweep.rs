@@ -973,8 +973,8 @@ pub fn read_index(out: &Path) -> Result<SweepIndex, SweepError> {
 }
 
 /// Rebuilds the index from the point folders of `out`, in the order they were first run: the
-/// points of the saved index, then the new points of `current`, then any other point folder
-/// by name.
+/// points of the saved index, then the points of `current` that have a folder, in plan order,
+/// then any other point folder by name.
 pub fn build_index(
     out: &Path,
     split: &str,
@@ -992,7 +992,8 @@ pub fn build_index(
         );
     }
     for p in current {
-        if !names.contains(&p.name) {
+        // A point not started yet has no folder (the index is written after every point).
+        if !names.contains(&p.name) && out.join(&p.name).join(POINT_JSON).is_file() {
             names.push(p.name.clone());
         }
     }
@@ -1123,7 +1124,7 @@ where
         };
         remember_records(&mut made, &hash, &point.name, &dir)?;
         // After every point, so that a long sweep stopped part way has an index of what it did.
-        write_index(out, options.split, base, &points[..=i])?;
+        write_index(out, options.split, base, points)?;
         on_point(i, point, &run);
         runs.push((point.name.clone(), run.report));
     }

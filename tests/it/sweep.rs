@@ -464,6 +464,25 @@ fn the_index_lists_each_point_as_soon_as_it_is_done() {
     )
     .unwrap();
     assert_eq!(seen, [vec!["na0-ng0"], vec!["na0-ng0", "na0-ng1"]]);
+    // Resumed with a third point first in the plan: the index keeps the order of the first run.
+    let grids: Vec<Grid> = ["na=1,ng=0", "na=0,ng=0..1"]
+        .iter()
+        .map(|g| g.parse().unwrap())
+        .collect();
+    let points = plan(&base, &grids).unwrap();
+    let mut seen = Vec::new();
+    run_sweep(&base, &points, &set, episodes, &out, &options, |_, _, _| {
+        let index = json(&out.join("sweep.json"));
+        let names: Vec<String> = index["points"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|p| p["name"].as_str().unwrap().to_string())
+            .collect();
+        seen.push(names);
+    })
+    .unwrap();
+    assert_eq!(seen[0], ["na0-ng0", "na0-ng1", "na1-ng0"]);
     std::fs::remove_dir_all(dir).ok();
 }
 
