@@ -415,6 +415,16 @@ fn points_of_a_config_already_run_take_its_records() {
     std::fs::remove_dir_all(dir).ok();
 }
 
+/// The point names of `out/sweep.json`, in its order.
+fn index_names(out: &Path) -> Vec<String> {
+    json(&out.join("sweep.json"))["points"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["name"].as_str().unwrap().to_string())
+        .collect()
+}
+
 /// The index is written after every point, so a sweep stopped part way (hours into a full
 /// split) has `sweep.json` / `sweep.csv` for the points it finished.
 #[test]
@@ -446,13 +456,7 @@ fn the_index_lists_each_point_as_soon_as_it_is_done() {
         &out,
         &options,
         |i, point, _| {
-            let index = json(&out.join("sweep.json"));
-            let names: Vec<String> = index["points"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .map(|p| p["name"].as_str().unwrap().to_string())
-                .collect();
+            let names = index_names(&out);
             assert_eq!(names.last(), Some(&point.name), "after point {i}");
             assert_eq!(
                 lines(&out.join("sweep.csv")).len(),
@@ -472,13 +476,7 @@ fn the_index_lists_each_point_as_soon_as_it_is_done() {
     let points = plan(&base, &grids).unwrap();
     let mut seen = Vec::new();
     run_sweep(&base, &points, &set, episodes, &out, &options, |_, _, _| {
-        let index = json(&out.join("sweep.json"));
-        let names: Vec<String> = index["points"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|p| p["name"].as_str().unwrap().to_string())
-            .collect();
+        let names = index_names(&out);
         seen.push(names);
     })
     .unwrap();
