@@ -151,10 +151,10 @@ pub struct DetectorConfig {
     /// points: a few stray near pixels (a wall edge at the frame's margin, the near corner of
     /// a patch) otherwise make the agent stop at once, since it stops by the nearest target
     /// point; and the nearest detected pixels are the likeliest to lie off the object (a
-    /// table in front of the sofa). 0 keeps every pixel (the evaluation judges a detection by its 0.1
-    /// quantile, `eval::failure::NEAREST_FRACTION`). Left out of [`Config::hash`] when 0, so configs
-    /// from before the choice keep their hash (and files from before it must name 0, since
-    /// a missing key reads as the default).
+    /// table in front of the sofa). 0 keeps every pixel (the evaluation judges a detection by
+    /// its 0.1 quantile, `eval::failure::NEAREST_FRACTION`). Left out of [`Config::hash`] when
+    /// 0, so configs from before the choice keep their hash (and files from before it must
+    /// name 0, since a missing key reads as the default).
     pub drop_nearest_fraction: f64,
     /// STOP only at a confirmed target: detected again as the agent came closer, and not
     /// contradicted by frames that showed its place without detecting it (`agent::confirm`);
