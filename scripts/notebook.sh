@@ -13,9 +13,9 @@ figures=$(realpath "$figures")
 if [ ! -x .venv/bin/python ]; then
   python3 -m venv .venv
 fi
-if ! .venv/bin/python -c 'import matplotlib, nbclient, nbformat, ipykernel' 2>/dev/null; then
+if ! .venv/bin/python -c 'import matplotlib, nbclient, nbformat, ipykernel, scipy' 2>/dev/null; then
   .venv/bin/pip install --quiet --disable-pip-version-check \
-    matplotlib==3.11.2 nbclient==0.11.0 nbformat==5.11.1 ipykernel==7.4.0
+    matplotlib==3.11.2 nbclient==0.11.0 nbformat==5.11.1 ipykernel==7.4.0 scipy==1.17.1
 fi
 start=$(date +%s)
 GAMAP_SWEEP="$sweep" GAMAP_FIGURES="$figures" MPLBACKEND=Agg .venv/bin/python - <<'PY'
@@ -43,10 +43,23 @@ with tempfile.TemporaryDirectory() as sockets:
         if km.has_kernel:
             km.shutdown_kernel(now=True)
 PY
-for f in sr_na_ng.png levels.png error_types.png; do
+# The figures and tables this sweep's groups call for (a sweep part way through has fewer).
+expected=$(.venv/bin/python - "$sweep/sweep.json" <<'PY'
+import json, sys
+index = json.load(open(sys.argv[1]))
+groups = set(index["groups"])
+want = {"na+ng": "sr_na_ng.png", "levels": "levels.png", "guidance": "error_types.png",
+        "level-aggregation": "variants.png", "scorer": "variants.png", "fusion": "variants.png"}
+names = {want[g] for g in groups if g in want} | {"paired.md", "verdicts.md"}
+if any(p["config_hash"] != index["base_config_hash"] for p in index["points"]):
+    names.add("paired.png")
+print(" ".join(sorted(names)))
+PY
+)
+for f in $expected; do
   if [ ! -s "$figures/$f" ]; then
     echo "notebooks/ablations.ipynb did not draw $f from $sweep" >&2
     exit 1
   fi
 done
-echo "notebook: figures of $sweep in $figures ($(( $(date +%s) - start )) s)"
+echo "notebook: $expected of $sweep in $figures ($(( $(date +%s) - start )) s)"

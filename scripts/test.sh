@@ -16,9 +16,19 @@ cargo test --release --no-run "$@"
 wait "$venv"
 wait "$testmodels"
 # The full run (no arguments, as CI) also executes the figures notebook on the committed sweep
-# fixture (it installs matplotlib, nbclient, nbformat, ipykernel into .venv when missing); first,
-# so that cargo's summary closes the output.
+# fixture (it installs matplotlib, nbclient, nbformat, ipykernel, scipy into .venv when missing);
+# first, so that cargo's summary closes the output.
+# Then on the committed val sweep, whose tables must be the ones committed beside its figures.
 if [ $# -eq 0 ]; then
   scripts/notebook.sh
+  figures=$(mktemp -d -t gamap-sweep-val.XXXXXX)
+  scripts/notebook.sh docs/results/sweep-val "$figures"
+  for table in paired.md verdicts.md; do
+    if ! diff -u "docs/figures/sweep-val/$table" "$figures/$table"; then
+      echo "docs/figures/sweep-val/$table is not what docs/results/sweep-val gives: re-make it with" \
+        "scripts/notebook.sh docs/results/sweep-val docs/figures/sweep-val" >&2
+      exit 1
+    fi
+  done
 fi
 cargo test --release "$@"
