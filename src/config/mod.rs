@@ -119,9 +119,9 @@ pub struct DetectorConfig {
     pub levels: usize,
     /// Zero-shot detector: how a pixel's patch scores over the levels combine. `max` lets a
     /// small target that fills one fine patch be detected; the average dilutes it with the
-    /// whole frame's score. The model's thresholds are calibrated per choice. Not written
-    /// when it is the average, so configs from before the choice keep their hash.
-    #[serde(skip_serializing_if = "LevelAggregation::is_average")]
+    /// whole frame's score. The model's thresholds are calibrated per choice. Always written
+    /// to files (a missing key means the default), but left out of [`Config::hash`] when it is
+    /// the average, so configs from before the choice keep their hash.
     pub level_aggregation: LevelAggregation,
     /// Zero-shot detector: a pixel is on the target when its score is at least this. Unset
     /// means the model's calibrated `[detection] threshold` (`gamap eval calibrate-detector`),
@@ -282,13 +282,15 @@ pub enum ConfigError {
     },
 }
 
-/// `[detector] localisation = "patch"` as it appears in a config's compact JSON, which
-/// [`Config::hash`] leaves out.
-const PATCH_LOCALISATION_JSON: &str = ",\"localisation\":\"patch\"";
-
-/// `[detector] drop_nearest_fraction = 0` as it appears in a config's compact JSON, which
-/// [`Config::hash`] leaves out (configs from before the choice kept every pixel).
-const NO_NEAREST_DROPPED_JSON: &str = ",\"drop_nearest_fraction\":0.0";
+/// The `[detector]` choices added after results were recorded, each with the value every
+/// config had before it, as they appear in the section's compact JSON: [`Config::hash`] leaves
+/// them out of the detector's part, so older configs keep their hash. (`[perception]` has a
+/// `level_aggregation` of its own, which stays in.)
+const DETECTOR_CHOICES_ADDED_LATER_JSON: [&str; 3] = [
+    ",\"level_aggregation\":\"average\"",
+    ",\"localisation\":\"patch\"",
+    ",\"drop_nearest_fraction\":0.0",
+];
 
 impl Config {
     /// The sections attribute resolution reads (`[attributes]`, `[llm]`).
@@ -349,11 +351,14 @@ impl Config {
     /// result so runs of different configs never mix.
     pub fn hash(&self) -> String {
         let json = serde_json::to_string(self).expect("configs always serialise");
-        // Configs from before `[detector] localisation` existed were all of the whole patch,
-        // and hashed without the key. (Inside a JSON string the quotes would be escaped, so
-        // only the field itself can match.)
-        let json = json.replacen(PATCH_LOCALISATION_JSON, "", 1);
-        let json = json.replacen(NO_NEAREST_DROPPED_JSON, "", 1);
+        // The detector section's JSON is the same text inside the whole config's, so the cut
+        // stays inside it. (Inside a JSON string the quotes would be escaped, so only the
+        // fields themselves can match.)
+        let detector = serde_json::to_string(&self.detector).expect("configs always serialise");
+        let detector_as_before = DETECTOR_CHOICES_ADDED_LATER_JSON
+            .iter()
+            .fold(detector.clone(), |d, field| d.replacen(field, "", 1));
+        let json = json.replacen(&detector, &detector_as_before, 1);
         let mut h: u64 = 0xCBF2_9CE4_8422_2325;
         for b in json.bytes() {
             h ^= u64::from(b);
@@ -369,8 +374,12 @@ mod tests {
     use crate::perception::{DEFAULT_MODEL, Precision, ScorerKind};
 
     #[test]
-    fn the_localisation_and_near_drop_are_always_written_and_hashed_only_when_not_the_old_way() {
+    fn the_detector_choices_added_later_are_always_written_and_hashed_only_when_not_the_old_way() {
         let default = Config::default();
+        assert_eq!(
+            default.detector.level_aggregation,
+            LevelAggregation::Average
+        );
         assert_eq!(
             default.detector.localisation,
             DetectionLocalisation::GradCam
@@ -381,24 +390,45 @@ mod tests {
         let mut patch = grad_cam.clone();
         patch.detector.localisation = DetectionLocalisation::Patch;
         // Files round-trip every choice (a missing key would read as the default).
-        for c in [&default, &grad_cam, &patch] {
+        let mut level_max = default.clone();
+        level_max.detector.level_aggregation = LevelAggregation::Max;
+        for c in [&default, &grad_cam, &patch, &level_max] {
             let text = c.to_toml();
-            assert!(text.contains("localisation = "), "{text}");
-            assert!(text.contains("drop_nearest_fraction = "), "{text}");
+            let detector = &text[text.find("[detector]").unwrap()..];
+            let detector = &detector[..detector[1..].find("\n[").map_or(detector.len(), |e| e + 1)];
+            for key in [
+                "level_aggregation = ",
+                "localisation = ",
+                "drop_nearest_fraction = ",
+            ] {
+                assert!(detector.contains(key), "{key} missing from {detector}");
+            }
             assert_eq!(&Config::from_toml(&text).unwrap(), c);
         }
         // The whole patch keeping every pixel hashes as the same config did before the keys
         // existed: FNV-1a of its JSON with the fields cut out, computed here independently.
         let json = serde_json::to_string(&patch).unwrap();
-        let without = json
+        // The first level aggregation after the detector's key is the detector's; the
+        // perception's stays.
+        let average = ",\"level_aggregation\":\"average\"";
+        let (head, tail) = json.split_at(json.find("\"detector\":").unwrap());
+        let without = (head.to_string() + &tail.replacen(average, "", 1))
             .replace(",\"localisation\":\"patch\"", "")
             .replace(",\"drop_nearest_fraction\":0.0", "");
-        assert_eq!(json.len() - without.len(), 23 + 28);
+        assert_eq!(json.len() - without.len(), 30 + 23 + 28);
+        assert_eq!(
+            (
+                json.matches(average).count(),
+                without.matches(average).count()
+            ),
+            (2, 1)
+        );
         let fnv = without.bytes().fold(0xCBF2_9CE4_8422_2325u64, |h, b| {
             (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01B3)
         });
         assert_eq!(patch.hash(), format!("{fnv:016x}"));
         assert_ne!(patch.hash(), grad_cam.hash());
+        assert_ne!(level_max.hash(), default.hash());
         // Dropping near pixels (the default) is hashed like any other value once it is not 0.
         assert!(
             serde_json::to_string(&default)

@@ -172,7 +172,7 @@ impl Calibration {
                 .collect();
             format!("negatives = [{}]\n", quoted.join(", "))
         };
-        // Written only when not the average, as the config and manifest leave the average out.
+        // Written only when not the average, as the manifest leaves the average out.
         let aggregation = config.detector.level_aggregation;
         let aggregation = if aggregation.is_average() {
             String::new()

@@ -70,7 +70,7 @@ named_enum! {
 }
 
 impl LevelAggregation {
-    /// The paper's aggregation (serde's test for leaving the detector's choice unwritten).
+    /// The paper's aggregation.
     pub fn is_average(&self) -> bool {
         *self == Self::Average
     }
