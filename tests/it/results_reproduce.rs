@@ -1,7 +1,8 @@
 //! The committed val results (`docs/results/val/<method>/`, made with the first default
 //! model sim-clip, `docs/results/val-sim-clip-2/<method>/`, sim-clip-2 with whole-patch
 //! detection, `docs/results/val-grad-cam/<method>/`, Grad-CAM keeping every detected pixel,
-//! and `docs/results/val-drop-nearest/<method>/`, the default's) reproduce: a
+//! and `docs/results/val-drop-nearest/<method>/`, the default's, and points of the val sweep
+//! `docs/results/sweep-val/<point>/`) reproduce: a
 //! sample of their episodes, run again with the folder's own `config.toml`, gives the same
 //! record field for field (wall-clock timings aside). Guards every change that must not alter behaviour.
 
@@ -143,6 +144,43 @@ fn committed_gamap_val_records_of_the_default_config_reproduce() {
         "gamap",
         &SAMPLE_DROP_NEAREST,
     );
+}
+
+/// Points of the committed val sweep (`docs/results/sweep-val`), one episode each that the point
+/// and the default decide differently, so the override is seen to act: the level maximum and
+/// temporal averaging solve what the default does not (1007-4, 1037-4), replacement fails where
+/// it succeeds (1049-4), Grad-CAM scoring solves 1012-3 in 36 steps, the GA map from the whole
+/// frame alone solves 1009-1, and two levels fail 1046-3.
+const SAMPLE_SWEEP: [(&str, &str); 6] = [
+    ("agg_max", "1007-4"),
+    ("fusion_average", "1037-4"),
+    ("fusion_replacement", "1049-4"),
+    ("scorer_gradient", "1012-3"),
+    ("levels1", "1009-1"),
+    ("levels2", "1046-3"),
+];
+
+#[test]
+fn committed_val_sweep_points_reproduce() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/results/sweep-val");
+    let committed_success = |point: &str, id: &str| -> bool {
+        std::fs::read_to_string(root.join(point).join("episodes.jsonl"))
+            .unwrap()
+            .lines()
+            .map(|l| serde_json::from_str::<Value>(l).unwrap())
+            .find(|r| r["episode_id"] == id)
+            .unwrap_or_else(|| panic!("{point}: {id} is not in the committed results"))["success"]
+            .as_bool()
+            .unwrap()
+    };
+    for (point, id) in SAMPLE_SWEEP {
+        assert_ne!(
+            committed_success(point, id),
+            committed_success("guidance_gamap", id),
+            "{point} and the default decide {id} alike"
+        );
+        reproduce_in("docs/results/sweep-val", point, &[id]);
+    }
 }
 
 /// The default config is the one the newest committed results (`docs/results/val-drop-nearest`)
