@@ -1083,6 +1083,7 @@ where
     })?;
     write(&out.join(BASE_TOML), base.to_toml().as_bytes())?;
     let mut runs = Vec::new();
+    let mut index = None;
     for (i, point) in points.iter().enumerate() {
         let dir = out.join(&point.name);
         // The point file first, so that an interrupted point is still found by the index.
@@ -1124,11 +1125,15 @@ where
         };
         remember_records(&mut made, &hash, &point.name, &dir)?;
         // After every point, so that a long sweep stopped part way has an index of what it did.
-        write_index(out, options.split, base, points)?;
+        index = Some(write_index(out, options.split, base, points)?);
         on_point(i, point, &run);
         runs.push((point.name.clone(), run.report));
     }
-    let index = write_index(out, options.split, base, points)?;
+    // The last point's index is the sweep's; with no point, the index of what the folder holds.
+    let index = match index {
+        Some(index) => index,
+        None => write_index(out, options.split, base, points)?,
+    };
     Ok(SweepReport { runs, index })
 }
 

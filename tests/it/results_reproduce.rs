@@ -56,16 +56,24 @@ fn reproduce(method: &str, ids: &[&str]) {
     reproduce_in("docs/results/val", method, ids);
 }
 
+/// The committed records of `folder/method`, one JSON value per line of its `episodes.jsonl`.
+fn committed_records(folder: &str, method: &str) -> Vec<Value> {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join(folder)
+        .join(method);
+    std::fs::read_to_string(dir.join("episodes.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
 fn reproduce_in(folder: &str, method: &str, ids: &[&str]) {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR"))
         .join(folder)
         .join(method);
     let config = Config::load(&dir.join("config.toml")).expect("the committed config loads");
-    let committed: Vec<Value> = std::fs::read_to_string(dir.join("episodes.jsonl"))
-        .unwrap()
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect();
+    let committed = committed_records(folder, method);
     let set = load_split("val").unwrap();
     for id in ids {
         let old = committed
@@ -162,12 +170,9 @@ const SAMPLE_SWEEP: [(&str, &str); 6] = [
 
 #[test]
 fn committed_val_sweep_points_reproduce() {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/results/sweep-val");
     let committed_success = |point: &str, id: &str| -> bool {
-        std::fs::read_to_string(root.join(point).join("episodes.jsonl"))
-            .unwrap()
-            .lines()
-            .map(|l| serde_json::from_str::<Value>(l).unwrap())
+        committed_records("docs/results/sweep-val", point)
+            .into_iter()
             .find(|r| r["episode_id"] == id)
             .unwrap_or_else(|| panic!("{point}: {id} is not in the committed results"))["success"]
             .as_bool()
