@@ -93,6 +93,10 @@ pub(crate) enum EvalAction {
         /// The folders compared with it (B).
         #[arg(required = true)]
         others: Vec<PathBuf>,
+        /// Also pair success within these step counts (e.g. 50,100,200): which run finds the
+        /// goal sooner. The same runs' time-to-success, not runs with a smaller budget.
+        #[arg(long, value_delimiter = ',', value_name = "STEPS")]
+        within_steps: Vec<usize>,
     },
     /// Measure the zero-shot detector's precision and first-detection accuracy over a grid of
     /// thresholds on a tuning split (never on val), and print the model's [detection] section.
@@ -155,8 +159,8 @@ pub(crate) fn calibrate_detector(args: CalibrateArgs) -> Result<()> {
 }
 
 /// `gamap eval compare`: one table per folder against the base.
-fn compare(base: &std::path::Path, others: &[PathBuf]) -> Result<()> {
-    use gamap::eval::paired::{compare, format_p};
+fn compare(base: &std::path::Path, others: &[PathBuf], within_steps: &[usize]) -> Result<()> {
+    use gamap::eval::paired::{compare, compare_solved_within, format_p};
     use gamap::eval::results::{EPISODES_FILE, read_records};
     let read = |dir: &std::path::Path| -> Result<Vec<gamap::eval::results::EpisodeRecord>> {
         let records = read_records(&dir.join(EPISODES_FILE))?.records;
@@ -216,6 +220,24 @@ fn compare(base: &std::path::Path, others: &[PathBuf]) -> Result<()> {
             );
         }
         println!();
+        if within_steps.is_empty() {
+            continue;
+        }
+        println!("| solved within steps | pairs | A | B | only A | only B | McNemar p |");
+        println!("|---|---|---|---|---|---|---|");
+        for &steps in within_steps {
+            let w = compare_solved_within(&a, &b, steps, |_| true);
+            println!(
+                "| {steps} | {} | {} | {} | {} | {} | {} |",
+                w.pairs,
+                w.successes[0],
+                w.successes[1],
+                w.only_a,
+                w.only_b,
+                format_p(w.mcnemar_p)
+            );
+        }
+        println!();
     }
     Ok(())
 }
@@ -224,8 +246,13 @@ pub(crate) fn eval(args: EvalArgs) -> Result<()> {
     if let Some(EvalAction::CalibrateDetector(c)) = args.action {
         return calibrate_detector(*c);
     }
-    if let Some(EvalAction::Compare { base, others }) = args.action {
-        return compare(&base, &others);
+    if let Some(EvalAction::Compare {
+        base,
+        others,
+        within_steps,
+    }) = args.action
+    {
+        return compare(&base, &others, &within_steps);
     }
     if let Some(EvalAction::Merge { out, dirs }) = args.action {
         let report = merge(&dirs, &out)?;

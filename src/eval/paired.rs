@@ -140,18 +140,26 @@ fn by_episode(records: &[EpisodeRecord]) -> BTreeMap<&str, &EpisodeRecord> {
     records.iter().map(|r| (r.episode_id.as_str(), r)).collect()
 }
 
+/// The episodes both runs have and `keep` accepts (judged on A's record), as (A, B) pairs.
+fn shared_episodes<'r>(
+    a: &'r [EpisodeRecord],
+    b: &'r [EpisodeRecord],
+    keep: impl Fn(&EpisodeRecord) -> bool,
+) -> Vec<(&'r EpisodeRecord, &'r EpisodeRecord)> {
+    let (a, b) = (by_episode(a), by_episode(b));
+    a.iter()
+        .filter_map(|(id, ra)| b.get(id).map(|rb| (*ra, *rb)))
+        .filter(|(ra, _)| keep(ra))
+        .collect()
+}
+
 /// Compares B against A over the episodes both have and `keep` accepts.
 pub fn compare(
     a: &[EpisodeRecord],
     b: &[EpisodeRecord],
     keep: impl Fn(&EpisodeRecord) -> bool,
 ) -> PairedComparison {
-    let (a, b) = (by_episode(a), by_episode(b));
-    let pairs: Vec<(&EpisodeRecord, &EpisodeRecord)> = a
-        .iter()
-        .filter_map(|(id, ra)| b.get(id).map(|rb| (*ra, *rb)))
-        .filter(|(ra, _)| keep(ra))
-        .collect();
+    let pairs = shared_episodes(a, b, keep);
     let count = |f: &dyn Fn(&(&EpisodeRecord, &EpisodeRecord)) -> bool| {
         pairs.iter().filter(|p| f(p)).count()
     };
@@ -171,6 +179,54 @@ pub fn compare(
         mcnemar_p: mcnemar_exact_p(only_a, only_b),
         spl_difference,
         spl_p,
+    }
+}
+
+/// Success within a step count, paired: the episodes each run solved in at most `steps` of its
+/// own steps. This is the time-to-success curve of the same runs, not a run with a budget of
+/// `steps`: there, the last resort (at 85 % of the budget) and the episode's end come sooner, so
+/// only episodes solved by 85 % of `steps` are known to end the same way.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SolvedWithin {
+    /// The step count.
+    pub steps: usize,
+    /// Episodes both runs have.
+    pub pairs: usize,
+    /// Episodes A and B solved within `steps`.
+    pub successes: [usize; 2],
+    /// Episodes only A solved within `steps`.
+    pub only_a: usize,
+    /// Episodes only B solved within `steps`.
+    pub only_b: usize,
+    /// Exact McNemar p-value (two-sided).
+    pub mcnemar_p: f64,
+}
+
+/// Compares B against A on success within `steps`, over the episodes both have and `keep`
+/// accepts.
+pub fn compare_solved_within(
+    a: &[EpisodeRecord],
+    b: &[EpisodeRecord],
+    steps: usize,
+    keep: impl Fn(&EpisodeRecord) -> bool,
+) -> SolvedWithin {
+    let pairs = shared_episodes(a, b, keep);
+    let solved = |r: &EpisodeRecord| r.success && r.steps <= steps;
+    let count = |f: &dyn Fn(bool, bool) -> bool| {
+        pairs
+            .iter()
+            .filter(|(x, y)| f(solved(x), solved(y)))
+            .count()
+    };
+    let only_a = count(&|x, y| x && !y);
+    let only_b = count(&|x, y| !x && y);
+    SolvedWithin {
+        steps,
+        pairs: pairs.len(),
+        successes: [count(&|x, _| x), count(&|_, y| y)],
+        only_a,
+        only_b,
+        mcnemar_p: mcnemar_exact_p(only_a, only_b),
     }
 }
 
@@ -256,5 +312,47 @@ mod tests {
         let s = compare(&a, &b, |r| r.episode_id == "e2" || r.episode_id == "e4");
         assert_eq!((s.pairs, s.only_a, s.only_b), (2, 0, 2));
         assert_eq!(s.mcnemar_p, 0.5);
+    }
+
+    #[test]
+    fn solved_within_counts_only_successes_at_or_before_the_step_count() {
+        let rec = |id: &str, success: bool, steps: usize| {
+            let mut r = record(id, "h", success);
+            r.steps = steps;
+            r
+        };
+        // A solves e1 at 40, e2 at 90, e3 at 200; B solves e1 at 60, e2 at 50, fails e3 at 500,
+        // solves e4 at 30 (A fails it at 500).
+        let a = vec![
+            rec("e1", true, 40),
+            rec("e2", true, 90),
+            rec("e3", true, 200),
+            rec("e4", false, 500),
+        ];
+        let b = vec![
+            rec("e1", true, 60),
+            rec("e2", true, 50),
+            rec("e3", false, 500),
+            rec("e4", true, 30),
+        ];
+        // Within 50: A {e1}, B {e2, e4}.
+        let w = compare_solved_within(&a, &b, 50, |_| true);
+        assert_eq!(
+            (w.pairs, w.successes, w.only_a, w.only_b),
+            (4, [1, 2], 1, 2)
+        );
+        assert_eq!(w.mcnemar_p, 1.0);
+        // Within 60 (inclusive): A {e1}, B {e1, e2, e4}.
+        let w = compare_solved_within(&a, &b, 60, |_| true);
+        assert_eq!((w.successes, w.only_a, w.only_b), ([1, 3], 0, 2));
+        assert_eq!(w.mcnemar_p, 0.5);
+        // Within the whole budget it is the plain success comparison.
+        let w = compare_solved_within(&a, &b, 500, |_| true);
+        let c = compare(&a, &b, |_| true);
+        assert_eq!(
+            (w.successes, w.only_a, w.only_b, w.mcnemar_p),
+            (c.successes, c.only_a, c.only_b, c.mcnemar_p)
+        );
+        assert_eq!((w.only_a, w.only_b), (1, 1));
     }
 }

@@ -301,6 +301,36 @@ fn eval_compare_pairs_the_committed_val_runs_episode_by_episode() {
     assert!(stdout.contains("| sofa | 50 | 14.0 | 20.0 |"), "{stdout}");
     assert!(stdout.contains("| sofa | 50 | 14.0 | 6.0 |"), "{stdout}");
 
+    // Success within a step count, on the default's runs: GAMap against FbE, computed with
+    // SciPy's binomtest from the committed records (GAMap 88 within 50 steps, FbE 71; p =
+    // 0.0115); within the whole budget it is the plain pairing (23 vs 20, p = 0.761).
+    let drop = |m: &str| format!("{root}/docs/results/val-drop-nearest/{m}");
+    let (ok, stdout, stderr) = gamap(&[
+        "eval",
+        "compare",
+        &drop("gamap"),
+        &drop("nearest-frontier"),
+        "--within-steps",
+        "50,75,500",
+    ]);
+    assert!(ok, "{stderr}");
+    assert!(
+        stdout.contains("| 50 | 300 | 88 | 71 | 29 | 12 | 0.012 |"),
+        "{stdout}"
+    );
+    assert!(
+        stdout.contains("| 75 | 300 | 131 | 112 | 47 | 28 | 0.037 |"),
+        "{stdout}"
+    );
+    assert!(
+        stdout.contains("| 500 | 300 | 247 | 244 | 23 | 20 | 0.761 |"),
+        "{stdout}"
+    );
+    assert!(
+        stdout.contains("| all | 300 | 82.3 | 81.3 | 23 | 20 | 0.761 |"),
+        "{stdout}"
+    );
+
     let empty = temp_dir("compare-empty");
     let (ok, _, stderr) = gamap(&["eval", "compare", &dir("gamap"), empty.to_str().unwrap()]);
     assert!(!ok);
