@@ -277,6 +277,7 @@ impl ZeroShotDetector {
                 }
                 let mut s = PatchScorer::new(model, levels, detector.level_aggregation);
                 s.set_text_embeddings(texts)?;
+                s.set_pixel_channels(query_channels);
                 (AnyScorer::ZeroShot(Box::new(s)), threshold, query_channels)
             }
         };
@@ -338,8 +339,9 @@ impl ZeroShotDetector {
         }
         let k = query.max(1) as f32;
         mean.iter_mut().for_each(|m| *m /= k);
-        if image.channels > query
-            && let Some(finest) = out.pyramid.as_ref().and_then(|p| p.last())
+        // The negatives live only in the pyramid (the per-pixel image holds the query).
+        if let Some(finest) = out.pyramid.as_ref().and_then(|p| p.last())
+            && finest.first().is_some_and(|patch| patch.len() > query)
         {
             let side = (finest.len() as f64).sqrt().round() as usize;
             for (i, patch) in finest.iter().enumerate() {

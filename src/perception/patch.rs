@@ -81,6 +81,8 @@ pub struct PatchScorer {
     aggregation: LevelAggregation,
     /// One L2-normalised embedding per channel.
     texts: Vec<Vec<f32>>,
+    /// How many leading channels become per-pixel images (`None`: all of them).
+    pixel_channels: Option<usize>,
 }
 
 impl PatchScorer {
@@ -93,7 +95,17 @@ impl PatchScorer {
             levels: levels.max(1),
             aggregation,
             texts: Vec::new(),
+            pixel_channels: None,
         }
+    }
+
+    /// Combines only the first `n` channels into the per-pixel image (all of them stay in the
+    /// pyramid). The zero-shot detector compares its ~23 negatives patch by patch and never per
+    /// pixel: each full-frame channel it skips saves a 640×480 image per frame, and together
+    /// they pushed the image past glibc's 32 MiB mmap ceiling (a fresh mapping, zeroed, every
+    /// frame) at five attributes.
+    pub fn set_pixel_channels(&mut self, n: usize) {
+        self.pixel_channels = Some(n);
     }
 
     /// The model it runs.
@@ -213,7 +225,10 @@ impl PatchScorer {
             );
         }
         let levels = pyramid.split_levels(&flat, c);
-        let image = pyramid.aggregate(&levels, c, self.aggregation);
+        // The pixel channels are a prefix of each patch's scores, so aggregating that many
+        // reads exactly those.
+        let pixel = self.pixel_channels.map_or(c, |n| n.min(c));
+        let image = pyramid.aggregate(&levels, pixel, self.aggregation);
         let t3 = Instant::now();
         Ok((
             ScoreOutput {

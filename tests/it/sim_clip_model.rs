@@ -462,3 +462,44 @@ fn grad_cam_localisation_keeps_the_part_of_a_detected_patch_that_shows_the_targe
         "on the chair: grad-cam {cam_hits}/{cam_all}, patch {patch_hits}/{patch_all}"
     );
 }
+
+#[test]
+fn pixel_channels_keep_the_leading_images_and_the_whole_pyramid() {
+    use gamap::perception::Scorer;
+    use gamap::sim::env::Simulator;
+    use gamap::sim::episode::load_split;
+
+    let dir = resolve_model_dir("sim-clip-2").unwrap();
+    let model = Arc::new(ClipModel::load(&dir, 2, gamap::perception::Precision::Fp32).unwrap());
+    let attributes = gamap::attributes::AttributeSet {
+        target: "chair".into(),
+        affordances: vec!["sitting".into()],
+        geometric: vec!["backrest".into(), "a wall".into(), "a tv".into()],
+        provenance: gamap::attributes::Provenance::Edited,
+    };
+    let mut all = PatchScorer::new(model.clone(), 3, LevelAggregation::Average);
+    all.set_attributes(&attributes).unwrap();
+    let mut two = PatchScorer::new(model, 3, LevelAggregation::Average);
+    two.set_attributes(&attributes).unwrap();
+    two.set_pixel_channels(2);
+
+    let set = load_split("val").unwrap();
+    let episode = set.episode("1000-0").unwrap();
+    let mut sim =
+        Simulator::for_scene(&episode.scene_id, gamap::config::Config::default().sim).unwrap();
+    let o = sim.reset(&set, episode).unwrap();
+    let full = all.score(&o).unwrap();
+    let part = two.score(&o).unwrap();
+    assert_eq!(full.image.channels, 4);
+    assert_eq!(part.image.channels, 2);
+    let n = full.image.width * full.image.height;
+    assert_eq!(part.image.data.len(), 2 * n);
+    // The two leading images are the same numbers; the pyramid holds all four channels.
+    assert_eq!(part.image.data[..], full.image.data[..2 * n]);
+    assert_eq!(part.pyramid, full.pyramid);
+    let finest = part.pyramid.as_ref().unwrap().last().unwrap();
+    assert!(finest.iter().all(|patch| patch.len() == 4));
+    // More pixel channels than there are channels means all of them.
+    two.set_pixel_channels(9);
+    assert_eq!(two.score(&o).unwrap().image, full.image);
+}
