@@ -554,6 +554,35 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn records_read_back_are_written_again_digit_for_digit() {
+        // Values of committed val records that serde_json's default parser reads one unit in
+        // the last place off (3.9999999999999982, 0.936030407733584): a resume that rewrites a
+        // file after a damaged tail, `eval merge` and a sweep's reuse all write parsed records.
+        let dir = temp_dir("digits");
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join(EPISODES_FILE);
+        let mut r = record("a", "c", true);
+        r.path_length = 3.9999999999999987;
+        r.spl = 0.9360304077335839;
+        let line = serde_json::to_string(&r).unwrap();
+        assert!(
+            line.contains(":3.9999999999999987,") && line.contains(":0.9360304077335839,"),
+            "{line}"
+        );
+        std::fs::write(&path, format!("{line}\n{{\"episode_id\":\"b\"")).unwrap();
+        let f = ResultsFile::open(&dir).unwrap();
+        assert!(f.dropped_tail());
+        assert_eq!(
+            f.records()[0].path_length.to_bits(),
+            r.path_length.to_bits()
+        );
+        assert_eq!(f.records()[0].spl.to_bits(), r.spl.to_bits());
+        drop(f);
+        assert_eq!(std::fs::read_to_string(&path).unwrap(), format!("{line}\n"));
+        std::fs::remove_dir_all(dir).ok();
+    }
+
+    #[test]
     fn damaged_last_line_is_dropped_and_the_file_rewritten() {
         let dir = temp_dir("tail");
         std::fs::create_dir_all(&dir).unwrap();
