@@ -298,6 +298,12 @@ impl ZeroShotDetector {
         })
     }
 
+    /// How many of the scorer's channels are the query (name and/or attributes); the rest are
+    /// the negatives.
+    pub fn query_channels(&self) -> usize {
+        self.query_channels
+    }
+
     /// The negative phrases in use for this target (after dropping its own names and the
     /// phrases the model cannot read).
     pub fn negatives(&self) -> &[String] {

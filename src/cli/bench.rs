@@ -67,6 +67,10 @@ pub(crate) enum BenchCommand {
         /// Timed passes over the episode's frames.
         #[arg(long, default_value_t = 3)]
         reps: usize,
+        /// Config file (TOML) for the agent and the detector, e.g. a sweep point's
+        /// `config.toml` (another N_a, N_g or detector setting); default: the built-in default.
+        #[arg(long)]
+        config: Option<std::path::PathBuf>,
     },
     /// The panel's live preview: from an edit (attribute, L, scorer) to its heat maps, on the
     /// default model, beside re-running the whole episode (the loop the preview replaces).
@@ -115,7 +119,12 @@ pub(crate) struct BenchPerceptionArgs {
 }
 
 /// Detector times per frame, whole patch against Grad-CAM (see [`BenchCommand::Detector`]).
-pub(crate) fn bench_detector(split: &str, episode_id: &str, reps: usize) -> Result<()> {
+pub(crate) fn bench_detector(
+    split: &str,
+    episode_id: &str,
+    reps: usize,
+    config: Option<&std::path::Path>,
+) -> Result<()> {
     let reps = reps.max(1);
     use gamap::agent::{Agent, Detector, StepTrace, ZeroShotDetector};
     use gamap::config::Config;
@@ -141,7 +150,10 @@ pub(crate) fn bench_detector(split: &str, episode_id: &str, reps: usize) -> Resu
 
     let set = load_split(split)?;
     let episode = set.episode(episode_id)?;
-    let base = Config::default();
+    let base = match config {
+        Some(path) => Config::load(path)?,
+        None => Config::default(),
+    };
     let target = episode.category()?;
     let attributes = attributes_for(&base, episode)?;
     let detector = |localisation| -> Result<ZeroShotDetector> {
@@ -183,9 +195,11 @@ pub(crate) fn bench_detector(split: &str, episode_id: &str, reps: usize) -> Resu
     let n = frames.len() * reps;
     let cold = Summary::of(&cold);
     println!(
-        "detector on {n} frames of {episode_id} ({}, the default agent's run), model {}: whole patch {:.1} ms a frame with the image encoder",
+        "detector on {n} frames of {episode_id} ({}, the agent's run), model {}, {} query and {} negative channels: whole patch {:.1} ms a frame with the image encoder",
         target.name(),
         model.name(),
+        patch.query_channels(),
+        patch.negatives().len(),
         cold.median,
     );
     if ran == 0 {

@@ -232,7 +232,8 @@ pub(crate) fn run_command_line() -> Result<()> {
             split,
             episode,
             reps,
-        }) => bench_detector(&split, &episode, reps),
+            config,
+        }) => bench_detector(&split, &episode, reps, config.as_deref()),
         Command::Bench(BenchCommand::Preview {
             split,
             episode,

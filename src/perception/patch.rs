@@ -100,10 +100,10 @@ impl PatchScorer {
     }
 
     /// Combines only the first `n` channels into the per-pixel image (all of them stay in the
-    /// pyramid). The zero-shot detector compares its ~23 negatives patch by patch and never per
-    /// pixel: each full-frame channel it skips saves a 640×480 image per frame, and together
-    /// they pushed the image past glibc's 32 MiB mmap ceiling (a fresh mapping, zeroed, every
-    /// frame) at five attributes.
+    /// pyramid). The zero-shot detector compares its 22 negatives patch by patch and never per
+    /// pixel: each channel it skips saves a 640×480 image per frame, and with the name and five
+    /// attributes (28 channels) they pushed the image past glibc's 32 MiB mmap threshold (a
+    /// fresh mapping, zeroed, every frame).
     pub fn set_pixel_channels(&mut self, n: usize) {
         self.pixel_channels = Some(n);
     }

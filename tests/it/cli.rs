@@ -336,3 +336,37 @@ fn eval_compare_pairs_the_committed_val_runs_episode_by_episode() {
     assert!(!ok);
     assert!(stderr.contains("episodes.jsonl"), "{stderr}");
 }
+
+#[test]
+fn bench_detector_runs_the_detector_of_the_config_it_is_given() {
+    let channels = |stdout: &str| -> (usize, usize) {
+        let line = stdout
+            .lines()
+            .find(|l| l.starts_with("detector on "))
+            .unwrap_or_else(|| panic!("{stdout}"));
+        let words: Vec<&str> = line.split_whitespace().collect();
+        let before = |word: &str| -> usize {
+            let i = words.iter().position(|w| *w == word).unwrap();
+            words[i - 1].parse().unwrap()
+        };
+        (before("query"), before("negative"))
+    };
+    let bench = |extra: &[&str]| {
+        let mut args = vec!["bench", "detector", "--episode", "1000-0", "--reps", "1"];
+        args.extend_from_slice(extra);
+        let (ok, stdout, stderr) = gamap(&args);
+        assert!(ok, "{stderr}");
+        channels(&stdout)
+    };
+    // The default: the chair's name and N_a + N_g = 1 + 3 attributes; two affordances add one.
+    let (query, negatives) = bench(&[]);
+    assert_eq!(query, 1 + 1 + 3);
+    assert!(negatives > 0);
+    let na2 = bench(&["--config", "docs/results/sweep-val/na2-ng3/config.toml"]);
+    assert_eq!(na2, (1 + 2 + 3, negatives));
+
+    let (ok, _, stderr) = gamap(&["bench", "detector", "--config", "no/such/config.toml"]);
+    assert!(!ok);
+    assert!(stderr.contains("no/such/config.toml"), "{stderr}");
+    assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
+}
