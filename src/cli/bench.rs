@@ -150,10 +150,7 @@ pub(crate) fn bench_detector(
 
     let set = load_split(split)?;
     let episode = set.episode(episode_id)?;
-    let base = match config {
-        Some(path) => Config::load(path)?,
-        None => Config::default(),
-    };
+    let base = Config::load_or_default(config)?;
     let target = episode.category()?;
     let attributes = attributes_for(&base, episode)?;
     let detector = |localisation| -> Result<ZeroShotDetector> {

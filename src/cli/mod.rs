@@ -181,10 +181,7 @@ pub(crate) struct MethodArgs {
 
 impl MethodArgs {
     pub(crate) fn config(&self) -> Result<Config> {
-        let mut config = match &self.config {
-            Some(path) => Config::load(path)?,
-            None => Config::default(),
-        };
+        let mut config = Config::load_or_default(self.config.as_deref())?;
         if let Some(m) = &self.method {
             config.policy.method = m.parse()?;
         }

@@ -136,10 +136,7 @@ pub(crate) fn models(cmd: ModelsCommand) -> Result<()> {
 pub(crate) fn attrs(args: &AttrsArgs) -> Result<()> {
     use gamap::attributes::AttributeSource;
     use gamap::attributes::{CacheMode, Provenance, resolve};
-    let mut config = match &args.config {
-        Some(path) => Config::load(path)?,
-        None => Config::default(),
-    };
+    let mut config = Config::load_or_default(args.config.as_deref())?;
     if let Some(n) = args.na {
         config.attributes.affordances = n;
     }

@@ -323,6 +323,11 @@ impl Config {
         })
     }
 
+    /// The config file a command was given (`--config`), or the built-in default.
+    pub fn load_or_default(path: Option<&Path>) -> Result<Self, ConfigError> {
+        path.map_or_else(|| Ok(Self::default()), Self::load)
+    }
+
     /// Parses TOML text and checks every value against its range ([`ranges::RANGES`]); the
     /// error is one sentence.
     pub fn from_toml(text: &str) -> Result<Self, String> {

@@ -93,10 +93,7 @@ pub fn record_target(args: &UiArgs) -> anyhow::Result<RecordTo> {
 
 /// The panel's start-up options from the arguments.
 pub fn panel_options(args: &UiArgs, record: RecordTo) -> anyhow::Result<PanelOptions> {
-    let config = match &args.config {
-        Some(path) => Config::load(path)?,
-        None => Config::default(),
-    };
+    let config = Config::load_or_default(args.config.as_deref())?;
     let up = args
         .up
         .as_deref()
