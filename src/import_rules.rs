@@ -9,8 +9,8 @@ use std::path::{Path, PathBuf};
 /// listed before it, so the list is also the one-way order of the data flow.
 const LAYERS: &[(&str, &[&str])] = &[
     ("text", &[]),
-    ("task", &["text"]),
     ("geometry", &[]),
+    ("task", &["text", "geometry"]),
     ("rng", &[]),
     ("cache_dir", &[]),
     ("http", &[]),
@@ -36,14 +36,7 @@ const LAYERS: &[(&str, &[&str])] = &[
     ("planning", &["geometry", "rng", "observation", "mapping"]),
     (
         "config",
-        &[
-            "task",
-            "sim",
-            "attributes",
-            "perception",
-            "mapping",
-            "planning",
-        ],
+        &["task", "attributes", "perception", "mapping", "planning"],
     ),
     (
         "agent",
@@ -110,16 +103,30 @@ const LAYERS: &[(&str, &[&str])] = &[
 ];
 
 /// The simulator's ground truth on the agent's side: only these files, and only these paths.
-/// `FrameTruth` is the frame's ground truth that the runner hands to privileged components.
+/// `FrameTruth` is the frame's ground truth that the runner hands to privileged components; it
+/// and the labels it holds live in `task::truth`, below the simulator, so that the privileged
+/// components need not depend on the simulator. The compiler cannot tell a privileged file from
+/// a zero-shot one: this list does.
 const PRIVILEGED: &[(&str, &str)] = &[
     // The routing type: ground truth passes through, to privileged scorers only.
-    ("perception/scorer.rs", "sim::env::FrameTruth"),
-    ("agent/mod.rs", "sim::env::FrameTruth"),
+    ("perception/scorer.rs", "task::truth::FrameTruth"),
+    ("agent/mod.rs", "task::truth::FrameTruth"),
     // The privileged oracle scorer and detector read labels and instances.
-    ("perception/oracle.rs", "sim::env::FrameTruth"),
-    ("perception/oracle.rs", "sim::scene::PartKind"),
-    ("agent/detector.rs", "sim::env::FrameTruth"),
-    ("agent/detector.rs", "sim::scene::InstanceId"),
+    ("perception/oracle.rs", "task::truth::FrameTruth"),
+    ("perception/oracle.rs", "task::truth::PartKind"),
+    ("agent/detector.rs", "task::truth::FrameTruth"),
+    ("agent/detector.rs", "task::truth::InstanceId"),
+];
+
+/// The layers on the agent's side, which may name ground truth only in [`PRIVILEGED`] files.
+const AGENT_SIDE: &[&str] = &[
+    "attributes",
+    "models",
+    "perception",
+    "mapping",
+    "planning",
+    "config",
+    "agent",
 ];
 
 /// Every `.rs` file under `dir`.
@@ -210,11 +217,13 @@ fn modules_import_only_the_layers_below_them_and_ground_truth_only_where_privile
             if target == module || target == "Observation" || target == "Action" {
                 continue;
             }
-            if target == "sim"
-                && PRIVILEGED
-                    .iter()
-                    .any(|(f, p)| *f == relative && path.starts_with(p))
-            {
+            let privileged = PRIVILEGED
+                .iter()
+                .any(|(f, p)| *f == relative && path.starts_with(p));
+            if path.starts_with("task::truth") && AGENT_SIDE.contains(&module.as_str()) {
+                if !privileged {
+                    broken.push(format!("{relative}: crate::{path} (ground truth)"));
+                }
                 continue;
             }
             if !allowed.contains(&target) {

@@ -13,8 +13,8 @@ use crate::perception::{AnyScorer, PerceptionError, PrivilegedScorer, Scorer, cl
 use crate::perception::{
     DetectionLocalisation, DetectionQuery, LevelAggregation, PerceptionBackend,
 };
-use crate::sim::env::FrameTruth;
 use crate::task::Category;
+use crate::task::truth::FrameTruth;
 
 /// The target as seen in one frame.
 #[derive(Clone, Debug, PartialEq)]

@@ -21,8 +21,8 @@ use crate::perception::{
     scorer_from_config, target_scorer_from_config,
 };
 use crate::planning::{Plan, PlanError, PlanStatus, Planner};
-use crate::sim::env::FrameTruth;
 use crate::task::Category;
+use crate::task::truth::FrameTruth;
 
 pub use detector::{
     Detection, Detector, PrivilegedOracleDetector, ZeroShotDetector, category_attribute,

@@ -12,7 +12,7 @@ use gamap::rng::SimRng;
 use gamap::sim::env::SimConfig;
 use gamap::sim::house::generate_house;
 use gamap::sim::nav::{NavGrid, NavParams};
-use gamap::sim::render::{Frame, Renderer};
+use gamap::sim::render::{Frame, Renderer, ViewRenderer};
 
 use super::score::load_rgb;
 
@@ -360,11 +360,11 @@ pub(crate) fn bench_render(house_seed: u64, frames: usize) -> Result<()> {
     let mut frame = Frame::new(intrinsics.width, intrinsics.height);
     // Warm-up, then time.
     for pose in poses.iter().take(10) {
-        config.render_view(&renderer, pose, &mut frame);
+        renderer.render_agent_view(&config, pose, 0.0, &mut frame);
     }
     let t = Instant::now();
     for pose in &poses {
-        config.render_view(&renderer, pose, &mut frame);
+        renderer.render_agent_view(&config, pose, 0.0, &mut frame);
     }
     let secs = t.elapsed().as_secs_f64();
     println!(
@@ -451,7 +451,7 @@ pub(crate) fn bench_scene(
     };
     let mut frame = Frame::new(intrinsics.width, intrinsics.height);
     for pose in poses.iter().take(10) {
-        config.render_view_on_floor(&renderer, pose, z, &mut frame);
+        renderer.render_agent_view(&config, pose, z, &mut frame);
     }
     let mut profile = FrameProfile::default();
     let t = Instant::now();

@@ -14,7 +14,7 @@ use gamap::sim::generate::{SplitSpec, generate_split};
 use gamap::sim::house::generate_house;
 use gamap::sim::map_image::world_episode_map;
 use gamap::sim::nav::{NavGrid, NavParams};
-use gamap::sim::render::{Frame, Renderer};
+use gamap::sim::render::{Frame, Renderer, ViewRenderer};
 use gamap::sim::shortest_path::PrivilegedShortestPathAgent;
 use gamap::sim::world::World;
 
@@ -371,7 +371,7 @@ pub(crate) fn render(args: &RenderArgs) -> Result<()> {
     let renderer = Renderer::new(&house.scene);
     let intrinsics = config.intrinsics();
     let mut frame = Frame::new(args.width, args.height);
-    config.render_view(&renderer, &pose, &mut frame);
+    renderer.render_agent_view(&config, &pose, 0.0, &mut frame);
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
     save(&frame.rgb_image(), &args.out.join("rgb.png"))?;
@@ -500,7 +500,7 @@ pub(crate) fn render_scene_file(path: &std::path::Path, args: &RenderArgs) -> Re
     };
     let pose = Pose2::new(x, y, args.yaw_deg.to_radians());
     let mut frame = Frame::new(args.width, args.height);
-    config.render_view_on_floor(&renderer, &pose, args.z, &mut frame);
+    renderer.render_agent_view(&config, &pose, args.z, &mut frame);
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
     save(&frame.rgb_image(), &args.out.join("rgb.png"))?;

@@ -13,7 +13,7 @@ use crate::perception::{
     DetectionLocalisation, DetectionQuery, LevelAggregation, PerceptionBackend, PerceptionConfig,
 };
 use crate::planning::PlannerParams;
-use crate::sim::env::SimConfig;
+use crate::task::embodiment::SimConfig;
 use crate::task::named_enum;
 
 pub mod ranges;

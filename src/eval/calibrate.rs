@@ -368,8 +368,8 @@ impl StepObserver for CalibrationObserver<'_> {
 
 fn detector_truth<'t>(
     detector: &ZeroShotDetector,
-    truth: &'t crate::sim::env::FrameTruth<'t>,
-) -> Option<&'t crate::sim::env::FrameTruth<'t>> {
+    truth: &'t crate::task::truth::FrameTruth<'t>,
+) -> Option<&'t crate::task::truth::FrameTruth<'t>> {
     use crate::agent::Detector;
     detector.is_privileged().then_some(truth)
 }

@@ -8,9 +8,9 @@ use crate::geometry::patch_bounds;
 use crate::perception::LevelAggregation;
 use crate::perception::pyramid::Pyramid;
 use crate::perception::scorer::{PerceptionError, PrivilegedScorer, ScoreOutput};
-use crate::sim::env::FrameTruth;
-use crate::sim::scene::PartKind;
 use crate::task::Category;
+use crate::task::truth::FrameTruth;
+use crate::task::truth::PartKind;
 
 /// Which labelled surfaces an attribute phrase denotes.
 #[derive(Clone, Debug, PartialEq)]

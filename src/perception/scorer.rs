@@ -3,7 +3,7 @@
 use crate::Observation;
 use crate::attributes::AttributeSet;
 use crate::perception::ScoreImage;
-use crate::sim::env::FrameTruth;
+use crate::task::truth::FrameTruth;
 
 /// Why a frame could not be scored.
 #[derive(Debug, thiserror::Error)]

@@ -37,9 +37,9 @@ use crate::rng::SimRng;
 use crate::sim::env::SimConfig;
 use crate::sim::house::{HOUSE_GENERATOR_VERSION, House, generate_house};
 use crate::sim::nav::NavGrid;
-use crate::sim::render::{Frame, Renderer};
-use crate::sim::scene::PartKind;
+use crate::sim::render::{Frame, Renderer, ViewRenderer};
 use crate::task::Category;
+use crate::task::truth::PartKind;
 
 /// House seeds the committed evaluation splits use (`val`: 1000–1049, `val-mini` inside it).
 /// Training data must not come from them.
@@ -422,7 +422,7 @@ pub fn cut_patches(
 
 /// Renders the standard agent camera at `pose` into `frame`.
 fn render_view(renderer: &Renderer, config: &SimConfig, pose: Pose2, frame: &mut Frame) {
-    config.render_view(renderer, &pose, frame);
+    renderer.render_agent_view(&config, &pose, 0.0, frame);
 }
 
 /// Attempts at a view aimed at an object before settling for the last one.

@@ -3,110 +3,22 @@
 use std::sync::Arc;
 
 use nalgebra::{Point2, Point3};
-use serde::{Deserialize, Serialize};
 
-use crate::geometry::{Intrinsics, Pose2, camera_from_agent, wrap_angle};
+use crate::geometry::{Pose2, camera_from_agent, wrap_angle};
 use crate::observation::{Action, Observation};
 use crate::sim::episode::{Episode, EpisodeSet, habitat_to_world};
 use crate::sim::house::House;
-use crate::sim::nav::{DistanceField, NavGrid, NavParams};
-use crate::sim::render::{DepthRange, Frame, ViewRenderer};
+use crate::sim::nav::{DistanceField, NavGrid};
+use crate::sim::render::Frame;
 use crate::sim::scene::InstanceId;
 use crate::sim::world::{GoalDistance, SceneSource, World, WorldKind};
 use crate::task::Category;
-use crate::task::metrics::{EpisodeMetrics, MetricTracker, SUCCESS_DISTANCE};
+use crate::task::metrics::{EpisodeMetrics, MetricTracker};
 
-/// Simulator settings; defaults are Habitat ObjectNav's.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
-pub struct SimConfig {
-    /// Image width, pixels.
-    pub width: u32,
-    /// Image height, pixels.
-    pub height: u32,
-    /// Horizontal field of view, degrees.
-    pub hfov_deg: f64,
-    /// Camera height above the floor, metres.
-    pub camera_height: f64,
-    /// Valid depth range, metres (outside reads 0).
-    pub depth_min: f32,
-    /// Valid depth range, metres (outside reads 0).
-    pub depth_max: f32,
-    /// MOVE_FORWARD distance, metres.
-    pub forward_step: f64,
-    /// TURN_LEFT / TURN_RIGHT angle, degrees.
-    pub turn_angle_deg: f64,
-    /// Episode step limit.
-    pub max_steps: usize,
-    /// Success radius around the view points, metres.
-    pub success_distance: f64,
-    /// Agent body and navigability grid.
-    pub nav: NavParams,
-    /// Agent radius a scene file's navmesh is built with, metres; unset, the agent's
-    /// (`nav.agent_radius`, habitat's 0.18). Recast's conservative voxelisation keeps about
-    /// 0.04 m more clearance than the radius, so gamap's exported houses, whose episodes were
-    /// sampled for the built-in agent's 0.18 m clearance, match the built-in houses with 0.15.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub navmesh_radius: Option<f64>,
-}
-
-impl Default for SimConfig {
-    fn default() -> Self {
-        Self {
-            width: 640,
-            height: 480,
-            hfov_deg: 79.0,
-            camera_height: 0.88,
-            depth_min: 0.5,
-            depth_max: 5.0,
-            forward_step: 0.25,
-            turn_angle_deg: 30.0,
-            max_steps: 500,
-            success_distance: SUCCESS_DISTANCE,
-            nav: NavParams::default(),
-            navmesh_radius: None,
-        }
-    }
-}
-
-impl SimConfig {
-    /// The camera intrinsics these settings describe.
-    pub fn intrinsics(&self) -> Intrinsics {
-        Intrinsics::from_hfov(self.width, self.height, self.hfov_deg.to_radians())
-    }
-
-    /// The depth sensor's valid range.
-    pub fn depth_range(&self) -> DepthRange {
-        DepthRange {
-            min: self.depth_min,
-            max: self.depth_max,
-        }
-    }
-
-    /// Renders the agent's camera at `pose` (this config's intrinsics, camera height and depth
-    /// range) into `frame`, which must be of this config's size: the one set-up of the sensor,
-    /// used by the simulator, the dataset, `gamap sim render` and the render benchmark.
-    pub fn render_view(&self, renderer: &impl ViewRenderer, pose: &Pose2, frame: &mut Frame) {
-        self.render_view_on_floor(renderer, pose, 0.0, frame);
-    }
-
-    /// [`SimConfig::render_view`] for an agent whose feet are at height `floor_z` (scene files:
-    /// floors of several storeys).
-    pub fn render_view_on_floor(
-        &self,
-        renderer: &impl ViewRenderer,
-        pose: &Pose2,
-        floor_z: f64,
-        frame: &mut Frame,
-    ) {
-        renderer.render_into(
-            &self.intrinsics(),
-            &camera_from_agent(pose, floor_z + self.camera_height, 0.0),
-            self.depth_range(),
-            frame,
-        );
-    }
-}
+/// The settings live with the task's vocabulary (the agent reads the same body and budget);
+/// the simulator's face names them here.
+pub use crate::task::embodiment::SimConfig;
+pub use crate::task::truth::FrameTruth;
 
 /// Why the simulator refused a request.
 #[derive(Debug, thiserror::Error)]
@@ -350,18 +262,6 @@ fn move_forward(world: &World, config: &SimConfig, pose: &Pose2, floor_z: f64) -
         &Point3::new(pose.x, pose.y, floor_z),
         &Point3::new(target.x, target.y, floor_z),
     )
-}
-
-/// Ground-truth labels of one observation. Only *privileged* components may read it.
-#[derive(Clone, Copy)]
-pub struct FrameTruth<'a> {
-    /// Instance id per pixel (`InstanceId.0`, 0 = none).
-    pub instance_mask: &'a [u16],
-    /// Part id per pixel (`PartKind::id`, 0 = none; scene files have no parts).
-    pub part_mask: &'a [u16],
-    /// Category of each instance id, indexed by id (index 0, no instance, is `None`; so are
-    /// objects whose names map to no category).
-    pub categories: &'a [Option<Category>],
 }
 
 /// The simulator's ground truth. Only metrics, episode generation and components named

@@ -6,79 +6,10 @@ use nalgebra::{Isometry3, Point2, Point3, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::task::Category;
-use crate::task::named_enum;
 
-named_enum! {
-    /// Part label of a primitive. The part image stores `PartKind::id()`; 0 means "nothing".
-    /// Names are the words a person (or an attribute prompt) uses for the part.
-    PartKind {
-        // Structure.
-        Wall => "wall",
-        Floor => "floor",
-        Ceiling => "ceiling",
-        Lintel => "lintel",
-        Baseboard => "baseboard",
-        // Chair (and shared with other furniture where the word is the same).
-        Seat => "seat",
-        Backrest => "backrest",
-        Leg => "leg",
-        Armrest => "armrest",
-        // Sofa.
-        SofaBase => "base",
-        SeatCushion => "seat cushion",
-        BackCushion => "back cushion",
-        // Bed.
-        BedFrame => "frame",
-        Mattress => "mattress",
-        Headboard => "headboard",
-        Footboard => "footboard",
-        Pillow => "pillow",
-        Blanket => "blanket",
-        // Toilet.
-        Bowl => "bowl",
-        ToiletSeat => "toilet seat",
-        Lid => "lid",
-        Tank => "tank",
-        // TV / monitor.
-        Screen => "screen",
-        Bezel => "bezel",
-        Stand => "stand",
-        // Plant.
-        Pot => "pot",
-        Soil => "soil",
-        Stem => "stem",
-        Leaves => "leaves",
-        // Distractors.
-        Tabletop => "tabletop",
-        Body => "body",
-        Door => "door",
-        Drawer => "drawer",
-        Handle => "handle",
-        Basin => "basin",
-        Faucet => "faucet",
-        Countertop => "countertop",
-        Tub => "tub",
-        ShelfBoard => "shelf board",
-        SidePanel => "side panel",
-        LampBase => "lamp base",
-        Pole => "pole",
-        Shade => "shade",
-        Burner => "burner",
-        RugSurface => "rug",
-    }
-}
-
-impl PartKind {
-    /// The label stored in part images (1-based; 0 = no surface).
-    pub fn id(self) -> u16 {
-        PartKind::ALL.iter().position(|p| *p == self).unwrap_or(0) as u16 + 1
-    }
-
-    /// The part for a label from a part image, `None` for 0 or an unknown label.
-    pub fn from_id(id: u16) -> Option<PartKind> {
-        PartKind::ALL.get(usize::from(id).checked_sub(1)?).copied()
-    }
-}
+/// The labels of the privileged ground truth live with the task's vocabulary, so that the
+/// privileged scorer and detector read them without depending on the simulator.
+pub use crate::task::truth::{InstanceId, PartKind};
 
 /// Procedural surface pattern; the renderer turns it into texels from surface coordinates.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -223,17 +154,6 @@ impl Primitive {
             hi = hi.sup(c);
         }
         (lo, hi)
-    }
-}
-
-/// Instance identifier as stored in instance images: 1-based, 0 = no surface.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
-pub struct InstanceId(pub u16);
-
-impl InstanceId {
-    /// Index into `Scene::instances`.
-    pub fn index(self) -> usize {
-        usize::from(self.0).saturating_sub(1)
     }
 }
 

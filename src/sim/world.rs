@@ -19,7 +19,7 @@ use crate::sim::house::{House, generate_house};
 use crate::sim::mesh_scene::{MeshScene, UpAxis};
 use crate::sim::nav::{DistanceField, NavGrid, NavParams};
 use crate::sim::navmesh::{NavMesh, NavMeshParams};
-use crate::sim::render::{Frame, MeshRenderer, Renderer};
+use crate::sim::render::{Frame, MeshRenderer, Renderer, ViewRenderer};
 use crate::sim::scene_file::{ReadOptions, load_scene, resolve_scene};
 use crate::task::Category;
 
@@ -186,10 +186,10 @@ impl World {
     pub fn render(&self, config: &SimConfig, pose: &Pose2, floor_z: f64, frame: &mut Frame) {
         match &self.kind {
             WorldKind::House { renderer, .. } => {
-                config.render_view_on_floor(renderer, pose, floor_z, frame)
+                renderer.render_agent_view(&config, pose, floor_z, frame)
             }
             WorldKind::Mesh { renderer, .. } => {
-                config.render_view_on_floor(renderer, pose, floor_z, frame)
+                renderer.render_agent_view(&config, pose, floor_z, frame)
             }
         }
     }

@@ -2,7 +2,9 @@
 //! metrics. It imports nothing of the crate but the message helper `text`, so the simulator, the agent, attributes, config and
 //! evaluation can all use it without depending on each other.
 
+pub mod embodiment;
 pub mod metrics;
+pub mod truth;
 
 /// An enumeration with one stable text name per value, and optionally aliases:
 /// `ALL`, `name()`, `Display`, `FromStr` (case-insensitive; `-`, `_` and spaces alike; aliases

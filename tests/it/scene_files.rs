@@ -9,7 +9,7 @@ use gamap::sim::env::SimConfig;
 use gamap::sim::episode::{EpisodeSet, load_split};
 use gamap::sim::house::generate_house;
 use gamap::sim::mesh_scene::UpAxis;
-use gamap::sim::render::{BakeParams, Frame, MeshRenderer, Renderer};
+use gamap::sim::render::{BakeParams, Frame, MeshRenderer, Renderer, ViewRenderer};
 use gamap::sim::scene_file::{
     ReadOptions, SceneFileError, export_house, load_scene, resolve_scene,
 };
@@ -140,7 +140,7 @@ fn exported_houses_render_like_the_native_houses() {
         let mut house_total = Agreement::default();
         let mut profile = gamap::sim::render::FrameProfile::default();
         for pose in &poses {
-            config.render_view(&native, pose, &mut a);
+            native.render_agent_view(&config, pose, 0.0, &mut a);
             file.render_profiled(
                 &config.intrinsics(),
                 &gamap::geometry::camera_from_agent(pose, config.camera_height, 0.0),
@@ -148,8 +148,8 @@ fn exported_houses_render_like_the_native_houses() {
                 &mut b,
                 Some(&mut profile),
             );
-            config.render_view(&separate, pose, &mut c);
-            config.render_view(&every_cluster, pose, &mut d);
+            separate.render_agent_view(&config, pose, 0.0, &mut c);
+            every_cluster.render_agent_view(&config, pose, 0.0, &mut d);
             assert!(b.instance == c.instance && b.rgb == c.rgb, "pose {pose:?}");
             assert!(
                 b.depth == d.depth,
@@ -444,7 +444,7 @@ fn a_textured_box_from_elsewhere_renders_its_texture() {
     };
     let pose = Pose2::new(centre[0], centre[1] - 2.0, std::f64::consts::FRAC_PI_2);
     let mut frame = Frame::new(640, 480);
-    config.render_view_on_floor(&renderer, &pose, centre[2], &mut frame);
+    renderer.render_agent_view(&config, &pose, centre[2], &mut frame);
     let centre_px = 240 * 640 + 320;
     let half = f64::from(hi[1] - lo[1]) / 2.0;
     assert!(

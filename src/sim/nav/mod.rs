@@ -30,27 +30,6 @@ pub use grid::{NavError, NavGrid};
 pub use raycast::{RayCaster, RayHit, ray_cast};
 pub use viewpoints::{ViewPointParams, view_points};
 
-/// Agent and grid parameters of the navigability ground truth.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(default)]
-pub struct NavParams {
-    /// Grid cell side in metres.
-    pub cell_size: f64,
-    /// Agent cylinder radius in metres (Habitat: 0.18).
-    pub agent_radius: f64,
-    /// Agent height in metres (Habitat: 0.88); geometry above it does not block.
-    pub agent_height: f64,
-    /// Geometry entirely below this height (floors, rugs, thresholds) does not block.
-    pub floor_clearance: f64,
-}
-
-impl Default for NavParams {
-    fn default() -> Self {
-        Self {
-            cell_size: 0.05,
-            agent_radius: 0.18,
-            agent_height: 0.88,
-            floor_clearance: 0.1,
-        }
-    }
-}
+/// The agent's body and the grid's cell size are settings the agent shares: they live with the
+/// task's vocabulary.
+pub use crate::task::embodiment::NavParams;

@@ -22,8 +22,9 @@ use std::fmt;
 use image::{ImageBuffer, Luma, RgbImage};
 use nalgebra::{Isometry3, Point3};
 
-use crate::geometry::Intrinsics;
+use crate::geometry::{Intrinsics, Pose2, camera_from_agent};
 use crate::sim::scene::{Scene, Texture};
+use crate::task::embodiment::SimConfig;
 
 use mesh::Mesh;
 use raster::{CamVert, NO_TRI, View};
@@ -32,21 +33,8 @@ use shade::{PrimShade, SrgbLut};
 pub use bake::{BakeParams, bake_scene};
 pub use textured::{FrameProfile, MeshRenderer};
 
-/// Valid z-depth interval of the depth sensor; surfaces outside read 0.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct DepthRange {
-    /// Nearest valid depth, metres.
-    pub min: f32,
-    /// Farthest valid depth, metres.
-    pub max: f32,
-}
-
-impl Default for DepthRange {
-    /// Habitat's ObjectNav depth sensor: 0.5–5.0 m.
-    fn default() -> Self {
-        Self { min: 0.5, max: 5.0 }
-    }
-}
+/// The sensor's range is a setting the agent shares: it lives with the task's vocabulary.
+pub use crate::task::embodiment::DepthRange;
 
 /// One rendered observation plus its exact label buffers. All buffers are row-major,
 /// `width × height` pixels.
@@ -235,6 +223,20 @@ pub trait ViewRenderer {
         depth_range: DepthRange,
         frame: &mut Frame,
     );
+
+    /// Renders the agent's camera standing at `pose` on a floor at height `floor_z` (0 in the
+    /// built-in houses; scene files have floors at several heights), with `sensor`'s intrinsics,
+    /// camera height and depth range, into `frame`, which must be of the sensor's size: the one
+    /// set-up of the sensor, used by the simulator, the dataset, `gamap sim render` and the
+    /// render benchmark.
+    fn render_agent_view(&self, sensor: &SimConfig, pose: &Pose2, floor_z: f64, frame: &mut Frame) {
+        self.render_into(
+            &sensor.intrinsics(),
+            &camera_from_agent(pose, floor_z + sensor.camera_height, 0.0),
+            sensor.depth_range(),
+            frame,
+        );
+    }
 }
 
 impl ViewRenderer for Renderer {

@@ -1,0 +1,119 @@
+//! The robot's body, sensor, actions and episode budget: the `[sim]` section of a run's config.
+//! The simulator renders and moves by these settings and the agent plans with the same body and
+//! budget (camera height, forward step, turn angle, radius, step limit), so they live here, with
+//! the task's vocabulary, rather than in the simulator the agent may not see. Defaults are
+//! Habitat ObjectNav's.
+
+use serde::{Deserialize, Serialize};
+
+use crate::geometry::Intrinsics;
+use crate::task::metrics::SUCCESS_DISTANCE;
+
+/// Simulator settings; defaults are Habitat ObjectNav's.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct SimConfig {
+    /// Image width, pixels.
+    pub width: u32,
+    /// Image height, pixels.
+    pub height: u32,
+    /// Horizontal field of view, degrees.
+    pub hfov_deg: f64,
+    /// Camera height above the floor, metres.
+    pub camera_height: f64,
+    /// Valid depth range, metres (outside reads 0).
+    pub depth_min: f32,
+    /// Valid depth range, metres (outside reads 0).
+    pub depth_max: f32,
+    /// MOVE_FORWARD distance, metres.
+    pub forward_step: f64,
+    /// TURN_LEFT / TURN_RIGHT angle, degrees.
+    pub turn_angle_deg: f64,
+    /// Episode step limit.
+    pub max_steps: usize,
+    /// Success radius around the view points, metres.
+    pub success_distance: f64,
+    /// Agent body and navigability grid.
+    pub nav: NavParams,
+    /// Agent radius a scene file's navmesh is built with, metres; unset, the agent's
+    /// (`nav.agent_radius`, habitat's 0.18). Recast's conservative voxelisation keeps about
+    /// 0.04 m more clearance than the radius, so gamap's exported houses, whose episodes were
+    /// sampled for the built-in agent's 0.18 m clearance, match the built-in houses with 0.15.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub navmesh_radius: Option<f64>,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        Self {
+            width: 640,
+            height: 480,
+            hfov_deg: 79.0,
+            camera_height: 0.88,
+            depth_min: 0.5,
+            depth_max: 5.0,
+            forward_step: 0.25,
+            turn_angle_deg: 30.0,
+            max_steps: 500,
+            success_distance: SUCCESS_DISTANCE,
+            nav: NavParams::default(),
+            navmesh_radius: None,
+        }
+    }
+}
+
+impl SimConfig {
+    /// The camera intrinsics these settings describe.
+    pub fn intrinsics(&self) -> Intrinsics {
+        Intrinsics::from_hfov(self.width, self.height, self.hfov_deg.to_radians())
+    }
+
+    /// The depth sensor's valid range.
+    pub fn depth_range(&self) -> DepthRange {
+        DepthRange {
+            min: self.depth_min,
+            max: self.depth_max,
+        }
+    }
+}
+
+/// Agent and grid parameters of the navigability ground truth.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
+pub struct NavParams {
+    /// Grid cell side in metres.
+    pub cell_size: f64,
+    /// Agent cylinder radius in metres (Habitat: 0.18).
+    pub agent_radius: f64,
+    /// Agent height in metres (Habitat: 0.88); geometry above it does not block.
+    pub agent_height: f64,
+    /// Geometry entirely below this height (floors, rugs, thresholds) does not block.
+    pub floor_clearance: f64,
+}
+
+impl Default for NavParams {
+    fn default() -> Self {
+        Self {
+            cell_size: 0.05,
+            agent_radius: 0.18,
+            agent_height: 0.88,
+            floor_clearance: 0.1,
+        }
+    }
+}
+
+/// Valid z-depth interval of the depth sensor; surfaces outside read 0.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DepthRange {
+    /// Nearest valid depth, metres.
+    pub min: f32,
+    /// Farthest valid depth, metres.
+    pub max: f32,
+}
+
+impl Default for DepthRange {
+    /// Habitat's ObjectNav depth sensor: 0.5–5.0 m.
+    fn default() -> Self {
+        Self { min: 0.5, max: 5.0 }
+    }
+}
