@@ -31,4 +31,4 @@ if [ $# -eq 0 ]; then
     fi
   done
 fi
-cargo test --release "$@"
+cargo test --release --no-fail-fast "$@"

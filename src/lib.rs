@@ -5,39 +5,29 @@
 //! through depth onto the GAMap; the policy picks the frontier with the highest GA score and the
 //! planner moves toward it with the fast marching method.
 //!
-//! Modules:
-//! - [`geometry`]: frames, poses, the pinhole camera.
-//! - [`mapping`]: the agent's obstacle, explored and GAMap grids, and frontiers.
-//! - [`sim`]: the built-in simulator (houses, renderer, navigability, episodes).
-//! - [`planning`]: the fast marching method and the planner that picks each action.
-//! - [`task`]: the task's vocabulary (categories, Habitat's ObjectNav metrics), used by every layer.
-//! - [`eval`]: failure types, the evaluation harness, summaries and sweeps.
-//! - [`attributes`]: the target's attribute lists (curated, or from an LLM with a cache).
-//! - [`models`]: the model registry and `gamap models fetch`.
-//! - [`ui`]: the interactive panel (`gamap ui`).
+//! The layers are crates (`crates/`, `docs/architecture.md`'s crate table), each depending only
+//! on those below it; this library is their one face, every layer under its module name:
+//! - [`task`], [`geometry`], [`rng`], [`observation`], [`text`], [`cache_dir`], [`http`]
+//!   (`gamap-task`): the task's vocabulary, used by every layer.
+//! - [`sim`] (`gamap-sim`): the built-in simulator (houses, scene files, renderers,
+//!   navigability, episodes).
+//! - [`attributes`], [`models`], [`perception`] (`gamap-perception`): the target's attribute
+//!   lists, the model registry, CLIP and the scorers.
+//! - [`mapping`], [`planning`], [`config`], [`agent`] (`gamap-agent`): the agent's maps and
+//!   frontiers, the fast marching method and planner, the run config, the agent.
+//! - [`eval`] (`gamap-eval`): the episode loop, failure types, result folders, summaries, sweeps.
+//! - [`viz`] (`gamap-viz`): Rerun recordings and map pictures.
+//! - [`ui`] (`gamap-ui`): the interactive panel (`gamap ui`).
 
-pub mod agent;
-pub mod attributes;
-pub mod cache_dir;
-pub mod config;
-pub mod eval;
-pub mod geometry;
-pub mod http;
-pub mod mapping;
-pub mod models;
-pub mod observation;
-pub mod perception;
-pub mod planning;
-pub mod rng;
-pub mod sim;
-pub mod task;
-pub mod text;
-pub mod ui;
-pub mod viz;
+pub use gamap_agent::{agent, config, mapping, planning};
+pub use gamap_eval as eval;
+pub use gamap_perception::{attributes, models, perception};
+pub use gamap_sim as sim;
+pub use gamap_task::{cache_dir, geometry, http, observation, rng, task, text};
+pub use gamap_ui as ui;
+pub use gamap_viz as viz;
 
 #[cfg(test)]
 mod fuzz;
-#[cfg(test)]
-mod import_rules;
 
 pub use observation::{Action, Observation};

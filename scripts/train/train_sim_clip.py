@@ -114,7 +114,7 @@ CONCEPTS = [
     ("pole", "part", ["pole"], ("parts", ["pole"])),
     ("shade", "part", ["lamp shade", "shade"], ("parts", ["shade"])),
     ("burner", "part", ["burner"], ("parts", ["burner"])),
-    # Category/part pairs of the curated attribute lists (src/attributes/mod.rs), sofa excluded.
+    # Category/part pairs of the curated attribute lists (crates/gamap-perception/src/attributes/mod.rs), sofa excluded.
     ("chair backrest", "object_part", ["chair backrest"], ("objparts", ["chair/backrest"])),
     ("chair seat", "object_part", ["chair seat"], ("objparts", ["chair/seat"])),
     ("chair leg", "object_part", ["chair leg"], ("objparts", ["chair/leg"])),
@@ -154,7 +154,7 @@ CONCEPTS = [
     ("media console", "category", ["media console"], ("cats", ["tv_stand"])),
     ("rug", "category", ["rug", "carpet"], ("cats", ["rug"])),
     # Affordances (the curated lists plus the oracle scorer's common-sense mapping,
-    # src/perception/oracle.rs): which categories afford them.
+    # crates/gamap-perception/src/perception/oracle.rs): which categories afford them.
     ("sitting", "affordance", ["sitting", "for sitting"], ("cats", ["chair", "sofa"])),
     ("resting", "affordance", ["resting", "relaxing"], ("cats", ["chair", "sofa", "bed"])),
     ("lounging", "affordance", ["lounging"], ("cats", ["sofa"])),
@@ -169,7 +169,7 @@ CONCEPTS = [
     ("watering", "affordance", ["watering", "growing"], ("cats", ["plant"])),
 ]
 
-# The agent's curated attribute channels (src/attributes/mod.rs; N_a = 1 affordance, N_g = 3
+# The agent's curated attribute channels (crates/gamap-perception/src/attributes/mod.rs; N_a = 1 affordance, N_g = 3
 # parts, the paper's default) and the categorical prompt, for the categorical-vs-GA report.
 GA_CHANNELS = {
     "chair": ["sitting", "chair backrest", "chair seat", "chair leg"],

@@ -5,6 +5,7 @@
 mod support;
 
 mod agent;
+mod architecture;
 mod cli;
 mod clip_parity;
 mod eval_resume;

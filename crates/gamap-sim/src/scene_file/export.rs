@@ -1,0 +1,403 @@
+//! Writing scenes as HM3D-shaped files: a textured GLB (PNG textures: no Rust crate encodes
+//! Basis Universal, see `gltf_read`), a texture-coded `.semantic.glb` and its `.semantic.txt`.
+//! The files are Z-up like HM3D's, so [`super::load_scene`] reads them back with its default.
+
+use std::collections::BTreeMap;
+use std::io::Cursor;
+use std::path::{Path, PathBuf};
+
+use serde_json::{Value, json};
+
+use super::semantic_txt::{SemanticEntry, format_semantic_txt};
+use crate::mesh_scene::{
+    FlatMaterial, InstanceSource, MeshScene, TextureImage, TriangleMesh, UpAxis,
+};
+use crate::render::{BakeParams, bake_scene};
+use crate::scene::Scene;
+
+/// What [`export_house`] wrote.
+#[derive(Clone, Debug)]
+pub struct ExportedScene {
+    /// `<stem>.glb`.
+    pub render: PathBuf,
+    /// `<stem>.semantic.glb`.
+    pub semantic: PathBuf,
+    /// `<stem>.semantic.txt`.
+    pub table: PathBuf,
+    /// Triangles written.
+    pub triangles: usize,
+    /// Texture pages of the render mesh.
+    pub pages: usize,
+}
+
+const FLOAT: u32 = 5126;
+const UNSIGNED_INT: u32 = 5125;
+const ARRAY_BUFFER: u32 = 34962;
+const ELEMENT_ARRAY_BUFFER: u32 = 34963;
+const LINEAR: u32 = 9729;
+const NEAREST: u32 = 9728;
+
+/// A GLB under construction: the JSON arrays and the BIN chunk.
+#[derive(Default)]
+struct GlbWriter {
+    bin: Vec<u8>,
+    views: Vec<Value>,
+    accessors: Vec<Value>,
+}
+
+impl GlbWriter {
+    fn view(&mut self, bytes: &[u8], target: Option<u32>) -> usize {
+        while !self.bin.len().is_multiple_of(4) {
+            self.bin.push(0);
+        }
+        let mut v = json!({"buffer": 0, "byteOffset": self.bin.len(), "byteLength": bytes.len()});
+        if let Some(t) = target {
+            v["target"] = json!(t);
+        }
+        self.bin.extend_from_slice(bytes);
+        self.views.push(v);
+        self.views.len() - 1
+    }
+
+    fn floats<const N: usize>(&mut self, data: &[[f32; N]], kind: &str, bounds: bool) -> usize {
+        let bytes: Vec<u8> = data
+            .iter()
+            .flatten()
+            .flat_map(|v| v.to_le_bytes())
+            .collect();
+        let view = self.view(&bytes, Some(ARRAY_BUFFER));
+        let mut a =
+            json!({"bufferView": view, "componentType": FLOAT, "count": data.len(), "type": kind});
+        if bounds && !data.is_empty() {
+            let lo: Vec<f32> = (0..N)
+                .map(|k| data.iter().map(|v| v[k]).fold(f32::INFINITY, f32::min))
+                .collect();
+            let hi: Vec<f32> = (0..N)
+                .map(|k| data.iter().map(|v| v[k]).fold(f32::NEG_INFINITY, f32::max))
+                .collect();
+            a["min"] = json!(lo);
+            a["max"] = json!(hi);
+        }
+        self.accessors.push(a);
+        self.accessors.len() - 1
+    }
+
+    fn indices(&mut self, data: &[u32]) -> usize {
+        let bytes: Vec<u8> = data.iter().flat_map(|v| v.to_le_bytes()).collect();
+        let view = self.view(&bytes, Some(ELEMENT_ARRAY_BUFFER));
+        self.accessors.push(json!({"bufferView": view, "componentType": UNSIGNED_INT, "count": data.len(), "type": "SCALAR"}));
+        self.accessors.len() - 1
+    }
+
+    /// The GLB: header, JSON chunk (space-padded), BIN chunk (zero-padded).
+    fn finish(mut self, mut doc: Value) -> Vec<u8> {
+        while !self.bin.len().is_multiple_of(4) {
+            self.bin.push(0);
+        }
+        doc["buffers"] = json!([{"byteLength": self.bin.len()}]);
+        doc["bufferViews"] = Value::Array(self.views);
+        doc["accessors"] = Value::Array(self.accessors);
+        let mut text = serde_json::to_vec(&doc).expect("JSON values always serialise");
+        while !text.len().is_multiple_of(4) {
+            text.push(b' ');
+        }
+        let total = 12 + 8 + text.len() + 8 + self.bin.len();
+        let mut out = Vec::with_capacity(total);
+        out.extend_from_slice(b"glTF");
+        out.extend(2u32.to_le_bytes());
+        out.extend((total as u32).to_le_bytes());
+        out.extend((text.len() as u32).to_le_bytes());
+        out.extend(0x4E4F_534Au32.to_le_bytes());
+        out.extend(text);
+        out.extend((self.bin.len() as u32).to_le_bytes());
+        out.extend(0x004E_4942u32.to_le_bytes());
+        out.extend(self.bin);
+        out
+    }
+}
+
+fn png_bytes(t: &TextureImage) -> Vec<u8> {
+    use image::ImageEncoder as _;
+    let mut out = Vec::new();
+    let encoder = image::codecs::png::PngEncoder::new_with_quality(
+        Cursor::new(&mut out),
+        image::codecs::png::CompressionType::Fast,
+        image::codecs::png::FilterType::Adaptive,
+    );
+    encoder
+        .write_image(&t.rgba, t.width, t.height, image::ExtendedColorType::Rgba8)
+        .expect("an RGBA8 buffer of the stated size always encodes");
+    out
+}
+
+/// A mesh as a GLB: one node, one primitive per material (sharing the vertex arrays), PNG
+/// textures, unlit materials. `up` is the file's up axis; `filter` the texture sampling the
+/// file asks for (nearest for texture-coded semantics).
+fn mesh_glb(mesh: &TriangleMesh, up: UpAxis, filter: u32, name: &str) -> Vec<u8> {
+    let mut w = GlbWriter::default();
+    let positions: Vec<[f32; 3]> = mesh.positions.iter().map(|p| up.from_world(*p)).collect();
+    let pos = w.floats(&positions, "VEC3", true);
+    let uv = w.floats(&mesh.uvs, "VEC2", false);
+    let mut by_material: BTreeMap<u32, Vec<u32>> = BTreeMap::new();
+    for (t, m) in mesh.triangles.iter().zip(&mesh.triangle_materials) {
+        by_material.entry(*m).or_default().extend_from_slice(t);
+    }
+    let primitives: Vec<Value> = by_material
+        .iter()
+        .map(|(m, idx)| {
+            let indices = w.indices(idx);
+            json!({"attributes": {"POSITION": pos, "TEXCOORD_0": uv}, "indices": indices, "material": m, "mode": 4})
+        })
+        .collect();
+    let images: Vec<Value> = mesh
+        .textures
+        .iter()
+        .map(|t| {
+            let view = w.view(&png_bytes(t), None);
+            json!({"bufferView": view, "mimeType": "image/png"})
+        })
+        .collect();
+    let textures: Vec<Value> = (0..mesh.textures.len())
+        .map(|i| json!({"source": i, "sampler": 0}))
+        .collect();
+    let materials: Vec<Value> = mesh
+        .materials
+        .iter()
+        .map(|m: &FlatMaterial| {
+            let mut pbr = json!({"baseColorFactor": m.base_color, "metallicFactor": 0.0, "roughnessFactor": 1.0});
+            if let Some(t) = m.texture {
+                pbr["baseColorTexture"] = json!({"index": t});
+            }
+            json!({"pbrMetallicRoughness": pbr, "doubleSided": m.double_sided, "extensions": {"KHR_materials_unlit": {}}})
+        })
+        .collect();
+    let doc = json!({
+        "asset": {"version": "2.0", "generator": "gamap sim export"},
+        "extensionsUsed": ["KHR_materials_unlit"],
+        "scene": 0,
+        "scenes": [{"nodes": [0]}],
+        "nodes": [{"mesh": 0, "name": name}],
+        "meshes": [{"primitives": primitives, "name": name}],
+        "materials": materials,
+        "textures": textures,
+        "images": images,
+        "samplers": [{"magFilter": filter, "minFilter": filter}],
+    });
+    w.finish(doc)
+}
+
+/// The render mesh of a scene as a Z-up GLB.
+pub fn glb_bytes(scene: &MeshScene) -> Vec<u8> {
+    mesh_glb(&scene.render, UpAxis::Z, LINEAR, &scene.name)
+}
+
+/// A distinct, non-black colour per instance id (HM3D's tables use arbitrary colours too).
+fn instance_colours(ids: &[u16]) -> BTreeMap<u16, u32> {
+    let mut used = std::collections::HashSet::new();
+    let mut out = BTreeMap::new();
+    for &id in ids {
+        let mut h = u32::from(id).wrapping_mul(0x9E37_79B9) ^ 0x5BD1_E995;
+        loop {
+            h ^= h >> 15;
+            h = h.wrapping_mul(0x2C1B_3C6D);
+            let c = h & 0xFF_FFFF;
+            if c != 0 && used.insert(c) {
+                out.insert(id, c);
+                break;
+            }
+        }
+    }
+    out
+}
+
+/// The scene's texture-coded semantic mesh (the render geometry, each triangle's texture
+/// coordinates on its instance's texel of a palette; id 0 on black) and its table. `None`
+/// for a scene whose instances already come from a semantic mesh.
+pub fn semantic_glb_bytes(scene: &MeshScene) -> Option<(Vec<u8>, Vec<SemanticEntry>)> {
+    let InstanceSource::Triangles(ids) = &scene.instances else {
+        return None;
+    };
+    let listed: Vec<u16> = scene
+        .objects
+        .iter()
+        .map(|o| o.id)
+        .filter(|&i| i != 0)
+        .collect();
+    let colours = instance_colours(&listed);
+    // Palette: texel k + 1 holds object k's colour, texel 0 black.
+    const WIDTH: u32 = 256;
+    let height = (listed.len() as u32 + 1).div_ceil(WIDTH);
+    let mut palette = TextureImage::filled(WIDTH, height, [0, 0, 0, 255]);
+    let mut slot: BTreeMap<u16, u32> = BTreeMap::new();
+    for (k, id) in listed.iter().enumerate() {
+        let s = k as u32 + 1;
+        let [_, r, g, b] = colours[id].to_be_bytes();
+        let i = 4 * s as usize;
+        palette.rgba[i..i + 3].copy_from_slice(&[r, g, b]);
+        slot.insert(*id, s);
+    }
+    let uv_of = |s: u32| {
+        [
+            ((s % WIDTH) as f32 + 0.5) / WIDTH as f32,
+            ((s / WIDTH) as f32 + 0.5) / height as f32,
+        ]
+    };
+    let mut mesh = TriangleMesh {
+        materials: vec![FlatMaterial {
+            texture: Some(0),
+            ..FlatMaterial::default()
+        }],
+        textures: vec![palette],
+        ..TriangleMesh::default()
+    };
+    // The render mesh's vertices, each with its instance's palette texel; a vertex shared by
+    // triangles of two instances is duplicated (a baked house has none, so its semantic mesh
+    // keeps the render geometry exactly, which the renderer then rasterizes once).
+    mesh.positions = scene.render.positions.clone();
+    let mut slot_of_vertex: Vec<Option<u32>> = vec![None; mesh.positions.len()];
+    mesh.uvs = vec![[0.0, 0.0]; mesh.positions.len()];
+    // In the order the render GLB stores its triangles (grouped by material, see `mesh_glb`),
+    // so that both files read back with the same triangle list.
+    let mut order: Vec<usize> = (0..scene.render.triangles.len()).collect();
+    order.sort_by_key(|&t| scene.render.triangle_materials[t]);
+    for t in order {
+        let (t, id) = (&scene.render.triangles[t], &ids[t]);
+        let s = slot.get(id).copied().unwrap_or(0);
+        let tri = t.map(|i| match slot_of_vertex[i as usize] {
+            None => {
+                slot_of_vertex[i as usize] = Some(s);
+                mesh.uvs[i as usize] = uv_of(s);
+                i
+            }
+            Some(own) if own == s => i,
+            Some(_) => {
+                mesh.positions.push(scene.render.positions[i as usize]);
+                mesh.uvs.push(uv_of(s));
+                slot_of_vertex.push(Some(s));
+                (mesh.positions.len() - 1) as u32
+            }
+        });
+        mesh.triangles.push(tri);
+        mesh.triangle_materials.push(0);
+    }
+    let entries = scene
+        .objects
+        .iter()
+        .filter(|o| o.id != 0)
+        .map(|o| SemanticEntry {
+            id: o.id,
+            colour: colours[&o.id],
+            name: o.name.clone(),
+            region: o.region,
+        })
+        .collect();
+    Some((mesh_glb(&mesh, UpAxis::Z, NEAREST, &scene.name), entries))
+}
+
+/// Writes a built-in house scene as an HM3D scene folder `dir/<stem>.{glb,semantic.glb,
+/// semantic.txt}`.
+pub fn export_house(
+    scene: &Scene,
+    stem: &str,
+    dir: &Path,
+    params: &BakeParams,
+) -> std::io::Result<ExportedScene> {
+    let mesh = bake_scene(scene, stem, params);
+    std::fs::create_dir_all(dir)?;
+    let out = ExportedScene {
+        render: dir.join(format!("{stem}.glb")),
+        semantic: dir.join(format!("{stem}.semantic.glb")),
+        table: dir.join(format!("{stem}.semantic.txt")),
+        triangles: mesh.render.triangles.len(),
+        pages: mesh.render.textures.len(),
+    };
+    std::fs::write(&out.render, glb_bytes(&mesh))?;
+    let (semantic, entries) =
+        semantic_glb_bytes(&mesh).expect("a baked house has per-triangle instances");
+    std::fs::write(&out.semantic, semantic)?;
+    std::fs::write(&out.table, format_semantic_txt(&entries))?;
+    Ok(out)
+}
+
+/// A split's built-in houses written as a habitat dataset: HM3D-shaped scene folders and the
+/// episodes in the official layout, ready for `gamap eval --episodes … --scenes-dir …`.
+#[derive(Debug)]
+pub struct ExportedSplit {
+    /// The folder the episodes' scene ids are paths in (`<out>/scene_datasets`).
+    pub scenes_dir: PathBuf,
+    /// The split file (`<out>/objectnav/<split>/<split>.json.gz`, content files beside it).
+    pub split_file: PathBuf,
+    /// Each house's seed and files, in seed order.
+    pub scenes: Vec<(u64, ExportedScene)>,
+    /// How many episodes were written.
+    pub episodes: usize,
+}
+
+/// Why a split could not be exported.
+#[derive(Debug, thiserror::Error)]
+pub enum ExportError {
+    /// A scene folder could not be written.
+    #[error("cannot write the scene folder {dir}: {source}")]
+    Scene {
+        /// The folder.
+        dir: PathBuf,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// The episode files could not be written.
+    #[error(transparent)]
+    Episodes(#[from] crate::episode::EpisodeError),
+}
+
+/// HM3D's scene id for an exported house: `gamap/<split>/<5-digit seed>-house-<seed>/house-<seed>.glb`
+/// (HM3D names folders `<index>-<scan id>/<scan id>.glb`).
+pub fn exported_scene_id(split_name: &str, seed: u64) -> String {
+    format!("gamap/{split_name}/{seed:05}-house-{seed}/house-{seed}.glb")
+}
+
+/// Writes the houses `seeds` of `set` (a built-in split called `split_name`) and their
+/// episodes under `out`: `scene_datasets/<scene id>` and `objectnav/<split>/`.
+pub fn export_split(
+    set: &crate::episode::EpisodeSet,
+    split_name: &str,
+    seeds: &[u64],
+    out: &Path,
+    params: &BakeParams,
+) -> Result<ExportedSplit, ExportError> {
+    use crate::episode::{EpisodeSet, house_seed, scene_file_stem};
+    let scenes_dir = out.join("scene_datasets");
+    let mut scenes = Vec::new();
+    for &seed in seeds {
+        let house = crate::house::generate_house(seed);
+        let id = exported_scene_id(split_name, seed);
+        let file = scenes_dir.join(&id);
+        let dir = file.parent().unwrap_or(&scenes_dir).to_path_buf();
+        let written = export_house(&house.scene, &scene_file_stem(&id), &dir, params)
+            .map_err(|source| ExportError::Scene { dir, source })?;
+        scenes.push((seed, written));
+    }
+    let subset = EpisodeSet {
+        episodes: set
+            .episodes
+            .iter()
+            .filter(|e| house_seed(&e.scene_id).is_some_and(|s| seeds.contains(&s)))
+            .cloned()
+            .collect(),
+        goals_by_category: set.goals_by_category.clone(),
+        scenes: Default::default(),
+    };
+    let exported = subset.with_scene_ids(|old| {
+        house_seed(old).map_or(old.to_string(), |seed| exported_scene_id(split_name, seed))
+    });
+    let split_file = out
+        .join("objectnav")
+        .join(split_name)
+        .join(format!("{split_name}.json.gz"));
+    exported.save_dataset(&split_file)?;
+    Ok(ExportedSplit {
+        scenes_dir,
+        split_file,
+        scenes,
+        episodes: exported.episodes.len(),
+    })
+}

@@ -1,0 +1,20 @@
+//! Rerun logging of [`StepTrace`](gamap_agent::agent::StepTrace)s: the entity paths (defined once, in
+//! [`paths`]), [`RerunRecorder`], a [`StepObserver`](gamap_eval::runner::StepObserver), and the
+//! default viewer layout ([`blueprint`]) it sends with every recording.
+//! The pipeline never calls into this module; a run without a recorder pays nothing for it.
+
+pub mod blueprint;
+pub mod failures;
+pub mod paths;
+pub mod pictures;
+pub mod recorder;
+pub mod rerun;
+pub mod viewer;
+
+pub use blueprint::{LayoutSpec, default_blueprint};
+pub use failures::{FailureRecorder, recording_file_name, run_keeping_failed_recording};
+pub use pictures::ga_map_image;
+pub use recorder::{RecorderOptions, RecorderStats, RerunRecorder, Sink, VizError, score_color};
+
+#[cfg(test)]
+mod tests;
