@@ -107,7 +107,7 @@ pub(crate) fn score(args: &ScoreArgs) -> Result<()> {
         let t = Instant::now();
         let out = scorer.score(&observation, None)?;
         let ms = t.elapsed().as_secs_f64() * 1e3;
-        let files = gamap::perception::inspect::write_scores(
+        let files = gamap::viz::score_pictures::write_scores(
             &args.out,
             scorer.name(),
             &channels,

@@ -395,15 +395,6 @@ impl<'a> Privileged<'a> {
         }
     }
 
-    /// How many pixels of the last observation show a goal instance.
-    pub fn visible_goal_pixels(&self) -> usize {
-        let goals = self.goal_instances();
-        self.instance_mask()
-            .iter()
-            .filter(|id| goals.contains(&InstanceId(**id)))
-            .count()
-    }
-
     /// The episode's metrics so far (final once the episode is done).
     pub fn metrics(&self) -> Option<EpisodeMetrics> {
         self.sim

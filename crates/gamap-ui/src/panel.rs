@@ -217,9 +217,13 @@ impl PanelState {
                 );
                 ui.horizontal(|ui| {
                     ui.label("N_a");
-                    ui.add(egui::DragValue::new(&mut n_a).range(0..=5));
+                    ui.add(
+                        egui::DragValue::new(&mut n_a).range(knob_range("attributes.affordances")),
+                    );
                     ui.label("N_g");
-                    ui.add(egui::DragValue::new(&mut n_g).range(0..=5));
+                    ui.add(
+                        egui::DragValue::new(&mut n_g).range(knob_range("attributes.geometric")),
+                    );
                     if edited {
                         ui.label("(an edited set keeps its own lists)");
                     }
@@ -1041,4 +1045,12 @@ pub fn run_window(options: PanelOptions, script: WindowScript) -> Result<(), Str
     .map_err(|e| {
         format!("cannot open the panel window ({e}); is DISPLAY set (an X server, or Xvfb)?")
     })
+}
+
+/// A control's range: the config's own ([`gamap_agent::config::ranges`]), so the panel offers
+/// exactly the values a config file may hold.
+fn knob_range(key: &str) -> std::ops::RangeInclusive<f64> {
+    let (lo, hi) = gamap_agent::config::ranges::bound(key)
+        .map_or((0.0, f64::MAX), gamap_agent::config::ranges::Bound::limits);
+    lo..=hi
 }

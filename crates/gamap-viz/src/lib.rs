@@ -4,17 +4,20 @@
 //! The pipeline never calls into this module; a run without a recorder pays nothing for it.
 
 pub mod blueprint;
+pub mod colour;
 pub mod failures;
 pub mod paths;
 pub mod pictures;
 pub mod recorder;
 pub mod rerun;
+pub mod score_pictures;
 pub mod viewer;
 
 pub use blueprint::{LayoutSpec, default_blueprint};
+pub use colour::score_color;
 pub use failures::{FailureRecorder, recording_file_name, run_keeping_failed_recording};
 pub use pictures::ga_map_image;
-pub use recorder::{RecorderOptions, RecorderStats, RerunRecorder, Sink, VizError, score_color};
+pub use recorder::{RecorderOptions, RecorderStats, RerunRecorder, Sink, VizError};
 
 #[cfg(test)]
 mod tests;

@@ -3,7 +3,7 @@
 
 use nalgebra::Point2;
 
-use crate::recorder::score_color;
+use crate::colour::score_color;
 use gamap_agent::mapping::{Cell, Frontier, Maps};
 use gamap_perception::perception::ScoreImage;
 

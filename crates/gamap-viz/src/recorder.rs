@@ -19,6 +19,7 @@ use rerun::{
 };
 
 use crate::blueprint::{LayoutSpec, default_blueprint};
+use crate::colour::score_color;
 use crate::paths;
 use crate::viewer::spawn_options;
 use gamap_agent::agent::{Agent, StepTrace};
@@ -841,25 +842,6 @@ const MAP_DRAW_ORDER_EXPLORED: f32 = -12.0;
 const MAP_DRAW_ORDER_SCORES: f32 = -11.0;
 /// Draw order of the obstacle layer, above the scores.
 const MAP_DRAW_ORDER_OBSTACLE: f32 = -10.0;
-
-/// The fixed score colour scale: viridis over `[0, 1]` (clamped); NaN is mid grey.
-pub fn score_color(v: f32) -> [u8; 3] {
-    const STOPS: [[f32; 3]; 5] = [
-        [68.0, 1.0, 84.0],
-        [59.0, 82.0, 139.0],
-        [33.0, 145.0, 140.0],
-        [94.0, 201.0, 98.0],
-        [253.0, 231.0, 37.0],
-    ];
-    if v.is_nan() {
-        return [128, 128, 128];
-    }
-    let t = v.clamp(0.0, 1.0) * 4.0;
-    let i = (t.floor() as usize).min(3);
-    let f = t - i as f32;
-    let (a, b) = (STOPS[i], STOPS[i + 1]);
-    [0, 1, 2].map(|k| (a[k] + (b[k] - a[k]) * f).round() as u8)
-}
 
 /// A frontier's label: its value, and for the chosen one also its path distance (labels of
 /// every frontier with distances overlap into an unreadable pile on a small map).

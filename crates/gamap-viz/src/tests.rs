@@ -9,10 +9,9 @@ use rerun::StoreKind;
 use rerun::external::re_log_encoding::DecoderApp;
 use rerun::log::{Chunk, LogMsg};
 
+use super::colour::score_color;
 use super::paths;
-use super::recorder::{
-    RecorderOptions, RerunRecorder, Sink, depth_mm, frontier_label, map_point, score_color,
-};
+use super::recorder::{RecorderOptions, RerunRecorder, Sink, depth_mm, frontier_label, map_point};
 use gamap_agent::config::Config;
 use gamap_agent::mapping::GridSpec;
 use gamap_eval::runner::run_episode;

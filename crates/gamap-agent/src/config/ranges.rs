@@ -23,6 +23,14 @@ impl Bound {
         }
     }
 
+    /// The range's ends, `(lo, hi)`, for a control that keeps a value inside them (`f64::MAX`
+    /// for "any").
+    pub fn limits(self) -> (f64, f64) {
+        match self {
+            Bound::Closed(lo, hi) | Bound::OpenBelow(lo, hi) => (lo, hi),
+        }
+    }
+
     /// The range as a sentence fragment: "1 to 4", "more than 0 and at most 10".
     fn describe(self) -> String {
         let num = |v: f64| {
@@ -52,6 +60,12 @@ const TURN_DEG: Bound = Bound::OpenBelow(0.0, 180.0);
 const LEVELS: Bound = Bound::Closed(1.0, 4.0);
 /// Cosine-similarity thresholds (CLIP scores) and the oracle's label fractions alike.
 const SCORE: Bound = Bound::Closed(-1.0, 1.0);
+
+/// The valid range of the knob with TOML key `key` (`"attributes.geometric"`), `None` for a key
+/// not in [`RANGES`].
+pub fn bound(key: &str) -> Option<Bound> {
+    RANGES.iter().find(|(k, _)| *k == key).map(|(_, b)| *b)
+}
 
 /// Every numeric knob of the config (its TOML key) and its valid range. `valid_ranges_cover_
 /// every_numeric_key` checks that none is missing.

@@ -6,7 +6,6 @@
 pub mod bench;
 pub mod clip;
 pub mod gradient;
-pub mod inspect;
 pub mod oracle;
 pub mod params;
 pub mod patch;

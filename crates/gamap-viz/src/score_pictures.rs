@@ -1,33 +1,14 @@
 //! Pictures and files of one frame's scores, for looking at a scorer outside an episode
-//! (`gamap score`).
+//! (`gamap score`), in the recordings' colour scale ([`crate::colour`]).
 
 use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
-use crate::perception::ScoreOutput;
-use crate::perception::pyramid::Pyramid;
+use gamap_perception::perception::ScoreOutput;
+use gamap_perception::perception::pyramid::Pyramid;
 
-/// Colour stops of the heat map (viridis, sampled at 0, ¼, ½, ¾, 1).
-const STOPS: [[f32; 3]; 5] = [
-    [68.0, 1.0, 84.0],
-    [59.0, 82.0, 139.0],
-    [33.0, 145.0, 140.0],
-    [94.0, 201.0, 98.0],
-    [253.0, 231.0, 37.0],
-];
-
-/// The heat-map colour of `value` on the fixed scale `[lo, hi]` (clamped); grey for NaN.
-pub fn heat_color(value: f32, lo: f32, hi: f32) -> [u8; 3] {
-    if !value.is_finite() {
-        return [128, 128, 128];
-    }
-    let t = ((value - lo) / (hi - lo).max(f32::EPSILON)).clamp(0.0, 1.0) * 4.0;
-    let i = (t.floor() as usize).min(3);
-    let f = t - i as f32;
-    let (a, b) = (STOPS[i], STOPS[i + 1]);
-    [0, 1, 2].map(|c| (a[c] + (b[c] - a[c]) * f).round() as u8)
-}
+use crate::colour::heat_color;
 
 /// An RGB8 heat map of one channel.
 pub fn heat_map(scores: &[f32], lo: f32, hi: f32) -> Vec<u8> {
