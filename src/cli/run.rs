@@ -45,12 +45,12 @@ pub(crate) fn run(args: &RunArgs) -> Result<()> {
         r.category,
         r.scene_id,
         r.method,
-        r.success,
-        r.spl,
-        r.soft_spl,
-        r.dts,
-        r.steps,
-        r.path_length,
+        r.metrics.success,
+        r.metrics.spl,
+        r.metrics.soft_spl,
+        r.metrics.dts,
+        r.metrics.steps,
+        r.metrics.path_length,
         r.failure.map_or("none".to_string(), |f| f.to_string())
     );
     finish_recording(recorder, args.record.sink())
@@ -159,7 +159,7 @@ pub(crate) fn demo(
     let r = &run.record;
     println!(
         "episode {} in {}: find a {} ({:.2} m away along the floor)",
-        r.episode_id, r.scene_id, r.category, r.start_distance
+        r.episode_id, r.scene_id, r.category, r.metrics.start_distance
     );
     println!(
         "GAMap (N_a={}, N_g={}, L={}, {}): success={} SPL={:.3} steps={} path={:.2} m failure={}",
@@ -167,10 +167,10 @@ pub(crate) fn demo(
         config.attributes.geometric,
         config.perception.levels,
         describe_perception(&config),
-        r.success,
-        r.spl,
-        r.steps,
-        r.path_length,
+        r.metrics.success,
+        r.metrics.spl,
+        r.metrics.steps,
+        r.metrics.path_length,
         r.failure.map_or("none".into(), |f| f.to_string())
     );
     println!(

@@ -43,7 +43,7 @@ fn gamap_finds_the_target_and_replays_identically() {
     let config = Config::privileged_oracle();
     let mut seen = Collect::default();
     let run = run_episode(&config, &set, episode, Some(&mut seen)).unwrap();
-    assert!(run.record.success, "{:?}", run.record);
+    assert!(run.record.metrics.success, "{:?}", run.record);
     assert!(run.facts.target_ever_visible && run.facts.target_ever_detected);
     // The paper's default: 1 affordance + 3 parts = 4 channels, 3 pyramid levels.
     assert_eq!(seen.channels, 4);
@@ -80,7 +80,7 @@ fn every_method_runs_and_random_never_plans() {
         let mut seen = Collect::default();
         let run = run_episode(&config, &set, episode, Some(&mut seen)).unwrap();
         assert_eq!(run.record.method, method.name());
-        assert!(run.record.steps <= 60);
+        assert!(run.record.metrics.steps <= 60);
         if method == Method::Random {
             assert!(seen.steps.iter().all(|s| s.0 != Mode::Explore || !s.3));
         }

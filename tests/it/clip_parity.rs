@@ -664,7 +664,7 @@ fn the_agent_runs_on_clip_with_both_scorers_and_zero_shot_detection() {
     config.sim.max_steps = 3;
     let mut traces = Traces::default();
     let run = gamap::eval::runner::run_episode(&config, &set, episode, Some(&mut traces)).unwrap();
-    assert!(!run.record.success);
+    assert!(!run.record.metrics.success);
     assert!(
         !traces.privileged,
         "CLIP perception and zero-shot detection read no ground truth"

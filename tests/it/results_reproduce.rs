@@ -101,7 +101,7 @@ fn reproduce_in(folder: &str, method: &str, ids: &[&str]) {
         // Every failure names the steps that decided it, of the kinds its detail implies.
         let r = &run.record;
         assert_eq!(
-            r.success,
+            r.metrics.success,
             r.decisive.is_empty(),
             "{method} {id}: {:?}",
             r.decisive
@@ -113,7 +113,7 @@ fn reproduce_in(folder: &str, method: &str, ids: &[&str]) {
             _ => {}
         }
         assert!(
-            r.decisive.iter().all(|d| d.step < r.steps),
+            r.decisive.iter().all(|d| d.step < r.metrics.steps),
             "{id}: {:?}",
             r.decisive
         );

@@ -92,17 +92,17 @@ fn exported_episodes_run_from_scene_files_as_in_the_built_in_house() {
             .unwrap()
             .record;
         assert_eq!(
-            file_run.success, native_run.success,
+            file_run.metrics.success, native_run.metrics.success,
             "{}: scene file {file_run:?}\nbuilt-in {native_run:?}",
             episode.episode_id
         );
         assert_eq!(file_run.scene_id, episode.scene_id);
-        if file_run.success {
+        if file_run.metrics.success {
             assert!(
-                file_run.spl > 0.3,
+                file_run.metrics.spl > 0.3,
                 "{}: SPL {}",
                 episode.episode_id,
-                file_run.spl
+                file_run.metrics.spl
             );
         }
     }

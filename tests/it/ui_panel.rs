@@ -142,10 +142,10 @@ fn edit_attribute_change_l_run_and_see_the_outcome_row() {
         "{stdout}{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let want = format!("success={} SPL={:.3}", got.success, got.spl);
+    let want = format!("success={} SPL={:.3}", got.metrics.success, got.metrics.spl);
     assert!(stdout.contains(&want), "{want} not in {stdout}");
     assert!(
-        stdout.contains(&format!("steps={} ", got.steps)),
+        stdout.contains(&format!("steps={} ", got.metrics.steps)),
         "{stdout}"
     );
 }
@@ -247,11 +247,20 @@ fn ab_compares_an_eval_baseline_with_the_edited_config() {
         let after = run_episode(&edited, &set, e, None).unwrap().record;
         assert_eq!(line.episode_id, e.episode_id);
         let yes = |s: bool| if s { "yes" } else { "no" }.to_string();
-        assert_eq!(line.success, [yes(b.success), yes(after.success)]);
-        assert_eq!(line.steps, [b.steps.to_string(), after.steps.to_string()]);
+        assert_eq!(
+            line.success,
+            [yes(b.metrics.success), yes(after.metrics.success)]
+        );
+        assert_eq!(
+            line.steps,
+            [b.metrics.steps.to_string(), after.metrics.steps.to_string()]
+        );
         assert_eq!(
             line.spl,
-            [format!("{:.3}", b.spl), format!("{:.3}", after.spl)]
+            [
+                format!("{:.3}", b.metrics.spl),
+                format!("{:.3}", after.metrics.spl)
+            ]
         );
         // The table shows the same cells.
         assert!(h.query_all_by_label(&line.steps[1]).count() >= 1);

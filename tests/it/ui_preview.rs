@@ -190,7 +190,11 @@ fn the_step_slider_shows_the_frame_of_that_step_and_run_from_here_reruns_it() {
     h.run_ok();
     let row = h.state().runs[0].clone();
     let record = row.record.clone().expect("the run finished");
-    assert_eq!(row.steps.len(), record.steps, "one snapshot per step");
+    assert_eq!(
+        row.steps.len(),
+        record.metrics.steps,
+        "one snapshot per step"
+    );
 
     h.get_by_label("show this step").click();
     h.run_ok();
@@ -302,7 +306,7 @@ fn a_failed_eval_episode_opens_replayed_and_paused_at_its_decisive_step() {
     let set = load_split("val-mini").unwrap();
     let id = "1004-0";
     let run = run_episode(&config, &set, set.episode(id).unwrap(), None).unwrap();
-    assert!(!run.record.success);
+    assert!(!run.record.metrics.success);
     let first = *run
         .record
         .decisive

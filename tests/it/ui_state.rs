@@ -12,6 +12,7 @@ use gamap::eval::results::{EpisodeRecord, ResultsFile};
 use gamap::eval::runner::attributes_for;
 use gamap::perception::PerceptionBackend;
 use gamap::sim::episode::load_split;
+use gamap::task::metrics::EpisodeMetrics;
 use gamap::ui::state::AbCell;
 use gamap::ui::{AbRow, EpisodeFilter, OutcomeFilter, PanelOptions, PanelState, RecordTo};
 
@@ -29,15 +30,17 @@ fn record(
         method: "gamap".into(),
         config_hash: "h".into(),
         seed: 0,
-        steps,
-        path_length: 1.0,
-        success,
-        spl,
-        soft_spl: spl,
-        dts: 0.0,
-        start_distance: 2.0,
-        final_distance: 0.0,
-        called_stop: true,
+        metrics: EpisodeMetrics {
+            steps,
+            path_length: 1.0,
+            success,
+            spl,
+            soft_spl: spl,
+            dts: 0.0,
+            start_distance: 2.0,
+            final_distance: 0.0,
+            called_stop: true,
+        },
         failure,
         seconds: 0.1,
         perception_ms_mean: None,

@@ -242,7 +242,7 @@ where
     let prior_successes = out
         .records()
         .iter()
-        .filter(|r| r.success && r.config_hash == config_hash)
+        .filter(|r| r.metrics.success && r.config_hash == config_hash)
         .filter(|r| mine_ids.contains(r.episode_id.as_str()))
         .count();
     let pool = rayon::ThreadPoolBuilder::new()
@@ -296,7 +296,7 @@ where
                 Ok(record) => match out.append(&record) {
                     Ok(()) => {
                         report.completed += 1;
-                        progress.finished(record.success);
+                        progress.finished(record.metrics.success);
                     }
                     Err(e) => {
                         abort.store(true, Ordering::Relaxed);
@@ -506,7 +506,7 @@ mod tests {
         let i: usize = e.episode_id[3..].parse().expect("test ids are ep-<n>");
         let mut r = record(&e.episode_id, config, i.is_multiple_of(2));
         r.category = e.object_category.clone();
-        r.steps = 10 + i;
+        r.metrics.steps = 10 + i;
         r
     }
 
@@ -762,7 +762,7 @@ mod tests {
         {
             let out = ResultsFile::open(&bad).unwrap();
             let mut r = fake(&eps[1], "cfg");
-            r.success = !r.success;
+            r.metrics.success = !r.metrics.success;
             out.append(&r).unwrap();
         }
         let fresh = root.join("fresh");

@@ -163,9 +163,12 @@ pub fn compare(
     let count = |f: &dyn Fn(&(&EpisodeRecord, &EpisodeRecord)) -> bool| {
         pairs.iter().filter(|p| f(p)).count()
     };
-    let only_a = count(&|(x, y)| x.success && !y.success);
-    let only_b = count(&|(x, y)| !x.success && y.success);
-    let diffs: Vec<f64> = pairs.iter().map(|(x, y)| y.spl - x.spl).collect();
+    let only_a = count(&|(x, y)| x.metrics.success && !y.metrics.success);
+    let only_b = count(&|(x, y)| !x.metrics.success && y.metrics.success);
+    let diffs: Vec<f64> = pairs
+        .iter()
+        .map(|(x, y)| y.metrics.spl - x.metrics.spl)
+        .collect();
     let spl_difference = MeanInterval::new(&diffs, -1.0, 1.0);
     let spl_p = spl_difference.std.filter(|s| *s > 0.0).map(|s| {
         let n = diffs.len() as f64;
@@ -173,7 +176,10 @@ pub fn compare(
     });
     PairedComparison {
         pairs: pairs.len(),
-        successes: [count(&|(x, _)| x.success), count(&|(_, y)| y.success)],
+        successes: [
+            count(&|(x, _)| x.metrics.success),
+            count(&|(_, y)| y.metrics.success),
+        ],
         only_a,
         only_b,
         mcnemar_p: mcnemar_exact_p(only_a, only_b),
@@ -211,7 +217,7 @@ pub fn compare_solved_within(
     keep: impl Fn(&EpisodeRecord) -> bool,
 ) -> SolvedWithin {
     let pairs = shared_episodes(a, b, keep);
-    let solved = |r: &EpisodeRecord| r.success && r.steps <= steps;
+    let solved = |r: &EpisodeRecord| r.metrics.success && r.metrics.steps <= steps;
     let count = |f: &dyn Fn(bool, bool) -> bool| {
         pairs
             .iter()
@@ -282,7 +288,7 @@ mod tests {
     fn pairs_are_matched_by_episode_and_counted_both_ways() {
         let rec = |id: &str, success: bool, spl: f64| {
             let mut r = record(id, "h", success);
-            r.spl = spl;
+            r.metrics.spl = spl;
             r
         };
         let a = vec![
@@ -318,7 +324,7 @@ mod tests {
     fn solved_within_counts_only_successes_at_or_before_the_step_count() {
         let rec = |id: &str, success: bool, steps: usize| {
             let mut r = record(id, "h", success);
-            r.steps = steps;
+            r.metrics.steps = steps;
             r
         };
         // A solves e1 at 40, e2 at 90, e3 at 200; B solves e1 at 60, e2 at 50, fails e3 at 500,

@@ -36,24 +36,10 @@ pub struct EpisodeRecord {
     pub config_hash: String,
     /// Seed of the episode's random choices.
     pub seed: u64,
-    /// Actions taken (STOP included).
-    pub steps: usize,
-    /// Length of the travelled path, metres.
-    pub path_length: f64,
-    /// Habitat success.
-    pub success: bool,
-    /// Success weighted by path length.
-    pub spl: f64,
-    /// Progress weighted by path length.
-    pub soft_spl: f64,
-    /// Distance to success at the end, metres.
-    pub dts: f64,
-    /// DistanceToGoal at the start, metres.
-    pub start_distance: f64,
-    /// DistanceToGoal at the end, metres.
-    pub final_distance: f64,
-    /// Whether the agent called STOP.
-    pub called_stop: bool,
+    /// Habitat's metrics of the episode (steps, path length, success, SPL, SoftSPL, DTS, start
+    /// and final distance, STOP called), as top-level keys of the record.
+    #[serde(flatten)]
+    pub metrics: EpisodeMetrics,
     /// Why the episode failed; `None` on success (or when the runner could not tell).
     pub failure: Option<FailureType>,
     /// Wall time of the episode, seconds. Not part of the result: merge ignores it.
@@ -93,15 +79,7 @@ impl EpisodeRecord {
             method: method.to_string(),
             config_hash: config_hash.to_string(),
             seed,
-            steps: metrics.steps,
-            path_length: metrics.path_length,
-            success: metrics.success,
-            spl: metrics.spl,
-            soft_spl: metrics.soft_spl,
-            dts: metrics.dts,
-            start_distance: metrics.start_distance,
-            final_distance: metrics.final_distance,
-            called_stop: metrics.called_stop,
+            metrics: *metrics,
             failure,
             seconds,
             perception_ms_mean: None,
@@ -120,12 +98,12 @@ impl EpisodeRecord {
     /// non-finite number would become `null` and make the file unreadable.
     pub fn validate(&self) -> Result<(), String> {
         let numbers = [
-            ("path_length", self.path_length),
-            ("spl", self.spl),
-            ("soft_spl", self.soft_spl),
-            ("dts", self.dts),
-            ("start_distance", self.start_distance),
-            ("final_distance", self.final_distance),
+            ("path_length", self.metrics.path_length),
+            ("spl", self.metrics.spl),
+            ("soft_spl", self.metrics.soft_spl),
+            ("dts", self.metrics.dts),
+            ("start_distance", self.metrics.start_distance),
+            ("final_distance", self.metrics.final_distance),
             ("seconds", self.seconds),
             ("perception_ms_mean", self.perception_ms_mean.unwrap_or(0.0)),
             ("step_ms_mean", self.step_ms_mean.unwrap_or(0.0)),
@@ -492,15 +470,17 @@ pub(crate) mod tests {
             method: "fake".into(),
             config_hash: config.into(),
             seed: 3,
-            steps: 40,
-            path_length: 5.5,
-            success,
-            spl: if success { 0.5 } else { 0.0 },
-            soft_spl: 0.25,
-            dts: if success { 0.0 } else { 1.5 },
-            start_distance: 4.0,
-            final_distance: if success { 0.05 } else { 1.6 },
-            called_stop: success,
+            metrics: EpisodeMetrics {
+                steps: 40,
+                path_length: 5.5,
+                success,
+                spl: if success { 0.5 } else { 0.0 },
+                soft_spl: 0.25,
+                dts: if success { 0.0 } else { 1.5 },
+                start_distance: 4.0,
+                final_distance: if success { 0.05 } else { 1.6 },
+                called_stop: success,
+            },
             failure: if success {
                 None
             } else {
@@ -554,6 +534,17 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn a_committed_line_reads_back_and_writes_again_key_for_key() {
+        // The first record of docs/results/val-drop-nearest/gamap: the metrics are one flattened
+        // EpisodeMetrics, and the keys keep the order every committed file has.
+        let line = r#"{"episode_id":"1000-0","scene_id":"gamap/house-1000","category":"chair","method":"gamap","config_hash":"e489ccbe861a190a","seed":0,"steps":27,"path_length":2.500000000000001,"success":true,"spl":0.7125338595079065,"soft_spl":0.6986942916898768,"dts":0.0,"start_distance":1.7813346487697668,"final_distance":0.03459891954507384,"called_stop":true,"failure":null,"seconds":5.414730013,"perception_ms_mean":120.82603129629632,"step_ms_mean":136.08915492592592,"extra":{"detection_frames":{"elsewhere":0,"on_goal":11}}}"#;
+        let record: EpisodeRecord = serde_json::from_str(line).unwrap();
+        assert_eq!(record.metrics.steps, 27);
+        assert!(record.metrics.success && record.metrics.called_stop);
+        assert_eq!(serde_json::to_string(&record).unwrap(), line);
+    }
+
+    #[test]
     fn records_read_back_are_written_again_digit_for_digit() {
         // Values of committed val records that serde_json's default parser reads one unit in
         // the last place off (3.9999999999999982, 0.936030407733584): a resume that rewrites a
@@ -562,8 +553,8 @@ pub(crate) mod tests {
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join(EPISODES_FILE);
         let mut r = record("a", "c", true);
-        r.path_length = 3.9999999999999987;
-        r.spl = 0.9360304077335839;
+        r.metrics.path_length = 3.9999999999999987;
+        r.metrics.spl = 0.9360304077335839;
         let line = serde_json::to_string(&r).unwrap();
         assert!(
             line.contains(":3.9999999999999987,") && line.contains(":0.9360304077335839,"),
@@ -573,10 +564,13 @@ pub(crate) mod tests {
         let f = ResultsFile::open(&dir).unwrap();
         assert!(f.dropped_tail());
         assert_eq!(
-            f.records()[0].path_length.to_bits(),
-            r.path_length.to_bits()
+            f.records()[0].metrics.path_length.to_bits(),
+            r.metrics.path_length.to_bits()
         );
-        assert_eq!(f.records()[0].spl.to_bits(), r.spl.to_bits());
+        assert_eq!(
+            f.records()[0].metrics.spl.to_bits(),
+            r.metrics.spl.to_bits()
+        );
         drop(f);
         assert_eq!(std::fs::read_to_string(&path).unwrap(), format!("{line}\n"));
         std::fs::remove_dir_all(dir).ok();
@@ -667,7 +661,7 @@ pub(crate) mod tests {
         let dir = temp_dir("nan");
         let f = ResultsFile::open(&dir).unwrap();
         let mut r = record("a", "c", true);
-        r.spl = f64::NAN;
+        r.metrics.spl = f64::NAN;
         let err = f.append(&r).unwrap_err().to_string();
         assert!(err.contains("non-finite spl"), "{err}");
         assert!(f.is_empty());
@@ -682,7 +676,7 @@ pub(crate) mod tests {
         b.perception_ms_mean = Some(12.5);
         b.step_ms_mean = Some(20.0);
         assert!(a.same_result(&b));
-        b.spl = 0.4;
+        b.metrics.spl = 0.4;
         assert!(!a.same_result(&b));
         let mut c = a.clone();
         c.extra.insert("k".into(), serde_json::json!("v"));

@@ -328,11 +328,11 @@ pub struct Summary {
 fn summarize_group(method: &str, config_hash: &str, recs: &[&EpisodeRecord]) -> MethodSummary {
     let n = recs.len();
     let values = |f: fn(&EpisodeRecord) -> f64| recs.iter().map(|r| f(r)).collect::<Vec<_>>();
-    let successes = recs.iter().filter(|r| r.success).count();
+    let successes = recs.iter().filter(|r| r.metrics.success).count();
     let count = |t: FailureType| recs.iter().filter(|r| r.failure == Some(t)).count();
     let unclassified = recs
         .iter()
-        .filter(|r| !r.success && r.failure.is_none())
+        .filter(|r| !r.metrics.success && r.failure.is_none())
         .count();
     let mut by_cat: BTreeMap<&str, Vec<&EpisodeRecord>> = BTreeMap::new();
     for r in recs {
@@ -341,11 +341,11 @@ fn summarize_group(method: &str, config_hash: &str, recs: &[&EpisodeRecord]) -> 
     let categories = by_cat
         .into_iter()
         .map(|(category, rs)| {
-            let spl: Vec<f64> = rs.iter().map(|r| r.spl).collect();
+            let spl: Vec<f64> = rs.iter().map(|r| r.metrics.spl).collect();
             CategorySummary {
                 category: category.to_string(),
                 n: rs.len(),
-                sr: Rate::new(rs.iter().filter(|r| r.success).count(), rs.len()),
+                sr: Rate::new(rs.iter().filter(|r| r.metrics.success).count(), rs.len()),
                 spl: MeanInterval::new(&spl, 0.0, 1.0),
             }
         })
@@ -355,9 +355,9 @@ fn summarize_group(method: &str, config_hash: &str, recs: &[&EpisodeRecord]) -> 
         config_hash: config_hash.to_string(),
         n,
         sr: Rate::new(successes, n),
-        spl: MeanInterval::new(&values(|r| r.spl), 0.0, 1.0),
-        soft_spl: MeanInterval::new(&values(|r| r.soft_spl), 0.0, 1.0),
-        dts: MeanInterval::new(&values(|r| r.dts), 0.0, f64::INFINITY),
+        spl: MeanInterval::new(&values(|r| r.metrics.spl), 0.0, 1.0),
+        soft_spl: MeanInterval::new(&values(|r| r.metrics.soft_spl), 0.0, 1.0),
+        dts: MeanInterval::new(&values(|r| r.metrics.dts), 0.0, f64::INFINITY),
         failures: FailureBreakdown {
             detection: FailureCount::new(count(FailureType::Detection), n),
             planning: FailureCount::new(count(FailureType::Planning), n),
@@ -631,7 +631,7 @@ mod tests {
             let mut r = record(&format!("e{i}"), "h1", i < 7);
             r.method = "a".into();
             r.category = if i % 2 == 0 { "chair" } else { "bed" }.into();
-            r.spl = if r.success { 0.5 } else { 0.0 };
+            r.metrics.spl = if r.metrics.success { 0.5 } else { 0.0 };
             r.failure = match i {
                 7 => Some(FailureType::Detection),
                 8 => Some(FailureType::Planning),

@@ -1380,7 +1380,7 @@ mod tests {
         let (bh, oh) = (base.hash(), other.hash());
         let rec = |id: &str, hash: &str, success: bool, spl: f64, category: &str| {
             let mut r = record(id, hash, success);
-            r.spl = spl;
+            r.metrics.spl = spl;
             r.category = category.into();
             r
         };
@@ -1538,7 +1538,7 @@ mod tests {
             record("c", &hash, false),
             record("d", "another-config", true),
         ];
-        recs[0].spl = 0.6;
+        recs[0].metrics.spl = 0.6;
         recs[1].failure = Some(FailureType::Detection);
         recs[0].perception_ms_mean = Some(2.0);
         recs[1].perception_ms_mean = Some(4.0);

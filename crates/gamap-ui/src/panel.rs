@@ -360,7 +360,7 @@ impl PanelState {
                     .iter()
                     .map(|e| {
                         let eval = self.eval_record(&e.episode_id).map_or(String::new(), |r| {
-                            if r.success {
+                            if r.metrics.success {
                                 " — eval: success".into()
                             } else {
                                 format!(

@@ -44,12 +44,12 @@ impl EpisodeFilter {
     /// Whether an episode with this eval record (or none) passes.
     pub fn accepts(&self, record: Option<&EpisodeRecord>) -> bool {
         if let Some(kind) = self.failure {
-            return record.is_some_and(|r| !r.success && r.failure == Some(kind));
+            return record.is_some_and(|r| !r.metrics.success && r.failure == Some(kind));
         }
         match self.outcome {
             OutcomeFilter::All => true,
-            OutcomeFilter::Succeeded => record.is_some_and(|r| r.success),
-            OutcomeFilter::Failed => record.is_some_and(|r| !r.success),
+            OutcomeFilter::Succeeded => record.is_some_and(|r| r.metrics.success),
+            OutcomeFilter::Failed => record.is_some_and(|r| !r.metrics.success),
         }
     }
 }
@@ -123,9 +123,13 @@ impl RunRow {
             (Some(r), _) => format!(
                 "{}: {}, SPL {:.2}, {} steps{}",
                 self.episode_id,
-                if r.success { "success" } else { "failure" },
-                r.spl,
-                r.steps,
+                if r.metrics.success {
+                    "success"
+                } else {
+                    "failure"
+                },
+                r.metrics.spl,
+                r.metrics.steps,
                 r.failure
                     .map_or(String::new(), |f| format!(", {f} failure")),
             ),
@@ -823,9 +827,9 @@ impl PanelState {
                 };
                 AbLine {
                     episode_id: row.episode_id.clone(),
-                    success: cell(&|r| if r.success { "yes" } else { "no" }.into()),
-                    spl: cell(&|r| format!("{:.3}", r.spl)),
-                    steps: cell(&|r| r.steps.to_string()),
+                    success: cell(&|r| if r.metrics.success { "yes" } else { "no" }.into()),
+                    spl: cell(&|r| format!("{:.3}", r.metrics.spl)),
+                    steps: cell(&|r| r.metrics.steps.to_string()),
                     failure: cell(&|r| r.failure.map_or("none".into(), |f| f.to_string())),
                 }
             })

@@ -25,7 +25,7 @@ pub fn run_keeping_failed_recording(
     let run =
         run_episode(config, set, episode, Some(recording.recorder())).map_err(|e| e.to_string())?;
     recording
-        .finish(!run.record.success)
+        .finish(!run.record.metrics.success)
         .map_err(|e| e.to_string())?;
     Ok(run.record)
 }

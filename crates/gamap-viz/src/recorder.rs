@@ -775,18 +775,18 @@ impl StepObserver for RerunRecorder {
             record.category,
             record.scene_id,
             record.method,
-            record.success,
-            record.spl,
-            record.soft_spl,
-            record.dts,
-            record.steps,
-            record.path_length,
+            record.metrics.success,
+            record.metrics.spl,
+            record.metrics.soft_spl,
+            record.metrics.dts,
+            record.metrics.steps,
+            record.metrics.path_length,
             record
                 .failure
                 .map_or_else(|| "none".to_string(), |f| f.to_string()),
             facts.target_ever_visible,
             facts.target_ever_detected,
-            record.called_stop,
+            record.metrics.called_stop,
         );
         self.log(
             paths::EPISODE_OUTCOME,

@@ -201,7 +201,7 @@ fn short_episode_recording_holds_every_entity_per_step() {
     let stats = recorder.finish().expect("no logging error");
     let n = stats.steps;
     assert!(n > 0 && n <= 15, "{n} steps logged");
-    assert_eq!(n, run.record.steps, "one on_step per action");
+    assert_eq!(n, run.record.metrics.steps, "one on_step per action");
 
     let entities = read_back(&path);
     let blueprint = read_blueprint(&path);
@@ -288,7 +288,7 @@ fn short_episode_recording_holds_every_entity_per_step() {
     assert_eq!(outcome, BTreeSet::from([n as i64 - 1]));
     // 15 steps are too few to find the goal: the steps that decided the failure are marked,
     // a log line and a plot point each, at those steps.
-    assert!(!run.record.success);
+    assert!(!run.record.metrics.success);
     let decisive: BTreeSet<i64> = run.record.decisive.iter().map(|d| d.step as i64).collect();
     assert!(!decisive.is_empty(), "{:?}", run.record);
     assert_eq!(steps_of(paths::EPISODE_DECISIVE), decisive);
@@ -535,7 +535,7 @@ fn a_disabled_recorder_does_no_work() {
     );
     assert!(!off.is_enabled());
     let run = run_episode(&config, &set, episode, Some(&mut off)).expect("the episode runs");
-    assert!(run.record.steps > 0);
+    assert!(run.record.metrics.steps > 0);
     // on_step returned before logging (and before timing) anything.
     let stats = off
         .finish()
@@ -638,7 +638,7 @@ fn last_step_cuts_the_recording_but_not_the_episode() {
     let mut recorder =
         RerunRecorder::new(&Sink::File(path.clone()), "until", &config, options).expect("file");
     let run = run_episode(&config, &set, episode, Some(&mut recorder)).expect("the episode runs");
-    assert_eq!(run.record.steps, 9, "the episode ran to its end");
+    assert_eq!(run.record.metrics.steps, 9, "the episode ran to its end");
     assert_eq!(recorder.finish().expect("no logging error").steps, 5);
     let entities = read_back(&path);
     let _ = std::fs::remove_file(&path);

@@ -41,9 +41,14 @@ pub fn distance_to_success(final_distance: f64, success_distance: f64) -> f64 {
     (final_distance - success_distance).max(0.0)
 }
 
-/// The outcome of one episode.
+/// The outcome of one episode. Its fields, in this order, are the metrics of a result record
+/// (`eval::results::EpisodeRecord` flattens it), so the order is that of `episodes.jsonl`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct EpisodeMetrics {
+    /// Actions taken (STOP included).
+    pub steps: usize,
+    /// Length of the travelled path, metres.
+    pub path_length: f64,
     /// STOP called within the success distance.
     pub success: bool,
     /// Success weighted by path length.
@@ -56,10 +61,6 @@ pub struct EpisodeMetrics {
     pub start_distance: f64,
     /// DistanceToGoal at the end, metres.
     pub final_distance: f64,
-    /// Length of the travelled path, metres.
-    pub path_length: f64,
-    /// Actions taken (STOP included).
-    pub steps: usize,
     /// Whether the agent called STOP (rather than running out of steps).
     pub called_stop: bool,
 }
