@@ -50,9 +50,9 @@ pub(crate) struct SweepArgs {
     /// guidance. Repeat for groups run one after the other (not crossed).
     #[arg(long, required = true, value_name = "AXIS=VALUES,...")]
     pub(crate) axes: Vec<String>,
-    /// Split name or episode file path.
-    #[arg(long, default_value = "val-mini")]
-    pub(crate) split: String,
+    /// Which episodes, and where their scenes are.
+    #[command(flatten)]
+    pub(crate) episodes: EpisodesArgs,
     /// Sweep folder: base.toml, one eval folder per point, sweep.json, sweep.csv; rerun to resume.
     #[arg(long)]
     pub(crate) out: PathBuf,
@@ -343,8 +343,15 @@ pub(crate) fn eval(args: EvalArgs) -> Result<()> {
 }
 
 pub(crate) fn sweep(args: &SweepArgs) -> Result<()> {
+    // A built-in split keeps the name it is given (the committed sweeps' indexes hold it);
+    // scene files are named so their folder never passes for a built-in split's.
+    let split = if args.episodes.scenes_dir.is_some() || args.episodes.episodes.is_some() {
+        args.episodes.label()
+    } else {
+        args.episodes.split.clone()
+    };
     let options = gamap::eval::sweep::SweepOptions {
-        split: &args.split,
+        split: &split,
         jobs: args
             .jobs
             .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
@@ -361,5 +368,10 @@ pub(crate) fn sweep(args: &SweepArgs) -> Result<()> {
         &args.out,
         args.limit,
         &options,
+        || {
+            args.episodes
+                .load()
+                .map_err(|e| gamap::eval::sweep::SweepError::Episodes(format!("{e:#}")))
+        },
     )?)
 }

@@ -7,6 +7,7 @@ pub(crate) mod record;
 pub(crate) mod run;
 pub(crate) mod score;
 pub(crate) mod sim;
+pub(crate) mod ui;
 
 use std::path::PathBuf;
 
@@ -72,10 +73,11 @@ pub(crate) enum Command {
     #[command(subcommand)]
     Models(ModelsCommand),
     /// Interactive panel: edit attributes, prompts and knobs, run and step episodes, compare runs.
-    Ui(gamap::ui::cli::UiArgs),
+    Ui(ui::UiArgs),
 }
 
-/// Which episodes, and where their scenes are: shared by `run`, `eval` and `demo`.
+/// Which episodes, and where their scenes are: the one argument group of `run`, `eval`,
+/// `demo`, `sweep`, `ui` and `sim`.
 #[derive(Args, Clone)]
 pub(crate) struct EpisodesArgs {
     /// Split name (val, val-mini, calib) or gamap episode file path.
@@ -99,29 +101,40 @@ impl EpisodesArgs {
     /// The episodes with their scene source.
     pub(crate) fn load(&self) -> Result<gamap::sim::episode::EpisodeSet> {
         use gamap::sim::episode::{EpisodeSet, load_split};
-        use gamap::sim::world::SceneSource;
+        let scenes = self.scene_source()?;
         let mut set = match &self.episodes {
-            Some(path) => {
-                if self.scenes_dir.is_none() {
-                    anyhow::bail!(
-                        "--episodes {} needs --scenes-dir DIR, the folder its scene ids are paths in (habitat's data/scene_datasets)",
-                        path.display()
-                    );
-                }
-                EpisodeSet::load_dataset(path)?
-            }
+            Some(path) => EpisodeSet::load_dataset(path)?,
             None => load_split(&self.split)?,
         };
-        if let Some(dir) = &self.scenes_dir {
-            if !dir.is_dir() {
-                anyhow::bail!(
-                    "--scenes-dir {} is not a folder; pass the folder the episodes' scene ids are paths in",
-                    dir.display()
-                );
-            }
-            set.scenes = SceneSource::files(dir, parse_up(self.up.as_deref())?);
+        if let Some(scenes) = scenes {
+            set.scenes = scenes;
         }
         Ok(set)
+    }
+
+    /// Where the scenes are when `--scenes-dir` says (`None`: the episode set's own, the
+    /// built-in houses); refuses `--episodes` without `--scenes-dir` and a `--scenes-dir` that is
+    /// not a folder, each with one sentence.
+    pub(crate) fn scene_source(&self) -> Result<Option<gamap::sim::world::SceneSource>> {
+        if let (Some(path), None) = (&self.episodes, &self.scenes_dir) {
+            anyhow::bail!(
+                "--episodes {} needs --scenes-dir DIR, the folder its scene ids are paths in (habitat's data/scene_datasets)",
+                path.display()
+            );
+        }
+        let Some(dir) = &self.scenes_dir else {
+            return Ok(None);
+        };
+        if !dir.is_dir() {
+            anyhow::bail!(
+                "--scenes-dir {} is not a folder; pass the folder the episodes' scene ids are paths in",
+                dir.display()
+            );
+        }
+        Ok(Some(gamap::sim::world::SceneSource::files(
+            dir,
+            parse_up(self.up.as_deref())?,
+        )))
     }
 
     /// A short name of the episodes for default output folders; scene files are marked so
@@ -253,7 +266,7 @@ pub(crate) fn run_command_line() -> Result<()> {
         ),
         Command::Attrs(args) => attrs(&args),
         Command::Models(cmd) => models(cmd),
-        Command::Ui(args) => gamap::ui::cli::main(&args),
+        Command::Ui(args) => ui::main(&args),
     }
 }
 

@@ -272,6 +272,46 @@ fn eval_runs_exported_scene_files_through_episodes_and_scenes_dir() {
     ]);
     assert!(!ok);
     assert!(stderr.contains("is not a folder"), "{stderr}");
+    // A sweep takes the same episode arguments: scene files, named so in its index.
+    let sweep = dir.join("sweep");
+    let (ok, stdout, stderr) = gamap(&[
+        "sweep",
+        "--axes",
+        "fusion=max,average",
+        "--episodes",
+        episodes.to_str().unwrap(),
+        "--scenes-dir",
+        scenes.to_str().unwrap(),
+        "--perception",
+        "oracle",
+        "--detector",
+        "oracle",
+        "--limit",
+        "1",
+        "--quiet",
+        "--out",
+        sweep.to_str().unwrap(),
+    ]);
+    assert!(ok, "{stderr}");
+    assert!(stdout.contains("fusion_average"), "{stdout}");
+    let index = std::fs::read_to_string(sweep.join("sweep.json")).unwrap();
+    assert!(index.contains("\"files-val-mini\""), "{index}");
+    for point in ["fusion_max", "fusion_average"] {
+        let records = std::fs::read_to_string(sweep.join(point).join("episodes.jsonl")).unwrap();
+        assert_eq!(records.lines().count(), 1, "{point}: {records}");
+        assert!(records.contains("house-1004.glb"), "{point}: {records}");
+    }
+    let (ok, _, stderr) = gamap(&[
+        "sweep",
+        "--axes",
+        "fusion=max",
+        "--episodes",
+        episodes.to_str().unwrap(),
+        "--out",
+        dir.join("sweep-without-scenes").to_str().unwrap(),
+    ]);
+    assert!(!ok);
+    assert!(stderr.contains("needs --scenes-dir"), "{stderr}");
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -382,6 +382,9 @@ pub enum SweepError {
     /// The split cannot be loaded.
     #[error(transparent)]
     Split(#[from] gamap_sim::episode::EpisodeError),
+    /// The episodes or their scenes cannot be loaded (the sentence says why).
+    #[error("{0}")]
+    Episodes(String),
     /// Some episodes failed (they were reported as they happened).
     #[error("{0} episodes failed; rerun the same command to retry them")]
     EpisodesFailed(usize),
@@ -840,7 +843,8 @@ impl SweepIndex {
 /// How to run a sweep.
 #[derive(Clone, Copy, Debug)]
 pub struct SweepOptions<'a> {
-    /// Split name (recorded in the index; a folder keeps one split).
+    /// The episodes' name (recorded in the index; a folder keeps one split): the split as given,
+    /// or for scene files `files-<episodes file>`.
     pub split: &'a str,
     /// Worker threads per point.
     pub jobs: usize,
@@ -1150,13 +1154,16 @@ fn write_index(
 }
 
 /// `gamap sweep`: parses the `--axes` groups, runs the sweep over the first `limit` episodes of
-/// `split` into `out`, printing one line per point and the index table.
+/// the set `load_episodes` gives (a built-in split, or scene files: `options.split` names it in
+/// the index) into `out`, printing one line per point and the index table. The episodes are
+/// loaded only once the folder is known to hold this sweep.
 pub fn cli(
     base: &Config,
     axes: &[String],
     out: &Path,
     limit: Option<usize>,
     options: &SweepOptions<'_>,
+    load_episodes: impl FnOnce() -> Result<EpisodeSet, SweepError>,
 ) -> Result<(), SweepError> {
     let split = options.split;
     let grids = axes
@@ -1166,7 +1173,7 @@ pub fn cli(
     let points = plan(base, &grids)?;
     // Refuse a mismatched folder before loading anything.
     check_folder(base, &points, out, split)?;
-    let set = gamap_sim::episode::load_split(split)?;
+    let set = load_episodes()?;
     let episodes: Vec<Episode> = set
         .episodes
         .iter()

@@ -7,11 +7,9 @@
 //! - [`worker`]: the episode worker thread (run, pause, step, cancel) and its events.
 //! - [`preview`]: the live preview's thread (one frame re-scored after every edit) and state.
 //! - [`state`]: [`PanelState`](state::PanelState), everything the panel shows and edits.
-//! - [`cli`]: `gamap ui`'s arguments.
 //! - `panel` (feature `ui`): the egui drawing of a `PanelState` and the eframe window.
 
 pub mod attrs;
-pub mod cli;
 #[cfg(feature = "ui")]
 pub mod panel;
 pub mod preview;

@@ -2,73 +2,59 @@
 
 use std::path::PathBuf;
 
-use crate::state::PanelOptions;
-use crate::worker::RecordTo;
-use gamap_agent::config::Config;
-use gamap_sim::world::SceneSource;
+use gamap::config::Config;
+use gamap::sim::world::SceneSource;
+use gamap::ui::{PanelOptions, RecordTo};
+
+use super::EpisodesArgs;
 
 /// Arguments of `gamap ui`.
-#[derive(clap::Args, Clone, Debug)]
-pub struct UiArgs {
+#[derive(clap::Args, Clone)]
+pub(crate) struct UiArgs {
     /// Config file to start from (default: the built-in defaults).
     #[arg(long)]
-    pub config: Option<PathBuf>,
-    /// Split name or episode file.
-    #[arg(long, default_value = "val-mini")]
-    pub split: String,
-    /// An episode dataset in habitat's layout (`val/val.json.gz` with `content/` beside it)
-    /// instead of --split; needs --scenes-dir.
-    #[arg(
-        long,
-        value_name = "PATH",
-        conflicts_with = "split",
-        requires = "scenes_dir"
-    )]
-    pub episodes: Option<PathBuf>,
-    /// Folder the episodes' scene ids are paths in (habitat's `data/scene_datasets`).
-    #[arg(long, value_name = "DIR")]
-    pub scenes_dir: Option<PathBuf>,
-    /// Up axis of the scene files, z or y (default: z for HM3D-named files, y otherwise).
-    #[arg(long, requires = "scenes_dir")]
-    pub up: Option<String>,
+    pub(crate) config: Option<PathBuf>,
+    /// Which episodes, and where their scenes are (as `run`, `eval` and `sweep`).
+    #[command(flatten)]
+    pub(crate) episodes: EpisodesArgs,
     /// A `gamap eval --out` folder: its results filter the episode list and its config.toml is
     /// loaded as the edited config and the A/B baseline.
     #[arg(long, value_name = "DIR")]
-    pub eval: Option<PathBuf>,
+    pub(crate) eval: Option<PathBuf>,
     /// Episode to select at start; with --eval, a failed one is replayed under the eval's
     /// config and paused at its decisive step (unless --no-replay).
     #[arg(long)]
-    pub episode: Option<String>,
+    pub(crate) episode: Option<String>,
     /// With --eval and --episode: only select the episode, do not replay it.
     #[arg(long)]
-    pub no_replay: bool,
+    pub(crate) no_replay: bool,
     /// Stream every run to the Rerun viewer or server at this URL.
     #[arg(long, value_name = "URL", conflicts_with_all = ["record_dir", "no_viewer"])]
-    pub connect: Option<String>,
+    pub(crate) connect: Option<String>,
     /// Save every run as an .rrd file in this folder instead of streaming to a viewer.
     #[arg(long, value_name = "DIR", conflicts_with = "no_viewer")]
-    pub record_dir: Option<PathBuf>,
+    pub(crate) record_dir: Option<PathBuf>,
     /// Record nothing.
     #[arg(long)]
-    pub no_viewer: bool,
+    pub(crate) no_viewer: bool,
     /// Run the selected episode as soon as the window opens.
     #[arg(long)]
-    pub run: bool,
+    pub(crate) run: bool,
     /// Once no run is going, save a PNG of the window to FILE and quit (for documentation).
     #[arg(long, value_name = "FILE.png")]
-    pub screenshot: Option<PathBuf>,
+    pub(crate) screenshot: Option<PathBuf>,
     /// After the runs, preview this step of the first run (scripted screenshots).
     #[arg(long, value_name = "N")]
-    pub preview_step: Option<usize>,
+    pub(crate) preview_step: Option<usize>,
     /// Then pin the preview (Compare) and edit an attribute: "geometric 2=screen" (scripted
     /// screenshots).
     #[arg(long, value_name = "LIST N=TEXT")]
-    pub edit: Option<String>,
+    pub(crate) edit: Option<String>,
 }
 
 /// Where runs go: `--connect`, `--record-dir`, `--no-viewer`, or by default a spawned viewer
 /// (reused when one already listens on Rerun's port).
-pub fn record_target(args: &UiArgs) -> anyhow::Result<RecordTo> {
+pub(crate) fn record_target(args: &UiArgs) -> anyhow::Result<RecordTo> {
     if args.no_viewer {
         return Ok(RecordTo::Off);
     }
@@ -78,12 +64,12 @@ pub fn record_target(args: &UiArgs) -> anyhow::Result<RecordTo> {
     if let Some(dir) = &args.record_dir {
         return Ok(RecordTo::Folder(dir.clone()));
     }
-    let Some(options) = gamap_viz::viewer::spawn_options() else {
+    let Some(options) = gamap::viz::viewer::spawn_options() else {
         anyhow::bail!(
             "no Rerun viewer found (.venv/bin/rerun or rerun on PATH): run scripts/venv.sh or `pip install rerun-sdk==0.36.3`, or pass --record-dir DIR / --connect URL / --no-viewer"
         );
     };
-    gamap_viz::rerun::spawn(&options)
+    gamap::viz::rerun::spawn(&options)
         .map_err(|e| anyhow::anyhow!("cannot start the Rerun viewer: {e}"))?;
     Ok(RecordTo::Connect(format!(
         "rerun+http://{}/proxy",
@@ -92,26 +78,16 @@ pub fn record_target(args: &UiArgs) -> anyhow::Result<RecordTo> {
 }
 
 /// The panel's start-up options from the arguments.
-pub fn panel_options(args: &UiArgs, record: RecordTo) -> anyhow::Result<PanelOptions> {
+pub(crate) fn panel_options(args: &UiArgs, record: RecordTo) -> anyhow::Result<PanelOptions> {
     let config = Config::load_or_default(args.config.as_deref())?;
-    let up = args
-        .up
-        .as_deref()
-        .map(str::parse)
-        .transpose()
-        .map_err(anyhow::Error::msg)?;
-    let scenes = match &args.scenes_dir {
-        Some(dir) if !dir.is_dir() => anyhow::bail!(
-            "--scenes-dir {} is not a folder; pass the folder the episodes' scene ids are paths in",
-            dir.display()
-        ),
-        Some(dir) => SceneSource::files(dir, up),
-        None => SceneSource::BuiltIn,
-    };
+    let scenes = args
+        .episodes
+        .scene_source()?
+        .unwrap_or(SceneSource::BuiltIn);
     Ok(PanelOptions {
         config,
-        split: args.split.clone(),
-        dataset: args.episodes.clone(),
+        split: args.episodes.split.clone(),
+        dataset: args.episodes.episodes.clone(),
         scenes,
         eval_dir: args.eval.clone(),
         episode: args.episode.clone(),
@@ -124,7 +100,7 @@ pub fn panel_options(args: &UiArgs, record: RecordTo) -> anyhow::Result<PanelOpt
 
 /// Runs `gamap ui`.
 #[cfg(feature = "ui")]
-pub fn main(args: &UiArgs) -> anyhow::Result<()> {
+pub(crate) fn main(args: &UiArgs) -> anyhow::Result<()> {
     let record = record_target(args)?;
     match &record {
         RecordTo::Connect(url) => eprintln!("runs stream to the Rerun viewer at {url}"),
@@ -132,18 +108,18 @@ pub fn main(args: &UiArgs) -> anyhow::Result<()> {
         RecordTo::Off => eprintln!("runs are not recorded (--no-viewer)"),
     }
     let options = panel_options(args, record)?;
-    let script = crate::panel::WindowScript {
+    let script = gamap::ui::panel::WindowScript {
         run_on_start: args.run,
         screenshot: args.screenshot.clone(),
         preview_step: args.preview_step,
         edit: args.edit.clone(),
     };
-    crate::panel::run_window(options, script).map_err(anyhow::Error::msg)
+    gamap::ui::panel::run_window(options, script).map_err(anyhow::Error::msg)
 }
 
 /// Without the `ui` feature there is no window.
 #[cfg(not(feature = "ui"))]
-pub fn main(_args: &UiArgs) -> anyhow::Result<()> {
+pub(crate) fn main(_args: &UiArgs) -> anyhow::Result<()> {
     anyhow::bail!(
         "this gamap was built without the \"ui\" feature: rebuild with `cargo build --release --features ui`"
     )
