@@ -559,3 +559,95 @@ fn the_nearest_pixels_of_a_detection_can_be_left_out_of_the_target() {
     assert!(all < 1.7, "{all}");
     assert!(dropped > 1.9, "{dropped}");
 }
+
+/// A method of the caller's own (farthest frontier first), built where the architecture page
+/// says a method is built: a policy plus what it needs. Asking for GA scorers gives it the GA
+/// map GAMap has; not asking leaves the map empty, so a new method cannot silently go without.
+#[test]
+fn a_toy_method_gets_what_its_needs_ask_for() {
+    use gamap::agent::detector::PrivilegedOracleDetector;
+    use gamap::agent::policy::{Policy, PolicyContext};
+    use gamap::config::MethodNeeds;
+    use gamap::mapping::Frontier;
+    use gamap::sim::env::Simulator;
+
+    struct FarthestFrontier;
+    impl Policy for FarthestFrontier {
+        fn name(&self) -> &'static str {
+            "farthest-frontier"
+        }
+        fn frontier_values(
+            &mut self,
+            ctx: &PolicyContext<'_>,
+            frontiers: &[Frontier],
+        ) -> Vec<Option<f32>> {
+            let here = ctx.pose.position();
+            frontiers
+                .iter()
+                .map(|f| Some((f.goal - here).norm() as f32))
+                .collect()
+        }
+    }
+
+    let set = load_split("val-mini").unwrap();
+    let episode = set.episode("1004-0").unwrap();
+    let config = Config::privileged_oracle();
+    let target = episode.category().unwrap();
+    let attributes = gamap::eval::runner::attributes_for(&config, episode).unwrap();
+    let run = |ga_scorers: bool| {
+        let mut sim =
+            Simulator::for_episode_scene(&set.scenes, &episode.scene_id, config.sim.clone())
+                .unwrap();
+        let mut observation = sim.reset(&set, episode).unwrap();
+        let needs = MethodNeeds {
+            ga_scorers,
+            target_scorer: false,
+            inspection: false,
+            detector_query: None,
+        };
+        let mut agent = Agent::with_policy(
+            &config,
+            target,
+            attributes.clone(),
+            observation.pose,
+            Box::new(PrivilegedOracleDetector::new(
+                target,
+                config.detector.min_pixels,
+            )),
+            Box::new(FarthestFrontier),
+            needs,
+        )
+        .unwrap();
+        let mut scored = 0;
+        for _ in 0..30 {
+            let truth = sim.privileged().frame_truth();
+            let trace = agent.step(&observation, Some(&truth)).unwrap();
+            scored += usize::from(trace.scores.is_some());
+            observation = sim.step(trace.action).unwrap();
+            if sim.is_done() {
+                break;
+            }
+        }
+        // Cells the GA map has a score for (NaN where never scored).
+        let ga_cells = agent
+            .maps()
+            .ga_scores()
+            .iter()
+            .filter(|v| v.is_finite())
+            .count();
+        (scored, ga_cells, agent.policy_name())
+    };
+    let (scored, ga_cells, name) = run(true);
+    assert_eq!(name, "farthest-frontier");
+    assert!(scored >= 12, "every frame is scored: {scored}");
+    assert!(ga_cells > 100, "the GA map holds scores: {ga_cells} cells");
+    let (scored, ga_cells, _) = run(false);
+    assert_eq!((scored, ga_cells), (0, 0));
+    // Every built-in method's needs: the GA map is GAMap's alone, and so is inspection.
+    for m in Method::ALL {
+        let needs = m.needs();
+        assert_eq!(needs.ga_scorers, *m == Method::Gamap, "{m}");
+        assert_eq!(needs.inspection, *m == Method::Gamap, "{m}");
+        assert_eq!(needs.target_scorer, *m == Method::ValueMap, "{m}");
+    }
+}

@@ -6,7 +6,7 @@ use std::time::Instant;
 use crate::failure::{EpisodeFacts, StepLog, classify, decisive_steps, detection_hits_goal};
 use crate::results::EpisodeRecord;
 use gamap_agent::agent::{Agent, AgentError, StepTrace};
-use gamap_agent::config::{Config, Method};
+use gamap_agent::config::Config;
 use gamap_perception::attributes::AttributeSource;
 use gamap_perception::attributes::{AttributeError, AttributeSet, Provenance, resolve_memoized};
 use gamap_sim::env::{Privileged, SimError, Simulator};
@@ -114,7 +114,7 @@ pub fn attributes_for(config: &Config, episode: &Episode) -> Result<AttributeSet
         }
         return Ok(set);
     }
-    if config.policy.method != Method::Gamap
+    if !config.policy.method.needs().ga_scorers
         && config.attributes.affordances + config.attributes.geometric == 0
     {
         return Ok(AttributeSet {

@@ -455,7 +455,7 @@ pub fn apply(
         }
     }
     let mut notes: Vec<&str> = Vec::new();
-    if config.policy.method == Method::Gamap && na + ng == 0 {
+    if config.policy.method.needs().ga_scorers && na + ng == 0 {
         // No channel means no GA score on any frontier, and GAMap's policy then ranks frontiers
         // by distance alone: exactly nearest-frontier exploration, so run that explicitly.
         config.policy.method = Method::NearestFrontier;

@@ -1,6 +1,6 @@
 //! Target detection: which pixels of this frame show the target, if any.
 
-use crate::config::{Config, DetectorConfig, Method};
+use crate::config::{Config, DetectorConfig};
 use gamap_perception::attributes::{AttributeSet, Provenance};
 use gamap_perception::perception::clip::ClipModel;
 use gamap_perception::perception::gradient::upsample_to_frame;
@@ -195,9 +195,10 @@ impl ZeroShotDetector {
     ) -> Result<Self, PerceptionError> {
         let perception = &config.perception;
         let mut detector = config.detector.clone();
-        // CoW detects by the target's name: that is what the categorical baseline is.
-        if config.policy.method == Method::Categorical {
-            detector.query = DetectionQuery::Name;
+        // A method may fix the query: CoW detects by the target's name, that is what the
+        // categorical baseline is.
+        if let Some(query) = config.policy.method.needs().detector_query {
+            detector.query = query;
         }
         let detector = &detector;
         let mut query = detector.query;

@@ -11,7 +11,7 @@ use std::time::Instant;
 use nalgebra::Point2;
 use serde::Serialize;
 
-use crate::config::{Config, DetectorKind, Method};
+use crate::config::{Config, DetectorKind, MethodNeeds};
 use crate::mapping::{Cell, Frontier, MapError, Maps, UpdateReport};
 use crate::planning::{Plan, PlanError, PlanStatus, Planner};
 use gamap_perception::attributes::AttributeSet;
@@ -173,6 +173,8 @@ const VERIFY_TURNS: usize = 12;
 /// One episode's agent.
 pub struct Agent {
     config: Config,
+    /// What the method needs (scorers were built from it; inspection reads it).
+    needs: MethodNeeds,
     attributes: AttributeSet,
     scorer: Option<AnyScorer>,
     compare_scorer: Option<AnyScorer>,
@@ -264,7 +266,30 @@ impl Agent {
         detector: Box<dyn Detector>,
     ) -> Result<Self, AgentError> {
         let method = config.policy.method;
-        let (scorer, compare_scorer) = if method == Method::Gamap {
+        Self::with_policy(
+            config,
+            target,
+            attributes,
+            start,
+            detector,
+            policy::for_method(method, config),
+            method.needs(),
+        )
+    }
+
+    /// An agent with a policy of the caller's own and what it needs ([`MethodNeeds`]): a method
+    /// that is not (yet) a [`Method`] value gets the same scorers, inspection and detector
+    /// query as a built-in one that asks for them.
+    pub fn with_policy(
+        config: &Config,
+        target: Category,
+        attributes: AttributeSet,
+        start: Pose2,
+        detector: Box<dyn Detector>,
+        policy: Box<dyn Policy>,
+        needs: MethodNeeds,
+    ) -> Result<Self, AgentError> {
+        let (scorer, compare_scorer) = if needs.ga_scorers {
             let mut s = scorer_from_config(&config.perception)?;
             s.set_attributes(&attributes)?;
             let mut compare = compare_scorer_from_config(&config.perception)?;
@@ -275,28 +300,17 @@ impl Agent {
         } else {
             (None, None)
         };
-        let target_scorer = if method == Method::ValueMap {
+        let target_scorer = if needs.target_scorer {
             let mut s = target_scorer_from_config(&config.perception)?;
             s.set_attributes(&category_attribute(target))?;
             Some(s)
         } else {
             None
         };
-        let policy: Box<dyn Policy> = match method {
-            Method::Gamap => Box::new(policy::GamapPolicy::new(&config.policy)),
-            Method::NearestFrontier => {
-                Box::new(policy::NearestFrontierPolicy::named("nearest-frontier"))
-            }
-            Method::Categorical => Box::new(policy::NearestFrontierPolicy::named("categorical")),
-            Method::Random => Box::new(policy::RandomPolicy::new(
-                config.seed,
-                config.policy.random_forward,
-            )),
-            Method::ValueMap => Box::new(policy::ValueMapPolicy::new(&config.policy)),
-        };
         let maps = Maps::centered(start.position(), config.mapping.clone())?;
         Ok(Self {
             config: config.clone(),
+            needs,
             attributes,
             scorer,
             compare_scorer,
@@ -348,6 +362,11 @@ impl Agent {
     /// The attribute channels.
     pub fn attributes(&self) -> &AttributeSet {
         &self.attributes
+    }
+
+    /// The policy's name (the method's, or a caller's own policy's).
+    pub fn policy_name(&self) -> &'static str {
+        self.policy.name()
     }
 
     /// The maps (obstacle, explored, GAMap channels).
@@ -884,7 +903,7 @@ impl Agent {
         frontier_values: &[Option<f32>],
     ) -> Result<bool, AgentError> {
         let distance = self.config.policy.inspect_distance_m;
-        if self.config.policy.method != Method::Gamap || distance.is_nan() || distance <= 0.0 {
+        if !self.needs.inspection || distance.is_nan() || distance <= 0.0 {
             return Ok(false);
         }
         let best_frontier = frontier_values

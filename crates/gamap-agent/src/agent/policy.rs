@@ -1,7 +1,7 @@
 //! Exploration policies: how frontiers are valued (or, for the random baseline, which action
 //! to take). Choosing among valued frontiers, with hysteresis, is shared in [`select_frontier`].
 
-use crate::config::{Aggregate, PolicyConfig};
+use crate::config::{Aggregate, Config, Method, PolicyConfig};
 use crate::mapping::{Cell, Frontier, Maps};
 use gamap_task::Action;
 use gamap_task::geometry::Pose2;
@@ -19,6 +19,18 @@ pub struct PolicyContext<'a> {
     pub max_depth: f64,
     /// One score of the whole frame for the target's name (value-map baseline), if computed.
     pub frame_target_score: Option<f32>,
+}
+
+/// The policy of `config`'s method: the one place a [`Method`] becomes a policy (what else it
+/// needs is [`Method::needs`]).
+pub fn for_method(method: Method, config: &Config) -> Box<dyn Policy> {
+    match method {
+        Method::Gamap => Box::new(GamapPolicy::new(&config.policy)),
+        Method::NearestFrontier => Box::new(NearestFrontierPolicy::named("nearest-frontier")),
+        Method::Categorical => Box::new(NearestFrontierPolicy::named("categorical")),
+        Method::Random => Box::new(RandomPolicy::new(config.seed, config.policy.random_forward)),
+        Method::ValueMap => Box::new(ValueMapPolicy::new(&config.policy)),
+    }
 }
 
 /// Exploration policy.

@@ -35,6 +35,52 @@ named_enum! {
     }
 }
 
+/// What a method needs of the agent besides its policy: the one place each method's needs are
+/// decided (its policy is `agent::policy::for_method`). A new method is a [`Method`] value, its
+/// arm here and its arm there; both matches are exhaustive, so the compiler asks for them.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct MethodNeeds {
+    /// Scores every frame against the target's attributes into the GA map (and the comparison
+    /// scorer, when configured); without it the GA map stays empty.
+    pub ga_scorers: bool,
+    /// Scores every frame against the target's name for a value map (VLFM-style).
+    pub target_scorer: bool,
+    /// Takes a closer look at high-scoring places seen only from afar (`[policy]
+    /// inspect_distance_m`).
+    pub inspection: bool,
+    /// The zero-shot detector's query when the method fixes it (CoW detects by the name
+    /// alone); `None` keeps `[detector] query`.
+    pub detector_query: Option<DetectionQuery>,
+}
+
+impl Method {
+    /// What this method needs of the agent.
+    pub fn needs(self) -> MethodNeeds {
+        let none = MethodNeeds {
+            ga_scorers: false,
+            target_scorer: false,
+            inspection: false,
+            detector_query: None,
+        };
+        match self {
+            Method::Gamap => MethodNeeds {
+                ga_scorers: true,
+                inspection: true,
+                ..none
+            },
+            Method::NearestFrontier | Method::Random => none,
+            Method::Categorical => MethodNeeds {
+                detector_query: Some(DetectionQuery::Name),
+                ..none
+            },
+            Method::ValueMap => MethodNeeds {
+                target_scorer: true,
+                ..none
+            },
+        }
+    }
+}
+
 named_enum! {
     /// How frontier neighbourhoods are summarised into one value.
     Aggregate("aggregate") {
