@@ -422,7 +422,7 @@ pub fn cut_patches(
 
 /// Renders the standard agent camera at `pose` into `frame`.
 fn render_view(renderer: &Renderer, config: &SimConfig, pose: Pose2, frame: &mut Frame) {
-    renderer.render_agent_view(&config, &pose, 0.0, frame);
+    renderer.render_agent_view(config, &pose, 0.0, frame);
 }
 
 /// Attempts at a view aimed at an object before settling for the last one.

@@ -186,10 +186,10 @@ impl World {
     pub fn render(&self, config: &SimConfig, pose: &Pose2, floor_z: f64, frame: &mut Frame) {
         match &self.kind {
             WorldKind::House { renderer, .. } => {
-                renderer.render_agent_view(&config, pose, floor_z, frame)
+                renderer.render_agent_view(config, pose, floor_z, frame)
             }
             WorldKind::Mesh { renderer, .. } => {
-                renderer.render_agent_view(&config, pose, floor_z, frame)
+                renderer.render_agent_view(config, pose, floor_z, frame)
             }
         }
     }
