@@ -31,4 +31,15 @@ if [ $# -eq 0 ]; then
     fi
   done
 fi
-cargo test --release --no-fail-fast "$@"
+# Every crate's test binary, the integration tests and the doctests, all of them even when one
+# fails; then one line for the whole run (the binaries' own summaries added up), since the last
+# binary cargo runs may hold no test at all.
+log=$(mktemp -t gamap-tests.XXXXXX)
+set +e
+cargo test --release --no-fail-fast "$@" 2>&1 | tee "$log"
+status=${PIPESTATUS[0]}
+set -e
+awk '/^test result:/ { p += $4; f += $6; s += $8 }
+  END { printf "summary: %d passed, %d failed, %d skipped\n", p, f, s }' "$log"
+rm -f "$log"
+exit "$status"
