@@ -233,8 +233,8 @@ fn eval_runs_exported_scene_files_through_episodes_and_scenes_dir() {
     let episodes = dir.join("objectnav/val-mini/val-mini.json.gz");
     let scenes = dir.join("scene_datasets");
     let results = dir.join("results");
-    let (ok, stdout, stderr) = gamap(&[
-        "eval",
+    // The first episode of the exported files, with oracle perception: what eval and sweep run.
+    let on_files = [
         "--episodes",
         episodes.to_str().unwrap(),
         "--scenes-dir",
@@ -246,9 +246,14 @@ fn eval_runs_exported_scene_files_through_episodes_and_scenes_dir() {
         "--limit",
         "1",
         "--quiet",
-        "--out",
-        results.to_str().unwrap(),
-    ]);
+    ];
+    let eval: Vec<&str> = [
+        &["eval"][..],
+        &on_files,
+        &["--out", results.to_str().unwrap()],
+    ]
+    .concat();
+    let (ok, stdout, stderr) = gamap(&eval);
     assert!(ok, "{stderr}");
     assert!(stdout.contains("1 episodes: 1 run now"), "{stdout}");
     let records = std::fs::read_to_string(results.join("episodes.jsonl")).unwrap();
@@ -274,24 +279,13 @@ fn eval_runs_exported_scene_files_through_episodes_and_scenes_dir() {
     assert!(stderr.contains("is not a folder"), "{stderr}");
     // A sweep takes the same episode arguments: scene files, named so in its index.
     let sweep = dir.join("sweep");
-    let (ok, stdout, stderr) = gamap(&[
-        "sweep",
-        "--axes",
-        "fusion=max,average",
-        "--episodes",
-        episodes.to_str().unwrap(),
-        "--scenes-dir",
-        scenes.to_str().unwrap(),
-        "--perception",
-        "oracle",
-        "--detector",
-        "oracle",
-        "--limit",
-        "1",
-        "--quiet",
-        "--out",
-        sweep.to_str().unwrap(),
-    ]);
+    let sweep_args: Vec<&str> = [
+        &["sweep", "--axes", "fusion=max,average"][..],
+        &on_files,
+        &["--out", sweep.to_str().unwrap()],
+    ]
+    .concat();
+    let (ok, stdout, stderr) = gamap(&sweep_args);
     assert!(ok, "{stderr}");
     assert!(stdout.contains("fusion_average"), "{stdout}");
     let index = std::fs::read_to_string(sweep.join("sweep.json")).unwrap();

@@ -278,8 +278,10 @@ impl Agent {
     }
 
     /// An agent with a policy of the caller's own and what it needs ([`MethodNeeds`]): a method
-    /// that is not (yet) a [`Method`] value gets the same scorers, inspection and detector
-    /// query as a built-in one that asks for them.
+    /// that is not (yet) a [`Method`](crate::config::Method) value gets the same scorers and
+    /// inspection as a built-in one that asks for them. The detector is the caller's, so
+    /// `needs.detector_query` is for the caller to apply (`ZeroShotDetector::from_config` does
+    /// for the configured method).
     pub fn with_policy(
         config: &Config,
         target: Category,
