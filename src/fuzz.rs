@@ -24,12 +24,12 @@ use crate::config::Config;
 use crate::models::Registry;
 use crate::perception::clip::manifest::Manifest;
 use crate::sim::episode::EpisodeSet;
-use crate::sim::mesh_scene::{
-    FlatMaterial, InstanceSource, MeshScene, SceneObject, TextureImage, TriangleMesh, UpAxis,
+use crate::sim::export::{glb_bytes, semantic_glb_bytes};
+use crate::sim::scene::file::{
+    SemanticEntry, format_semantic_txt, parse_semantic_txt, read_gltf_bytes,
 };
-use crate::sim::scene_file::{
-    SemanticEntry, format_semantic_txt, glb_bytes, parse_semantic_txt, read_gltf_bytes,
-    semantic_glb_bytes,
+use crate::sim::scene::mesh::{
+    FlatMaterial, InstanceSource, MeshScene, SceneObject, TextureImage, TriangleMesh, UpAxis,
 };
 
 /// The longest any parser may take on one input (the seeds take well under a millisecond to

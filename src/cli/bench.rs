@@ -12,7 +12,7 @@ use gamap::rng::SimRng;
 use gamap::sim::env::SimConfig;
 use gamap::sim::house::generate_house;
 use gamap::sim::nav::{NavGrid, NavParams};
-use gamap::sim::render::{Frame, Renderer, ViewRenderer};
+use gamap::sim::render::{Frame, PrimitiveRenderer, ViewRenderer};
 
 use super::score::load_rgb;
 
@@ -253,7 +253,11 @@ pub(crate) fn bench_preview(split: &str, episode_id: &str, edits: usize) -> Resu
     };
     let first = shown(&mut panel)?;
     let model = clip_model(&config.perception)?;
-    let base = panel.current_set().cloned().expect("a working set");
+    let base = panel
+        .attributes
+        .current_set()
+        .cloned()
+        .expect("a working set");
     let words = [
         "sitting", "resting", "lounging", "sleeping", "watching", "backrest", "seat",
     ];
@@ -321,7 +325,7 @@ pub(crate) fn bench_preview(split: &str, episode_id: &str, edits: usize) -> Resu
     let t0 = Instant::now();
     panel.run_selected().map_err(anyhow::Error::msg)?;
     panel.wait_idle();
-    let row = panel.runs.last().expect("the run just made");
+    let row = panel.runs.rows.last().expect("the run just made");
     let bytes: usize = row.steps.iter().map(|s| s.ga_map_png.len()).sum();
     println!(
         "peer: re-running {episode_id} in the panel with the edited config: {:.1} s ({} steps; the preview keeps {:.1} kB a step, {:.1} kB at most)",
@@ -342,7 +346,7 @@ pub(crate) fn bench_render(house_seed: u64, frames: usize) -> Result<()> {
     let house = generate_house(house_seed);
     let nav = NavGrid::build(&house.scene, NavParams::default());
     let config = SimConfig::default();
-    let renderer = Renderer::new(&house.scene);
+    let renderer = PrimitiveRenderer::new(&house.scene);
     let intrinsics = config.intrinsics();
     let mut rng = SimRng::stream(house_seed, "bench-poses");
     let poses: Vec<Pose2> = (0..frames.max(1))
@@ -404,7 +408,7 @@ pub(crate) fn bench_scene(
 ) -> Result<()> {
     use anyhow::Context;
     use gamap::sim::render::{FrameProfile, MeshRenderer};
-    use gamap::sim::scene_file::{ReadOptions, load_scene};
+    use gamap::sim::scene::file::{ReadOptions, load_scene};
     let (rss0, _) = memory_mib();
     let t = Instant::now();
     let scene = load_scene(path, ReadOptions::default())?;

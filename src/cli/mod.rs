@@ -115,7 +115,7 @@ impl EpisodesArgs {
     /// Where the scenes are when `--scenes-dir` says (`None`: the episode set's own, the
     /// built-in houses); refuses `--episodes` without `--scenes-dir` and a `--scenes-dir` that is
     /// not a folder, each with one sentence.
-    pub(crate) fn scene_source(&self) -> Result<Option<gamap::sim::world::SceneSource>> {
+    pub(crate) fn scene_source(&self) -> Result<Option<gamap::sim::scene::SceneSource>> {
         if let (Some(path), None) = (&self.episodes, &self.scenes_dir) {
             anyhow::bail!(
                 "--episodes {} needs --scenes-dir DIR, the folder its scene ids are paths in (habitat's data/scene_datasets)",
@@ -131,7 +131,7 @@ impl EpisodesArgs {
                 dir.display()
             );
         }
-        Ok(Some(gamap::sim::world::SceneSource::files(
+        Ok(Some(gamap::sim::scene::SceneSource::files(
             dir,
             parse_up(self.up.as_deref())?,
         )))
@@ -161,7 +161,7 @@ impl EpisodesArgs {
 }
 
 /// A scene file's up axis from `--up`.
-pub(crate) fn parse_up(text: Option<&str>) -> Result<Option<gamap::sim::mesh_scene::UpAxis>> {
+pub(crate) fn parse_up(text: Option<&str>) -> Result<Option<gamap::sim::scene::mesh::UpAxis>> {
     text.map(str::parse).transpose().map_err(anyhow::Error::msg)
 }
 

@@ -12,7 +12,6 @@ use gamap::eval::runner::{Fanout, StepObserver};
 use gamap::observation::{Action, Observation};
 use gamap::perception::PerceptionBackend;
 use gamap::sim::env::Privileged;
-use gamap::sim::map_image::world_episode_map;
 use gamap::sim::world::World;
 
 use super::record::{RecordArgs, finish_recording};
@@ -145,7 +144,7 @@ pub(crate) fn demo(
     let run = run_episode(&config, &set, episode, Some(&mut Fanout(observers)))?;
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     let world = World::load(&set.scenes, &episode.scene_id, &config.sim)?;
-    let map = world_episode_map(&world, &set, episode, &seen.path, 40.0);
+    let map = world.episode_map(&set, episode, &seen.path, 40.0);
     save(&map, &out.join("map.png"))?;
     for (name, img) in [
         ("first_view.png", &seen.first_view),

@@ -8,14 +8,13 @@ use clap::{Args, Subcommand};
 
 use gamap::geometry::Pose2;
 use gamap::rng::SimRng;
+use gamap::sim::env::shortest_path::PrivilegedShortestPathAgent;
 use gamap::sim::env::{SimConfig, Simulator};
+use gamap::sim::episode::generate::{SplitSpec, generate_split};
 use gamap::sim::episode::{EpisodeSet, load_split, split_path};
-use gamap::sim::generate::{SplitSpec, generate_split};
 use gamap::sim::house::generate_house;
-use gamap::sim::map_image::world_episode_map;
 use gamap::sim::nav::{NavGrid, NavParams};
-use gamap::sim::render::{Frame, Renderer, ViewRenderer};
-use gamap::sim::shortest_path::PrivilegedShortestPathAgent;
+use gamap::sim::render::{Frame, PrimitiveRenderer, ViewRenderer};
 use gamap::sim::world::World;
 
 use super::save;
@@ -200,7 +199,7 @@ pub(crate) fn sim(cmd: SimCommand) -> Result<()> {
                     .clone(),
             };
             let world = World::load(&set.scenes, &episode.scene_id, &SimConfig::default())?;
-            let image = world_episode_map(&world, &set, &episode, &[], 40.0);
+            let image = world.episode_map(&set, &episode, &[], 40.0);
             save(&image, &out)?;
             println!(
                 "wrote {} (episode {}, target {})",
@@ -368,7 +367,7 @@ pub(crate) fn render(args: &RenderArgs) -> Result<()> {
         ..SimConfig::default()
     };
     let pose = Pose2::new(x, y, args.yaw_deg.to_radians());
-    let renderer = Renderer::new(&house.scene);
+    let renderer = PrimitiveRenderer::new(&house.scene);
     let intrinsics = config.intrinsics();
     let mut frame = Frame::new(args.width, args.height);
     renderer.render_agent_view(&config, &pose, 0.0, &mut frame);
@@ -409,8 +408,8 @@ pub(crate) fn render(args: &RenderArgs) -> Result<()> {
 
 pub(crate) fn export(args: &ExportArgs) -> Result<()> {
     use gamap::sim::episode::house_seed;
+    use gamap::sim::export::export_split;
     use gamap::sim::render::BakeParams;
-    use gamap::sim::scene_file::export_split;
     if !(args.texel_cm.is_finite() && args.texel_cm >= 0.1 && args.texel_cm <= 20.0) {
         bail!("--texel-cm must be between 0.1 and 20 (centimetres per texel)");
     }
@@ -471,7 +470,7 @@ pub(crate) fn export(args: &ExportArgs) -> Result<()> {
 
 pub(crate) fn render_scene_file(path: &std::path::Path, args: &RenderArgs) -> Result<()> {
     use gamap::sim::render::MeshRenderer;
-    use gamap::sim::scene_file::{ReadOptions, load_scene};
+    use gamap::sim::scene::file::{ReadOptions, load_scene};
     let up = super::parse_up(args.up.as_deref())?;
     if !(args.width > 0 && args.height > 0 && args.hfov > 1.0 && args.hfov < 179.0) {
         bail!("image size must be positive and --hfov between 1 and 179 degrees");

@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 use gamap::config::Config;
-use gamap::sim::world::SceneSource;
+use gamap::sim::scene::SceneSource;
 use gamap::ui::{PanelOptions, RecordTo};
 
 use super::EpisodesArgs;

@@ -342,3 +342,114 @@ fn the_crate_graph_is_the_architecture_pages_table() {
         }
     }
 }
+
+/// The page's list of `gamap-sim`'s modules, top to bottom: each row's module names (a row may
+/// hold several of one rank).
+fn sim_module_table() -> Vec<Vec<String>> {
+    let page = std::fs::read_to_string(checkout().join("docs/architecture.md")).unwrap();
+    let section = page
+        .split("**Inside `gamap-sim`**")
+        .nth(1)
+        .expect("docs/architecture.md lists gamap-sim's modules ('**Inside `gamap-sim`**')");
+    section
+        .lines()
+        .skip_while(|l| !l.starts_with('|'))
+        .take_while(|l| l.starts_with('|'))
+        .filter_map(|line| {
+            let first = line.split('|').nth(1)?.trim();
+            first.starts_with('`').then(|| {
+                first
+                    .split(',')
+                    .map(|m| m.trim().trim_matches('`').trim_end_matches('/').to_string())
+                    .collect()
+            })
+        })
+        .collect()
+}
+
+/// The top-level module a file of `gamap-sim/src` belongs to (`nav` for `nav/grid/tests.rs`).
+fn sim_module_of(src: &Path, file: &Path) -> String {
+    let relative = file.strip_prefix(src).unwrap();
+    let first = relative.components().next().unwrap().as_os_str();
+    first.to_string_lossy().trim_end_matches(".rs").to_string()
+}
+
+/// The top-level modules `code` names through `crate::…`.
+fn crate_modules(code: &str) -> BTreeSet<String> {
+    code.match_indices("crate::")
+        .filter(|(i, _)| {
+            // `gamap_crate::x` is not a path into this crate.
+            !code[..*i].ends_with(|c: char| c.is_alphanumeric() || c == '_')
+        })
+        .map(|(i, m)| {
+            code[i + m.len()..]
+                .chars()
+                .take_while(|c| c.is_alphanumeric() || *c == '_')
+                .collect::<String>()
+        })
+        .filter(|m| !m.is_empty())
+        .collect()
+}
+
+#[test]
+fn the_simulators_modules_depend_one_way_down_the_pages_list() {
+    let table = sim_module_table();
+    let rank = |m: &str| table.iter().position(|row| row.iter().any(|r| r == m));
+    let src = checkout().join("crates/gamap-sim/src");
+    let files = sources(&src);
+    let tests = test_only_files(&files);
+    let mut listed = BTreeSet::new();
+    let mut broken = Vec::new();
+    let mut edges = 0;
+    for file in files.iter().filter(|f| !tests.contains(*f)) {
+        let module = sim_module_of(&src, file);
+        if module == "lib" {
+            continue;
+        }
+        listed.insert(module.clone());
+        let Some(own) = rank(&module) else {
+            broken.push(format!("module `{module}` is not in the page's list"));
+            continue;
+        };
+        let code = non_test_code(&std::fs::read_to_string(file).unwrap());
+        for used in crate_modules(&code) {
+            edges += usize::from(used != module);
+            match rank(&used) {
+                Some(r) if r < own || used == module => {}
+                _ => broken.push(format!(
+                    "{}: `{module}` uses `crate::{used}`, which is not above it",
+                    file.strip_prefix(checkout()).unwrap().display()
+                )),
+            }
+        }
+    }
+    // The list names no module that is gone, and the scan saw the edges there are.
+    let stale: Vec<_> = table
+        .iter()
+        .flatten()
+        .filter(|m| !listed.contains(*m))
+        .collect();
+    assert!(
+        stale.is_empty(),
+        "the page lists modules gamap-sim no longer has: {stale:?}"
+    );
+    assert!(
+        edges > 20,
+        "only {edges} cross-module paths found: the scan is blind"
+    );
+    assert!(broken.is_empty(), "{}", broken.join("\n"));
+}
+
+#[test]
+fn a_path_up_the_simulators_list_is_caught() {
+    let code = non_test_code(
+        "use crate::scene::Scene;\nfn f() { crate::world::World::load(); }\n#[cfg(test)]\nmod tests { use crate::env::Simulator; }\n",
+    );
+    assert_eq!(
+        crate_modules(&code),
+        BTreeSet::from(["scene".to_string(), "world".to_string()])
+    );
+    let table = sim_module_table();
+    let rank = |m: &str| table.iter().position(|row| row.iter().any(|r| r == m));
+    assert!(rank("scene") < rank("world") && rank("world") < rank("env"));
+}

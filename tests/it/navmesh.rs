@@ -10,8 +10,8 @@ use nalgebra::{Point2, Point3};
 
 use gamap::sim::episode::{habitat_to_world, load_split};
 use gamap::sim::house::generate_house;
+use gamap::sim::nav::navmesh::{NavMesh, NavMeshParams};
 use gamap::sim::nav::{NavGrid, NavParams};
-use gamap::sim::navmesh::{NavMesh, NavMeshParams};
 use gamap::sim::render::{BakeParams, bake_scene};
 
 /// IoU of the navmesh's start island with the grid's navigable cells, at cell centres.

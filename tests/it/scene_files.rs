@@ -7,12 +7,11 @@ use std::path::{Path, PathBuf};
 use gamap::geometry::Pose2;
 use gamap::sim::env::SimConfig;
 use gamap::sim::episode::{EpisodeSet, load_split};
+use gamap::sim::export::export_house;
 use gamap::sim::house::generate_house;
-use gamap::sim::mesh_scene::UpAxis;
-use gamap::sim::render::{BakeParams, Frame, MeshRenderer, Renderer, ViewRenderer};
-use gamap::sim::scene_file::{
-    ReadOptions, SceneFileError, export_house, load_scene, resolve_scene,
-};
+use gamap::sim::render::{BakeParams, Frame, MeshRenderer, PrimitiveRenderer, ViewRenderer};
+use gamap::sim::scene::file::{ReadOptions, SceneFileError, load_scene, resolve_scene};
+use gamap::sim::scene::mesh::UpAxis;
 
 fn temp_dir(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("gamap-scenes-{name}-{}", std::process::id()));
@@ -122,10 +121,10 @@ fn exported_houses_render_like_the_native_houses() {
         // texture-coded semantic mesh.
         assert!(matches!(
             scene.instances,
-            gamap::sim::mesh_scene::InstanceSource::SemanticMesh { .. }
+            gamap::sim::scene::mesh::InstanceSource::SemanticMesh { .. }
         ));
         let file = MeshRenderer::new(&scene);
-        let native = Renderer::new(&house.scene);
+        let native = PrimitiveRenderer::new(&house.scene);
         let poses = poses_of(&set, &scene_id);
         assert!(poses.len() >= 8, "house {seed} has {} poses", poses.len());
         let (mut a, mut b) = (Frame::new(640, 480), Frame::new(640, 480));

@@ -11,13 +11,15 @@ use gamap::Action;
 use gamap::agent::Agent;
 use gamap::config::Config;
 use gamap::eval::runner::{attributes_for, run_episode};
+use gamap::sim::env::shortest_path::PrivilegedShortestPathAgent;
 use gamap::sim::env::{SimConfig, Simulator};
 use gamap::sim::episode::{EpisodeSet, load_split};
-use gamap::sim::mesh_scene::{InstanceSource, MeshScene};
+use gamap::sim::export::{ExportedSplit, export_split};
 use gamap::sim::render::BakeParams;
-use gamap::sim::scene_file::{ExportedSplit, ReadOptions, export_split, load_scene};
-use gamap::sim::shortest_path::PrivilegedShortestPathAgent;
-use gamap::sim::world::{SceneSource, World, navmesh_params};
+use gamap::sim::scene::SceneSource;
+use gamap::sim::scene::file::{ReadOptions, load_scene};
+use gamap::sim::scene::mesh::{InstanceSource, MeshScene};
+use gamap::sim::world::{World, navmesh_params};
 
 fn temp_dir(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("gamap-scene-sim-{name}-{}", std::process::id()));
@@ -240,7 +242,7 @@ fn bad_episodes_on_scene_files_are_one_sentence() {
 /// Two floors 1 m apart joined by a ramp, 2 m wide along +X: the lower floor x ∈ [0, 4] at
 /// z = 0, the ramp x ∈ [4, 8] rising to z = 1 (14°, walkable), the upper floor x ∈ [8, 12].
 fn two_storeys() -> MeshScene {
-    use gamap::sim::mesh_scene::{FlatMaterial, TriangleMesh};
+    use gamap::sim::scene::mesh::{FlatMaterial, TriangleMesh};
     let profile = [(0.0f32, 0.0f32), (4.0, 0.0), (8.0, 1.0), (12.0, 1.0)];
     let mut positions = Vec::new();
     for (x, z) in profile {

@@ -11,7 +11,7 @@ use gamap::perception::clip::{ClipModel, resolve_model_dir};
 use gamap::sim::dataset::{DatasetSpec, cut_patches, make_view};
 use gamap::sim::house::generate_house;
 use gamap::sim::nav::NavGrid;
-use gamap::sim::render::{Frame, Renderer};
+use gamap::sim::render::{Frame, PrimitiveRenderer};
 
 /// Share of a patch's model input that must show a chair's backrest for it to count.
 const MIN_BACKREST: f64 = 0.25;
@@ -39,7 +39,7 @@ fn most_chair_backrest_patches_score_backrest_above_screen_and_leaves() {
     let (mut checked, mut wrong) = (0usize, Vec::new());
     for &seed in &spec.houses {
         let house = generate_house(seed);
-        let renderer = Renderer::new(&house.scene);
+        let renderer = PrimitiveRenderer::new(&house.scene);
         let nav = NavGrid::build(&house.scene, spec.camera.nav);
         let mut frame = Frame::new(spec.camera.width, spec.camera.height);
         for view in 0..spec.views_per_house {

@@ -9,7 +9,7 @@ use gamap::sim::dataset::{
 };
 use gamap::sim::house::generate_house;
 use gamap::sim::nav::NavGrid;
-use gamap::sim::render::{Frame, Renderer};
+use gamap::sim::render::{Frame, PrimitiveRenderer};
 use gamap::sim::scene::{InstanceId, PartKind};
 
 fn temp_dir(name: &str) -> PathBuf {
@@ -33,7 +33,7 @@ fn records(dir: &Path) -> Vec<PatchRecord> {
 /// The frame of view `view` of house `seed`, rendered again the way the dataset does.
 fn frame_of(spec: &DatasetSpec, seed: u64, view: usize) -> (gamap::sim::house::House, Frame) {
     let house = generate_house(seed);
-    let renderer = Renderer::new(&house.scene);
+    let renderer = PrimitiveRenderer::new(&house.scene);
     let nav = NavGrid::build(&house.scene, spec.camera.nav);
     let mut frame = Frame::new(spec.camera.width, spec.camera.height);
     make_view(spec, &house, &renderer, &nav, view, &mut frame);

@@ -5,14 +5,14 @@ use std::sync::Arc;
 use gamap::Action;
 use gamap::geometry::{Pose2, camera_from_agent};
 use gamap::rng::SimRng;
+use gamap::sim::env::shortest_path::PrivilegedShortestPathAgent;
 use gamap::sim::env::{SimConfig, Simulator};
+use gamap::sim::episode::generate::{SplitSpec, generate_split};
 use gamap::sim::episode::{EpisodeSet, load_split};
-use gamap::sim::generate::{SplitSpec, generate_split};
 use gamap::sim::house::generate_house;
 use gamap::sim::nav::{NavGrid, NavParams, ray_cast};
-use gamap::sim::render::{Frame, Renderer};
+use gamap::sim::render::{Frame, PrimitiveRenderer};
 use gamap::sim::scene::{Primitive, Shape};
-use gamap::sim::shortest_path::PrivilegedShortestPathAgent;
 use nalgebra::{Point2, Point3, Vector3};
 
 fn small_spec() -> SplitSpec {
@@ -36,7 +36,7 @@ fn same_seed_gives_byte_identical_frames_and_episodes() {
 
     let render = || {
         let house = generate_house(11);
-        let renderer = Renderer::new(&house.scene);
+        let renderer = PrimitiveRenderer::new(&house.scene);
         let nav = NavGrid::build(&house.scene, NavParams::default());
         let p = nav.sample_navigable(&mut SimRng::new(3)).unwrap();
         let config = SimConfig::default();
@@ -208,7 +208,7 @@ fn depth_pixels_back_project_onto_the_labelled_surface() {
     // against exact ray casting through the same pixels.
     let house = generate_house(13);
     let nav = NavGrid::build(&house.scene, NavParams::default());
-    let renderer = Renderer::new(&house.scene);
+    let renderer = PrimitiveRenderer::new(&house.scene);
     let config = SimConfig::default();
     let k = config.intrinsics();
     let mut rng = SimRng::new(8);

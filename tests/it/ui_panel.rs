@@ -83,7 +83,10 @@ fn edit_attribute_change_l_run_and_see_the_outcome_row() {
     h.get_by_label("provenance: curated default");
 
     retype(&mut h, "geometric 1", "chair back");
-    assert_eq!(h.state().current_set().unwrap().geometric[0], "chair back");
+    assert_eq!(
+        h.state().attributes.current_set().unwrap().geometric[0],
+        "chair back"
+    );
     h.get_by_label("provenance: edited by hand");
     assert_eq!(
         h.get_by_label("geometric 1").value().as_deref(),
@@ -109,7 +112,7 @@ fn edit_attribute_change_l_run_and_see_the_outcome_row() {
     }];
     let direct = run_episode(&expected, &set, episode, None).unwrap().record;
 
-    let row = h.state().runs[0].clone();
+    let row = h.state().runs.rows[0].clone();
     assert_eq!(row.side, Side::Single);
     assert_eq!(row.config_hash, expected.hash());
     assert_eq!(
@@ -167,7 +170,7 @@ fn unreachable_llm_shows_the_error_and_keeps_the_list() {
     config.llm.timeout_s = 5.0;
     config.llm.cache_dir = Some(tempdir("llm-cache"));
     let mut h = harness(config, None, RecordTo::Off);
-    let before = h.state().current_set().cloned().unwrap();
+    let before = h.state().attributes.current_set().cloned().unwrap();
 
     h.get_by_label("Ask the LLM again").click();
     h.step();
@@ -176,7 +179,7 @@ fn unreachable_llm_shows_the_error_and_keeps_the_list() {
 
     let error = h.get_by_label_contains("LLM error: cannot reach the LLM server");
     assert!(error.value().unwrap().contains(&port.to_string()));
-    assert_eq!(h.state().current_set(), Some(&before));
+    assert_eq!(h.state().attributes.current_set(), Some(&before));
     assert_eq!(
         h.get_by_label("geometric 1").value(),
         Some(before.geometric[0].clone())
@@ -191,7 +194,7 @@ fn step_pause_and_cancel() {
     h.run_ok();
     let first = h.state_mut().wait_step().expect("a first step");
     assert_eq!(first.step, 0);
-    assert!(h.state().paused());
+    assert!(h.state().runs.paused());
     h.get_by_label("Step").click();
     h.run_ok();
     let second = h.state_mut().wait_step().expect("a second step");
@@ -207,7 +210,7 @@ fn step_pause_and_cancel() {
     h.get_by_label("Cancel").click();
     h.run_ok();
     wait(&mut h);
-    let row = &h.state().runs[0];
+    let row = &h.state().runs.rows[0];
     assert_eq!(row.error.as_deref(), Some("cancelled"));
     assert!(row.record.is_none());
 }
@@ -231,7 +234,7 @@ fn ab_compares_an_eval_baseline_with_the_edited_config() {
     let mut h = harness(oracle_config(), Some(eval.clone()), RecordTo::Off);
     assert_eq!(h.state().baseline.hash(), baseline.hash());
     h.get_by_label("L = 1").click();
-    h.state_mut().ab_count = 2;
+    h.state_mut().runs.ab_count = 2;
     h.run_ok();
     h.get_by_label("Run A/B").click();
     h.run_ok();
@@ -239,10 +242,10 @@ fn ab_compares_an_eval_baseline_with_the_edited_config() {
 
     let mut edited = baseline.clone();
     edited.perception.levels = 1;
-    let lines = h.state().ab_lines();
+    let lines = h.state().runs.ab_lines();
     assert_eq!(lines.len(), 2);
     // Only the B side ran: A came from the eval (same config hash).
-    assert!(h.state().runs.iter().all(|r| r.side == Side::After));
+    assert!(h.state().runs.rows.iter().all(|r| r.side == Side::After));
     for (line, (e, b)) in lines.iter().zip(episodes.iter().zip(&before)) {
         let after = run_episode(&edited, &set, e, None).unwrap().record;
         assert_eq!(line.episode_id, e.episode_id);
@@ -300,13 +303,14 @@ fn ask_the_llm_with_edited_prompts_and_the_saved_config_finds_the_answer() {
     config.llm.timeout_s = 5.0;
     let mut h = harness(config, None, RecordTo::Off);
     // Nothing cached yet: no set, and the note says to ask the LLM.
-    assert!(h.state().current_set().is_none());
+    assert!(h.state().attributes.current_set().is_none());
     assert!(
         h.state().message.contains("Ask the LLM again"),
         "{}",
         h.state().message
     );
     h.state_mut()
+        .attributes
         .prompts
         .geometric
         .push_str(" Name only parts you can see.");
@@ -320,7 +324,7 @@ fn ask_the_llm_with_edited_prompts_and_the_saved_config_finds_the_answer() {
         h.get_by_label("geometric 1").value().as_deref(),
         Some("backrest")
     );
-    let set = h.state().current_set().cloned().unwrap();
+    let set = h.state().attributes.current_set().cloned().unwrap();
     assert_eq!(
         (set.affordances.clone(), set.geometric.clone()),
         (
@@ -360,16 +364,19 @@ fn ask_the_llm_with_edited_prompts_and_the_saved_config_finds_the_answer() {
     // The prompt edited back: nothing cached for it, so the set stays and the note says to
     // ask; the answer then re-scores the preview; editing the prompt again to the first
     // version takes its cached answer, and the preview follows.
-    let edited = h.state().prompts.geometric.clone();
+    let edited = h.state().attributes.prompts.geometric.clone();
     let original = edited.replace(" Name only parts you can see.", "");
-    h.state_mut().prompts.geometric = original.clone();
+    h.state_mut().attributes.prompts.geometric = original.clone();
     h.state_mut().prompts_edited();
     assert!(
         h.state().message.contains("no cached LLM answer"),
         "{}",
         h.state().message
     );
-    assert_eq!(h.state().current_set().unwrap().geometric[0], "backrest");
+    assert_eq!(
+        h.state().attributes.current_set().unwrap().geometric[0],
+        "backrest"
+    );
     h.get_by_label("Ask the LLM again").click();
     h.step();
     h.state_mut().wait_llm();
@@ -378,7 +385,7 @@ fn ask_the_llm_with_edited_prompts_and_the_saved_config_finds_the_answer() {
         h.state().preview.view.as_ref().unwrap().channels,
         ["sitting", "seat", "armrest", "legs"]
     );
-    h.state_mut().prompts.geometric = edited;
+    h.state_mut().attributes.prompts.geometric = edited;
     h.state_mut().prompts_edited();
     h.state_mut().wait_preview();
     assert_eq!(
@@ -418,7 +425,7 @@ fn a_pending_llm_request_shows_a_spinner_and_keeps_the_window_responsive() {
     h.get_by_label("Ask the LLM again").click();
     h.step();
     h.step();
-    assert!(h.state().llm_busy());
+    assert!(h.state().attributes.llm_busy());
     h.get_by_label_contains("asking http://127.0.0.1");
     assert!(
         h.get_by_label("Ask the LLM again")

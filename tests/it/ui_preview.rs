@@ -188,7 +188,7 @@ fn the_step_slider_shows_the_frame_of_that_step_and_run_from_here_reruns_it() {
     h.run_ok();
     h.state_mut().wait_idle();
     h.run_ok();
-    let row = h.state().runs[0].clone();
+    let row = h.state().runs.rows[0].clone();
     let record = row.record.clone().expect("the run finished");
     assert_eq!(
         row.steps.len(),
@@ -242,7 +242,7 @@ fn the_step_slider_shows_the_frame_of_that_step_and_run_from_here_reruns_it() {
     h.run_ok();
     h.state_mut().wait_idle();
     h.run_ok();
-    let runs = &h.state().runs;
+    let runs = &h.state().runs.rows;
     assert_eq!(runs.len(), 2);
     assert_eq!(runs[1].episode_id, EPISODE);
     assert_eq!(runs[1].config_hash, h.state().effective_config().hash());
@@ -343,13 +343,13 @@ fn a_failed_eval_episode_opens_replayed_and_paused_at_its_decisive_step() {
     let started = std::time::Instant::now();
     loop {
         h.run_ok();
-        let at = h.state().live.as_ref().map(|s| s.step);
+        let at = h.state().runs.live.as_ref().map(|s| s.step);
         assert!(
             at.is_none_or(|s| s <= first.step),
             "it went past step {}",
             first.step
         );
-        if h.state().paused() && at == Some(first.step) {
+        if h.state().runs.paused() && at == Some(first.step) {
             break;
         }
         assert!(started.elapsed().as_secs() < 120, "the replay never paused");
@@ -358,12 +358,12 @@ fn a_failed_eval_episode_opens_replayed_and_paused_at_its_decisive_step() {
     assert_eq!(
         h.state().preview.choice,
         Some(FrameChoice::Step {
-            run_id: h.state().runs[0].id,
+            run_id: h.state().runs.rows[0].id,
             step: first.step
         })
     );
-    assert!(h.state().paused());
-    let replay = h.state().runs[0].clone();
+    assert!(h.state().runs.paused());
+    let replay = h.state().runs.rows[0].clone();
     assert_eq!(replay.side, gamap::ui::state::Side::Replay);
     assert_eq!(replay.config_hash, config.hash());
     wait_preview(&mut h);
@@ -384,7 +384,7 @@ fn a_failed_eval_episode_opens_replayed_and_paused_at_its_decisive_step() {
     h.get_by_label("Resume").click();
     h.run_ok();
     h.state_mut().wait_idle();
-    let record = h.state().runs[0]
+    let record = h.state().runs.rows[0]
         .record
         .clone()
         .expect("the replay finished");
@@ -422,6 +422,6 @@ fn an_answer_for_the_frame_left_is_dropped_while_the_next_one_waits_for_its_step
     // The start view's answer comes: it is not the frame shown now, so it is dropped.
     assert_eq!(state.preview.wait_one(), Some(false));
     assert_eq!(state.preview.view.as_ref().unwrap().generation, shown);
-    state.cancel();
+    state.runs.cancel();
     state.wait_idle();
 }

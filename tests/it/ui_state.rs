@@ -14,7 +14,9 @@ use gamap::perception::PerceptionBackend;
 use gamap::sim::episode::load_split;
 use gamap::task::metrics::EpisodeMetrics;
 use gamap::ui::state::AbCell;
-use gamap::ui::{AbRow, EpisodeFilter, OutcomeFilter, PanelOptions, PanelState, RecordTo};
+use gamap::ui::{
+    AbRow, EpisodeFilter, OutcomeFilter, PanelError, PanelOptions, PanelState, RecordTo,
+};
 
 fn record(
     id: &str,
@@ -138,23 +140,24 @@ fn eval_results_filter_the_episode_list_and_become_the_baseline() {
     assert_eq!(p.config.perception.levels, 2, "the eval's config is loaded");
     assert_eq!(p.baseline.hash(), config.hash());
     let shown = |p: &PanelState| -> Vec<String> {
-        p.filtered_episodes()
+        p.episodes
+            .filtered()
             .iter()
             .map(|e| e.episode_id.clone())
             .collect()
     };
     assert_eq!(shown(&p).len(), set.episodes.len());
-    p.filter.outcome = OutcomeFilter::Failed;
+    p.episodes.filter.outcome = OutcomeFilter::Failed;
     assert_eq!(shown(&p), vec![ids[1].clone(), ids[2].clone()]);
-    p.filter.failure = Some(FailureType::Planning);
+    p.episodes.filter.failure = Some(FailureType::Planning);
     assert_eq!(shown(&p), vec![ids[2].clone()]);
     // A/B covers `ab_count` filtered episodes from the selected one on.
-    p.filter = EpisodeFilter {
+    p.episodes.filter = EpisodeFilter {
         outcome: OutcomeFilter::Failed,
         failure: None,
     };
     p.select(&ids[1]);
-    p.ab_count = 5;
+    p.runs.ab_count = 5;
     let ab: Vec<String> = p
         .ab_episodes()
         .iter()
@@ -165,13 +168,14 @@ fn eval_results_filter_the_episode_list_and_become_the_baseline() {
     let empty = tempdir("empty-eval");
     std::fs::create_dir_all(&empty).unwrap();
     let err = p.load_eval(&empty).unwrap_err();
-    assert!(err.contains("gamap eval"), "{err}");
+    assert!(matches!(err, PanelError::NoResults { .. }), "{err:?}");
+    assert!(err.to_string().contains("gamap eval"), "{err}");
 }
 
 #[test]
 fn ab_lines_put_before_and_after_side_by_side() {
     let mut p = panel();
-    p.ab = vec![
+    p.runs.ab = vec![
         AbRow {
             episode_id: "x".into(),
             before: AbCell::FromEval(Box::new(record(
@@ -190,7 +194,7 @@ fn ab_lines_put_before_and_after_side_by_side() {
             after: AbCell::Run(999),
         },
     ];
-    let lines = p.ab_lines();
+    let lines = p.runs.ab_lines();
     assert_eq!(lines[0].success, ["no".to_string(), "yes".to_string()]);
     assert_eq!(lines[0].spl, ["0.000".to_string(), "0.457".to_string()]);
     assert_eq!(lines[0].steps, ["500".to_string(), "81".to_string()]);
@@ -204,16 +208,16 @@ fn ab_lines_put_before_and_after_side_by_side() {
 #[test]
 fn edits_mark_the_set_edited_and_travel_in_the_config() {
     let mut p = panel();
-    let target = p.target;
+    let target = p.attributes.target;
     let curated = AttributeSet::curated(target, 1, 3).unwrap();
-    assert_eq!(p.current_set(), Some(&curated));
+    assert_eq!(p.attributes.current_set(), Some(&curated));
     // No edit, no override: the config stays the plain one (same hash as before the panel).
     assert_eq!(p.effective_config().hash(), oracle_config().hash());
     p.edit_set(|s| {
         s.geometric.swap(0, 1);
         s.affordances.push("perching".into());
     });
-    let set = p.current_set().unwrap().clone();
+    let set = p.attributes.current_set().unwrap().clone();
     assert_eq!(set.provenance, Provenance::Edited);
     assert_eq!(set.geometric[0], curated.geometric[1]);
     let config = p.effective_config();
@@ -249,22 +253,22 @@ fn edits_mark_the_set_edited_and_travel_in_the_config() {
     );
     // Reset drops the edit.
     p.reset_set();
-    assert_eq!(p.current_set(), Some(&curated));
+    assert_eq!(p.attributes.current_set(), Some(&curated));
     assert!(p.effective_config().attributes.sets.is_empty());
 }
 
 #[test]
 fn counts_follow_the_source_unless_edited() {
     let mut p = panel();
-    let target = p.target;
+    let target = p.attributes.target;
     p.set_counts(2, 4);
     assert_eq!(
-        p.current_set(),
+        p.attributes.current_set(),
         Some(&AttributeSet::curated(target, 2, 4).unwrap())
     );
     p.edit_set(|s| s.geometric[0] = "frame".into());
     p.set_counts(1, 1);
-    let kept = p.current_set().unwrap();
+    let kept = p.attributes.current_set().unwrap();
     assert_eq!(
         (kept.affordances.len(), kept.geometric.len()),
         (2, 4),
@@ -278,7 +282,7 @@ fn config_and_attribute_files_round_trip() {
     let dir = tempdir("files");
     let mut p = panel();
     p.edit_set(|s| s.geometric[0] = "seat cushion".into());
-    p.prompts.affordance = format!("{} Be brief.", p.prompts.affordance);
+    p.attributes.prompts.affordance = format!("{} Be brief.", p.attributes.prompts.affordance);
     p.config.perception.levels = 4;
     let path = dir.join("panel.toml");
     p.save_config(&path).unwrap();
@@ -293,21 +297,24 @@ fn config_and_attribute_files_round_trip() {
         .clone()
         .expect("edited prompts are saved");
     let prompts = gamap::attributes::prompts::Prompts::load(&prompts_dir).unwrap();
-    assert_eq!(prompts, p.prompts);
+    assert_eq!(prompts, p.attributes.prompts);
 
     let mut q = panel();
     q.load_config(&path).unwrap();
     assert_eq!(q.effective_config(), saved);
-    assert_eq!(q.prompts, p.prompts);
+    assert_eq!(q.attributes.prompts, p.attributes.prompts);
 
     let attrs = dir.join("set.toml");
     p.save_attributes(&attrs).unwrap();
     let mut r = panel();
     r.load_attributes(&attrs).unwrap();
-    assert_eq!(r.current_set(), p.current_set());
+    assert_eq!(r.attributes.current_set(), p.attributes.current_set());
     std::fs::write(&attrs, "target = \"chair\"\nnonsense = 3\n").unwrap();
     let err = r.load_attributes(&attrs).unwrap_err();
-    assert!(err.contains("not an attribute set"), "{err}");
+    assert!(matches!(err, PanelError::AttributeFile { .. }), "{err:?}");
+    assert!(err.to_string().contains("not an attribute set"), "{err}");
+    // A failed load changes nothing.
+    assert_eq!(r.attributes.current_set(), p.attributes.current_set());
 }
 
 fn tempdir(name: &str) -> std::path::PathBuf {
@@ -335,14 +342,16 @@ fn a_viewer_url_nobody_listens_on_is_refused_before_the_run() {
 #[test]
 fn an_llm_answer_the_curated_source_cannot_give_again_is_pinned() {
     let mut p = panel();
-    let target = p.target;
+    let target = p.attributes.target;
     let answer = AttributeSet {
         target: target.name().into(),
         affordances: vec!["resting".into()],
         geometric: vec!["frame".into()],
         provenance: Provenance::Llm { model: "m".into() },
     };
-    p.sets.insert(target.name().into(), answer.clone());
+    p.attributes
+        .sets
+        .insert(target.name().into(), answer.clone());
     // Curated source: the answer must travel in the config.
     let config = p.effective_config();
     assert_eq!(config.attributes.sets.len(), 1);
@@ -354,7 +363,7 @@ fn an_llm_answer_the_curated_source_cannot_give_again_is_pinned() {
     p.config.attributes.source = gamap::attributes::AttributeSource::Curated;
     p.refresh_sets();
     assert_eq!(
-        p.current_set(),
+        p.attributes.current_set(),
         Some(&AttributeSet::curated(target, 1, 3).unwrap())
     );
 }
@@ -364,15 +373,46 @@ fn an_out_of_range_edit_is_refused_with_the_config_files_sentence_before_the_run
     let mut p = panel();
     p.config.perception.levels = 9;
     let err = p.run_selected().unwrap_err();
+    assert!(matches!(err, PanelError::Range(_)), "{err:?}");
     assert_eq!(
-        err,
+        err.to_string(),
         "[perception] levels = 9 is out of range: use 1 to 4 (the default is 3)"
     );
+    assert!(p.runs.rows.is_empty(), "a refused run is not started");
     p.config.perception.levels = 2;
     p.config.policy.inspect_distance_m = -3.0;
     let err = p.run_selected().unwrap_err();
     assert!(
-        err.starts_with("[policy] inspect_distance_m = -3 is out of range"),
+        err.to_string()
+            .starts_with("[policy] inspect_distance_m = -3 is out of range"),
         "{err}"
     );
+}
+
+#[test]
+fn refusals_are_typed_and_name_what_to_do() {
+    use gamap::ui::preview::FrameChoice;
+    let mut p = panel();
+    p.episodes.selected = None;
+    let err = p.run_selected().unwrap_err();
+    assert!(matches!(err, PanelError::NoEpisodeSelected), "{err:?}");
+    assert!(matches!(
+        p.step().unwrap_err(),
+        PanelError::NoEpisodeSelected
+    ));
+    let stale = FrameChoice::Step {
+        run_id: 99,
+        step: 0,
+    };
+    let err = p.preview_source(&stale).err().unwrap();
+    assert!(matches!(err, PanelError::UnknownRun(99)), "{err:?}");
+    assert_eq!(err.to_string(), "run 99 is not in the panel's history");
+    let err = p.load_split("no-such-split").unwrap_err();
+    assert!(matches!(err, PanelError::Episodes(_)), "{err:?}");
+    let missing = std::env::temp_dir().join("gamap-no-such-config-dir/c.toml");
+    assert!(matches!(
+        p.load_config(&missing).unwrap_err(),
+        PanelError::Config(_)
+    ));
+    assert!(p.runs.rows.is_empty());
 }

@@ -15,7 +15,7 @@ use crate::summary::MeanInterval;
 /// Two-sided exact McNemar p-value for `b` episodes only the first run solved and `c` only the
 /// second: twice the binomial(b + c, ½) tail at min(b, c), capped at 1 (1 with no discordant
 /// episode).
-pub fn mcnemar_exact_p(b: usize, c: usize) -> f64 {
+fn mcnemar_exact_p(b: usize, c: usize) -> f64 {
     let n = b + c;
     let k = b.min(c);
     // pmf(0) = 2^-n, then pmf(i + 1) = pmf(i) · (n − i) / (i + 1); exact enough to n ≈ 1000.
@@ -109,7 +109,7 @@ fn incomplete_beta(a: f64, b: f64, x: f64) -> f64 {
 }
 
 /// Two-sided p-value of Student's t statistic `t` with `dof` degrees of freedom.
-pub fn t_two_sided_p(t: f64, dof: f64) -> f64 {
+fn t_two_sided_p(t: f64, dof: f64) -> f64 {
     if !t.is_finite() {
         return if t.is_nan() { f64::NAN } else { 0.0 };
     }

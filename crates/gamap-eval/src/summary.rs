@@ -26,7 +26,7 @@ pub const SUMMARY_JSON: &str = "summary.json";
 
 /// Quantile of the standard normal distribution (Acklam's rational approximation, relative error
 /// below 1.2e-9). `None` unless `0 < p < 1`.
-pub fn normal_quantile(p: f64) -> Option<f64> {
+fn normal_quantile(p: f64) -> Option<f64> {
     if !(p > 0.0 && p < 1.0) {
         return None;
     }
@@ -150,7 +150,7 @@ pub fn t_quantile(p: f64, dof: u64) -> Option<f64> {
 
 /// The Wilson score interval for `successes` out of `n` at normal quantile `z`; `(0, 1)` when
 /// `n == 0` (nothing is known).
-pub fn wilson_interval(successes: usize, n: usize, z: f64) -> (f64, f64) {
+fn wilson_interval(successes: usize, n: usize, z: f64) -> (f64, f64) {
     if n == 0 {
         return (0.0, 1.0);
     }

@@ -391,7 +391,7 @@ pub enum SweepError {
 }
 
 /// The folder name of a point with these overrides.
-pub fn point_name(overrides: &[(Axis, Value)]) -> String {
+fn point_name(overrides: &[(Axis, Value)]) -> String {
     overrides
         .iter()
         .map(|(axis, value)| {
@@ -582,11 +582,7 @@ pub struct IndexEntry {
 /// Pairs every point with the point of the base config (`base_hash`), if the sweep has one:
 /// exact McNemar on success and the paired t test on SPL, all episodes and the held-out sofa's
 /// apart. `records[i]` are the records of `points[i]`.
-pub fn pair_with_default(
-    points: &mut [IndexEntry],
-    records: &[Vec<EpisodeRecord>],
-    base_hash: &str,
-) {
+fn pair_with_default(points: &mut [IndexEntry], records: &[Vec<EpisodeRecord>], base_hash: &str) {
     let Some(default) = points.iter().position(|p| p.config_hash == base_hash) else {
         return;
     };
@@ -628,7 +624,7 @@ fn timing_interval(
 
 /// The index entry of one point from its config and its folder's records (only those of its
 /// config hash count).
-pub fn index_entry(
+fn index_entry(
     name: &str,
     group: &str,
     overrides: BTreeMap<String, serde_json::Value>,
@@ -918,7 +914,7 @@ fn write(path: &Path, bytes: &[u8]) -> Result<(), SweepError> {
 
 /// Refuses a folder that holds a sweep of another base config, split, or point config, before
 /// anything is written.
-pub fn check_folder(
+fn check_folder(
     base: &Config,
     points: &[Point],
     out: &Path,
@@ -964,7 +960,7 @@ pub fn check_folder(
 }
 
 /// Reads `OUT/sweep.json`.
-pub fn read_index(out: &Path) -> Result<SweepIndex, SweepError> {
+fn read_index(out: &Path) -> Result<SweepIndex, SweepError> {
     let path = out.join(SWEEP_JSON);
     let saved = |message: String| SweepError::Saved {
         path: path.clone(),
@@ -977,7 +973,7 @@ pub fn read_index(out: &Path) -> Result<SweepIndex, SweepError> {
 /// Rebuilds the index from the point folders of `out`, in the order they were first run: the
 /// points of the saved index, then the points of `current` that have a folder, in plan order,
 /// then any other point folder by name.
-pub fn build_index(
+fn build_index(
     out: &Path,
     split: &str,
     base: &Config,

@@ -35,7 +35,7 @@ use serde::{Deserialize, Serialize};
 use crate::env::SimConfig;
 use crate::house::{HOUSE_GENERATOR_VERSION, House, generate_house};
 use crate::nav::NavGrid;
-use crate::render::{Frame, Renderer, ViewRenderer};
+use crate::render::{Frame, PrimitiveRenderer, ViewRenderer};
 use gamap_task::geometry::{Pose2, wrap_angle};
 use gamap_task::rng::SimRng;
 use gamap_task::task::Category;
@@ -421,7 +421,7 @@ pub fn cut_patches(
 }
 
 /// Renders the standard agent camera at `pose` into `frame`.
-fn render_view(renderer: &Renderer, config: &SimConfig, pose: Pose2, frame: &mut Frame) {
+fn render_view(renderer: &PrimitiveRenderer, config: &SimConfig, pose: Pose2, frame: &mut Frame) {
     renderer.render_agent_view(config, &pose, 0.0, frame);
 }
 
@@ -436,7 +436,7 @@ const AIM_GOAL_PROBABILITY: f64 = 0.75;
 pub fn make_view(
     spec: &DatasetSpec,
     house: &House,
-    renderer: &Renderer,
+    renderer: &PrimitiveRenderer,
     nav: &NavGrid,
     view: usize,
     frame: &mut Frame,
@@ -533,7 +533,7 @@ pub fn make_view(
 use gamap_task::geometry::patch_bounds;
 
 /// Relative PNG path of a patch.
-pub fn patch_file(house: u64, view: usize, level: usize, patch: usize) -> String {
+fn patch_file(house: u64, view: usize, level: usize, patch: usize) -> String {
     format!("patches/{house:05}/v{view:02}_l{level}_p{patch:02}.png")
 }
 
@@ -544,7 +544,7 @@ fn house_records(
     out: &Path,
 ) -> Result<(Vec<ViewRecord>, Vec<PatchRecord>), DatasetError> {
     let house = generate_house(seed);
-    let renderer = Renderer::new(&house.scene);
+    let renderer = PrimitiveRenderer::new(&house.scene);
     let nav = NavGrid::build(&house.scene, spec.camera.nav);
     let dir = out.join(format!("patches/{seed:05}"));
     std::fs::create_dir_all(&dir).map_err(io_err(&dir))?;

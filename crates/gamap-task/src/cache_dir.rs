@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 
 /// The gamap user cache root, or `None` when no variable says where it could be.
-pub fn user_cache_root() -> Option<PathBuf> {
+fn user_cache_root() -> Option<PathBuf> {
     let var = |name: &str| {
         std::env::var_os(name)
             .filter(|v| !v.is_empty())

@@ -9,6 +9,7 @@ use std::sync::Arc;
 use egui::{Color32, RichText};
 
 use crate::attrs::provenance_label;
+use crate::error::PanelError;
 use crate::preview::{FrameChoice, Picture, PreviewView};
 use crate::state::{OutcomeFilter, PanelOptions, PanelState, Side};
 use gamap_agent::config::{DetectorKind, Method};
@@ -73,7 +74,7 @@ impl PanelState {
                 });
         });
         // Keep the status line moving while a run goes (the worker also wakes the window).
-        if self.busy() || self.llm_busy() || self.preview.pending() {
+        if self.runs.busy() || self.attributes.llm_busy() || self.preview.pending() {
             ui.ctx()
                 .request_repaint_after(std::time::Duration::from_millis(100));
         }
@@ -83,7 +84,7 @@ impl PanelState {
         egui::CollapsingHeader::new("Attributes")
             .default_open(true)
             .show(ui, |ui| {
-                let mut target = self.target;
+                let mut target = self.attributes.target;
                 egui::ComboBox::from_label("target")
                     .selected_text(target.name())
                     .show_ui(ui, |ui| {
@@ -91,12 +92,12 @@ impl PanelState {
                             ui.selectable_value(&mut target, c, c.name());
                         }
                     });
-                if target != self.target {
-                    self.target = target;
+                if target != self.attributes.target {
+                    self.attributes.target = target;
                     self.ensure_set(target);
                 }
                 let mut edits = Vec::new();
-                if let Some(set) = self.current_set().cloned() {
+                if let Some(set) = self.attributes.current_set().cloned() {
                     ui.label(format!("provenance: {}", provenance_label(&set.provenance)));
                     for (kind, title, list) in [
                         (Kind::Affordance, "affordance", &set.affordances),
@@ -138,7 +139,7 @@ impl PanelState {
                     self.edit_set(|s| apply_row_edit(s, edit));
                 }
                 ui.horizontal(|ui| {
-                    let busy = self.llm_busy();
+                    let busy = self.attributes.llm_busy();
                     if ui
                         .add_enabled(!busy, egui::Button::new("Ask the LLM again"))
                         .clicked()
@@ -153,7 +154,7 @@ impl PanelState {
                         self.reset_set();
                     }
                 });
-                if let Some(e) = &self.llm_error {
+                if let Some(e) = &self.attributes.llm_error {
                     ui.colored_label(ERROR, format!("LLM error: {e}"));
                 }
                 let llm_before = (
@@ -185,12 +186,12 @@ impl PanelState {
                 {
                     self.refresh_sets();
                 }
-                let prompts_before = self.prompts.clone();
+                let prompts_before = self.attributes.prompts.clone();
                 egui::CollapsingHeader::new("Prompt templates").show(ui, |ui| {
                     for (name, text) in [
-                        ("system prompt", &mut self.prompts.system),
-                        ("affordance prompt", &mut self.prompts.affordance),
-                        ("geometric prompt", &mut self.prompts.geometric),
+                        ("system prompt", &mut self.attributes.prompts.system),
+                        ("affordance prompt", &mut self.attributes.prompts.affordance),
+                        ("geometric prompt", &mut self.attributes.prompts.geometric),
                     ] {
                         let label = ui.label(name);
                         ui.add(egui::TextEdit::multiline(text).desired_rows(3))
@@ -198,7 +199,7 @@ impl PanelState {
                     }
                     ui.label("placeholders: {target}, {n}; saved beside the config on Save config");
                 });
-                if self.prompts != prompts_before {
+                if self.attributes.prompts != prompts_before {
                     self.prompts_edited();
                 }
             });
@@ -208,7 +209,7 @@ impl PanelState {
         egui::CollapsingHeader::new("Method")
             .default_open(true)
             .show(ui, |ui| {
-                let edited = self.current_set().is_some_and(|s| {
+                let edited = self.attributes.current_set().is_some_and(|s| {
                     s.provenance == gamap_perception::attributes::Provenance::Edited
                 });
                 let (mut n_a, mut n_g) = (
@@ -304,9 +305,9 @@ impl PanelState {
                         self.report(|s| s.load_config(&path));
                     }
                 });
-                labelled_text(ui, "attribute set file", &mut self.attrs_path);
+                labelled_text(ui, "attribute set file", &mut self.attributes.path);
                 ui.horizontal(|ui| {
-                    let path = PathBuf::from(&self.attrs_path);
+                    let path = PathBuf::from(&self.attributes.path);
                     if ui.button("Save attribute set").clicked() {
                         self.report(|s| s.save_attributes(&path));
                     }
@@ -321,7 +322,7 @@ impl PanelState {
         egui::CollapsingHeader::new("Episodes")
             .default_open(true)
             .show(ui, |ui| {
-                let mut split = self.split.clone();
+                let mut split = self.episodes.split.clone();
                 ui.horizontal(|ui| {
                     let label = ui.label("split");
                     ui.add(egui::TextEdit::singleline(&mut split).desired_width(120.0))
@@ -332,20 +333,23 @@ impl PanelState {
                 });
                 ui.horizontal(|ui| {
                     let label = ui.label("eval folder");
-                    ui.add(egui::TextEdit::singleline(&mut self.eval_path).desired_width(180.0))
-                        .labelled_by(label.id);
+                    ui.add(
+                        egui::TextEdit::singleline(&mut self.episodes.eval_path)
+                            .desired_width(180.0),
+                    )
+                    .labelled_by(label.id);
                     if ui.button("Load eval results").clicked() {
-                        let dir = PathBuf::from(&self.eval_path);
+                        let dir = PathBuf::from(&self.episodes.eval_path);
                         self.report(|s| s.load_eval(&dir));
                     }
                 });
                 ui.horizontal(|ui| {
                     ui.label("outcome");
-                    let o = &mut self.filter.outcome;
+                    let o = &mut self.episodes.filter.outcome;
                     ui.radio_value(o, OutcomeFilter::All, "all");
                     ui.radio_value(o, OutcomeFilter::Succeeded, "succeeded");
                     ui.radio_value(o, OutcomeFilter::Failed, "failed");
-                    let f = &mut self.filter.failure;
+                    let f = &mut self.episodes.filter.failure;
                     egui::ComboBox::from_label("failure type")
                         .selected_text(f.map_or("any", |f| f.name()))
                         .show_ui(ui, |ui| {
@@ -356,19 +360,23 @@ impl PanelState {
                         });
                 });
                 let rows: Vec<(String, String)> = self
-                    .filtered_episodes()
+                    .episodes
+                    .filtered()
                     .iter()
                     .map(|e| {
-                        let eval = self.eval_record(&e.episode_id).map_or(String::new(), |r| {
-                            if r.metrics.success {
-                                " — eval: success".into()
-                            } else {
-                                format!(
-                                    " — eval: failed ({})",
-                                    r.failure.map_or("unknown", |f| f.name())
-                                )
-                            }
-                        });
+                        let eval =
+                            self.episodes
+                                .eval_record(&e.episode_id)
+                                .map_or(String::new(), |r| {
+                                    if r.metrics.success {
+                                        " — eval: success".into()
+                                    } else {
+                                        format!(
+                                            " — eval: failed ({})",
+                                            r.failure.map_or("unknown", |f| f.name())
+                                        )
+                                    }
+                                });
                         (
                             e.episode_id.clone(),
                             format!("{} {}{eval}", e.episode_id, e.object_category),
@@ -382,7 +390,7 @@ impl PanelState {
                     .max_height(180.0)
                     .show(ui, |ui| {
                         for (id, text) in &rows {
-                            let on = self.selected.as_deref() == Some(id.as_str());
+                            let on = self.episodes.selected.as_deref() == Some(id.as_str());
                             if ui.selectable_label(on, text.as_str()).clicked() {
                                 clicked = Some(id.clone());
                             }
@@ -392,9 +400,10 @@ impl PanelState {
                     self.select(&id);
                 }
                 let decisive = self
+                    .episodes
                     .selected
                     .as_deref()
-                    .and_then(|id| self.eval_record(id))
+                    .and_then(|id| self.episodes.eval_record(id))
                     .map(|r| r.decisive.clone())
                     .unwrap_or_default();
                 if !decisive.is_empty() {
@@ -416,18 +425,21 @@ impl PanelState {
             .show(ui, |ui| {
                 ui.label(format!(
                     "episode: {}",
-                    self.selected.as_deref().unwrap_or("(none selected)")
+                    self.episodes
+                        .selected
+                        .as_deref()
+                        .unwrap_or("(none selected)")
                 ));
                 ui.horizontal(|ui| {
                     if ui.button("Run").clicked() {
                         self.report(|s| s.run_selected().map(|_| ()));
                     }
-                    if self.paused() {
+                    if self.runs.paused() {
                         if ui.button("Resume").clicked() {
-                            self.resume();
+                            self.runs.resume();
                         }
                     } else if ui.button("Pause").clicked() {
-                        self.pause();
+                        self.runs.pause();
                     }
                     if ui.button("Step").clicked() {
                         self.report(PanelState::step);
@@ -436,11 +448,11 @@ impl PanelState {
                         self.report(|s| s.rerun().map(|_| ()));
                     }
                     if ui.button("Cancel").clicked() {
-                        self.cancel();
+                        self.runs.cancel();
                     }
                 });
                 ui.label(RichText::new("runs (newest first)").strong());
-                for row in self.runs.iter().rev().take(20) {
+                for row in self.runs.rows.iter().rev().take(20) {
                     let side = match row.side {
                         Side::Single => "",
                         Side::Before => "A ",
@@ -477,7 +489,7 @@ impl PanelState {
                         self.set_baseline();
                     }
                     ui.label("episodes");
-                    ui.add(egui::DragValue::new(&mut self.ab_count).range(1..=20));
+                    ui.add(egui::DragValue::new(&mut self.runs.ab_count).range(1..=20));
                     if ui.button("Run A/B").clicked() {
                         self.report(PanelState::run_ab);
                     }
@@ -497,7 +509,7 @@ impl PanelState {
                         ui.label(RichText::new(h).strong());
                     }
                     ui.end_row();
-                    for line in self.ab_lines() {
+                    for line in self.runs.ab_lines() {
                         ui.label(&line.episode_id);
                         for pair in [&line.success, &line.spl, &line.steps, &line.failure] {
                             ui.label(&pair[0]);
@@ -625,6 +637,7 @@ impl PanelState {
         });
         let runs: Vec<(u64, String, usize)> = self
             .runs
+            .rows
             .iter()
             .rev()
             .filter(|r| !r.steps.is_empty())
@@ -695,9 +708,9 @@ impl PanelState {
         });
     }
 
-    fn report(&mut self, action: impl FnOnce(&mut Self) -> Result<(), String>) {
+    fn report(&mut self, action: impl FnOnce(&mut Self) -> Result<(), PanelError>) {
         if let Err(e) = action(self) {
-            self.message = e;
+            self.message = e.to_string();
         }
     }
 }
@@ -910,7 +923,7 @@ fn scripted_edit(state: &mut PanelState, edit: &str) -> Result<(), String> {
         .filter(|&n| n >= 1)
         .ok_or_else(bad)?
         - 1;
-    let len = state.current_set().map_or(0, |s| match kind {
+    let len = state.attributes.current_set().map_or(0, |s| match kind {
         Kind::Affordance => s.affordances.len(),
         Kind::Geometric => s.geometric.len(),
     });
@@ -939,7 +952,7 @@ impl PanelApp {
         if self.script.run_on_start && !self.started {
             self.started = true;
             if let Err(e) = self.state.run_selected() {
-                self.state.message = e;
+                self.state.message = e.to_string();
             }
         }
         let Some(path) = self.script.screenshot.clone() else {
@@ -958,7 +971,7 @@ impl PanelApp {
             let saved = image::RgbaImage::from_raw(w as u32, h as u32, bytes)
                 .ok_or_else(|| "the screenshot has the wrong size".to_string())
                 .and_then(|img| img.save(&path).map_err(|e| e.to_string()));
-            for row in &self.state.runs {
+            for row in &self.state.runs.rows {
                 println!("run {}: {}", row.id, row.outcome_text());
             }
             match saved {
@@ -969,7 +982,7 @@ impl PanelApp {
             return;
         }
         // A few quiet frames after the runs end, so the picture shows their final state.
-        let running = self.state.busy() || self.state.runs.iter().any(|r| !r.finished());
+        let running = self.state.runs.busy() || self.state.runs.rows.iter().any(|r| !r.finished());
         if running || self.state.preview.pending() {
             self.idle_frames = 0;
         } else {
@@ -978,7 +991,8 @@ impl PanelApp {
         if !running && self.idle_frames > 2 {
             if self.previewed == 0 {
                 self.previewed = 1;
-                if let (Some(step), Some(run)) = (self.script.preview_step, self.state.runs.first())
+                if let (Some(step), Some(run)) =
+                    (self.script.preview_step, self.state.runs.rows.first())
                 {
                     let id = run.id;
                     self.state.preview_step(id, step);

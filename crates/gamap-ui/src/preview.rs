@@ -17,12 +17,12 @@ use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 use std::thread::JoinHandle;
 use std::time::Instant;
 
-use crate::worker::Waker;
+use crate::Waker;
 use gamap_agent::agent::Mode;
 use gamap_perception::attributes::{AttributeSet, Provenance};
-use gamap_perception::perception::patch::PatchScorer;
 use gamap_perception::perception::{
-    GradientScorer, PerceptionConfig, ScoreImage, ScoreOutput, ScorerKind, clip_model,
+    PerceptionBackend, PerceptionConfig, ScoreImage, ScoreOutput, compare_scorer_from_config,
+    scorer_from_config,
 };
 use gamap_sim::env::{SimConfig, Simulator};
 use gamap_sim::episode::EpisodeSet;
@@ -423,7 +423,7 @@ fn compute(
 }
 
 /// Renders or reads the frame: the picture, the GA map of a run's step, a label.
-pub fn produce_frame(source: &FrameSource) -> Result<(Picture, Option<Picture>, String), String> {
+fn produce_frame(source: &FrameSource) -> Result<(Picture, Option<Picture>, String), String> {
     match source {
         FrameSource::Start {
             set,
@@ -543,26 +543,24 @@ pub fn score_frame(
     if set.channels().is_empty() {
         return Err("the target has no attribute to score: add one".into());
     }
-    let p = &spec.perception;
-    let model = clip_model(p).map_err(|e| e.to_string())?;
+    // The preview scores a picture alone, so with CLIP whichever backend the run uses (the
+    // oracle needs the simulator's ground truth); the scorers are the run's own constructors'.
+    let config = PerceptionConfig {
+        backend: PerceptionBackend::Clip,
+        ..spec.perception.clone()
+    };
+    let scorers = [
+        Some(scorer_from_config(&config)),
+        compare_scorer_from_config(&config).transpose(),
+    ];
     let mut out = Vec::new();
-    if p.scorer != ScorerKind::Gradient {
-        let mut patch = PatchScorer::new(Arc::clone(&model), p.levels, p.level_aggregation);
-        gamap_perception::perception::Scorer::set_attributes(&mut patch, &set)
+    for scorer in scorers.into_iter().flatten() {
+        let mut scorer = scorer.map_err(|e| e.to_string())?;
+        scorer.set_attributes(&set).map_err(|e| e.to_string())?;
+        let scores = scorer
+            .score_image(&frame.rgb, frame.width, frame.height)
             .map_err(|e| e.to_string())?;
-        let (scores, _) = patch
-            .score_rgb(&frame.rgb, frame.width, frame.height)
-            .map_err(|e| e.to_string())?;
-        out.push(("patch".to_string(), scores));
-    }
-    if p.scorer != ScorerKind::Patch {
-        let mut gradient = GradientScorer::new(Arc::clone(&model)).map_err(|e| e.to_string())?;
-        gamap_perception::perception::Scorer::set_attributes(&mut gradient, &set)
-            .map_err(|e| e.to_string())?;
-        let scores = gradient
-            .score_rgb(&frame.rgb, frame.width, frame.height)
-            .map_err(|e| e.to_string())?;
-        out.push(("gradient".to_string(), scores));
+        out.push((scorer.name().to_string(), scores));
     }
     Ok(out)
 }

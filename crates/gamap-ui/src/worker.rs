@@ -7,6 +7,8 @@ use std::sync::mpsc::{Receiver, Sender, channel};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 use std::thread::JoinHandle;
 
+use crate::Waker;
+use crate::error::PanelError;
 use crate::preview::StepSnapshot;
 use gamap_agent::agent::{Agent, Mode, StepTrace};
 use gamap_agent::config::Config;
@@ -126,9 +128,6 @@ impl Control {
     }
 }
 
-/// Called after each event so the window redraws (egui's `request_repaint`).
-pub type Waker = Arc<dyn Fn() + Send + Sync>;
-
 /// The worker thread and its queue.
 pub struct Worker {
     jobs: Option<Sender<(u64, Job)>>,
@@ -161,7 +160,7 @@ impl Worker {
     }
 
     /// Queues a run.
-    pub fn submit(&self, job: Job) -> Result<(), String> {
+    pub fn submit(&self, job: Job) -> Result<(), PanelError> {
         let generation = {
             let mut c = self.control.lock();
             c.queued += 1;
@@ -174,7 +173,7 @@ impl Worker {
         self.jobs
             .as_ref()
             .and_then(|tx| tx.send((generation, job)).ok())
-            .ok_or_else(|| "the episode worker thread is gone; restart gamap ui".to_string())
+            .ok_or(PanelError::WorkerGone)
     }
 
     /// Events sent since the last call.

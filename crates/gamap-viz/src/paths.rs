@@ -82,7 +82,7 @@ pub const GT_VIEW_POINTS: &str = "gt/view_points";
 
 /// One path segment from free text: lower case ASCII letters, digits and `_`, runs of anything
 /// else collapsed to one `_`, no leading or trailing `_`; `"_"` for text with nothing usable.
-pub fn sanitize(text: &str) -> String {
+fn sanitize(text: &str) -> String {
     let mut out = String::with_capacity(text.len());
     let mut gap = false;
     for ch in text.chars() {

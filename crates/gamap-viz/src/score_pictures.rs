@@ -11,7 +11,7 @@ use gamap_perception::perception::pyramid::Pyramid;
 use crate::colour::heat_color;
 
 /// An RGB8 heat map of one channel.
-pub fn heat_map(scores: &[f32], lo: f32, hi: f32) -> Vec<u8> {
+fn heat_map(scores: &[f32], lo: f32, hi: f32) -> Vec<u8> {
     scores.iter().flat_map(|&s| heat_color(s, lo, hi)).collect()
 }
 
@@ -25,7 +25,7 @@ pub fn blend(rgb: &[u8], heat: &[u8], alpha: f32) -> Vec<u8> {
 
 /// The pyramid's patch scores of one channel as images of the frame, levels side by side,
 /// each patch filled with its colour and outlined in black.
-pub fn pyramid_grid(
+fn pyramid_grid(
     levels: &[Vec<Vec<f32>>],
     width: usize,
     height: usize,
@@ -106,7 +106,7 @@ fn save_rgb(path: &Path, rgb: Vec<u8>, w: usize, h: usize) -> Result<(), WriteEr
 }
 
 /// A file-name-safe form of an attribute phrase.
-pub fn slug(phrase: &str) -> String {
+fn slug(phrase: &str) -> String {
     let s: String = phrase
         .chars()
         .map(|c| {

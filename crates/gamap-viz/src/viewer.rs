@@ -9,7 +9,7 @@ pub const RERUN_VERSION: &str = "0.36.3";
 
 /// The `rerun` executable: `.venv/bin/rerun` under the current folder (the project's, from
 /// `scripts/venv.sh`), else `rerun` on `PATH`.
-pub fn rerun_executable() -> Option<PathBuf> {
+fn rerun_executable() -> Option<PathBuf> {
     find_rerun(Path::new(""), std::env::var_os("PATH").as_deref())
 }
 

@@ -93,7 +93,7 @@ pub fn nearest(points: &[Point2<f64>], from: Point2<f64>) -> Option<Point2<f64>>
 /// [`MISS_MIN_RANGE_M`] and [`MISS_MAX_RANGE_M`] away, within [`CENTRAL_FOV_FRACTION`] of the
 /// half field of view, and not hidden (the depth along its image column reaches it, within
 /// [`OCCLUSION_MARGIN_M`]).
-pub fn in_plain_view(observation: &Observation, p: Point2<f64>) -> bool {
+fn in_plain_view(observation: &Observation, p: Point2<f64>) -> bool {
     let range = (p - observation.pose.position()).norm();
     if !(MISS_MIN_RANGE_M..=MISS_MAX_RANGE_M).contains(&range) {
         return false;

@@ -233,13 +233,6 @@ impl CellLocator {
             None
         }
     }
-
-    /// Row-major index of the cell containing `p`, or `None` outside the grid.
-    #[inline]
-    pub fn world_to_index(&self, p: Point2<f64>) -> Option<usize> {
-        self.world_to_cell(p)
-            .map(|c| c.row * self.grid_cols + c.col)
-    }
 }
 
 /// An inclusive rectangle of cells, for tracking where maps changed.

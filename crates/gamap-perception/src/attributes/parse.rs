@@ -90,7 +90,7 @@ pub fn parse_attributes(answer: &str, n: usize) -> Result<Vec<String>, ParseErro
 }
 
 /// True when the answer reads as a refusal ("I'm sorry, but I can't …").
-pub fn is_refusal(answer: &str) -> bool {
+fn is_refusal(answer: &str) -> bool {
     const PHRASES: [&str; 17] = [
         "i'm sorry",
         "i am sorry",

@@ -342,7 +342,7 @@ fn range_total(response: &reqwest::blocking::Response) -> Option<u64> {
 }
 
 /// sha256 and length of a file.
-pub fn hash_file(path: &Path) -> Result<(String, u64), ModelsError> {
+fn hash_file(path: &Path) -> Result<(String, u64), ModelsError> {
     let mut f = File::open(path).map_err(|source| ModelsError::Io {
         action: "read",
         path: path.to_path_buf(),

@@ -9,10 +9,8 @@ use std::sync::Arc;
 use crate::attributes::AttributeSet;
 use crate::perception::ScoreImage;
 use crate::perception::clip::{ClipModel, ModelError};
-use crate::perception::patch::frame_size;
 use crate::perception::preprocess::{CropGeometry, RgbRegion};
-use crate::perception::scorer::{PerceptionError, ScoreOutput, Scorer};
-use gamap_task::Observation;
+use crate::perception::scorer::{PerceptionError, ScoreOutput, Scorer, check_image};
 
 /// Grad-CAM scoring: the per-pixel score of channel c is `cosine[c] · R_c / max(R_c)` (0 where
 /// the map's max is 0), so the frame's agreement with the attribute is spread over where the
@@ -115,9 +113,14 @@ impl Scorer for GradientScorer {
         Ok(())
     }
 
-    fn score(&mut self, observation: &Observation) -> Result<ScoreOutput, PerceptionError> {
-        let (w, h) = frame_size(observation)?;
-        self.score_rgb(&observation.rgb, w, h)
+    fn score_image(
+        &mut self,
+        rgb: &[u8],
+        width: usize,
+        height: usize,
+    ) -> Result<ScoreOutput, PerceptionError> {
+        check_image(rgb, width, height)?;
+        self.score_rgb(rgb, width, height)
     }
 }
 

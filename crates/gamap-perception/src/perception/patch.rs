@@ -11,8 +11,7 @@ use crate::perception::LevelAggregation;
 use crate::perception::clip::ClipModel;
 use crate::perception::preprocess::RgbRegion;
 use crate::perception::pyramid::Pyramid;
-use crate::perception::scorer::{PerceptionError, ScoreOutput, Scorer};
-use gamap_task::Observation;
+use crate::perception::scorer::{PerceptionError, ScoreOutput, Scorer, check_image};
 
 /// CLIP prompt templates for a category name (a handful of the ImageNet set CLIP and CoW use);
 /// their normalised embeddings are averaged.
@@ -37,27 +36,6 @@ pub struct PatchTimings {
     pub aggregate_s: f64,
     /// Patches in the batch.
     pub patches: usize,
-}
-
-/// Checks the frame buffer and returns its size.
-pub(crate) fn frame_size(observation: &Observation) -> Result<(usize, usize), PerceptionError> {
-    let (w, h) = (
-        observation.intrinsics.width as usize,
-        observation.intrinsics.height as usize,
-    );
-    if w == 0 || h == 0 {
-        return Err(PerceptionError::BadFrame(format!(
-            "the frame is {w}×{h}; it needs at least one pixel in each direction"
-        )));
-    }
-    if observation.rgb.len() != w * h * 3 {
-        return Err(PerceptionError::BadFrame(format!(
-            "the RGB buffer has {} bytes but a {w}×{h} frame needs {}",
-            observation.rgb.len(),
-            w * h * 3
-        )));
-    }
-    Ok((w, h))
 }
 
 /// Which text each channel is embedded from.
@@ -259,9 +237,14 @@ impl Scorer for PatchScorer {
         Ok(())
     }
 
-    fn score(&mut self, observation: &Observation) -> Result<ScoreOutput, PerceptionError> {
-        let (w, h) = frame_size(observation)?;
-        self.score_rgb(&observation.rgb, w, h).map(|(out, _)| out)
+    fn score_image(
+        &mut self,
+        rgb: &[u8],
+        width: usize,
+        height: usize,
+    ) -> Result<ScoreOutput, PerceptionError> {
+        check_image(rgb, width, height)?;
+        self.score_rgb(rgb, width, height).map(|(out, _)| out)
     }
 }
 
@@ -294,7 +277,12 @@ impl Scorer for CategoricalScorer {
         self.0.set_attributes(attributes)
     }
 
-    fn score(&mut self, observation: &Observation) -> Result<ScoreOutput, PerceptionError> {
-        self.0.score(observation)
+    fn score_image(
+        &mut self,
+        rgb: &[u8],
+        width: usize,
+        height: usize,
+    ) -> Result<ScoreOutput, PerceptionError> {
+        self.0.score_image(rgb, width, height)
     }
 }

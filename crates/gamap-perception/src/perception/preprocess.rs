@@ -366,8 +366,10 @@ fn resample(
     out
 }
 
-/// Pillow's `Image.resize((out_w, out_h), Image.BICUBIC)` of an RGB image, tightly packed.
-pub fn resize_bicubic(
+/// Pillow's `Image.resize((out_w, out_h), Image.BICUBIC)` of an RGB image, tightly packed: the
+/// whole-image form of the crop-and-resize above, kept for the tests that pin it to Pillow.
+#[cfg(test)]
+fn resize_bicubic(
     src: &RgbRegion<'_>,
     out_w: usize,
     out_h: usize,

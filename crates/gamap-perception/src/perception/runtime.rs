@@ -154,7 +154,7 @@ fn library_from_python(python: &OsString) -> Option<PathBuf> {
 }
 
 /// Finds `libonnxruntime` in the search order of the module docs.
-pub fn find_library(ctx: &SearchContext) -> Result<PathBuf, RuntimeError> {
+fn find_library(ctx: &SearchContext) -> Result<PathBuf, RuntimeError> {
     if let Some(p) = &ctx.env_path {
         let p = PathBuf::from(p);
         return if p.is_file() {
@@ -177,7 +177,7 @@ pub fn find_library(ctx: &SearchContext) -> Result<PathBuf, RuntimeError> {
 }
 
 /// Turns `ort`'s loader error into one of ours.
-pub fn load_error(err: ort::LoadDynamicError, path: &Path) -> RuntimeError {
+fn load_error(err: ort::LoadDynamicError, path: &Path) -> RuntimeError {
     match err {
         ort::LoadDynamicError::BadVersion { version_str, path } => RuntimeError::TooOld {
             path,
@@ -210,14 +210,6 @@ pub fn environment() -> Result<&'static Environment, RuntimeError> {
         .as_ref()
         .map(|(env, _)| env)
         .map_err(Clone::clone)
-}
-
-/// The library file the environment was loaded from, once [`environment`] succeeded.
-pub fn library_path() -> Option<&'static Path> {
-    ENVIRONMENT
-        .get()
-        .and_then(|r| r.as_ref().ok())
-        .map(|(_, p)| p.as_path())
 }
 
 #[cfg(test)]

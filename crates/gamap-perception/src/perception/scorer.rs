@@ -57,8 +57,42 @@ pub trait Scorer: Send {
     /// Sets the attribute channels (text embeddings, if any, are computed once here).
     fn set_attributes(&mut self, attributes: &AttributeSet) -> Result<(), PerceptionError>;
 
-    /// Scores one observation.
-    fn score(&mut self, observation: &Observation) -> Result<ScoreOutput, PerceptionError>;
+    /// Scores one RGB8 picture (`width × height`, rows top to bottom, tightly packed): a
+    /// zero-shot scorer sees the image alone, so a picture that is no observation (the
+    /// panel's preview) scores the same way.
+    fn score_image(
+        &mut self,
+        rgb: &[u8],
+        width: usize,
+        height: usize,
+    ) -> Result<ScoreOutput, PerceptionError>;
+
+    /// Scores one observation: its RGB image.
+    fn score(&mut self, observation: &Observation) -> Result<ScoreOutput, PerceptionError> {
+        let (w, h) = (
+            observation.intrinsics.width as usize,
+            observation.intrinsics.height as usize,
+        );
+        check_image(&observation.rgb, w, h)?;
+        self.score_image(&observation.rgb, w, h)
+    }
+}
+
+/// Checks an RGB8 buffer against its size.
+pub(crate) fn check_image(rgb: &[u8], w: usize, h: usize) -> Result<(), PerceptionError> {
+    if w == 0 || h == 0 {
+        return Err(PerceptionError::BadFrame(format!(
+            "the frame is {w}×{h}; it needs at least one pixel in each direction"
+        )));
+    }
+    if rgb.len() != w * h * 3 {
+        return Err(PerceptionError::BadFrame(format!(
+            "the RGB buffer has {} bytes but a {w}×{h} frame needs {}",
+            rgb.len(),
+            w * h * 3
+        )));
+    }
+    Ok(())
 }
 
 /// A *privileged* scorer: reads the simulator's ground truth of the frame (the
@@ -121,6 +155,22 @@ impl AnyScorer {
                 let truth =
                     truth.ok_or_else(|| PerceptionError::NeedsGroundTruth(s.name().to_string()))?;
                 s.score(observation, truth)
+            }
+        }
+    }
+
+    /// Scores a picture alone (see [`Scorer::score_image`]); a privileged scorer cannot, as
+    /// a picture has no ground truth.
+    pub fn score_image(
+        &mut self,
+        rgb: &[u8],
+        width: usize,
+        height: usize,
+    ) -> Result<ScoreOutput, PerceptionError> {
+        match self {
+            AnyScorer::ZeroShot(s) => s.score_image(rgb, width, height),
+            AnyScorer::Privileged(s) => {
+                Err(PerceptionError::NeedsGroundTruth(s.name().to_string()))
             }
         }
     }

@@ -1,35 +1,122 @@
-//! Navigability for a cylindrical agent, geodesic distances and goal view points.
+//! Navigability: where an agent may stand and walk, and how far it is to a goal.
 //!
-//! This is the simulator's PRIVILEGED ground truth (collision, metrics, episode generation);
-//! the agent never sees it.
-//!
-//! - [`NavGrid`]: exact disc-vs-footprint tests ([`NavGrid::is_navigable`],
-//!   [`NavGrid::move_is_free`]) plus a cell grid of the largest connected free component.
-//! - [`DistanceField`] / [`NavGrid::geodesic_distance`]: geodesic distances (see
-//!   [`geodesic`] for the method and its error bound).
-//! - [`ray_cast`]: exact first-hit ray casting for visibility.
-//! - [`view_points`]: navigable positions near an object that see it.
-//!
-//! Blocking geometry: every primitive whose world z-extent overlaps
-//! `(floor_clearance, agent_height)` blocks with its footprint inside that band (see
-//! [`footprint`] for the exact / conservative choice per shape). Floors (top at z = 0), rugs
-//! and anything above the agent (ceilings, lintels) do not block.
+//! Two backends side by side, one interface ([`Navigability`], the queries habitat-sim's
+//! `PathFinder` answers): the built-in houses' exact grid ([`grid`]), with which every
+//! committed result was made, and a Recast navmesh built as habitat-sim builds it
+//! ([`navmesh`]), for scene files. Ground truth: the simulator, metrics and episode
+//! generation ask it; the agent never does.
 
-pub mod footprint;
-pub mod geodesic;
-mod grid;
-pub mod raycast;
-mod viewpoints;
+pub mod grid;
+pub mod navmesh;
 
-#[cfg(test)]
-mod tests;
+use nalgebra::{Point2, Point3};
 
-pub use footprint::Footprint;
-pub use geodesic::DistanceField;
-pub use grid::{NavError, NavGrid};
-pub use raycast::{RayCaster, RayHit, ray_cast};
-pub use viewpoints::{ViewPointParams, view_points};
+use gamap_task::rng::SimRng;
 
-/// The agent's body and the grid's cell size are settings the agent shares: they live with the
-/// task's vocabulary.
-pub use gamap_task::task::embodiment::NavParams;
+pub use grid::{
+    DistanceField, Footprint, NavError, NavGrid, NavParams, RayCaster, RayHit, ViewPointParams,
+    ray_cast, view_points,
+};
+pub use navmesh::{NavMesh, NavMeshError, NavMeshParams, NavPolygon};
+
+/// How far across a scene file's episode start may lie off the navmesh and still be moved onto
+/// it. Starts a few centimetres off come from another navigability of the same scene (a grid,
+/// or a navmesh of another Recast version: gamap's own exports are sampled on the built-in
+/// grid, whose clearance is 4 cm less than Recast's); farther off, the episode is wrong.
+pub const START_SNAP_M: f64 = 0.1;
+
+/// A scene's navigability, whichever backend holds it.
+// One per loaded scene, held by its `World`: the variants' sizes do not matter.
+#[allow(clippy::large_enum_variant)]
+pub enum Navigability {
+    /// A built-in house's grid: one floor at z = 0, obstacle footprints eroded by the radius.
+    Grid(NavGrid),
+    /// A scene file's navmesh, rebuilt from its render mesh with habitat's settings.
+    Mesh(NavMesh),
+}
+
+/// The goal view points of an episode, as a [`Navigability`] measures distances to them.
+pub enum GoalDistance {
+    /// A geodesic distance field over the grid.
+    Field(DistanceField),
+    /// View points on the navmesh; each query is a Detour path to the nearest.
+    NavMesh(Vec<Point3<f64>>),
+}
+
+impl Navigability {
+    /// Where an agent put at `p` stands, `None` if it cannot stand there. On the grid the floor
+    /// is at 0 and `p` must be navigable. On a navmesh `p` is projected onto it, as habitat's
+    /// first move does, and must lie within [`START_SNAP_M`] across and 0.5 m up or down of it.
+    pub fn place(&self, p: &Point3<f64>) -> Option<Point3<f64>> {
+        match self {
+            Navigability::Grid(nav) => nav
+                .is_navigable(p.xy())
+                .then_some(Point3::new(p.x, p.y, 0.0)),
+            Navigability::Mesh(navmesh) => navmesh
+                .snap(p)
+                .filter(|q| (q.z - p.z).abs() <= 0.5 && (q.xy() - p.xy()).norm() <= START_SNAP_M),
+        }
+    }
+
+    /// Whether an agent can stand at `p` as it is (habitat's `is_navigable`).
+    pub fn is_navigable(&self, p: &Point3<f64>) -> bool {
+        match self {
+            Navigability::Grid(nav) => p.z.abs() <= 0.5 && nav.is_navigable(p.xy()),
+            Navigability::Mesh(navmesh) => navmesh.is_navigable(p),
+        }
+    }
+
+    /// Where MOVE_FORWARD from `from` towards `to` ends, without sliding: on the grid the move
+    /// happens only if it is entirely free; on the navmesh it stops at the first boundary it
+    /// crosses (habitat's `try_step` with `allow_sliding = false`), on the navmesh surface.
+    pub fn step_forward(&self, from: &Point3<f64>, to: &Point3<f64>) -> Point3<f64> {
+        match self {
+            Navigability::Grid(nav) => {
+                if nav.move_is_free(from.xy(), to.xy()) {
+                    Point3::new(to.x, to.y, from.z)
+                } else {
+                    *from
+                }
+            }
+            Navigability::Mesh(navmesh) => navmesh.try_step(from, to),
+        }
+    }
+
+    /// A navigable point drawn at random (habitat's `get_random_navigable_point`): uniform over
+    /// the grid's main component, area-weighted over the navmesh's polygons. `None` when nothing
+    /// is navigable.
+    pub fn sample_navigable_point(&self, rng: &mut SimRng) -> Option<Point3<f64>> {
+        match self {
+            Navigability::Grid(nav) => nav
+                .sample_navigable(rng)
+                .map(|p: Point2<f64>| Point3::new(p.x, p.y, 0.0)),
+            Navigability::Mesh(navmesh) => navmesh.sample_navigable(rng),
+        }
+    }
+
+    /// The distance measure to an episode's goal view points. On the navmesh view points are
+    /// placed as starts are: moved onto it when a few centimetres off, dropped when farther (a
+    /// projection that far may land behind a wall).
+    pub fn goal_distance(&self, view_points: &[Point3<f64>]) -> GoalDistance {
+        match self {
+            Navigability::Grid(nav) => {
+                let points: Vec<Point2<f64>> = view_points.iter().map(|p| p.xy()).collect();
+                GoalDistance::Field(nav.distance_field(&points))
+            }
+            Navigability::Mesh(_) => {
+                GoalDistance::NavMesh(view_points.iter().filter_map(|p| self.place(p)).collect())
+            }
+        }
+    }
+
+    /// Geodesic distance from `p` to the nearest goal view point, `None` if none is reachable.
+    pub fn geodesic_distance(&self, goals: &GoalDistance, p: &Point3<f64>) -> Option<f64> {
+        match (self, goals) {
+            (_, GoalDistance::Field(field)) => field.distance(p.xy()),
+            (Navigability::Mesh(navmesh), GoalDistance::NavMesh(points)) => {
+                navmesh.geodesic_distance(p, points)
+            }
+            (Navigability::Grid(_), GoalDistance::NavMesh(_)) => None,
+        }
+    }
+}

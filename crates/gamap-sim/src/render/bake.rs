@@ -7,11 +7,11 @@ use std::collections::BTreeMap;
 
 use nalgebra::Vector3;
 
-use crate::mesh_scene::{
+use crate::scene::Scene;
+use crate::scene::mesh::{
     FlatMaterial, InstanceSource, MeshScene, SceneObject, TextureImage, TriangleMesh,
     category_of_name,
 };
-use crate::scene::Scene;
 
 use super::mesh::Mesh;
 use super::shade::{self, PrimShade, SrgbLut};

@@ -1,7 +1,7 @@
 //! CPU rasterizer: RGB with lighting and procedural textures, z-depth, instance and part labels.
 //!
 //! Two passes per frame, single-threaded (the harness parallelises across episodes):
-//! 1. Visibility ([`raster`]): the scene is tessellated once in [`Renderer::new`]; each frame
+//! 1. Visibility ([`raster`]): the scene is tessellated once in [`PrimitiveRenderer::new`]; each frame
 //!    culls primitives by bounding sphere, transforms their vertices to the camera, clips
 //!    against the near plane and a guard band, and rasterizes with exact integer edge
 //!    functions at pixel centres, keeping `1/z` (affine in screen space, so the stored z-depth
@@ -211,7 +211,7 @@ impl Frame {
     }
 }
 
-/// What renders a camera view into a [`Frame`]: the built-in houses' [`Renderer`] and the
+/// What renders a camera view into a [`Frame`]: the built-in houses' [`PrimitiveRenderer`] and the
 /// scene files' [`MeshRenderer`].
 pub trait ViewRenderer {
     /// Renders the view of a camera at `world_from_camera` (OpenCV axes) into `frame`,
@@ -239,7 +239,7 @@ pub trait ViewRenderer {
     }
 }
 
-impl ViewRenderer for Renderer {
+impl ViewRenderer for PrimitiveRenderer {
     fn render_into(
         &self,
         intrinsics: &Intrinsics,
@@ -264,27 +264,27 @@ impl ViewRenderer for MeshRenderer {
 }
 
 /// A scene tessellated once, ready to render from any camera.
-pub struct Renderer {
+pub struct PrimitiveRenderer {
     mesh: Mesh,
     shade: Vec<PrimShade>,
     lut: SrgbLut,
 }
 
-impl fmt::Debug for Renderer {
+impl fmt::Debug for PrimitiveRenderer {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.debug_struct("Renderer")
+        f.debug_struct("PrimitiveRenderer")
             .field("primitives", &self.shade.len())
             .field("triangles", &self.mesh.tris.len())
             .finish_non_exhaustive()
     }
 }
 
-impl Renderer {
+impl PrimitiveRenderer {
     /// Tessellates every primitive of `scene` (boxes 12 triangles, cylinders a 16-sided
     /// prism, ellipsoids a 12×8 UV sphere). Primitives with non-finite or negative sizes or
     /// poses are skipped.
-    pub fn new(scene: &Scene) -> Renderer {
-        Renderer {
+    pub fn new(scene: &Scene) -> PrimitiveRenderer {
+        PrimitiveRenderer {
             mesh: Mesh::build(scene),
             shade: scene.primitives.iter().map(PrimShade::new).collect(),
             lut: SrgbLut::new(),

@@ -175,7 +175,7 @@ fn on_surface(p: &Primitive, w: &Point3<f64>, tol: f64) -> bool {
 }
 
 fn render(scene: &Scene, k: &Intrinsics, cam: &Isometry3<f64>, range: DepthRange) -> Frame {
-    let r = Renderer::new(scene);
+    let r = PrimitiveRenderer::new(scene);
     let mut f = Frame::new(k.width, k.height);
     r.render(k, cam, range, &mut f);
     f
@@ -185,7 +185,7 @@ fn render(scene: &Scene, k: &Intrinsics, cam: &Isometry3<f64>, range: DepthRange
 fn backprojected_depth_lands_on_the_labelled_instance() {
     let scene = furnished();
     let k = Intrinsics::from_hfov(160, 120, 79f64.to_radians());
-    let r = Renderer::new(&scene);
+    let r = PrimitiveRenderer::new(&scene);
     let mut f = Frame::new(1, 1);
     let poses = [
         Pose2::new(0.8, 0.7, 0.6),
@@ -379,7 +379,7 @@ fn same_inputs_give_identical_frames() {
     let scene = furnished();
     let k = Intrinsics::from_hfov(200, 150, 79f64.to_radians());
     let cam = camera_from_agent(&Pose2::new(1.0, 1.0, 0.7), 0.88, -0.2);
-    let r = Renderer::new(&scene);
+    let r = PrimitiveRenderer::new(&scene);
     let mut a = Frame::new(200, 150);
     r.render(&k, &cam, DepthRange::default(), &mut a);
     // Re-render into a used frame after another view, and with a fresh renderer.
@@ -445,7 +445,7 @@ fn part_and_instance_ids_match_primitives() {
 fn camera_touching_walls_renders_without_nan() {
     let (scene, wall) = room();
     let k = Intrinsics::habitat_default();
-    let r = Renderer::new(&scene);
+    let r = PrimitiveRenderer::new(&scene);
     let mut f = Frame::new(640, 480);
     // 1 cm from the +X wall facing it; into a corner; looking steeply down at the floor.
     for (p, h, pitch, facing_wall) in [
@@ -476,7 +476,7 @@ fn camera_touching_walls_renders_without_nan() {
 fn any_resolution_and_fov_works() {
     let (s, wall) = wall_at(2.0);
     let cam = camera_from_agent(&Pose2::new(0.0, 0.0, 0.0), 0.88, 0.0);
-    let r = Renderer::new(&s);
+    let r = PrimitiveRenderer::new(&s);
     let mut f = Frame::new(640, 480);
     for (w, h, fov) in [
         (200u32, 100u32, 100.0f64),
@@ -584,7 +584,7 @@ proptest! {
 #[test]
 fn interpolated_paint_matches_per_pixel_paint() {
     let (scene, _) = room();
-    let r = Renderer::new(&scene);
+    let r = PrimitiveRenderer::new(&scene);
     let k = Intrinsics::habitat_default();
     let mut worst = 0u8;
     let mut total = 0u64;
@@ -697,7 +697,7 @@ fn perf_scene() -> Scene {
 #[ignore]
 fn perf_frames_per_second() {
     let scene = perf_scene();
-    let r = Renderer::new(&scene);
+    let r = PrimitiveRenderer::new(&scene);
     let k = Intrinsics::habitat_default();
     let mut f = Frame::new(640, 480);
     let frames: usize = std::env::var("GAMAP_PERF_FRAMES")

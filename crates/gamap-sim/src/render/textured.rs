@@ -11,7 +11,7 @@ use std::collections::HashMap;
 
 use nalgebra::{Isometry3, Point3, Vector3};
 
-use crate::mesh_scene::{InstanceSource, MeshScene, TextureImage, TriangleMesh};
+use crate::scene::mesh::{InstanceSource, MeshScene, TextureImage, TriangleMesh};
 use gamap_task::geometry::Intrinsics;
 
 use super::mesh::{Mesh, PrimMesh, Tri};
@@ -439,7 +439,7 @@ impl MeshRenderer {
     }
 
     /// Renders the view of a camera at `world_from_camera` (OpenCV axes) into `frame`, as
-    /// [`super::Renderer::render`] does; the part buffer is 0 (scene files have no parts).
+    /// [`super::PrimitiveRenderer::render`] does; the part buffer is 0 (scene files have no parts).
     pub fn render(
         &self,
         intrinsics: &Intrinsics,
@@ -771,7 +771,7 @@ fn nearest(tex: &TextureImage, uv: [f32; 2]) -> [u8; 3] {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::mesh_scene::FlatMaterial;
+    use crate::scene::mesh::FlatMaterial;
 
     fn one_triangle() -> TriangleMesh {
         TriangleMesh {

@@ -52,11 +52,6 @@ impl Intrinsics {
         2.0 * (f64::from(self.width) / 2.0 / self.fx).atan()
     }
 
-    /// Vertical field of view in radians.
-    pub fn vfov(&self) -> f64 {
-        2.0 * (f64::from(self.height) / 2.0 / self.fy).atan()
-    }
-
     /// Camera-frame point of pixel `(u, v)` at z-depth `depth`: `depth · K⁻¹ [u, v, 1]ᵀ`.
     ///
     /// ```

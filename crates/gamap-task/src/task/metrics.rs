@@ -37,7 +37,7 @@ pub fn soft_spl(start_distance: f64, final_distance: f64, path_length: f64) -> f
 }
 
 /// Distance to success for one episode.
-pub fn distance_to_success(final_distance: f64, success_distance: f64) -> f64 {
+fn distance_to_success(final_distance: f64, success_distance: f64) -> f64 {
     (final_distance - success_distance).max(0.0)
 }
 

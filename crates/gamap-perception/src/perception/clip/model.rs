@@ -39,7 +39,7 @@ pub fn resolve_model_dir(spec: &str) -> Result<PathBuf, ModelError> {
 /// A model shipped in the repository's `models/` folder (`sim-clip`), by name: found under the
 /// working directory's `models/`, else under the source tree gamap was built from, so the
 /// built-in default works from any folder of a checkout.
-pub fn shipped_model_dir(name: &str) -> Option<PathBuf> {
+fn shipped_model_dir(name: &str) -> Option<PathBuf> {
     if name.is_empty() || name.contains(['/', '\\']) || name.starts_with('.') {
         return None;
     }
@@ -502,11 +502,6 @@ impl ClipModel {
     /// Whether the model has a Grad-CAM graph.
     pub fn has_gradient(&self) -> bool {
         self.gradient.is_some()
-    }
-
-    /// The grid side of the Grad-CAM relevance, when the model has a gradient graph.
-    pub fn gradient_grid(&self) -> Option<usize> {
-        self.manifest.gradient.as_ref().map(|g| g.grid)
     }
 
     fn onnx(path: &Path, e: impl std::fmt::Display) -> ModelError {

@@ -6,7 +6,7 @@
 use std::cmp::Ordering;
 use std::collections::{BinaryHeap, HashMap};
 
-use crate::env::Privileged;
+use super::Privileged;
 use gamap_task::Action;
 use gamap_task::geometry::{Pose2, wrap_angle};
 

@@ -152,7 +152,7 @@ fn slab_interval(
 }
 
 /// Ray parameter of the first contact with one primitive within `[0, max_t]`.
-pub fn primitive_hit(
+fn primitive_hit(
     prim: &Primitive,
     origin: Point3<f64>,
     direction: Vector3<f64>,

@@ -6,9 +6,7 @@ use nalgebra::Point2;
 
 use crate::episode::{Episode, EpisodeSet, habitat_to_world};
 use crate::house::House;
-use crate::nav::NavGrid;
-use crate::navmesh::NavMesh;
-use crate::world::{World, WorldKind};
+use crate::nav::{NavGrid, NavMesh};
 
 fn blend(img: &mut RgbImage, x: u32, y: u32, color: [u8; 3], alpha: f32) {
     if x >= img.width() || y >= img.height() {
@@ -145,25 +143,6 @@ pub fn episode_map_with_path(
     let map = house.top_down_map(pixels_per_metre);
     draw_path(&mut img, |p| map.world_to_pixel(p), pixels_per_metre, path);
     img
-}
-
-/// The top-down picture of an episode with its trajectory, in any world: the house plan for a
-/// built-in house, the navmesh of the start's storey for a scene file.
-pub fn world_episode_map(
-    world: &World,
-    set: &EpisodeSet,
-    episode: &Episode,
-    path: &[Point2<f64>],
-    pixels_per_metre: f64,
-) -> RgbImage {
-    match world.kind() {
-        WorldKind::House { house, nav, .. } => {
-            episode_map_with_path(house, nav, set, episode, path, pixels_per_metre)
-        }
-        WorldKind::Mesh { navmesh, .. } => {
-            navmesh_episode_map(navmesh, set, episode, path, pixels_per_metre)
-        }
-    }
 }
 
 /// Polygons this far above or below the start belong to another storey and are not drawn.

@@ -19,7 +19,7 @@ use std::collections::BinaryHeap;
 
 use nalgebra::Point2;
 
-use super::grid::{Inner, NavGrid};
+use super::lattice::{Inner, NavGrid};
 
 /// Sources this close (metres) are also tried by a direct straight move.
 pub const DIRECT_RADIUS: f64 = 1.0;

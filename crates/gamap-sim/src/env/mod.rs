@@ -4,74 +4,27 @@ use std::sync::Arc;
 
 use nalgebra::{Point2, Point3};
 
+mod privileged;
+pub mod shortest_path;
+
 use crate::episode::{Episode, EpisodeSet, habitat_to_world};
 use crate::house::House;
-use crate::nav::{DistanceField, NavGrid};
+use crate::nav::GoalDistance;
 use crate::render::Frame;
-use crate::scene::InstanceId;
-use crate::world::{GoalDistance, SceneSource, World, WorldKind};
+use crate::scene::{InstanceId, SceneSource};
+use crate::world::World;
 use gamap_task::geometry::{Pose2, camera_from_agent, wrap_angle};
 use gamap_task::observation::{Action, Observation};
 use gamap_task::task::Category;
-use gamap_task::task::metrics::{EpisodeMetrics, MetricTracker};
+use gamap_task::task::metrics::MetricTracker;
 
 /// The settings live with the task's vocabulary (the agent reads the same body and budget);
 /// the simulator's face names them here.
 pub use gamap_task::task::embodiment::SimConfig;
 pub use gamap_task::task::truth::FrameTruth;
 
-/// Why the simulator refused a request.
-#[derive(Debug, thiserror::Error)]
-pub enum SimError {
-    /// The scene is not a gamap house and no scenes folder was given.
-    #[error(
-        "scene '{0}' is not a built-in gamap house (expected gamap/house-<seed>); for scene files on disk pass --scenes-dir DIR with the episodes"
-    )]
-    UnknownScene(String),
-    /// A scene file that cannot be found or read.
-    #[error(transparent)]
-    SceneFile(#[from] crate::scene_file::SceneFileError),
-    /// A scene that loaded, but whose navmesh cannot be built.
-    #[error("scene '{scene}': {source}")]
-    NavMesh {
-        /// The scene id.
-        scene: String,
-        /// Why Recast failed.
-        source: crate::navmesh::NavMeshError,
-    },
-    /// A scene whose load failed for another episode of this process (the cached sentence).
-    #[error("{0}")]
-    SceneLoad(String),
-    /// A start pose the agent cannot stand on.
-    #[error(
-        "episode '{episode}' starts at ({x:.2}, {y:.2}, {z:.2}), which is not on the navigable floor of scene {scene}; check that the episode belongs to this scene, or fix its start position"
-    )]
-    NotNavigable {
-        /// The episode.
-        episode: String,
-        /// The scene id.
-        scene: String,
-        /// World X.
-        x: f64,
-        /// World Y.
-        y: f64,
-        /// World Z (the floor height the episode gives).
-        z: f64,
-    },
-    /// A category name the simulator does not know.
-    #[error(transparent)]
-    Category(#[from] gamap_task::task::UnknownName),
-    /// The episode's goals have no view point reachable in this house.
-    #[error(
-        "episode '{0}' has no reachable view point in its scene; regenerate the split, or check that its goals belong to this scene"
-    )]
-    Unreachable(String),
-    /// `step` before `reset` or after the episode ended.
-    #[error(
-        "no episode is running: call reset first (an episode ends at STOP or after the step limit)"
-    )]
-    NotRunning,
-}
+pub use crate::error::SimError;
+pub use privileged::Privileged;
 
 struct Active {
     episode_id: String,
@@ -160,7 +113,7 @@ impl Simulator {
         let here = Point3::new(pose.x, pose.y, floor_z);
         let start_distance = self
             .world
-            .distance(&goal_distance, &here)
+            .geodesic_distance(&goal_distance, &here)
             .ok_or_else(|| SimError::Unreachable(episode.episode_id.clone()))?;
         let tracker = MetricTracker::new(
             pose.position(),
@@ -213,7 +166,7 @@ impl Simulator {
         active.pose = pose;
         active.floor_z = floor_z;
         let distance = world
-            .distance(&active.goal_distance, &Point3::new(pose.x, pose.y, floor_z))
+            .geodesic_distance(&active.goal_distance, &Point3::new(pose.x, pose.y, floor_z))
             .unwrap_or(f64::INFINITY);
         active.tracker.step(pose.position(), distance);
         let steps = active.tracker.finish(false).steps;
@@ -256,150 +209,15 @@ impl Simulator {
 
 /// Where MOVE_FORWARD from `pose`, standing on `floor_z`, ends: the world's move without
 /// sliding (a blocked move stops at the obstacle, as habitat's with sliding disabled).
-fn move_forward(world: &World, config: &SimConfig, pose: &Pose2, floor_z: f64) -> Point3<f64> {
+pub(super) fn move_forward(
+    world: &World,
+    config: &SimConfig,
+    pose: &Pose2,
+    floor_z: f64,
+) -> Point3<f64> {
     let target = pose.position() + pose.forward() * config.forward_step;
     world.step_forward(
         &Point3::new(pose.x, pose.y, floor_z),
         &Point3::new(target.x, target.y, floor_z),
     )
-}
-
-/// The simulator's ground truth. Only metrics, episode generation and components named
-/// *privileged* may read it; the agent never does.
-pub struct Privileged<'a> {
-    sim: &'a Simulator,
-}
-
-impl<'a> Privileged<'a> {
-    /// The simulator's settings.
-    pub fn config(&self) -> &'a SimConfig {
-        &self.sim.config
-    }
-
-    /// The scene the episode runs in.
-    pub fn world(&self) -> &'a World {
-        &self.sim.world
-    }
-
-    /// The built-in house, `None` for a scene file.
-    pub fn house(&self) -> Option<&'a House> {
-        match self.sim.world.kind() {
-            WorldKind::House { house, .. } => Some(house),
-            WorldKind::Mesh { .. } => None,
-        }
-    }
-
-    /// The built-in house's navigability grid, `None` for a scene file.
-    pub fn nav(&self) -> Option<&'a NavGrid> {
-        match self.sim.world.kind() {
-            WorldKind::House { nav, .. } => Some(nav),
-            WorldKind::Mesh { .. } => None,
-        }
-    }
-
-    /// The running episode's id.
-    pub fn episode_id(&self) -> Option<&'a str> {
-        self.sim.active.as_ref().map(|a| a.episode_id.as_str())
-    }
-
-    /// The target category of the running episode.
-    pub fn target(&self) -> Option<Category> {
-        self.sim.active.as_ref().map(|a| a.category)
-    }
-
-    /// The agent's true pose.
-    pub fn pose(&self) -> Option<Pose2> {
-        self.sim.active.as_ref().map(|a| a.pose)
-    }
-
-    /// Geodesic distance from the agent to the nearest goal view point (Habitat's
-    /// DistanceToGoal); infinite if the agent stands off the navigable set.
-    pub fn distance_to_goal(&self) -> Option<f64> {
-        let a = self.sim.active.as_ref()?;
-        Some(
-            self.distance_from(&a.pose.position(), a.floor_z)
-                .unwrap_or(f64::INFINITY),
-        )
-    }
-
-    /// Geodesic distance from `p`, standing on `floor_z`, to the nearest goal view point of
-    /// the running episode; `None` if none is reachable from there.
-    pub fn distance_from(&self, p: &Point2<f64>, floor_z: f64) -> Option<f64> {
-        let a = self.sim.active.as_ref()?;
-        self.sim
-            .world
-            .distance(&a.goal_distance, &Point3::new(p.x, p.y, floor_z))
-    }
-
-    /// Height of the floor under the agent (0 in a built-in house).
-    pub fn floor_z(&self) -> Option<f64> {
-        self.sim.active.as_ref().map(|a| a.floor_z)
-    }
-
-    /// Where MOVE_FORWARD from `pose` on `floor_z` would end (position and floor height),
-    /// as [`Simulator::step`] moves the agent.
-    pub fn forward_from(&self, pose: &Pose2, floor_z: f64) -> Point3<f64> {
-        move_forward(&self.sim.world, &self.sim.config, pose, floor_z)
-    }
-
-    /// The geodesic distance field to the goal view points (built-in houses only).
-    pub fn goal_field(&self) -> Option<&'a DistanceField> {
-        self.sim
-            .active
-            .as_ref()
-            .and_then(|a| a.goal_distance.field())
-    }
-
-    /// The goal view points.
-    pub fn view_points(&self) -> &'a [Point2<f64>] {
-        self.sim
-            .active
-            .as_ref()
-            .map(|a| a.view_points.as_slice())
-            .unwrap_or(&[])
-    }
-
-    /// The goal object instances.
-    pub fn goal_instances(&self) -> &'a [InstanceId] {
-        self.sim
-            .active
-            .as_ref()
-            .map(|a| a.goal_instances.as_slice())
-            .unwrap_or(&[])
-    }
-
-    /// Instance ids of the last observation's pixels (0 = none).
-    pub fn instance_mask(&self) -> &'a [u16] {
-        self.sim
-            .active
-            .as_ref()
-            .map(|a| a.labels.instance.as_slice())
-            .unwrap_or(&[])
-    }
-
-    /// Part ids of the last observation's pixels (`PartKind::id`, 0 = none).
-    pub fn part_mask(&self) -> &'a [u16] {
-        self.sim
-            .active
-            .as_ref()
-            .map(|a| a.labels.part.as_slice())
-            .unwrap_or(&[])
-    }
-
-    /// The last observation's ground-truth labels, for privileged scorers and detectors.
-    pub fn frame_truth(&self) -> FrameTruth<'a> {
-        FrameTruth {
-            instance_mask: self.instance_mask(),
-            part_mask: self.part_mask(),
-            categories: self.sim.world.categories(),
-        }
-    }
-
-    /// The episode's metrics so far (final once the episode is done).
-    pub fn metrics(&self) -> Option<EpisodeMetrics> {
-        self.sim
-            .active
-            .as_ref()
-            .map(|a| a.tracker.finish(a.called_stop))
-    }
 }

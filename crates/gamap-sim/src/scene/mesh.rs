@@ -285,15 +285,6 @@ impl MeshScene {
     pub fn object(&self, id: u16) -> Option<&SceneObject> {
         self.objects.iter().find(|o| o.id == id)
     }
-
-    /// Ids of the objects of a category.
-    pub fn objects_of(&self, category: Category) -> Vec<u16> {
-        self.objects
-            .iter()
-            .filter(|o| o.category == Some(category))
-            .map(|o| o.id)
-            .collect()
-    }
 }
 
 /// The gamap category of an annotator's object name: the name itself (or with `_` for spaces),

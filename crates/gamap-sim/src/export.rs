@@ -1,6 +1,6 @@
 //! Writing scenes as HM3D-shaped files: a textured GLB (PNG textures: no Rust crate encodes
 //! Basis Universal, see `gltf_read`), a texture-coded `.semantic.glb` and its `.semantic.txt`.
-//! The files are Z-up like HM3D's, so [`super::load_scene`] reads them back with its default.
+//! The files are Z-up like HM3D's, so [`crate::scene::file::load_scene`] reads them back with its default.
 
 use std::collections::BTreeMap;
 use std::io::Cursor;
@@ -8,12 +8,12 @@ use std::path::{Path, PathBuf};
 
 use serde_json::{Value, json};
 
-use super::semantic_txt::{SemanticEntry, format_semantic_txt};
-use crate::mesh_scene::{
-    FlatMaterial, InstanceSource, MeshScene, TextureImage, TriangleMesh, UpAxis,
-};
 use crate::render::{BakeParams, bake_scene};
 use crate::scene::Scene;
+use crate::scene::file::{SemanticEntry, format_semantic_txt};
+use crate::scene::mesh::{
+    FlatMaterial, InstanceSource, MeshScene, TextureImage, TriangleMesh, UpAxis,
+};
 
 /// What [`export_house`] wrote.
 #[derive(Clone, Debug)]
@@ -351,7 +351,7 @@ pub enum ExportError {
 
 /// HM3D's scene id for an exported house: `gamap/<split>/<5-digit seed>-house-<seed>/house-<seed>.glb`
 /// (HM3D names folders `<index>-<scan id>/<scan id>.glb`).
-pub fn exported_scene_id(split_name: &str, seed: u64) -> String {
+fn exported_scene_id(split_name: &str, seed: u64) -> String {
     format!("gamap/{split_name}/{seed:05}-house-{seed}/house-{seed}.glb")
 }
 

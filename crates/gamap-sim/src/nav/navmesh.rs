@@ -15,7 +15,8 @@ use std::sync::Mutex;
 use nalgebra::{Point2, Point3};
 use recastnavigation_sys as rc;
 
-use crate::mesh_scene::TriangleMesh;
+use crate::scene::mesh::TriangleMesh;
+use gamap_task::rng::SimRng;
 
 /// habitat-sim's `NavMeshSettings` as its ObjectNav agent uses them (REFERENCE.md, "Real
 /// scenes"); sizes in metres, `region_*` in cells², `edge_max_len` in metres.
@@ -552,6 +553,45 @@ impl NavMesh {
         self.island_of.get(&poly).copied()
     }
 
+    /// A point drawn at random on the navmesh (habitat's `get_random_navigable_point`): a
+    /// polygon with probability proportional to its area, a uniform point in it (fan triangles
+    /// weighted by area), lifted onto the detail surface. `None` when the navmesh is empty.
+    pub fn sample_navigable(&self, rng: &mut SimRng) -> Option<Point3<f64>> {
+        let total = self.area();
+        if self.polygons.is_empty() || total <= 0.0 {
+            return None;
+        }
+        let pick = |weights: &mut dyn Iterator<Item = f64>, total: f64, u: f64| {
+            let mut left = u * total;
+            let mut last = 0;
+            for (i, w) in weights.enumerate() {
+                last = i;
+                if left < w {
+                    return i;
+                }
+                left -= w;
+            }
+            last
+        };
+        let u = rng.unit();
+        let polygon = &self.polygons[pick(&mut self.polygons.iter().map(|p| p.area), total, u)];
+        let v = &polygon.vertices;
+        let fan_area = |i: usize| {
+            let (a, b) = (v[i] - v[0], v[i + 1] - v[0]);
+            (a.x * b.y - a.y * b.x).abs() / 2.0
+        };
+        let fan_total: f64 = (1..v.len().saturating_sub(1)).map(fan_area).sum();
+        let u = rng.unit();
+        let i = 1 + pick(&mut (1..v.len() - 1).map(fan_area), fan_total, u);
+        // Uniform in a triangle: fold the unit square onto it.
+        let (mut s, mut t) = (rng.unit(), rng.unit());
+        if s + t > 1.0 {
+            (s, t) = (1.0 - s, 1.0 - t);
+        }
+        let p = v[0] + (v[i] - v[0]) * s + (v[i + 1] - v[0]) * t;
+        self.snap(&p)
+    }
+
     /// Geodesic distance from `a` to the nearest of `targets` (habitat's `geodesic_distance`
     /// with several end points): Detour's polygon corridor, then the straight path's summed 3D
     /// length; `None` when no target is reachable (another island, or off the navmesh).
@@ -782,7 +822,7 @@ fn polygon_area(v: &[Point3<f64>]) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::mesh_scene::FlatMaterial;
+    use crate::scene::mesh::FlatMaterial;
 
     /// Appends an axis-aligned box `lo..hi` (outward-facing triangles).
     fn add_box(m: &mut TriangleMesh, lo: [f32; 3], hi: [f32; 3]) {

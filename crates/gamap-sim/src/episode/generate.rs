@@ -76,7 +76,7 @@ impl SplitSpec {
 }
 
 /// World-space centre of an instance's primitives' bounding boxes.
-pub fn instance_center(scene: &Scene, id: InstanceId) -> Option<Point3<f64>> {
+fn instance_center(scene: &Scene, id: InstanceId) -> Option<Point3<f64>> {
     let mut lo = Point3::new(f64::INFINITY, f64::INFINITY, f64::INFINITY);
     let mut hi = -lo;
     for p in scene.primitives_of(id) {
@@ -89,7 +89,7 @@ pub fn instance_center(scene: &Scene, id: InstanceId) -> Option<Point3<f64>> {
 
 /// The goal objects of every goal category present in the house (objects without view points
 /// are left out, as Habitat does).
-pub fn house_goals(house: &House, nav: &NavGrid) -> BTreeMap<Category, Vec<ObjectGoal>> {
+fn house_goals(house: &House, nav: &NavGrid) -> BTreeMap<Category, Vec<ObjectGoal>> {
     let params = ViewPointParams::default();
     let mut goals = BTreeMap::new();
     for category in Category::GOALS {
@@ -141,7 +141,7 @@ fn round6(v: f64) -> f64 {
 /// Draws `count` episodes in one house. Targets cycle through the present goal categories in a
 /// seeded order, so each house's episodes cover its categories evenly; starts are uniform over
 /// the navigable floor with a geodesic start distance in [`START_DISTANCE_RANGE`].
-pub fn house_episodes(house: &House, nav: &NavGrid, count: usize, seed: u64) -> EpisodeSet {
+fn house_episodes(house: &House, nav: &NavGrid, count: usize, seed: u64) -> EpisodeSet {
     let scene_id = house_scene_id(house.seed);
     let goals = house_goals(house, nav);
     let mut set = EpisodeSet::default();

@@ -4,7 +4,7 @@
 use nalgebra::{Point2, Point3};
 
 use super::footprint::Footprint;
-use super::grid::NavGrid;
+use super::lattice::NavGrid;
 use super::raycast::RayCaster;
 use crate::scene::{InstanceId, Scene};
 

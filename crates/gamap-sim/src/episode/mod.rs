@@ -6,6 +6,8 @@
 //! `x_ours = x_h`, `y_ours = -z_h`, `z_ours = y_h`, and `yaw = φ + π/2` where `φ` is the rotation
 //! about Habitat's +Y axis.
 
+pub mod generate;
+
 use std::collections::BTreeMap;
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
@@ -135,7 +137,7 @@ pub struct EpisodeSet {
     /// Where the episodes' scenes are: built-in houses unless loaded with a scenes folder
     /// (habitat-lab's `scenes_dir`). Not part of the file.
     #[serde(skip)]
-    pub scenes: crate::world::SceneSource,
+    pub scenes: crate::scene::SceneSource,
 }
 
 /// Habitat `[x, y, z]` (Y up) to our world frame (Z up).
@@ -444,7 +446,7 @@ impl EpisodeSet {
 }
 
 /// The folder of the committed splits.
-pub fn splits_dir() -> PathBuf {
+fn splits_dir() -> PathBuf {
     let local = PathBuf::from("data/episodes");
     if local.is_dir() {
         local

@@ -189,7 +189,7 @@ impl Footprint {
 
 /// Exact world z-extent of a primitive (ellipsoids and boxes exact; tilted cylinders use their
 /// bounding box, which is slightly conservative).
-pub fn z_extent(prim: &Primitive) -> (f64, f64) {
+fn z_extent(prim: &Primitive) -> (f64, f64) {
     let cz = prim.pose.translation.vector.z;
     match prim.shape {
         Shape::Ellipsoid { radii } => {
@@ -266,7 +266,7 @@ fn cross(o: Point2<f64>, a: Point2<f64>, b: Point2<f64>) -> f64 {
 }
 
 /// Andrew's monotone chain; counter-clockwise, collinear and duplicate points dropped.
-pub fn convex_hull(mut pts: Vec<Point2<f64>>) -> Vec<Point2<f64>> {
+fn convex_hull(mut pts: Vec<Point2<f64>>) -> Vec<Point2<f64>> {
     pts.retain(|p| p.x.is_finite() && p.y.is_finite());
     pts.sort_by(|a, b| a.x.total_cmp(&b.x).then(a.y.total_cmp(&b.y)));
     pts.dedup_by(|a, b| (*a - *b).norm() < 1e-12);
@@ -320,7 +320,7 @@ fn polygon_point_distance(v: &[Point2<f64>], p: Point2<f64>) -> f64 {
 }
 
 /// Distance from `p` to the segment `a`–`b`.
-pub fn point_segment_distance(p: Point2<f64>, a: Point2<f64>, b: Point2<f64>) -> f64 {
+fn point_segment_distance(p: Point2<f64>, a: Point2<f64>, b: Point2<f64>) -> f64 {
     let ab = b - a;
     let len2 = ab.norm_squared();
     if len2 == 0.0 {
@@ -340,12 +340,7 @@ fn segments_intersect(a: Point2<f64>, b: Point2<f64>, c: Point2<f64>, d: Point2<
 }
 
 /// Distance between segments `a`–`b` and `c`–`d` (0 when they cross).
-pub fn segment_segment_distance(
-    a: Point2<f64>,
-    b: Point2<f64>,
-    c: Point2<f64>,
-    d: Point2<f64>,
-) -> f64 {
+fn segment_segment_distance(a: Point2<f64>, b: Point2<f64>, c: Point2<f64>, d: Point2<f64>) -> f64 {
     if segments_intersect(a, b, c, d) {
         return 0.0;
     }

@@ -1,24 +1,19 @@
 //! Scene files on disk: HM3D v0.2 scene folders and any glTF 2.0 / GLB file, read into a
-//! [`MeshScene`]; and the exporter that writes a built-in house as an HM3D-shaped folder.
+//! [`MeshScene`] (the exporter that writes a built-in house as such a folder is [`crate::export`]).
 //!
 //! An HM3D scene is `<id>.basis.glb` (Basis textures, the `habitat` archive) or `<id>.glb`
 //! (JPEG textures, the `glb` archive), with `<id>.semantic.glb` (texture-coded instances)
 //! and `<id>.semantic.txt` (`id,RRGGBB,"name",region` per instance) beside it.
 
-mod export;
 mod gltf_read;
 mod semantic_txt;
 
 use std::path::{Path, PathBuf};
 
-pub use export::{
-    ExportError, ExportedScene, ExportedSplit, export_house, export_split, exported_scene_id,
-    glb_bytes, semantic_glb_bytes,
-};
 pub use gltf_read::{read_gltf, read_gltf_bytes};
 pub use semantic_txt::{SemanticEntry, format_semantic_txt, parse_semantic_txt};
 
-use crate::mesh_scene::{InstanceSource, MeshScene, UpAxis};
+use crate::scene::mesh::{InstanceSource, MeshScene, UpAxis};
 
 /// Why a scene file could not be read; each message says what to do.
 #[derive(Debug, thiserror::Error)]
@@ -108,7 +103,7 @@ pub struct ReadOptions {
 }
 
 /// The stem an HM3D scene's files share: `TEEsavR23oF` for `TEEsavR23oF.basis.glb`.
-pub fn scene_stem(path: &Path) -> String {
+fn scene_stem(path: &Path) -> String {
     let name = path
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
@@ -122,7 +117,7 @@ pub fn scene_stem(path: &Path) -> String {
 }
 
 /// The semantic files of an HM3D scene file, `(semantic.glb, semantic.txt)`, beside it.
-pub fn semantic_paths(path: &Path) -> (PathBuf, PathBuf) {
+fn semantic_paths(path: &Path) -> (PathBuf, PathBuf) {
     let dir = path.parent().unwrap_or(Path::new(""));
     let stem = scene_stem(path);
     (

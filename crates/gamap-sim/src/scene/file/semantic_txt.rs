@@ -1,7 +1,7 @@
 //! HM3D's `<id>.semantic.txt`: a header line containing `HM3D Semantic Annotations`, then one
 //! line per instance, `id,RRGGBB,"category name",region` (names may hold commas).
 
-use crate::mesh_scene::{SceneObject, category_of_name};
+use crate::scene::mesh::{SceneObject, category_of_name};
 
 /// The header HM3D's tables start with.
 const HEADER: &str = "HM3D Semantic Annotations";

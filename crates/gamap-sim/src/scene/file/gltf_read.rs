@@ -18,7 +18,7 @@ use base64::Engine as _;
 use serde_json::Value;
 
 use super::SceneFileError;
-use crate::mesh_scene::{
+use crate::scene::mesh::{
     FlatMaterial, SceneObject, TextureImage, TriangleMesh, UpAxis, category_of_name,
 };
 
