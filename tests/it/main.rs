@@ -9,6 +9,7 @@ mod architecture;
 mod cli;
 mod clip_parity;
 mod eval_resume;
+mod habitat_step;
 mod llm_client;
 mod models_fetch;
 mod navmesh;

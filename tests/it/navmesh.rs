@@ -129,3 +129,78 @@ fn the_navmesh_of_exported_houses_matches_the_built_in_navigability() {
     );
     assert!(worst_excess <= 0.06, "worst excess {worst_excess:.3}");
 }
+
+#[test]
+fn random_navmesh_points_are_area_weighted_and_lie_on_the_surface_above_flat_floors() {
+    use gamap::rng::SimRng;
+    // Two rooms on one floor, 4 × 4 m and 8 × 4 m, apart: area-weighted sampling puts a third
+    // of the points in the first.
+    let mut mesh = gamap::sim::scene::mesh::TriangleMesh {
+        positions: vec![],
+        uvs: vec![],
+        triangles: vec![],
+        triangle_materials: vec![],
+        materials: vec![gamap::sim::scene::mesh::FlatMaterial::default()],
+        textures: vec![],
+    };
+    for (x0, x1) in [(0.0f32, 4.0f32), (6.0, 14.0)] {
+        let base = mesh.positions.len() as u32;
+        mesh.positions.extend([
+            [x0, 0.0, 0.0],
+            [x1, 0.0, 0.0],
+            [x1, 4.0, 0.0],
+            [x0, 4.0, 0.0],
+        ]);
+        mesh.triangles
+            .extend([[base, base + 1, base + 2], [base, base + 2, base + 3]]);
+    }
+    mesh.uvs = vec![[0.0, 0.0]; mesh.positions.len()];
+    mesh.triangle_materials = vec![0; mesh.triangles.len()];
+    let nav = NavMesh::build(&mesh, &NavMeshParams::default()).unwrap();
+    let mut rng = SimRng::new(11);
+    let points: Vec<Point3<f64>> = (0..3000)
+        .map(|_| nav.sample_navigable(&mut rng).unwrap())
+        .collect();
+    assert!(points.iter().all(|p| nav.is_navigable(p)));
+    let first = points.iter().filter(|p| p.x < 5.0).count() as f64 / 3000.0;
+    // The eroded rooms are (4 − 2r) × (4 − 2r) and (8 − 2r) × (4 − 2r), r ≈ 0.22 m.
+    let (a, b) = ((4.0 - 0.44) * (4.0 - 0.44), (8.0 - 0.44) * (4.0 - 0.44));
+    let expected = a / (a + b);
+    assert!(
+        (first - expected).abs() < 0.03,
+        "{first:.3} against {expected:.3}"
+    );
+
+    // Over the exported houses' flat floors (z = 0), the surface an agent stands on lies on
+    // Recast's 0.2 m height grid: above the floor by at most a cell.
+    let mut heights = Vec::new();
+    for seed in [1004, 1008] {
+        let mesh = bake_scene(
+            &generate_house(seed).scene,
+            "h",
+            &BakeParams {
+                texel_m: 0.5,
+                page_size: 64,
+                ..BakeParams::default()
+            },
+        );
+        let nav = NavMesh::build(&mesh.render, &NavMeshParams::default()).unwrap();
+        let mut rng = SimRng::new(seed);
+        // Furniture tops and the roof are navmesh islands too (habitat's navmesh would have
+        // them): the floor's points are those below half a metre.
+        heights.extend(
+            (0..500)
+                .filter_map(|_| nav.sample_navigable(&mut rng))
+                .map(|p| p.z)
+                .filter(|z| *z < 0.5),
+        );
+    }
+    let (lo, hi) = heights
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), z| {
+            (l.min(*z), h.max(*z))
+        });
+    eprintln!("navmesh surface over flat floors: {lo:.3} to {hi:.3} m above the floor");
+    assert!(heights.len() > 200, "{} floor points", heights.len());
+    assert!(lo > 0.0 && hi <= 0.2 + 1e-3, "{lo:.3} to {hi:.3} m");
+}

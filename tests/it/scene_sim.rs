@@ -357,18 +357,16 @@ fn the_agent_walks_up_a_ramp_to_the_next_storey() {
     assert!((last.world_from_camera.translation.z - top - 0.88).abs() < 1e-9);
     assert!(sim.privileged().distance_to_goal().unwrap() < 0.2);
 
-    // Starts beside the navmesh: 6 cm off its edge (Recast keeps ~0.22 m from the open side)
-    // is moved onto it, 30 cm off is refused with the sentence.
+    // Starts beside the navmesh, as habitat-lab runs them: the agent is put where the episode
+    // says when that projects onto the navmesh within habitat's box (2 m across, 4 m up or
+    // down), its distance measured from there, and its first move projects it; farther off,
+    // the episode is refused with a sentence that says how far.
     let edge_y = (0..=100)
         .map(|k| 0.5 - f64::from(k) * 0.005)
-        .take_while(|y| {
-            world
-                .place(&nalgebra::Point3::new(1.0, *y, 0.0))
-                .is_some_and(|p| (p.y - y).abs() < 1e-6)
-        })
+        .take_while(|y| world.is_navigable(&nalgebra::Point3::new(1.0, *y, z0)))
         .last()
         .unwrap();
-    for (off, accepted) in [(0.06, true), (0.3, false)] {
+    for (off, accepted) in [(0.06, true), (1.5, true), (2.5, false)] {
         let mut moved = set.clone();
         moved.episodes[0].start_position = habitat(1.0, edge_y - off, 0.0);
         let mut sim = Simulator::in_world(world.clone(), SimConfig::default());
@@ -378,8 +376,32 @@ fn the_agent_walks_up_a_ramp_to_the_next_storey() {
             accepted,
             "{off} m off the edge at y = {edge_y:.3}"
         );
-        if let Err(e) = result {
-            assert!(e.to_string().contains("not on the navigable floor"), "{e}");
+        match result {
+            Ok(first) => {
+                // Where the episode put it, and farther from the goal than from the edge.
+                assert!((first.pose.y - (edge_y - off)).abs() < 1e-9);
+                let d = sim.privileged().distance_to_goal().unwrap();
+                assert!(d > chord, "{off} m off: {d:.3} m");
+                // The first move projects it onto the navmesh.
+                sim.step(Action::MoveForward).unwrap();
+                let p = sim.privileged().pose().unwrap();
+                let on = nalgebra::Point3::new(p.x, p.y, sim.privileged().floor_z().unwrap());
+                assert!(
+                    world.is_navigable(&on),
+                    "{off} m off: after one step at {on}"
+                );
+            }
+            Err(e) => {
+                let e = e.to_string();
+                assert!(e.contains("not on the navigable floor"), "{e}");
+                let away: f64 = e
+                    .split("nearest navigable point is ")
+                    .nth(1)
+                    .and_then(|r| r.split(" m away").next())
+                    .and_then(|d| d.parse().ok())
+                    .unwrap_or_else(|| panic!("no distance in: {e}"));
+                assert!((away - off).abs() < 0.3, "{off} m off, said {away} m: {e}");
+            }
         }
     }
 }

@@ -24,7 +24,8 @@ pub enum SimError {
     SceneLoad(String),
     /// A start pose the agent cannot stand on.
     #[error(
-        "episode '{episode}' starts at ({x:.2}, {y:.2}, {z:.2}), which is not on the navigable floor of scene {scene}; check that the episode belongs to this scene, or fix its start position"
+        "episode '{episode}' starts at ({x:.2}, {y:.2}, {z:.2}), which is not on the navigable floor of scene {scene}{}; check that the episode belongs to this scene, or fix its start position",
+        off_note(.off_m)
     )]
     NotNavigable {
         /// The episode.
@@ -37,6 +38,8 @@ pub enum SimError {
         y: f64,
         /// World Z (the floor height the episode gives).
         z: f64,
+        /// How far the nearest navigable point is, when one is within 50 m.
+        off_m: Option<f64>,
     },
     /// A category name the simulator does not know.
     #[error(transparent)]
@@ -51,4 +54,14 @@ pub enum SimError {
         "no episode is running: call reset first (an episode ends at STOP or after the step limit)"
     )]
     NotRunning,
+}
+
+/// The clause that says how far off a refused start is.
+fn off_note(off_m: &Option<f64>) -> String {
+    match off_m {
+        Some(d) if *d > 0.0 => format!(
+            " (the nearest navigable point is {d:.2} m away; a scene file's start must project onto its navmesh within 2 m across and 4 m up or down, as habitat's)"
+        ),
+        _ => String::new(),
+    }
 }

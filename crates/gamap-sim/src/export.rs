@@ -302,7 +302,11 @@ pub fn export_house(
     dir: &Path,
     params: &BakeParams,
 ) -> std::io::Result<ExportedScene> {
-    let mesh = bake_scene(scene, stem, params);
+    write_scene(&bake_scene(scene, stem, params), stem, dir)
+}
+
+/// Writes a baked scene as `dir/<stem>.{glb,semantic.glb,semantic.txt}`.
+fn write_scene(mesh: &MeshScene, stem: &str, dir: &Path) -> std::io::Result<ExportedScene> {
     std::fs::create_dir_all(dir)?;
     let out = ExportedScene {
         render: dir.join(format!("{stem}.glb")),
@@ -311,9 +315,9 @@ pub fn export_house(
         triangles: mesh.render.triangles.len(),
         pages: mesh.render.textures.len(),
     };
-    std::fs::write(&out.render, glb_bytes(&mesh))?;
+    std::fs::write(&out.render, glb_bytes(mesh))?;
     let (semantic, entries) =
-        semantic_glb_bytes(&mesh).expect("a baked house has per-triangle instances");
+        semantic_glb_bytes(mesh).expect("a baked house has per-triangle instances");
     std::fs::write(&out.semantic, semantic)?;
     std::fs::write(&out.table, format_semantic_txt(&entries))?;
     Ok(out)
@@ -364,17 +368,36 @@ pub fn export_split(
     out: &Path,
     params: &BakeParams,
 ) -> Result<ExportedSplit, ExportError> {
-    use crate::episode::{EpisodeSet, house_seed, scene_file_stem};
+    use crate::episode::{
+        EpisodeSet, habitat_to_world, house_seed, scene_file_stem, world_to_habitat,
+    };
+    use crate::nav::{NavMesh, NavMeshParams};
+    use nalgebra::Point3;
     let scenes_dir = out.join("scene_datasets");
     let mut scenes = Vec::new();
+    let mut surfaces = Vec::new();
     for &seed in seeds {
         let house = crate::house::generate_house(seed);
         let id = exported_scene_id(split_name, seed);
         let file = scenes_dir.join(&id);
         let dir = file.parent().unwrap_or(&scenes_dir).to_path_buf();
-        let written = export_house(&house.scene, &scene_file_stem(&id), &dir, params)
-            .map_err(|source| ExportError::Scene { dir, source })?;
+        let stem = scene_file_stem(&id);
+        let mesh = bake_scene(&house.scene, &stem, params);
+        let written =
+            write_scene(&mesh, &stem, &dir).map_err(|source| ExportError::Scene { dir, source })?;
         scenes.push((seed, written));
+        // HM3D's episode points lie on habitat's navmesh (its generator samples them there):
+        // the heights of the built-in points, which stand on the floor, become the navmesh
+        // surface's under them (the radius gamap's exports are run with, docs/scene-files.md).
+        let surface = NavMesh::build(
+            &mesh.render,
+            &NavMeshParams {
+                agent_radius: 0.15,
+                ..NavMeshParams::default()
+            },
+        )
+        .ok();
+        surfaces.push((id, surface));
     }
     let subset = EpisodeSet {
         episodes: set
@@ -386,9 +409,31 @@ pub fn export_split(
         goals_by_category: set.goals_by_category.clone(),
         scenes: Default::default(),
     };
-    let exported = subset.with_scene_ids(|old| {
+    let mut exported = subset.with_scene_ids(|old| {
         house_seed(old).map_or(old.to_string(), |seed| exported_scene_id(split_name, seed))
     });
+    for (id, surface) in &surfaces {
+        let Some(navmesh) = surface else { continue };
+        let lift = |p: &mut [f64; 3]| {
+            let world = habitat_to_world(*p);
+            if let Some(q) = navmesh.snap(&world) {
+                *p = world_to_habitat(&Point3::new(world.x, world.y, q.z));
+            }
+        };
+        for e in exported.episodes.iter_mut().filter(|e| e.scene_id == *id) {
+            lift(&mut e.start_position);
+        }
+        let prefix = format!("{}_", id.rsplit('/').next().unwrap_or(id));
+        for (_, goals) in exported
+            .goals_by_category
+            .iter_mut()
+            .filter(|(k, _)| k.starts_with(&prefix))
+        {
+            for v in goals.iter_mut().flat_map(|g| g.view_points.iter_mut()) {
+                lift(&mut v.agent_state.position);
+            }
+        }
+    }
     let split_file = out
         .join("objectnav")
         .join(split_name)

@@ -425,6 +425,22 @@ mod tests {
     use gamap_perception::perception::{DEFAULT_MODEL, Precision, ScorerKind};
 
     #[test]
+    fn the_forward_step_rule_is_written_and_hashed_only_when_not_the_default() {
+        use gamap_task::task::embodiment::ForwardStepRule;
+        let default = Config::default();
+        assert!(!default.to_toml().contains("forward_step_rule"));
+        let mut newer = Config::default();
+        newer.sim.forward_step_rule = ForwardStepRule::Habitat2026;
+        let text = newer.to_toml();
+        assert!(text.contains("forward_step_rule = \"habitat-2026\""), "{text}");
+        assert_eq!(Config::from_toml(&text).unwrap(), newer);
+        assert_ne!(newer.hash(), default.hash());
+        let bad = text.replace("habitat-2026", "sliding");
+        let e = Config::from_toml(&bad).unwrap_err();
+        assert!(e.contains("fork-2021") && e.contains("habitat-2026"), "{e}");
+    }
+
+    #[test]
     fn the_detector_choices_added_later_are_always_written_and_hashed_only_when_not_the_old_way() {
         let default = Config::default();
         assert_eq!(

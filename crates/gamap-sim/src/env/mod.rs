@@ -99,6 +99,7 @@ impl Simulator {
                 x: start.x,
                 y: start.y,
                 z: start.z,
+                off_m: self.world.navigability().distance_off(&start),
             })?;
         (pose.x, pose.y) = (placed.x, placed.y);
         let floor_z = placed.z;
@@ -116,7 +117,7 @@ impl Simulator {
             .geodesic_distance(&goal_distance, &here)
             .ok_or_else(|| SimError::Unreachable(episode.episode_id.clone()))?;
         let tracker = MetricTracker::new(
-            pose.position(),
+            Point3::new(pose.x, pose.y, floor_z),
             start_distance,
             self.config.success_distance,
         );
@@ -168,7 +169,9 @@ impl Simulator {
         let distance = world
             .geodesic_distance(&active.goal_distance, &Point3::new(pose.x, pose.y, floor_z))
             .unwrap_or(f64::INFINITY);
-        active.tracker.step(pose.position(), distance);
+        active
+            .tracker
+            .step(Point3::new(pose.x, pose.y, floor_z), distance);
         let steps = active.tracker.finish(false).steps;
         active.done = active.called_stop || steps >= config.max_steps;
         let (obs, labels) = self.observe(pose, floor_z, steps);
@@ -219,5 +222,6 @@ pub(super) fn move_forward(
     world.step_forward(
         &Point3::new(pose.x, pose.y, floor_z),
         &Point3::new(target.x, target.y, floor_z),
+        config.forward_step_rule,
     )
 }

@@ -12,18 +12,13 @@ pub mod navmesh;
 use nalgebra::{Point2, Point3};
 
 use gamap_task::rng::SimRng;
+use gamap_task::task::embodiment::ForwardStepRule;
 
 pub use grid::{
     DistanceField, Footprint, NavError, NavGrid, NavParams, RayCaster, RayHit, ViewPointParams,
     ray_cast, view_points,
 };
 pub use navmesh::{NavMesh, NavMeshError, NavMeshParams, NavPolygon};
-
-/// How far across a scene file's episode start may lie off the navmesh and still be moved onto
-/// it. Starts a few centimetres off come from another navigability of the same scene (a grid,
-/// or a navmesh of another Recast version: gamap's own exports are sampled on the built-in
-/// grid, whose clearance is 4 cm less than Recast's); farther off, the episode is wrong.
-pub const START_SNAP_M: f64 = 0.1;
 
 /// A scene's navigability, whichever backend holds it.
 // One per loaded scene, held by its `World`: the variants' sizes do not matter.
@@ -45,16 +40,25 @@ pub enum GoalDistance {
 
 impl Navigability {
     /// Where an agent put at `p` stands, `None` if it cannot stand there. On the grid the floor
-    /// is at 0 and `p` must be navigable. On a navmesh `p` is projected onto it, as habitat's
-    /// first move does, and must lie within [`START_SNAP_M`] across and 0.5 m up or down of it.
+    /// is at 0 and `p` must be navigable. On a navmesh the agent stands at `p` as given, as
+    /// habitat-lab puts it, when `p` projects onto the navmesh within habitat's box (2 m across,
+    /// 4 m up or down): its first move projects it, and distances are measured from it.
     pub fn place(&self, p: &Point3<f64>) -> Option<Point3<f64>> {
         match self {
             Navigability::Grid(nav) => nav
                 .is_navigable(p.xy())
                 .then_some(Point3::new(p.x, p.y, 0.0)),
-            Navigability::Mesh(navmesh) => navmesh
-                .snap(p)
-                .filter(|q| (q.z - p.z).abs() <= 0.5 && (q.xy() - p.xy()).norm() <= START_SNAP_M),
+            Navigability::Mesh(navmesh) => navmesh.snap(p).map(|_| *p),
+        }
+    }
+
+    /// How far `p` is from the nearest navigable point, metres, searched up to 50 m around it on
+    /// a navmesh (for the sentence that refuses a point [`Navigability::place`] cannot place).
+    pub fn distance_off(&self, p: &Point3<f64>) -> Option<f64> {
+        match self {
+            // The grid's floor has no projection: a point is on it or not.
+            Navigability::Grid(nav) => nav.is_navigable(p.xy()).then_some(0.0),
+            Navigability::Mesh(navmesh) => navmesh.nearest_within(p, 50.0).map(|q| (q - p).norm()),
         }
     }
 
@@ -67,9 +71,14 @@ impl Navigability {
     }
 
     /// Where MOVE_FORWARD from `from` towards `to` ends, without sliding: on the grid the move
-    /// happens only if it is entirely free; on the navmesh it stops at the first boundary it
-    /// crosses (habitat's `try_step` with `allow_sliding = false`), on the navmesh surface.
-    pub fn step_forward(&self, from: &Point3<f64>, to: &Point3<f64>) -> Point3<f64> {
+    /// happens only if it is entirely free; on the navmesh as habitat-sim's `try_step_no_sliding`
+    /// of the era `rule` names ([`NavMesh::try_step`]), on the navmesh surface.
+    pub fn step_forward(
+        &self,
+        from: &Point3<f64>,
+        to: &Point3<f64>,
+        rule: ForwardStepRule,
+    ) -> Point3<f64> {
         match self {
             Navigability::Grid(nav) => {
                 if nav.move_is_free(from.xy(), to.xy()) {
@@ -78,7 +87,7 @@ impl Navigability {
                     *from
                 }
             }
-            Navigability::Mesh(navmesh) => navmesh.try_step(from, to),
+            Navigability::Mesh(navmesh) => navmesh.try_step(from, to, rule),
         }
     }
 
@@ -94,18 +103,22 @@ impl Navigability {
         }
     }
 
-    /// The distance measure to an episode's goal view points. On the navmesh view points are
-    /// placed as starts are: moved onto it when a few centimetres off, dropped when farther (a
-    /// projection that far may land behind a wall).
+    /// The distance measure to an episode's goal view points. On the navmesh, as habitat's
+    /// multi-goal path: every view point that projects within habitat's box is kept as given
+    /// (its stored height counts in the path's 3D length), the others are skipped.
     pub fn goal_distance(&self, view_points: &[Point3<f64>]) -> GoalDistance {
         match self {
             Navigability::Grid(nav) => {
                 let points: Vec<Point2<f64>> = view_points.iter().map(|p| p.xy()).collect();
                 GoalDistance::Field(nav.distance_field(&points))
             }
-            Navigability::Mesh(_) => {
-                GoalDistance::NavMesh(view_points.iter().filter_map(|p| self.place(p)).collect())
-            }
+            Navigability::Mesh(navmesh) => GoalDistance::NavMesh(
+                view_points
+                    .iter()
+                    .filter(|p| navmesh.snap(p).is_some())
+                    .copied()
+                    .collect(),
+            ),
         }
     }
 

@@ -17,6 +17,7 @@ use recastnavigation_sys as rc;
 
 use crate::scene::mesh::TriangleMesh;
 use gamap_task::rng::SimRng;
+use gamap_task::task::embodiment::ForwardStepRule;
 
 /// habitat-sim's `NavMeshSettings` as its ObjectNav agent uses them (REFERENCE.md, "Real
 /// scenes"); sizes in metres, `region_*` in cells², `edge_max_len` in metres.
@@ -520,6 +521,19 @@ impl NavMesh {
     }
 
     fn project(&self, p: &Point3<f64>) -> Option<(rc::dtPolyRef, Point3<f64>)> {
+        self.project_in(p, &PROJECT_EXTENTS)
+    }
+
+    /// The nearest navmesh point to `p` within `extent` metres along each axis.
+    pub fn nearest_within(&self, p: &Point3<f64>, extent: f32) -> Option<Point3<f64>> {
+        self.project_in(p, &[extent; 3]).map(|(_, q)| q)
+    }
+
+    fn project_in(
+        &self,
+        p: &Point3<f64>,
+        extents: &[f32; 3],
+    ) -> Option<(rc::dtPolyRef, Point3<f64>)> {
         let query = self.lock();
         let centre = to_recast(p);
         let mut poly: rc::dtPolyRef = 0;
@@ -528,7 +542,7 @@ impl NavMesh {
         let status = unsafe {
             (*query.0).findNearestPoly(
                 centre.as_ptr(),
-                PROJECT_EXTENTS.as_ptr(),
+                extents.as_ptr(),
                 &self.filter,
                 &mut poly,
                 nearest.as_mut_ptr(),
@@ -627,6 +641,9 @@ impl NavMesh {
         }
         let query = self.lock();
         let (sa, sb) = (to_recast(&pa), to_recast(&pb));
+        // habitat's straight path runs between the requested points (Detour clamps each to its
+        // end polygon's boundary across, keeping its height), the corridor between projections.
+        let (ra3, rb3) = (to_recast(a), to_recast(b));
         let mut corridor = vec![0 as rc::dtPolyRef; MAX_PATH];
         let mut n = 0i32;
         // SAFETY: the buffers hold MAX_PATH entries, as the calls are told.
@@ -647,8 +664,8 @@ impl NavMesh {
             let mut points = vec![0f32; 3 * MAX_PATH];
             let mut count = 0i32;
             let status = (*query.0).findStraightPath(
-                sa.as_ptr(),
-                sb.as_ptr(),
+                ra3.as_ptr(),
+                rb3.as_ptr(),
                 corridor.as_ptr(),
                 n,
                 points.as_mut_ptr(),
@@ -669,97 +686,289 @@ impl NavMesh {
         }
     }
 
-    /// Where a move from `from` towards `to` ends without sliding (habitat's `tryStep` with
-    /// `allow_sliding = false`): Detour moves along the surface, then the move is cut at the
-    /// first navmesh boundary edge it crosses, nearest to `to`; the result sits on the surface.
-    /// Off the navmesh, the agent stays at `from`.
-    pub fn try_step(&self, from: &Point3<f64>, to: &Point3<f64>) -> Point3<f64> {
-        self.step(from, to).unwrap_or(*from)
+    /// Where a move from `from` towards `to` ends without sliding, as habitat-sim's
+    /// `PathFinder::tryStep(start, end, allowSliding = false)` of the era `rule` names: both
+    /// project the two points (the agent stays put when either is off the navmesh or they lie
+    /// on different islands), move along the surface by that era's rule, set the height on the
+    /// last polygon visited, and nudge an end that lands on another island 0.1 mm back into
+    /// that polygon. Replayed step for step against habitat's Detour in `tests/it/habitat_step.rs`.
+    pub fn try_step(
+        &self,
+        from: &Point3<f64>,
+        to: &Point3<f64>,
+        rule: ForwardStepRule,
+    ) -> Point3<f64> {
+        self.step(&to_recast(from), &to_recast(to), rule)
+            .map_or(*from, |p| from_recast(&p))
     }
 
-    fn step(&self, from: &Point3<f64>, to: &Point3<f64>) -> Option<Point3<f64>> {
-        let (ra, pa) = self.project(from)?;
-        let (rb, _) = self.project(to)?;
-        if self.island_of.get(&ra)? != self.island_of.get(&rb)? {
+    fn project_recast(&self, p: &[f32; 3]) -> Option<(rc::dtPolyRef, [f32; 3])> {
+        self.project(&from_recast(p))
+            .map(|(r, q)| (r, to_recast(&q)))
+    }
+
+    fn step(&self, start: &[f32; 3], end: &[f32; 3], rule: ForwardStepRule) -> Option<[f32; 3]> {
+        let (start_ref, path_start) = self.project_recast(start)?;
+        let (end_ref, _) = self.project_recast(end)?;
+        let island = |r: rc::dtPolyRef| self.island_of.get(&r).copied();
+        if island(start_ref).is_none() || island(start_ref) != island(end_ref) {
             return None;
         }
+        let (mut end_point, visited) = match rule {
+            ForwardStepRule::Fork2021 => {
+                self.move_without_sliding_2021(start_ref, &path_start, end)
+            }
+            ForwardStepRule::Habitat2026 => self.move_then_cut_2026(start_ref, &path_start, end),
+        };
+        let last = *visited.last()?;
         let query = self.lock();
-        let (sa, end) = (to_recast(&pa), to_recast(to));
+        // SAFETY: `last` is a polygon of this navmesh; the pointers are to live locals.
+        unsafe {
+            let mut height = end_point[1];
+            if !failed((*query.0).getPolyHeight(last, end_point.as_ptr(), &mut height)) {
+                end_point[1] = height;
+            }
+        }
+        drop(query);
+        let landed = self.project_recast(&end_point).map(|(r, _)| r);
+        if landed.and_then(island) != island(start_ref) {
+            // An end on an edge two islands share: 0.1 mm into the last polygon visited.
+            let verts = self.poly_verts(last);
+            let n = verts.len() as f32;
+            let mut centre = [0f32; 3];
+            for v in &verts {
+                for k in 0..3 {
+                    centre[k] += v[k];
+                }
+            }
+            let dir = [0, 1, 2].map(|k| centre[k] / n - end_point[k]);
+            let inv = 1.0 / (dir[0] * dir[0] + dir[1] * dir[1] + dir[2] * dir[2]).sqrt();
+            end_point = [0, 1, 2].map(|k| end_point[k] + dir[k] * inv * 1e-4);
+        }
+        Some(end_point)
+    }
+
+    /// The corners of a polygon, Recast frame.
+    fn poly_verts(&self, poly_ref: rc::dtPolyRef) -> Vec<[f32; 3]> {
+        // SAFETY: `poly_ref` came from a query of this navmesh; its tile's vertex array holds
+        // every index the polygon names.
+        unsafe {
+            let mut tile: *const rc::dtMeshTile = std::ptr::null();
+            let mut poly: *const rc::dtPoly = std::ptr::null();
+            (*self.nav).getTileAndPolyByRefUnsafe(poly_ref, &mut tile, &mut poly);
+            let (t, p) = (&*tile, &*poly);
+            p.verts[..p.vertCount as usize]
+                .iter()
+                .map(|&v| {
+                    let q = std::slice::from_raw_parts(t.verts.add(3 * v as usize), 3);
+                    [q[0], q[1], q[2]]
+                })
+                .collect()
+        }
+    }
+
+    /// The walkable neighbours across edge `j` of a polygon (Detour's neighbour lookup of
+    /// `moveAlongSurface`: at most 8 across a tile border, the internal one otherwise).
+    ///
+    /// SAFETY: `tile` and `poly` are a tile and one of its polygons of this navmesh.
+    unsafe fn walkable_neighbours(
+        &self,
+        tile: &rc::dtMeshTile,
+        poly: &rc::dtPoly,
+        j: usize,
+    ) -> Vec<rc::dtPolyRef> {
+        let nav = unsafe { &*self.nav };
+        let walkable = |r: rc::dtPolyRef| {
+            let mut flags = 0u16;
+            // SAFETY: a reference of this navmesh (a link target or a tile's own polygon).
+            !failed(unsafe { nav.getPolyFlags(r, &mut flags) }) && flags & WALK != 0
+        };
+        let mut out = Vec::new();
+        if poly.neis[j] & rc::DT_EXT_LINK != 0 {
+            // SAFETY: the tile's link list, followed as Detour lays it out.
+            unsafe {
+                let mut k = poly.firstLink;
+                while k != rc::DT_NULL_LINK {
+                    let link = &*tile.links.add(k as usize);
+                    if link.edge as usize == j
+                        && link.ref_ != 0
+                        && walkable(link.ref_)
+                        && out.len() < 8
+                    {
+                        out.push(link.ref_);
+                    }
+                    k = link.next;
+                }
+            }
+        } else if poly.neis[j] != 0 {
+            // SAFETY: `tile` is this navmesh's.
+            let base = unsafe { nav.getPolyRefBase(tile) };
+            let r = base | rc::dtPolyRef::from(poly.neis[j] - 1);
+            if walkable(r) {
+                out.push(r);
+            }
+        }
+        out
+    }
+
+    /// habitat-sim 2021's step: Detour's `moveAlongSurface(…, allowSliding = false)` of
+    /// erikwijmans/recastnavigation 8eef00b, in the same f32 operations. A breadth-first walk
+    /// from the start polygon through the portals the straight move crosses (within the
+    /// move's circle, at most 48 queued and 64 polygons touched); it ends in the polygon
+    /// holding `end`, or else at the wall crossing nearest `end`. No polygon is visited when
+    /// neither is found (the agent stays put).
+    fn move_without_sliding_2021(
+        &self,
+        start_ref: rc::dtPolyRef,
+        start: &[f32; 3],
+        end: &[f32; 3],
+    ) -> ([f32; 3], Vec<rc::dtPolyRef>) {
+        const MAX_STACK: usize = 48;
+        const MAX_NODES: usize = 64;
+        // Detour's tiny node pool: (polygon, parent node), every node closed once queued.
+        let mut nodes: Vec<(rc::dtPolyRef, Option<usize>)> = vec![(start_ref, None)];
+        let mut stack = std::collections::VecDeque::from([0usize]);
+        let mut best_pos = *start;
+        let mut best_dist = f32::MAX;
+        let mut best_node = None;
+        let search_pos = lerp(start, end, 0.5);
+        let half = dist(start, end) / 2.0 + 0.001;
+        let search_rad_sqr = half * half;
+        let crosses = |vj: &[f32; 3], vi: &[f32; 3]| {
+            intersect_seg_seg_2d(vj, vi, start, end)
+                .filter(|&(s, t)| (0.0..=1.0).contains(&t) && (0.0..=1.0).contains(&s))
+        };
+        while let Some(cur) = stack.pop_front() {
+            let cur_ref = nodes[cur].0;
+            // SAFETY: `cur_ref` is a polygon of this navmesh (the start, or a neighbour found
+            // through its links).
+            let (tile, poly) = unsafe {
+                let mut tile: *const rc::dtMeshTile = std::ptr::null();
+                let mut poly: *const rc::dtPoly = std::ptr::null();
+                (*self.nav).getTileAndPolyByRefUnsafe(cur_ref, &mut tile, &mut poly);
+                (&*tile, &*poly)
+            };
+            let verts = self.poly_verts(cur_ref);
+            if point_in_polygon(end, &verts) {
+                best_node = Some(cur);
+                best_pos = *end;
+                break;
+            }
+            let nv = verts.len();
+            for i in 0..nv {
+                let j = (i + nv - 1) % nv;
+                let (vj, vi) = (&verts[j], &verts[i]);
+                // SAFETY: `tile` holds `poly`.
+                let neis = unsafe { self.walkable_neighbours(tile, poly, j) };
+                if neis.is_empty() {
+                    if let Some((s, _)) = crosses(vj, vi) {
+                        let cut = lerp(vj, vi, s);
+                        let d = dist_2d_sqr(&cut, end);
+                        if d < best_dist {
+                            (best_pos, best_dist, best_node) = (cut, d, Some(cur));
+                        }
+                    }
+                    continue;
+                }
+                for nei in neis {
+                    // A node is taken from the pool before the checks, as Detour does.
+                    let node = match nodes.iter().position(|(r, _)| *r == nei) {
+                        Some(k) => k,
+                        None if nodes.len() < MAX_NODES => {
+                            nodes.push((nei, Some(usize::MAX)));
+                            nodes.len() - 1
+                        }
+                        None => continue,
+                    };
+                    // Closed: queued before (the start, or a parent already set).
+                    if node == 0 || nodes[node].1 != Some(usize::MAX) {
+                        continue;
+                    }
+                    if dist_pt_seg_sqr_2d(&search_pos, vj, vi) > search_rad_sqr
+                        || crosses(vj, vi).is_none()
+                    {
+                        continue;
+                    }
+                    if stack.len() < MAX_STACK {
+                        nodes[node].1 = Some(cur);
+                        stack.push_back(node);
+                    }
+                }
+            }
+        }
+        let mut visited = Vec::new();
+        let mut node = best_node;
+        while let Some(k) = node {
+            visited.push(nodes[k].0);
+            node = nodes[k].1;
+        }
+        visited.reverse();
+        visited.truncate(256);
+        (best_pos, visited)
+    }
+
+    /// habitat-sim 2026's step: upstream Detour's sliding `moveAlongSurface`, then, among the
+    /// wall edges of the polygons it visited, the crossing of the straight move nearest `end`
+    /// (the slid position when the move crosses none).
+    fn move_then_cut_2026(
+        &self,
+        start_ref: rc::dtPolyRef,
+        start: &[f32; 3],
+        end: &[f32; 3],
+    ) -> ([f32; 3], Vec<rc::dtPolyRef>) {
+        let query = self.lock();
         let mut result = [0f32; 3];
         let mut visited = [0 as rc::dtPolyRef; 256];
         let mut n = 0i32;
         // SAFETY: buffers of the sizes passed; the navmesh outlives the query.
-        unsafe {
-            let status = (*query.0).moveAlongSurface(
-                ra,
-                sa.as_ptr(),
+        let status = unsafe {
+            (*query.0).moveAlongSurface(
+                start_ref,
+                start.as_ptr(),
                 end.as_ptr(),
                 &self.filter,
                 result.as_mut_ptr(),
                 visited.as_mut_ptr(),
                 &mut n,
                 visited.len() as i32,
-            );
-            if failed(status) || n <= 0 {
-                return None;
-            }
-            // No sliding: cut the straight move at the first wall edge of the visited polygons
-            // it leaves through (smallest parameter along the move). Edges the move enters
-            // through are skipped, so an agent standing on a wall can step away from it.
-            let nav = &*self.nav;
-            let mut best: Option<([f32; 3], f32)> = None;
-            for &poly_ref in &visited[..n as usize] {
+            )
+        };
+        drop(query);
+        if failed(status) || n <= 0 {
+            return (*start, Vec::new());
+        }
+        let visited = visited[..n as usize].to_vec();
+        let mut best_dist = f32::MAX;
+        for &poly_ref in &visited {
+            // SAFETY: a polygon Detour just visited.
+            let (tile, poly) = unsafe {
                 let mut tile: *const rc::dtMeshTile = std::ptr::null();
                 let mut poly: *const rc::dtPoly = std::ptr::null();
-                nav.getTileAndPolyByRefUnsafe(poly_ref, &mut tile, &mut poly);
-                if tile.is_null() || poly.is_null() {
+                (*self.nav).getTileAndPolyByRefUnsafe(poly_ref, &mut tile, &mut poly);
+                (&*tile, &*poly)
+            };
+            let verts = self.poly_verts(poly_ref);
+            let nv = verts.len();
+            for j in 0..nv {
+                // SAFETY: `tile` holds `poly`.
+                if !unsafe { is_wall(tile, poly, j, &*self.nav) } {
                     continue;
                 }
-                let (t, p) = (&*tile, &*poly);
-                let nv = p.vertCount as usize;
-                let v = |k: usize| {
-                    let i = 3 * p.verts[k] as usize;
-                    std::slice::from_raw_parts(t.verts.add(i), 3)
-                };
-                // Orientation of the polygon in Recast's XZ plane, for the edges' outward side.
-                let turn: f32 = (0..nv)
-                    .map(|k| {
-                        let (a, b) = (v(k), v((k + 1) % nv));
-                        a[0] * b[2] - b[0] * a[2]
-                    })
-                    .sum();
-                for j in 0..nv {
-                    if !is_wall(t, p, j, nav) {
-                        continue;
-                    }
-                    let (vj, vi) = (v(j), v((j + 1) % nv));
-                    let edge = [vi[0] - vj[0], vi[2] - vj[2]];
-                    let outward = if turn > 0.0 {
-                        [edge[1], -edge[0]]
-                    } else {
-                        [-edge[1], edge[0]]
-                    };
-                    let step = [end[0] - sa[0], end[2] - sa[2]];
-                    if outward[0] * step[0] + outward[1] * step[1] <= 0.0 {
-                        continue;
-                    }
-                    if let Some((s, along)) = segment_cut(&sa, &end, vj, vi)
-                        && best.is_none_or(|(_, b)| along < b)
-                    {
-                        best = Some(([0, 1, 2].map(|k| vj[k] + (vi[k] - vj[k]) * s), along));
+                let (vj, vi) = (&verts[j], &verts[(j + 1) % nv]);
+                if let Some((s, t)) = intersect_seg_seg_2d(vj, vi, start, end)
+                    && (0.0..=1.0).contains(&t)
+                    && (0.0..=1.0).contains(&s)
+                {
+                    let cut = lerp(vj, vi, s);
+                    let d = dist_2d_sqr(&cut, end);
+                    if d < best_dist {
+                        best_dist = d;
+                        result = cut;
                     }
                 }
             }
-            if let Some((hit, _)) = best {
-                result = hit;
-            }
-            let mut height = result[1];
-            let last = visited[n as usize - 1];
-            if !failed((*query.0).getPolyHeight(last, result.as_ptr(), &mut height)) {
-                result[1] = height;
-            }
         }
-        Some(from_recast(&result))
+        (result, visited)
     }
 }
 
@@ -790,20 +999,73 @@ unsafe fn is_wall(tile: &rc::dtMeshTile, poly: &rc::dtPoly, j: usize, nav: &rc::
     true
 }
 
-/// Parameters `(s along the edge (vj, vi), t along the move (a, b))` where the two cross in
-/// the horizontal plane (Recast's XZ), `None` when they do not (Detour's
-/// `dtIntersectSegSeg2D`).
-fn segment_cut(a: &[f32; 3], b: &[f32; 3], vj: &[f32], vi: &[f32]) -> Option<(f32, f32)> {
-    let u = [b[0] - a[0], b[2] - a[2]];
-    let v = [vi[0] - vj[0], vi[2] - vj[2]];
-    let w = [a[0] - vj[0], a[2] - vj[2]];
-    let d = u[0] * v[1] - u[1] * v[0];
+// Detour's 2D primitives (`DetourCommon`), in its f32 operations and order, so a step ends
+// where habitat's does to the last bit the compilers allow. The plane is Recast's XZ.
+
+/// `dtIntersectSegSeg2D(ap, aq, bp, bq)`: the parameters `(s on a, t on b)` where the lines
+/// cross, `None` when they are parallel.
+fn intersect_seg_seg_2d(
+    ap: &[f32; 3],
+    aq: &[f32; 3],
+    bp: &[f32; 3],
+    bq: &[f32; 3],
+) -> Option<(f32, f32)> {
+    let perp = |a: [f32; 3], b: [f32; 3]| a[0] * b[2] - a[2] * b[0];
+    let sub = |a: &[f32; 3], b: &[f32; 3]| [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
+    let (u, v, w) = (sub(aq, ap), sub(bq, bp), sub(ap, bp));
+    let d = perp(u, v);
     if d.abs() < 1e-6 {
         return None;
     }
-    let s = (u[0] * w[1] - u[1] * w[0]) / d;
-    let t = (v[0] * w[1] - v[1] * w[0]) / d;
-    ((0.0..=1.0).contains(&s) && (0.0..=1.0).contains(&t)).then_some((s, t))
+    Some((perp(v, w) / d, perp(u, w) / d))
+}
+
+/// `dtPointInPolygon`: whether `pt` lies inside the polygon, seen from above.
+fn point_in_polygon(pt: &[f32; 3], verts: &[[f32; 3]]) -> bool {
+    let n = verts.len();
+    let mut inside = false;
+    let mut j = n - 1;
+    for i in 0..n {
+        let (vi, vj) = (&verts[i], &verts[j]);
+        if (vi[2] > pt[2]) != (vj[2] > pt[2])
+            && pt[0] < (vj[0] - vi[0]) * (pt[2] - vi[2]) / (vj[2] - vi[2]) + vi[0]
+        {
+            inside = !inside;
+        }
+        j = i;
+    }
+    inside
+}
+
+/// `dtDistancePtSegSqr2D`: squared distance from `pt` to the segment `p q`.
+fn dist_pt_seg_sqr_2d(pt: &[f32; 3], p: &[f32; 3], q: &[f32; 3]) -> f32 {
+    let (pqx, pqz) = (q[0] - p[0], q[2] - p[2]);
+    let (dx, dz) = (pt[0] - p[0], pt[2] - p[2]);
+    let d = pqx * pqx + pqz * pqz;
+    let mut t = pqx * dx + pqz * dz;
+    if d > 0.0 {
+        t /= d;
+    }
+    t = t.clamp(0.0, 1.0);
+    let (dx, dz) = (p[0] + t * pqx - pt[0], p[2] + t * pqz - pt[2]);
+    dx * dx + dz * dz
+}
+
+/// `dtVlerp`.
+fn lerp(a: &[f32; 3], b: &[f32; 3], t: f32) -> [f32; 3] {
+    [0, 1, 2].map(|k| a[k] + (b[k] - a[k]) * t)
+}
+
+/// `dtVdist`.
+fn dist(a: &[f32; 3], b: &[f32; 3]) -> f32 {
+    let (dx, dy, dz) = (b[0] - a[0], b[1] - a[1], b[2] - a[2]);
+    (dx * dx + dy * dy + dz * dz).sqrt()
+}
+
+/// `dtVdist2DSqr`.
+fn dist_2d_sqr(a: &[f32; 3], b: &[f32; 3]) -> f32 {
+    let (dx, dz) = (b[0] - a[0], b[2] - a[2]);
+    dx * dx + dz * dz
 }
 
 /// Horizontal (XY) area of a planar polygon.
@@ -904,7 +1166,11 @@ mod tests {
     #[test]
     fn a_forward_step_stops_at_the_boundary_and_points_off_the_mesh_are_refused() {
         let nav = NavMesh::build(&room(false), &NavMeshParams::default()).unwrap();
-        let free = nav.try_step(&Point3::new(3.0, 2.5, 0.0), &Point3::new(3.25, 2.5, 0.0));
+        let free = nav.try_step(
+            &Point3::new(3.0, 2.5, 0.0),
+            &Point3::new(3.25, 2.5, 0.0),
+            ForwardStepRule::Fork2021,
+        );
         assert!(
             (free.x - 3.25).abs() < 1e-3 && (free.y - 2.5).abs() < 1e-3,
             "{free}"
@@ -912,18 +1178,34 @@ mod tests {
         assert!(free.z.abs() < 0.25, "on the floor surface: {free}");
         // Towards the +x wall from 0.1 m inside the navmesh edge (~5.78): stops at the edge.
         let start = Point3::new(5.65, 2.5, 0.0);
-        let end = nav.try_step(&start, &Point3::new(5.9, 2.5, 0.0));
+        let end = nav.try_step(
+            &start,
+            &Point3::new(5.9, 2.5, 0.0),
+            ForwardStepRule::Fork2021,
+        );
         assert!(end.x < 5.85 && end.x > 5.7, "{end}");
         // From the boundary, pushing on does not move, and stepping away (even at a slant) does.
-        let again = nav.try_step(&end, &Point3::new(end.x + 0.25, 2.5, end.z));
+        let again = nav.try_step(
+            &end,
+            &Point3::new(end.x + 0.25, 2.5, end.z),
+            ForwardStepRule::Fork2021,
+        );
         assert!((again - end).norm() < 1e-3, "{again} from {end}");
-        let back = nav.try_step(&end, &Point3::new(end.x - 0.2, 2.65, end.z));
+        let back = nav.try_step(
+            &end,
+            &Point3::new(end.x - 0.2, 2.65, end.z),
+            ForwardStepRule::Fork2021,
+        );
         assert!(
             back.x < end.x - 0.19 && (back.y - 2.65).abs() < 1e-3,
             "{back} from {end}"
         );
         // A slanted push into the wall stops where the move meets it: no sliding along it.
-        let slant = nav.try_step(&start, &Point3::new(5.9, 2.75, 0.0));
+        let slant = nav.try_step(
+            &start,
+            &Point3::new(5.9, 2.75, 0.0),
+            ForwardStepRule::Fork2021,
+        );
         let at_wall = 2.5 + 0.25 * (end.x - start.x) / (5.9 - start.x);
         assert!(
             (slant.x - end.x).abs() < 0.02 && (slant.y - at_wall).abs() < 0.02,

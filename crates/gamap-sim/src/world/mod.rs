@@ -25,7 +25,7 @@ use crate::scene::{MeshScene, SceneSource};
 use gamap_task::geometry::Pose2;
 use gamap_task::rng::SimRng;
 use gamap_task::task::Category;
-use gamap_task::task::embodiment::SimConfig;
+use gamap_task::task::embodiment::{ForwardStepRule, SimConfig};
 
 pub use cache::{SceneCache, navmesh_params};
 pub use top_down::{episode_map, episode_map_with_path, navmesh_episode_map};
@@ -140,8 +140,13 @@ impl World {
 
     /// Where MOVE_FORWARD from `from` towards `to` ends, without sliding
     /// ([`Navigability::step_forward`]).
-    pub fn step_forward(&self, from: &Point3<f64>, to: &Point3<f64>) -> Point3<f64> {
-        self.navigability.step_forward(from, to)
+    pub fn step_forward(
+        &self,
+        from: &Point3<f64>,
+        to: &Point3<f64>,
+        rule: ForwardStepRule,
+    ) -> Point3<f64> {
+        self.navigability.step_forward(from, to, rule)
     }
 
     /// The distance measure to an episode's goal view points.
@@ -198,15 +203,24 @@ mod tests {
         let placed = world.place(&start).unwrap();
         assert_eq!((placed.x, placed.y, placed.z), (start.x, start.y, 0.0));
         let through_wall = Point3::new(start.x + 40.0, start.y, 0.0);
-        assert_eq!(world.step_forward(&placed, &through_wall), placed);
+        assert_eq!(
+            world.step_forward(&placed, &through_wall, ForwardStepRule::default()),
+            placed
+        );
         let free = (0..12)
             .map(|k| {
                 let a = f64::from(k) * std::f64::consts::PI / 6.0;
                 Point3::new(start.x + 0.25 * a.cos(), start.y + 0.25 * a.sin(), 0.0)
             })
-            .find(|p| world.place(p).is_some() && world.step_forward(&placed, p) != placed)
+            .find(|p| {
+                world.place(p).is_some()
+                    && world.step_forward(&placed, p, ForwardStepRule::default()) != placed
+            })
             .expect("some 0.25 m step from the start is free");
-        assert_eq!(world.step_forward(&placed, &free), free);
+        assert_eq!(
+            world.step_forward(&placed, &free, ForwardStepRule::default()),
+            free
+        );
     }
 
     #[test]

@@ -8,6 +8,34 @@ use serde::{Deserialize, Serialize};
 
 use crate::geometry::Intrinsics;
 use crate::task::metrics::SUCCESS_DISTANCE;
+use crate::task::named_enum;
+
+named_enum! {
+    /// How MOVE_FORWARD ends against a scene file's navmesh boundary: which habitat-sim's
+    /// no-sliding step (built-in houses step on their grid, where both are the same: a blocked
+    /// move does not happen). Each is replayed step for step against a reference built from that
+    /// habitat-sim's own Detour (`tests/it/habitat_step.rs`, `scripts/habitat-step/`).
+    #[derive(Default)]
+    ForwardStepRule("forward step rule") {
+        /// habitat-sim from 2021 to February 2026, on erikwijmans/recastnavigation 8eef00b
+        /// (`moveAlongSurface` with `allowSliding = false`): the move crosses portals it cuts and
+        /// stops at the wall crossing nearest its end; a move that crosses no wall and does not
+        /// end on the navmesh does not happen. The era of GAMap's results and of HM3D's ObjectNav
+        /// episodes; the default.
+        #[default]
+        Fork2021 => "fork-2021",
+        /// habitat-sim since February 2026, on upstream Recast 1.6.0: Detour's sliding
+        /// `moveAlongSurface`, then cut back to the wall crossing nearest the requested end among
+        /// the polygons it visited.
+        Habitat2026 => "habitat-2026",
+    }
+}
+
+impl ForwardStepRule {
+    fn is_default(&self) -> bool {
+        *self == ForwardStepRule::default()
+    }
+}
 
 /// Simulator settings; defaults are Habitat ObjectNav's.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -41,6 +69,10 @@ pub struct SimConfig {
     /// sampled for the built-in agent's 0.18 m clearance, match the built-in houses with 0.15.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub navmesh_radius: Option<f64>,
+    /// Which habitat-sim's MOVE_FORWARD a scene file's navmesh follows (written only when not
+    /// the default, so configs from before it hash as they did).
+    #[serde(default, skip_serializing_if = "ForwardStepRule::is_default")]
+    pub forward_step_rule: ForwardStepRule,
 }
 
 impl Default for SimConfig {
@@ -58,6 +90,7 @@ impl Default for SimConfig {
             success_distance: SUCCESS_DISTANCE,
             nav: NavParams::default(),
             navmesh_radius: None,
+            forward_step_rule: ForwardStepRule::Fork2021,
         }
     }
 }

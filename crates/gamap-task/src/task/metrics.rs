@@ -8,7 +8,7 @@
 //! - SoftSPL = max(0, 1 − d_T / d0) · d0 / max(d0, p).
 //! - DTS (distance to success) = max(d_T − success_distance, 0), d_T = final DistanceToGoal.
 
-use nalgebra::Point2;
+use nalgebra::Point3;
 use serde::{Deserialize, Serialize};
 
 /// Habitat's success radius for ObjectNav, metres.
@@ -69,7 +69,7 @@ pub struct EpisodeMetrics {
 #[derive(Clone, Debug)]
 pub struct MetricTracker {
     start_distance: f64,
-    last_position: Point2<f64>,
+    last_position: Point3<f64>,
     last_distance: f64,
     path_length: f64,
     steps: usize,
@@ -77,8 +77,11 @@ pub struct MetricTracker {
 }
 
 impl MetricTracker {
-    /// Starts tracking at `start` where DistanceToGoal is `start_distance`.
-    pub fn new(start: Point2<f64>, start_distance: f64, success_distance: f64) -> Self {
+    /// Starts tracking at `start` where DistanceToGoal is `start_distance`. Positions are the
+    /// agent's on its floor, in 3D: the path length is summed in 3D as habitat-lab's `SPL`
+    /// measure does (`nav.py`: the 3D distance between successive agent positions), which on a flat floor is the
+    /// floor-plane length to the bit.
+    pub fn new(start: Point3<f64>, start_distance: f64, success_distance: f64) -> Self {
         Self {
             start_distance,
             last_position: start,
@@ -90,7 +93,7 @@ impl MetricTracker {
     }
 
     /// Records one action that left the agent at `position`, where DistanceToGoal is `distance`.
-    pub fn step(&mut self, position: Point2<f64>, distance: f64) {
+    pub fn step(&mut self, position: Point3<f64>, distance: f64) {
         self.path_length += (position - self.last_position).norm();
         self.last_position = position;
         self.last_distance = distance;
@@ -140,12 +143,12 @@ mod tests {
     fn tracker_follows_habitat_definitions() {
         // Start 2 m from the goal region; go 3 forward steps of 0.25 m, turn (no motion),
         // then STOP 0.05 m from a view point.
-        let mut t = MetricTracker::new(Point2::new(0.0, 0.0), 2.0, SUCCESS_DISTANCE);
-        t.step(Point2::new(0.25, 0.0), 1.75);
-        t.step(Point2::new(0.5, 0.0), 1.5);
-        t.step(Point2::new(0.5, 0.0), 1.5);
-        t.step(Point2::new(0.5, 0.25), 0.05);
-        t.step(Point2::new(0.5, 0.25), 0.05); // STOP
+        let mut t = MetricTracker::new(Point3::new(0.0, 0.0, 0.0), 2.0, SUCCESS_DISTANCE);
+        t.step(Point3::new(0.25, 0.0, 0.0), 1.75);
+        t.step(Point3::new(0.5, 0.0, 0.0), 1.5);
+        t.step(Point3::new(0.5, 0.0, 0.0), 1.5);
+        t.step(Point3::new(0.5, 0.25, 0.0), 0.05);
+        t.step(Point3::new(0.5, 0.25, 0.0), 0.05); // STOP
         let m = t.finish(true);
         assert!(m.success);
         assert_eq!(m.steps, 5);
@@ -156,10 +159,32 @@ mod tests {
         // The same end without STOP fails.
         assert!(!t.finish(false).success);
         // STOP at 0.1 m exactly is not a success (strict inequality).
-        let mut far = MetricTracker::new(Point2::new(0.0, 0.0), 1.0, SUCCESS_DISTANCE);
-        far.step(Point2::new(3.0, 4.0), 0.1);
+        let mut far = MetricTracker::new(Point3::new(0.0, 0.0, 0.0), 1.0, SUCCESS_DISTANCE);
+        far.step(Point3::new(3.0, 4.0, 0.0), 0.1);
         let m = far.finish(true);
         assert!(!m.success && m.spl == 0.0);
         assert!((m.path_length - 5.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_path_length_is_three_dimensional_and_flat_floors_keep_the_plane_length_exactly() {
+        // Up a 1-in-2 ramp: 2 m across and 1 m up is sqrt(5) m walked.
+        let mut ramp = MetricTracker::new(Point3::new(0.0, 0.0, 0.0), 3.0, SUCCESS_DISTANCE);
+        ramp.step(Point3::new(1.0, 0.0, 0.5), 2.0);
+        ramp.step(Point3::new(2.0, 0.0, 1.0), 1.0);
+        assert!((ramp.path_length() - 5f64.sqrt()).abs() < 1e-12);
+        // On a floor at z = 0 the sum is the floor-plane one, bit for bit (the committed
+        // results of the built-in houses keep their SPL).
+        let mut flat = MetricTracker::new(Point3::new(0.1, 0.2, 0.0), 3.0, SUCCESS_DISTANCE);
+        let mut plane = 0.0;
+        let mut last = nalgebra::Point2::new(0.1, 0.2);
+        for k in 1..20 {
+            let p =
+                nalgebra::Point2::new(0.1 + 0.25 * f64::from(k).cos(), 0.2 + 0.3 * f64::from(k));
+            plane += (p - last).norm();
+            last = p;
+            flat.step(Point3::new(p.x, p.y, 0.0), 1.0);
+        }
+        assert_eq!(flat.path_length().to_bits(), plane.to_bits());
     }
 }
