@@ -114,6 +114,13 @@ pub(crate) struct ExportArgs {
     /// Output folder: scene_datasets/ and objectnav/ are written in it.
     #[arg(long)]
     pub(crate) out: PathBuf,
+    /// Basis Universal textures, etc1s (HM3D's) or uastc, as HM3D's `<scan>.basis.glb`, through
+    /// Binomial's encoder (scripts/basisu.sh installs it); default PNG in `<scan>.glb`.
+    #[arg(long, value_name = "MODE")]
+    pub(crate) basis: Option<String>,
+    /// The Basis encoder program (default: $GAMAP_BASISU, .tools/basisu/basisu, basisu on PATH).
+    #[arg(long, value_name = "PATH")]
+    pub(crate) basisu: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -408,7 +415,7 @@ pub(crate) fn render(args: &RenderArgs) -> Result<()> {
 
 pub(crate) fn export(args: &ExportArgs) -> Result<()> {
     use gamap::sim::episode::house_seed;
-    use gamap::sim::export::export_split;
+    use gamap::sim::export::{BasisEncoder, TextureFiles, export_split};
     use gamap::sim::render::BakeParams;
     if !(args.texel_cm.is_finite() && args.texel_cm >= 0.1 && args.texel_cm <= 20.0) {
         bail!("--texel-cm must be between 0.1 and 20 (centimetres per texel)");
@@ -447,8 +454,19 @@ pub(crate) fn export(args: &ExportArgs) -> Result<()> {
         subdivide: args.subdivide,
         ..BakeParams::default()
     };
+    let textures = match args.basis.as_deref() {
+        None => TextureFiles::Png,
+        Some(mode @ ("etc1s" | "uastc")) => {
+            let mut encoder = BasisEncoder::find(mode == "uastc");
+            if let Some(program) = &args.basisu {
+                encoder.program = program.clone();
+            }
+            TextureFiles::Basis(encoder)
+        }
+        Some(other) => bail!("--basis takes etc1s or uastc, not '{other}'"),
+    };
     let t = Instant::now();
-    let written = export_split(&set, &split_name, &seeds, &args.out, &params)?;
+    let written = export_split(&set, &split_name, &seeds, &args.out, &params, &textures)?;
     for (seed, scene) in &written.scenes {
         println!(
             "house {seed}: {} triangles, {} texture pages -> {}",

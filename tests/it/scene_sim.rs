@@ -14,7 +14,7 @@ use gamap::eval::runner::{attributes_for, run_episode};
 use gamap::sim::env::shortest_path::PrivilegedShortestPathAgent;
 use gamap::sim::env::{SimConfig, Simulator};
 use gamap::sim::episode::{EpisodeSet, load_split};
-use gamap::sim::export::{ExportedSplit, export_split};
+use gamap::sim::export::{ExportedSplit, TextureFiles, export_split};
 use gamap::sim::render::BakeParams;
 use gamap::sim::scene::SceneSource;
 use gamap::sim::scene::file::{ReadOptions, load_scene};
@@ -37,7 +37,8 @@ fn exported(name: &str, seed: u64) -> (PathBuf, ExportedSplit, EpisodeSet) {
         ..BakeParams::default()
     };
     let set = load_split("val-mini").unwrap();
-    let written = export_split(&set, "val-mini", &[seed], &dir, &coarse).unwrap();
+    let written =
+        export_split(&set, "val-mini", &[seed], &dir, &coarse, &TextureFiles::Png).unwrap();
     let mut back = EpisodeSet::load_dataset(&written.split_file).unwrap();
     back.scenes = SceneSource::files(&written.scenes_dir, None);
     (dir, written, back)

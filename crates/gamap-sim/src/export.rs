@@ -1,6 +1,7 @@
-//! Writing scenes as HM3D-shaped files: a textured GLB (PNG textures: no Rust crate encodes
-//! Basis Universal, see `gltf_read`), a texture-coded `.semantic.glb` and its `.semantic.txt`.
-//! The files are Z-up like HM3D's, so [`crate::scene::file::load_scene`] reads them back with its default.
+//! Writing scenes as HM3D-shaped files: a textured GLB (PNG textures, or Basis Universal ones
+//! through Binomial's own encoder as HM3D's `.basis.glb`: no Rust crate encodes Basis), a
+//! texture-coded `.semantic.glb` and its `.semantic.txt`. The files are Z-up like HM3D's, so
+//! [`crate::scene::file::load_scene`] reads them back with its default.
 
 use std::collections::BTreeMap;
 use std::io::Cursor;
@@ -15,10 +16,87 @@ use crate::scene::mesh::{
     FlatMaterial, InstanceSource, MeshScene, TextureImage, TriangleMesh, UpAxis,
 };
 
+/// How the render mesh's texture pages are written.
+#[derive(Clone, Debug, Default)]
+pub enum TextureFiles {
+    /// PNG (lossless), in `<stem>.glb`.
+    #[default]
+    Png,
+    /// Basis Universal, in `<stem>.basis.glb` as HM3D's habitat archive has them (magnum's
+    /// `gltf2basis.py` layout: `GOOGLE_texture_basis`, `image/x-basis` images in buffer views).
+    Basis(BasisEncoder),
+}
+
+/// Binomial's `basisu` command-line encoder (`scripts/basisu.sh` installs v1.15).
+#[derive(Clone, Debug)]
+pub struct BasisEncoder {
+    /// The program.
+    pub program: PathBuf,
+    /// UASTC (high quality, larger) instead of ETC1S (the default, as HM3D's).
+    pub uastc: bool,
+}
+
+impl BasisEncoder {
+    /// The encoder at `$GAMAP_BASISU`, else the one `scripts/basisu.sh` installs in the
+    /// checkout, else `basisu` on the PATH.
+    pub fn find(uastc: bool) -> BasisEncoder {
+        let installed = gamap_task::checkout_dir().join(".tools/basisu/basisu");
+        let program = std::env::var_os("GAMAP_BASISU")
+            .map(PathBuf::from)
+            .or_else(|| installed.is_file().then_some(installed))
+            .unwrap_or_else(|| PathBuf::from("basisu"));
+        BasisEncoder { program, uastc }
+    }
+
+    /// One texture page as `.basis` bytes (opaque, no mipmaps: the loader reads level 0).
+    pub fn encode(&self, texture: &TextureImage) -> Result<Vec<u8>, ExportError> {
+        static NEXT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+        let n = NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let dir = std::env::temp_dir().join(format!("gamap-basis-{}-{n}", std::process::id()));
+        let fail = |why: String| ExportError::Basis {
+            program: self.program.clone(),
+            why,
+        };
+        std::fs::create_dir_all(&dir)
+            .map_err(|e| fail(format!("cannot create {}: {e}", dir.display())))?;
+        let (png, basis) = (dir.join("page.png"), dir.join("page.basis"));
+        let result = (|| {
+            std::fs::write(&png, png_bytes(texture)).map_err(|e| fail(e.to_string()))?;
+            let mut command = std::process::Command::new(&self.program);
+            command
+                .arg("-file")
+                .arg(&png)
+                .arg("-output_file")
+                .arg(&basis)
+                .arg("-no_alpha");
+            if self.uastc {
+                command.arg("-uastc");
+            }
+            let out = command
+                .stdin(std::process::Stdio::null())
+                .output()
+                .map_err(|e| fail(format!("it did not start ({e})")))?;
+            if !out.status.success() {
+                let said = String::from_utf8_lossy(&out.stdout);
+                let last = said
+                    .lines()
+                    .rev()
+                    .find(|l| !l.trim().is_empty())
+                    .unwrap_or("");
+                return Err(fail(format!("it failed ({}): {last}", out.status)));
+            }
+            std::fs::read(&basis)
+                .map_err(|e| fail(format!("it wrote no {} ({e})", basis.display())))
+        })();
+        let _ = std::fs::remove_dir_all(&dir);
+        result
+    }
+}
+
 /// What [`export_house`] wrote.
 #[derive(Clone, Debug)]
 pub struct ExportedScene {
-    /// `<stem>.glb`.
+    /// `<stem>.glb` (`<stem>.basis.glb` with Basis textures).
     pub render: PathBuf,
     /// `<stem>.semantic.glb`.
     pub semantic: PathBuf,
@@ -130,10 +208,17 @@ fn png_bytes(t: &TextureImage) -> Vec<u8> {
     out
 }
 
-/// A mesh as a GLB: one node, one primitive per material (sharing the vertex arrays), PNG
-/// textures, unlit materials. `up` is the file's up axis; `filter` the texture sampling the
-/// file asks for (nearest for texture-coded semantics).
-fn mesh_glb(mesh: &TriangleMesh, up: UpAxis, filter: u32, name: &str) -> Vec<u8> {
+/// A mesh as a GLB: one node, one primitive per material (sharing the vertex arrays), unlit
+/// materials, the texture pages as `images` gives them (PNG, or `.basis` under HM3D's
+/// `GOOGLE_texture_basis`). `up` is the file's up axis; `filter` the texture sampling the file
+/// asks for (nearest for texture-coded semantics).
+fn mesh_glb(
+    mesh: &TriangleMesh,
+    up: UpAxis,
+    filter: u32,
+    name: &str,
+    images: &PageImages,
+) -> Vec<u8> {
     let mut w = GlbWriter::default();
     let positions: Vec<[f32; 3]> = mesh.positions.iter().map(|p| up.from_world(*p)).collect();
     let pos = w.floats(&positions, "VEC3", true);
@@ -149,17 +234,28 @@ fn mesh_glb(mesh: &TriangleMesh, up: UpAxis, filter: u32, name: &str) -> Vec<u8>
             json!({"attributes": {"POSITION": pos, "TEXCOORD_0": uv}, "indices": indices, "material": m, "mode": 4})
         })
         .collect();
-    let images: Vec<Value> = mesh
-        .textures
-        .iter()
-        .map(|t| {
-            let view = w.view(&png_bytes(t), None);
-            json!({"bufferView": view, "mimeType": "image/png"})
-        })
-        .collect();
-    let textures: Vec<Value> = (0..mesh.textures.len())
-        .map(|i| json!({"source": i, "sampler": 0}))
-        .collect();
+    let (image_values, textures, basis): (Vec<Value>, Vec<Value>, bool) = match images {
+        PageImages::Png => (
+            mesh.textures
+                .iter()
+                .map(|t| json!({"bufferView": w.view(&png_bytes(t), None), "mimeType": "image/png"}))
+                .collect(),
+            (0..mesh.textures.len())
+                .map(|i| json!({"source": i, "sampler": 0}))
+                .collect(),
+            false,
+        ),
+        PageImages::Basis(pages) => (
+            pages
+                .iter()
+                .map(|b| json!({"bufferView": w.view(b, None), "mimeType": "image/x-basis"}))
+                .collect(),
+            (0..pages.len())
+                .map(|i| json!({"sampler": 0, "extensions": {"GOOGLE_texture_basis": {"source": i}}}))
+                .collect(),
+            true,
+        ),
+    };
     let materials: Vec<Value> = mesh
         .materials
         .iter()
@@ -171,24 +267,68 @@ fn mesh_glb(mesh: &TriangleMesh, up: UpAxis, filter: u32, name: &str) -> Vec<u8>
             json!({"pbrMetallicRoughness": pbr, "doubleSided": m.double_sided, "extensions": {"KHR_materials_unlit": {}}})
         })
         .collect();
-    let doc = json!({
+    let mut extensions = vec!["KHR_materials_unlit"];
+    if basis {
+        extensions.push("GOOGLE_texture_basis");
+    }
+    let mut doc = json!({
         "asset": {"version": "2.0", "generator": "gamap sim export"},
-        "extensionsUsed": ["KHR_materials_unlit"],
+        "extensionsUsed": extensions,
         "scene": 0,
         "scenes": [{"nodes": [0]}],
         "nodes": [{"mesh": 0, "name": name}],
         "meshes": [{"primitives": primitives, "name": name}],
         "materials": materials,
         "textures": textures,
-        "images": images,
+        "images": image_values,
         "samplers": [{"magFilter": filter, "minFilter": filter}],
     });
+    if basis {
+        doc["extensionsRequired"] = json!(["GOOGLE_texture_basis"]);
+    }
     w.finish(doc)
+}
+
+/// The encoded texture pages of a GLB.
+enum PageImages {
+    /// PNG, encoded as the GLB is written.
+    Png,
+    /// `.basis` files, one per page.
+    Basis(Vec<Vec<u8>>),
 }
 
 /// The render mesh of a scene as a Z-up GLB.
 pub fn glb_bytes(scene: &MeshScene) -> Vec<u8> {
-    mesh_glb(&scene.render, UpAxis::Z, LINEAR, &scene.name)
+    mesh_glb(
+        &scene.render,
+        UpAxis::Z,
+        LINEAR,
+        &scene.name,
+        &PageImages::Png,
+    )
+}
+
+/// The render mesh of a scene as HM3D's `.basis.glb`: every texture page through `encoder`.
+pub fn basis_glb_bytes(scene: &MeshScene, encoder: &BasisEncoder) -> Result<Vec<u8>, ExportError> {
+    let pages = scene
+        .render
+        .textures
+        .iter()
+        .map(|t| encoder.encode(t))
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok(basis_glb_of_pages(scene, pages))
+}
+
+/// The render mesh of a scene as a `.basis.glb` whose texture pages are `pages` (`.basis`
+/// files, one per texture of the mesh, in order).
+pub fn basis_glb_of_pages(scene: &MeshScene, pages: Vec<Vec<u8>>) -> Vec<u8> {
+    mesh_glb(
+        &scene.render,
+        UpAxis::Z,
+        LINEAR,
+        &scene.name,
+        &PageImages::Basis(pages),
+    )
 }
 
 /// A distinct, non-black colour per instance id (HM3D's tables use arbitrary colours too).
@@ -291,35 +431,54 @@ pub fn semantic_glb_bytes(scene: &MeshScene) -> Option<(Vec<u8>, Vec<SemanticEnt
             region: o.region,
         })
         .collect();
-    Some((mesh_glb(&mesh, UpAxis::Z, NEAREST, &scene.name), entries))
+    Some((
+        mesh_glb(&mesh, UpAxis::Z, NEAREST, &scene.name, &PageImages::Png),
+        entries,
+    ))
 }
 
 /// Writes a built-in house scene as an HM3D scene folder `dir/<stem>.{glb,semantic.glb,
-/// semantic.txt}`.
+/// semantic.txt}` (`<stem>.basis.glb` with Basis textures).
 pub fn export_house(
     scene: &Scene,
     stem: &str,
     dir: &Path,
     params: &BakeParams,
-) -> std::io::Result<ExportedScene> {
-    write_scene(&bake_scene(scene, stem, params), stem, dir)
+    textures: &TextureFiles,
+) -> Result<ExportedScene, ExportError> {
+    write_scene(&bake_scene(scene, stem, params), stem, dir, textures)
 }
 
-/// Writes a baked scene as `dir/<stem>.{glb,semantic.glb,semantic.txt}`.
-fn write_scene(mesh: &MeshScene, stem: &str, dir: &Path) -> std::io::Result<ExportedScene> {
-    std::fs::create_dir_all(dir)?;
+/// Writes a baked scene as `dir/<stem>.{glb or basis.glb,semantic.glb,semantic.txt}`.
+fn write_scene(
+    mesh: &MeshScene,
+    stem: &str,
+    dir: &Path,
+    textures: &TextureFiles,
+) -> Result<ExportedScene, ExportError> {
+    let io = |source| ExportError::Scene {
+        dir: dir.to_path_buf(),
+        source,
+    };
+    std::fs::create_dir_all(dir).map_err(io)?;
+    let (render_name, render_bytes) = match textures {
+        TextureFiles::Png => (format!("{stem}.glb"), glb_bytes(mesh)),
+        TextureFiles::Basis(encoder) => {
+            (format!("{stem}.basis.glb"), basis_glb_bytes(mesh, encoder)?)
+        }
+    };
     let out = ExportedScene {
-        render: dir.join(format!("{stem}.glb")),
+        render: dir.join(render_name),
         semantic: dir.join(format!("{stem}.semantic.glb")),
         table: dir.join(format!("{stem}.semantic.txt")),
         triangles: mesh.render.triangles.len(),
         pages: mesh.render.textures.len(),
     };
-    std::fs::write(&out.render, glb_bytes(mesh))?;
+    std::fs::write(&out.render, render_bytes).map_err(io)?;
     let (semantic, entries) =
         semantic_glb_bytes(mesh).expect("a baked house has per-triangle instances");
-    std::fs::write(&out.semantic, semantic)?;
-    std::fs::write(&out.table, format_semantic_txt(&entries))?;
+    std::fs::write(&out.semantic, semantic).map_err(io)?;
+    std::fs::write(&out.table, format_semantic_txt(&entries)).map_err(io)?;
     Ok(out)
 }
 
@@ -351,12 +510,27 @@ pub enum ExportError {
     /// The episode files could not be written.
     #[error(transparent)]
     Episodes(#[from] crate::episode::EpisodeError),
+    /// The Basis encoder could not encode a texture page.
+    #[error(
+        "the Basis Universal encoder {} could not encode a texture: {why}; install it with scripts/basisu.sh, or name it with --basisu PATH (or GAMAP_BASISU)",
+        .program.display()
+    )]
+    Basis {
+        /// The encoder program.
+        program: PathBuf,
+        /// What went wrong.
+        why: String,
+    },
 }
 
 /// HM3D's scene id for an exported house: `gamap/<split>/<5-digit seed>-house-<seed>/house-<seed>.glb`
-/// (HM3D names folders `<index>-<scan id>/<scan id>.glb`).
-fn exported_scene_id(split_name: &str, seed: u64) -> String {
-    format!("gamap/{split_name}/{seed:05}-house-{seed}/house-{seed}.glb")
+/// (HM3D names folders `<index>-<scan id>/<scan id>.glb`; `.basis.glb` with Basis textures).
+fn exported_scene_id(split_name: &str, seed: u64, textures: &TextureFiles) -> String {
+    let ext = match textures {
+        TextureFiles::Png => "glb",
+        TextureFiles::Basis(_) => "basis.glb",
+    };
+    format!("gamap/{split_name}/{seed:05}-house-{seed}/house-{seed}.{ext}")
 }
 
 /// Writes the houses `seeds` of `set` (a built-in split called `split_name`) and their
@@ -367,6 +541,7 @@ pub fn export_split(
     seeds: &[u64],
     out: &Path,
     params: &BakeParams,
+    textures: &TextureFiles,
 ) -> Result<ExportedSplit, ExportError> {
     use crate::episode::{
         EpisodeSet, habitat_to_world, house_seed, scene_file_stem, world_to_habitat,
@@ -378,13 +553,12 @@ pub fn export_split(
     let mut surfaces = Vec::new();
     for &seed in seeds {
         let house = crate::house::generate_house(seed);
-        let id = exported_scene_id(split_name, seed);
+        let id = exported_scene_id(split_name, seed, textures);
         let file = scenes_dir.join(&id);
         let dir = file.parent().unwrap_or(&scenes_dir).to_path_buf();
         let stem = scene_file_stem(&id);
         let mesh = bake_scene(&house.scene, &stem, params);
-        let written =
-            write_scene(&mesh, &stem, &dir).map_err(|source| ExportError::Scene { dir, source })?;
+        let written = write_scene(&mesh, &stem, &dir, textures)?;
         scenes.push((seed, written));
         // HM3D's episode points lie on habitat's navmesh (its generator samples them there):
         // the heights of the built-in points, which stand on the floor, become the navmesh
@@ -410,7 +584,9 @@ pub fn export_split(
         scenes: Default::default(),
     };
     let mut exported = subset.with_scene_ids(|old| {
-        house_seed(old).map_or(old.to_string(), |seed| exported_scene_id(split_name, seed))
+        house_seed(old).map_or(old.to_string(), |seed| {
+            exported_scene_id(split_name, seed, textures)
+        })
     });
     for (id, surface) in &surfaces {
         let Some(navmesh) = surface else { continue };

@@ -432,7 +432,10 @@ mod tests {
         let mut newer = Config::default();
         newer.sim.forward_step_rule = ForwardStepRule::Habitat2026;
         let text = newer.to_toml();
-        assert!(text.contains("forward_step_rule = \"habitat-2026\""), "{text}");
+        assert!(
+            text.contains("forward_step_rule = \"habitat-2026\""),
+            "{text}"
+        );
         assert_eq!(Config::from_toml(&text).unwrap(), newer);
         assert_ne!(newer.hash(), default.hash());
         let bad = text.replace("habitat-2026", "sliding");
