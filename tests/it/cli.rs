@@ -404,3 +404,68 @@ fn bench_detector_runs_the_detector_of_the_config_it_is_given() {
     assert!(stderr.contains("no/such/config.toml"), "{stderr}");
     assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
 }
+
+#[test]
+fn the_demo_writes_the_committed_pictures_byte_for_byte() {
+    // So `scripts/demo.sh` on a fresh clone leaves `git status` clean: the pictures committed in
+    // recordings/demo/ are the ones today's demo writes (regenerate them with `gamap demo` and
+    // commit them when the demo changes on purpose).
+    let dir = temp_dir("demo");
+    let (ok, stdout, stderr) = gamap(&[
+        "demo",
+        "--out",
+        dir.to_str().unwrap(),
+        "--record",
+        dir.join("demo.rrd").to_str().unwrap(),
+    ]);
+    assert!(ok, "{stdout}\n{stderr}");
+    let committed = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("recordings/demo");
+    for name in ["map.png", "gamap.png", "first_view.png", "detection_view.png"] {
+        let written = std::fs::read(dir.join(name)).unwrap();
+        let kept = std::fs::read(committed.join(name)).unwrap();
+        assert!(
+            written == kept,
+            "recordings/demo/{name} is not what the demo writes now: run `gamap demo` and commit it"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn the_readmes_failed_episode_is_a_failure_of_the_committed_default_run() {
+    // The README's "Step through a failed episode" opens an episode of a committed eval folder;
+    // a new default that solves it must turn this red, not leave the README wrong.
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let readme = std::fs::read_to_string(root.join("README.md")).unwrap();
+    let section = readme
+        .split("## Step through a failed episode")
+        .nth(1)
+        .and_then(|s| s.split("\n## ").next())
+        .expect("the README has a 'Step through a failed episode' section");
+    let line = section
+        .lines()
+        .find(|l| l.starts_with("gamap ui") && l.contains("--eval docs/results/"))
+        .expect("the section opens a committed eval folder in the panel");
+    let word_after = |flag: &str| {
+        line.split_whitespace()
+            .skip_while(|w| *w != flag)
+            .nth(1)
+            .unwrap_or_else(|| panic!("no {flag} in: {line}"))
+            .to_string()
+    };
+    let (folder, episode) = (word_after("--eval"), word_after("--episode"));
+    let config = gamap::config::Config::load(&root.join(&folder).join("config.toml")).unwrap();
+    assert_eq!(
+        config.hash(),
+        gamap::config::Config::default().hash(),
+        "{folder} is not the run of today's default config"
+    );
+    let records = std::fs::read_to_string(root.join(&folder).join("episodes.jsonl")).unwrap();
+    let record: serde_json::Value = records
+        .lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
+        .find(|r| r["episode_id"] == episode.as_str())
+        .unwrap_or_else(|| panic!("{episode} is not in {folder}"));
+    assert_eq!(record["success"], false, "{episode} succeeded in {folder}");
+    assert!(section.contains(&format!("{episode}.rrd")), "the section records {episode}");
+}
