@@ -420,7 +420,12 @@ fn the_demo_writes_the_committed_pictures_byte_for_byte() {
     ]);
     assert!(ok, "{stdout}\n{stderr}");
     let committed = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("recordings/demo");
-    for name in ["map.png", "gamap.png", "first_view.png", "detection_view.png"] {
+    for name in [
+        "map.png",
+        "gamap.png",
+        "first_view.png",
+        "detection_view.png",
+    ] {
         let written = std::fs::read(dir.join(name)).unwrap();
         let kept = std::fs::read(committed.join(name)).unwrap();
         assert!(
@@ -467,5 +472,8 @@ fn the_readmes_failed_episode_is_a_failure_of_the_committed_default_run() {
         .find(|r| r["episode_id"] == episode.as_str())
         .unwrap_or_else(|| panic!("{episode} is not in {folder}"));
     assert_eq!(record["success"], false, "{episode} succeeded in {folder}");
-    assert!(section.contains(&format!("{episode}.rrd")), "the section records {episode}");
+    assert!(
+        section.contains(&format!("{episode}.rrd")),
+        "the section records {episode}"
+    );
 }

@@ -572,7 +572,10 @@ fn basis_textures_read_back_as_binomials_own_transcoder_unpacks_them() {
         uastc: false,
     };
     let e = missing.encode(page).unwrap_err().to_string();
-    assert!(e.contains("no-such-basisu") && e.contains("scripts/basisu.sh"), "{e}");
+    assert!(
+        e.contains("no-such-basisu") && e.contains("scripts/basisu.sh"),
+        "{e}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 
