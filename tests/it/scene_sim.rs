@@ -240,34 +240,14 @@ fn bad_episodes_on_scene_files_are_one_sentence() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// Two floors 1 m apart joined by a ramp, 2 m wide along +X: the lower floor x ∈ [0, 4] at
-/// z = 0, the ramp x ∈ [4, 8] rising to z = 1 (14°, walkable), the upper floor x ∈ [8, 12].
+/// The ramp of the parity scenes (`support::step_scenes::ramp_floors`) as a scene file's mesh
+/// scene: two floors 1 m apart, x ∈ [0, 4] at z = 0 and x ∈ [8, 12] at z = 1, 2 m wide.
 fn two_storeys() -> MeshScene {
-    use gamap::sim::scene::mesh::{FlatMaterial, TriangleMesh};
-    let profile = [(0.0f32, 0.0f32), (4.0, 0.0), (8.0, 1.0), (12.0, 1.0)];
-    let mut positions = Vec::new();
-    for (x, z) in profile {
-        positions.push([x, 0.0, z]);
-        positions.push([x, 2.0, z]);
-    }
-    let mut triangles = Vec::new();
-    for k in 0..3u32 {
-        let (a, b, c, d) = (2 * k, 2 * k + 1, 2 * k + 2, 2 * k + 3);
-        // Counter-clockwise seen from above: the faces look up.
-        triangles.push([a, c, d]);
-        triangles.push([a, d, b]);
-    }
-    let n = triangles.len();
+    let render = crate::support::step_scenes::ramp_floors();
+    let n = render.triangles.len();
     MeshScene {
         name: "two-storeys".into(),
-        render: TriangleMesh {
-            uvs: vec![[0.0, 0.0]; positions.len()],
-            positions,
-            triangles,
-            triangle_materials: vec![0; n],
-            materials: vec![FlatMaterial::default()],
-            textures: vec![],
-        },
+        render,
         instances: InstanceSource::Triangles(vec![0; n]),
         objects: vec![],
     }

@@ -62,25 +62,30 @@ fn cluttered_room() -> TriangleMesh {
 }
 
 /// Two floors 1 m apart joined by a ramp, 2 m wide along +X: the lower floor x ∈ [0, 4] at
-/// z = 0, the ramp x ∈ [4, 8] rising to z = 1 (14°, walkable), the upper floor x ∈ [8, 12],
-/// with 1 m walls along both sides.
-fn two_storeys() -> TriangleMesh {
+/// z = 0, the ramp x ∈ [4, 8] rising to z = 1 (14°, walkable), the upper floor x ∈ [8, 12].
+/// The scene-file tests walk it as it is; the parity scene adds walls.
+pub fn ramp_floors() -> TriangleMesh {
     let profile = [(0.0f32, 0.0f32), (4.0, 0.0), (8.0, 1.0), (12.0, 1.0)];
-    let mut positions = Vec::new();
+    let mut floors = Boxes::default();
     for (x, z) in profile {
-        positions.push([x, 0.0, z]);
-        positions.push([x, 2.0, z]);
+        floors.positions.push([x, 0.0, z]);
+        floors.positions.push([x, 2.0, z]);
     }
-    let mut triangles = Vec::new();
     for k in 0..3u32 {
         let (a, b, c, d) = (2 * k, 2 * k + 1, 2 * k + 2, 2 * k + 3);
         // Counter-clockwise seen from above: the faces look up.
-        triangles.push([a, c, d]);
-        triangles.push([a, d, b]);
+        floors.triangles.push([a, c, d]);
+        floors.triangles.push([a, d, b]);
     }
+    floors.into_mesh()
+}
+
+/// [`ramp_floors`] with 1 m walls along both sides.
+fn two_storeys() -> TriangleMesh {
+    let floors = ramp_floors();
     let mut walls = Boxes {
-        positions,
-        triangles,
+        positions: floors.positions,
+        triangles: floors.triangles,
     };
     walls.push([6.0, -0.05, 1.0], [6.0, 0.05, 1.0], 0.0);
     walls.push([6.0, 2.05, 1.0], [6.0, 0.05, 1.0], 0.0);

@@ -59,7 +59,8 @@ pub trait Scorer: Send {
 
     /// Scores one RGB8 picture (`width × height`, rows top to bottom, tightly packed): a
     /// zero-shot scorer sees the image alone, so a picture that is no observation (the
-    /// panel's preview) scores the same way.
+    /// panel's preview) scores the same way. A buffer that does not match its size is refused
+    /// (gamap's implementations call `check_image` first).
     fn score_image(
         &mut self,
         rgb: &[u8],
@@ -73,7 +74,6 @@ pub trait Scorer: Send {
             observation.intrinsics.width as usize,
             observation.intrinsics.height as usize,
         );
-        check_image(&observation.rgb, w, h)?;
         self.score_image(&observation.rgb, w, h)
     }
 }

@@ -57,7 +57,7 @@ impl Navigability {
     pub fn distance_off(&self, p: &Point3<f64>) -> Option<f64> {
         match self {
             // The grid's floor has no projection: a point is on it or not.
-            Navigability::Grid(nav) => nav.is_navigable(p.xy()).then_some(0.0),
+            Navigability::Grid(_) => None,
             Navigability::Mesh(navmesh) => navmesh.nearest_within(p, 50.0).map(|q| (q - p).norm()),
         }
     }
