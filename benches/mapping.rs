@@ -65,6 +65,7 @@ fn frames() -> Vec<(Observation, ScoreImage)> {
                 step: i as usize,
                 rgb: Vec::new(),
                 depth,
+                depth_clip: None,
                 intrinsics: k,
                 pose,
                 world_from_camera: wfc,

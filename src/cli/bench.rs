@@ -50,6 +50,14 @@ pub(crate) enum BenchCommand {
         /// Draw every cluster in the view, hidden or not (the occlusion culling's baseline).
         #[arg(long)]
         no_occlusion_culling: bool,
+        /// How textures are sampled: as the file's glTF samplers say (`file`), bilinear at
+        /// level 0 (`level0`), or trilinear with mip-maps (`trilinear`).
+        #[arg(long, default_value = "file")]
+        sampler: SamplerChoice,
+        /// Also measure, on this many of the poses, each sampler's PSNR against a 4 × 4
+        /// supersampled render (level 0, box-filtered down): how much distant textures alias.
+        #[arg(long, default_value_t = 0)]
+        psnr_frames: usize,
     },
     /// The CLIP patch pyramid per frame (preprocessing + batched inference + aggregation),
     /// beside the Python onnxruntime peer on the same model and image.
@@ -398,20 +406,59 @@ fn memory_mib() -> (f64, f64) {
     (field("VmRSS:"), field("VmHWM:"))
 }
 
-pub(crate) fn bench_scene(
-    path: &std::path::Path,
-    house: Option<u64>,
-    z: f64,
-    frames: usize,
-    separate_semantic_pass: bool,
-    occlusion_culling: bool,
-) -> Result<()> {
+/// Which texture sampling `gamap bench scene` renders with.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub(crate) enum SamplerChoice {
+    /// The file's own glTF samplers.
+    File,
+    /// Bilinear at mip level 0 (gamap's exports' LINEAR).
+    Level0,
+    /// Trilinear with mip-maps (LINEAR_MIPMAP_LINEAR).
+    Trilinear,
+}
+
+impl SamplerChoice {
+    fn apply(self, scene: &mut gamap::sim::scene::MeshScene) {
+        use gamap::sim::scene::mesh::Sampler;
+        let sampler = match self {
+            SamplerChoice::File => return,
+            SamplerChoice::Level0 => Sampler::default(),
+            SamplerChoice::Trilinear => Sampler::TRILINEAR,
+        };
+        for t in &mut scene.render.textures {
+            t.sampler = sampler;
+        }
+    }
+}
+
+/// What `gamap bench scene` measures and how.
+pub(crate) struct SceneBench {
+    pub house: Option<u64>,
+    pub z: f64,
+    pub frames: usize,
+    pub separate_semantic_pass: bool,
+    pub occlusion_culling: bool,
+    pub sampler: SamplerChoice,
+    pub psnr_frames: usize,
+}
+
+pub(crate) fn bench_scene(path: &std::path::Path, bench: &SceneBench) -> Result<()> {
     use anyhow::Context;
     use gamap::sim::render::{FrameProfile, MeshRenderer};
     use gamap::sim::scene::file::{ReadOptions, load_scene};
+    let &SceneBench {
+        house,
+        z,
+        frames,
+        separate_semantic_pass,
+        occlusion_culling,
+        sampler,
+        psnr_frames,
+    } = bench;
     let (rss0, _) = memory_mib();
     let t = Instant::now();
-    let scene = load_scene(path, ReadOptions::default())?;
+    let mut scene = load_scene(path, ReadOptions::default())?;
+    sampler.apply(&mut scene);
     let renderer = if separate_semantic_pass {
         MeshRenderer::with_separate_semantic_pass(&scene)
     } else {
@@ -490,7 +537,86 @@ pub(crate) fn bench_scene(
         100.0 * profile.clusters_drawn as f64 / profile.clusters.max(1) as f64,
         100.0 * profile.clusters_occluded as f64 / profile.clusters.max(1) as f64
     );
+    if psnr_frames > 0 {
+        drop(renderer);
+        let scene = load_scene(path, ReadOptions::default())?;
+        let poses = &poses[..psnr_frames.min(poses.len())];
+        let psnr = supersampled_psnr(&scene, &config, poses, z);
+        println!(
+            "PSNR against a 4 x 4 supersampled render (level 0, box-filtered), {} frames: level-0 bilinear {:.2} dB, trilinear {:.2} dB, the file's samplers {:.2} dB",
+            poses.len(),
+            psnr[0],
+            psnr[1],
+            psnr[2],
+        );
+    }
     Ok(())
+}
+
+/// PSNR (dB, over every RGB byte of `poses`' frames) of level-0 bilinear, trilinear and the
+/// scene's own samplers, each against the mean of 4 × 4 subpixels rendered with level-0
+/// bilinear: the reference of an anti-aliased picture.
+fn supersampled_psnr(
+    scene: &gamap::sim::scene::MeshScene,
+    config: &SimConfig,
+    poses: &[Pose2],
+    z: f64,
+) -> [f64; 3] {
+    use gamap::sim::render::MeshRenderer;
+    const SS: u32 = 4;
+    let with = |choice: SamplerChoice| {
+        let mut s = scene.clone();
+        choice.apply(&mut s);
+        MeshRenderer::new(&s)
+    };
+    let level0 = with(SamplerChoice::Level0);
+    let candidates = [
+        &level0,
+        &with(SamplerChoice::Trilinear),
+        &with(SamplerChoice::File),
+    ];
+    let k = config.intrinsics();
+    let big = gamap::geometry::Intrinsics::from_hfov(
+        k.width * SS,
+        k.height * SS,
+        config.hfov_deg.to_radians(),
+    );
+    let (mut reference, mut frame) = (
+        Frame::new(big.width, big.height),
+        Frame::new(k.width, k.height),
+    );
+    let mut squared = [0f64; 3];
+    let mut count = 0usize;
+    for pose in poses {
+        let camera = gamap::geometry::camera_from_agent(pose, z + config.camera_height, 0.0);
+        level0.render(&big, &camera, config.depth_range(), &mut reference);
+        let (w, bw) = (k.width as usize, big.width as usize);
+        let mean: Vec<f64> = (0..3 * w * k.height as usize)
+            .map(|i| {
+                let (px, c) = (i / 3, i % 3);
+                let (x, y) = (px % w, px / w);
+                let mut sum = 0u32;
+                for dy in 0..SS as usize {
+                    for dx in 0..SS as usize {
+                        let (bx, by) = (x * SS as usize + dx, y * SS as usize + dy);
+                        sum += u32::from(reference.rgb[3 * (by * bw + bx) + c]);
+                    }
+                }
+                f64::from(sum) / f64::from(SS * SS)
+            })
+            .collect();
+        for (acc, r) in squared.iter_mut().zip(candidates) {
+            r.render(&k, &camera, config.depth_range(), &mut frame);
+            *acc += frame
+                .rgb
+                .iter()
+                .zip(&mean)
+                .map(|(&a, &b)| (f64::from(a) - b).powi(2))
+                .sum::<f64>();
+        }
+        count += mean.len();
+    }
+    squared.map(|e| 10.0 * (255.0f64.powi(2) / (e / count.max(1) as f64).max(1e-12)).log10())
 }
 
 pub(crate) fn bench_perception(args: &BenchPerceptionArgs) -> Result<()> {

@@ -91,6 +91,7 @@ pub(crate) fn score(args: &ScoreArgs) -> Result<()> {
         step: 0,
         rgb: rgb.clone(),
         depth: vec![0.0; w * h],
+        depth_clip: None,
         intrinsics: gamap::geometry::Intrinsics::from_hfov(w as u32, h as u32, 79f64.to_radians()),
         pose: Pose2::new(0.0, 0.0, 0.0),
         world_from_camera: nalgebra::Isometry3::identity(),

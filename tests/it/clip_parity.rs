@@ -76,6 +76,7 @@ fn observation(rgb: Vec<u8>, w: usize, h: usize) -> Observation {
         step: 0,
         rgb,
         depth: vec![1.0; w * h],
+        depth_clip: None,
         intrinsics: Intrinsics::from_hfov(w as u32, h as u32, 79f64.to_radians()),
         pose: Pose2::new(0.0, 0.0, 0.0),
         world_from_camera: nalgebra::Isometry3::identity(),

@@ -209,3 +209,37 @@ fn the_default_config_is_the_one_the_committed_results_were_made_with() {
     assert_eq!(first.hash(), "0681289f862b9ce6");
     assert_eq!(first.perception.model, "sim-clip");
 }
+
+/// habitat's clipped depth changes nothing by itself: the readings it adds (5 m for "farther",
+/// 0.5 m for "nearer or no return") are not surfaces to the agent, so with `far_is_free` off the
+/// default's committed records come out again (only the config's hash differs).
+#[test]
+fn committed_default_records_reproduce_under_habitats_depth_convention() {
+    let folder = "docs/results/val-drop-nearest";
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join(folder)
+        .join("gamap");
+    let mut config = Config::load(&dir.join("config.toml")).unwrap();
+    config.sim.depth_convention = gamap::sim::env::DepthConvention::Habitat;
+    let committed = committed_records(folder, "gamap");
+    let set = load_split("val").unwrap();
+    for id in ["1043-4", "1036-2"] {
+        let old = committed.iter().find(|r| r["episode_id"] == id).unwrap();
+        let run = run_episode(&config, &set, set.episode(id).unwrap(), None).unwrap();
+        let mut new: Value =
+            serde_json::from_str(&serde_json::to_string(&run.record).unwrap()).unwrap();
+        let mut old = without_timings(old.clone());
+        assert_ne!(new["config_hash"], old["config_hash"]);
+        for v in [&mut new, &mut old] {
+            v.as_object_mut().unwrap().remove("config_hash");
+        }
+        assert_eq!(without_timings(new), old, "{id}");
+    }
+}
+
+/// The habitat-depth run (`docs/results/val-habitat-depth/gamap`): an episode the far bound's
+/// free space changed (105 steps against the default's 212).
+#[test]
+fn committed_habitat_depth_val_records_reproduce() {
+    reproduce_in("docs/results/val-habitat-depth", "gamap", &["1024-2"]);
+}

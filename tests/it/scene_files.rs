@@ -11,7 +11,7 @@ use gamap::sim::export::{TextureFiles, export_house};
 use gamap::sim::house::generate_house;
 use gamap::sim::render::{BakeParams, Frame, MeshRenderer, PrimitiveRenderer, ViewRenderer};
 use gamap::sim::scene::file::{ReadOptions, SceneFileError, load_scene, resolve_scene};
-use gamap::sim::scene::mesh::UpAxis;
+use gamap::sim::scene::mesh::{TextureImage, UpAxis};
 
 fn temp_dir(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("gamap-scenes-{name}-{}", std::process::id()));
@@ -433,6 +433,74 @@ fn gltf_files_written_elsewhere_load_or_are_refused_with_a_reason() {
 }
 
 #[test]
+fn texture_samplers_are_read_as_habitats_importer_reads_them() {
+    use gamap::sim::scene::mesh::{Filter, Sampler};
+    let root = assimp_models();
+    let sampler_of = |file: &str| {
+        let scene = load_scene(&root.join(file), ReadOptions::default()).unwrap();
+        scene.render.textures[0].sampler
+    };
+    // Khronos' sample models: LINEAR / NEAREST_MIPMAP_LINEAR, no sampler at all (Magnum then
+    // reads linear with linear mip selection), LINEAR / LINEAR.
+    assert_eq!(
+        sampler_of("BoxTextured-glTF/BoxTextured.gltf"),
+        Sampler {
+            magnify: Filter::Linear,
+            minify: Filter::Nearest,
+            mipmap: Some(Filter::Linear),
+        }
+    );
+    assert_eq!(
+        sampler_of("BoxTexcoords-glTF/boxTexcoords.gltf"),
+        Sampler::TRILINEAR
+    );
+    assert_eq!(
+        sampler_of("textureTransform/TextureTransformTest.gltf"),
+        Sampler::default()
+    );
+    // gamap's exporter writes each texture's own sampler, and they read back.
+    let mut scene = load_scene(
+        &root.join("BoxTextured-glTF-Binary/BoxTextured.glb"),
+        ReadOptions::default(),
+    )
+    .unwrap();
+    let first = scene.render.textures[0].clone();
+    let samplers = [
+        Sampler::default(),
+        Sampler::TRILINEAR,
+        Sampler {
+            magnify: Filter::Nearest,
+            minify: Filter::Linear,
+            mipmap: Some(Filter::Nearest),
+        },
+    ];
+    scene.render.textures = samplers
+        .iter()
+        .map(|&sampler| TextureImage {
+            sampler,
+            ..first.clone()
+        })
+        .collect();
+    // The loader numbers textures as materials use them: one material per texture.
+    let material = scene.render.materials[0].clone();
+    scene.render.materials = (0..samplers.len())
+        .map(|i| gamap::sim::scene::mesh::FlatMaterial {
+            texture: Some(i),
+            ..material.clone()
+        })
+        .collect();
+    for (t, m) in scene.render.triangle_materials.iter_mut().enumerate() {
+        *m = (t % samplers.len()) as u32;
+    }
+    let glb = gamap::sim::export::glb_bytes(&scene);
+    let read =
+        gamap::sim::scene::file::read_gltf_bytes(&glb, None, Path::new("box.glb"), UpAxis::Z)
+            .unwrap();
+    let back: Vec<Sampler> = read.mesh.textures.iter().map(|t| t.sampler).collect();
+    assert_eq!(back, samplers);
+}
+
+#[test]
 fn a_textured_box_from_elsewhere_renders_its_texture() {
     // BoxTextured is a unit cube (Y up) with the Cesium logo on each face: from 2 m away on
     // the -Y side (world), the face shows the logo's several colours and has depth ~1.5 m.
@@ -526,6 +594,8 @@ fn basis_textures_read_back_as_binomials_own_transcoder_unpacks_them() {
         // Through the loader: the scene's render mesh as HM3D's .basis.glb, read back.
         let mut one_page = baked.clone();
         one_page.render.textures.truncate(1);
+        // The file asks for mip-maps, but a one-level Basis page is all habitat-sim uploads.
+        one_page.render.textures[0].sampler = gamap::sim::scene::mesh::Sampler::TRILINEAR;
         one_page.render.materials.iter_mut().for_each(|m| {
             m.texture = m.texture.filter(|&t| t == 0);
         });
@@ -534,6 +604,8 @@ fn basis_textures_read_back_as_binomials_own_transcoder_unpacks_them() {
             read_gltf_bytes(&glb, None, Path::new("house-1004.basis.glb"), UpAxis::Z).unwrap();
         let ours = &read.mesh.textures[0];
         assert_eq!((ours.width, ours.height), (page.width, page.height));
+        assert_eq!(ours.sampler.mipmap, None, "level 0 only");
+        assert_eq!(ours.sampler.minify, gamap::sim::scene::mesh::Filter::Linear);
         // The encoder's own transcoder, to RGBA32, level 0.
         let file = dir.join(format!("page-{uastc}.basis"));
         std::fs::write(&file, &basis).unwrap();

@@ -257,8 +257,9 @@ fn habitat(x: f64, y: f64, z: f64) -> [f64; 3] {
     gamap::sim::episode::world_to_habitat(&nalgebra::Point3::new(x, y, z))
 }
 
-#[test]
-fn the_agent_walks_up_a_ramp_to_the_next_storey() {
+/// The ramp scene's world and its one episode: start at (1, 1) on the lower floor facing +x,
+/// a chair on the upper floor with a view point at (10.5, 1).
+fn ramp_world_and_episode() -> (Arc<World>, EpisodeSet) {
     use gamap::sim::episode::{AgentState, Episode, EpisodeInfo, ObjectGoal, ViewPoint};
     let world = Arc::new(
         World::mesh(
@@ -294,6 +295,46 @@ fn the_agent_walks_up_a_ramp_to_the_next_storey() {
             }],
         }],
     );
+    (world, set)
+}
+
+#[test]
+fn scene_file_frames_read_the_configured_depth_convention() {
+    use gamap::sim::env::DepthConvention;
+    let (world, set) = ramp_world_and_episode();
+    let frame = |convention| {
+        let config = SimConfig {
+            depth_convention: convention,
+            ..SimConfig::default()
+        };
+        let mut sim = Simulator::in_world(world.clone(), config);
+        sim.reset(&set, &set.episodes[0]).unwrap()
+    };
+    let zeros = frame(DepthConvention::ZeroOutside);
+    let clipped = frame(DepthConvention::Habitat);
+    assert_eq!(zeros.depth_clip, None);
+    let clip = clipped.depth_clip.expect("habitat's sensor clips");
+    assert_eq!((clip.near, clip.far), (0.5, 5.0));
+    assert_eq!(zeros.rgb, clipped.rgb);
+    // Facing down the 12 m ramp corridor: surfaces beyond 5 m (and, above the open corridor,
+    // no return at all) are in view, and in-range pixels read the same under both.
+    let (mut far, mut near) = (0, 0);
+    for (&z, &c) in zeros.depth.iter().zip(&clipped.depth) {
+        if z != 0.0 {
+            assert_eq!(z, c);
+        } else if c == 5.0 {
+            far += 1;
+        } else {
+            assert_eq!(c, 0.5, "outside the range reads a bound");
+            near += 1;
+        }
+    }
+    assert!(far > 1000 && near > 1000, "far {far}, near {near}");
+}
+
+#[test]
+fn the_agent_walks_up_a_ramp_to_the_next_storey() {
+    let (world, set) = ramp_world_and_episode();
     let mut sim = Simulator::in_world(world.clone(), SimConfig::default());
     let first = sim.reset(&set, &set.episodes[0]).unwrap();
     // Detour's straight path has corners only where the path turns, so on this straight

@@ -278,7 +278,7 @@ fn frame_counts(
     let mut near: Vec<(f32, f32, usize)> = (0..scores.len().min(depth.len()))
         .filter(|&i| {
             let (s, d) = (scores[i], depth[i]);
-            candidates[i] && s.is_finite() && s >= lowest && d.is_finite() && d > 0.0
+            candidates[i] && s.is_finite() && s >= lowest && observation.is_measurement(d)
         })
         .map(|i| (depth[i], scores[i], i))
         .collect();
@@ -335,8 +335,8 @@ impl StepObserver for CalibrationObserver<'_> {
             .collect();
         let visible = on_goal
             .iter()
-            .zip(&observation.depth)
-            .filter(|(g, d)| **g && d.is_finite() && **d > 0.0)
+            .zip(observation.zero_outside_depths())
+            .filter(|(g, d)| **g && d.is_finite() && *d > 0.0)
             .count()
             >= self.min_pixels;
         let frame_truth = truth.frame_truth();
@@ -560,6 +560,7 @@ mod tests {
                     }
                 })
                 .collect(),
+            depth_clip: None,
             intrinsics: k,
             pose,
             world_from_camera: gamap_task::geometry::camera_from_agent(&pose, 0.88, 0.0),

@@ -65,8 +65,8 @@ pub fn detection_hits_goal(
     let mut near: Vec<(f32, usize)> = pixels
         .iter()
         .filter_map(|&i| {
-            let d = *observation.depth.get(i as usize)?;
-            (d.is_finite() && d > 0.0).then_some((d, i as usize))
+            let d = observation.measured_depth(i as usize)?;
+            Some((d, i as usize))
         })
         .collect();
     if near.is_empty() {
@@ -302,6 +302,7 @@ mod tests {
             step: 0,
             rgb: vec![0; 30],
             depth,
+            depth_clip: None,
             intrinsics: k,
             pose,
             world_from_camera: gamap_task::geometry::camera_from_agent(&pose, 1.0, 0.0),

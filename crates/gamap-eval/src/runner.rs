@@ -182,8 +182,8 @@ pub fn run_episode_with(
             let visible = truth
                 .instance_mask()
                 .iter()
-                .zip(&observation.depth)
-                .filter(|(id, d)| goal_ids.contains(id) && **d > 0.0)
+                .zip(observation.zero_outside_depths())
+                .filter(|(id, d)| goal_ids.contains(id) && *d > 0.0)
                 .count();
             facts.target_ever_visible |= visible >= VISIBLE_PIXELS;
             if visible >= VISIBLE_PIXELS {

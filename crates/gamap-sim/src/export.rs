@@ -13,7 +13,7 @@ use crate::render::{BakeParams, bake_scene};
 use crate::scene::Scene;
 use crate::scene::file::{SemanticEntry, format_semantic_txt};
 use crate::scene::mesh::{
-    FlatMaterial, InstanceSource, MeshScene, TextureImage, TriangleMesh, UpAxis,
+    Filter, FlatMaterial, InstanceSource, MeshScene, Sampler, TextureImage, TriangleMesh, UpAxis,
 };
 
 /// How the render mesh's texture pages are written.
@@ -112,8 +112,6 @@ const FLOAT: u32 = 5126;
 const UNSIGNED_INT: u32 = 5125;
 const ARRAY_BUFFER: u32 = 34962;
 const ELEMENT_ARRAY_BUFFER: u32 = 34963;
-const LINEAR: u32 = 9729;
-const NEAREST: u32 = 9728;
 
 /// A GLB under construction: the JSON arrays and the BIN chunk.
 #[derive(Default)]
@@ -210,15 +208,40 @@ fn png_bytes(t: &TextureImage) -> Vec<u8> {
 
 /// A mesh as a GLB: one node, one primitive per material (sharing the vertex arrays), unlit
 /// materials, the texture pages as `images` gives them (PNG, or `.basis` under HM3D's
-/// `GOOGLE_texture_basis`). `up` is the file's up axis; `filter` the texture sampling the file
-/// asks for (nearest for texture-coded semantics).
+/// `GOOGLE_texture_basis`). `up` is the file's up axis; `sampler` the texture sampling the
+/// file asks for of every texture (nearest for texture-coded semantics), `None` = each
+/// texture's own.
 fn mesh_glb(
     mesh: &TriangleMesh,
     up: UpAxis,
-    filter: u32,
+    sampler: Option<Sampler>,
     name: &str,
     images: &PageImages,
 ) -> Vec<u8> {
+    // One glTF sampler per distinct sampler, in the order textures first use them.
+    let mut samplers: Vec<Sampler> = Vec::new();
+    let sampler_of: Vec<usize> = mesh
+        .textures
+        .iter()
+        .map(|t| {
+            let s = sampler.unwrap_or(t.sampler);
+            samplers.iter().position(|&k| k == s).unwrap_or_else(|| {
+                samplers.push(s);
+                samplers.len() - 1
+            })
+        })
+        .collect();
+    if samplers.is_empty() {
+        samplers.push(sampler.unwrap_or_default());
+    }
+    let sampler_index = |i: usize| sampler_of.get(i).copied().unwrap_or(0);
+    let sampler_values: Vec<Value> = samplers
+        .iter()
+        .map(|s| {
+            let (mag, min) = s.gltf_filters();
+            json!({"magFilter": mag, "minFilter": min})
+        })
+        .collect();
     let mut w = GlbWriter::default();
     let positions: Vec<[f32; 3]> = mesh.positions.iter().map(|p| up.from_world(*p)).collect();
     let pos = w.floats(&positions, "VEC3", true);
@@ -241,7 +264,7 @@ fn mesh_glb(
                 .map(|t| json!({"bufferView": w.view(&png_bytes(t), None), "mimeType": "image/png"}))
                 .collect(),
             (0..mesh.textures.len())
-                .map(|i| json!({"source": i, "sampler": 0}))
+                .map(|i| json!({"source": i, "sampler": sampler_index(i)}))
                 .collect(),
             false,
         ),
@@ -251,7 +274,7 @@ fn mesh_glb(
                 .map(|b| json!({"bufferView": w.view(b, None), "mimeType": "image/x-basis"}))
                 .collect(),
             (0..pages.len())
-                .map(|i| json!({"sampler": 0, "extensions": {"GOOGLE_texture_basis": {"source": i}}}))
+                .map(|i| json!({"sampler": sampler_index(i), "extensions": {"GOOGLE_texture_basis": {"source": i}}}))
                 .collect(),
             true,
         ),
@@ -281,7 +304,7 @@ fn mesh_glb(
         "materials": materials,
         "textures": textures,
         "images": image_values,
-        "samplers": [{"magFilter": filter, "minFilter": filter}],
+        "samplers": sampler_values,
     });
     if basis {
         doc["extensionsRequired"] = json!(["GOOGLE_texture_basis"]);
@@ -302,7 +325,7 @@ pub fn glb_bytes(scene: &MeshScene) -> Vec<u8> {
     mesh_glb(
         &scene.render,
         UpAxis::Z,
-        LINEAR,
+        None,
         &scene.name,
         &PageImages::Png,
     )
@@ -325,7 +348,7 @@ pub fn basis_glb_of_pages(scene: &MeshScene, pages: Vec<Vec<u8>>) -> Vec<u8> {
     mesh_glb(
         &scene.render,
         UpAxis::Z,
-        LINEAR,
+        None,
         &scene.name,
         &PageImages::Basis(pages),
     )
@@ -432,7 +455,17 @@ pub fn semantic_glb_bytes(scene: &MeshScene) -> Option<(Vec<u8>, Vec<SemanticEnt
         })
         .collect();
     Some((
-        mesh_glb(&mesh, UpAxis::Z, NEAREST, &scene.name, &PageImages::Png),
+        mesh_glb(
+            &mesh,
+            UpAxis::Z,
+            Some(Sampler {
+                magnify: Filter::Nearest,
+                minify: Filter::Nearest,
+                mipmap: None,
+            }),
+            &scene.name,
+            &PageImages::Png,
+        ),
         entries,
     ))
 }

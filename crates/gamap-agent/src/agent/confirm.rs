@@ -114,7 +114,7 @@ fn in_plain_view(observation: &Observation, p: Point2<f64>) -> bool {
     let col = (u.round().max(0.0) as usize).min(w.saturating_sub(1));
     // The object may stand anywhere in the column's lower three quarters (the top is ceiling).
     let farthest = (h / 4..h)
-        .filter_map(|v| observation.depth.get(v * w + col).copied())
+        .filter_map(|v| observation.measured_depth(v * w + col))
         .filter(|d| d.is_finite() && *d > 0.0)
         .fold(0f32, f32::max);
     f64::from(farthest) >= in_camera.z - OCCLUSION_MARGIN_M
@@ -133,6 +133,7 @@ mod tests {
             step: 0,
             rgb: vec![0; (k.width * k.height * 3) as usize],
             depth: vec![depth; (k.width * k.height) as usize],
+            depth_clip: None,
             intrinsics: k,
             pose,
             world_from_camera: camera_from_agent(&pose, 0.88, 0.0),

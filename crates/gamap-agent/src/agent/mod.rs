@@ -539,7 +539,10 @@ impl Agent {
             // Nearest first (a stable sort: equal depths keep their raster order).
             let mut by_depth: Vec<(f32, u32)> = pixels
                 .iter()
-                .map(|&i| (obs.depth.get(i as usize).copied().unwrap_or(f32::NAN), i))
+                .map(|&i| {
+                    let d = obs.depth.get(i as usize).copied().unwrap_or(f32::NAN);
+                    (obs.zero_outside(d), i)
+                })
                 .collect();
             by_depth.sort_by(|a, b| a.0.total_cmp(&b.0));
             let dropped = (by_depth.len() as f64 * fraction).floor() as usize;

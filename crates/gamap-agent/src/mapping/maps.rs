@@ -12,7 +12,7 @@ use super::frontier::{Frontier, FrontierParams, detect_frontiers};
 use super::grid::{Cell, CellBox, GridError, GridSpec};
 use gamap_perception::perception::ScoreImage;
 use gamap_task::Observation;
-use gamap_task::geometry::{DepthStats, Pose2, ProjectionError, ProjectionParams, for_each_point};
+use gamap_task::geometry::{DepthStats, Pose2, ProjectionError, ProjectionParams, for_each_sample};
 use gamap_task::task::named_enum;
 
 named_enum! {
@@ -88,6 +88,13 @@ pub struct MapParams {
     /// nearer than the 0.5 m minimum depth, so frontiers at the agent's feet would never
     /// dissolve; the agent's own surroundings are known to it by having stood there.
     pub visited_radius_m: f64,
+    /// With a clipping depth sensor (habitat's convention), a pixel at its far bound ends its
+    /// column's free-space ray there, as habitat agents' fog of war does: the floor up to 5 m is
+    /// free where nothing nearer blocks the column. Off, such pixels add nothing, exactly as
+    /// the default sensor's zeros (written only when on, so configs from before it hash as they
+    /// did).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub far_is_free: bool,
 }
 
 impl Default for MapParams {
@@ -110,6 +117,7 @@ impl Default for MapParams {
             collision_depth: 0.15,
             trace_point_every: 0,
             visited_radius_m: 0.5,
+            far_is_free: false,
         }
     }
 }
@@ -227,6 +235,8 @@ pub struct Maps {
     frame_max: Vec<f32>,
     touched_cells: Vec<u32>,
     columns: Vec<ColumnEnd>,
+    /// Scratch: the frame's far-bound pixels (column, floor-plane point), when they count.
+    far_ends: Vec<(u32, Point2<f64>)>,
 }
 
 impl Maps {
@@ -252,6 +262,7 @@ impl Maps {
             frame_max: Vec::new(),
             touched_cells: Vec::new(),
             columns: Vec::new(),
+            far_ends: Vec::new(),
         })
     }
 
@@ -415,13 +426,17 @@ impl Maps {
             frame_max,
             touched_cells,
             columns,
+            far_ends,
             ..
         } = self;
-        let stats = for_each_point(
+        let far_is_free = p.far_is_free;
+        far_ends.clear();
+        let stats = for_each_sample(
             &obs.depth,
             &k,
             &obs.world_from_camera,
             &p.projection,
+            obs.depth_clip,
             |i, u, _v, w| {
                 sampled_valid += 1;
                 let height = w.z - floor_z;
@@ -485,14 +500,29 @@ impl Maps {
                     }
                 }
             },
+            |_, u, _v, w| {
+                if far_is_free {
+                    far_ends.push((u as u32, Point2::new(w.x, w.y)));
+                }
+            },
         )?;
+        // A pixel at the far bound reaches at least as far as its point: its column's ray may
+        // end there (an obstacle nearer in the column still ends it first).
+        for &(u, xy) in far_ends.iter() {
+            let col = &mut columns[u as usize];
+            let d2 = (xy - cam_xy).norm_squared();
+            if d2 > col.far_d2 {
+                col.far_d2 = d2;
+                col.far = xy;
+            }
+        }
         // A frame of nothing but NaN/∞ is a sensor or renderer fault, not a scene: say so once
         // (no map changed, since no point was valid).
         stats.check_usable()?;
         report.depth = stats;
 
         // Free space: each column's ground ray, from the camera to its first obstacle point or,
-        // without one, its farthest valid point.
+        // without one, its farthest valid (or far-bound) point.
         for slot in 0..self.columns.len() {
             let end = self.columns[slot];
             let target = if end.obstacle_d2.is_finite() {

@@ -18,6 +18,7 @@ fn observation(k: Intrinsics, pose: Pose2, pitch: f64, depth: Vec<f32>) -> Obser
         step: 0,
         rgb: vec![0; k.width as usize * k.height as usize * 3],
         depth,
+        depth_clip: None,
         intrinsics: k,
         pose,
         world_from_camera: camera_from_agent(&pose, CAM_H, pitch),
@@ -601,4 +602,93 @@ fn min_obstacle_hits_filters_single_returns() {
     assert_eq!(maps.update(&obs, None).unwrap().newly_obstacle, 1);
     assert_eq!((maps.obstacle_hits()[i], maps.obstacles()[i]), (2, true));
     assert_eq!(maps.obstacles().iter().filter(|&&o| o).count(), 1);
+}
+
+/// A level camera at (1, 2) facing +X at a wall 10 m away with no floor in view: beyond the
+/// sensor's 5 m everywhere. `habitat` = clipped readings (5.0), else the default zeros.
+fn beyond_range_view(habitat: bool) -> Observation {
+    let k = Intrinsics::habitat_default();
+    let pose = Pose2::new(1.0, 2.0, 0.0);
+    let reading = if habitat { 5.0 } else { 0.0 };
+    let mut obs = observation(k, pose, 0.0, vec![reading; (k.width * k.height) as usize]);
+    if habitat {
+        obs.depth_clip = Some(gamap_task::task::embodiment::DepthClip {
+            near: 0.5,
+            far: 5.0,
+        });
+    }
+    obs
+}
+
+#[test]
+fn far_bound_pixels_free_the_floor_up_to_the_bound_only_when_asked() {
+    let grid = GridSpec::centered(Point2::new(1.0, 2.0), 16.0, 0.05).unwrap();
+    let run = |habitat: bool, far_is_free: bool| {
+        let params = MapParams {
+            far_is_free,
+            ..projection_only()
+        };
+        let mut maps = Maps::new(grid, params).unwrap();
+        let report = maps.update(&beyond_range_view(habitat), None).unwrap();
+        (maps, report)
+    };
+    // The default sensor's zeros and habitat's clipped 5 m without the option: nothing seen.
+    for (habitat, far) in [(false, false), (false, true), (true, false)] {
+        let (maps, report) = run(habitat, far);
+        assert_eq!(report.depth.valid, 0);
+        assert!(maps.explored().iter().all(|&e| !e), "{habitat} {far}");
+        assert!(maps.obstacles().iter().all(|&o| !o));
+    }
+    // With it, every column's ray runs to z-depth 5 m: x = 6 on the axis, and at the image's
+    // edge (a = 319.5 / fx = tan 39.5° · 319.5 / 320) y = 2 + 5a.
+    let (maps, report) = run(true, true);
+    assert_eq!(report.depth.far, report.depth.sampled);
+    assert!(
+        maps.obstacles().iter().all(|&o| !o),
+        "a far bound is no obstacle"
+    );
+    assert!(explored_at(&maps, 1.0, 2.0) && explored_at(&maps, 5.9, 2.0));
+    assert!(!explored_at(&maps, 6.1, 2.0));
+    let a = (39.5f64.to_radians().tan() * 319.5 / 320.0) * 0.95;
+    assert!(explored_at(&maps, 5.9, 2.0 + 4.9 * a));
+    assert!(
+        !explored_at(&maps, 3.0, 2.0 + 2.0 * a * 1.2),
+        "outside the fan"
+    );
+    assert!(!explored_at(&maps, 0.5, 2.0), "behind the camera");
+}
+
+#[test]
+fn clipped_readings_off_give_the_default_sensors_maps() {
+    // Floor and a wall 6 m ahead, read by habitat's sensor (everything beyond 5 m reads 5):
+    // with the option off, the same maps as the default sensor's zeros give.
+    let k = Intrinsics::habitat_default();
+    let pose = Pose2::new(1.0, 2.0, 0.0);
+    let wfc = camera_from_agent(&pose, CAM_H, 0.0);
+    let wall = Plane {
+        n: Vector3::new(1.0, 0.0, 0.0),
+        offset: 7.02,
+    };
+    let zeros = observation(k, pose, 0.0, render(&k, &wfc, &[FLOOR, wall]));
+    assert!(zeros.depth.iter().filter(|&&d| d == 0.0).count() > 1000);
+    let mut clipped = zeros.clone();
+    for d in &mut clipped.depth {
+        *d = if *d == 0.0 { 5.0 } else { *d };
+    }
+    clipped.depth_clip = Some(gamap_task::task::embodiment::DepthClip {
+        near: 0.5,
+        far: 5.0,
+    });
+    let grid = GridSpec::centered(Point2::new(1.0, 2.0), 16.0, 0.05).unwrap();
+    let mut a = Maps::new(grid, projection_only()).unwrap();
+    let mut b = Maps::new(grid, projection_only()).unwrap();
+    a.update(&zeros, None).unwrap();
+    b.update(&clipped, None).unwrap();
+    assert!(a.explored().iter().any(|&e| e));
+    assert_eq!(a.explored(), b.explored());
+    assert_eq!(a.obstacles(), b.obstacles());
+    assert!(
+        a.obstacles().iter().all(|&o| !o),
+        "the wall is out of range"
+    );
 }

@@ -285,6 +285,7 @@ mod tests {
             step: 0,
             rgb: vec![0; w * h * 3],
             depth: vec![1.0; w * h],
+            depth_clip: None,
             intrinsics: Intrinsics::from_hfov(w as u32, h as u32, 1.0),
             pose: Pose2::new(0.0, 0.0, 0.0),
             world_from_camera: Isometry3::identity(),

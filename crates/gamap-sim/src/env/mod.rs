@@ -20,7 +20,7 @@ use gamap_task::task::metrics::MetricTracker;
 
 /// The settings live with the task's vocabulary (the agent reads the same body and budget);
 /// the simulator's face names them here.
-pub use gamap_task::task::embodiment::SimConfig;
+pub use gamap_task::task::embodiment::{DepthConvention, SimConfig};
 pub use gamap_task::task::truth::FrameTruth;
 
 pub use crate::error::SimError;
@@ -202,6 +202,7 @@ impl Simulator {
             step,
             rgb: std::mem::take(&mut frame.rgb),
             depth: std::mem::take(&mut frame.depth),
+            depth_clip: self.config.depth_range().clip(),
             intrinsics,
             pose,
             world_from_camera,

@@ -308,9 +308,11 @@ impl PrimitiveRenderer {
     ) {
         let Some(view) = visibility_pass(&self.mesh, intrinsics, world_from_camera, false, frame)
         else {
+            read_misses(frame, depth_range);
             return;
         };
         self.shade_pass(&view, world_from_camera, depth_range, true, frame);
+        read_misses(frame, depth_range);
     }
 
     /// The shading pass. `paint_step` = interpolate paint's broad mottling between pixels a
@@ -531,16 +533,25 @@ fn local_point(ray: &RunRay, z: f32, xf: f32) -> [f32; 3] {
     ]
 }
 
-/// Replaces 1/z by z-depth (0 outside the valid range) and returns z.
+/// Replaces 1/z by what the sensor reads there (the range's convention) and returns z.
 #[inline(always)]
 fn take_depth(dz: &mut f32, range: DepthRange) -> f32 {
     let z = 1.0 / *dz;
-    *dz = if z >= range.min && z <= range.max {
-        z
-    } else {
-        0.0
-    };
+    *dz = range.read(z);
     z
+}
+
+/// Writes the sensor's no-return reading into the pixels no triangle covers (the raster pass
+/// leaves them 0, which is already the reading of the default convention).
+pub(super) fn read_misses(frame: &mut Frame, range: DepthRange) {
+    let miss = range.read(f32::INFINITY);
+    if miss != 0.0 {
+        for (d, &t) in frame.depth.iter_mut().zip(&frame.tri) {
+            if t == NO_TRI {
+                *d = miss;
+            }
+        }
+    }
 }
 
 /// Calls `$run` with the primitive's texture as a constant, so each pattern gets its own

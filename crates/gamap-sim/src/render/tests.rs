@@ -201,6 +201,7 @@ fn backprojected_depth_lands_on_the_labelled_instance() {
             DepthRange {
                 min: 0.0,
                 max: 100.0,
+                ..DepthRange::default()
             },
             &mut f,
         );
@@ -294,10 +295,48 @@ fn depth_range_blanks_depth_but_keeps_labels() {
             DepthRange {
                 min: 0.1,
                 max: 10.0,
+                ..DepthRange::default()
             },
         );
         assert!(f.depth.iter().all(|z| (f64::from(*z) - d).abs() < 1e-4));
     }
+}
+
+#[test]
+fn habitats_depth_clips_to_the_range_and_reads_no_return_as_the_near_bound() {
+    use gamap_task::task::embodiment::DepthConvention;
+    let k = Intrinsics::from_hfov(64, 48, 79f64.to_radians());
+    let cam = camera_from_agent(&Pose2::new(0.0, 0.0, 0.0), 0.88, 0.0);
+    let habitat = DepthRange {
+        convention: DepthConvention::Habitat,
+        ..DepthRange::default()
+    };
+    // habitat-lab clips: a wall at 6 m reads 5, one at 0.3 m reads 0.5, 2 m reads 2.
+    for (d, want) in [(6.0, 5.0), (0.3, 0.5), (2.0, 2.0)] {
+        let (s, wall) = wall_at(d);
+        let f = render(&s, &k, &cam, habitat);
+        assert!(
+            f.depth.iter().all(|z| (z - want).abs() < 1e-4),
+            "wall at {d}"
+        );
+        assert!(f.instance.iter().all(|i| *i == wall.0));
+        assert_eq!(f.rgb, render(&s, &k, &cam, DepthRange::default()).rgb);
+    }
+    // No return (facing away from the only wall): raw 0, clipped to 0.5.
+    let (s, _) = wall_at(2.0);
+    let away = camera_from_agent(&Pose2::new(0.0, 0.0, PI), 0.88, 0.0);
+    assert!(
+        render(&s, &k, &away, DepthRange::default())
+            .depth
+            .iter()
+            .all(|z| *z == 0.0)
+    );
+    assert!(
+        render(&s, &k, &away, habitat)
+            .depth
+            .iter()
+            .all(|z| *z == 0.5)
+    );
 }
 
 #[test]

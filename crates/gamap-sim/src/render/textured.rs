@@ -11,12 +11,12 @@ use std::collections::HashMap;
 
 use nalgebra::{Isometry3, Point3, Vector3};
 
-use crate::scene::mesh::{InstanceSource, MeshScene, TextureImage, TriangleMesh};
+use crate::scene::mesh::{Filter, InstanceSource, MeshScene, Sampler, TextureImage, TriangleMesh};
 use gamap_task::geometry::Intrinsics;
 
 use super::mesh::{Mesh, PrimMesh, Tri};
 use super::raster::{self, NO_TRI, View};
-use super::{DepthRange, Frame, take_depth, visibility_pass};
+use super::{DepthRange, Frame, read_misses, take_depth, visibility_pass};
 
 /// Edge of the cubic cells that group triangles for culling, metres: about a piece of
 /// furniture, so a view culls most of a house and a cluster's vertices are transformed once.
@@ -287,7 +287,7 @@ fn texture_bytes(textures: &[TextureImage]) -> usize {
 pub struct MeshRenderer {
     render: RasterMesh,
     materials: Vec<ShadeMaterial>,
-    textures: Vec<TextureImage>,
+    textures: Vec<SampledTexture>,
     semantic: SemanticPass,
     /// sRGB byte to linear, for base-colour factors.
     to_linear: [f32; 256],
@@ -403,7 +403,12 @@ impl MeshRenderer {
         MeshRenderer {
             render,
             materials,
-            textures: scene.render.textures.clone(),
+            textures: scene
+                .render
+                .textures
+                .iter()
+                .map(SampledTexture::new)
+                .collect(),
             semantic,
             to_linear,
             occlusion_culling: true,
@@ -427,7 +432,11 @@ impl MeshRenderer {
             + self.render.uv.len() * size_of::<UvMap>()
             + self.render.source.len() * 4;
         render
-            + texture_bytes(&self.textures)
+            + self
+                .textures
+                .iter()
+                .map(|t| texture_bytes(&t.levels))
+                .sum::<usize>()
             + match &self.semantic {
                 SemanticPass::RenderTriangles(ids) => ids.len() * 2,
                 SemanticPass::SharedGeometry(texture) => texture.memory_bytes(),
@@ -469,6 +478,7 @@ impl MeshRenderer {
             self.occlusion_culling,
             frame,
         ) else {
+            read_misses(frame, depth_range);
             return;
         };
         let t1 = clock();
@@ -479,6 +489,7 @@ impl MeshRenderer {
         frame.part.fill(0);
         let rays = Rays::new(&view, world_from_camera);
         self.shade(&view, &rays, depth_range, frame);
+        read_misses(frame, depth_range);
         let t2 = clock();
         self.label(&view, &rays, frame);
         if let Some(p) = profile {
@@ -511,6 +522,7 @@ impl MeshRenderer {
                 let rgb = &mut rgb[3 * run.start..3 * run.end];
                 let depth = &mut depth[run.clone()];
                 let Some(map) = self.render.uv.get(tri[run.start] as usize) else {
+                    // No triangle: `read_misses` writes the no-return reading afterwards.
                     rgb.fill(0);
                     continue;
                 };
@@ -524,18 +536,40 @@ impl MeshRenderer {
                 };
                 let uv = map.along_row(rays.centre, d0, rays.dx);
                 let mut xf = run.start as f32;
-                for (dz, px) in depth.iter_mut().zip(rgb.chunks_exact_mut(3)) {
-                    let z = take_depth(dz, range);
-                    let c = bilinear(tex, uv.at(xf, z));
-                    let c = match material.factor {
-                        None => c,
-                        Some(f) => [0, 1, 2]
-                            .map(|k| linear_to_srgb_byte(self.to_linear[c[k] as usize] * f[k])),
-                    };
-                    px.copy_from_slice(&c);
-                    xf += 1.0;
+                if tex.sampler == Sampler::default() {
+                    // Bilinear at level 0: no footprint needed.
+                    let level0 = &tex.levels[0];
+                    for (dz, px) in depth.iter_mut().zip(rgb.chunks_exact_mut(3)) {
+                        let z = take_depth(dz, range);
+                        let c = bilinear(level0, uv.at(xf, z));
+                        px.copy_from_slice(&self.tint(c, material.factor));
+                        xf += 1.0;
+                    }
+                } else {
+                    let footprint = Footprint::along_row(map, &uv, rays, d0, &tex.levels[0]);
+                    let trilinear = tex.sampler == Sampler::TRILINEAR;
+                    for (dz, px) in depth.iter_mut().zip(rgb.chunks_exact_mut(3)) {
+                        let z = take_depth(dz, range);
+                        let (at, lod) = (uv.at(xf, z), footprint.lod(xf, z));
+                        let c = if trilinear {
+                            tex.trilinear(at, lod)
+                        } else {
+                            tex.sample(at, lod)
+                        };
+                        px.copy_from_slice(&self.tint(c, material.factor));
+                        xf += 1.0;
+                    }
                 }
             }
+        }
+    }
+
+    /// A texel times the material's base-colour factor.
+    #[inline(always)]
+    fn tint(&self, c: [u8; 3], factor: Option<[f32; 3]>) -> [u8; 3] {
+        match factor {
+            None => c,
+            Some(f) => [0, 1, 2].map(|k| linear_to_srgb_byte(self.to_linear[c[k] as usize] * f[k])),
         }
     }
 
@@ -704,8 +738,185 @@ impl Rays {
 
     #[inline]
     fn row_start(&self, y: usize) -> [f32; 3] {
-        let yn = (y as f32 - self.cy) / self.fy;
+        self.row_start_f(y as f32)
+    }
+
+    /// [`Rays::row_start`] at any (also fractional) row.
+    #[inline]
+    fn row_start_f(&self, y: f32) -> [f32; 3] {
+        let yn = (y - self.cy) / self.fy;
         [0, 1, 2].map(|i| self.rz[i] + self.ry[i] * yn - self.rx[i] * self.cx_over_fx)
+    }
+}
+
+/// A texture as the shading pass reads it: its mip levels (0 = the image; the rest only when
+/// its sampler reads them, each half the last, down to 1 × 1, as a GPU's generated mip-maps)
+/// and its sampler.
+struct SampledTexture {
+    levels: Vec<TextureImage>,
+    sampler: Sampler,
+}
+
+impl SampledTexture {
+    fn new(image: &TextureImage) -> SampledTexture {
+        let mut levels = vec![image.clone()];
+        if image.sampler.mipmap.is_some() {
+            while let Some(last) = levels.last().filter(|l| l.width > 1 || l.height > 1) {
+                let next = last.half();
+                levels.push(next);
+            }
+        }
+        SampledTexture {
+            levels,
+            sampler: image.sampler,
+        }
+    }
+
+    /// The colour at `uv` for a pixel whose footprint has level of detail `lod` (log2 of the
+    /// texels it spans), as OpenGL samples: the magnification filter at `lod ≤ 0`, else the
+    /// minification filter within the level(s) the mipmap filter picks.
+    #[inline]
+    fn sample(&self, uv: [f32; 2], lod: f32) -> [u8; 3] {
+        let read = |level: &TextureImage, filter: Filter| match filter {
+            Filter::Linear => bilinear_f(level, uv),
+            Filter::Nearest => nearest(level, uv).map(f32::from),
+        };
+        let last = self.levels.len() - 1;
+        let c = if lod.is_nan() || lod <= 0.0 {
+            read(&self.levels[0], self.sampler.magnify)
+        } else {
+            match self.sampler.mipmap {
+                None => read(&self.levels[0], self.sampler.minify),
+                Some(Filter::Nearest) => {
+                    // OpenGL's nearest level: ⌈lod + ½⌉ − 1.
+                    let d = ((lod + 0.5).ceil() as usize).saturating_sub(1).min(last);
+                    read(&self.levels[d], self.sampler.minify)
+                }
+                Some(Filter::Linear) => {
+                    let d = lod.floor();
+                    let t = lod - d;
+                    let d = (d as usize).min(last);
+                    let a = read(&self.levels[d], self.sampler.minify);
+                    if d == last || t == 0.0 {
+                        a
+                    } else {
+                        let b = read(&self.levels[d + 1], self.sampler.minify);
+                        [0, 1, 2].map(|k| a[k] + (b[k] - a[k]) * t)
+                    }
+                }
+            }
+        };
+        c.map(|v| (v + 0.5) as u8)
+    }
+
+    /// [`SampledTexture::sample`] for [`Sampler::TRILINEAR`], the common mip-mapped case,
+    /// without the per-pixel choice of filters.
+    #[inline(always)]
+    fn trilinear(&self, uv: [f32; 2], lod: f32) -> [u8; 3] {
+        if lod.is_nan() || lod <= 0.0 {
+            return bilinear(&self.levels[0], uv);
+        }
+        let last = self.levels.len() - 1;
+        let d = lod as usize; // floor: lod > 0
+        if d >= last {
+            return bilinear(&self.levels[last], uv);
+        }
+        let t = lod - d as f32;
+        let (a, b) = (
+            bilinear_f(&self.levels[d], uv),
+            bilinear_f(&self.levels[d + 1], uv),
+        );
+        [0, 1, 2].map(|k| (a[k] + (b[k] - a[k]) * t + 0.5) as u8)
+    }
+}
+
+/// log2 of a positive finite `x`, to within 0.01: the exponent plus a quadratic in the
+/// mantissa (the level of detail needs no more; GPUs keep a few bits of it).
+#[inline(always)]
+fn fast_log2(x: f32) -> f32 {
+    let bits = x.to_bits();
+    let exponent = ((bits >> 23) & 0xff) as i32 - 127;
+    let m = f32::from_bits((bits & 0x007f_ffff) | 0x3f80_0000) - 1.0;
+    exponent as f32 + m * (1.346_5 - 0.346_5 * m)
+}
+
+/// How many texels one pixel spans along a row of a triangle, from the exact derivatives of
+/// its texture coordinates across the pixel grid (a GPU takes finite differences of 2 × 2
+/// quads; the same quantity): the level of detail is log2 of the longer of the two.
+///
+/// With the pixel's ray `r = d0 + x · dx` (camera z = 1), the plane point `q = c + z · r`, the
+/// plane normal `n` and the texture map `uv = A · q + b`, a step `e` of the ray (`dx` along
+/// the row, `ey = ry / fy` down the column) moves the point by `z · (e − r · (n·e)/(n·r))`,
+/// so `∂uv = z · (A·e − A·r · (n·e)/(n·r))`.
+struct Footprint {
+    /// `A · r` at x = 0 and its change per pixel (the row's texture-coordinate terms).
+    s0: [f32; 2],
+    s1: [f32; 2],
+    /// `A · ey`.
+    sy: [f32; 2],
+    /// `n · d0`, `n · dx`, `n · ey`.
+    n_d0: f32,
+    n_dx: f32,
+    n_ey: f32,
+    /// Texels per unit of texture coordinate.
+    size: [f32; 2],
+}
+
+impl Footprint {
+    fn along_row(
+        map: &UvMap,
+        row: &RowUv,
+        rays: &Rays,
+        d0: [f32; 3],
+        level0: &TextureImage,
+    ) -> Footprint {
+        let dot = |a: [f32; 3], b: [f32; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+        // The gradients of u and v lie in the plane, so their cross product is its normal
+        // (zero for a degenerate mapping: every footprint is then level 0).
+        let (a, b) = (map.au, map.av);
+        let n = [
+            a[1] * b[2] - a[2] * b[1],
+            a[2] * b[0] - a[0] * b[2],
+            a[0] * b[1] - a[1] * b[0],
+        ];
+        let ey = rays.ry.map(|v| v / rays.fy);
+        Footprint {
+            s0: row.s0,
+            s1: row.s1,
+            sy: [dot(map.au, ey), dot(map.av, ey)],
+            n_d0: dot(n, d0),
+            n_dx: dot(n, rays.dx),
+            n_ey: dot(n, ey),
+            size: [level0.width as f32, level0.height as f32],
+        }
+    }
+
+    /// The level of detail at pixel `x` of the row, whose surface lies at z-depth `z`.
+    #[inline(always)]
+    fn lod(&self, x: f32, z: f32) -> f32 {
+        let n_r = self.n_d0 + x * self.n_dx;
+        if n_r == 0.0 || !z.is_finite() {
+            return 0.0;
+        }
+        let sr = [self.s0[0] + x * self.s1[0], self.s0[1] + x * self.s1[1]];
+        let (kx, ky) = (self.n_dx / n_r, self.n_ey / n_r);
+        let gx = [
+            z * (self.s1[0] - sr[0] * kx) * self.size[0],
+            z * (self.s1[1] - sr[1] * kx) * self.size[1],
+        ];
+        let gy = [
+            z * (self.sy[0] - sr[0] * ky) * self.size[0],
+            z * (self.sy[1] - sr[1] * ky) * self.size[1],
+        ];
+        let rho2 = (gx[0] * gx[0] + gx[1] * gx[1]).max(gy[0] * gy[0] + gy[1] * gy[1]);
+        if rho2.is_normal() {
+            0.5 * fast_log2(rho2)
+        } else if rho2.is_infinite() {
+            f32::MAX
+        } else {
+            // Zero, subnormal or NaN: no footprint to speak of.
+            -1.0
+        }
     }
 }
 
@@ -716,14 +927,20 @@ fn wrap(i: i64, n: u32) -> i64 {
 }
 
 /// Bilinear RGB sample at `uv` (texel centres at half-integers), REPEAT wrap.
-#[inline]
+#[inline(always)]
 fn bilinear(tex: &TextureImage, uv: [f32; 2]) -> [u8; 3] {
+    bilinear_f(tex, uv).map(|v| (v + 0.5) as u8)
+}
+
+/// [`bilinear`] before rounding to bytes.
+#[inline(always)]
+fn bilinear_f(tex: &TextureImage, uv: [f32; 2]) -> [f32; 3] {
     // Reduced into one period first (REPEAT), so no coordinate overflows an integer.
     let (wf, hf) = (tex.width as f32, tex.height as f32);
     let x = (uv[0] * wf - 0.5).rem_euclid(wf);
     let y = (uv[1] * hf - 0.5).rem_euclid(hf);
     if !(x.is_finite() && y.is_finite()) {
-        return [0; 3];
+        return [0.0; 3];
     }
     let (x0, y0) = (x.floor(), y.floor());
     let (fx, fy) = (x - x0, y - y0);
@@ -750,7 +967,7 @@ fn bilinear(tex: &TextureImage, uv: [f32; 2]) -> [u8; 3] {
     [0, 1, 2].map(|k| {
         let top = f32::from(a[k]) + (f32::from(b[k]) - f32::from(a[k])) * fx;
         let bottom = f32::from(c[k]) + (f32::from(d[k]) - f32::from(c[k])) * fx;
-        (top + (bottom - top) * fy + 0.5) as u8
+        top + (bottom - top) * fy
     })
 }
 
@@ -828,5 +1045,256 @@ mod tests {
         assert_eq!(bilinear(&t, [1.25, 0.25]), [0, 0, 0]);
         assert_eq!(nearest(&t, [0.99, 0.4]), [200, 100, 50]);
         assert_eq!(nearest(&t, [-0.01, 0.4]), [200, 100, 50]);
+    }
+
+    #[test]
+    fn a_mip_level_is_the_mean_of_the_texels_it_covers() {
+        // 4 × 2 → 2 × 1: each texel the rounded mean of a 2 × 2 block; then 1 × 1.
+        let mut t = TextureImage::filled(4, 2, [0, 0, 0, 255]);
+        for (i, v) in [10u8, 20, 30, 41, 50, 60, 70, 80].iter().enumerate() {
+            t.rgba[4 * i] = *v;
+        }
+        let h = t.half();
+        assert_eq!((h.width, h.height), (2, 1));
+        assert_eq!((h.rgba[0], h.rgba[4]), (35, 55)); // (10+20+50+60)/4, (30+41+70+80)/4 = 55.25
+        assert_eq!(h.rgba[3], 255);
+        let one = h.half();
+        assert_eq!((one.width, one.height, one.rgba[0]), (1, 1, 45));
+        let mut tri = t.clone();
+        tri.sampler = Sampler::TRILINEAR;
+        let sampled = SampledTexture::new(&tri);
+        assert_eq!(sampled.levels.len(), 3, "4 × 2, 2 × 1, 1 × 1");
+        assert_eq!(
+            SampledTexture::new(&t).levels.len(),
+            1,
+            "no mip-maps unless read"
+        );
+    }
+
+    #[test]
+    fn samplers_read_levels_as_opengl_does() {
+        // Level 0 a 2 × 2 checker of 0 and 255 in red; level 1 its mean, 128.
+        let mut t = TextureImage::filled(2, 2, [0, 0, 0, 255]);
+        t.rgba[4] = 255;
+        t.rgba[8] = 255;
+        let centre00 = [0.25, 0.25];
+        let with = |sampler: Sampler| {
+            let mut t = t.clone();
+            t.sampler = sampler;
+            SampledTexture::new(&t)
+        };
+        let tri = with(Sampler::TRILINEAR);
+        assert_eq!(tri.sample(centre00, -1.0)[0], 0, "magnified: level 0");
+        assert_eq!(tri.sample(centre00, 1.0)[0], 128);
+        assert_eq!(
+            tri.sample(centre00, 5.0)[0],
+            128,
+            "clamped to the last level"
+        );
+        assert_eq!(
+            tri.sample(centre00, 0.5)[0],
+            64,
+            "halfway between the levels"
+        );
+        let nearest_level = with(Sampler {
+            mipmap: Some(Filter::Nearest),
+            ..Sampler::TRILINEAR
+        });
+        assert_eq!(nearest_level.sample(centre00, 0.4)[0], 0);
+        assert_eq!(nearest_level.sample(centre00, 0.6)[0], 128);
+        // LINEAR (no mip-maps) reads level 0 however far; NEAREST magnification snaps.
+        let level0 = with(Sampler::default());
+        assert_eq!(level0.sample(centre00, 4.0)[0], 0);
+        assert_eq!(level0.sample([0.5, 0.25], 4.0)[0], 128);
+        let snap = with(Sampler {
+            magnify: Filter::Nearest,
+            ..Sampler::default()
+        });
+        assert_eq!(snap.sample([0.6, 0.25], -1.0)[0], 255);
+    }
+
+    #[test]
+    fn gltf_filters_map_to_samplers_and_back() {
+        for mag in [9728, 9729] {
+            for min in [9728, 9729, 9984, 9985, 9986, 9987] {
+                let s = Sampler::from_gltf(Some(mag), Some(min)).unwrap();
+                assert_eq!(s.gltf_filters(), (mag, min));
+            }
+        }
+        assert_eq!(Sampler::from_gltf(None, None), Some(Sampler::TRILINEAR));
+        assert_eq!(
+            Sampler::from_gltf(Some(9987), None),
+            None,
+            "9987 is no magFilter"
+        );
+        assert_eq!(Sampler::from_gltf(None, Some(1)), None);
+        assert_eq!(Sampler::default().gltf_filters(), (9729, 9729));
+    }
+
+    #[test]
+    fn the_footprint_is_the_texel_distance_between_neighbouring_pixels() {
+        // A tilted textured plane seen by a pitched camera; the level of detail from the
+        // analytic derivatives against the texel distance to the next pixel right and below,
+        // each found by intersecting that pixel's own ray with the plane.
+        let m = TriangleMesh {
+            positions: vec![[0.0, 0.0, 0.0], [8.0, 0.0, 0.5], [0.0, 6.0, 0.0]],
+            uvs: vec![[0.0, 0.0], [3.0, 0.5], [-1.0, 2.0]],
+            triangles: vec![[0, 1, 2]],
+            triangle_materials: vec![0],
+            materials: vec![FlatMaterial::default()],
+            textures: vec![],
+        };
+        let map = uv_map(&m, [0, 1, 2], 0);
+        let level0 = TextureImage::filled(256, 128, [0; 4]);
+        let k = Intrinsics::from_hfov(64, 48, 79f64.to_radians());
+        let pose = Isometry3::from_parts(
+            nalgebra::Translation3::new(-1.0, 1.0, 1.2),
+            nalgebra::UnitQuaternion::from_euler_angles(-2.0, 0.15, -1.2),
+        );
+        let view = super::super::camera_view(&k, &pose).unwrap();
+        let rays = Rays::new(&view, &pose);
+        let plane_n = {
+            let (a, b) = (
+                nalgebra::Vector3::from(m.positions[1]) - nalgebra::Vector3::from(m.positions[0]),
+                nalgebra::Vector3::from(m.positions[2]) - nalgebra::Vector3::from(m.positions[0]),
+            );
+            a.cross(&b).normalize()
+        };
+        let c = nalgebra::Vector3::from(rays.centre);
+        // z-depth along pixel (x, y)'s ray (camera z = 1) to the plane through the origin.
+        let hit = |x: f32, y: f32| {
+            let d0 = nalgebra::Vector3::from(rays.row_start_f(y));
+            let r = d0 + nalgebra::Vector3::from(rays.dx) * x;
+            let z = -plane_n.dot(&c) / plane_n.dot(&r);
+            let q = c + r * z;
+            (z, map.uv([q.x, q.y, q.z]))
+        };
+        let mut checked = 0;
+        for (x, y) in [(5.0f32, 30.0f32), (32.0, 40.0), (60.0, 44.0), (20.0, 25.0)] {
+            let (z, _) = hit(x, y);
+            if z.is_nan() || z <= 0.0 {
+                continue;
+            }
+            let row = map.along_row(rays.centre, rays.row_start_f(y), rays.dx);
+            let f = Footprint::along_row(&map, &row, &rays, rays.row_start_f(y), &level0);
+            // Half-pixel steps either way: the central difference of the derivative.
+            let central = |dx: f32, dy: f32| {
+                let (a, b) = (
+                    hit(x + dx / 2.0, y + dy / 2.0),
+                    hit(x - dx / 2.0, y - dy / 2.0),
+                );
+                let (du, dv) = ((a.1[0] - b.1[0]) * 256.0, (a.1[1] - b.1[1]) * 128.0);
+                du * du + dv * dv
+            };
+            let want = 0.5 * central(1.0, 0.0).max(central(0.0, 1.0)).log2();
+            let got = f.lod(x, z);
+            assert!(
+                (got - want).abs() < 0.01,
+                "pixel ({x}, {y}): {got} vs {want}"
+            );
+            assert!(want > 1.0, "the view is minified there ({want})");
+            checked += 1;
+        }
+        assert!(checked >= 3, "the plane is in front of the camera");
+    }
+
+    /// A 40 × 40 m floor under a 1 cm checker (texture 256² repeated every 2.56 m), seen from
+    /// 0.88 m: beyond a few metres each pixel spans many texels.
+    fn checker_floor(sampler: Sampler) -> MeshScene {
+        let mut tex = TextureImage::filled(256, 256, [0, 0, 0, 255]);
+        let mut rng = gamap_task::rng::SimRng::stream(3, "checker");
+        for i in 0..256 * 256 {
+            let v = rng.range(0.0, 255.0) as u8;
+            tex.rgba[4 * i..4 * i + 3].copy_from_slice(&[v, 255 - v, v / 2]);
+        }
+        tex.sampler = sampler;
+        let reps = 40.0 / 2.56;
+        let render = TriangleMesh {
+            positions: vec![
+                [-20.0, -20.0, 0.0],
+                [20.0, -20.0, 0.0],
+                [20.0, 20.0, 0.0],
+                [-20.0, 20.0, 0.0],
+            ],
+            uvs: vec![[0.0, 0.0], [reps, 0.0], [reps, reps], [0.0, reps]],
+            triangles: vec![[0, 1, 2], [0, 2, 3]],
+            triangle_materials: vec![0, 0],
+            materials: vec![FlatMaterial {
+                texture: Some(0),
+                ..FlatMaterial::default()
+            }],
+            textures: vec![tex],
+        };
+        MeshScene {
+            name: "checker".into(),
+            render,
+            instances: InstanceSource::Triangles(vec![1, 1]),
+            objects: vec![],
+        }
+    }
+
+    fn psnr(a: &[u8], b: &[f64]) -> f64 {
+        let mse = a
+            .iter()
+            .zip(b)
+            .map(|(&x, &y)| (f64::from(x) - y).powi(2))
+            .sum::<f64>()
+            / a.len() as f64;
+        10.0 * (255.0f64.powi(2) / mse).log10()
+    }
+
+    #[test]
+    fn trilinear_sampling_is_nearer_a_supersampled_render_than_level_0() {
+        let (w, h, ss) = (96u32, 72u32, 4u32);
+        let hfov = 79f64.to_radians();
+        let (k, big) = (
+            Intrinsics::from_hfov(w, h, hfov),
+            Intrinsics::from_hfov(w * ss, h * ss, hfov),
+        );
+        // Looking along the floor, slightly down: near rows magnified, far rows minified.
+        let camera = gamap_task::geometry::camera_from_agent(
+            &gamap_task::geometry::Pose2::new(0.0, 0.0, 0.3),
+            0.88,
+            -0.2,
+        );
+        let range = DepthRange::default();
+        let render = |scene: &MeshScene, k: &Intrinsics| {
+            let mut f = Frame::new(k.width, k.height);
+            MeshRenderer::new(scene).render(k, &camera, range, &mut f);
+            f.rgb
+        };
+        let reference_big = render(&checker_floor(Sampler::default()), &big);
+        let reference: Vec<f64> = (0..(3 * w * h) as usize)
+            .map(|i| {
+                let (px, c) = (i / 3, i % 3);
+                let (x, y) = (px % w as usize, px / w as usize);
+                let sum: u32 = (0..ss as usize)
+                    .flat_map(|dy| (0..ss as usize).map(move |dx| (dx, dy)))
+                    .map(|(dx, dy)| {
+                        let (bx, by) = (x * ss as usize + dx, y * ss as usize + dy);
+                        u32::from(reference_big[3 * (by * (w * ss) as usize + bx) + c])
+                    })
+                    .sum();
+                f64::from(sum) / f64::from(ss * ss)
+            })
+            .collect();
+        let level0 = psnr(&render(&checker_floor(Sampler::default()), &k), &reference);
+        let trilinear = psnr(&render(&checker_floor(Sampler::TRILINEAR), &k), &reference);
+        assert!(
+            trilinear > level0 + 3.0,
+            "trilinear {trilinear:.2} dB, level 0 {level0:.2} dB"
+        );
+        eprintln!(
+            "PSNR against 4 x 4 supersampling: level 0 {level0:.2} dB, trilinear {trilinear:.2} dB"
+        );
+    }
+
+    #[test]
+    fn the_fast_log2_is_within_a_hundredth() {
+        let mut x = 1e-6f32;
+        while x < 1e6 {
+            assert!((fast_log2(x) - x.log2()).abs() < 0.01, "{x}");
+            x *= 1.0137;
+        }
     }
 }

@@ -50,7 +50,98 @@ impl UpAxis {
     }
 }
 
-/// An RGBA8 image in sRGB, mip level 0, rows top to bottom (glTF's UV origin is the top-left).
+/// How texels are read at one mip level, or which level(s) are read (glTF's sampler filters).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Filter {
+    /// The nearest texel, or the nearest level.
+    Nearest,
+    /// The four nearest texels blended, or the two nearest levels blended.
+    Linear,
+}
+
+/// How a texture is sampled: glTF's `sampler`, as habitat-sim reads it (Magnum's glTF importer;
+/// `ResourceManager::loadTextures` passes its filters to the GPU texture).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct Sampler {
+    /// Where a texel covers more than a pixel (`magFilter`).
+    pub magnify: Filter,
+    /// Where a pixel covers more than a texel, within a level (`minFilter`'s first half).
+    pub minify: Filter,
+    /// Which mip levels a minified pixel reads; `None` = level 0 only (`minFilter` NEAREST or
+    /// LINEAR, or a texture that has only level 0).
+    pub mipmap: Option<Filter>,
+}
+
+impl Default for Sampler {
+    /// Bilinear at level 0: how gamap's own textures are read (its exports write LINEAR).
+    fn default() -> Self {
+        Sampler {
+            magnify: Filter::Linear,
+            minify: Filter::Linear,
+            mipmap: None,
+        }
+    }
+}
+
+impl Sampler {
+    /// Trilinear: bilinear within the two nearest mip levels, blended (`LINEAR_MIPMAP_LINEAR`).
+    pub const TRILINEAR: Sampler = Sampler {
+        magnify: Filter::Linear,
+        minify: Filter::Linear,
+        mipmap: Some(Filter::Linear),
+    };
+
+    /// A texture that names no sampler: Magnum's importer gives it linear filters and linear
+    /// mip selection (glTF leaves the choice to the implementation).
+    pub const GLTF_UNSET: Sampler = Sampler::TRILINEAR;
+
+    /// The sampler of glTF's `magFilter` / `minFilter` values (WebGL enums); an absent value
+    /// is Magnum's default (linear, linear mip selection). `None` for a value glTF does not
+    /// define.
+    pub fn from_gltf(mag_filter: Option<u32>, min_filter: Option<u32>) -> Option<Sampler> {
+        use Filter::{Linear, Nearest};
+        let magnify = match mag_filter {
+            None | Some(9729) => Linear,
+            Some(9728) => Nearest,
+            Some(_) => return None,
+        };
+        let (minify, mipmap) = match min_filter {
+            None | Some(9987) => (Linear, Some(Linear)),
+            Some(9728) => (Nearest, None),
+            Some(9729) => (Linear, None),
+            Some(9984) => (Nearest, Some(Nearest)),
+            Some(9985) => (Linear, Some(Nearest)),
+            Some(9986) => (Nearest, Some(Linear)),
+            Some(_) => return None,
+        };
+        Some(Sampler {
+            magnify,
+            minify,
+            mipmap,
+        })
+    }
+
+    /// glTF's `magFilter` and `minFilter` values of this sampler.
+    pub fn gltf_filters(&self) -> (u32, u32) {
+        use Filter::{Linear, Nearest};
+        let mag = match self.magnify {
+            Nearest => 9728,
+            Linear => 9729,
+        };
+        let min = match (self.minify, self.mipmap) {
+            (Nearest, None) => 9728,
+            (Linear, None) => 9729,
+            (Nearest, Some(Nearest)) => 9984,
+            (Linear, Some(Nearest)) => 9985,
+            (Nearest, Some(Linear)) => 9986,
+            (Linear, Some(Linear)) => 9987,
+        };
+        (mag, min)
+    }
+}
+
+/// An RGBA8 image in sRGB, mip level 0, rows top to bottom (glTF's UV origin is the top-left),
+/// and how it is sampled.
 #[derive(Clone, Debug, PartialEq)]
 pub struct TextureImage {
     /// Width in texels.
@@ -59,6 +150,8 @@ pub struct TextureImage {
     pub height: u32,
     /// `4 · width · height` bytes.
     pub rgba: Vec<u8>,
+    /// Filters (the renderer makes the mip levels a mip-mapped sampler reads).
+    pub sampler: Sampler,
 }
 
 impl TextureImage {
@@ -68,6 +161,38 @@ impl TextureImage {
             width,
             height,
             rgba: rgba.repeat(width as usize * height as usize),
+            sampler: Sampler::default(),
+        }
+    }
+
+    /// The next mip level: each texel the mean of the 2 × 2 it covers (a 1-texel dimension
+    /// stays 1; an odd one drops its last row or column, as a box filter of half the size).
+    pub fn half(&self) -> TextureImage {
+        let (w, h) = ((self.width / 2).max(1), (self.height / 2).max(1));
+        let (sx, sy) = (usize::from(self.width > 1), usize::from(self.height > 1));
+        let mut rgba = Vec::with_capacity(4 * w as usize * h as usize);
+        let src_w = self.width as usize;
+        for y in 0..h as usize {
+            for x in 0..w as usize {
+                let (x0, y0) = (x * (1 + sx), y * (1 + sy));
+                let at = |xx: usize, yy: usize| 4 * (yy * src_w + xx);
+                let idx = [
+                    at(x0, y0),
+                    at(x0 + sx, y0),
+                    at(x0, y0 + sy),
+                    at(x0 + sx, y0 + sy),
+                ];
+                for k in 0..4 {
+                    let sum: u32 = idx.iter().map(|&i| u32::from(self.rgba[i + k])).sum();
+                    rgba.push(((sum + 2) / 4) as u8);
+                }
+            }
+        }
+        TextureImage {
+            width: w,
+            height: h,
+            rgba,
+            sampler: self.sampler,
         }
     }
 

@@ -14,7 +14,7 @@ pub mod projection;
 pub use camera::{Intrinsics, camera_from_agent};
 pub use projection::{
     DepthClass, DepthStats, PointCloud, ProjectionError, ProjectionParams, backproject_depth,
-    depth_stats, for_each_point,
+    depth_stats, for_each_point, for_each_sample,
 };
 
 use nalgebra::{Point2, Vector2};

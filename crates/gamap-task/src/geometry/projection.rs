@@ -10,6 +10,7 @@ use nalgebra::{Isometry3, Point3};
 use serde::{Deserialize, Serialize};
 
 use super::Intrinsics;
+use crate::task::embodiment::DepthClip;
 
 /// Which depth values count as measurements, and which pixels to sample.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -41,6 +42,23 @@ impl ProjectionParams {
 
     /// Sorts one depth value into valid or the reason it is not.
     pub fn classify(&self, d: f32) -> DepthClass {
+        self.classify_clipped(d, None)
+    }
+
+    /// [`ProjectionParams::classify`] for a sensor that clips to `clip` (habitat's
+    /// convention): readings at its bounds are not surfaces.
+    pub fn classify_clipped(&self, d: f32, clip: Option<DepthClip>) -> DepthClass {
+        if let Some(c) = clip
+            && d.is_finite()
+            && d > 0.0
+        {
+            if d >= c.far {
+                return DepthClass::Far;
+            }
+            if d <= c.near {
+                return DepthClass::NearClipped;
+            }
+        }
         if d.is_nan() {
             DepthClass::Nan
         } else if d.is_infinite() {
@@ -73,6 +91,10 @@ pub enum DepthClass {
     Negative,
     /// Finite and positive but outside `[min_depth, max_depth]`.
     OutOfRange,
+    /// A clipping sensor's far bound: no surface nearer than it on this ray.
+    Far,
+    /// A clipping sensor's near bound: a surface nearer than it, or no return.
+    NearClipped,
 }
 
 /// How many sampled pixels were valid, and why the others were not.
@@ -92,6 +114,16 @@ pub struct DepthStats {
     pub negative: usize,
     /// Pixels outside the accepted range.
     pub out_of_range: usize,
+    /// Pixels at a clipping sensor's far bound.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub far: usize,
+    /// Pixels at a clipping sensor's near bound.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub near_clipped: usize,
+}
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
 }
 
 impl DepthStats {
@@ -105,6 +137,8 @@ impl DepthStats {
             DepthClass::Infinite => self.infinite += 1,
             DepthClass::Negative => self.negative += 1,
             DepthClass::OutOfRange => self.out_of_range += 1,
+            DepthClass::Far => self.far += 1,
+            DepthClass::NearClipped => self.near_clipped += 1,
         }
     }
 
@@ -206,7 +240,30 @@ pub fn for_each_point(
     intrinsics: &Intrinsics,
     world_from_camera: &Isometry3<f64>,
     params: &ProjectionParams,
+    f: impl FnMut(usize, usize, usize, Point3<f64>),
+) -> Result<DepthStats, ProjectionError> {
+    for_each_sample(
+        depth,
+        intrinsics,
+        world_from_camera,
+        params,
+        None,
+        f,
+        |_, _, _, _| {},
+    )
+}
+
+/// [`for_each_point`] for a sensor that may clip (`clip`, from the observation): also calls
+/// `far(pixel_index, u, v, world_point)` for every pixel at the far bound, with the point at
+/// that bound along the pixel's ray (the nearest a surface can be there).
+pub fn for_each_sample(
+    depth: &[f32],
+    intrinsics: &Intrinsics,
+    world_from_camera: &Isometry3<f64>,
+    params: &ProjectionParams,
+    clip: Option<DepthClip>,
     mut f: impl FnMut(usize, usize, usize, Point3<f64>),
+    mut far: impl FnMut(usize, usize, usize, Point3<f64>),
 ) -> Result<DepthStats, ProjectionError> {
     check_size(depth, intrinsics)?;
     let k = intrinsics;
@@ -220,7 +277,17 @@ pub fn for_each_point(
     let ry = m.column(1).into_owned();
     let rz = m.column(2).into_owned();
     let t = world_from_camera.translation.vector;
-    let (lo, hi) = (params.min_depth, params.max_depth);
+    let (mut lo, mut hi) = (params.min_depth, params.max_depth);
+    let (mut lo_strict, mut hi_strict) = (false, false);
+    if let Some(c) = clip {
+        // Readings at a clip bound are not surfaces: the fast path below must reject them too.
+        if f64::from(c.near) >= lo {
+            (lo, lo_strict) = (f64::from(c.near), true);
+        }
+        if f64::from(c.far) <= hi {
+            (hi, hi_strict) = (f64::from(c.far), true);
+        }
+    }
     let mut stats = DepthStats::default();
     for v in (0..h).step_by(s) {
         let b = (v as f64 - k.cy) / k.fy;
@@ -229,9 +296,20 @@ pub fn for_each_point(
             let i = v * w + u;
             let d = depth[i];
             let df = f64::from(d);
-            // Fast path for the common case; the same test as `classify` returning Valid.
-            if !(d > 0.0 && d.is_finite() && df >= lo && df <= hi) {
-                stats.record(params.classify(d));
+            // Fast path for the common case; the same test as `classify_clipped` returning
+            // Valid.
+            let inside = d > 0.0
+                && d.is_finite()
+                && (if lo_strict { df > lo } else { df >= lo })
+                && (if hi_strict { df < hi } else { df <= hi });
+            if !inside {
+                let class = params.classify_clipped(d, clip);
+                stats.record(class);
+                if class == DepthClass::Far {
+                    let a = (u as f64 - k.cx) / k.fx;
+                    let p = t + (row_dir + rx * a) * df;
+                    far(i, u, v, Point3::from(p));
+                }
                 continue;
             }
             stats.valid += 1;
@@ -376,5 +454,47 @@ mod tests {
                 .check_usable()
                 .is_ok()
         );
+    }
+
+    #[test]
+    fn a_clipping_sensors_bounds_are_not_surfaces_and_the_far_bound_reaches_out() {
+        // Habitat's clipped readings: 0.5 = nearer or no return, 5.0 = at least 5 m.
+        let k = small();
+        let mut depth = vec![2.0f32; 48];
+        depth[0] = 0.5;
+        depth[7] = 5.0;
+        depth[8] = 4.999;
+        depth[9] = 0.0; // not a habitat reading, but still no measurement
+        let clip = DepthClip {
+            near: 0.5,
+            far: 5.0,
+        };
+        let p = ProjectionParams::default();
+        let wfc = Isometry3::identity();
+        let (mut points, mut fars) = (Vec::new(), Vec::new());
+        let s = for_each_sample(
+            &depth,
+            &k,
+            &wfc,
+            &p,
+            Some(clip),
+            |i, _, _, _| points.push(i),
+            |i, u, v, w| fars.push((i, u, v, w)),
+        )
+        .unwrap();
+        assert_eq!(points.len(), 45);
+        assert!(!points.contains(&0) && !points.contains(&7) && points.contains(&8));
+        assert_eq!((s.far, s.near_clipped, s.zero, s.valid), (1, 1, 1, 45));
+        // Pixel (7, 0): camera point 5 · ((7 − 3.5)/4, (0 − 2.5)/4, 1).
+        let (i, u, v, w) = fars[0];
+        assert_eq!((fars.len(), i, u, v), (1, 7, 7, 0));
+        assert!((w - Point3::new(4.375, -3.125, 5.0)).norm() < 1e-9);
+        // Without the clip, 0.5 and 5.0 are surfaces (the inclusive default range).
+        let plain = for_each_point(&depth, &k, &wfc, &p, |_, _, _, _| {}).unwrap();
+        assert_eq!((plain.valid, plain.far, plain.near_clipped), (47, 0, 0));
+        // classify agrees with the fast path.
+        assert_eq!(p.classify_clipped(5.0, Some(clip)), DepthClass::Far);
+        assert_eq!(p.classify_clipped(0.5, Some(clip)), DepthClass::NearClipped);
+        assert_eq!(p.classify_clipped(5.0, None), DepthClass::Valid);
     }
 }

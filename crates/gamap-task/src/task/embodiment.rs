@@ -37,6 +37,29 @@ impl ForwardStepRule {
     }
 }
 
+named_enum! {
+    /// What the depth sensor reads where no surface lies inside its `[depth_min, depth_max]`
+    /// range.
+    #[derive(Default)]
+    DepthConvention("depth convention") {
+        /// 0 for every pixel outside the range and for no return: "no measurement". gamap's
+        /// own; the default, and the convention of every committed result.
+        #[default]
+        ZeroOutside => "zero-outside",
+        /// habitat-lab's `DepthSensor` (`habitat_simulator.py`): clip to the range, so a
+        /// surface beyond it reads `depth_max` ("at least that far") and one nearer, or no
+        /// return at all, reads `depth_min`. habitat-lab then normalises to
+        /// `(d − depth_min) / (depth_max − depth_min)`; gamap keeps metres.
+        Habitat => "habitat",
+    }
+}
+
+impl DepthConvention {
+    fn is_default(&self) -> bool {
+        *self == DepthConvention::default()
+    }
+}
+
 /// Simulator settings; defaults are Habitat ObjectNav's.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
@@ -49,10 +72,14 @@ pub struct SimConfig {
     pub hfov_deg: f64,
     /// Camera height above the floor, metres.
     pub camera_height: f64,
-    /// Valid depth range, metres (outside reads 0).
+    /// Valid depth range, metres (outside reads what `depth_convention` says).
     pub depth_min: f32,
-    /// Valid depth range, metres (outside reads 0).
+    /// Valid depth range, metres (outside reads what `depth_convention` says).
     pub depth_max: f32,
+    /// What depth outside the range reads (written only when not the default, so configs from
+    /// before it hash as they did).
+    #[serde(default, skip_serializing_if = "DepthConvention::is_default")]
+    pub depth_convention: DepthConvention,
     /// MOVE_FORWARD distance, metres.
     pub forward_step: f64,
     /// TURN_LEFT / TURN_RIGHT angle, degrees.
@@ -84,6 +111,7 @@ impl Default for SimConfig {
             camera_height: 0.88,
             depth_min: 0.5,
             depth_max: 5.0,
+            depth_convention: DepthConvention::ZeroOutside,
             forward_step: 0.25,
             turn_angle_deg: 30.0,
             max_steps: 500,
@@ -106,6 +134,7 @@ impl SimConfig {
         DepthRange {
             min: self.depth_min,
             max: self.depth_max,
+            convention: self.depth_convention,
         }
     }
 }
@@ -135,18 +164,70 @@ impl Default for NavParams {
     }
 }
 
-/// Valid z-depth interval of the depth sensor; surfaces outside read 0.
+/// Valid z-depth interval of the depth sensor, and what surfaces outside it read.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct DepthRange {
     /// Nearest valid depth, metres.
     pub min: f32,
     /// Farthest valid depth, metres.
     pub max: f32,
+    /// What a pixel outside `[min, max]`, or with no return, reads.
+    pub convention: DepthConvention,
 }
 
 impl Default for DepthRange {
-    /// Habitat's ObjectNav depth sensor: 0.5–5.0 m.
+    /// Habitat's ObjectNav depth sensor range, 0.5–5.0 m, reading 0 outside.
     fn default() -> Self {
-        Self { min: 0.5, max: 5.0 }
+        Self {
+            min: 0.5,
+            max: 5.0,
+            convention: DepthConvention::ZeroOutside,
+        }
     }
+}
+
+impl DepthRange {
+    /// What the sensor reads for a surface at z-depth `z` (`+∞` = no return).
+    #[inline(always)]
+    pub fn read(&self, z: f32) -> f32 {
+        match self.convention {
+            DepthConvention::ZeroOutside => {
+                if z >= self.min && z <= self.max {
+                    z
+                } else {
+                    0.0
+                }
+            }
+            DepthConvention::Habitat => {
+                if z.is_finite() {
+                    z.clamp(self.min, self.max)
+                } else {
+                    self.min
+                }
+            }
+        }
+    }
+
+    /// What the observation says of its clipped values: `Some` when readings of exactly `min`
+    /// or `max` are the sensor's bounds rather than surfaces (habitat's convention).
+    pub fn clip(&self) -> Option<DepthClip> {
+        match self.convention {
+            DepthConvention::ZeroOutside => None,
+            DepthConvention::Habitat => Some(DepthClip {
+                near: self.min,
+                far: self.max,
+            }),
+        }
+    }
+}
+
+/// The bounds a clipping depth sensor writes in place of surfaces outside its range: a reading
+/// `≤ near` means "nearer, or no return" (no measurement); `≥ far` means "at least `far` away"
+/// (nothing in the way up to `far`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DepthClip {
+    /// The range's near bound, metres.
+    pub near: f32,
+    /// The range's far bound, metres.
+    pub far: f32,
 }

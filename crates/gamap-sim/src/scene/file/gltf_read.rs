@@ -19,7 +19,7 @@ use serde_json::Value;
 
 use super::SceneFileError;
 use crate::scene::mesh::{
-    FlatMaterial, SceneObject, TextureImage, TriangleMesh, UpAxis, category_of_name,
+    FlatMaterial, Sampler, SceneObject, TextureImage, TriangleMesh, UpAxis, category_of_name,
 };
 
 /// Required extensions this reader implements. `KHR_materials_unlit` changes nothing for the
@@ -420,8 +420,8 @@ struct ImageCache<'a> {
     base_dir: Option<&'a Path>,
     path: &'a Path,
     basis_sources: &'a BTreeMap<usize, usize>,
-    /// glTF image index → mesh texture index.
-    decoded: HashMap<usize, usize>,
+    /// (glTF image index, sampler) → mesh texture index.
+    decoded: HashMap<(usize, Sampler), usize>,
     textures: Vec<TextureImage>,
 }
 
@@ -436,7 +436,19 @@ impl ImageCache<'_> {
                 None => return Ok(None),
             },
         };
-        if let Some(&t) = self.decoded.get(&image) {
+        let gltf_sampler = texture.sampler();
+        let sampler = Sampler::from_gltf(
+            gltf_sampler.mag_filter().map(|f| f.as_gl_enum()),
+            gltf_sampler.min_filter().map(|f| f.as_gl_enum()),
+        )
+        .ok_or_else(|| SceneFileError::Malformed {
+            path: self.path.to_path_buf(),
+            message: format!(
+                "texture {}'s sampler has a filter glTF does not define",
+                texture.index()
+            ),
+        })?;
+        if let Some(&t) = self.decoded.get(&(image, sampler)) {
             return Ok(Some(t));
         }
         let img = self
@@ -474,37 +486,51 @@ impl ImageCache<'_> {
                 (bytes, label)
             }
         };
-        let decoded = decode_image(&bytes).map_err(|message| SceneFileError::MissingResource {
-            path: self.path.to_path_buf(),
-            what: label,
-            message,
-        })?;
+        let (mut decoded, file_levels) =
+            decode_image_levels(&bytes).map_err(|message| SceneFileError::MissingResource {
+                path: self.path.to_path_buf(),
+                what: label,
+                message,
+            })?;
+        decoded.sampler = sampler;
+        if file_levels == Some(1) {
+            // A compressed texture of one level is all habitat-sim uploads (it makes mip-maps
+            // only for uncompressed images), so every filter reads level 0.
+            decoded.sampler.mipmap = None;
+        }
         self.textures.push(decoded);
         let t = self.textures.len() - 1;
-        self.decoded.insert(image, t);
+        self.decoded.insert((image, sampler), t);
         Ok(Some(t))
     }
 }
 
-/// PNG, JPEG, `.basis` or KTX2 bytes to RGBA8 (mip 0), by their magic numbers.
-pub(super) fn decode_image(bytes: &[u8]) -> Result<TextureImage, String> {
+/// PNG, JPEG, `.basis` or KTX2 bytes to RGBA8 (mip 0), by their magic numbers, with the
+/// number of mip levels a compressed (Basis) file holds; `None` for PNG and JPEG (one level,
+/// from which a renderer makes the rest). For a Basis file of several levels the renderer
+/// makes its own from level 0, box-filtered (the encoder's filter differs slightly).
+fn decode_image_levels(bytes: &[u8]) -> Result<(TextureImage, Option<u32>), String> {
     const KTX2: &[u8] = &[0xAB, b'K', b'T', b'X', b' ', b'2', b'0', 0xBB];
     let basis = bytes.starts_with(b"sB") || bytes.starts_with(KTX2);
     if basis {
         let t = basisu::Transcoder::new(bytes)
             .map_err(|e| format!("the Basis texture does not decode ({e:?})"))?;
+        let levels = t.level_count();
         let info = t
             .image_level_info(0)
             .map_err(|e| format!("the Basis texture has no level 0 ({e:?})"))?;
         let rgba = t
             .transcode(0, basisu::TargetFormat::Rgba32, basisu::DecodeFlags::NONE)
             .map_err(|e| format!("the Basis texture does not transcode ({e:?})"))?;
-        return checked_image(info.width, info.height, rgba);
+        return Ok((checked_image(info.width, info.height, rgba)?, Some(levels)));
     }
     let img = image::load_from_memory(bytes)
         .map_err(|e| format!("the image does not decode as PNG or JPEG ({e})"))?;
     let rgba = img.to_rgba8();
-    checked_image(rgba.width(), rgba.height(), rgba.into_raw())
+    Ok((
+        checked_image(rgba.width(), rgba.height(), rgba.into_raw())?,
+        None,
+    ))
 }
 
 fn checked_image(width: u32, height: u32, rgba: Vec<u8>) -> Result<TextureImage, String> {
@@ -518,6 +544,7 @@ fn checked_image(width: u32, height: u32, rgba: Vec<u8>) -> Result<TextureImage,
         width,
         height,
         rgba,
+        sampler: Sampler::default(),
     })
 }
 
