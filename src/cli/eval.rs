@@ -69,6 +69,14 @@ pub(crate) struct SweepArgs {
     /// instead of running them again (the same config gives the same record).
     #[arg(long, value_name = "EVAL_DIR")]
     pub(crate) reuse: Vec<PathBuf>,
+    /// Run only point K of the plan (1-based, in the order `sweep.csv` lists them): one array
+    /// task per point on a cluster (scripts/slurm/submit-sweep.sh); a later run without it
+    /// finds the points done and writes the index.
+    #[arg(long, value_name = "K")]
+    pub(crate) point: Option<usize>,
+    /// Print how many points these axes give, and nothing else.
+    #[arg(long)]
+    pub(crate) count_points: bool,
     /// The base config every point starts from.
     #[command(flatten)]
     pub(crate) method: MethodArgs,
@@ -255,6 +263,8 @@ pub(crate) fn eval(args: EvalArgs) -> Result<()> {
         return compare(&base, &others, &within_steps);
     }
     if let Some(EvalAction::Merge { out, dirs }) = args.action {
+        // Shards of one `--shard k/N` run merge only when they are all there and finished.
+        gamap::eval::manifest::check_complete(&dirs)?;
         let report = merge(&dirs, &out)?;
         let summary = write_summary(&out)?;
         println!("{}", summary.to_markdown());
@@ -361,12 +371,17 @@ pub(crate) fn sweep(args: &SweepArgs) -> Result<()> {
             Progress::Auto
         },
         reuse: &args.reuse,
+        only_point: match args.point {
+            Some(0) => anyhow::bail!("--point counts from 1: give 1 for the first point"),
+            k => k.map(|k| k - 1),
+        },
     };
     Ok(gamap::eval::sweep::cli(
         &args.method.config()?,
         &args.axes,
         &args.out,
         args.limit,
+        args.count_points,
         &options,
         || {
             args.episodes

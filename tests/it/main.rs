@@ -21,6 +21,7 @@ mod sensor_faults;
 mod sim_clip_model;
 mod sim_dataset;
 mod sim_env;
+mod slurm;
 mod sweep;
 #[cfg(feature = "ui")]
 mod ui_panel;

@@ -446,6 +446,7 @@ fn the_index_lists_each_point_as_soon_as_it_is_done() {
         jobs: 1,
         progress: Progress::Quiet,
         reuse: &[],
+        only_point: None,
     };
     let mut seen = Vec::new();
     run_sweep(
@@ -550,4 +551,67 @@ fn the_committed_sweep_fixture_matches_its_folders() {
             p.name
         );
     }
+}
+
+/// Points run apart (a cluster's array task per point, `--point K`) make the folders a whole
+/// sweep makes: the later run without `--point` finds them done and only indexes them.
+#[test]
+fn points_run_one_at_a_time_are_found_done_by_the_whole_sweep() {
+    use gamap::eval::harness::Progress;
+    use gamap::eval::sweep::{Grid, SweepError, SweepOptions, plan, run_sweep};
+    let dir = temp_dir("one-point");
+    let base = gamap::config::Config::load(&base_config(&dir, 40)).unwrap();
+    let grids: Vec<Grid> = ["na=0,ng=0..1"]
+        .iter()
+        .map(|g| g.parse().unwrap())
+        .collect();
+    let points = plan(&base, &grids).unwrap();
+    let set = gamap::sim::episode::load_split("val-mini").unwrap();
+    let episodes = &set.episodes[..2];
+    let out = dir.join("sweep");
+    let options = |only_point| SweepOptions {
+        split: "val-mini",
+        jobs: 1,
+        progress: Progress::Quiet,
+        reuse: &[],
+        only_point,
+    };
+    let run = |only_point| {
+        let mut ran = Vec::new();
+        let r = run_sweep(
+            &base,
+            &points,
+            &set,
+            episodes,
+            &out,
+            &options(only_point),
+            |_, point, run| {
+                ran.push((point.name.clone(), run.report.completed, run.report.skipped))
+            },
+        );
+        (r, ran)
+    };
+    let (r, ran) = run(Some(1));
+    r.unwrap();
+    assert_eq!(ran, [("na0-ng1".to_string(), 2, 0)]);
+    assert!(!out.join("na0-ng0").exists(), "point 1 was not run");
+    let (r, ran) = run(Some(0));
+    r.unwrap();
+    assert_eq!(ran, [("na0-ng0".to_string(), 2, 0)]);
+    let (r, ran) = run(None);
+    assert_eq!(r.unwrap().index.points.len(), 2);
+    assert_eq!(
+        ran,
+        [("na0-ng0".to_string(), 0, 2), ("na0-ng1".to_string(), 0, 2)],
+        "both found done"
+    );
+    let (r, _) = run(Some(2));
+    assert!(matches!(
+        r,
+        Err(SweepError::NoSuchPoint {
+            point: 3,
+            points: 2
+        })
+    ));
+    std::fs::remove_dir_all(dir).ok();
 }

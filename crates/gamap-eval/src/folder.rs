@@ -42,6 +42,9 @@ pub enum FolderError {
     /// The harness refused the run.
     #[error(transparent)]
     Harness(#[from] crate::harness::HarnessError),
+    /// The folder holds another run's shard.
+    #[error(transparent)]
+    Manifest(#[from] crate::manifest::ManifestError),
 }
 
 /// Runs `episodes` with `config` into the folder `out`: opens (and locks) its results file,
@@ -66,6 +69,10 @@ where
         source,
     })?;
     let hash = config.hash();
+    if let Some(shard) = options.shard {
+        // A shard folder says what it is a shard of, so a merge can check it belongs.
+        crate::manifest::ShardManifest::new(shard, &hash, episodes).write_or_check(out)?;
+    }
     let run_options = RunOptions {
         shard: options.shard,
         jobs: options.jobs,

@@ -5,6 +5,7 @@ pub mod calibrate;
 pub mod failure;
 pub mod folder;
 pub mod harness;
+pub mod manifest;
 pub mod paired;
 pub mod results;
 pub mod runner;

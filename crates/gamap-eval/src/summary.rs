@@ -377,6 +377,11 @@ pub fn summarize(records: &[EpisodeRecord]) -> Summary {
             .or_default()
             .push(r);
     }
+    // In episode order, not file order: floating-point sums then do not depend on the order
+    // records finished in (workers, shards, merges), to the last bit.
+    for rs in groups.values_mut() {
+        rs.sort_by(|a, b| a.episode_id.cmp(&b.episode_id));
+    }
     Summary {
         confidence: CONFIDENCE,
         methods: groups
@@ -519,6 +524,31 @@ mod tests {
 
     fn close(a: f64, b: f64, tol: f64) -> bool {
         (a - b).abs() <= tol
+    }
+
+    #[test]
+    fn a_summary_does_not_depend_on_the_order_of_its_records() {
+        // Sums of these SPLs differ in the last bits between orders; the summary must not.
+        let rs: Vec<EpisodeRecord> = (0..40)
+            .map(|i| {
+                let mut r = record(&format!("ep-{i:02}"), "c", i % 3 != 0);
+                r.metrics.spl = if r.metrics.success {
+                    1.0 / (1.0 + i as f64).sqrt()
+                } else {
+                    0.0
+                };
+                r.metrics.soft_spl = 0.1 + (i as f64 * 0.37).sin().abs() * 0.9;
+                r
+            })
+            .collect();
+        let mut shuffled = rs.clone();
+        let mut rng = gamap_task::rng::SimRng::stream(7, "shuffle");
+        for i in (1..shuffled.len()).rev() {
+            shuffled.swap(i, rng.below(i + 1));
+        }
+        assert_ne!(shuffled, rs);
+        let json = |s: &Summary| serde_json::to_string(s).unwrap();
+        assert_eq!(json(&summarize(&shuffled)), json(&summarize(&rs)));
     }
 
     #[test]

@@ -303,6 +303,16 @@ pub enum SweepError {
     /// No `--axes` at all.
     #[error("a sweep needs at least one --axes group, e.g. --axes na=0..3,ng=0..3")]
     NoAxes,
+    /// `--point` beyond the plan.
+    #[error(
+        "--point {point} does not exist: these axes give {points} points; `gamap sweep --count-points` with the same axes prints how many"
+    )]
+    NoSuchPoint {
+        /// The point asked for, 1-based.
+        point: usize,
+        /// Points in the plan.
+        points: usize,
+    },
     /// A point that cannot be run as asked.
     #[error("sweep point {point}: {reason}")]
     BadPoint {
@@ -849,6 +859,9 @@ pub struct SweepOptions<'a> {
     /// Eval folders (of the same split) whose records a point of the same config takes
     /// instead of running them again.
     pub reuse: &'a [PathBuf],
+    /// Run only this point (0-based, in plan order), e.g. one array task of a cluster job per
+    /// point; `None` runs them all (and, after points run apart, finds them done).
+    pub only_point: Option<usize>,
 }
 
 /// What one point's run did.
@@ -1082,7 +1095,18 @@ where
     write(&out.join(BASE_TOML), base.to_toml().as_bytes())?;
     let mut runs = Vec::new();
     let mut index = None;
+    if let Some(k) = options.only_point
+        && k >= points.len()
+    {
+        return Err(SweepError::NoSuchPoint {
+            point: k + 1,
+            points: points.len(),
+        });
+    }
     for (i, point) in points.iter().enumerate() {
+        if options.only_point.is_some_and(|k| k != i) {
+            continue;
+        }
         let dir = out.join(&point.name);
         // The point file first, so that an interrupted point is still found by the index.
         std::fs::create_dir_all(&dir).map_err(|source| SweepError::Io {
@@ -1158,6 +1182,7 @@ pub fn cli(
     axes: &[String],
     out: &Path,
     limit: Option<usize>,
+    count_points: bool,
     options: &SweepOptions<'_>,
     load_episodes: impl FnOnce() -> Result<EpisodeSet, SweepError>,
 ) -> Result<(), SweepError> {
@@ -1167,6 +1192,10 @@ pub fn cli(
         .map(|a| a.parse::<Grid>())
         .collect::<Result<Vec<_>, _>>()?;
     let points = plan(base, &grids)?;
+    if count_points {
+        println!("{}", points.len());
+        return Ok(());
+    }
     // Refuse a mismatched folder before loading anything.
     check_folder(base, &points, out, split)?;
     let set = load_episodes()?;
