@@ -52,29 +52,47 @@ pub(crate) struct UiArgs {
     pub(crate) edit: Option<String>,
 }
 
+/// Where runs go when no viewer answers: a folder beside the project's other recordings.
+const FALLBACK_RECORDINGS: &str = "recordings/ui";
+
 /// Where runs go: `--connect`, `--record-dir`, `--no-viewer`, or by default a spawned viewer
-/// (reused when one already listens on Rerun's port).
+/// (reused when one already listens on Rerun's port). A viewer that does not answer never
+/// stops a run: it is recorded in `recordings/ui/` instead, and the run's row says so and why.
 pub(crate) fn record_target(args: &UiArgs) -> anyhow::Result<RecordTo> {
     if args.no_viewer {
         return Ok(RecordTo::Off);
     }
+    let fallback = PathBuf::from(FALLBACK_RECORDINGS);
     if let Some(url) = &args.connect {
-        return Ok(RecordTo::Connect(url.clone()));
+        return Ok(RecordTo::ViewerOrFolder {
+            url: url.clone(),
+            fallback,
+            viewer_log: None,
+        });
     }
     if let Some(dir) = &args.record_dir {
         return Ok(RecordTo::Folder(dir.clone()));
     }
     let Some(options) = gamap::viz::viewer::spawn_options() else {
-        anyhow::bail!(
-            "no Rerun viewer found (.venv/bin/rerun or rerun on PATH): run scripts/venv.sh or `pip install rerun-sdk==0.36.3`, or pass --record-dir DIR / --connect URL / --no-viewer"
+        eprintln!(
+            "no Rerun viewer found (.venv/bin/rerun or rerun on PATH; scripts/venv.sh installs one): runs are saved in {FALLBACK_RECORDINGS}/"
         );
+        return Ok(RecordTo::Folder(fallback));
     };
-    gamap::viz::rerun::spawn(&options)
-        .map_err(|e| anyhow::anyhow!("cannot start the Rerun viewer: {e}"))?;
-    Ok(RecordTo::Connect(format!(
-        "rerun+http://{}/proxy",
-        options.connect_addr()
-    )))
+    let url = format!("rerun+http://{}/proxy", options.connect_addr());
+    let log = fallback.join("viewer.log");
+    if let Err(why) =
+        gamap::viz::viewer::spawn_logged(&options, &log, std::time::Duration::from_secs(15))
+    {
+        eprintln!(
+            "{why}: runs are saved in {FALLBACK_RECORDINGS}/ until a viewer answers at {url}"
+        );
+    }
+    Ok(RecordTo::ViewerOrFolder {
+        url,
+        fallback,
+        viewer_log: Some(log),
+    })
 }
 
 /// The panel's start-up options from the arguments.
@@ -105,6 +123,10 @@ pub(crate) fn main(args: &UiArgs) -> anyhow::Result<()> {
     match &record {
         RecordTo::Connect(url) => eprintln!("runs stream to the Rerun viewer at {url}"),
         RecordTo::Folder(dir) => eprintln!("runs are saved in {}", dir.display()),
+        RecordTo::ViewerOrFolder { url, fallback, .. } => eprintln!(
+            "runs stream to the Rerun viewer at {url} when it answers, else are saved in {}",
+            fallback.display()
+        ),
         RecordTo::Off => eprintln!("runs are not recorded (--no-viewer)"),
     }
     let options = panel_options(args, record)?;

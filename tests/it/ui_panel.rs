@@ -154,6 +154,68 @@ fn edit_attribute_change_l_run_and_see_the_outcome_row() {
 }
 
 #[test]
+fn run_records_to_a_folder_when_no_viewer_answers_and_says_why() {
+    // The default set-up on a machine whose spawned viewer exited (its log's last line is
+    // what this machine kind's viewer says without a GPU): Run still runs, into the folder.
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let dir = tempdir("no-viewer");
+    let fallback = dir.join("recordings");
+    let log = dir.join("viewer.log");
+    std::fs::write(
+        &log,
+        "starting\napp creation error: Adapter does not support drawing to texture format R32Float\n\n",
+    )
+    .unwrap();
+    let url = format!("rerun+http://127.0.0.1:{port}/proxy");
+    let mut h = harness(
+        oracle_config(),
+        None,
+        RecordTo::ViewerOrFolder {
+            url: url.clone(),
+            fallback: fallback.clone(),
+            viewer_log: Some(log),
+        },
+    );
+    h.get_by_label("Run").click();
+    h.run_ok();
+    wait(&mut h);
+    let row = h.state().runs.rows[0].clone();
+    assert!(
+        row.record.is_some(),
+        "the run finished: {}",
+        row.outcome_text()
+    );
+    let shown = row
+        .recording
+        .clone()
+        .expect("the row says where the run went");
+    let rrd = std::fs::read_dir(&fallback)
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .find(|p| p.extension().is_some_and(|x| x == "rrd"))
+        .expect("a recording in the fallback folder");
+    assert!(std::fs::metadata(&rrd).unwrap().len() > 10_000);
+    assert!(shown.starts_with(&rrd.display().to_string()), "{shown}");
+    assert!(
+        shown.contains(&format!("no viewer answers at {url}")),
+        "{shown}"
+    );
+    assert!(
+        shown.contains("the viewer said: app creation error: Adapter does not support"),
+        "{shown}"
+    );
+    assert!(
+        shown.contains(&format!("open it with `rerun {}`", rrd.display())),
+        "{shown}"
+    );
+}
+
+#[test]
 fn unreachable_llm_shows_the_error_and_keeps_the_list() {
     // A port nobody listens on: bind, note it, close.
     let port = std::net::TcpListener::bind("127.0.0.1:0")

@@ -32,6 +32,24 @@ pub enum RecordTo {
     Folder(PathBuf),
     /// Streamed to the Rerun viewer or server at this URL (one recording per run).
     Connect(String),
+    /// Streamed to the viewer at `url` when one answers there, else saved in `fallback`: a
+    /// run never waits on a viewer that did not start (no GPU, no display) or went away.
+    ViewerOrFolder {
+        /// The viewer's URL.
+        url: String,
+        /// Where runs go when it does not answer.
+        fallback: PathBuf,
+        /// The spawned viewer's output, whose last line says why it exited.
+        viewer_log: Option<PathBuf>,
+    },
+}
+
+/// Why no viewer answers: the reachability error, with the spawned viewer's last words.
+fn no_viewer_reason(url: &str, viewer_log: Option<&std::path::Path>) -> String {
+    match viewer_log.and_then(gamap_viz::viewer::last_log_line) {
+        Some(line) => format!("no viewer answers at {url}; the viewer said: {line}"),
+        None => format!("no viewer answers at {url}"),
+    }
 }
 
 /// What the status line shows after each step.
@@ -424,7 +442,35 @@ fn run_one(
             }
             (Some(Sink::Connect(url.clone())), Some(url.clone()))
         }
+        RecordTo::ViewerOrFolder {
+            url,
+            fallback,
+            viewer_log,
+        } => {
+            if gamap_viz::viewer::viewer_reachable(url).is_ok() {
+                (Some(Sink::Connect(url.clone())), Some(url.clone()))
+            } else {
+                let path = fallback.join(recording_file_name(&job.recording_name));
+                let shown = format!(
+                    "{} ({}; open it with `rerun {}`)",
+                    path.display(),
+                    no_viewer_reason(url, viewer_log.as_deref()),
+                    path.display()
+                );
+                if let Err(e) = std::fs::create_dir_all(fallback) {
+                    return (
+                        Err(format!(
+                            "cannot create the recordings folder {}: {e}",
+                            fallback.display()
+                        )),
+                        None,
+                    );
+                }
+                (Some(Sink::File(path)), Some(shown))
+            }
+        }
     };
+    let streaming = matches!(sink, Some(Sink::Connect(_)));
     let recorder = match sink {
         None => None,
         Some(sink) => {
@@ -456,14 +502,14 @@ fn run_one(
         Some(&mut observer),
     );
     let recorder = observer.recorder.take();
-    let finished = match (&job.record, recorder) {
+    let finished = match recorder {
         // A viewer that went away mid-run would block the flush for ever: flush on a thread of
         // its own, so the worker goes on to the next run either way.
-        (RecordTo::Connect(_), Some(r)) => {
+        Some(r) if streaming => {
             std::thread::spawn(move || r.finish().ok());
             None
         }
-        (_, r) => r.map(RerunRecorder::finish),
+        r => r.map(RerunRecorder::finish),
     };
     let recording = match finished {
         Some(Err(e)) => Some(format!(
@@ -471,7 +517,7 @@ fn run_one(
             shown.unwrap_or_default()
         )),
         Some(Ok(_)) => shown,
-        None => shown.filter(|_| matches!(job.record, RecordTo::Connect(_))),
+        None => shown.filter(|_| streaming),
     };
     match run {
         Ok(run) => (Ok(Box::new(run.record)), recording),

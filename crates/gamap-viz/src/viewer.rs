@@ -34,6 +34,96 @@ pub fn spawn_options() -> Option<rerun::SpawnOptions> {
     })
 }
 
+/// Starts the viewer `options` describe (unless one already answers on its port) with its
+/// output going to `log`, and waits up to `wait` for it to listen. `Err` says why it does not:
+/// the viewer's own last line when it exited (e.g. no GPU adapter that can draw its textures).
+/// Unlike `rerun::spawn`, which lets the viewer write to the terminal, this keeps the reason
+/// where a panel can show it.
+pub fn spawn_logged(
+    options: &rerun::SpawnOptions,
+    log: &Path,
+    wait: std::time::Duration,
+) -> Result<(), String> {
+    let url = format!("rerun+http://{}/proxy", options.connect_addr());
+    if viewer_reachable(&url).is_ok() {
+        return Ok(());
+    }
+    if let Some(dir) = log.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)
+            .map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+    }
+    let out =
+        std::fs::File::create(log).map_err(|e| format!("cannot create {}: {e}", log.display()))?;
+    let err = out
+        .try_clone()
+        .map_err(|e| format!("cannot write {}: {e}", log.display()))?;
+    let exe = options.executable_path();
+    let mut child = std::process::Command::new(&exe)
+        .arg(format!("--port={}", options.port))
+        .arg(format!("--memory-limit={}", options.memory_limit))
+        .arg(format!(
+            "--server-memory-limit={}",
+            options.server_memory_limit
+        ))
+        .arg("--expect-data-soon")
+        .stdin(std::process::Stdio::null())
+        .stdout(out)
+        .stderr(err)
+        .spawn()
+        .map_err(|e| format!("cannot start the Rerun viewer {exe}: {e}"))?;
+    let start = std::time::Instant::now();
+    let last_line = || {
+        std::fs::read_to_string(log).ok().and_then(|t| {
+            t.lines()
+                .rev()
+                .map(str::trim)
+                .find(|l| !l.is_empty())
+                .map(str::to_string)
+        })
+    };
+    loop {
+        if viewer_reachable(&url).is_ok() {
+            return Ok(());
+        }
+        // The `rerun` launcher may exit after starting the viewer: an exit is a failure only
+        // once nothing listens either.
+        let exited = matches!(child.try_wait(), Ok(Some(_)));
+        if start.elapsed() >= wait
+            || (exited && start.elapsed() >= std::time::Duration::from_secs(2))
+        {
+            return Err(match last_line() {
+                Some(line) => format!("the Rerun viewer did not start ({line})"),
+                None => format!("the Rerun viewer did not listen at {url} within {wait:?}"),
+            });
+        }
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+}
+
+/// The last non-empty line of a viewer's log, without its terminal colour codes: what it said
+/// when it exited.
+pub fn last_log_line(log: &Path) -> Option<String> {
+    let text = std::fs::read_to_string(log).ok()?;
+    let line = text.lines().rev().map(str::trim).find(|l| !l.is_empty())?;
+    // ANSI escape sequences: ESC '[' parameters, ended by a letter.
+    let mut out = String::with_capacity(line.len());
+    let mut chars = line.chars();
+    while let Some(c) = chars.next() {
+        if c == '\x1b' {
+            if chars.next() == Some('[') {
+                for d in chars.by_ref() {
+                    if d.is_ascii_alphabetic() {
+                        break;
+                    }
+                }
+            }
+        } else {
+            out.push(c);
+        }
+    }
+    Some(out)
+}
+
 /// Checks that something listens at a Rerun URL's host and port (`rerun+http://HOST:PORT/...`),
 /// so a run is not streamed into the void (the SDK would buffer it and wait for ever).
 pub fn viewer_reachable(url: &str) -> Result<(), String> {
@@ -60,6 +150,58 @@ pub fn viewer_reachable(url: &str) -> Result<(), String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_viewer_that_exits_at_start_says_why() {
+        use std::os::unix::fs::PermissionsExt as _;
+        // A stand-in for `rerun` on a machine without a GPU: it prints and exits.
+        let dir = std::env::temp_dir().join(format!("gamap-fake-viewer-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let exe = dir.join("rerun");
+        std::fs::write(
+            &exe,
+            "#!/bin/sh\necho \"args: $*\"\necho 'app creation error: Adapter does not support drawing to texture format R32Float' >&2\nexit 1\n",
+        )
+        .unwrap();
+        std::fs::set_permissions(&exe, std::fs::Permissions::from_mode(0o755)).unwrap();
+        let port = std::net::TcpListener::bind("127.0.0.1:0")
+            .unwrap()
+            .local_addr()
+            .unwrap()
+            .port();
+        let options = rerun::SpawnOptions {
+            executable_path: Some(exe.display().to_string()),
+            port,
+            ..Default::default()
+        };
+        let log = dir.join("viewer.log");
+        let e = spawn_logged(&options, &log, std::time::Duration::from_secs(10)).unwrap_err();
+        assert_eq!(
+            e,
+            "the Rerun viewer did not start (app creation error: Adapter does not support drawing to texture format R32Float)"
+        );
+        let text = std::fs::read_to_string(&log).unwrap();
+        assert!(text.contains(&format!("--port={port}")), "{text}");
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn a_viewers_last_words_are_its_last_line_without_colour_codes() {
+        let log = std::env::temp_dir().join(format!("gamap-viewer-log-{}", std::process::id()));
+        std::fs::write(
+            &log,
+            "\x1b[2m2026-12-24T18:22:18Z\x1b[0m \x1b[32m INFO\x1b[0m started\nError: winit EventLoopError: \x1b[1mneither DISPLAY\x1b[0m is set.\n\n",
+        )
+        .unwrap();
+        assert_eq!(
+            last_log_line(&log).as_deref(),
+            Some("Error: winit EventLoopError: neither DISPLAY is set.")
+        );
+        std::fs::write(&log, "\n \n").unwrap();
+        assert_eq!(last_log_line(&log), None);
+        std::fs::remove_file(&log).ok();
+        assert_eq!(last_log_line(&log), None);
+    }
 
     #[test]
     fn the_projects_venv_viewer_comes_before_path_and_path_is_searched_without_it() {
