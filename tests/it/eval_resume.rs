@@ -89,3 +89,69 @@ fn killed_eval_resumes_without_losing_or_repeating_episodes() {
     assert!(out.join("summary.md").is_file());
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// A shard folder refuses another run's shard before anything in it changes: its config,
+/// manifest and records stay as the first run left them.
+#[test]
+fn a_shard_folder_refuses_another_shard_and_keeps_what_it_holds() {
+    let dir = std::env::temp_dir().join(format!("gamap-shard-folder-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.join("run");
+    let run = |shard: &str, method: &str| {
+        gamap()
+            .args([
+                "eval",
+                "--split",
+                "val-mini",
+                "--limit",
+                "2",
+                "--jobs",
+                "1",
+                "--quiet",
+                "--perception",
+                "oracle",
+                "--detector",
+                "oracle",
+                "--method",
+                method,
+                "--shard",
+                shard,
+                "--out",
+            ])
+            .arg(&out)
+            .output()
+            .unwrap()
+    };
+    let first = run("1/2", "random");
+    assert!(
+        first.status.success(),
+        "{}",
+        String::from_utf8_lossy(&first.stderr)
+    );
+    let kept = ["config.toml", "shard.json", "episodes.jsonl"]
+        .map(|f| std::fs::read(out.join(f)).unwrap());
+    for (shard, method, what) in [
+        ("2/2", "random", "the shard differs"),
+        ("1/2", "nearest-frontier", "the config differs"),
+    ] {
+        let again = run(shard, method);
+        let why = String::from_utf8_lossy(&again.stderr);
+        assert!(!again.status.success(), "{why}");
+        assert!(
+            why.contains("holds shard 1/2 of another run") && why.contains(what),
+            "{why}"
+        );
+        let now = ["config.toml", "shard.json", "episodes.jsonl"]
+            .map(|f| std::fs::read(out.join(f)).unwrap());
+        assert_eq!(now, kept, "nothing changed");
+    }
+    // The same shard resumes (nothing left to run).
+    let resumed = run("1/2", "random");
+    assert!(
+        resumed.status.success(),
+        "{}",
+        String::from_utf8_lossy(&resumed.stderr)
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -63,16 +63,17 @@ where
     F: Fn(&Episode) -> Result<EpisodeRecord, E> + Sync,
 {
     let results = ResultsFile::open(out)?;
+    let hash = config.hash();
+    if let Some(shard) = options.shard {
+        // A shard folder says what it is a shard of, so a merge can check it belongs; a folder
+        // of another run's shard is refused before anything in it changes.
+        crate::manifest::ShardManifest::new(shard, &hash, episodes).write_or_check(out)?;
+    }
     let config_path = out.join(CONFIG_TOML);
     write_atomic(&config_path, config.to_toml().as_bytes()).map_err(|source| ResultsError::Io {
         path: config_path.clone(),
         source,
     })?;
-    let hash = config.hash();
-    if let Some(shard) = options.shard {
-        // A shard folder says what it is a shard of, so a merge can check it belongs.
-        crate::manifest::ShardManifest::new(shard, &hash, episodes).write_or_check(out)?;
-    }
     let run_options = RunOptions {
         shard: options.shard,
         jobs: options.jobs,
