@@ -112,6 +112,27 @@ impl Cluster {
         )
     }
 
+    /// `submit.sh` of the test's eval (`EVAL`) in `shards` shards into `run`, one CPU a task;
+    /// `only` resubmits that shard alone.
+    fn submit_eval(
+        &self,
+        run: &Path,
+        shards: usize,
+        only: Option<usize>,
+    ) -> (String, Option<String>) {
+        let (shards, only) = (shards.to_string(), only.map(|k| k.to_string()));
+        let run = run.to_string_lossy();
+        let mut args = vec![
+            "--shards", &shards, "--run", &run, "--cpus", "1", "--gamap", GAMAP,
+        ];
+        if let Some(k) = &only {
+            args.extend(["--only", k]);
+        }
+        args.push("--");
+        args.extend(EVAL);
+        self.submit(&args)
+    }
+
     /// Jobs of `ids` still queued or running.
     fn pending(&self, ids: &[&str]) -> usize {
         let out = self
@@ -218,23 +239,7 @@ fn a_slurm_array_of_shards_gives_the_single_process_result_and_survives_a_cancel
     // Four shards on the cluster, then the merge the submit script chains after them.
     let run = dir.join("run");
     let t = Instant::now();
-    let (array, merge_job) = cluster.submit(&[
-        "--shards",
-        "4",
-        "--run",
-        &run.to_string_lossy(),
-        "--cpus",
-        "1",
-        "--gamap",
-        GAMAP,
-        "--",
-        EVAL[0],
-        EVAL[1],
-        EVAL[2],
-        EVAL[3],
-        EVAL[4],
-        EVAL[5],
-    ]);
+    let (array, merge_job) = cluster.submit_eval(&run, 4, None);
     let merge_job = merge_job.expect("a merge job");
     cluster.wait_for(&[&array, &merge_job], Duration::from_secs(900));
     // Straight to the test's stderr (not captured by the harness): CI's log shows the figures
@@ -285,23 +290,7 @@ fn a_slurm_array_of_shards_gives_the_single_process_result_and_survives_a_cancel
     // A second run of two shards: the first task is cancelled once it has written a record,
     // and the merge is refused while it is unfinished; resubmitted, it completes its shard.
     let run2 = dir.join("run2");
-    let (array2, merge2) = cluster.submit(&[
-        "--shards",
-        "2",
-        "--run",
-        &run2.to_string_lossy(),
-        "--cpus",
-        "1",
-        "--gamap",
-        GAMAP,
-        "--",
-        EVAL[0],
-        EVAL[1],
-        EVAL[2],
-        EVAL[3],
-        EVAL[4],
-        EVAL[5],
-    ]);
+    let (array2, merge2) = cluster.submit_eval(&run2, 2, None);
     let first = run2.join("shard-1-of-2/episodes.jsonl");
     let t = Instant::now();
     while std::fs::read_to_string(&first).map_or(0, |s| s.lines().count()) == 0 {
@@ -333,25 +322,7 @@ fn a_slurm_array_of_shards_gives_the_single_process_result_and_survives_a_cancel
         !refused.status.success() && why.contains("shard 1/2") && why.contains("not finished"),
         "{why}"
     );
-    let (again, none) = cluster.submit(&[
-        "--shards",
-        "2",
-        "--run",
-        &run2.to_string_lossy(),
-        "--cpus",
-        "1",
-        "--gamap",
-        GAMAP,
-        "--only",
-        "1",
-        "--",
-        EVAL[0],
-        EVAL[1],
-        EVAL[2],
-        EVAL[3],
-        EVAL[4],
-        EVAL[5],
-    ]);
+    let (again, none) = cluster.submit_eval(&run2, 2, Some(1));
     assert!(none.is_none(), "--only submits no merge");
     cluster.wait_for(&[&again], Duration::from_secs(900));
     let done = merge(&cluster, &run2, 2, "merged");

@@ -480,7 +480,7 @@ pub fn merge<P: AsRef<Path>>(dirs: &[P], out: &Path) -> Result<MergeReport, Harn
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::results::tests::{record, temp_dir};
     use gamap_sim::episode::EpisodeInfo;
@@ -488,7 +488,8 @@ mod tests {
     use std::sync::atomic::AtomicUsize;
     use std::sync::{Arc, Mutex};
 
-    fn episodes(n: usize) -> Vec<Episode> {
+    /// `n` fake episodes `ep-0`, `ep-1`, … (chair and bed alternating).
+    pub(crate) fn episodes(n: usize) -> Vec<Episode> {
         (0..n)
             .map(|i| Episode {
                 episode_id: format!("ep-{i}"),

@@ -329,22 +329,9 @@ pub fn check_complete<P: AsRef<Path>>(dirs: &[P]) -> Result<bool, ManifestError>
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::harness::tests::episodes;
     use crate::results::ResultsFile;
     use crate::results::tests::{record, temp_dir};
-    use gamap_sim::episode::EpisodeInfo;
-
-    fn episodes(n: usize) -> Vec<Episode> {
-        (0..n)
-            .map(|i| Episode {
-                episode_id: format!("ep-{i}"),
-                scene_id: "gamap/house-1".into(),
-                start_position: [0.0; 3],
-                start_rotation: [0.0, 0.0, 0.0, 1.0],
-                object_category: "chair".into(),
-                info: EpisodeInfo::default(),
-            })
-            .collect()
-    }
 
     /// Shard `k` (0-based) of 2 over 5 episodes in `root/k`, with records for its first
     /// `done` episodes.

@@ -89,9 +89,11 @@ impl Observation {
     /// reads a clipping sensor alike through it.
     #[inline]
     pub fn zero_outside(&self, d: f32) -> f32 {
-        match self.depth_clip {
-            Some(clip) if d.is_finite() && (d <= clip.near || d >= clip.far) && d > 0.0 => 0.0,
-            _ => d,
+        // Only a clip bound changes: NaN, ∞, 0 and negatives stay what they are.
+        if self.depth_clip.is_some() && d.is_finite() && d > 0.0 && !self.is_measurement(d) {
+            0.0
+        } else {
+            d
         }
     }
 
