@@ -11,8 +11,10 @@ use gamap::rng::SimRng;
 use gamap::sim::env::shortest_path::PrivilegedShortestPathAgent;
 use gamap::sim::env::{SimConfig, Simulator};
 use gamap::sim::episode::generate::{SplitSpec, generate_split};
+use gamap::sim::episode::objectnav_v1::{StoreyedSplitSpec, generate_storeyed_split};
 use gamap::sim::episode::{EpisodeSet, load_split, split_path};
 use gamap::sim::house::generate_house;
+use gamap::sim::house::storeyed::generate_storeyed_house;
 use gamap::sim::nav::{NavGrid, NavParams};
 use gamap::sim::render::{Frame, PrimitiveRenderer, ViewRenderer};
 use gamap::sim::world::World;
@@ -49,13 +51,30 @@ pub(crate) enum SimCommand {
         /// House seed.
         #[arg(long)]
         seed: u64,
+        /// A multi-storey house of the second generator (the hm3d-like splits' houses).
+        #[arg(long)]
+        storeyed: bool,
     },
-    /// Regenerate a committed split (val, val-mini) into data/episodes/.
+    /// Regenerate a committed split (val, val-mini, calib, hm3d-like-val, hm3d-like-val-mini,
+    /// hm3d-like-calib) into data/episodes/.
     Split {
         /// Split name.
         #[arg(long)]
         name: String,
         /// Output file (default: data/episodes/NAME.json.gz).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Statistics of a split's scenes and episodes as HM3D reports its own (storeys, navigable
+    /// area, navigation complexity, clutter; geodesic distances, cross-storey share, goal
+    /// instances): one JSON line per scene and episode, and a summary table.
+    Stats {
+        #[command(flatten)]
+        episodes: super::EpisodesArgs,
+        /// Only the first N scenes.
+        #[arg(long)]
+        scenes: Option<usize>,
+        /// Write the per-scene and per-episode figures here (JSON).
         #[arg(long)]
         out: Option<PathBuf>,
     },
@@ -216,28 +235,41 @@ pub(crate) fn sim(cmd: SimCommand) -> Result<()> {
             );
             Ok(())
         }
-        SimCommand::House { seed } => {
-            let house = generate_house(seed);
-            println!("{}", house.summary());
+        SimCommand::House { seed, storeyed } => {
+            if storeyed {
+                println!("{}", generate_storeyed_house(seed).summary());
+            } else {
+                println!("{}", generate_house(seed).summary());
+            }
             Ok(())
         }
         SimCommand::Split { name, out } => {
-            let spec = SplitSpec::named(&name)
-                .with_context(|| format!("unknown split '{name}': use val or val-mini"))?;
             let t = Instant::now();
-            let set = generate_split(&spec);
+            let (set, houses) = if let Some(spec) = StoreyedSplitSpec::named(&name) {
+                (generate_storeyed_split(&spec)?, spec.house_seeds.len())
+            } else {
+                let spec = SplitSpec::named(&name).with_context(|| {
+                    format!("unknown split '{name}': use val, val-mini, calib, hm3d-like-val, hm3d-like-val-mini or hm3d-like-calib")
+                })?;
+                (generate_split(&spec), spec.house_seeds.len())
+            };
             let out = out.unwrap_or_else(|| PathBuf::from(format!("data/episodes/{name}.json.gz")));
             set.save(&out)?;
             println!(
                 "wrote {} episodes over {} houses to {} in {:.1} s",
                 set.episodes.len(),
-                spec.house_seeds.len(),
+                houses,
                 out.display(),
                 t.elapsed().as_secs_f64()
             );
             Ok(())
         }
         SimCommand::Dataset(args) => dataset(&args),
+        SimCommand::Stats {
+            episodes,
+            scenes,
+            out,
+        } => stats(&episodes.load()?, scenes, out.as_deref()),
         SimCommand::Oracle { episodes } => {
             let set = episodes.load()?;
             let (mut success, mut spl, mut n) = (0usize, 0.0, 0usize);
@@ -416,6 +448,7 @@ pub(crate) fn render(args: &RenderArgs) -> Result<()> {
 pub(crate) fn export(args: &ExportArgs) -> Result<()> {
     use gamap::sim::episode::house_seed;
     use gamap::sim::export::{BasisEncoder, TextureFiles, export_split};
+    use gamap::sim::house::storeyed::storeyed_seed;
     use gamap::sim::render::BakeParams;
     if !(args.texel_cm.is_finite() && args.texel_cm >= 0.1 && args.texel_cm <= 20.0) {
         bail!("--texel-cm must be between 0.1 and 20 (centimetres per texel)");
@@ -428,7 +461,7 @@ pub(crate) fn export(args: &ExportArgs) -> Result<()> {
     let mut seeds: Vec<u64> = set
         .episodes
         .iter()
-        .filter_map(|e| house_seed(&e.scene_id))
+        .filter_map(|e| house_seed(&e.scene_id).or_else(|| storeyed_seed(&e.scene_id)))
         .collect();
     seeds.sort_unstable();
     seeds.dedup();
@@ -545,5 +578,127 @@ pub(crate) fn render_scene_file(path: &std::path::Path, args: &RenderArgs) -> Re
         hi[2],
         args.out.display()
     );
+    Ok(())
+}
+
+/// `gamap sim stats`: HM3D's scene metrics and the episode figures of a split.
+fn stats(set: &EpisodeSet, limit: Option<usize>, out: Option<&std::path::Path>) -> Result<()> {
+    use gamap::sim::episode::split_stats::{episode_stats, scene_stats};
+    use gamap::sim::house::storeyed::storeyed_seed;
+    use gamap::sim::render::{BakeParams, bake_scene};
+    use gamap::sim::scene::SceneSource;
+    use gamap::sim::scene::file::{ReadOptions, load_scene, resolve_scene};
+    use rayon::prelude::*;
+    let mut ids: Vec<String> = set.episodes.iter().map(|e| e.scene_id.clone()).collect();
+    ids.dedup();
+    ids.truncate(limit.unwrap_or(usize::MAX));
+    // Geometry only: the textures are baked coarsely.
+    let coarse = BakeParams {
+        texel_m: 0.25,
+        page_size: 1024,
+        ..BakeParams::default()
+    };
+    let t = Instant::now();
+    let scenes: Vec<_> = ids
+        .par_iter()
+        .map(|id| -> Result<_> {
+            let mesh = match &set.scenes {
+                SceneSource::BuiltIn => match storeyed_seed(id) {
+                    Some(seed) => generate_storeyed_house(seed).mesh_scene(&coarse),
+                    None => {
+                        let seed = gamap::sim::episode::house_seed(id)
+                            .with_context(|| format!("{id} is no built-in scene"))?;
+                        bake_scene(&generate_house(seed).scene, id, &coarse)
+                    }
+                },
+                SceneSource::Files { dir, up } => {
+                    load_scene(&resolve_scene(dir, id)?, ReadOptions { up: *up })?
+                }
+            };
+            let starts: Vec<_> = set
+                .episodes
+                .iter()
+                .filter(|e| e.scene_id == *id)
+                .map(|e| gamap::sim::episode::habitat_to_world(e.start_position))
+                .collect();
+            Ok(scene_stats(id, &mesh, &starts, 7)?)
+        })
+        .collect::<Result<_>>()?;
+    let heights = scenes
+        .iter()
+        .map(|s: &gamap::sim::episode::split_stats::SceneStats| {
+            (s.scene_id.clone(), s.storey_heights.clone())
+        })
+        .collect();
+    let mut kept = set.clone();
+    kept.episodes.retain(|e| ids.contains(&e.scene_id));
+    let episodes = episode_stats(&kept, &heights);
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+    };
+    let range = |v: &[f64]| {
+        (
+            v.iter().copied().fold(f64::INFINITY, f64::min),
+            v.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+        )
+    };
+    let row = |name: &str, v: Vec<f64>| {
+        let (lo, hi) = range(&v);
+        let mean = v.iter().sum::<f64>() / v.len().max(1) as f64;
+        println!(
+            "{name:<32} {:>9.2} {:>9.2} {:>9.2} {:>9.2}",
+            median(v),
+            mean,
+            lo,
+            hi
+        );
+    };
+    println!(
+        "{} scenes, {} episodes, measured in {:.1} s\n{:<32} {:>9} {:>9} {:>9} {:>9}",
+        scenes.len(),
+        episodes.len(),
+        t.elapsed().as_secs_f64(),
+        "",
+        "median",
+        "mean",
+        "min",
+        "max"
+    );
+    row("storeys", scenes.iter().map(|s| s.storeys as f64).collect());
+    row("rooms", scenes.iter().map(|s| s.rooms as f64).collect());
+    row(
+        "navigable area (r 0.1 m), m²",
+        scenes.iter().map(|s| s.navigable_area).collect(),
+    );
+    row(
+        "navigable area (r 0.18 m), m²",
+        scenes.iter().map(|s| s.navigable_area_agent).collect(),
+    );
+    row(
+        "navigation complexity",
+        scenes.iter().map(|s| s.navigation_complexity).collect(),
+    );
+    row("clutter", scenes.iter().map(|s| s.clutter).collect());
+    row(
+        "episode geodesic distance, m",
+        episodes.iter().map(|e| e.geodesic_distance).collect(),
+    );
+    row(
+        "goal instances per episode",
+        episodes.iter().map(|e| e.goal_instances as f64).collect(),
+    );
+    let cross = episodes.iter().filter(|e| e.cross_storey).count();
+    println!(
+        "cross-storey episodes: {cross} of {} ({:.1} %)",
+        episodes.len(),
+        100.0 * cross as f64 / episodes.len().max(1) as f64
+    );
+    if let Some(out) = out {
+        let json = serde_json::json!({ "scenes": scenes, "episodes": episodes });
+        std::fs::write(out, serde_json::to_string_pretty(&json)?)
+            .with_context(|| format!("cannot write {}", out.display()))?;
+        println!("wrote {}", out.display());
+    }
     Ok(())
 }

@@ -10,6 +10,7 @@ mod cli;
 mod clip_parity;
 mod eval_resume;
 mod habitat_step;
+mod hm3d_like;
 mod llm_client;
 mod models_fetch;
 mod navmesh;

@@ -558,12 +558,12 @@ pub enum ExportError {
 
 /// HM3D's scene id for an exported house: `gamap/<split>/<5-digit seed>-house-<seed>/house-<seed>.glb`
 /// (HM3D names folders `<index>-<scan id>/<scan id>.glb`; `.basis.glb` with Basis textures).
-fn exported_scene_id(split_name: &str, seed: u64, textures: &TextureFiles) -> String {
+fn exported_scene_id(split_name: &str, seed: u64, kind: &str, textures: &TextureFiles) -> String {
     let ext = match textures {
         TextureFiles::Png => "glb",
         TextureFiles::Basis(_) => "basis.glb",
     };
-    format!("gamap/{split_name}/{seed:05}-house-{seed}/house-{seed}.{ext}")
+    format!("gamap/{split_name}/{seed:05}-{kind}-{seed}/{kind}-{seed}.{ext}")
 }
 
 /// Writes the houses `seeds` of `set` (a built-in split called `split_name`) and their
@@ -579,17 +579,34 @@ pub fn export_split(
     use crate::episode::{
         EpisodeSet, habitat_to_world, house_seed, scene_file_stem, world_to_habitat,
     };
+    use crate::house::storeyed::storeyed_seed;
     use crate::nav::{NavMesh, NavMeshParams};
     use nalgebra::Point3;
     let scenes_dir = out.join("scene_datasets");
     let mut scenes = Vec::new();
     let mut surfaces = Vec::new();
+    // A seed is a multi-storey house where the split's episodes say so.
+    let storeyed = |seed: u64| {
+        set.episodes
+            .iter()
+            .any(|e| storeyed_seed(&e.scene_id) == Some(seed))
+    };
+    let scene_seed = |id: &str| house_seed(id).or_else(|| storeyed_seed(id));
+    let kind_of = |seed: u64| if storeyed(seed) { "storeyed" } else { "house" };
     for &seed in seeds {
-        let house = crate::house::generate_house(seed);
-        let id = exported_scene_id(split_name, seed, textures);
+        let id = exported_scene_id(split_name, seed, kind_of(seed), textures);
         let file = scenes_dir.join(&id);
         let dir = file.parent().unwrap_or(&scenes_dir).to_path_buf();
         let stem = scene_file_stem(&id);
+        if storeyed(seed) {
+            // Its episodes were drawn on this navmesh already: nothing to lift.
+            let house = crate::house::storeyed::generate_storeyed_house(seed);
+            let mesh = bake_scene(&house.scene, &stem, params);
+            scenes.push((seed, write_scene(&mesh, &stem, &dir, textures)?));
+            surfaces.push((id, None));
+            continue;
+        }
+        let house = crate::house::generate_house(seed);
         let mesh = bake_scene(&house.scene, &stem, params);
         let written = write_scene(&mesh, &stem, &dir, textures)?;
         scenes.push((seed, written));
@@ -610,15 +627,15 @@ pub fn export_split(
         episodes: set
             .episodes
             .iter()
-            .filter(|e| house_seed(&e.scene_id).is_some_and(|s| seeds.contains(&s)))
+            .filter(|e| scene_seed(&e.scene_id).is_some_and(|s| seeds.contains(&s)))
             .cloned()
             .collect(),
         goals_by_category: set.goals_by_category.clone(),
         scenes: Default::default(),
     };
     let mut exported = subset.with_scene_ids(|old| {
-        house_seed(old).map_or(old.to_string(), |seed| {
-            exported_scene_id(split_name, seed, textures)
+        scene_seed(old).map_or(old.to_string(), |seed| {
+            exported_scene_id(split_name, seed, kind_of(seed), textures)
         })
     });
     for (id, surface) in &surfaces {

@@ -79,6 +79,35 @@ impl PrivilegedShortestPathAgent {
     }
 
     fn replan(&mut self, truth: &Privileged<'_>, start: Pose2, arrive: f64) {
+        // On a navmesh the geodesic heuristic is not consistent (Detour's paths jump where the
+        // corridor changes, stairs shorten the 3D distance by more than a step's cost), and an
+        // optimal search over several floors can run out of effort: then a weighted one finds
+        // a plan (not always the shortest). The grid's search is as it always was.
+        let on_navmesh = matches!(
+            truth.world().navigability(),
+            crate::nav::Navigability::Mesh(_)
+        );
+        let tries: &[(f64, usize)] = if on_navmesh {
+            &[(1.0, MAX_EXPANSIONS), (2.5, MAX_EXPANSIONS)]
+        } else {
+            &[(1.0, MAX_EXPANSIONS)]
+        };
+        for &(weight, budget) in tries {
+            self.search(truth, start, arrive, weight, budget);
+            if !self.plan.is_empty() {
+                return;
+            }
+        }
+    }
+
+    fn search(
+        &mut self,
+        truth: &Privileged<'_>,
+        start: Pose2,
+        arrive: f64,
+        weight: f64,
+        budget: usize,
+    ) {
         self.plan.clear();
         self.expected.clear();
         let Some(start_z) = truth.floor_z() else {
@@ -88,10 +117,13 @@ impl PrivilegedShortestPathAgent {
         let turn = config.turn_angle_deg.to_radians();
         let headings = (std::f64::consts::TAU / turn).round() as i64;
         let step = config.forward_step;
-        let key = |p: &Pose2, h: i64| {
+        // The height is part of a node: on a multi-storey navmesh one (x, y) is a place on
+        // each floor (and on the stairs between).
+        let key = |p: &Pose2, z: f64, h: i64| {
             (
                 (p.x * 100.0).round() as i64,
                 (p.y * 100.0).round() as i64,
+                (z * 100.0).round() as i64,
                 h,
             )
         };
@@ -109,7 +141,8 @@ impl PrivilegedShortestPathAgent {
                 .entry(k)
                 .or_insert_with(|| truth.distance_from(&p.position(), z))
         };
-        let heuristic = |p: &Pose2, z: f64| distance(p, z).map(|d| (d - arrive).max(0.0) / step);
+        let heuristic =
+            |p: &Pose2, z: f64| distance(p, z).map(|d| weight * (d - arrive).max(0.0) / step);
 
         let mut poses = vec![start];
         let mut floor = vec![start_z];
@@ -117,7 +150,7 @@ impl PrivilegedShortestPathAgent {
         let mut parent: Vec<Option<(usize, Action)>> = vec![None];
         let mut best_g = vec![0.0];
         let mut index = HashMap::new();
-        index.insert(key(&start, 0), 0usize);
+        index.insert(key(&start, start_z, 0), 0usize);
         let mut open = BinaryHeap::new();
         open.push(Open {
             f: heuristic(&start, start_z).unwrap_or(f64::INFINITY),
@@ -136,7 +169,7 @@ impl PrivilegedShortestPathAgent {
                 break;
             }
             expansions += 1;
-            if expansions > MAX_EXPANSIONS {
+            if expansions > budget {
                 break;
             }
             let h = heading_of[node];
@@ -172,7 +205,7 @@ impl PrivilegedShortestPathAgent {
                     continue;
                 };
                 let ng = g + cost;
-                let k = key(&next, nh);
+                let k = key(&next, next_z, nh);
                 let id = *index.entry(k).or_insert_with(|| {
                     poses.push(next);
                     floor.push(next_z);

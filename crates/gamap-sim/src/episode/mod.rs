@@ -7,6 +7,8 @@
 //! about Habitat's +Y axis.
 
 pub mod generate;
+pub mod objectnav_v1;
+pub mod split_stats;
 
 use std::collections::BTreeMap;
 use std::io::{Read, Write};

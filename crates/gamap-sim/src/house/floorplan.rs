@@ -15,15 +15,15 @@ use gamap_task::task::Category;
 /// Wall thickness in metres; wall centre lines lie on the cell boundaries.
 pub(crate) const WALL_THICKNESS: f64 = 0.1;
 /// Smallest cell side (centre line to centre line) a split may leave.
-const MIN_CELL: f64 = 2.4;
+pub(crate) const MIN_CELL: f64 = 2.4;
 /// Grid the plan snaps to, metres.
-const SNAP: f64 = 0.05;
+pub(crate) const SNAP: f64 = 0.05;
 /// Room interior area bounds the plan must respect (the issue asks for 40-150 m²).
 const AREA_RANGE: (f64, f64) = (40.0, 150.0);
 /// Narrowest doorway opening.
 pub(crate) const MIN_DOOR_WIDTH: f64 = 0.9;
 /// Wall kept on each side of a doorway opening (jamb), metres.
-const JAMB: f64 = 0.12;
+pub(crate) const JAMB: f64 = 0.12;
 
 /// Axis-aligned rectangle in world XY.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -157,7 +157,7 @@ impl Plan {
     }
 }
 
-fn snap(v: f64) -> f64 {
+pub(crate) fn snap(v: f64) -> f64 {
     (v / SNAP).round() * SNAP
 }
 
@@ -299,7 +299,7 @@ fn try_plan(rng: &mut SimRng) -> Option<Plan> {
     })
 }
 
-fn subdivide(
+pub(crate) fn subdivide(
     rng: &mut SimRng,
     r: Rect,
     k: usize,
@@ -421,16 +421,16 @@ fn assign_kinds(rng: &mut SimRng, cells: &[Rect], corridor: Option<usize>) -> Ve
 }
 
 /// A wall shared by two cells: the line and the overlap interval on it (centre-line coords).
-struct Shared {
-    a: usize,
-    b: usize,
-    vertical: bool,
-    coord: f64,
-    lo: f64,
-    hi: f64,
+pub(crate) struct Shared {
+    pub a: usize,
+    pub b: usize,
+    pub vertical: bool,
+    pub coord: f64,
+    pub lo: f64,
+    pub hi: f64,
 }
 
-fn shared_walls(cells: &[Rect]) -> Vec<Shared> {
+pub(crate) fn shared_walls(cells: &[Rect]) -> Vec<Shared> {
     let mut out = Vec::new();
     for a in 0..cells.len() {
         for b in a + 1..cells.len() {
@@ -553,7 +553,11 @@ fn make_doorways(rng: &mut SimRng, cells: &[Rect], kinds: &[RoomKind]) -> Option
     (joined + 1 == cells.len()).then_some(doors)
 }
 
-fn floor_material(rng: &mut SimRng, mats: &mut Mats, kind: RoomKind) -> crate::scene::Material {
+pub(crate) fn floor_material(
+    rng: &mut SimRng,
+    mats: &mut Mats,
+    kind: RoomKind,
+) -> crate::scene::Material {
     match kind {
         RoomKind::Bathroom | RoomKind::Kitchen => {
             let c = palette::tile(rng);
@@ -585,7 +589,14 @@ fn floor_material(rng: &mut SimRng, mats: &mut Mats, kind: RoomKind) -> crate::s
     }
 }
 
-fn boxed(cx: f64, cy: f64, cz: f64, hx: f64, hy: f64, hz: f64) -> (Shape, Isometry3<f64>) {
+pub(crate) fn boxed(
+    cx: f64,
+    cy: f64,
+    cz: f64,
+    hx: f64,
+    hy: f64,
+    hz: f64,
+) -> (Shape, Isometry3<f64>) {
     (
         Shape::Box {
             half_extents: Vector3::new(hx, hy, hz),

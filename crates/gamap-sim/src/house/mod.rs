@@ -13,6 +13,7 @@
 mod floorplan;
 mod furniture;
 mod placement;
+pub mod storeyed;
 mod topdown;
 
 #[cfg(test)]
@@ -37,7 +38,7 @@ pub const HOUSE_GENERATOR_VERSION: u32 = 1;
 /// A room-kind name that matches none of [`RoomKind::ALL`].
 #[derive(Debug, Clone, thiserror::Error)]
 #[error(
-    "unknown room kind '{0}': use one of bedroom, living_room, kitchen, bathroom, dining_room, corridor, office"
+    "unknown room kind '{0}': use one of bedroom, living_room, kitchen, bathroom, dining_room, corridor, office, closet"
 )]
 pub struct UnknownRoomKind(String);
 
@@ -59,6 +60,8 @@ pub enum RoomKind {
     Corridor,
     /// Desk, chair, monitor.
     Office,
+    /// Walk-in storage off a bedroom or hall (multi-storey houses only).
+    Closet,
 }
 
 impl RoomKind {
@@ -71,6 +74,7 @@ impl RoomKind {
         RoomKind::DiningRoom,
         RoomKind::Corridor,
         RoomKind::Office,
+        RoomKind::Closet,
     ];
 
     /// The stable text name used in files and summaries.
@@ -83,6 +87,7 @@ impl RoomKind {
             RoomKind::DiningRoom => "dining_room",
             RoomKind::Corridor => "corridor",
             RoomKind::Office => "office",
+            RoomKind::Closet => "closet",
         }
     }
 }

@@ -20,8 +20,9 @@ use gamap_task::task::Category;
 
 /// Grid cell size for the free-space check, metres.
 const CELL: f64 = 0.1;
-/// Half the narrowest passage kept free: agent centres stay this far from obstacles.
-const HALF_PASSAGE: f64 = 0.3;
+/// Half the narrowest passage kept free: agent centres stay this far from obstacles (the
+/// first generator's houses, made for the grid's 0.18 m clearance).
+pub(crate) const HALF_PASSAGE: f64 = 0.3;
 /// Largest unreachable walkable pocket tolerated, in cells (0.06 m²): grid artefacts only.
 const MAX_POCKET: usize = 6;
 /// Gap between furniture backs and walls, metres.
@@ -92,14 +93,15 @@ struct Grid {
     ny: usize,
     blocked: Vec<bool>,
     approach: Vec<usize>,
+    half_passage: f64,
 }
 
 impl Grid {
-    fn new(interior: &Rect, approach_points: &[Point2<f64>]) -> Self {
+    fn new(interior: &Rect, approach_points: &[Point2<f64>], half_passage: f64) -> Self {
         let nx = (interior.w() / CELL).floor().max(1.0) as usize;
         let ny = (interior.h() / CELL).floor().max(1.0) as usize;
         let origin = interior.min;
-        let walkable = interior.inset(HALF_PASSAGE);
+        let walkable = interior.inset(half_passage);
         let mut blocked = vec![true; nx * ny];
         for j in 0..ny {
             for i in 0..nx {
@@ -116,6 +118,7 @@ impl Grid {
             ny,
             blocked,
             approach: Vec::new(),
+            half_passage,
         };
         g.approach = approach_points
             .iter()
@@ -131,23 +134,25 @@ impl Grid {
             .then(|| j as usize * self.nx + i as usize)
     }
 
-    /// Blocks every cell whose centre is closer than `HALF_PASSAGE` to `r`.
+    /// Blocks every cell whose centre is closer than the half passage to `r`.
     fn mark(&mut self, r: &Rect) {
-        let i0 = (((r.min.x - HALF_PASSAGE - self.origin.x) / CELL)
+        let i0 = (((r.min.x - self.half_passage - self.origin.x) / CELL)
             .floor()
             .max(0.0)) as usize;
-        let j0 = (((r.min.y - HALF_PASSAGE - self.origin.y) / CELL)
+        let j0 = (((r.min.y - self.half_passage - self.origin.y) / CELL)
             .floor()
             .max(0.0)) as usize;
-        let i1 = ((((r.max.x + HALF_PASSAGE - self.origin.x) / CELL).ceil()) as usize).min(self.nx);
-        let j1 = ((((r.max.y + HALF_PASSAGE - self.origin.y) / CELL).ceil()) as usize).min(self.ny);
+        let i1 =
+            ((((r.max.x + self.half_passage - self.origin.x) / CELL).ceil()) as usize).min(self.nx);
+        let j1 =
+            ((((r.max.y + self.half_passage - self.origin.y) / CELL).ceil()) as usize).min(self.ny);
         for j in j0..j1 {
             for i in i0..i1 {
                 let c = Point2::new(
                     self.origin.x + (i as f64 + 0.5) * CELL,
                     self.origin.y + (j as f64 + 0.5) * CELL,
                 );
-                if r.distance(c) < HALF_PASSAGE {
+                if r.distance(c) < self.half_passage {
                     self.blocked[j * self.nx + i] = true;
                 }
             }
@@ -869,6 +874,12 @@ impl Ctx<'_> {
         true
     }
 
+    /// Storage along the walls; the middle stays free (a closet is walked into).
+    fn closet(&mut self) {
+        self.optional_wall(Category::Shelf, 0.6);
+        self.optional_wall(Category::Cabinet, 0.3);
+    }
+
     fn corridor(&mut self) {
         self.plants(&[0.4]);
         if self.interior.w().min(self.interior.h()) > 1.8 {
@@ -886,6 +897,17 @@ pub(crate) fn furnish(
     doorways: &[Doorway],
     mats: &mut Mats,
 ) -> Scene {
+    furnish_with(seed, rooms, doorways, mats, HALF_PASSAGE)
+}
+
+/// [`furnish`] keeping passages at least `2 · half_passage` wide.
+pub(crate) fn furnish_with(
+    seed: u64,
+    rooms: &mut [Room],
+    doorways: &[Doorway],
+    mats: &mut Mats,
+    half_passage: f64,
+) -> Scene {
     let mut scene = Scene::new(Point2::origin(), Point2::origin(), 0.0);
     for (i, room) in rooms.iter_mut().enumerate() {
         let interior = Rect {
@@ -897,7 +919,9 @@ pub(crate) fn furnish(
         for d in doorways.iter().filter(|d| d.rooms.contains(&i)) {
             let (lo, hi) = d.clearance_zone();
             clear.push(Rect { min: lo, max: hi });
-            let inset = WALL_THICKNESS / 2.0 + 0.4;
+            // Just inside the passage the free-space grid keeps (0.45 m for the first
+            // generator's 0.3 m half passage).
+            let inset = WALL_THICKNESS / 2.0 + (half_passage + 0.1);
             let p = if d.normal_along_x {
                 let s = if interior.center().x > d.center.x {
                     1.0
@@ -915,7 +939,7 @@ pub(crate) fn furnish(
             };
             approach.push(p);
         }
-        let grid = Grid::new(&interior, &approach);
+        let grid = Grid::new(&interior, &approach, half_passage);
         let mut kind = room.kind;
         // Each try starts from the same empty room so a failed kind leaves nothing behind.
         let start_prims = scene.primitives.len();
@@ -951,6 +975,10 @@ pub(crate) fn furnish(
                 }
                 RoomKind::Corridor => {
                     ctx.corridor();
+                    true
+                }
+                RoomKind::Closet => {
+                    ctx.closet();
                     true
                 }
             };

@@ -76,6 +76,7 @@ pub fn room_color(kind: RoomKind) -> [u8; 3] {
         RoomKind::DiningRoom => [240, 210, 200],
         RoomKind::Corridor => [225, 225, 225],
         RoomKind::Office => [225, 205, 235],
+        RoomKind::Closet => [215, 205, 190],
     }
 }
 

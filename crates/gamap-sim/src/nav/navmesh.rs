@@ -71,6 +71,17 @@ impl Default for NavMeshParams {
     }
 }
 
+impl NavMeshParams {
+    /// habitat's ObjectNav navmesh settings with `config`'s agent body (radius, height).
+    pub fn for_agent(config: &gamap_task::task::embodiment::SimConfig) -> NavMeshParams {
+        NavMeshParams {
+            agent_radius: config.navmesh_radius.unwrap_or(config.nav.agent_radius) as f32,
+            agent_height: config.nav.agent_height as f32,
+            ..NavMeshParams::default()
+        }
+    }
+}
+
 /// Why a navmesh could not be built.
 #[derive(Debug, thiserror::Error)]
 pub enum NavMeshError {

@@ -7,7 +7,9 @@ use super::World;
 use crate::episode::house_seed;
 use crate::error::SimError;
 use crate::house::generate_house;
+use crate::house::storeyed::{generate_storeyed_house, storeyed_seed};
 use crate::nav::{NavMeshParams, NavParams};
+use crate::render::BakeParams;
 use crate::scene::SceneSource;
 use crate::scene::file::{ReadOptions, load_scene, resolve_scene};
 use gamap_task::task::embodiment::SimConfig;
@@ -125,6 +127,12 @@ impl SceneCache {
 fn load_world(source: &SceneSource, scene_id: &str, config: &SimConfig) -> Result<World, SimError> {
     match source {
         SceneSource::BuiltIn => {
+            // A multi-storey house runs as a scene file would: baked, on a navmesh.
+            if let Some(seed) = storeyed_seed(scene_id) {
+                let house = generate_storeyed_house(seed);
+                let mesh = house.mesh_scene(&BakeParams::default());
+                return World::mesh(scene_id, mesh, &navmesh_params(config));
+            }
             let seed =
                 house_seed(scene_id).ok_or_else(|| SimError::UnknownScene(scene_id.into()))?;
             Ok(World::house(Arc::new(generate_house(seed)), config.nav))
@@ -139,11 +147,7 @@ fn load_world(source: &SceneSource, scene_id: &str, config: &SimConfig) -> Resul
 
 /// habitat's ObjectNav navmesh settings with this config's agent body (radius, height).
 pub fn navmesh_params(config: &SimConfig) -> NavMeshParams {
-    NavMeshParams {
-        agent_radius: config.navmesh_radius.unwrap_or(config.nav.agent_radius) as f32,
-        agent_height: config.nav.agent_height as f32,
-        ..NavMeshParams::default()
-    }
+    NavMeshParams::for_agent(config)
 }
 
 #[cfg(test)]

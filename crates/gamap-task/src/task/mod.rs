@@ -135,6 +135,9 @@ named_enum! {
         Floor => "floor",
         Ceiling => "ceiling",
         DoorFrame => "door_frame",
+        // Added with the multi-storey houses (after the others, so existing ids keep their place).
+        Stairs => "stairs",
+        Box => "box",
     }
 }
 

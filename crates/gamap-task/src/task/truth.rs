@@ -66,6 +66,9 @@ named_enum! {
         Shade => "shade",
         Burner => "burner",
         RugSurface => "rug",
+        // Added with the multi-storey houses (after the others: part ids are image labels).
+        Step => "step",
+        Railing => "railing",
     }
 }
 
