@@ -589,8 +589,12 @@ fn stats(set: &EpisodeSet, limit: Option<usize>, out: Option<&std::path::Path>) 
     use gamap::sim::scene::SceneSource;
     use gamap::sim::scene::file::{ReadOptions, load_scene, resolve_scene};
     use rayon::prelude::*;
-    let mut ids: Vec<String> = set.episodes.iter().map(|e| e.scene_id.clone()).collect();
-    ids.dedup();
+    let mut ids: Vec<String> = Vec::new();
+    for e in &set.episodes {
+        if !ids.contains(&e.scene_id) {
+            ids.push(e.scene_id.clone());
+        }
+    }
     ids.truncate(limit.unwrap_or(usize::MAX));
     // Geometry only: the textures are baked coarsely.
     let coarse = BakeParams {

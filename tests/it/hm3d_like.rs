@@ -52,15 +52,21 @@ fn scene_part(
 }
 
 #[test]
-fn the_committed_splits_regenerate_from_their_seeds_and_nest() {
+fn a_sample_of_the_committed_splits_regenerates_byte_for_byte_and_the_splits_nest() {
     let mini = load_split("hm3d-like-val-mini").unwrap();
     let val = load_split("hm3d-like-val").unwrap();
     let calib = load_split("hm3d-like-calib").unwrap();
-    let spec = StoreyedSplitSpec::val_mini();
     assert_eq!(mini.episodes.len(), 30);
-    // A sample of houses, byte for byte (as JSON values: the file's own encoding).
+    // A sample of houses, byte for byte (as JSON values: the file's own encoding): two of
+    // val-mini's (so of val's) and one of calib's.
     let config = SimConfig::default();
-    for &seed in &spec.house_seeds[..2] {
+    let (mini_spec, calib_spec) = (StoreyedSplitSpec::val_mini(), StoreyedSplitSpec::calib());
+    let sample = [
+        (&mini, &mini_spec, mini_spec.house_seeds[0]),
+        (&mini, &mini_spec, mini_spec.house_seeds[7]),
+        (&calib, &calib_spec, calib_spec.house_seeds[3]),
+    ];
+    for (committed, spec, seed) in sample {
         let scene = storeyed_scene_for_episodes(seed, &config).unwrap();
         let goals = scene_goals(&scene, &config, &V1Params::default()).unwrap();
         let fresh = draw_episodes(
@@ -72,9 +78,13 @@ fn the_committed_splits_regenerate_from_their_seeds_and_nest() {
             &V1Params::default(),
         );
         let id = scene.scene_id.clone();
+        assert!(
+            !scene_part(committed, &id).0.is_empty(),
+            "house {seed} has episodes"
+        );
         assert_eq!(
             scene_part(&fresh, &id),
-            scene_part(&mini, &id),
+            scene_part(committed, &id),
             "house {seed}"
         );
     }

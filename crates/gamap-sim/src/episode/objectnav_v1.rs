@@ -4,11 +4,15 @@
 //! What is followed, from `habitat/datasets/object_nav/create/object_nav_generator.py` (the
 //! copy in Ram81/pirlnav) and `pointnav_generator.py`:
 //! - **Goals** (`build_goal`): candidates on a square grid over the object's axis-aligned box
-//!   grown by `max_distance` = 1 m, at the box centre's height; a candidate is kept when it is
-//!   within 1 m of the box, something navigable lies under it within 2 m (`down_is_navigable`:
+//!   grown by `max_distance` = 1 m (`arange(-len, len + eps, cell)` from the grown box's edge),
+//!   at the box centre's height; a candidate is kept when it is within 1 m of the box,
+//!   something navigable lies under it within 2 m (`down_is_navigable`'s first test,
 //!   `is_navigable(pt, 2)`), and after `snap_point` the object covers at least one pixel of the
 //!   agent's view turned towards it (`compute_pixel_coverage > 0`). View points are sorted by
-//!   coverage, best first; an object without any is not a goal.
+//!   coverage, best first; an object without any is not a goal. `down_is_navigable`'s second
+//!   part (lowering the point 0.05 m at a time, up to 2 m, testing within 0.5 m) is left out:
+//!   it reaches at most 0.5 m further down, and a goal's centre is never that high above a
+//!   floor within 1 m of it in gamap's houses.
 //! - **Episodes** (`generate_objectnav_episode`, `is_compatible_episode`): a start is a random
 //!   navigable point (`sample_navigable_point`) on an island of radius ≥ 1.5 m
 //!   (`ISLAND_RADIUS_LIMIT`), with a finite geodesic distance to every goal of the category
@@ -217,14 +221,17 @@ pub fn scene_goals(
             };
             let centre = nalgebra::center(lo, hi);
             let reach = params.view_max_distance;
-            let nx = (((hi.x - lo.x) / 2.0 + reach) / params.view_cell).floor() as i64;
-            let ny = (((hi.y - lo.y) / 2.0 + reach) / params.view_cell).floor() as i64;
+            // habitat's grid: `arange(-len, len + eps, cell) + centre` per axis, len = half
+            // the box plus the reach (it starts at the grown box's edge).
+            let (lx, ly) = ((hi.x - lo.x) / 2.0 + reach, (hi.y - lo.y) / 2.0 + reach);
+            let steps = |len: f64| ((2.0 * len + 1e-5) / params.view_cell).floor() as i64;
+            let (nx, ny) = (steps(lx), steps(ly));
             let mut seen: Vec<(usize, Point3<f64>)> = Vec::new();
-            for i in -nx..=nx {
-                for j in -ny..=ny {
+            for i in 0..=nx {
+                for j in 0..=ny {
                     let candidate = Point3::new(
-                        centre.x + i as f64 * params.view_cell,
-                        centre.y + j as f64 * params.view_cell,
+                        centre.x - lx + i as f64 * params.view_cell,
+                        centre.y - ly + j as f64 * params.view_cell,
                         centre.z,
                     );
                     if box_distance(lo, hi, &candidate) > reach {

@@ -16,7 +16,8 @@
 //!   Euclidean ratio over random pairs on one floor (|Δh| ≤ 0.5 m), disconnected pairs skipped
 //!   (2,000 first points × up to 10 partners here; HM3D draws 20,000);
 //! - **clutter**: `compute_scene_clutter`: mesh area within 0.5 m of the navmesh over the
-//!   navigable area, a triangle counting when its nearest corner or centroid is that close.
+//!   navigable area, a triangle counting when its nearest corner or centroid is that close
+//!   (to the main island: the area is the main island's);
 //!   The generated houses' triangles are large (a wall is two), so each is first cut into
 //!   pieces of at most 0.2 m, as a scan's mesh is; a piece must also face the navmesh point
 //!   (a scan has no inward faces). Faces hidden between two solids that face the room, as the
@@ -158,18 +159,20 @@ pub fn navigation_complexity(navmesh: &NavMesh, pairs: usize, seed: u64) -> f64 
     best
 }
 
-/// HM3D's scene clutter: mesh area whose pieces come within 0.5 m of the navmesh, per
-/// navigable area (`navigable_area`, m²).
-pub fn clutter(scene: &MeshScene, navmesh: &NavMesh, navigable_area: f64) -> f64 {
+/// HM3D's scene clutter: mesh area whose pieces come within 0.5 m of the navmesh's island
+/// `main`, per navigable area (`navigable_area`, that island's m²).
+pub fn clutter(scene: &MeshScene, navmesh: &NavMesh, main: usize, navigable_area: f64) -> f64 {
     const PIECE: f64 = 0.2;
     const NEAR: f64 = 0.5;
     // A piece counts when a corner or its centroid is within 0.5 m of the navmesh and it faces
     // that navmesh point: a scan has only surfaces seen from the rooms, while a generated
     // house's solids also have faces turned inwards (a floor slab's underside).
     let near = |p: &Point3<f64>, normal: &nalgebra::Vector3<f64>| {
-        navmesh
-            .nearest_within(p, NEAR as f32)
-            .is_some_and(|q| (q - p).norm() < NEAR && (q - p).dot(normal) >= -1e-3)
+        navmesh.nearest_within(p, NEAR as f32).is_some_and(|q| {
+            (q - p).norm() < NEAR
+                && (q - p).dot(normal) >= -1e-3
+                && navmesh.island_at(&q) == Some(main)
+        })
     };
     let mut area = 0.0;
     for tri in &scene.render.triangles {
@@ -221,7 +224,7 @@ pub fn scene_stats(
         },
     )?;
     let agent = NavMesh::build(&scene.render, &NavMeshParams::default())?;
-    let (_, navigable_area) = main_island_area(&robot, starts);
+    let (main, navigable_area) = main_island_area(&robot, starts);
     let (_, navigable_area_agent) = main_island_area(&agent, starts);
     let heights = storey_heights(&robot, starts, seed);
     Ok(SceneStats {
@@ -238,7 +241,7 @@ pub fn scene_stats(
         navigable_area,
         navigable_area_agent,
         navigation_complexity: navigation_complexity(&robot, 2000, seed),
-        clutter: clutter(scene, &robot, navigable_area),
+        clutter: clutter(scene, &robot, main, navigable_area),
     })
 }
 

@@ -20,15 +20,13 @@ const RAILING_HEIGHT: f64 = 0.95;
 /// Thickness of the railing, metres.
 const RAILING_THICKNESS: f64 = 0.05;
 
-/// The stairwell hole a flight cuts in the floor above it (and the ceiling below).
+/// The stairwell hole a flight cuts in the floor above it (and the ceiling below): from the
+/// exterior wall's inner face, so the slab still closes the wall's thickness between storeys
+/// (the walls stop at the ceiling).
 fn hole(layout: &Layout, f: &Flight) -> Rect {
     let (lo, hi) = f.span();
-    Rect::new(
-        lo,
-        layout.outer.min.y,
-        hi,
-        layout.outer.min.y + layout.stair_band,
-    )
+    let y0 = layout.outer.min.y + WALL_THICKNESS / 2.0;
+    Rect::new(lo, y0, hi, layout.outer.min.y + layout.stair_band)
 }
 
 /// What furniture must keep clear of on a storey, as doorways `furnish` understands: the real

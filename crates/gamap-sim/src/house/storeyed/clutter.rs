@@ -95,15 +95,28 @@ fn try_box(
 }
 
 /// Clutter on one storey's furniture scene (storey frame, floor at z = 0): `keep_clear` are
-/// the doorways, open sides and the stair band furniture keeps clear of.
+/// the doorways, open sides and the stair band furniture keeps clear of; floor clutter keeps
+/// `half_passage` from furniture on the floor.
 pub(crate) fn add_clutter(
     rng: &mut SimRng,
     scene: &mut Scene,
     plan: &StoreyPlan,
     keep_clear: &[Doorway],
+    half_passage: f64,
     mats: &mut Mats,
 ) {
     let existing = instance_aabbs(scene);
+    // Footprints of what stands on the floor (rugs lie flat and are walked on).
+    let furniture_feet: Vec<Rect> = existing
+        .iter()
+        .filter(|(id, (lo, _))| {
+            lo.z < 0.05
+                && scene
+                    .instance(*id)
+                    .is_some_and(|i| i.category != Category::Rug)
+        })
+        .map(|(_, (lo, hi))| Rect::new(lo.x, lo.y, hi.x, hi.y))
+        .collect();
     let mut taken: Vec<Aabb> = existing.iter().map(|(_, a)| *a).collect();
     // On surfaces: one to three small things on most tops.
     let surfaces: Vec<(Option<usize>, Aabb)> = existing
@@ -210,6 +223,12 @@ pub(crate) fn add_clutter(
             };
             let foot = Rect::new(x - half.x, y - half.y, x + half.x, y + half.y);
             if clear.iter().any(|z| z.overlaps(&foot, 0.0)) || !inner.contains_rect(&foot, 1e-9) {
+                continue;
+            }
+            // Furniture placement kept passages of 2 · half_passage; a box keeps that far from
+            // any furniture standing on the floor, so it never closes one.
+            let grown = foot.inset(-half_passage);
+            if furniture_feet.iter().any(|f| f.overlaps(&grown, 0.0)) {
                 continue;
             }
             let room = Some(c);

@@ -102,8 +102,8 @@ pub(crate) fn make_layout(seed: u64) -> Layout {
             return layout;
         }
     }
-    // Practically unreachable (a test draws hundreds of seeds); a one-storey plan of the first
-    // generator's kind always exists.
+    // Practically unreachable (a test draws hundreds of seeds, none gets here): a fixed
+    // one-storey plan, 5 rooms (one fewer than the range asks) joined by doors.
     let mut rng = SimRng::stream(seed, "storeyed/plan/fallback");
     fallback(&mut rng)
 }
@@ -243,8 +243,9 @@ fn storey_plan(
     let mut cells = Vec::new();
     let mut segments = Vec::new();
     floorplan::subdivide(rng, *region, k, &mut cells, &mut segments);
-    // Upper storeys are often smaller: a cell away from the hall is left out (a roof below).
-    if storey > 0 && cells.len() >= 3 && rng.chance(0.35) {
+    // The top storey is often smaller: a cell away from the hall is left out (a roof below).
+    // Only the top one, so no storey overhangs a cell the one below lacks.
+    if storey > 0 && storey + 1 == n_storeys && cells.len() >= 3 && rng.chance(0.35) {
         let far: Vec<usize> = (0..cells.len())
             .filter(|&c| cells[c].min.y > region.min.y + 1e-6)
             .collect();
@@ -278,7 +279,8 @@ fn storey_plan(
 }
 
 /// Kinds by size and storey: with more than one storey the ground floor holds the day rooms
-/// (living, kitchen, dining, a WC) and the upper ones the bedrooms and bathrooms.
+/// (living, kitchen, dining, a WC; now and then an office or a bedroom) and the upper ones
+/// mostly bedrooms and bathrooms (now and then an office or a family room).
 fn assign_kinds(
     rng: &mut SimRng,
     cells: &[Rect],
@@ -455,7 +457,7 @@ fn open_up(rng: &mut SimRng, plan: &mut StoreyPlan) {
             continue;
         }
         // Two rooms of a kind that sprawls join into one L-shaped room (when the shared wall
-        // is shorter than both cells' sides, the union is no rectangle).
+        // is shorter than either cell's side, the union is no rectangle).
         let sprawls = matches!(
             ka,
             RoomKind::LivingRoom | RoomKind::Office | RoomKind::Bedroom
@@ -544,8 +546,6 @@ fn doorways(rng: &mut SimRng, plan: &StoreyPlan) -> Option<Vec<Doorway>> {
             if leafy(s.a) || leafy(s.b) || !rng.chance(0.15) {
                 continue;
             }
-        } else {
-            parent[ra] = rb;
         }
         let closet = kind_of(s.a) == RoomKind::Closet || kind_of(s.b) == RoomKind::Closet;
         // Narrowest 0.8 m: habitat's navmesh erodes about 0.22 m from each jamb, and a door
@@ -561,6 +561,8 @@ fn doorways(rng: &mut SimRng, plan: &StoreyPlan) -> Option<Vec<Doorway>> {
         if room_for < lo_w {
             continue;
         }
+        // Joined only once the door is sure to be built.
+        parent[ra] = rb;
         let width = ((rng.range(lo_w, hi_w.min(room_for)) * 100.0).floor() / 100.0).max(lo_w);
         let c_lo = s.lo + half + JAMB + width / 2.0;
         let c_hi = s.hi - half - JAMB - width / 2.0;

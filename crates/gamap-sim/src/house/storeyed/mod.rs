@@ -5,10 +5,10 @@
 //! [`generate_storeyed_house`] turns a seed into a [`StoreyedHouse`]: 1-3 storeys (median 2)
 //! over one footprint, joined by straight flights in a stair hall along a long exterior wall
 //! (risers at most [`layout::MAX_RISER`], under the navmesh's 0.2 m climb; goings 0.25-0.28 m,
-//! about 34°, under its 45° slope); per storey 2-7 cells of its own subdivision, grouped into
-//! rooms with L-shapes, open plans and closets, doorways 0.8-1.4 m wide; furniture by room kind
+//! about 34°, under its 45° slope); per storey 2-7 cells of its own subdivision (plus the hall
+//! and the closets carved out of bedrooms), grouped into rooms with L-shapes and open plans; doorways 0.8-1.4 m wide; furniture by room kind
 //! (the first generator's models and placement), then clutter (boxes on floors and surfaces)
-//! that occludes. Upper storeys may leave a cell out (a roof below). The first generator
+//! that occludes. The top storey may leave a cell out (a roof below). The first generator
 //! ([`super::generate_house`]) is untouched: its splits and results stay byte-identical.
 //!
 //! Frames: world Z up, metres; storey `s` has its floor top at `s · storey_height`.
@@ -197,7 +197,14 @@ pub fn generate_storeyed_house(seed: u64) -> StoreyedHouse {
             }
         }
         let mut crng = SimRng::stream(seed, &format!("storeyed/clutter/{s}"));
-        clutter::add_clutter(&mut crng, &mut local, plan, &keep_clear, &mut mats);
+        clutter::add_clutter(
+            &mut crng,
+            &mut local,
+            plan,
+            &keep_clear,
+            HALF_PASSAGE,
+            &mut mats,
+        );
         furniture.push(local);
     }
 

@@ -75,7 +75,8 @@ fn houses_have_hm3d_like_storeys_rooms_and_climbable_stairs() {
                 "seed {seed}: step {k}"
             );
         }
-        // Each storey's rooms are joined by doorways or open sides (one component each).
+        // Each storey's rooms are one component through doorways and open sides (rooms with
+        // no wall between them: a room's own pieces, or an open plan).
         for s in 0..n {
             let on: Vec<usize> = h
                 .rooms
@@ -84,47 +85,33 @@ fn houses_have_hm3d_like_storeys_rooms_and_climbable_stairs() {
                 .map(|r| r.index)
                 .collect();
             let mut parent: BTreeMap<usize, usize> = on.iter().map(|&r| (r, r)).collect();
-            fn root(p: &mut BTreeMap<usize, usize>, mut x: usize) -> usize {
+            fn root(p: &BTreeMap<usize, usize>, mut x: usize) -> usize {
                 while p[&x] != x {
                     x = p[&x];
                 }
                 x
             }
-            let touching = |a: &StoreyRoom, b: &StoreyRoom| {
-                a.pieces.iter().any(|pa| {
-                    b.pieces.iter().any(|pb| {
-                        let gap = WALL_THICKNESS + 1e-6;
-                        let ox = pa[0].x.max(pb[0].x) < pa[1].x.min(pb[1].x) - 1.0;
-                        let oy = pa[0].y.max(pb[0].y) < pa[1].y.min(pb[1].y) - 1.0;
-                        let ax = (pa[1].x - pb[0].x).abs() < gap || (pb[1].x - pa[0].x).abs() < gap;
-                        let ay = (pa[1].y - pb[0].y).abs() < gap || (pb[1].y - pa[0].y).abs() < gap;
-                        (ax && oy) || (ay && ox)
-                    })
-                })
+            let join = |a: usize, b: usize, p: &mut BTreeMap<usize, usize>| {
+                let (ra, rb) = (root(p, a), root(p, b));
+                p.insert(ra, rb);
             };
             for d in h.doorways.iter().filter(|d| d.storey == s) {
                 let [a, b] = d.doorway.rooms;
-                let (ra, rb) = (root(&mut parent, a), root(&mut parent, b));
-                parent.insert(ra, rb);
-            }
-            // Rooms with no doorway between them are joined through an open side (no wall):
-            // they must at least touch along a metre.
-            let lonely: Vec<usize> = on
-                .iter()
-                .copied()
-                .filter(|&r| {
-                    !h.doorways
-                        .iter()
-                        .any(|d| d.storey == s && d.doorway.rooms.contains(&r))
-                })
-                .collect();
-            for r in lonely {
                 assert!(
-                    on.iter()
-                        .any(|&o| o != r && touching(&h.rooms[r], &h.rooms[o])),
-                    "seed {seed}: room {r} has no doorway and touches no room"
+                    on.contains(&a) && on.contains(&b),
+                    "seed {seed}: door across storeys"
                 );
+                join(a, b, &mut parent);
             }
+            for (a, b) in open_sides(&h, s) {
+                join(a, b, &mut parent);
+            }
+            let roots: BTreeSet<usize> = on.iter().map(|&r| root(&parent, r)).collect();
+            assert_eq!(
+                roots.len(),
+                1,
+                "seed {seed}: storey {s} falls apart into {roots:?}"
+            );
         }
         // Goals where such rooms have them.
         for r in &h.rooms {
@@ -161,6 +148,70 @@ fn houses_have_hm3d_like_storeys_rooms_and_climbable_stairs() {
     assert!(storeys[1] > 0 && storeys[3] > 0, "{storeys:?}");
 }
 
+/// Pairs of rooms of storey `s` with no wall between them: a wall-free stretch of at least
+/// a metre where their pieces meet (found from the scene's wall boxes, not the plan).
+fn open_sides(h: &StoreyedHouse, s: usize) -> Vec<(usize, usize)> {
+    let floor = h.storeys[s].floor_z;
+    let walls: Vec<(Point3<f64>, Point3<f64>)> = h
+        .scene
+        .primitives
+        .iter()
+        .filter(|p| p.part == PartKind::Wall)
+        .map(|p| p.world_aabb())
+        .filter(|(lo, hi)| lo.z < floor + 1.0 && hi.z > floor + 1.0)
+        .collect();
+    let walled = |p: Point2<f64>| {
+        walls.iter().any(|(lo, hi)| {
+            p.x >= lo.x - 1e-6 && p.x <= hi.x + 1e-6 && p.y >= lo.y - 1e-6 && p.y <= hi.y + 1e-6
+        })
+    };
+    let rooms: Vec<&StoreyRoom> = h.rooms.iter().filter(|r| r.storey == s).collect();
+    let mut out = Vec::new();
+    for (i, a) in rooms.iter().enumerate() {
+        for b in &rooms[i + 1..] {
+            let open = a.pieces.iter().any(|pa| {
+                b.pieces.iter().any(|pb| {
+                    // Pieces one wall thickness apart along x or y, overlapping ≥ 1 m across.
+                    let gap = WALL_THICKNESS;
+                    let mut mids = Vec::new();
+                    for (lo_a, hi_a, lo_b, hi_b, along_x) in [
+                        (pa[0].x, pa[1].x, pb[0].x, pb[1].x, true),
+                        (pa[0].y, pa[1].y, pb[0].y, pb[1].y, false),
+                    ] {
+                        let touch = if (lo_b - hi_a - gap).abs() < 1e-6 {
+                            Some(hi_a + gap / 2.0)
+                        } else if (lo_a - hi_b - gap).abs() < 1e-6 {
+                            Some(hi_b + gap / 2.0)
+                        } else {
+                            None
+                        };
+                        if let Some(c) = touch {
+                            let (o_lo, o_hi) = if along_x {
+                                (pa[0].y.max(pb[0].y), pa[1].y.min(pb[1].y))
+                            } else {
+                                (pa[0].x.max(pb[0].x), pa[1].x.min(pb[1].x))
+                            };
+                            if o_hi - o_lo >= 1.0 {
+                                let m = 0.5 * (o_lo + o_hi);
+                                mids.push(if along_x {
+                                    Point2::new(c, m)
+                                } else {
+                                    Point2::new(m, c)
+                                });
+                            }
+                        }
+                    }
+                    mids.into_iter().any(|m| !walled(m))
+                })
+            });
+            if open {
+                out.push((a.index, b.index));
+            }
+        }
+    }
+    out
+}
+
 #[test]
 fn every_object_stands_in_its_room_and_clutter_overlaps_nothing() {
     for seed in [20_000u64, 20_001, 20_007] {
@@ -195,8 +246,7 @@ fn every_object_stands_in_its_room_and_clutter_overlaps_nothing() {
                 room.storey
             );
         }
-        // Boxes are axis-aligned up to a small yaw; their boxes do not cut into any other
-        // object's parts (they stand on, beside or under them).
+        // Boxes do not cut into any other object's parts (they stand on or beside them).
         let boxes: Vec<_> = h
             .objects()
             .filter(|i| i.category == Category::Box)
@@ -208,7 +258,15 @@ fn every_object_stands_in_its_room_and_clutter_overlaps_nothing() {
                 panic!("a box")
             };
             let c = p.pose.translation.vector;
-            let shrink = Vector3::new(half_extents.x, half_extents.y, half_extents.z) * 0.5;
+            // The box less 1 cm all round (it may rest on or touch what is beside it; a yawed
+            // box's corners reach past its centre's axis-aligned extent, so the yaw's share too).
+            let yaw = p.pose.rotation.euler_angles().2.abs();
+            let reach = |a: f64, b: f64| a * yaw.cos() + b * yaw.sin();
+            let shrink = Vector3::new(
+                reach(half_extents.x, half_extents.y) - 0.01,
+                reach(half_extents.y, half_extents.x) - 0.01,
+                half_extents.z - 0.01,
+            );
             for other in h.scene.primitives.iter().filter(|o| {
                 o.instance != b.id
                     && !h
@@ -379,6 +437,7 @@ fn hm3ds_scene_metrics_find_the_generators_storeys_and_rooms() {
         // The interior, not the roof: less than the rooms' floor, more than half of it.
         assert!(s.navigable_area < h.floor_area() && s.navigable_area > 0.5 * h.floor_area());
         assert!(s.navigable_area_agent < s.navigable_area);
-        assert!(s.navigation_complexity >= 1.0 && s.clutter > 1.0);
+        // Walls make some same-floor path bend well away from the straight line.
+        assert!(s.navigation_complexity > 1.5 && s.clutter > 1.0, "{s:?}");
     }
 }
