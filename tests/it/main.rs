@@ -23,6 +23,7 @@ mod sim_clip_model;
 mod sim_dataset;
 mod sim_env;
 mod slurm;
+mod storeys;
 mod sweep;
 #[cfg(feature = "ui")]
 mod ui_panel;

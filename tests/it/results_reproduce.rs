@@ -69,12 +69,16 @@ fn committed_records(folder: &str, method: &str) -> Vec<Value> {
 }
 
 fn reproduce_in(folder: &str, method: &str, ids: &[&str]) {
+    reproduce_split(folder, "val", method, ids);
+}
+
+fn reproduce_split(folder: &str, split: &str, method: &str, ids: &[&str]) {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR"))
         .join(folder)
         .join(method);
     let config = Config::load(&dir.join("config.toml")).expect("the committed config loads");
     let committed = committed_records(folder, method);
-    let set = load_split("val").unwrap();
+    let set = load_split(split).unwrap();
     for id in ids {
         let old = committed
             .iter()
@@ -242,4 +246,22 @@ fn committed_default_records_reproduce_under_habitats_depth_convention() {
 #[test]
 fn committed_habitat_depth_val_records_reproduce() {
     reproduce_in("docs/results/val-habitat-depth", "gamap", &["1024-2"]);
+}
+
+/// The HM3D-like val-mini runs with oracle perception: one-storey agents (a same-storey
+/// success, a goal downstairs out of reach) and the agent on every storey (`[agent] storeys =
+/// "multi"`: goals up and down the stairs found, a failure, GAMap's stair episodes).
+#[test]
+fn committed_hm3d_like_val_mini_oracle_records_reproduce() {
+    let split = "hm3d-like-val-mini";
+    let single = "docs/results/hm3d-like-val-mini-oracle";
+    reproduce_split(single, split, "nearest-frontier", &["s20003-0", "s20000-0"]);
+    let multi = "docs/results/hm3d-like-val-mini-oracle-multi";
+    reproduce_split(
+        multi,
+        split,
+        "nearest-frontier",
+        &["s20001-2", "s20000-0", "s20005-2"],
+    );
+    reproduce_split(multi, split, "gamap", &["s20004-1"]);
 }

@@ -5,13 +5,14 @@
 pub mod confirm;
 pub mod detector;
 pub mod policy;
+pub mod storeys;
 
 use std::time::Instant;
 
 use nalgebra::Point2;
 use serde::Serialize;
 
-use crate::config::{Config, DetectorKind, MethodNeeds};
+use crate::config::{Config, DetectorKind, MethodNeeds, StoreyMode};
 use crate::mapping::{Cell, Frontier, MapError, Maps, UpdateReport};
 use crate::planning::{Plan, PlanError, PlanStatus, Planner};
 use gamap_perception::attributes::AttributeSet;
@@ -28,6 +29,7 @@ pub use detector::{
     Detection, Detector, PrivilegedOracleDetector, ZeroShotDetector, category_attribute,
 };
 pub use policy::{Policy, PolicyContext, select_frontier};
+pub use storeys::{KnownStair, StairEvent};
 
 /// Why the agent could not take a step.
 #[derive(Debug, thiserror::Error)]
@@ -69,6 +71,8 @@ pub enum Mode {
     /// GAMap: heading for a high-scoring place seen only from afar, to see it up close
     /// (`[policy] inspect_distance_m`).
     Inspect,
+    /// Following a stair to another storey (`[agent] storeys = "multi"`).
+    Stair,
     /// Called STOP.
     Stop,
 }
@@ -82,6 +86,7 @@ impl Mode {
             Mode::Approach => "approach",
             Mode::Verify => "verify",
             Mode::Inspect => "inspect",
+            Mode::Stair => "stair",
             Mode::Stop => "stop",
         }
     }
@@ -147,6 +152,10 @@ pub struct StepTrace {
     pub target_points: Vec<Point2<f64>>,
     /// Stage timings.
     pub timings: StepTimings,
+    /// The storey the step was taken on (0 = the start's).
+    pub storey: usize,
+    /// What the step did with stairs, if anything.
+    pub stair: Option<StairEvent>,
 }
 
 /// Distance within which a frontier counts as the same as a remembered point, metres.
@@ -202,6 +211,8 @@ pub struct Agent {
     last: Option<(Pose2, Action)>,
     steps: usize,
     spins_without_frontier: usize,
+    /// The other storeys (`[agent] storeys = "multi"`), set at the first observation.
+    storeys: Option<storeys::Storeys>,
 }
 
 /// The frame's RGB and depth buffers hold exactly one value (three for RGB) per pixel of its
@@ -336,14 +347,15 @@ impl Agent {
             last: None,
             steps: 0,
             spins_without_frontier: 0,
+            storeys: None,
         })
     }
 
     /// Measures heights from the floor the agent starts on: the first camera height minus the
     /// camera's mounting height (the robot's own specification, no ground truth). A built-in
     /// house's floor is at 0; a scene file's storey may be anywhere. The map is 2D, so it
-    /// keeps the start's floor for the whole episode.
-    fn place_floor(&mut self, observation: &Observation) {
+    /// keeps the start's floor for the whole episode unless `[agent] storeys = "multi"`.
+    fn place_floor(&mut self, observation: &Observation) -> Result<(), AgentError> {
         let camera_z = observation.world_from_camera.translation.vector.z;
         let offset = camera_z - self.config.sim.camera_height;
         let floor_z = self.config.mapping.floor_z + if offset.is_finite() { offset } else { 0.0 };
@@ -351,6 +363,10 @@ impl Agent {
         self.maps.set_floor_z(floor_z);
         let band = self.height_band();
         self.detector.set_height_band(band);
+        if self.config.agent.storeys == StoreyMode::Multi {
+            self.storeys = Some(storeys::Storeys::new(floor_z, &self.maps)?);
+        }
+        Ok(())
     }
 
     /// The detector's height band above the agent's floor.
@@ -422,8 +438,9 @@ impl Agent {
     ) -> Result<StepTrace, AgentError> {
         let t0 = Instant::now();
         if self.floor_z.is_none() {
-            self.place_floor(observation);
+            self.place_floor(observation)?;
         }
+        self.follow_storey(observation)?;
         let pose = observation.pose;
         // Blocked forward steps are remembered by the planner (its collision patches grow with
         // repeats and are forgotten on recovery); marking them in the obstacle map as well would
@@ -454,6 +471,7 @@ impl Agent {
         let map_update = self
             .maps
             .update(observation, scores.as_ref().map(|s| &s.image))?;
+        self.find_stairs(observation)?;
         let t_mapping = t0.elapsed().as_secs_f64() - t_perception;
 
         if self.config.detector.last_resort {
@@ -514,8 +532,11 @@ impl Agent {
             plan: None,
             target_points: Vec::new(),
             timings: StepTimings::default(),
+            storey: self.storey(),
+            stair: None,
         };
         self.decide(&mut trace)?;
+        trace.stair = self.stair_event();
         trace.target_points = self.target_points.clone();
         self.last = Some((pose, trace.action));
         self.steps += 1;
@@ -552,10 +573,13 @@ impl Agent {
             pixels
         };
         let stride = (pixels.len() / TARGET_POINTS_PER_FRAME).max(1);
+        let on_this_storey = self.storey_band();
         let all: Vec<Point2<f64>> = pixels
             .iter()
             .step_by(stride)
-            .filter_map(|&i| obs.world_point(i as usize).map(|p| p.xy()))
+            .filter_map(|&i| obs.world_point(i as usize))
+            .filter(|p| on_this_storey.is_none_or(|(lo, hi)| (lo..=hi).contains(&p.z)))
+            .map(|p| p.xy())
             .collect();
         let kept: Vec<Point2<f64>> = all
             .iter()
@@ -728,6 +752,13 @@ impl Agent {
     }
 
     fn decide(&mut self, trace: &mut StepTrace) -> Result<(), AgentError> {
+        // On a flight: on up it, unless the target turned up on this storey after all.
+        if self.climbing() {
+            if self.target_points.is_empty() && self.climb_step(trace)? {
+                return Ok(());
+            }
+            self.end_climb();
+        }
         if self.config.detector.confirm_before_stop
             && !self.target_points.is_empty()
             && self.evidence.refuted()
@@ -792,7 +823,7 @@ impl Agent {
             trace.action = action;
             return Ok(());
         }
-        if self.steps < self.config.policy.initial_turns {
+        if self.steps < self.config.policy.initial_turns || self.looking_around_on_arrival() {
             trace.mode = Mode::LookAround;
             trace.action = Action::TurnRight;
             return Ok(());
@@ -875,6 +906,11 @@ impl Agent {
         // No reachable frontier. First suspect our own memory: collision patches and given-up
         // places can wall in an agent at a tight spot, so forget them and look again.
         self.spins_without_frontier += 1;
+        // With memory already forgotten once: another storey, if a stair leads to one.
+        if self.spins_without_frontier >= 2 && self.take_stair(trace)? {
+            self.spins_without_frontier = 0;
+            return Ok(());
+        }
         if self.spins_without_frontier == 1 {
             self.planner.forget_collisions();
             self.blacklist.clear();

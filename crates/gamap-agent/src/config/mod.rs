@@ -281,6 +281,44 @@ impl Default for DetectorConfig {
     }
 }
 
+named_enum! {
+    /// How many storeys the agent's map knows (`[agent] storeys`).
+    StoreyMode("storey mode") {
+        /// One 2D map on the storey the episode starts on, as the paper's agent and its peers:
+        /// another storey's floor is never entered on purpose.
+        Single => "single",
+        /// A map per storey: the agent tells storeys apart by its own height, finds stairs in
+        /// depth, takes them when its storey is explored or the target was seen on another,
+        /// and stops only on the target's storey (`agent::storeys`). On a one-storey house it
+        /// acts exactly as `single`.
+        Multi => "multi",
+    }
+}
+
+// `named_enum!` derives no Default, so it cannot be derived here.
+#[allow(clippy::derivable_impls)]
+impl Default for StoreyMode {
+    fn default() -> Self {
+        StoreyMode::Single
+    }
+}
+
+/// The agent's own settings across methods (`[agent]`).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct AgentConfig {
+    /// One storey or every storey (every method alike).
+    pub storeys: StoreyMode,
+}
+
+impl AgentConfig {
+    /// Whether these are the defaults (then the section is not written, so configs from before
+    /// it keep their hash and text).
+    pub fn is_default(&self) -> bool {
+        *self == Self::default()
+    }
+}
+
 /// Everything one run needs.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -305,6 +343,9 @@ pub struct Config {
     pub policy: PolicyConfig,
     /// Target detection.
     pub detector: DetectorConfig,
+    /// The agent across methods: storeys.
+    #[serde(skip_serializing_if = "AgentConfig::is_default")]
+    pub agent: AgentConfig,
 }
 
 /// A config file that cannot be used.

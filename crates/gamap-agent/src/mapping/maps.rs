@@ -228,6 +228,9 @@ pub struct Maps {
     channels: usize,
     explored_box: Option<CellBox>,
     frames: u32,
+    /// Heights above the floor outside which points are another storey's and left out
+    /// (everything by default; the multi-storey agent narrows it).
+    height_band: (f64, f64),
     // Scratch reused across frames, so an update allocates nothing in steady state.
     /// Frame in which a cell last got a score (stamps avoid clearing `frame_max`).
     stamp: Vec<u32>,
@@ -258,6 +261,7 @@ impl Maps {
             channels: 0,
             explored_box: None,
             frames: 0,
+            height_band: (f64::NEG_INFINITY, f64::INFINITY),
             stamp: vec![0; n],
             frame_max: Vec::new(),
             touched_cells: Vec::new(),
@@ -280,6 +284,17 @@ impl Maps {
     /// Moves the floor that heights are measured from (the agent's storey in a scene file).
     pub fn set_floor_z(&mut self, floor_z: f64) {
         self.params.floor_z = floor_z;
+    }
+
+    /// Leaves out points lower than `low` or higher than `high` above the floor: they belong
+    /// to another storey (seen down or up a stairwell) and would smear it onto this one.
+    pub fn set_height_band(&mut self, low: f64, high: f64) {
+        self.height_band = (low, high);
+    }
+
+    /// The heights above the floor whose points this map takes (see [`Maps::set_height_band`]).
+    pub fn height_band(&self) -> (f64, f64) {
+        self.height_band
     }
 
     /// The parameters in use.
@@ -404,6 +419,7 @@ impl Maps {
         let p = &self.params;
         let (h_min, h_max) = (p.obstacle_min_height, p.obstacle_max_height);
         let floor_z = p.floor_z;
+        let (band_low, band_high) = self.height_band;
         let score_max = p.score_max_height.unwrap_or(f64::INFINITY);
         let min_hits = p.min_obstacle_hits.max(1);
         let every = p.trace_point_every;
@@ -438,8 +454,11 @@ impl Maps {
             &p.projection,
             obs.depth_clip,
             |i, u, _v, w| {
-                sampled_valid += 1;
                 let height = w.z - floor_z;
+                if height < band_low || height > band_high {
+                    return;
+                }
+                sampled_valid += 1;
                 let is_obstacle = height >= h_min && height <= h_max;
                 let xy = Point2::new(w.x, w.y);
                 let d2 = (xy - cam_xy).norm_squared();
@@ -501,7 +520,8 @@ impl Maps {
                 }
             },
             |_, u, _v, w| {
-                if far_is_free {
+                let height = w.z - floor_z;
+                if far_is_free && height >= band_low && height <= band_high {
                     far_ends.push((u as u32, Point2::new(w.x, w.y)));
                 }
             },

@@ -1,0 +1,356 @@
+//! The stair detector on hand-made depth frames (boxes ray-cast here, never the simulator's
+//! renderer) and the storey tracker on hand-computed height sequences.
+
+use nalgebra::{Isometry3, Point2, Point3, Vector3};
+
+use super::*;
+use gamap_task::geometry::{Intrinsics, Pose2, camera_from_agent};
+
+const CAM_H: f64 = 0.88;
+
+/// An axis-aligned solid box.
+#[derive(Clone, Copy)]
+struct Block {
+    min: Point3<f64>,
+    max: Point3<f64>,
+}
+
+fn block(min: [f64; 3], max: [f64; 3]) -> Block {
+    Block {
+        min: Point3::from(min),
+        max: Point3::from(max),
+    }
+}
+
+/// Ray parameter of the first hit with `b` (slab method), if any.
+fn hit(o: &Vector3<f64>, d: &Vector3<f64>, b: &Block) -> Option<f64> {
+    let (mut t0, mut t1) = (0.0f64, f64::INFINITY);
+    for a in 0..3 {
+        if d[a].abs() < 1e-12 {
+            if o[a] < b.min[a] || o[a] > b.max[a] {
+                return None;
+            }
+            continue;
+        }
+        let (mut near, mut far) = ((b.min[a] - o[a]) / d[a], (b.max[a] - o[a]) / d[a]);
+        if near > far {
+            std::mem::swap(&mut near, &mut far);
+        }
+        t0 = t0.max(near);
+        t1 = t1.min(far);
+        if t0 > t1 {
+            return None;
+        }
+    }
+    (t0 > 1e-9).then_some(t0)
+}
+
+/// z-depth image of a floor plane at `floor_z` (none when `None`) and boxes; outside 0.5–5 m
+/// reads 0, as habitat's sensor.
+fn render(
+    k: &Intrinsics,
+    wfc: &Isometry3<f64>,
+    floor_z: Option<f64>,
+    blocks: &[Block],
+) -> Vec<f32> {
+    let o = wfc.translation.vector;
+    let mut depth = Vec::with_capacity(k.width as usize * k.height as usize);
+    for v in 0..k.height {
+        for u in 0..k.width {
+            let dir_cam = Vector3::new(
+                (f64::from(u) - k.cx) / k.fx,
+                (f64::from(v) - k.cy) / k.fy,
+                1.0,
+            );
+            let d = wfc.rotation * dir_cam;
+            let mut t = blocks
+                .iter()
+                .filter_map(|b| hit(&o, &d, b))
+                .fold(f64::INFINITY, f64::min);
+            if let Some(fz) = floor_z
+                && d.z < -1e-12
+            {
+                t = t.min((fz - o.z) / d.z);
+            }
+            depth.push(if (0.5..=5.0).contains(&t) {
+                t as f32
+            } else {
+                0.0
+            });
+        }
+    }
+    depth
+}
+
+fn frame(pose: Pose2, camera_z: f64, floor_z: Option<f64>, blocks: &[Block]) -> Observation {
+    let k = Intrinsics::habitat_default();
+    let wfc = camera_from_agent(&pose, camera_z, 0.0);
+    let depth = render(&k, &wfc, floor_z, blocks);
+    Observation {
+        step: 0,
+        rgb: vec![0; k.width as usize * k.height as usize * 3],
+        depth,
+        depth_clip: None,
+        intrinsics: k,
+        pose,
+        world_from_camera: wfc,
+    }
+}
+
+fn heights_of(frames: &[Observation], floor_z: f64) -> HeightMap {
+    let extent = GridSpec::centered(Point2::new(0.0, 0.0), 24.0, 0.05).unwrap();
+    let mut map = HeightMap::covering(&extent, floor_z).unwrap();
+    for f in frames {
+        map.update(f, &ProjectionParams::default()).unwrap();
+    }
+    map
+}
+
+/// A straight flight along +x starting at `x0`: `risers` solid steps of `riser` × `going`,
+/// 1 m wide, ending in a landing 1.2 m deep at the top.
+fn flight(x0: f64, risers: usize, riser: f64, going: f64) -> Vec<Block> {
+    let end = x0 + risers as f64 * going + 1.2;
+    (0..risers)
+        .map(|i| {
+            block(
+                [x0 + i as f64 * going, -0.5, 0.0],
+                [end, 0.5, (i + 1) as f64 * riser],
+            )
+        })
+        .collect()
+}
+
+/// Frames from the foot of `blocks`, looking along +x from a few places, as an agent that
+/// walks up to it.
+fn approach(blocks: &[Block]) -> Vec<Observation> {
+    [-1.5, -0.5, 0.5]
+        .iter()
+        .flat_map(|&x| {
+            [-0.3, 0.0, 0.3]
+                .iter()
+                .map(move |&yaw| frame(Pose2::new(x, 0.0, yaw), CAM_H, Some(0.0), blocks))
+        })
+        .collect()
+}
+
+#[test]
+fn a_flight_of_steps_is_a_stair_up_from_its_foot_to_its_top() {
+    // 16 risers of 0.175 m, going 0.27 m (a storeyed house's flight): rises 2.8 m from x = 1.
+    let blocks = flight(1.0, 16, 0.175, 0.27);
+    let map = heights_of(&approach(&blocks), 0.0);
+    let stairs = map.stairs();
+    assert_eq!(stairs.len(), 1, "{stairs:?}");
+    let s = &stairs[0];
+    assert_eq!(s.direction, StairDirection::Up);
+    assert!(s.rise_m >= STAIR_MIN_RISE_M, "rise {}", s.rise_m);
+    // Its foot is at the first riser (x = 1) within a cell and a half, on the flight's axis.
+    assert!(
+        (s.foot.x - 1.0).abs() <= 1.5 * STAIR_CELL_M,
+        "foot {:?}",
+        s.foot
+    );
+    assert!(s.foot.y.abs() <= 0.5, "foot {:?}", s.foot);
+    // Its exit is up the flight, where its highest level seen starts: the height of the floor
+    // there is the flight's rise as far as seen.
+    assert!(s.exit.x > s.foot.x + 1.0, "exit {:?}", s.exit);
+    let run_seen = (s.rise_m / 0.175).floor() * 0.27;
+    assert!(
+        (s.exit.x - (1.0 + run_seen)).abs() <= 2.0 * STAIR_CELL_M,
+        "exit {:?} for a rise of {}",
+        s.exit,
+        s.rise_m
+    );
+}
+
+#[test]
+fn a_ramp_is_a_stair_and_a_wall_is_not() {
+    // A 20° ramp as thin slabs of 2 cm: rises 1.6 m over 4.4 m.
+    let slope = 20f64.to_radians().tan();
+    let ramp: Vec<Block> = (0..220)
+        .map(|i| {
+            let x = 1.0 + i as f64 * 0.02;
+            block([x, -0.6, 0.0], [x + 0.02, 0.6, (x - 1.0 + 0.02) * slope])
+        })
+        .collect();
+    let stairs = heights_of(&approach(&ramp), 0.0).stairs();
+    assert_eq!(stairs.len(), 1, "{stairs:?}");
+    assert_eq!(stairs[0].direction, StairDirection::Up);
+    assert!(stairs[0].rise_m >= STAIR_MIN_RISE_M);
+
+    let wall = [block([2.0, -3.0, 0.0], [2.2, 3.0, 2.6])];
+    assert_eq!(heights_of(&approach(&wall), 0.0).stairs(), vec![]);
+}
+
+#[test]
+fn furniture_and_clutter_are_not_stairs() {
+    // A table top on legs, a bed, a sofa (seat and backrest), a pile of boxes that rises in
+    // climbable steps but only to 0.9 m, a dresser.
+    let scene = [
+        block([1.5, -1.5, 0.70], [2.5, -0.5, 0.75]),
+        block([1.5, -1.5, 0.0], [1.55, -1.45, 0.70]),
+        block([2.45, -0.55, 0.0], [2.5, -0.5, 0.70]),
+        block([1.5, 0.2, 0.0], [3.5, 1.8, 0.55]),
+        block([3.0, -0.3, 0.0], [3.8, 0.3, 0.45]),
+        block([3.6, -0.3, 0.45], [3.8, 0.3, 0.9]),
+        block([1.2, 2.0, 0.0], [1.6, 2.4, 0.3]),
+        block([1.6, 2.0, 0.0], [2.0, 2.4, 0.6]),
+        block([2.0, 2.0, 0.0], [2.4, 2.4, 0.9]),
+        block([1.5, -3.0, 0.0], [2.0, -2.2, 1.1]),
+    ];
+    let frames: Vec<Observation> = [-0.8, 0.0, 0.8]
+        .iter()
+        .flat_map(|&yaw| {
+            [-1.0, 0.0].map(|x| frame(Pose2::new(x, 0.0, yaw), CAM_H, Some(0.0), &scene))
+        })
+        .collect();
+    let stairs = heights_of(&frames, 0.0).stairs();
+    assert_eq!(stairs, vec![], "furniture taken for a stair");
+}
+
+#[test]
+fn a_stairwell_seen_from_the_floor_above_is_a_stair_down() {
+    // The first test's flight under an upper floor at 2.8 m with its well open above it: an
+    // exterior wall along one side, a railing (0.95 m, above the camera) along the other and
+    // across the foot end, open at the top. No tread is in a level camera's view from up
+    // here; the well's wall, seen far below the floor, is.
+    let mut blocks = flight(1.0, 16, 0.175, 0.27);
+    // The last riser, where the landing at the upper floor's height begins.
+    let top_x = 1.0 + 15.0 * 0.27;
+    blocks.push(block([-3.0, -0.7, 0.0], [top_x + 4.0, -0.5, 5.6]));
+    blocks.push(block([top_x, -0.5, 2.6], [top_x + 4.0, 3.0, 2.8]));
+    blocks.push(block([-3.0, 0.5, 2.6], [top_x, 3.0, 2.8]));
+    blocks.push(block([-3.0, -0.5, 2.6], [1.0, 0.5, 2.8]));
+    blocks.push(block([1.0, 0.5, 2.8], [top_x, 0.55, 3.75]));
+    blocks.push(block([0.95, -0.5, 2.8], [1.0, 0.5, 3.75]));
+    let frames: Vec<Observation> = [top_x + 1.0, top_x + 1.5, top_x + 2.0]
+        .iter()
+        .flat_map(|&x| {
+            [
+                std::f64::consts::PI - 0.25,
+                std::f64::consts::PI,
+                std::f64::consts::PI + 0.25,
+            ]
+            .map(|yaw| frame(Pose2::new(x, 0.0, yaw), 2.8 + CAM_H, Some(0.0), &blocks))
+        })
+        .collect();
+    let stairs = heights_of(&frames, 2.8).stairs();
+    assert!(!stairs.is_empty(), "no flight down found");
+    assert!(
+        stairs.iter().all(|s| s.direction == StairDirection::Down),
+        "{stairs:?}"
+    );
+    let s = &stairs[0];
+    assert!(s.rise_m <= -STAIR_MIN_RISE_M, "rise {}", s.rise_m);
+    // It leaves this floor at the well's open end and goes along the well, toward −x, inside it.
+    assert!(
+        (s.foot.x - top_x).abs() <= 2.0 * STAIR_CELL_M,
+        "foot {:?}",
+        s.foot
+    );
+    assert!(s.exit.x < s.foot.x - 1.0, "exit {:?}", s.exit);
+    assert!(
+        s.exit.x > 1.0 - STAIR_CELL_M && s.exit.y.abs() < 0.5 + STAIR_CELL_M,
+        "exit {:?}",
+        s.exit
+    );
+
+    // The same floor without the well (covered over): nothing.
+    blocks.push(block([1.0, -0.5, 2.6], [top_x, 0.5, 2.8]));
+    let frames: Vec<Observation> = [top_x + 1.0, top_x + 2.0]
+        .iter()
+        .map(|&x| {
+            frame(
+                Pose2::new(x, 0.0, std::f64::consts::PI),
+                2.8 + CAM_H,
+                Some(0.0),
+                &blocks,
+            )
+        })
+        .collect();
+    assert_eq!(heights_of(&frames, 2.8).stairs(), vec![]);
+}
+
+#[test]
+fn the_tracker_follows_a_climb_and_ignores_a_landing() {
+    let mut t = StoreyTracker::new(0.0);
+    let at = |x: f64| Point2::new(x, 0.0);
+    // Walking on the floor, with a little navmesh unevenness: same storey.
+    assert_eq!(t.observe(at(0.0), 0.0), None);
+    assert_eq!(t.observe(at(0.25), 0.02), None);
+    // Up a flight: 0.175 m a step, never level, so no storey until the top.
+    for i in 1..=16 {
+        assert_eq!(
+            t.observe(at(0.25 + 0.27 * i as f64), 0.175 * i as f64),
+            None
+        );
+    }
+    // Level steps at 2.8 m: the second settles a new storey.
+    assert_eq!(t.observe(at(5.0), 2.8), None);
+    assert_eq!(
+        t.observe(at(5.25), 2.81),
+        Some(StoreyChange {
+            from: 0,
+            to: 1,
+            is_new: true
+        })
+    );
+    assert_eq!(t.current(), 1);
+    assert_eq!(t.floors(), &[0.0, 2.81]);
+    // The band of heights of each storey.
+    assert_eq!(t.storey_of_height(1.0), Some(0));
+    assert_eq!(t.storey_of_height(2.7), Some(1));
+    assert_eq!(t.storey_of_height(4.0), Some(1));
+    assert_eq!(t.storey_of_height(5.0), None);
+    // Back down: the known floor is recognised as soon as the foot is within tolerance.
+    assert_eq!(t.observe(at(4.0), 1.4), None);
+    assert_eq!(
+        t.observe(at(3.0), 0.17),
+        Some(StoreyChange {
+            from: 1,
+            to: 0,
+            is_new: false
+        })
+    );
+    // A landing halfway (1.4 m), walked level: not a storey.
+    let mut t = StoreyTracker::new(0.0);
+    for x in 0..6 {
+        assert_eq!(t.observe(at(f64::from(x) * 0.25), 1.4), None);
+    }
+    // Turning in place on a high step (no horizontal move) does not settle, nor does one
+    // level step along a tread; two level steps do.
+    let mut t = StoreyTracker::new(0.0);
+    assert_eq!(t.observe(at(0.0), 2.45), None);
+    assert_eq!(t.observe(at(0.0), 2.45), None);
+    assert_eq!(t.observe(at(0.0), 2.45), None);
+    assert_eq!(t.observe(at(0.25), 2.625), None);
+    assert_eq!(t.observe(at(0.5), 2.63), None);
+    assert_eq!(
+        t.observe(at(0.75), 2.63),
+        Some(StoreyChange {
+            from: 0,
+            to: 1,
+            is_new: true
+        })
+    );
+    // Heights that are not numbers change nothing.
+    assert_eq!(t.observe(at(0.0), f64::NAN), None);
+    assert_eq!(t.current(), 1);
+}
+
+#[test]
+fn the_floor_is_where_the_depth_sees_it_not_where_the_feet_say() {
+    // A camera 0.88 m above feet that a navmesh put 0.16 m above the floor, in a room.
+    let room = [
+        block([3.0, -3.0, 0.0], [3.2, 3.0, 2.6]),
+        block([1.0, 1.0, 0.0], [2.0, 2.0, 0.45]),
+    ];
+    let obs = frame(Pose2::new(0.0, 0.0, 0.3), 0.16 + CAM_H, Some(0.0), &room);
+    let seen = floor_height_seen(&obs, 0.16, &ProjectionParams::default()).unwrap();
+    assert!(seen.abs() <= 0.01, "floor seen at {seen}");
+    // Nothing within reach of the feet's height: no answer rather than a wall's.
+    let obs = frame(Pose2::new(0.0, 0.0, 0.0), 3.0 + CAM_H, None, &room);
+    assert_eq!(
+        floor_height_seen(&obs, 3.0, &ProjectionParams::default()),
+        None
+    );
+}

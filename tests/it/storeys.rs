@@ -1,0 +1,198 @@
+//! The agent on every storey (`[agent] storeys = "multi"`) in generated two-storey houses: it
+//! takes the stairs, maps the storey it climbs to apart from the one below, and finds a goal
+//! there that the one-storey agent cannot reach; on the built-in one-storey houses it acts
+//! exactly as the one-storey agent.
+
+use gamap::agent::{Agent, Mode, StairEvent, StepTrace};
+use gamap::config::{Config, Method, StoreyMode};
+use gamap::eval::runner::{StepObserver, run_episode};
+use gamap::mapping::StairDirection;
+use gamap::observation::{Action, Observation};
+use gamap::sim::env::Privileged;
+use gamap::sim::episode::{goal_key, habitat_to_world, load_split};
+use gamap::sim::house::storeyed::{generate_storeyed_house, storeyed_seed};
+
+/// Per step: the agent's storey, the true floor height under it, its stair event and mode;
+/// the explored cells of each storey's maps whenever the storey changes.
+#[derive(Default)]
+struct Storeys {
+    steps: Vec<(usize, f64, Option<StairEvent>, Mode)>,
+    floors: Vec<f64>,
+    /// (step, storey left, its explored cells, storey entered, its explored cells).
+    changes: Vec<(usize, usize, usize, usize, usize)>,
+    explored_at_end: Vec<usize>,
+    actions: Vec<Action>,
+    /// Per step: storeys with a map.
+    storeys_known: Vec<usize>,
+}
+
+fn explored(agent: &Agent, storey: usize) -> usize {
+    agent
+        .storey_maps(storey)
+        .map_or(0, |m| m.explored().iter().filter(|&&e| e).count())
+}
+
+impl StepObserver for Storeys {
+    fn on_step(&mut self, _o: &Observation, t: &StepTrace, agent: &Agent, truth: &Privileged<'_>) {
+        let previous = self.steps.last().map(|s| s.0);
+        if let Some(left) = previous.filter(|&p| p != t.storey) {
+            self.changes.push((
+                t.step,
+                left,
+                explored(agent, left),
+                t.storey,
+                explored(agent, t.storey),
+            ));
+        }
+        self.steps
+            .push((t.storey, truth.floor_z().unwrap(), t.stair, t.mode));
+        self.actions.push(t.action);
+        self.storeys_known
+            .push((0..4).filter(|&k| agent.storey_maps(k).is_some()).count());
+        self.floors = agent.storey_floors();
+        self.explored_at_end = (0..self.floors.len()).map(|s| explored(agent, s)).collect();
+    }
+}
+
+fn oracle(method: Method, storeys: StoreyMode) -> Config {
+    let mut config = Config::privileged_oracle();
+    config.policy.method = method;
+    config.agent.storeys = storeys;
+    config
+}
+
+#[test]
+fn a_goal_on_another_storey_is_found_by_taking_the_stairs_and_that_storey_has_its_own_map() {
+    let set = load_split("hm3d-like-val-mini").unwrap();
+    // Every goal a storey above the start, and every goal a storey below it.
+    for (id, up) in [("s20001-2", true), ("s20000-0", false)] {
+        let episode = set.episode(id).unwrap();
+        let start = habitat_to_world(episode.start_position).z;
+        for g in &set.goals_by_category[&goal_key(&episode.scene_id, &episode.object_category)] {
+            for v in &g.view_points {
+                let z = habitat_to_world(v.agent_state.position).z;
+                assert!(if up { z > start + 2.0 } else { z < start - 2.0 }, "{id}");
+            }
+        }
+        let mut seen = Storeys::default();
+        let multi = run_episode(
+            &oracle(Method::NearestFrontier, StoreyMode::Multi),
+            &set,
+            episode,
+            Some(&mut seen),
+        )
+        .unwrap();
+        assert!(
+            multi.record.metrics.success,
+            "{id}: {:?}",
+            multi.record.metrics
+        );
+        // It took a stair (up or down as the goal lies) and followed it.
+        let direction = if up {
+            StairDirection::Up
+        } else {
+            StairDirection::Down
+        };
+        assert!(
+            seen.steps
+                .iter()
+                .any(|s| s.2 == Some(StairEvent::Taken { direction })),
+            "{id}"
+        );
+        assert!(seen.steps.iter().any(|s| s.3 == Mode::Stair), "{id}");
+        let entered = seen
+            .steps
+            .iter()
+            .position(|s| {
+                s.2 == Some(StairEvent::Entered {
+                    storey: 1,
+                    is_new: true,
+                })
+            })
+            .expect("the agent entered a second storey");
+        assert!(seen.steps[entered..].iter().all(|s| s.0 == 1), "{id}");
+        // Both floors, from its own sensing, are the house's (the generator's storeys), which
+        // the simulator's navmesh heights are not (they lie 0.1–0.25 m above them).
+        let house = generate_storeyed_house(storeyed_seed(&episode.scene_id).unwrap());
+        for (k, floor) in seen.floors.iter().enumerate() {
+            assert!(
+                house
+                    .storeys
+                    .iter()
+                    .any(|s| (s.floor_z - floor).abs() < 0.03),
+                "{id}: storey {k} at {floor}, the house's floors are {:?}",
+                house.storeys.iter().map(|s| s.floor_z).collect::<Vec<_>>()
+            );
+        }
+        assert!(
+            (seen.floors[1] - seen.floors[0]).abs() > 2.0,
+            "{id}: {:?}",
+            seen.floors
+        );
+        // The new storey's map starts empty and fills; the one left is kept as it was.
+        let &(_, left, left_explored, to, to_explored) = seen.changes.first().unwrap();
+        assert_eq!((left, to), (0, 1), "{id}");
+        assert!(
+            seen.storeys_known[..entered].iter().all(|&k| k == 1),
+            "{id}: a second storey's map existed before the agent entered it"
+        );
+        assert!(to_explored > 0, "{id}");
+        assert_eq!(
+            seen.explored_at_end[0], left_explored,
+            "{id}: the map left changed"
+        );
+        assert!(
+            seen.explored_at_end[1] > 1000,
+            "{id}: {:?}",
+            seen.explored_at_end
+        );
+        // STOP came on the goal's storey.
+        assert_eq!(seen.steps.last().unwrap().0, 1, "{id}");
+
+        // The one-storey agent does not reach it.
+        let single = run_episode(
+            &oracle(Method::NearestFrontier, StoreyMode::Single),
+            &set,
+            episode,
+            None,
+        )
+        .unwrap();
+        assert!(
+            !single.record.metrics.success,
+            "{id}: {:?}",
+            single.record.metrics
+        );
+    }
+}
+
+#[test]
+fn on_one_storey_multi_gives_exactly_the_one_storey_records() {
+    let set = load_split("val-mini").unwrap();
+    for (method, id) in [
+        (Method::Gamap, "1004-0"),
+        (Method::NearestFrontier, "1001-1"),
+    ] {
+        let episode = set.episode(id).unwrap();
+        let mut one = Storeys::default();
+        let single = run_episode(
+            &oracle(method, StoreyMode::Single),
+            &set,
+            episode,
+            Some(&mut one),
+        )
+        .unwrap()
+        .record;
+        let mut seen = Storeys::default();
+        let multi = run_episode(
+            &oracle(method, StoreyMode::Multi),
+            &set,
+            episode,
+            Some(&mut seen),
+        )
+        .unwrap()
+        .record;
+        assert_eq!(single.metrics, multi.metrics, "{id}");
+        assert_eq!(one.actions, seen.actions, "{id}");
+        assert!(seen.steps.iter().all(|s| s.0 == 0 && s.2.is_none()));
+    }
+}
