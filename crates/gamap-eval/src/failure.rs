@@ -173,6 +173,10 @@ pub enum DecisiveKind {
     Stuck,
     /// The step limit reached.
     OutOfSteps,
+    /// A stair taken (`[agent] storeys = "multi"`): the storey was explored, another chosen.
+    StairTaken,
+    /// A stair the agent could not follow, refused for the rest of the episode.
+    StairRefused,
 }
 
 impl DecisiveKind {
@@ -186,6 +190,8 @@ impl DecisiveKind {
             DecisiveKind::GoalDetected => "the goal detected, then not reached",
             DecisiveKind::Stuck => "no progress from here on: the planner gave up",
             DecisiveKind::OutOfSteps => "out of steps",
+            DecisiveKind::StairTaken => "a stair taken: this storey explored",
+            DecisiveKind::StairRefused => "a stair that could not be followed, refused",
         }
     }
 }
@@ -216,12 +222,17 @@ pub struct StepLog {
     pub stuck_from: Option<usize>,
     /// The last step of the episode.
     pub last: usize,
+    /// The last step that took a stair (`[agent] storeys = "multi"`).
+    pub stair_taken: Option<usize>,
+    /// The last step that refused a stair.
+    pub stair_refused: Option<usize>,
 }
 
 /// The step(s) that decided a failed episode, by its failure type (none on success): a false
 /// stop's detection and STOP; a missed detection's first and best view of the goal; a planning
 /// failure's first true detection (if any) and where it gave up (stuck, stopped, or out of
-/// steps); an exploration failure's end.
+/// steps); an exploration failure's end, after the last stair it took and the last it refused
+/// (with `[agent] storeys = "multi"`: where the search changed storey or could not).
 pub fn decisive_steps(facts: &EpisodeFacts, log: &StepLog) -> Vec<DecisiveStep> {
     use DecisiveKind::*;
     let at = |step: usize, kind| DecisiveStep { step, kind };
@@ -270,7 +281,16 @@ pub fn decisive_steps(facts: &EpisodeFacts, log: &StepLog) -> Vec<DecisiveStep> 
             v.extend(end());
             v
         }
-        Some(FailureType::Exploration) => end(),
+        Some(FailureType::Exploration) => {
+            let mut v: Vec<_> = log
+                .stair_taken
+                .map(|s| at(s, StairTaken))
+                .into_iter()
+                .collect();
+            v.extend(log.stair_refused.map(|s| at(s, StairRefused)));
+            v.extend(end());
+            v
+        }
     };
     steps.sort_by_key(|d| d.step);
     steps.dedup();
@@ -404,6 +424,8 @@ mod tests {
             stop: Some(41),
             stuck_from: None,
             last: 41,
+            stair_taken: None,
+            stair_refused: None,
         };
         let at = |step, kind| DecisiveStep { step, kind };
         // Success: nothing decided a failure.
@@ -489,6 +511,36 @@ mod tests {
         assert_eq!(
             decisive_steps(&facts(false, false, false, false, false, false), &unseen),
             [at(499, OutOfSteps)]
+        );
+        // On more than one storey: the last stair taken and the last refused come first.
+        let stairs = StepLog {
+            stair_taken: Some(210),
+            stair_refused: Some(260),
+            ..unseen
+        };
+        assert_eq!(
+            decisive_steps(&facts(false, false, false, false, false, false), &stairs),
+            [
+                at(210, StairTaken),
+                at(260, StairRefused),
+                at(499, OutOfSteps)
+            ]
+        );
+        // They decide only exploration failures: a missed detection's steps are its views.
+        let seen_with_stairs = StepLog {
+            stair_taken: Some(5),
+            ..log
+        };
+        assert_eq!(
+            decisive_steps(
+                &facts(false, false, true, false, false, false),
+                &seen_with_stairs
+            ),
+            decisive_steps(&facts(false, false, true, false, false, false), &log)
+        );
+        assert_eq!(
+            serde_json::to_string(&at(210, StairTaken)).unwrap(),
+            r#"{"step":210,"kind":"stair_taken"}"#
         );
         assert_eq!(
             serde_json::to_string(&at(12, GoalFirstInView)).unwrap(),

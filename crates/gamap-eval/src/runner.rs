@@ -5,7 +5,7 @@ use std::time::Instant;
 
 use crate::failure::{EpisodeFacts, StepLog, classify, decisive_steps, detection_hits_goal};
 use crate::results::EpisodeRecord;
-use gamap_agent::agent::{Agent, AgentError, StepTrace};
+use gamap_agent::agent::{Agent, AgentError, StairEvent, StepTrace};
 use gamap_agent::config::Config;
 use gamap_perception::attributes::AttributeSource;
 use gamap_perception::attributes::{AttributeError, AttributeSet, Provenance, resolve_memoized};
@@ -213,6 +213,11 @@ pub fn run_episode_with(
         }
         positions.push(observation.pose.position());
         log.last = trace.step;
+        match trace.stair {
+            Some(StairEvent::Taken { .. }) => log.stair_taken = Some(trace.step),
+            Some(StairEvent::Refused) => log.stair_refused = Some(trace.step),
+            _ => {}
+        }
         if trace.action == Action::Stop {
             facts.stopped_on_false_detection = last_detection_true == Some(false);
             log.stop = Some(trace.step);

@@ -205,6 +205,7 @@ pub fn default_blueprint(spec: &LayoutSpec<'_>) -> Blueprint {
             &[paths::PLOT_DISTANCE_TO_GOAL],
         )
         .into(),
+        plot("Storey", &[paths::PLOT_STOREY]).into(),
         plot(
             "Step and recording time (ms)",
             &[paths::PLOT_STEP_TIME, paths::PLOT_RECORD_TIME],

@@ -59,6 +59,8 @@ pub const PLOT_BEST_FRONTIER: &str = "plots/best_frontier_value";
 pub const PLOT_DISTANCE_TO_GOAL: &str = "plots/distance_to_goal";
 /// Agent step wall time, milliseconds.
 pub const PLOT_STEP_TIME: &str = "plots/step_time_ms";
+/// The storey the agent is on, per step (0 = the start's; `[agent] storeys = "multi"`).
+pub const PLOT_STOREY: &str = "plots/storey";
 /// The recorder's own cost for the previous step, milliseconds.
 pub const PLOT_RECORD_TIME: &str = "plots/record_time_ms";
 
@@ -172,6 +174,7 @@ mod tests {
             PLOT_BEST_FRONTIER,
             PLOT_DISTANCE_TO_GOAL,
             PLOT_STEP_TIME,
+            PLOT_STOREY,
             PLOT_RECORD_TIME,
         ] {
             assert!(p.starts_with(&format!("{PLOTS}/")), "{p}");

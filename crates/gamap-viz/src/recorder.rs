@@ -756,6 +756,7 @@ impl StepObserver for RerunRecorder {
             paths::PLOT_STEP_TIME,
             &Scalars::single(trace.timings.total_s * 1000.0),
         );
+        self.log(paths::PLOT_STOREY, &Scalars::single(trace.storey as f64));
         if let Some(ms) = self.last_step_ms {
             self.log(paths::PLOT_RECORD_TIME, &Scalars::single(ms));
         }
