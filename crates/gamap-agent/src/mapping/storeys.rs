@@ -220,14 +220,7 @@ impl HeightMap {
         };
         let is_floor = |i: usize| walkable(i) && self.low[i].abs() <= FLOOR_LEVEL_M as f32;
         let climbable = |a: usize, b: usize| (self.low[a] - self.low[b]).abs() <= MAX_STEP_M as f32;
-        let neighbours = |i: usize| {
-            let c = g.cell_of(i);
-            NEIGHBOURS_4.into_iter().filter_map(move |(dr, dc)| {
-                let (r, k) = (c.row as i64 + dr, c.col as i64 + dc);
-                g.contains_signed(r, k)
-                    .then(|| g.index(Cell::new(r as usize, k as usize)))
-            })
-        };
+        let neighbours = |i: usize| neighbours_4(g, i);
         let mut label = vec![u32::MAX; n];
         let mut regions = Vec::new();
         let mut queue = VecDeque::new();
@@ -274,14 +267,7 @@ impl HeightMap {
         let n = g.len();
         // Treads seen in it (below the floor) are no reason to doubt it.
         let is_hole = |i: usize| self.drop[i] >= DROP_EVIDENCE && self.floor_points[i] == 0;
-        let neighbours = |i: usize| {
-            let c = g.cell_of(i);
-            NEIGHBOURS_4.into_iter().filter_map(move |(dr, dc)| {
-                let (r, k) = (c.row as i64 + dr, c.col as i64 + dc);
-                g.contains_signed(r, k)
-                    .then(|| g.index(Cell::new(r as usize, k as usize)))
-            })
-        };
+        let neighbours = |i: usize| neighbours_4(g, i);
         let centre = |i: usize| g.cell_center(g.cell_of(i));
         let mut seen = vec![false; n];
         let mut out = Vec::new();
@@ -506,6 +492,16 @@ pub fn floor_height_seen(
 
 /// Points a frame needs at one height before [`floor_height_seen`] calls it the floor.
 pub const FLOOR_POINTS: usize = 300;
+
+/// Indices of the 4-neighbours of cell index `i` that lie inside `g`.
+fn neighbours_4(g: GridSpec, i: usize) -> impl Iterator<Item = usize> {
+    let c = g.cell_of(i);
+    NEIGHBOURS_4.into_iter().filter_map(move |(dr, dc)| {
+        let (r, k) = (c.row as i64 + dr, c.col as i64 + dc);
+        g.contains_signed(r, k)
+            .then(|| g.index(Cell::new(r as usize, k as usize)))
+    })
+}
 
 /// A change of storey the tracker noticed.
 #[derive(Clone, Copy, Debug, PartialEq)]
