@@ -1,5 +1,7 @@
 //! Prints what the agent decides at each step of one episode (a debugging aid).
 //! `cargo run --release --example debug_episode -- SPLIT EPISODE [METHOD] [default]`
+//! (`STOREYS=multi` runs the agent on every storey; each line then names the storey and any
+//! stair event)
 //! (`default` runs the built-in default perception instead of the privileged oracle; every
 //! detection is then printed with what its pixels really show). `DUMP_STEP=N` also prints the
 //! map around the agent at step N (`DUMP_RADIUS` cells, 40 by default): `A` agent, `F` frontier
@@ -15,6 +17,11 @@ use gamap::sim::episode::load_split;
 
 struct Printer;
 
+/// The camera's mounting height (the episodes here run with the default body).
+fn agent_camera_height(_agent: &Agent) -> f64 {
+    Config::default().sim.camera_height
+}
+
 impl StepObserver for Printer {
     fn on_step(&mut self, _o: &Observation, t: &StepTrace, agent: &Agent, truth: &Privileged<'_>) {
         let reachable = t
@@ -24,8 +31,13 @@ impl StepObserver for Printer {
             .count();
         let explored = agent.maps().explored().iter().filter(|e| **e).count();
         println!(
-            "{:>3} {:.2}ms {:.2}ms {:.2}ms {:?} {:?} pose=({:.2},{:.2},{:.0}°) frontiers={} reachable={} chosen={:?} plan={:?} explored_cells={} d_goal={:.2} collided={}",
+            "{:>3} s{}{:?} foot={:.3} true_floor={:.3}{} {:.2}ms {:.2}ms {:.2}ms {:?} {:?} pose=({:.2},{:.2},{:.0}°) frontiers={} reachable={} chosen={:?} plan={:?} explored_cells={} d_goal={:.2} collided={}",
             t.step,
+            t.storey,
+            agent.storey_floors(),
+            _o.world_from_camera.translation.vector.z - agent_camera_height(agent),
+            truth.floor_z().unwrap_or(f64::NAN),
+            t.stair.map(|e| format!(" {e:?}")).unwrap_or_default(),
             t.timings.perception_s * 1e3,
             t.timings.mapping_s * 1e3,
             t.timings.decision_s * 1e3,
@@ -111,6 +123,20 @@ impl StepObserver for Printer {
             let mut counts: Vec<_> = counts.into_iter().collect();
             counts.sort_by_key(|c| std::cmp::Reverse(c.1));
             counts.truncate(3);
+            let zs: Vec<f64> = d
+                .pixels
+                .iter()
+                .filter_map(|&i| _o.world_point(i as usize).map(|p| p.z))
+                .collect();
+            let (lo, hi) = zs
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &z| {
+                    (a.min(z), b.max(z))
+                });
+            println!(
+                "    detection heights {lo:.2}..{hi:.2} m, storey floors {:?}",
+                agent.storey_floors()
+            );
             println!(
                 "    detection: {} px, confidence {:.3}, shows {counts:?}, target points {}",
                 d.pixels.len(),
@@ -132,6 +158,14 @@ fn main() -> anyhow::Result<()> {
     };
     if let Some(m) = args.get(3) {
         config.policy.method = m.parse().map_err(anyhow::Error::msg)?;
+    }
+    if std::env::var("STOREYS").is_ok_and(|s| s == "multi") {
+        config.agent.storeys = gamap::config::StoreyMode::Multi;
+    }
+    if let Some(seed) = gamap::sim::house::storeyed::storeyed_seed(&episode.scene_id) {
+        let house = gamap::sim::house::storeyed::generate_storeyed_house(seed);
+        let floors: Vec<f64> = house.storeys.iter().map(|s| s.floor_z).collect();
+        println!("the house's storey floors (privileged): {floors:?}");
     }
     let run = run_episode(&config, &set, episode, Some(&mut Printer))?;
     println!("{:?}", run.record);

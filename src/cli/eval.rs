@@ -105,6 +105,11 @@ pub(crate) enum EvalAction {
         /// goal sooner. The same runs' time-to-success, not runs with a smaller budget.
         #[arg(long, value_delimiter = ',', value_name = "STEPS")]
         within_steps: Vec<usize>,
+        /// The split the runs are of (name or episode file): adds the rows "goal on another
+        /// storey" (every goal view point more than half a storey above or below the start)
+        /// and "goal on the start's storey".
+        #[arg(long)]
+        split: Option<String>,
     },
     /// Measure the zero-shot detector's precision and first-detection accuracy over a grid of
     /// thresholds on a tuning split (never on val), and print the model's [detection] section.
@@ -167,7 +172,12 @@ pub(crate) fn calibrate_detector(args: CalibrateArgs) -> Result<()> {
 }
 
 /// `gamap eval compare`: one table per folder against the base.
-fn compare(base: &std::path::Path, others: &[PathBuf], within_steps: &[usize]) -> Result<()> {
+fn compare(
+    base: &std::path::Path,
+    others: &[PathBuf],
+    within_steps: &[usize],
+    split: Option<&str>,
+) -> Result<()> {
     use gamap::eval::paired::{compare, compare_solved_within, format_p};
     use gamap::eval::results::{EPISODES_FILE, read_records};
     let read = |dir: &std::path::Path| -> Result<Vec<gamap::eval::results::EpisodeRecord>> {
@@ -184,6 +194,33 @@ fn compare(base: &std::path::Path, others: &[PathBuf], within_steps: &[usize]) -
     let mut categories: Vec<String> = a.iter().map(|r| r.category.clone()).collect();
     categories.sort();
     categories.dedup();
+    // Episode id -> goal on another storey, from the split's episodes.
+    let another_storey: Option<std::collections::HashMap<String, bool>> = split
+        .map(|name| -> Result<_> {
+            let set = load_split(name)?;
+            Ok(set
+                .episodes
+                .iter()
+                .map(|e| (e.episode_id.clone(), set.goal_on_another_storey(e)))
+                .collect())
+        })
+        .transpose()?;
+    if let Some(map) = &another_storey
+        && let Some(r) = a.iter().find(|r| !map.contains_key(&r.episode_id))
+    {
+        bail!(
+            "episode {} of {} is not in split {}: give the split the runs were made on",
+            r.episode_id,
+            base.display(),
+            split.unwrap_or_default()
+        );
+    }
+    /// Which episodes a row keeps.
+    enum Row {
+        All,
+        Storey(bool),
+        Category(String),
+    }
     for other in others {
         let b = read(other)?;
         println!(
@@ -196,11 +233,26 @@ fn compare(base: &std::path::Path, others: &[PathBuf], within_steps: &[usize]) -
             "| episodes | pairs | SR A | SR B | only A | only B | McNemar p | SPL B − A [95 % CI] | paired t p |"
         );
         println!("|---|---|---|---|---|---|---|---|---|");
-        let rows = std::iter::once(("all".to_string(), None))
-            .chain(categories.iter().map(|c| (c.clone(), Some(c.clone()))));
-        for (name, category) in rows {
-            let c = compare(&a, &b, |r| {
-                category.as_ref().is_none_or(|k| &r.category == k)
+        let storey_rows = another_storey.iter().flat_map(|_| {
+            [
+                ("goal on another storey".to_string(), Row::Storey(true)),
+                ("goal on the start's storey".to_string(), Row::Storey(false)),
+            ]
+        });
+        let rows = std::iter::once(("all".to_string(), Row::All))
+            .chain(storey_rows)
+            .chain(
+                categories
+                    .iter()
+                    .map(|c| (c.clone(), Row::Category(c.clone()))),
+            );
+        for (name, row) in rows {
+            let c = compare(&a, &b, |r| match &row {
+                Row::All => true,
+                Row::Storey(away) => {
+                    another_storey.as_ref().and_then(|m| m.get(&r.episode_id)) == Some(away)
+                }
+                Row::Category(k) => &r.category == k,
             });
             if c.pairs == 0 {
                 continue;
@@ -258,9 +310,10 @@ pub(crate) fn eval(args: EvalArgs) -> Result<()> {
         base,
         others,
         within_steps,
+        split,
     }) = args.action
     {
-        return compare(&base, &others, &within_steps);
+        return compare(&base, &others, &within_steps, split.as_deref());
     }
     if let Some(EvalAction::Merge { out, dirs }) = args.action {
         // Shards of one `--shard k/N` run merge only when they are all there and finished.

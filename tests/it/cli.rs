@@ -365,6 +365,40 @@ fn eval_compare_pairs_the_committed_val_runs_episode_by_episode() {
         "{stdout}"
     );
 
+    // By storey change, on the multi-storey houses: the one-storey agent against the one on
+    // every storey (counted with Python from the episode file's heights and the records: 11
+    // goals on another storey, 0 and 6 solved; 19 on the start's, 18 and 18).
+    let storeys =
+        |k: &str| format!("{root}/docs/results/hm3d-like-val-mini-oracle{k}/nearest-frontier");
+    let (ok, stdout, stderr) = gamap(&[
+        "eval",
+        "compare",
+        &storeys(""),
+        &storeys("-multi"),
+        "--split",
+        "hm3d-like-val-mini",
+    ]);
+    assert!(ok, "{stderr}");
+    assert!(
+        stdout.contains("| goal on another storey | 11 | 0.0 | 54.5 | 0 | 6 | 0.031 |"),
+        "{stdout}"
+    );
+    assert!(
+        stdout.contains("| goal on the start's storey | 19 | 94.7 | 94.7 | 0 | 0 | 1.000 |"),
+        "{stdout}"
+    );
+    // Runs of another split: one sentence, no table.
+    let (ok, _, stderr) = gamap(&[
+        "eval",
+        "compare",
+        &storeys(""),
+        &storeys("-multi"),
+        "--split",
+        "val-mini",
+    ]);
+    assert!(!ok);
+    assert!(stderr.contains("is not in split val-mini"), "{stderr}");
+
     let empty = temp_dir("compare-empty");
     let (ok, _, stderr) = gamap(&["eval", "compare", &dir("gamap"), empty.to_str().unwrap()]);
     assert!(!ok);

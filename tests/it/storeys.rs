@@ -196,3 +196,62 @@ fn on_one_storey_multi_gives_exactly_the_one_storey_records() {
         assert!(seen.steps.iter().all(|s| s.0 == 0 && s.2.is_none()));
     }
 }
+
+#[test]
+fn an_episode_started_on_a_flight_takes_the_floor_it_walks_onto_as_its_storey() {
+    // HM3D v1 draws starts anywhere navigable: s20003-3 starts halfway up a flight, its toilet
+    // on the floor below. The one-storey floor band of the start height left the toilet out.
+    let set = load_split("hm3d-like-val").unwrap();
+    let episode = set.episode("s20003-3").unwrap();
+    let house = generate_storeyed_house(storeyed_seed(&episode.scene_id).unwrap());
+    let floors: Vec<f64> = house.storeys.iter().map(|s| s.floor_z).collect();
+    let start = habitat_to_world(episode.start_position).z;
+    assert!(
+        floors.iter().all(|f| (start - f).abs() > 0.5),
+        "s20003-3 starts at {start}, the floors are {floors:?}"
+    );
+    let mut seen = Storeys::default();
+    let run = run_episode(
+        &oracle(Method::NearestFrontier, StoreyMode::Multi),
+        &set,
+        episode,
+        Some(&mut seen),
+    )
+    .unwrap();
+    assert!(run.record.metrics.success, "{:?}", run.record.metrics);
+    assert_eq!(seen.floors.len(), 1, "{:?}", seen.floors);
+    assert!(
+        floors.iter().any(|f| (f - seen.floors[0]).abs() < 0.03),
+        "the start's storey at {:?}, the house's floors are {floors:?}",
+        seen.floors
+    );
+}
+
+#[test]
+fn a_goal_on_another_storey_is_told_from_the_episode_alone() {
+    let set = load_split("hm3d-like-val-mini").unwrap();
+    // Every goal view point a storey above (s20001-2) or below (s20000-0) the start.
+    for id in ["s20001-2", "s20000-0"] {
+        assert!(set.goal_on_another_storey(set.episode(id).unwrap()), "{id}");
+    }
+    // Against the heights themselves: some view point within a metre of the start's height
+    // means the goal can be reached on the start's storey.
+    let mut away = 0;
+    for e in &set.episodes {
+        let start = habitat_to_world(e.start_position).z;
+        let near = set
+            .view_points_3d(e)
+            .iter()
+            .any(|p| (p.z - start).abs() < 1.0);
+        assert_eq!(set.goal_on_another_storey(e), !near, "{}", e.episode_id);
+        away += usize::from(!near);
+    }
+    assert_eq!(away, 11);
+    // One-storey houses: never.
+    let flat = load_split("val-mini").unwrap();
+    assert!(
+        flat.episodes
+            .iter()
+            .all(|e| !flat.goal_on_another_storey(e))
+    );
+}

@@ -16,6 +16,7 @@ use nalgebra::{Point2, Vector2};
 use serde::Serialize;
 
 use super::{Agent, AgentError, Mode, StepTrace, confirm};
+use crate::config::Config;
 use crate::mapping::storeys::{
     HeightMap, MIN_STOREY_GAP_M, STOREY_TOLERANCE_M, StairDirection, StoreyTracker,
     floor_height_seen,
@@ -97,6 +98,24 @@ pub(super) struct FloorState {
     best_scores: Vec<f32>,
     inspecting: Option<Cell>,
     inspected: Vec<Point2<f64>>,
+}
+
+impl FloorState {
+    /// A storey not mapped yet, its maps centred on `position`.
+    fn fresh(position: Point2<f64>, config: &Config) -> Result<Self, AgentError> {
+        Ok(Self {
+            maps: Maps::centered(position, config.mapping.clone())?,
+            planner: Planner::new(config.planner.clone()),
+            current_goal: None,
+            blacklist: Vec::new(),
+            target_points: Vec::new(),
+            evidence: confirm::Evidence::default(),
+            rejected: Vec::new(),
+            best_scores: Vec::new(),
+            inspecting: None,
+            inspected: Vec::new(),
+        })
+    }
 }
 
 /// A climb in progress.
@@ -254,6 +273,9 @@ impl Agent {
         let Some(change) = storeys.tracker.observe(position, foot_z) else {
             return self.see_floor(observation);
         };
+        if change.from == change.to {
+            return self.start_again_on_the_floor(observation);
+        }
         // The storey left: its state put aside, the flight taken remembered as leading here.
         let floor_z = storeys.tracker.floors()[change.to];
         let climb = storeys.climb.take();
@@ -273,18 +295,7 @@ impl Agent {
         }
         let mut entered = match storeys.stashed[change.to].take() {
             Some(state) => state,
-            None => FloorState {
-                maps: Maps::centered(position, self.config.mapping.clone())?,
-                planner: Planner::new(self.config.planner.clone()),
-                current_goal: None,
-                blacklist: Vec::new(),
-                target_points: Vec::new(),
-                evidence: confirm::Evidence::default(),
-                rejected: Vec::new(),
-                best_scores: Vec::new(),
-                inspecting: None,
-                inspected: Vec::new(),
-            },
+            None => FloorState::fresh(position, &self.config)?,
         };
         self.swap_floor(&mut entered);
         let storeys = self.storeys.as_mut().expect("checked above");
@@ -334,6 +345,33 @@ impl Agent {
         if let Some(s) = self.storeys.as_mut() {
             s.floor_seen = !change.is_new;
         }
+        self.see_floor(observation)
+    }
+
+    /// The agent started on a flight and now stands level on a floor, the start's storey from
+    /// here on: what it mapped from the flight was measured from a floor that is not there
+    /// (its band would leave out the floor's own objects), so the storey starts again, with a
+    /// look around.
+    fn start_again_on_the_floor(&mut self, observation: &Observation) -> Result<(), AgentError> {
+        let position = observation.pose.position();
+        let mut fresh = FloorState::fresh(position, &self.config)?;
+        self.swap_floor(&mut fresh);
+        let storeys = self.storeys.as_mut().expect("multi-storey state");
+        let current = storeys.tracker.current();
+        let floor_z = storeys.tracker.floors()[current];
+        storeys.heights[current] = height_map(&self.maps, floor_z)?;
+        storeys.stairs[current].clear();
+        storeys.exhausted[current] = false;
+        storeys.climb = None;
+        storeys.floor_seen = false;
+        storeys.look_around_until = self.steps + self.config.policy.initial_turns;
+        self.maps.set_floor_z(floor_z);
+        self.floor_z = Some(floor_z);
+        self.current_goal = None;
+        self.spins_without_frontier = 0;
+        let band = self.height_band();
+        self.detector.set_height_band(band);
+        self.narrow_height_band();
         self.see_floor(observation)
     }
 

@@ -67,6 +67,13 @@ const MOVED_M: f64 = 0.1;
 const LEVEL_M: f64 = 0.03;
 /// Level forward steps that settle the agent on a new storey.
 const SETTLING_STEPS: usize = 2;
+/// Level forward steps at the start's height that confirm it as a floor: about a metre, more
+/// than a tread between railings allows, so that a start on a flight (HM3D v1 draws starts
+/// anywhere navigable) is not taken for a floor.
+const CONFIRMING_STEPS: usize = 4;
+/// Settling this far from the unconfirmed start height moves the start's floor there, metres:
+/// less than a riser (0.15 m or more), more than the navmesh's unevenness.
+const REFLOOR_M: f64 = 0.1;
 
 /// Which way a flight goes from the storey it was seen on.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -441,21 +448,23 @@ fn rising_direction(
 }
 
 /// The floor's height in `obs`, world Z: the most common height (2 cm bins) of the points on
-/// level surfaces (a sample and the one [`ProjectionParams::stride`] rows below it at the same
-/// height) within [`STOREY_TOLERANCE_M`] of `near_z`; `None` with fewer than [`FLOOR_POINTS`]
-/// of them (a frame that shows no floor). The agent's own height comes from a navmesh that lies
-/// a few centimetres above the floor it covers; the floor it sees is what its obstacles are
-/// measured from.
+/// level surfaces (a sample and the one [`ProjectionParams::stride`] rows below it with a slope
+/// between them of a few degrees) from [`STOREY_TOLERANCE_M`] below the feet at `feet_z` to
+/// [`FLOOR_ABOVE_FEET_M`] above them; `None` with fewer than [`FLOOR_POINTS`] of them (a frame
+/// that shows no floor). The agent's own height comes from a navmesh that lies a few
+/// centimetres above the floor it covers, never below it (so the treads of a flight ahead are
+/// not the floor); the floor it sees is what its obstacles are measured from.
 pub fn floor_height_seen(
     obs: &Observation,
-    near_z: f64,
+    feet_z: f64,
     projection: &ProjectionParams,
 ) -> Option<f64> {
     const BIN_M: f64 = 0.02;
-    const LEVEL_PAIR_M: f64 = 0.01;
-    let bins = (2.0 * STOREY_TOLERANCE_M / BIN_M).ceil() as usize + 1;
+    /// Rise over run of a level pair (about 6°).
+    const LEVEL_SLOPE: f64 = 0.1;
+    let bins = ((STOREY_TOLERANCE_M + FLOOR_ABOVE_FEET_M) / BIN_M).ceil() as usize;
     let mut counts = vec![0usize; bins];
-    let lo = near_z - STOREY_TOLERANCE_M;
+    let lo = feet_z - STOREY_TOLERANCE_M;
     let (w, h) = (
         obs.intrinsics.width as usize,
         obs.intrinsics.height as usize,
@@ -474,7 +483,10 @@ pub fn floor_height_seen(
             let (Some(p), Some(q)) = (obs.world_point(i), obs.world_point(below)) else {
                 continue;
             };
-            if (p.z - q.z).abs() > LEVEL_PAIR_M {
+            // Level: flat along the ground between the two. A height difference alone would
+            // take a far wall for a floor (two rows apart on it differ by a centimetre or less
+            // at two metres).
+            if (p.z - q.z).abs() > LEVEL_SLOPE * (p.xy() - q.xy()).norm() {
                 continue;
             }
             let k = ((p.z - lo) / BIN_M).floor();
@@ -490,6 +502,9 @@ pub fn floor_height_seen(
     (n >= FLOOR_POINTS).then_some(lo + (best as f64 + 0.5) * BIN_M)
 }
 
+/// The floor seen may lie this far above the feet (the navmesh's own unevenness), metres.
+pub const FLOOR_ABOVE_FEET_M: f64 = 0.04;
+
 /// Points a frame needs at one height before [`floor_height_seen`] calls it the floor.
 pub const FLOOR_POINTS: usize = 300;
 
@@ -504,6 +519,10 @@ fn neighbours_4(g: GridSpec, i: usize) -> impl Iterator<Item = usize> {
 }
 
 /// A change of storey the tracker noticed.
+///
+/// `from == to` (with `is_new`): the start's storey, not yet confirmed as a floor, was found at
+/// another height — the agent started on a flight and has walked off it —, and its floor moved
+/// there; what was mapped from the flight belongs to no floor.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct StoreyChange {
     /// The storey left.
@@ -521,16 +540,25 @@ pub struct StoreyTracker {
     current: usize,
     last: Option<(Point2<f64>, f64)>,
     level_steps: usize,
+    /// The start's height was walked on level: it is a floor, not a point on a flight.
+    start_confirmed: bool,
+    /// The feet's height the start's floor was set from (its floor may since have been moved
+    /// to the floor seen in depth, a few centimetres lower).
+    start_feet_z: f64,
 }
 
 impl StoreyTracker {
-    /// Starting on a storey whose floor is at `floor_z`.
+    /// Starting at foot height `floor_z`: a storey's floor until the agent walks level
+    /// elsewhere before it has walked level there (then the floor moves, see
+    /// [`StoreyChange`]).
     pub fn new(floor_z: f64) -> Self {
         Self {
             floors: vec![floor_z],
             current: 0,
             last: None,
             level_steps: 0,
+            start_confirmed: false,
+            start_feet_z: floor_z,
         }
     }
 
@@ -584,6 +612,23 @@ impl StoreyTracker {
         }
         self.last = Some((position, foot_z));
         let here = self.floors[self.current];
+        if !self.start_confirmed && self.floors.len() == 1 {
+            let off = (foot_z - self.start_feet_z).abs();
+            if off <= REFLOOR_M && self.level_steps >= CONFIRMING_STEPS {
+                self.start_confirmed = true;
+            } else if off > REFLOOR_M
+                && off < MIN_STOREY_GAP_M
+                && self.level_steps >= SETTLING_STEPS
+            {
+                self.floors[0] = foot_z;
+                self.start_feet_z = foot_z;
+                return Some(StoreyChange {
+                    from: 0,
+                    to: 0,
+                    is_new: true,
+                });
+            }
+        }
         if (foot_z - here).abs() <= STOREY_TOLERANCE_M {
             return None;
         }

@@ -271,6 +271,54 @@ fn a_stairwell_seen_from_the_floor_above_is_a_stair_down() {
 }
 
 #[test]
+fn a_start_on_a_flight_moves_the_start_floor_to_where_the_agent_first_walks_level() {
+    let at = |x: f64| Point2::new(x, 0.0);
+    // Started on the 7th riser (1.2 m) and walked down: the floor below is the start's storey.
+    let mut t = StoreyTracker::new(1.2);
+    assert_eq!(t.observe(at(0.0), 1.2), None);
+    for i in 1..=6 {
+        assert_eq!(
+            t.observe(at(0.27 * f64::from(i)), 1.2 - 0.2 * f64::from(i)),
+            None
+        );
+    }
+    assert_eq!(t.observe(at(1.9), 0.0), None);
+    let moved = Some(StoreyChange {
+        from: 0,
+        to: 0,
+        is_new: true,
+    });
+    assert_eq!(t.observe(at(2.15), 0.01), moved);
+    assert_eq!((t.current(), t.floors()), (0, &[0.01][..]));
+    // Walked on, the floor is confirmed: a landing later is not a floor.
+    for x in 0..4 {
+        assert_eq!(t.observe(at(2.4 + 0.25 * f64::from(x)), 0.01), None);
+    }
+    for x in 0..6 {
+        assert_eq!(t.observe(at(4.0 + 0.25 * f64::from(x)), 1.4), None);
+    }
+    assert_eq!(t.floors(), &[0.01]);
+    // Started on a flight and walked up to the floor above (within a storey's gap of the start).
+    let mut t = StoreyTracker::new(1.6);
+    for i in 1..=6 {
+        assert_eq!(
+            t.observe(at(0.27 * f64::from(i)), 1.6 + 0.2 * f64::from(i)),
+            None
+        );
+    }
+    assert_eq!(t.observe(at(1.9), 2.8), None);
+    assert_eq!(t.observe(at(2.15), 2.8), moved);
+    assert_eq!(t.floors(), &[2.8]);
+    // Started on a level floor: walking on with the navmesh's few centimetres changes nothing.
+    let mut t = StoreyTracker::new(0.0);
+    for x in 0..12 {
+        let z = [0.0, 0.02, 0.04, 0.05][x % 4];
+        assert_eq!(t.observe(at(0.25 * x as f64), z), None);
+    }
+    assert_eq!(t.floors(), &[0.0]);
+}
+
+#[test]
 fn the_tracker_follows_a_climb_and_ignores_a_landing() {
     let mut t = StoreyTracker::new(0.0);
     let at = |x: f64| Point2::new(x, 0.0);
@@ -311,11 +359,15 @@ fn the_tracker_follows_a_climb_and_ignores_a_landing() {
             is_new: false
         })
     );
-    // A landing halfway (1.4 m), walked level: not a storey.
+    // A landing halfway (1.4 m), walked level after a metre on the floor: not a storey.
     let mut t = StoreyTracker::new(0.0);
-    for x in 0..6 {
+    for x in 0..5 {
+        assert_eq!(t.observe(at(f64::from(x) * 0.25), 0.0), None);
+    }
+    for x in 5..11 {
         assert_eq!(t.observe(at(f64::from(x) * 0.25), 1.4), None);
     }
+    assert_eq!(t.floors(), &[0.0]);
     // Turning in place on a high step (no horizontal move) does not settle, nor does one
     // level step along a tread; two level steps do.
     let mut t = StoreyTracker::new(0.0);
@@ -347,6 +399,24 @@ fn the_floor_is_where_the_depth_sees_it_not_where_the_feet_say() {
     let obs = frame(Pose2::new(0.0, 0.0, 0.3), 0.16 + CAM_H, Some(0.0), &room);
     let seen = floor_height_seen(&obs, 0.16, &ProjectionParams::default()).unwrap();
     assert!(seen.abs() <= 0.01, "floor seen at {seen}");
+    // At the foot of a flight between the walls of its hall, its treads fill the view and
+    // the first lies within a riser of the feet: the floor is never above the feet, so a tread
+    // is never the floor.
+    let mut hall = flight(0.6, 8, 0.18, 0.27);
+    hall.push(block([-2.0, -0.55, 0.0], [5.0, -0.5, 3.0]));
+    hall.push(block([-2.0, 0.5, 0.0], [5.0, 0.55, 3.0]));
+    let obs = frame(Pose2::new(-0.6, 0.0, 0.0), 0.1 + CAM_H, Some(0.0), &hall);
+    let seen = floor_height_seen(&obs, 0.1, &ProjectionParams::default());
+    assert!(
+        seen.is_none_or(|z| z.abs() <= 0.01),
+        "floor seen at {seen:?} before a flight"
+    );
+    // A wall 1.8 m ahead with the floor before it hidden: rows two apart on the wall differ
+    // by less than a centimetre in height, yet it is no floor.
+    let wall = [block([1.8, -3.0, 0.0], [2.0, 3.0, 2.6])];
+    let obs = frame(Pose2::new(0.0, 0.0, 0.0), 0.1 + CAM_H, None, &wall);
+    let seen = floor_height_seen(&obs, 0.1, &ProjectionParams::default());
+    assert_eq!(seen, None, "a wall seen as a floor at {seen:?}");
     // Nothing within reach of the feet's height: no answer rather than a wall's.
     let obs = frame(Pose2::new(0.0, 0.0, 0.0), 3.0 + CAM_H, None, &room);
     assert_eq!(

@@ -7,6 +7,10 @@
 //! about Habitat's +Y axis.
 
 pub mod generate;
+
+/// Half a storey's height, metres: a goal farther than this above or below the start is on
+/// another storey (floor to floor is 2.7–2.9 m in the HM3D-like houses, about 3 m in HM3D).
+pub const HALF_STOREY_M: f64 = 1.4;
 pub mod objectnav_v1;
 pub mod split_stats;
 
@@ -427,6 +431,19 @@ impl EpisodeSet {
             .get(&goal_key(&episode.scene_id, &episode.object_category))
             .map(Vec::as_slice)
             .unwrap_or(&[])
+    }
+
+    /// Whether every view point of the episode's goals lies more than half a storey
+    /// ([`HALF_STOREY_M`]) above or below its start: the goal is on another storey, and an
+    /// agent that keeps its start's storey cannot reach it. `false` for an episode without
+    /// goals.
+    pub fn goal_on_another_storey(&self, episode: &Episode) -> bool {
+        let start_z = habitat_to_world(episode.start_position).z;
+        let heights = self.view_points_3d(episode);
+        !heights.is_empty()
+            && heights
+                .iter()
+                .all(|p| (p.z - start_z).abs() > HALF_STOREY_M)
     }
 
     /// All view points of an episode's goals, in our frame.
