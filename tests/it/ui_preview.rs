@@ -425,3 +425,76 @@ fn an_answer_for_the_frame_left_is_dropped_while_the_next_one_waits_for_its_step
     state.runs.cancel();
     state.wait_idle();
 }
+
+#[test]
+fn a_multi_storey_run_shows_each_storeys_ga_map_with_a_storey_selector() {
+    use gamap::config::{Method, StoreyMode};
+    // s20001-2: nearest-frontier with oracle perception climbs to the bed a storey up.
+    let mut config = Config::privileged_oracle();
+    config.policy.method = Method::NearestFrontier;
+    config.agent.storeys = StoreyMode::Multi;
+    let state = gamap::ui::PanelState::new(
+        gamap::ui::PanelOptions {
+            config,
+            split: "hm3d-like-val-mini".into(),
+            dataset: None,
+            scenes: Default::default(),
+            eval_dir: None,
+            episode: Some("s20001-2".into()),
+            record: RecordTo::Off,
+            open_at_decisive: false,
+        },
+        std::sync::Arc::new(|| {}),
+    )
+    .expect("the panel starts");
+    let mut h = Harness::builder()
+        .with_size([1600.0, 2400.0])
+        .build_ui_state(|ui, s: &mut gamap::ui::PanelState| s.ui(ui), state);
+    h.run_ok();
+    h.get_by_label("Run").click();
+    h.run_ok();
+    h.state_mut().wait_idle();
+    h.run_ok();
+    let row = h.state().runs.rows[0].clone();
+    assert!(row.record.as_ref().expect("finished").metrics.success);
+    let up = row
+        .steps
+        .iter()
+        .position(|s| s.storey == 1)
+        .expect("the agent reached storey 1");
+    // The step after arriving: the agent's storey is 1, storey 0 kept as it was left.
+    let last_below = &row.steps[up - 1];
+    let here = &row.steps[up + 1];
+    assert_eq!(last_below.storey, 0);
+    assert_eq!(
+        here.other_storeys
+            .iter()
+            .map(|(k, _)| *k)
+            .collect::<Vec<_>>(),
+        vec![0]
+    );
+    assert!(here.other_storeys[0].1 == last_below.ga_map_png);
+    h.state_mut().preview_step(row.id, up + 1);
+    wait_preview(&mut h);
+    let view = h.state().preview.view.clone().unwrap();
+    assert_eq!((view.storey, view.storeys()), (1, vec![0, 1]));
+    h.get_by_label_contains("GA map as of this step");
+    // Storey 0 picked: its map as the agent left it, decoded from the last step down there.
+    h.get_by_label("0").click();
+    h.run_ok();
+    h.get_by_label_contains("GA map of storey 0 as the agent last left it");
+    let shown = view.storey_map(0).expect("storey 0's map");
+    let left = image::load_from_memory(&last_below.ga_map_png)
+        .unwrap()
+        .to_rgb8();
+    assert_eq!(
+        (shown.width, shown.height),
+        (left.width() as usize, left.height() as usize)
+    );
+    assert!(shown.rgb == left.into_raw());
+    // Back to the agent's storey.
+    h.get_by_label("1 (the agent's)").click();
+    h.run_ok();
+    h.get_by_label_contains("GA map as of this step");
+    assert_eq!(h.state().preview.storey_shown, None);
+}

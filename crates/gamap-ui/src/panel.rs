@@ -581,9 +581,40 @@ impl PanelState {
                         ui.label("frame");
                         image(ui, &textures.frame, half);
                     });
-                    if let Some(map) = &textures.ga_map {
+                    let storeys = view.storeys();
+                    let shown = self
+                        .preview
+                        .storey_shown
+                        .filter(|k| storeys.contains(k))
+                        .unwrap_or(view.storey);
+                    let map = if shown == view.storey {
+                        textures.ga_map.as_ref()
+                    } else {
+                        textures.other_storeys.iter().find(|(k, _)| *k == shown).map(|(_, t)| t)
+                    };
+                    if let Some(map) = map {
                         ui.vertical(|ui| {
-                            ui.label("GA map as of this step (frontiers cyan, chosen magenta)");
+                            if storeys.len() > 1 {
+                                ui.horizontal_wrapped(|ui| {
+                                    ui.label("storey:");
+                                    for &k in &storeys {
+                                        let name = if k == view.storey {
+                                            format!("{k} (the agent's)")
+                                        } else {
+                                            k.to_string()
+                                        };
+                                        if ui.selectable_label(k == shown, name).clicked() {
+                                            self.preview.storey_shown =
+                                                (k != view.storey).then_some(k);
+                                        }
+                                    }
+                                });
+                            }
+                            ui.label(if shown == view.storey {
+                                "GA map as of this step (frontiers cyan, chosen magenta)".to_string()
+                            } else {
+                                format!("GA map of storey {shown} as the agent last left it")
+                            });
                             // Fitted into the frame's box: explored areas can be long and thin.
                             let [w, h] = map.size();
                             let scale = (half / w.max(1) as f32).min(half * 0.75 / h.max(1) as f32);
@@ -751,6 +782,8 @@ struct ViewTextures {
     generation: u64,
     frame: egui::TextureHandle,
     ga_map: Option<egui::TextureHandle>,
+    /// The other storeys' GA maps, by storey.
+    other_storeys: Vec<(usize, egui::TextureHandle)>,
     /// `heat[scorer][channel]`.
     heat: Vec<Vec<egui::TextureHandle>>,
 }
@@ -773,6 +806,16 @@ fn view_textures(ctx: &egui::Context, slot: &str, view: &PreviewView) -> Arc<Vie
             .ga_map
             .as_ref()
             .map(|m| texture(ctx, format!("preview {slot} GA map"), m)),
+        other_storeys: view
+            .other_storeys
+            .iter()
+            .map(|(k, m)| {
+                (
+                    *k,
+                    texture(ctx, format!("preview {slot} GA map storey {k}"), m),
+                )
+            })
+            .collect(),
         heat: view
             .scorers
             .iter()

@@ -80,8 +80,14 @@ pub struct StepSnapshot {
     /// The highest frontier value (`None`: no frontier had one).
     pub best_frontier_value: Option<f32>,
     /// The agent's GA map after this step's update, with its frontiers (chosen one magenta)
-    /// and position, as a PNG (`viz::pictures::ga_map_picture`; ~10 kB a step).
+    /// and position, as a PNG (`viz::pictures::ga_map_picture`; ~10 kB a step): the map of
+    /// the storey it stands on.
     pub ga_map_png: Arc<[u8]>,
+    /// The storey the agent stands on (0 with `[agent] storeys = "single"`).
+    pub storey: usize,
+    /// The other storeys' GA maps as the agent last left them, by storey (shared with the
+    /// steps before: a storey's picture changes only while the agent is on it).
+    pub other_storeys: Vec<(usize, Arc<[u8]>)>,
 }
 
 /// An RGB8 picture.
@@ -208,8 +214,13 @@ pub struct PreviewView {
     pub channels: Vec<String>,
     /// Patch, gradient, or both (patch first).
     pub scorers: Vec<ScorerView>,
-    /// For a run's step: the GA map and frontiers as of that step.
+    /// For a run's step: the GA map and frontiers as of that step, of the storey the agent
+    /// stands on.
     pub ga_map: Option<Arc<Picture>>,
+    /// That storey (0 with `[agent] storeys = "single"`).
+    pub storey: usize,
+    /// The other storeys' GA maps as the agent last left them, by storey.
+    pub other_storeys: Vec<(usize, Arc<Picture>)>,
     /// How long it took.
     pub timings: PreviewTimings,
 }
@@ -321,8 +332,28 @@ struct FrameCache {
     choice: FrameChoice,
     key: String,
     frame: Arc<Picture>,
-    ga_map: Option<Arc<Picture>>,
+    maps: StepMaps,
     label: String,
+}
+
+/// A run step's GA maps, decoded: the current storey's, and the others' as last left.
+#[derive(Clone, Debug, Default)]
+struct StepMaps {
+    current: Option<Arc<Picture>>,
+    storey: usize,
+    others: Vec<(usize, Arc<Picture>)>,
+}
+
+/// A PNG kept by the worker as a picture (`None`: empty, or not a PNG).
+fn decode_map(png: &[u8]) -> Option<Picture> {
+    let m = image::load_from_memory_with_format(png, image::ImageFormat::Png)
+        .ok()?
+        .to_rgb8();
+    Some(Picture {
+        width: m.width() as usize,
+        height: m.height() as usize,
+        rgb: m.into_raw(),
+    })
 }
 
 fn preview_loop(shared: &Shared, results: &Sender<PreviewResult>, waker: &Waker) {
@@ -384,12 +415,12 @@ fn compute(
         .as_ref()
         .is_some_and(|c| c.key == request.key && c.choice == request.choice);
     if !hit {
-        let (frame, ga_map, label) = produce_frame(&request.source)?;
+        let (frame, maps, label) = produce_frame(&request.source)?;
         *cache = Some(FrameCache {
             choice: request.choice.clone(),
             key: request.key.clone(),
             frame: Arc::new(frame),
-            ga_map: ga_map.map(Arc::new),
+            maps,
             label,
         });
     }
@@ -410,7 +441,9 @@ fn compute(
         channels: request.scoring.channels(),
         scoring: request.scoring.clone(),
         scorers,
-        ga_map: entry.ga_map.clone(),
+        ga_map: entry.maps.current.clone(),
+        storey: entry.maps.storey,
+        other_storeys: entry.maps.others.clone(),
         timings: PreviewTimings {
             frame_s: (t1 - t0).as_secs_f64(),
             score_s: (t2 - t1).as_secs_f64(),
@@ -422,8 +455,8 @@ fn compute(
     Ok(view)
 }
 
-/// Renders or reads the frame: the picture, the GA map of a run's step, a label.
-fn produce_frame(source: &FrameSource) -> Result<(Picture, Option<Picture>, String), String> {
+/// Renders or reads the frame: the picture, the GA maps of a run's step, a label.
+fn produce_frame(source: &FrameSource) -> Result<(Picture, StepMaps, String), String> {
     match source {
         FrameSource::Start {
             set,
@@ -442,7 +475,7 @@ fn produce_frame(source: &FrameSource) -> Result<(Picture, Option<Picture>, Stri
                     height: k.height as usize,
                     rgb: obs.rgb,
                 },
-                None,
+                StepMaps::default(),
                 format!("{episode_id} start view"),
             ))
         }
@@ -458,21 +491,22 @@ fn produce_frame(source: &FrameSource) -> Result<(Picture, Option<Picture>, Stri
             let mut frame = Frame::new(sim.width, sim.height);
             world.render(sim, &snapshot.pose, snapshot.floor_z, &mut frame);
             // A map that could not be kept (empty) or read leaves the frame without it.
-            let ga_map =
-                image::load_from_memory_with_format(&snapshot.ga_map_png, image::ImageFormat::Png)
-                    .ok()
-                    .map(|m| m.to_rgb8());
+            let maps = StepMaps {
+                current: decode_map(&snapshot.ga_map_png).map(Arc::new),
+                storey: snapshot.storey,
+                others: snapshot
+                    .other_storeys
+                    .iter()
+                    .filter_map(|(k, png)| Some((*k, Arc::new(decode_map(png)?))))
+                    .collect(),
+            };
             Ok((
                 Picture {
                     width: frame.width as usize,
                     height: frame.height as usize,
                     rgb: std::mem::take(&mut frame.rgb),
                 },
-                ga_map.map(|m| Picture {
-                    width: m.width() as usize,
-                    height: m.height() as usize,
-                    rgb: m.into_raw(),
-                }),
+                maps,
                 format!(
                     "{episode_id} step {} ({}, {})",
                     snapshot.step,
@@ -520,7 +554,7 @@ fn produce_frame(source: &FrameSource) -> Result<(Picture, Option<Picture>, Stri
                     height: img.height() as usize,
                     rgb: img.into_raw(),
                 },
-                None,
+                StepMaps::default(),
                 label,
             ))
         }
@@ -616,6 +650,32 @@ pub struct PreviewState {
     pub waiting: Option<String>,
     /// The frame the panel shows now: answers for any other are dropped.
     expected: Option<FrameChoice>,
+    /// The storey whose GA map is shown (`None`: the one the agent stands on at the step).
+    pub storey_shown: Option<usize>,
+}
+
+impl PreviewView {
+    /// The storeys with a GA map at this step, lowest number first.
+    pub fn storeys(&self) -> Vec<usize> {
+        let mut k: Vec<usize> = self.other_storeys.iter().map(|(k, _)| *k).collect();
+        if self.ga_map.is_some() {
+            k.push(self.storey);
+        }
+        k.sort_unstable();
+        k
+    }
+
+    /// The GA map of storey `storey` at this step (the current one's, or another's as the
+    /// agent last left it).
+    pub fn storey_map(&self, storey: usize) -> Option<&Arc<Picture>> {
+        if storey == self.storey {
+            return self.ga_map.as_ref();
+        }
+        self.other_storeys
+            .iter()
+            .find(|(k, _)| *k == storey)
+            .map(|(_, p)| p)
+    }
 }
 
 /// What identifies a frame source beyond its choice (a start view under other camera settings
@@ -638,6 +698,7 @@ impl PreviewState {
             file_path: String::new(),
             waiting: None,
             expected: None,
+            storey_shown: None,
         }
     }
 

@@ -264,6 +264,8 @@ struct WorkerObserver<'a> {
     events: &'a Sender<WorkerEvent>,
     waker: &'a Waker,
     cancelled: bool,
+    /// Each storey's GA map picture as of the agent's last step on it.
+    storey_maps: Vec<Option<Arc<[u8]>>>,
 }
 
 impl StepObserver for WorkerObserver<'_> {
@@ -288,10 +290,23 @@ impl StepObserver for WorkerObserver<'_> {
             .iter()
             .filter_map(|f| f.value)
             .fold(None, |m: Option<f32>, v| Some(m.map_or(v, |m| m.max(v))));
+        let mut snapshot = snapshot(trace, agent, truth, best);
+        let storey = snapshot.storey;
+        if self.storey_maps.len() <= storey {
+            self.storey_maps.resize(storey + 1, None);
+        }
+        self.storey_maps[storey] = Some(Arc::clone(&snapshot.ga_map_png));
+        snapshot.other_storeys = self
+            .storey_maps
+            .iter()
+            .enumerate()
+            .filter(|(k, _)| *k != storey)
+            .filter_map(|(k, png)| Some((k, Arc::clone(png.as_ref()?))))
+            .collect();
         self.events
             .send(WorkerEvent::Snapshot {
                 run_id: self.run_id,
-                snapshot: Box::new(snapshot(trace, agent, truth, best)),
+                snapshot: Box::new(snapshot),
             })
             .ok();
         self.events
@@ -361,6 +376,8 @@ fn snapshot(
         frontiers: trace.frontiers.len(),
         best_frontier_value,
         ga_map_png: png.into(),
+        storey: trace.storey,
+        other_storeys: Vec::new(),
     }
 }
 
@@ -493,6 +510,7 @@ fn run_one(
         events,
         waker,
         cancelled: false,
+        storey_maps: Vec::new(),
     };
     let run = run_episode_with(
         &job.config,

@@ -32,6 +32,9 @@ pub struct LayoutSpec<'a> {
     pub ground_truth: bool,
     /// Levels of the patch pyramid (`scoring/pyramid/level_<k>`, k < this).
     pub pyramid_levels: usize,
+    /// Storeys with their own map tree (`map/storey_<k>`, k < this) so far; 0 for the
+    /// one-storey agent, whose layout has no Storeys tab.
+    pub storeys: usize,
 }
 
 /// `+ path` (the entity itself).
@@ -52,6 +55,22 @@ fn map_overlays() -> [String; 4] {
         entity(paths::MAP_PATH),
         entity(paths::MAP_AGENT),
     ]
+}
+
+/// Storey `k`'s GA score map with its obstacles and overlays, from its own tree.
+fn storey_view(k: usize) -> Spatial2DView {
+    let on = |p: &str| entity(&paths::on_storey(p, k));
+    Spatial2DView::new(format!("Storey {k}: GA score map"))
+        .with_origin(paths::map_storey(k))
+        .with_contents([
+            on(paths::MAP_EXPLORED),
+            on(paths::MAP_GAMAP_MEAN),
+            on(paths::MAP_OBSTACLE),
+            on(paths::MAP_FRONTIERS),
+            on(paths::MAP_GOAL),
+            on(paths::MAP_PATH),
+            on(paths::MAP_AGENT),
+        ])
 }
 
 /// A map view: `layers` (bottom to top: their draw order is set by the recorder), then the
@@ -226,14 +245,24 @@ pub fn default_blueprint(spec: &LayoutSpec<'_>) -> Blueprint {
     ])
     .with_name("Episode");
 
-    let mut tabs: Vec<ContainerLike> = vec![
-        overview.into(),
-        share_grid(maps, "Maps").into(),
+    let mut tabs: Vec<ContainerLike> = vec![overview.into(), share_grid(maps, "Maps").into()];
+    if spec.storeys > 0 {
+        // Each storey as the agent last left it (or now sees it); the other tabs show the
+        // current storey, whichever it is at the time selected.
+        let storeys = Horizontal::new(
+            (0..spec.storeys)
+                .map(|k| storey_view(k).into())
+                .collect::<Vec<ContainerLike>>(),
+        )
+        .with_name("Storeys");
+        tabs.push(storeys.into());
+    }
+    tabs.extend::<[ContainerLike; 4]>([
         share_grid(scoring, "Scoring").into(),
         world_view("World 3D", false).into(),
         plots.into(),
         episode.into(),
-    ];
+    ]);
     if spec.ground_truth {
         tabs.push(
             Horizontal::new([

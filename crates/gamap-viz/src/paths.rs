@@ -123,6 +123,37 @@ pub fn map_gamap(segment: &str) -> String {
     format!("{MAP_GAMAP}/{segment}")
 }
 
+/// Storey `k`'s own map tree (`[agent] storeys = "multi"`): `map/storey_<k>`, holding
+/// [`STOREY_LAYERS`] under the leaf names they have under [`MAP`], as of the agent's last step
+/// on that storey. `map/…` itself always shows the current storey.
+pub fn map_storey(k: usize) -> String {
+    format!("{MAP}/storey_{k}")
+}
+
+/// The layers and overlays each storey's tree keeps (the GA score as the mean of the
+/// channels; the channels and the FMM field stay under [`MAP`], for the current storey).
+pub const STOREY_LAYERS: [&str; 7] = [
+    MAP_EXPLORED,
+    MAP_OBSTACLE,
+    MAP_GAMAP_MEAN,
+    MAP_FRONTIERS,
+    MAP_GOAL,
+    MAP_PATH,
+    MAP_AGENT,
+];
+
+/// `path` (a layer or overlay under [`MAP`]) in storey `k`'s tree: `map/obstacle` becomes
+/// `map/storey_<k>/obstacle`; a path outside [`MAP`] is returned as it is.
+pub fn on_storey(path: &str, k: usize) -> String {
+    match path
+        .strip_prefix(MAP)
+        .and_then(|rest| rest.strip_prefix('/'))
+    {
+        Some(leaf) => format!("{}/{leaf}", map_storey(k)),
+        None => path.to_string(),
+    }
+}
+
 /// `scoring/pyramid/level_<k>`.
 pub fn pyramid_level(k: usize) -> String {
     format!("{SCORING_PYRAMID}/level_{k}")

@@ -23,7 +23,7 @@ use crate::colour::score_color;
 use crate::paths;
 use crate::viewer::spawn_options;
 use gamap_agent::agent::{Agent, StepTrace};
-use gamap_agent::config::Config;
+use gamap_agent::config::{Config, StoreyMode};
 use gamap_agent::mapping::{CellBox, GridSpec, Maps};
 use gamap_eval::failure::EpisodeFacts;
 use gamap_eval::results::EpisodeRecord;
@@ -141,6 +141,13 @@ pub struct RerunRecorder {
     last_step_ms: Option<f64>,
     /// The (privileged) distance to the goal logged at each step, for the decisive markers.
     distances: Vec<(usize, f64)>,
+    /// The agent keeps a map per storey (`[agent] storeys = "multi"`): each storey's layers
+    /// also go to its own tree, `map/storey_<k>`.
+    per_storey: bool,
+    /// The storey of the step being logged.
+    storey: usize,
+    /// Storeys whose tree is set up (styles logged, a view in the layout).
+    storeys_set_up: usize,
     error: Option<String>,
 }
 
@@ -208,6 +215,9 @@ impl RerunRecorder {
             stats: RecorderStats::default(),
             last_step_ms: None,
             distances: Vec::new(),
+            per_storey: config.agent.storeys == StoreyMode::Multi,
+            storey: 0,
+            storeys_set_up: 0,
             error: None,
         };
         if enabled {
@@ -307,15 +317,7 @@ impl RerunRecorder {
         for s in self.segments.clone() {
             self.log_layer_style(paths::map_gamap(&s), MAP_DRAW_ORDER_SCORES);
         }
-        let blueprint = default_blueprint(&LayoutSpec {
-            method: &self.method,
-            compare_method: self.compare_method.as_deref(),
-            segments: &self.segments,
-            ground_truth: self.options.ground_truth,
-            pyramid_levels: self.pyramid_levels,
-        });
-        let r = blueprint.send(&self.rec, BlueprintActivation::default());
-        self.note(r);
+        self.send_blueprint();
         let mut text = String::from("| channel | attribute | path |\n|---|---|---|\n");
         for (c, (a, s)) in channels.iter().zip(&self.segments).enumerate() {
             text.push_str(&format!("| {c} | {a} | {} |\n", paths::map_gamap(s)));
@@ -339,6 +341,54 @@ impl RerunRecorder {
             );
             self.note(r);
         }
+    }
+
+    /// The layout for the channels and the storeys set up so far (sent again when a storey
+    /// is added: the last one sent is the one a viewer opens the recording with).
+    fn send_blueprint(&mut self) {
+        let blueprint = default_blueprint(&LayoutSpec {
+            method: &self.method,
+            compare_method: self.compare_method.as_deref(),
+            segments: &self.segments,
+            ground_truth: self.options.ground_truth,
+            pyramid_levels: self.pyramid_levels,
+            storeys: self.storeys_set_up,
+        });
+        let r = blueprint.send(&self.rec, BlueprintActivation::default());
+        self.note(r);
+    }
+
+    /// Gives the storeys up to `storey` their own tree: the layers' stacking, and a view each.
+    fn set_up_storeys(&mut self, storey: usize) {
+        if !self.per_storey || storey < self.storeys_set_up {
+            return;
+        }
+        for k in self.storeys_set_up..=storey {
+            for (path, order) in [
+                (paths::MAP_EXPLORED, MAP_DRAW_ORDER_EXPLORED),
+                (paths::MAP_GAMAP_MEAN, MAP_DRAW_ORDER_SCORES),
+                (paths::MAP_OBSTACLE, MAP_DRAW_ORDER_OBSTACLE),
+            ] {
+                self.log_layer_style(paths::on_storey(path, k), order);
+            }
+        }
+        self.storeys_set_up = storey + 1;
+        self.send_blueprint();
+    }
+
+    /// Where a map layer or overlay is also logged: the current storey's tree, when there is
+    /// one and it keeps that layer.
+    fn storey_copy(&self, path: &str) -> Option<String> {
+        (self.per_storey && paths::STOREY_LAYERS.contains(&path))
+            .then(|| paths::on_storey(path, self.storey))
+    }
+
+    /// Logs a map overlay under `map/` and in the current storey's tree.
+    fn log_map(&mut self, path: &str, data: &impl rerun::AsComponents) {
+        if let Some(copy) = self.storey_copy(path) {
+            self.log(copy, data);
+        }
+        self.log(path, data);
     }
 
     fn log_camera(&mut self, obs: &Observation, trace: &StepTrace) {
@@ -527,12 +577,18 @@ impl RerunRecorder {
         size: [u32; 2],
         rgba: bool,
     ) {
-        self.log(path.clone(), &Transform3D::from_translation(at));
-        if rgba {
-            self.log(path, &Image::from_rgba32(data, size));
+        let image = if rgba {
+            Image::from_rgba32(data, size)
         } else {
-            self.log(path, &Image::new(data, ImageFormat::l8(size)));
+            Image::new(data, ImageFormat::l8(size))
+        };
+        let placement = Transform3D::from_translation(at);
+        if let Some(copy) = self.storey_copy(&path) {
+            self.log(copy.clone(), &placement);
+            self.log(copy, &image);
         }
+        self.log(path.clone(), &placement);
+        self.log(path, &image);
     }
 
     fn log_map_layers(&mut self, trace: &StepTrace, maps: &Maps) {
@@ -634,7 +690,7 @@ impl RerunRecorder {
                 3.0
             });
         }
-        self.log(
+        self.log_map(
             paths::MAP_FRONTIERS,
             &Points2D::new(positions)
                 .with_labels(labels)
@@ -644,7 +700,7 @@ impl RerunRecorder {
         let goal: Vec<[f32; 2]> = trace.goal.iter().map(|&g| map_point(grid, g)).collect();
         // Labelled with the mode, so a goal that is not a frontier says why it was chosen.
         let goal_label: Vec<&str> = trace.goal.iter().map(|_| trace.mode.name()).collect();
-        self.log(
+        self.log_map(
             paths::MAP_GOAL,
             &Points2D::new(goal)
                 .with_labels(goal_label)
@@ -662,7 +718,7 @@ impl RerunRecorder {
         } else {
             Vec::new()
         };
-        self.log(
+        self.log_map(
             paths::MAP_PATH,
             &LineStrips2D::new(strips)
                 .with_colors([Color::from_rgb(255, 0, 255)])
@@ -674,7 +730,7 @@ impl RerunRecorder {
             (obs.pose.yaw.cos() * 12.0) as f32,
             -(obs.pose.yaw.sin() * 12.0) as f32,
         ];
-        self.log(
+        self.log_map(
             paths::MAP_AGENT,
             &Arrows2D::from_vectors([heading])
                 .with_origins([me])
@@ -726,6 +782,8 @@ impl StepObserver for RerunRecorder {
             self.started = true;
             self.log_first_step(agent, truth);
         }
+        self.storey = trace.storey;
+        self.set_up_storeys(trace.storey);
         self.log_camera(observation, trace);
         self.log_scores(
             trace,

@@ -837,3 +837,139 @@ fn maps_are_north_up_like_the_world() {
     assert!(fraction(&obstacle.flipped(), &walls, 255) < 0.6);
     assert!(fraction(&explored.flipped(), &floor, 160) < on_floor);
 }
+
+/// Each step's storey, as the agent said it.
+#[derive(Default)]
+struct StoreyOfStep(Vec<usize>);
+
+impl gamap_eval::runner::StepObserver for StoreyOfStep {
+    fn on_step(
+        &mut self,
+        _o: &gamap_task::observation::Observation,
+        trace: &gamap_agent::agent::StepTrace,
+        _agent: &gamap_agent::agent::Agent,
+        _truth: &gamap_sim::env::Privileged<'_>,
+    ) {
+        self.0.push(trace.storey);
+    }
+}
+
+#[test]
+fn a_multi_storey_recording_keeps_each_storeys_maps_in_a_tree_of_its_own() {
+    use gamap_agent::config::{Method, StoreyMode};
+    // s20001-2: the bed is a storey up; nearest-frontier takes the stairs (tests/it/storeys.rs).
+    let set = load_split("hm3d-like-val-mini").expect("committed");
+    let episode = set.episode("s20001-2").expect("in the split");
+    let mut config = Config::privileged_oracle();
+    config.policy.method = Method::NearestFrontier;
+    config.agent.storeys = StoreyMode::Multi;
+    let path = temp_rrd("storeys");
+    let options = RecorderOptions {
+        ground_truth: false,
+        point_stride: 32,
+        score_stride: 16,
+        ..RecorderOptions::default()
+    };
+    let mut recorder = RerunRecorder::new(
+        &Sink::File(path.clone()),
+        &episode.episode_id,
+        &config,
+        options,
+    )
+    .expect("a temp file can be created");
+    let mut storeys = StoreyOfStep::default();
+    let run = run_episode(
+        &config,
+        &set,
+        episode,
+        Some(&mut gamap_eval::runner::Fanout(vec![
+            &mut recorder,
+            &mut storeys,
+        ])),
+    )
+    .expect("the episode runs");
+    recorder.finish().expect("no logging error");
+    assert!(run.record.metrics.success, "{:?}", run.record.metrics);
+    let entities = read_back(&path);
+    let blueprint = read_blueprint(&path);
+    viewer_verifies(&path);
+    let _ = std::fs::remove_file(&path);
+    let steps_on = |k: usize| -> BTreeSet<i64> {
+        storeys
+            .0
+            .iter()
+            .enumerate()
+            .filter(|(_, s)| **s == k)
+            .map(|(i, _)| i as i64)
+            .collect()
+    };
+    assert!(
+        !steps_on(1).is_empty(),
+        "the agent reached the second storey"
+    );
+    let steps_of = |p: &str| -> BTreeSet<i64> {
+        entities
+            .get(p)
+            .map(|e| e.steps.keys().copied().collect())
+            .unwrap_or_default()
+    };
+    // Each storey's tree holds its layers and overlays at exactly the steps spent on it.
+    for k in 0..2 {
+        for layer in paths::STOREY_LAYERS {
+            assert_eq!(
+                steps_of(&paths::on_storey(layer, k)),
+                steps_on(k),
+                "{layer} of storey {k}"
+            );
+        }
+    }
+    assert!(!entities.keys().any(|e| e.starts_with("map/storey_2")));
+    // `map/` follows the agent: every step.
+    let all: BTreeSet<i64> = (0..storeys.0.len() as i64).collect();
+    assert_eq!(steps_of(paths::MAP_GAMAP_MEAN), all);
+    // The layout's last blueprint has a view per storey, each on its own tree.
+    for k in 0..2 {
+        let name = format!("Storey {k}: GA score map");
+        let view = blueprint
+            .views
+            .iter()
+            .find(|v| v.name == name)
+            .unwrap_or_else(|| panic!("no view {name}: {:?}", blueprint.views));
+        assert_eq!(view.origin.trim_start_matches('/'), paths::map_storey(k));
+        let shown: Vec<String> = included(view).into_iter().map(|(p, _)| p).collect();
+        for layer in paths::STOREY_LAYERS {
+            assert!(
+                shown.contains(&paths::on_storey(layer, k)),
+                "{name}: {layer}"
+            );
+        }
+    }
+}
+
+#[test]
+fn a_one_storey_recording_has_no_storey_trees() {
+    let set = load_split("val-mini").expect("val-mini is committed");
+    let episode = set.episode("1004-0").expect("exists");
+    let mut config = Config::privileged_oracle();
+    config.sim.max_steps = 5;
+    let path = temp_rrd("one-storey");
+    let mut recorder = RerunRecorder::new(
+        &Sink::File(path.clone()),
+        &episode.episode_id,
+        &config,
+        RecorderOptions::default(),
+    )
+    .expect("a temp file can be created");
+    run_episode(&config, &set, episode, Some(&mut recorder)).expect("the episode runs");
+    recorder.finish().expect("no logging error");
+    let entities = read_back(&path);
+    let blueprint = read_blueprint(&path);
+    let _ = std::fs::remove_file(&path);
+    assert!(!entities.keys().any(|e| e.starts_with("map/storey_")));
+    assert!(
+        !blueprint
+            .views
+            .iter()
+            .any(|v| v.name.starts_with("Storey "))
+    );
+}
