@@ -46,6 +46,10 @@ pub(crate) struct UiArgs {
     /// After the runs, preview this step of the first run (scripted screenshots).
     #[arg(long, value_name = "N")]
     pub(crate) preview_step: Option<usize>,
+    /// With --preview-step: show storey K's GA map in the preview (its storey selector;
+    /// `[agent] storeys = "multi"`).
+    #[arg(long, value_name = "K")]
+    pub(crate) preview_storey: Option<usize>,
     /// Then pin the preview (Compare) and edit an attribute: "geometric 2=screen" (scripted
     /// screenshots).
     #[arg(long, value_name = "LIST N=TEXT")]
@@ -134,6 +138,7 @@ pub(crate) fn main(args: &UiArgs) -> anyhow::Result<()> {
         run_on_start: args.run,
         screenshot: args.screenshot.clone(),
         preview_step: args.preview_step,
+        preview_storey: args.preview_storey,
         edit: args.edit.clone(),
     };
     gamap::ui::panel::run_window(options, script).map_err(anyhow::Error::msg)

@@ -941,6 +941,8 @@ pub struct WindowScript {
     pub screenshot: Option<PathBuf>,
     /// After the runs: preview this step of the first run.
     pub preview_step: Option<usize>,
+    /// With it: show this storey's GA map (the storey selector; `None`: the agent's storey).
+    pub preview_storey: Option<usize>,
     /// After that: pin the preview ("Compare") and make this edit, e.g. `geometric 2=screen`.
     pub edit: Option<String>,
 }
@@ -1039,6 +1041,7 @@ impl PanelApp {
                 {
                     let id = run.id;
                     self.state.preview_step(id, step);
+                    self.state.preview.storey_shown = self.script.preview_storey;
                     self.idle_frames = 0;
                 }
             } else if self.previewed == 1 {
