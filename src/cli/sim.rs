@@ -273,8 +273,23 @@ pub(crate) fn sim(cmd: SimCommand) -> Result<()> {
         SimCommand::Oracle { episodes } => {
             let set = episodes.load()?;
             let (mut success, mut spl, mut n) = (0usize, 0.0, 0usize);
+            // One simulator per scene (episodes come grouped by scene): a mesh house bakes and
+            // builds its navmesh in seconds, an episode's walk takes a fraction of that.
+            let mut sim: Option<(String, Simulator)> = None;
             for episode in &set.episodes {
-                let m = run_shortest_path(&set, episode)?;
+                if sim
+                    .as_ref()
+                    .is_none_or(|(scene, _)| *scene != episode.scene_id)
+                {
+                    let fresh = Simulator::for_episode_scene(
+                        &set.scenes,
+                        &episode.scene_id,
+                        SimConfig::default(),
+                    )?;
+                    sim = Some((episode.scene_id.clone(), fresh));
+                }
+                let (_, sim) = sim.as_mut().expect("made above");
+                let m = walk_shortest_path(sim, &set, episode)?;
                 n += 1;
                 success += usize::from(m.success);
                 spl += m.spl;
@@ -293,12 +308,12 @@ pub(crate) fn sim(cmd: SimCommand) -> Result<()> {
     }
 }
 
-pub(crate) fn run_shortest_path(
+/// The privileged shortest-path agent through `episode` on a simulator of its scene.
+fn walk_shortest_path(
+    sim: &mut Simulator,
     set: &EpisodeSet,
     episode: &gamap::sim::episode::Episode,
 ) -> Result<gamap::task::metrics::EpisodeMetrics> {
-    let mut sim =
-        Simulator::for_episode_scene(&set.scenes, &episode.scene_id, SimConfig::default())?;
     sim.reset(set, episode)?;
     let mut agent = PrivilegedShortestPathAgent::new();
     while !sim.is_done() {

@@ -265,3 +265,22 @@ fn committed_hm3d_like_val_mini_oracle_records_reproduce() {
     );
     reproduce_split(multi, split, "gamap", &["s20004-1"]);
 }
+
+#[test]
+fn committed_hm3d_like_val_oracle_records_reproduce() {
+    // The whole split with and without the agent on every storey (nearest-frontier, oracle):
+    // a same-storey success, a start on a flight, a goal upstairs found, an early give-up.
+    let folder = "docs/results/hm3d-like-val-oracle";
+    reproduce_split(
+        folder,
+        "hm3d-like-val",
+        "nearest-frontier",
+        &["s20000-3", "s20003-3"],
+    );
+    reproduce_split(
+        folder,
+        "hm3d-like-val",
+        "nearest-frontier-multi",
+        &["s20003-3", "s20016-1", "s20069-8"],
+    );
+}
