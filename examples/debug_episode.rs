@@ -31,10 +31,11 @@ impl StepObserver for Printer {
             .count();
         let explored = agent.maps().explored().iter().filter(|e| **e).count();
         println!(
-            "{:>3} s{}{:?} foot={:.3} true_floor={:.3}{} {:.2}ms {:.2}ms {:.2}ms {:?} {:?} pose=({:.2},{:.2},{:.0}°) frontiers={} reachable={} chosen={:?} plan={:?} explored_cells={} d_goal={:.2} collided={}",
+            "{:>3} s{}{:?} stairs={} foot={:.3} true_floor={:.3}{} {:.2}ms {:.2}ms {:.2}ms {:?} {:?} pose=({:.2},{:.2},{:.0}°) frontiers={} reachable={} chosen={:?} plan={:?} explored_cells={} d_goal={:.2} collided={}",
             t.step,
             t.storey,
             agent.storey_floors(),
+            agent.known_stairs().len(),
             _o.world_from_camera.translation.vector.z - agent_camera_height(agent),
             truth.floor_z().unwrap_or(f64::NAN),
             t.stair.map(|e| format!(" {e:?}")).unwrap_or_default(),
