@@ -838,6 +838,46 @@ fn maps_are_north_up_like_the_world() {
     assert!(fraction(&explored.flipped(), &floor, 160) < on_floor);
 }
 
+/// Runs `episode` of `set` with a recorder writing to a temporary `.rrd` named `name` and
+/// `also` watching the same steps; reads the file back (entities, blueprint), has the stock
+/// viewer verify it, and removes it.
+fn record_and_read(
+    name: &str,
+    config: &Config,
+    options: RecorderOptions,
+    (set, episode): (
+        &gamap_sim::episode::EpisodeSet,
+        &gamap_sim::episode::Episode,
+    ),
+    also: &mut dyn gamap_eval::runner::StepObserver,
+) -> (
+    gamap_eval::runner::EpisodeRun,
+    BTreeMap<String, Entity>,
+    BlueprintDump,
+) {
+    let path = temp_rrd(name);
+    let mut recorder = RerunRecorder::new(
+        &Sink::File(path.clone()),
+        &episode.episode_id,
+        config,
+        options,
+    )
+    .expect("a temp file can be created");
+    let run = run_episode(
+        config,
+        set,
+        episode,
+        Some(&mut gamap_eval::runner::Fanout(vec![&mut recorder, also])),
+    )
+    .expect("the episode runs");
+    recorder.finish().expect("no logging error");
+    let entities = read_back(&path);
+    let blueprint = read_blueprint(&path);
+    viewer_verifies(&path);
+    let _ = std::fs::remove_file(&path);
+    (run, entities, blueprint)
+}
+
 /// Each step's storey, as the agent said it.
 #[derive(Default)]
 struct StoreyOfStep(Vec<usize>);
@@ -863,37 +903,16 @@ fn a_multi_storey_recording_keeps_each_storeys_maps_in_a_tree_of_its_own() {
     let mut config = Config::privileged_oracle();
     config.policy.method = Method::NearestFrontier;
     config.agent.storeys = StoreyMode::Multi;
-    let path = temp_rrd("storeys");
     let options = RecorderOptions {
         ground_truth: false,
         point_stride: 32,
         score_stride: 16,
         ..RecorderOptions::default()
     };
-    let mut recorder = RerunRecorder::new(
-        &Sink::File(path.clone()),
-        &episode.episode_id,
-        &config,
-        options,
-    )
-    .expect("a temp file can be created");
     let mut storeys = StoreyOfStep::default();
-    let run = run_episode(
-        &config,
-        &set,
-        episode,
-        Some(&mut gamap_eval::runner::Fanout(vec![
-            &mut recorder,
-            &mut storeys,
-        ])),
-    )
-    .expect("the episode runs");
-    recorder.finish().expect("no logging error");
+    let (run, entities, blueprint) =
+        record_and_read("storeys", &config, options, (&set, episode), &mut storeys);
     assert!(run.record.metrics.success, "{:?}", run.record.metrics);
-    let entities = read_back(&path);
-    let blueprint = read_blueprint(&path);
-    viewer_verifies(&path);
-    let _ = std::fs::remove_file(&path);
     let steps_on = |k: usize| -> BTreeSet<i64> {
         storeys
             .0
@@ -952,19 +971,13 @@ fn a_one_storey_recording_has_no_storey_trees() {
     let episode = set.episode("1004-0").expect("exists");
     let mut config = Config::privileged_oracle();
     config.sim.max_steps = 5;
-    let path = temp_rrd("one-storey");
-    let mut recorder = RerunRecorder::new(
-        &Sink::File(path.clone()),
-        &episode.episode_id,
+    let (_, entities, blueprint) = record_and_read(
+        "one-storey",
         &config,
         RecorderOptions::default(),
-    )
-    .expect("a temp file can be created");
-    run_episode(&config, &set, episode, Some(&mut recorder)).expect("the episode runs");
-    recorder.finish().expect("no logging error");
-    let entities = read_back(&path);
-    let blueprint = read_blueprint(&path);
-    let _ = std::fs::remove_file(&path);
+        (&set, episode),
+        &mut StoreyOfStep::default(),
+    );
     assert!(!entities.keys().any(|e| e.starts_with("map/storey_")));
     assert!(
         !blueprint

@@ -334,14 +334,7 @@ impl Agent {
             storey: change.to,
             is_new: change.is_new,
         });
-        self.maps.set_floor_z(floor_z);
-        self.floor_z = Some(floor_z);
-        self.planner.forget_collisions();
-        self.current_goal = None;
-        self.spins_without_frontier = 0;
-        let band = self.height_band();
-        self.detector.set_height_band(band);
-        self.narrow_height_band();
+        self.take_up_floor(floor_z);
         if let Some(s) = self.storeys.as_mut() {
             s.floor_seen = !change.is_new;
         }
@@ -365,14 +358,22 @@ impl Agent {
         storeys.climb = None;
         storeys.floor_seen = false;
         storeys.look_around_until = self.steps + self.config.policy.initial_turns;
+        self.take_up_floor(floor_z);
+        self.see_floor(observation)
+    }
+
+    /// On arriving on a storey's floor at `floor_z` (entered, or the start's found): the maps
+    /// and the detector measure from it, the last goal and collisions belong to where the
+    /// agent was, and the maps' band leaves out the other storeys known.
+    fn take_up_floor(&mut self, floor_z: f64) {
         self.maps.set_floor_z(floor_z);
         self.floor_z = Some(floor_z);
+        self.planner.forget_collisions();
         self.current_goal = None;
         self.spins_without_frontier = 0;
         let band = self.height_band();
         self.detector.set_height_band(band);
         self.narrow_height_band();
-        self.see_floor(observation)
     }
 
     /// Until a storey's floor has been seen: where the agent's feet put it (from a scene
