@@ -2,8 +2,10 @@
 // until the picture stops changing, and saves a PNG. Driven by scripts/screenshot_recording.sh,
 // which starts the viewer and installs playwright-core into a scratch folder (PLAYWRIGHT_DIR).
 //
-// node scripts/screenshot_recording.mjs --page URL --out FILE.png --step N
+// node scripts/screenshot_recording.mjs --page URL --out FILE.png --step N[,N2,...]
 //      [--timeline step] [--width 1600] [--height 900] [--timeout-s 240]
+//
+// With several steps (one page load, the recording kept open), each picture goes to FILE_N.png.
 //
 // The time cursor is set through the viewer's wasm WebHandle: set_active_timeline,
 // set_playing(false) and set_time_for_timeline, read back with get_time_for_timeline. The 0.36
@@ -35,7 +37,10 @@ function args() {
 }
 
 const opts = args();
-const step = Number(opts.step);
+const steps = String(opts.step).split(",").map(Number);
+if (steps.some((s) => !Number.isInteger(s) || s < 0)) throw new Error(`--step ${opts.step}: steps are whole numbers`);
+const outFor = (step) =>
+  steps.length === 1 ? opts.out : opts.out.replace(/(\.png)?$/, `_${step}.png`);
 const width = Number(opts.width);
 const height = Number(opts.height);
 const deadline = Date.now() + Number(opts["timeout-s"]) * 1000;
@@ -131,44 +136,46 @@ try {
   }
   log(`recording ${rec} open`);
 
-  // 2. Cursor at the step, paused; repeated until it sticks (data may still be streaming in).
-  for (let stuck = 0; stuck < 3; ) {
-    check_time(`moving the time cursor to ${opts.timeline} ${step}`);
-    const t = await page.evaluate(
-      ([rec, timeline, step]) => {
-        const h = window.__gamap_handle;
-        h.set_active_timeline(rec, timeline);
-        h.set_playing(rec, false);
-        h.set_time_for_timeline(rec, timeline, step);
-        return h.get_time_for_timeline(rec, timeline);
-      },
-      [rec, opts.timeline, step],
-    );
-    stuck = t === step ? stuck + 1 : 0;
-    if (t !== step) log(`time cursor reads ${t}, setting ${step} again`);
-    await sleep(1000);
-  }
-  log(`time cursor at ${opts.timeline} ${step}`);
+  for (const step of steps) {
+    // 2. Cursor at the step, paused; repeated until it sticks (data may still be streaming in).
+    for (let stuck = 0; stuck < 3; ) {
+      check_time(`moving the time cursor to ${opts.timeline} ${step}`);
+      const t = await page.evaluate(
+        ([rec, timeline, step]) => {
+          const h = window.__gamap_handle;
+          h.set_active_timeline(rec, timeline);
+          h.set_playing(rec, false);
+          h.set_time_for_timeline(rec, timeline, step);
+          return h.get_time_for_timeline(rec, timeline);
+        },
+        [rec, opts.timeline, step],
+      );
+      stuck = t === step ? stuck + 1 : 0;
+      if (t !== step) log(`time cursor reads ${t}, setting ${step} again`);
+      await sleep(1000);
+    }
+    log(`time cursor at ${opts.timeline} ${step}`);
 
-  // 3. Drawn: three screenshots in a row, 2 s apart, are identical (loading spinners, streaming
-  // data and first-frame layout all change the picture).
-  let last = null;
-  let same = 0;
-  let shot = null;
-  while (same < 3) {
-    check_time("waiting for the picture to settle");
-    await sleep(2000);
-    shot = await page.screenshot({ type: "png" });
-    same = last !== null && shot.equals(last) ? same + 1 : 0;
-    last = shot;
+    // 3. Drawn: three screenshots in a row, 2 s apart, are identical (loading spinners, streaming
+    // data and first-frame layout all change the picture).
+    let last = null;
+    let same = 0;
+    let shot = null;
+    while (same < 3) {
+      check_time("waiting for the picture to settle");
+      await sleep(2000);
+      shot = await page.screenshot({ type: "png" });
+      same = last !== null && shot.equals(last) ? same + 1 : 0;
+      last = shot;
+    }
+    const t = await page.evaluate(
+      ([rec, timeline]) => window.__gamap_handle.get_time_for_timeline(rec, timeline),
+      [rec, opts.timeline],
+    );
+    if (t !== step) throw new Error(`the time cursor moved to ${t} while drawing`);
+    await page.screenshot({ path: outFor(step), type: "png" });
+    log(`wrote ${outFor(step)} (${width}x${height}) at ${opts.timeline} ${step}`);
   }
-  const t = await page.evaluate(
-    ([rec, timeline]) => window.__gamap_handle.get_time_for_timeline(rec, timeline),
-    [rec, opts.timeline],
-  );
-  if (t !== step) throw new Error(`the time cursor moved to ${t} while drawing`);
-  await page.screenshot({ path: opts.out, type: "png" });
-  log(`wrote ${opts.out} (${width}x${height}) at ${opts.timeline} ${step}`);
 } finally {
   await browser.close();
 }

@@ -1,8 +1,11 @@
 #!/usr/bin/env bash
 # A screenshot of a recording in the stock Rerun viewer (0.36.3, web mode) at a given step.
 #
-#   scripts/screenshot_recording.sh [RECORDING.rrd | demo] [STEP] [OUT.png]
+#   scripts/screenshot_recording.sh [RECORDING.rrd | demo | PAGE_URL] [STEP[,STEP2,...]] [OUT.png]
 #   (defaults: demo, step 95, docs/demo_viewer.png; WIDTH/HEIGHT, default 1600x900)
+#
+# Several steps are shot in one page load, each to OUT_<step>.png. A PAGE_URL (http://…, e.g. the
+# page `gamap demo --web` prints) is a web viewer already serving: it is only opened.
 #
 # `demo` records the demo episode (`gamap demo`, the same run as recordings/demo.rrd) with
 # `--record-until STEP`: a whole long recording can exceed the web viewer's memory budget
@@ -43,7 +46,10 @@ cleanup() {
   rm -rf "$SCRATCH"
 }
 trap cleanup EXIT INT TERM
+PAGE=
+case "$RRD" in http://*) PAGE=$RRD ;; esac
 if [ "$RRD" = demo ]; then
+  [ "${STEP#*,}" = "$STEP" ] || die "the demo is recorded up to one step: give one STEP, or a recording"
   RRD="$SCRATCH/demo_until_$STEP.rrd"
   if [ -n "${GAMAP:-}" ]; then
     "$GAMAP" demo --out "$SCRATCH/demo" --record "$RRD" --record-until "$STEP" >&2
@@ -51,7 +57,7 @@ if [ "$RRD" = demo ]; then
     cargo run --release --quiet -- demo --out "$SCRATCH/demo" --record "$RRD" --record-until "$STEP" >&2
   fi
 fi
-[ -f "$RRD" ] || die "no recording $RRD; make one with: cargo run --release -- demo"
+[ -n "$PAGE" ] || [ -f "$RRD" ] || die "no recording $RRD; make one with: cargo run --release -- demo"
 
 if [ ! -x .venv/bin/rerun ]; then
   python3 -m venv .venv
@@ -70,26 +76,28 @@ if [ ! -f "$DEPS/node_modules/playwright-core/package.json" ]; then
   npm install --prefix "$DEPS" --no-save --no-audit --no-fund --silent "playwright-core@$PLAYWRIGHT_VERSION"
 fi
 
-free_port() { python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])'; }
-GRPC_PORT=$(free_port)
-WEB_PORT=$(free_port)
-[ "$GRPC_PORT" != "$WEB_PORT" ] || WEB_PORT=$(free_port)
+if [ -z "$PAGE" ]; then
+  free_port() { python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])'; }
+  GRPC_PORT=$(free_port)
+  WEB_PORT=$(free_port)
+  [ "$GRPC_PORT" != "$WEB_PORT" ] || WEB_PORT=$(free_port)
 
-LOG="$SCRATCH/viewer.log"
+  LOG="$SCRATCH/viewer.log"
 
-"$RERUN_BIN" --serve-web --bind 127.0.0.1 --port "$GRPC_PORT" \
-  --web-viewer-port "$WEB_PORT" "$RRD" >"$LOG" 2>&1 &
-VIEWER_PID=$!
+  "$RERUN_BIN" --serve-web --bind 127.0.0.1 --port "$GRPC_PORT" \
+    --web-viewer-port "$WEB_PORT" "$RRD" >"$LOG" 2>&1 &
+  VIEWER_PID=$!
 
-for _ in $(seq 1 120); do
-  kill -0 "$VIEWER_PID" 2>/dev/null || { cat "$LOG" >&2; die "the viewer exited"; }
-  curl -fsS -o /dev/null "http://127.0.0.1:$WEB_PORT/" 2>/dev/null && break
-  sleep 0.5
-done
-curl -fsS -o /dev/null "http://127.0.0.1:$WEB_PORT/" || { cat "$LOG" >&2; die "the web viewer did not answer on port $WEB_PORT"; }
+  for _ in $(seq 1 120); do
+    kill -0 "$VIEWER_PID" 2>/dev/null || { cat "$LOG" >&2; die "the viewer exited"; }
+    curl -fsS -o /dev/null "http://127.0.0.1:$WEB_PORT/" 2>/dev/null && break
+    sleep 0.5
+  done
+  curl -fsS -o /dev/null "http://127.0.0.1:$WEB_PORT/" || { cat "$LOG" >&2; die "the web viewer did not answer on port $WEB_PORT"; }
 
-URL="rerun+http://127.0.0.1:$GRPC_PORT/proxy"
-PAGE="http://127.0.0.1:$WEB_PORT/?url=$(python3 -c 'import sys, urllib.parse; print(urllib.parse.quote(sys.argv[1], safe=""))' "$URL")"
+  URL="rerun+http://127.0.0.1:$GRPC_PORT/proxy"
+  PAGE="http://127.0.0.1:$WEB_PORT/?url=$(python3 -c 'import sys, urllib.parse; print(urllib.parse.quote(sys.argv[1], safe=""))' "$URL")"
+fi
 mkdir -p "$(dirname "$OUT")"
 PLAYWRIGHT_DIR="$DEPS" CHROMIUM="$CHROMIUM" node scripts/screenshot_recording.mjs \
   --page "$PAGE" --out "$OUT" --step "$STEP" --width "$WIDTH" --height "$HEIGHT" \
@@ -97,11 +105,21 @@ PLAYWRIGHT_DIR="$DEPS" CHROMIUM="$CHROMIUM" node scripts/screenshot_recording.mj
 NODE_PID=$!
 wait "$NODE_PID"
 
-# Smaller file, same pixels.
-.venv/bin/python - "$OUT" <<'EOF'
+# Smaller files, same pixels.
+if [ "${STEP#*,}" = "$STEP" ]; then
+  OUTS=("$OUT")
+else
+  OUTS=()
+  for s in ${STEP//,/ }; do OUTS+=("${OUT%.png}_$s.png"); done
+fi
+if .venv/bin/python -c 'import PIL' 2>/dev/null; then
+  .venv/bin/python - "${OUTS[@]}" <<'EOF'
 import sys
 from PIL import Image
-path = sys.argv[1]
-Image.open(path).convert("RGB").save(path, optimize=True)
+for path in sys.argv[1:]:
+    Image.open(path).convert("RGB").save(path, optimize=True)
 EOF
-echo "wrote $OUT ($(du -k "$OUT" | cut -f1) KiB): $RRD at step $STEP, ${WIDTH}x${HEIGHT}"
+fi
+for o in "${OUTS[@]}"; do
+  echo "wrote $o ($(du -k "$o" | cut -f1) KiB): $RRD, ${WIDTH}x${HEIGHT}"
+done

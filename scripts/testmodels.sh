@@ -11,5 +11,5 @@ if [ "$(id -u)" = 0 ]; then sudo=""; elif command -v sudo >/dev/null; then sudo=
   exit 1
 fi
 export DEBIAN_FRONTEND=noninteractive
-$sudo apt-get install -y -qq assimp-testmodels >/dev/null 2>&1 \
-  || { $sudo apt-get update -qq >/dev/null && $sudo apt-get install -y -qq assimp-testmodels >/dev/null; }
+$sudo apt-get -o DPkg::Lock::Timeout=900 install -y -qq assimp-testmodels >/dev/null 2>&1 \
+  || { $sudo apt-get -o DPkg::Lock::Timeout=900 update -qq >/dev/null && $sudo apt-get -o DPkg::Lock::Timeout=900 install -y -qq assimp-testmodels >/dev/null; }

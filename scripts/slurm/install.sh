@@ -10,5 +10,5 @@ if ! command -v apt-get >/dev/null || [ "$(id -u)" != 0 ]; then
   exit 1
 fi
 export DEBIAN_FRONTEND=noninteractive
-apt-get install -y --no-install-recommends slurm-wlm munge >/dev/null 2>&1 ||
-  { apt-get update >/dev/null && apt-get install -y --no-install-recommends slurm-wlm munge >/dev/null; }
+apt-get -o DPkg::Lock::Timeout=900 install -y --no-install-recommends slurm-wlm munge >/dev/null 2>&1 ||
+  { apt-get -o DPkg::Lock::Timeout=900 update >/dev/null && apt-get -o DPkg::Lock::Timeout=900 install -y --no-install-recommends slurm-wlm munge >/dev/null; }

@@ -34,8 +34,10 @@ pub(crate) fn run(args: &RunArgs) -> Result<()> {
     let config = args.method.config()?;
     let set = args.episodes.load()?;
     let episode = set.episode(&args.episode)?;
-    let mut recorder = args.record.recorder(&episode.episode_id, &config)?;
-    let observer = recorder.as_mut().map(|r| r as &mut dyn StepObserver);
+    let mut recording = args.record.start(&episode.episode_id, &config)?;
+    let observer = recording
+        .as_mut()
+        .map(|r| &mut r.recorder as &mut dyn StepObserver);
     let run = run_episode(&config, &set, episode, observer)?;
     let r = &run.record;
     println!(
@@ -52,7 +54,7 @@ pub(crate) fn run(args: &RunArgs) -> Result<()> {
         r.metrics.path_length,
         r.failure.map_or("none".to_string(), |f| f.to_string())
     );
-    finish_recording(recorder, args.record.sink())
+    finish_recording(recording)
 }
 
 /// Collects what the demo shows: the trajectory, the first view, the view at detection and
@@ -132,14 +134,14 @@ pub(crate) fn demo(
             .context("the episode set has no episodes")?,
     };
     let config = Config::default();
-    if record.sink().is_none() {
+    if record.record.is_none() && !record.spawn && record.connect.is_none() {
         record.record = Some(PathBuf::from("recordings/demo.rrd"));
     }
-    let mut recorder = record.recorder(&episode.episode_id, &config)?;
+    let mut recording = record.start(&episode.episode_id, &config)?;
     let mut seen = DemoObserver::default();
     let mut observers: Vec<&mut dyn StepObserver> = vec![&mut seen];
-    if let Some(r) = recorder.as_mut() {
-        observers.push(r);
+    if let Some(r) = recording.as_mut() {
+        observers.push(&mut r.recorder);
     }
     let run = run_episode(&config, &set, episode, Some(&mut Fanout(observers)))?;
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
@@ -176,5 +178,5 @@ pub(crate) fn demo(
         "wrote {0}/map.png (trajectory), {0}/gamap.png (GA score map), {0}/first_view.png, {0}/detection_view.png",
         out.display()
     );
-    finish_recording(recorder, record.sink())
+    finish_recording(recording)
 }

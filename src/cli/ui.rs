@@ -60,43 +60,88 @@ pub(crate) struct UiArgs {
 const FALLBACK_RECORDINGS: &str = "recordings/ui";
 
 /// Where runs go: `--connect`, `--record-dir`, `--no-viewer`, or by default a spawned viewer
-/// (reused when one already listens on Rerun's port). A viewer that does not answer never
-/// stops a run: it is recorded in `recordings/ui/` instead, and the run's row says so and why.
-pub(crate) fn record_target(args: &UiArgs) -> anyhow::Result<RecordTo> {
+/// (reused when one already listens on Rerun's port), else the stock web viewer served here
+/// (returned: it stops when dropped). A viewer that does not answer never stops a run: it is
+/// recorded in `recordings/ui/` instead, and the run's row says so and why.
+pub(crate) fn record_target(
+    args: &UiArgs,
+) -> anyhow::Result<(RecordTo, Option<gamap::viz::viewer::WebViewer>)> {
     if args.no_viewer {
-        return Ok(RecordTo::Off);
+        return Ok((RecordTo::Off, None));
     }
     let fallback = PathBuf::from(FALLBACK_RECORDINGS);
     if let Some(url) = &args.connect {
-        return Ok(RecordTo::ViewerOrFolder {
-            url: url.clone(),
-            fallback,
-            viewer_log: None,
-        });
+        return Ok((
+            RecordTo::ViewerOrFolder {
+                url: url.clone(),
+                fallback,
+                viewer_log: None,
+                web_page: None,
+            },
+            None,
+        ));
     }
     if let Some(dir) = &args.record_dir {
-        return Ok(RecordTo::Folder(dir.clone()));
+        return Ok((RecordTo::Folder(dir.clone()), None));
     }
     let Some(options) = gamap::viz::viewer::spawn_options() else {
         eprintln!(
             "no Rerun viewer found (.venv/bin/rerun or rerun on PATH; scripts/venv.sh installs one): runs are saved in {FALLBACK_RECORDINGS}/"
         );
-        return Ok(RecordTo::Folder(fallback));
+        return Ok((RecordTo::Folder(fallback), None));
     };
     let url = format!("rerun+http://{}/proxy", options.connect_addr());
     let log = fallback.join("viewer.log");
-    if let Err(why) =
+    let Err(why) =
         gamap::viz::viewer::spawn_logged(&options, &log, std::time::Duration::from_secs(15))
-    {
-        eprintln!(
-            "{why}: runs are saved in {FALLBACK_RECORDINGS}/ until a viewer answers at {url}"
-        );
+    else {
+        return Ok((
+            RecordTo::ViewerOrFolder {
+                url,
+                fallback,
+                viewer_log: Some(log),
+                web_page: None,
+            },
+            None,
+        ));
+    };
+    // No native viewer (no GPU-capable adapter, no display): the web viewer, which draws with
+    // the browser's WebGL.
+    match gamap::viz::viewer::WebViewer::serve(
+        None,
+        &fallback.join("web-viewer.log"),
+        std::time::Duration::from_secs(60),
+    ) {
+        Ok(web) => {
+            eprintln!(
+                "{why}: runs stream to the web viewer instead; open {}",
+                web.page_url
+            );
+            Ok((
+                RecordTo::ViewerOrFolder {
+                    url: web.grpc_url.clone(),
+                    fallback,
+                    viewer_log: Some(log),
+                    web_page: Some(web.page_url.clone()),
+                },
+                Some(web),
+            ))
+        }
+        Err(e) => {
+            eprintln!(
+                "{why}, and {e}: runs are saved in {FALLBACK_RECORDINGS}/ until a viewer answers at {url}"
+            );
+            Ok((
+                RecordTo::ViewerOrFolder {
+                    url,
+                    fallback,
+                    viewer_log: Some(log),
+                    web_page: None,
+                },
+                None,
+            ))
+        }
     }
-    Ok(RecordTo::ViewerOrFolder {
-        url,
-        fallback,
-        viewer_log: Some(log),
-    })
 }
 
 /// The panel's start-up options from the arguments.
@@ -123,7 +168,8 @@ pub(crate) fn panel_options(args: &UiArgs, record: RecordTo) -> anyhow::Result<P
 /// Runs `gamap ui`.
 #[cfg(feature = "ui")]
 pub(crate) fn main(args: &UiArgs) -> anyhow::Result<()> {
-    let record = record_target(args)?;
+    // Kept until the panel closes: a web viewer served here stops when dropped.
+    let (record, _web_viewer) = record_target(args)?;
     match &record {
         RecordTo::Connect(url) => eprintln!("runs stream to the Rerun viewer at {url}"),
         RecordTo::Folder(dir) => eprintln!("runs are saved in {}", dir.display()),

@@ -26,7 +26,10 @@ mod slurm;
 mod storeys;
 mod sweep;
 #[cfg(feature = "ui")]
+mod ui_layout;
+#[cfg(feature = "ui")]
 mod ui_panel;
 #[cfg(feature = "ui")]
 mod ui_preview;
 mod ui_state;
+mod web_viewer;

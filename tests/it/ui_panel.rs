@@ -178,6 +178,7 @@ fn run_records_to_a_folder_when_no_viewer_answers_and_says_why() {
             url: url.clone(),
             fallback: fallback.clone(),
             viewer_log: Some(log),
+            web_page: None,
         },
     );
     h.get_by_label("Run").click();
@@ -327,8 +328,9 @@ fn ab_compares_an_eval_baseline_with_the_edited_config() {
                 format!("{:.3}", after.metrics.spl)
             ]
         );
-        // The table shows the same cells.
-        assert!(h.query_all_by_label(&line.steps[1]).count() >= 1);
+        // The table shows the same cells, A / B.
+        let cell = format!("{} / {}", line.steps[0], line.steps[1]);
+        assert!(h.query_all_by_label(&cell).count() >= 1, "{cell}");
     }
 }
 

@@ -105,7 +105,7 @@ impl PanelState {
                     ] {
                         ui.label(RichText::new(format!("{title} attributes")).strong());
                         for (i, entry) in list.iter().enumerate() {
-                            ui.horizontal(|ui| {
+                            ui.horizontal_wrapped(|ui| {
                                 let label = ui.label(format!("{title} {}", i + 1));
                                 let mut text = entry.clone();
                                 let r = ui
@@ -138,7 +138,7 @@ impl PanelState {
                 for edit in edits {
                     self.edit_set(|s| apply_row_edit(s, edit));
                 }
-                ui.horizontal(|ui| {
+                ui.horizontal_wrapped(|ui| {
                     let busy = self.attributes.llm_busy();
                     if ui
                         .add_enabled(!busy, egui::Button::new("Ask the LLM again"))
@@ -162,7 +162,7 @@ impl PanelState {
                     self.config.llm.base_url.clone(),
                     self.config.llm.model.clone(),
                 );
-                ui.horizontal(|ui| {
+                ui.horizontal_wrapped(|ui| {
                     ui.label("source");
                     ui.radio_value(
                         &mut self.config.attributes.source,
@@ -216,7 +216,7 @@ impl PanelState {
                     self.config.attributes.affordances,
                     self.config.attributes.geometric,
                 );
-                ui.horizontal(|ui| {
+                ui.horizontal_wrapped(|ui| {
                     ui.label("N_a");
                     ui.add(
                         egui::DragValue::new(&mut n_a).range(knob_range("attributes.affordances")),
@@ -231,13 +231,13 @@ impl PanelState {
                 });
                 self.set_counts(n_a, n_g);
                 let p = &mut self.config.perception;
-                ui.horizontal(|ui| {
+                ui.horizontal_wrapped(|ui| {
                     ui.label("levels");
                     for l in 1..=4 {
                         ui.radio_value(&mut p.levels, l, format!("L = {l}"));
                     }
                 });
-                ui.horizontal(|ui| {
+                ui.horizontal_wrapped(|ui| {
                     ui.label("level aggregation");
                     ui.radio_value(
                         &mut p.level_aggregation,
@@ -246,13 +246,13 @@ impl PanelState {
                     );
                     ui.radio_value(&mut p.level_aggregation, LevelAggregation::Max, "level max");
                 });
-                ui.horizontal(|ui| {
+                ui.horizontal_wrapped(|ui| {
                     ui.label("scorer");
                     ui.radio_value(&mut p.scorer, ScorerKind::Patch, "patch");
                     ui.radio_value(&mut p.scorer, ScorerKind::Gradient, "gradient");
                     ui.radio_value(&mut p.scorer, ScorerKind::Both, "both");
                 });
-                ui.horizontal(|ui| {
+                ui.horizontal_wrapped(|ui| {
                     ui.label("perception");
                     ui.radio_value(
                         &mut p.backend,
@@ -263,7 +263,7 @@ impl PanelState {
                 });
                 labelled_text(ui, "model", &mut p.model);
                 let fusion = &mut self.config.mapping.fusion;
-                ui.horizontal(|ui| {
+                ui.horizontal_wrapped(|ui| {
                     ui.label("temporal fusion");
                     ui.radio_value(fusion, TemporalFusion::Max, "fusion max");
                     ui.radio_value(fusion, TemporalFusion::Average, "fusion average");
@@ -278,12 +278,12 @@ impl PanelState {
                         }
                     });
                 let d = &mut self.config.detector.kind;
-                ui.horizontal(|ui| {
+                ui.horizontal_wrapped(|ui| {
                     ui.label("detector");
                     ui.radio_value(d, DetectorKind::Oracle, "oracle detector (privileged)");
                     ui.radio_value(d, DetectorKind::ZeroShot, "zero-shot detector");
                 });
-                ui.horizontal(|ui| {
+                ui.horizontal_wrapped(|ui| {
                     ui.label("seed");
                     ui.add(egui::DragValue::new(&mut self.config.seed));
                 });
@@ -296,7 +296,7 @@ impl PanelState {
             .default_open(true)
             .show(ui, |ui| {
                 labelled_text(ui, "config file", &mut self.config_path);
-                ui.horizontal(|ui| {
+                ui.horizontal_wrapped(|ui| {
                     let path = PathBuf::from(&self.config_path);
                     if ui.button("Save config").clicked() {
                         self.report(|s| s.save_config(&path));
@@ -306,7 +306,7 @@ impl PanelState {
                     }
                 });
                 labelled_text(ui, "attribute set file", &mut self.attributes.path);
-                ui.horizontal(|ui| {
+                ui.horizontal_wrapped(|ui| {
                     let path = PathBuf::from(&self.attributes.path);
                     if ui.button("Save attribute set").clicked() {
                         self.report(|s| s.save_attributes(&path));
@@ -323,7 +323,7 @@ impl PanelState {
             .default_open(true)
             .show(ui, |ui| {
                 let mut split = self.episodes.split.clone();
-                ui.horizontal(|ui| {
+                ui.horizontal_wrapped(|ui| {
                     let label = ui.label("split");
                     ui.add(egui::TextEdit::singleline(&mut split).desired_width(120.0))
                         .labelled_by(label.id);
@@ -331,7 +331,7 @@ impl PanelState {
                         self.report(|s| s.load_split(&split));
                     }
                 });
-                ui.horizontal(|ui| {
+                ui.horizontal_wrapped(|ui| {
                     let label = ui.label("eval folder");
                     ui.add(
                         egui::TextEdit::singleline(&mut self.episodes.eval_path)
@@ -343,12 +343,14 @@ impl PanelState {
                         self.report(|s| s.load_eval(&dir));
                     }
                 });
-                ui.horizontal(|ui| {
+                ui.horizontal_wrapped(|ui| {
                     ui.label("outcome");
                     let o = &mut self.episodes.filter.outcome;
                     ui.radio_value(o, OutcomeFilter::All, "all");
                     ui.radio_value(o, OutcomeFilter::Succeeded, "succeeded");
                     ui.radio_value(o, OutcomeFilter::Failed, "failed");
+                });
+                ui.horizontal_wrapped(|ui| {
                     let f = &mut self.episodes.filter.failure;
                     egui::ComboBox::from_label("failure type")
                         .selected_text(f.map_or("any", |f| f.name()))
@@ -430,7 +432,7 @@ impl PanelState {
                         .as_deref()
                         .unwrap_or("(none selected)")
                 ));
-                ui.horizontal(|ui| {
+                ui.horizontal_wrapped(|ui| {
                     if ui.button("Run").clicked() {
                         self.report(|s| s.run_selected().map(|_| ()));
                     }
@@ -484,7 +486,7 @@ impl PanelState {
                     self.baseline.hash(),
                     self.effective_config().hash()
                 ));
-                ui.horizontal(|ui| {
+                ui.horizontal_wrapped(|ui| {
                     if ui.button("Set A = current config").clicked() {
                         self.set_baseline();
                     }
@@ -494,26 +496,22 @@ impl PanelState {
                         self.report(PanelState::run_ab);
                     }
                 });
+                // A and B in one cell ("A / B"): nine columns did not fit a laptop's half
+                // column.
                 egui::Grid::new("ab table").striped(true).show(ui, |ui| {
-                    for h in [
-                        "episode",
-                        "success A",
-                        "success B",
-                        "SPL A",
-                        "SPL B",
-                        "steps A",
-                        "steps B",
-                        "failure A",
-                        "failure B",
-                    ] {
+                    for h in ["episode", "success", "SPL", "steps", "failure"] {
                         ui.label(RichText::new(h).strong());
+                    }
+                    ui.end_row();
+                    ui.label("");
+                    for _ in 0..4 {
+                        ui.label("A / B");
                     }
                     ui.end_row();
                     for line in self.runs.ab_lines() {
                         ui.label(&line.episode_id);
                         for pair in [&line.success, &line.spl, &line.steps, &line.failure] {
-                            ui.label(&pair[0]);
-                            ui.label(&pair[1]);
+                            ui.label(format!("{} / {}", pair[0], pair[1]));
                         }
                         ui.end_row();
                     }
@@ -526,7 +524,7 @@ impl PanelState {
             .default_open(true)
             .show(ui, |ui| {
                 self.preview_frame_controls(ui);
-                ui.horizontal(|ui| {
+                ui.horizontal_wrapped(|ui| {
                     if ui.button("Run from here").clicked() {
                         self.report(|s| s.run_from_preview().map(|_| ()));
                     }
@@ -576,7 +574,7 @@ impl PanelState {
                 ));
                 let textures = view_textures(ui.ctx(), "live", &view);
                 let half = ((ui.available_width() - 16.0) / 2.0).clamp(160.0, 280.0);
-                ui.horizontal(|ui| {
+                ui.horizontal_wrapped(|ui| {
                     ui.vertical(|ui| {
                         ui.label("frame");
                         image(ui, &textures.frame, half);
@@ -655,7 +653,7 @@ impl PanelState {
 
     fn preview_frame_controls(&mut self, ui: &mut egui::Ui) {
         let choice = self.preview_choice();
-        ui.horizontal(|ui| {
+        ui.horizontal_wrapped(|ui| {
             ui.label("frame:");
             let start =
                 matches!(choice, Some(FrameChoice::Start { .. })) && self.preview.choice.is_none();
@@ -686,7 +684,7 @@ impl PanelState {
                 _ => (runs[0].0, 0),
             };
             let on_step = matches!(choice, Some(FrameChoice::Step { .. }));
-            ui.horizontal(|ui| {
+            ui.horizontal_wrapped(|ui| {
                 // Only the user's input changes the choice: a replay on its way to a step it has
                 // not reached yet keeps that step chosen.
                 let mut changed = false;
@@ -728,7 +726,7 @@ impl PanelState {
                 }
             });
         }
-        ui.horizontal(|ui| {
+        ui.horizontal_wrapped(|ui| {
             let label = ui.label("image file");
             ui.add(egui::TextEdit::singleline(&mut self.preview.file_path).desired_width(260.0))
                 .labelled_by(label.id);
@@ -872,7 +870,7 @@ fn pyramid_ui(ui: &mut egui::Ui, channels: &[String], levels: &[Vec<Vec<f32>>]) 
     let id = egui::Id::new("gamap preview pyramid channel");
     let mut channel: usize = ui.ctx().data(|d| d.get_temp(id)).unwrap_or(0);
     channel = channel.min(channels.len().saturating_sub(1));
-    ui.horizontal(|ui| {
+    ui.horizontal_wrapped(|ui| {
         ui.label("patch pyramid of");
         egui::ComboBox::from_id_salt("pyramid channel")
             .selected_text(channels.get(channel).map_or("?", String::as_str))
@@ -887,7 +885,7 @@ fn pyramid_ui(ui: &mut egui::Ui, channels: &[String], levels: &[Vec<Vec<f32>>]) 
     let width = ((ui.available_width() - 12.0 - gap * (levels.len() as f32 - 1.0))
         / levels.len().max(1) as f32)
         .clamp(120.0, 240.0);
-    ui.horizontal(|ui| {
+    ui.horizontal_wrapped(|ui| {
         for (k, level) in levels.iter().enumerate() {
             let n = 1usize << k;
             let size = egui::vec2(width, width * 0.75);
@@ -924,7 +922,7 @@ fn pyramid_ui(ui: &mut egui::Ui, channels: &[String], levels: &[Vec<Vec<f32>>]) 
 }
 
 fn labelled_text(ui: &mut egui::Ui, name: &str, text: &mut String) {
-    ui.horizontal(|ui| {
+    ui.horizontal_wrapped(|ui| {
         let label = ui.label(name);
         ui.add(egui::TextEdit::singleline(text).desired_width(220.0))
             .labelled_by(label.id);

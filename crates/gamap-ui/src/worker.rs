@@ -41,6 +41,8 @@ pub enum RecordTo {
         fallback: PathBuf,
         /// The spawned viewer's output, whose last line says why it exited.
         viewer_log: Option<PathBuf>,
+        /// When `url` is a web viewer served here: the page to open in a browser.
+        web_page: Option<String>,
     },
 }
 
@@ -463,9 +465,14 @@ fn run_one(
             url,
             fallback,
             viewer_log,
+            web_page,
         } => {
             if gamap_viz::viewer::viewer_reachable(url).is_ok() {
-                (Some(Sink::Connect(url.clone())), Some(url.clone()))
+                let shown = match web_page {
+                    Some(page) => format!("{url} (the web viewer: open {page})"),
+                    None => url.clone(),
+                };
+                (Some(Sink::Connect(url.clone())), Some(shown))
             } else {
                 let path = fallback.join(recording_file_name(&job.recording_name));
                 let shown = format!(

@@ -12,9 +12,9 @@ use std::time::{Duration, Instant};
 
 use nalgebra::Point2;
 use rerun::{
-    Arrows2D, Boxes2D, ChannelDatatype, Clear, Color, DepthImage, EncodedImage, Image, ImageFormat,
-    LineStrips2D, LineStrips3D, MediaType, Pinhole, Points2D, Points3D, Quaternion,
-    RecordingStream, RecordingStreamBuilder, Scalars, SegmentationImage, SeriesPoints,
+    Arrows2D, Boxes2D, ChannelDatatype, Clear, Color, DepthImage, EncodedDepthImage, EncodedImage,
+    Image, ImageFormat, LineStrips2D, LineStrips3D, MediaType, Pinhole, Points2D, Points3D,
+    Quaternion, RecordingStream, RecordingStreamBuilder, Scalars, SegmentationImage, SeriesPoints,
     TextDocument, TextLog, Transform3D, ViewCoordinates, blueprint::BlueprintActivation,
 };
 
@@ -31,6 +31,7 @@ use gamap_eval::runner::StepObserver;
 use gamap_perception::perception::{ScoreOutput, compare_scorer_name, scorer_name};
 use gamap_sim::env::Privileged;
 use gamap_task::observation::Observation;
+use rerun::datatypes::Rgba32;
 
 /// Where a recording goes.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -55,13 +56,16 @@ pub struct RecorderOptions {
     pub point_stride: usize,
     /// Log the privileged ground truth under `gt/`.
     pub ground_truth: bool,
+    /// The ground-truth masks keep every this many pixels (both directions; 1 = all): at full
+    /// size the two masks were half of what the web viewer holds of a long recording in memory.
+    pub gt_stride: usize,
     /// Cells around the explored box that the map images keep.
     pub map_margin_cells: usize,
     /// Distance that maps to the top of the FMM colour scale, metres.
     pub fmm_max_m: f32,
-    /// Store RGB frames PNG-encoded (lossless, about half the size of the raw frame after
-    /// Rerun's LZ4; costs a few ms per frame) instead of raw.
-    pub rgb_png: bool,
+    /// How RGB frames are stored: JPEG by default (a tenth of a noisy render's PNG; a long
+    /// recording has to fit the web viewer's memory), PNG when every pixel matters, or raw.
+    pub rgb: FrameEncoding,
     /// Log only the steps up to and including this one (`None`: all). The episode still runs to
     /// its end, and its outcome is logged at the last recorded step.
     pub last_step: Option<usize>,
@@ -72,14 +76,29 @@ impl Default for RecorderOptions {
         Self {
             map_every: 1,
             score_stride: 4,
-            point_stride: 8,
+            point_stride: 16,
             ground_truth: true,
+            gt_stride: 2,
             map_margin_cells: 10,
             fmm_max_m: 20.0,
-            rgb_png: true,
+            rgb: FrameEncoding::Jpeg { quality: 80 },
             last_step: None,
         }
     }
+}
+
+/// How the recorder stores camera RGB frames.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FrameEncoding {
+    /// Lossy JPEG at this quality (1–100).
+    Jpeg {
+        /// JPEG quality, 1–100.
+        quality: u8,
+    },
+    /// Lossless PNG (fast compression).
+    Png,
+    /// Raw RGB bytes (Rerun's LZ4 only).
+    Raw,
 }
 
 /// Why a recording could not be made.
@@ -148,6 +167,10 @@ pub struct RerunRecorder {
     storey: usize,
     /// Storeys whose tree is set up (styles logged, a view in the layout).
     storeys_set_up: usize,
+    /// Digest of what each map layer path shows now (see [`Self::log_map_layer`]).
+    last_layer: std::collections::HashMap<String, u64>,
+    /// `map/fmm` is cleared (the last step had no plan).
+    fmm_cleared: bool,
     error: Option<String>,
 }
 
@@ -175,7 +198,17 @@ impl RerunRecorder {
                     path: path.clone(),
                     source,
                 })?;
-                let rec = builder.save(path).map_err(rerun_err)?;
+                // Bigger chunks than a live stream needs: each chunk carries its Arrow schema
+                // (about 2 kB), which at the default 200 ms tick was a seventh of a long
+                // recording. A file is read once it is finished, so latency does not matter.
+                let rec = builder
+                    .batcher_config(rerun::log::ChunkBatcherConfig {
+                        flush_tick: Duration::from_secs(5),
+                        flush_num_bytes: 16 * 1024 * 1024,
+                        ..rerun::log::ChunkBatcherConfig::DEFAULT
+                    })
+                    .save(path)
+                    .map_err(rerun_err)?;
                 if !rec.is_enabled() {
                     // Disabled (RERUN=off): leave no empty file that looks like a recording.
                     std::fs::remove_file(path).ok();
@@ -204,6 +237,7 @@ impl RerunRecorder {
                 map_every: options.map_every.max(1),
                 score_stride: options.score_stride.max(1),
                 point_stride: options.point_stride.max(1),
+                gt_stride: options.gt_stride.max(1),
                 ..options
             },
             method,
@@ -218,6 +252,8 @@ impl RerunRecorder {
             per_storey: config.agent.storeys == StoreyMode::Multi,
             storey: 0,
             storeys_set_up: 0,
+            last_layer: std::collections::HashMap::new(),
+            fmm_cleared: false,
             error: None,
         };
         if enabled {
@@ -281,14 +317,41 @@ impl RerunRecorder {
         self.note(r);
         // One depth colour scale for every frame: the sensor's range, not each frame's own.
         let range = config.sim.depth_range();
+        let depth_range = rerun::components::ValueRange::new(
+            f64::from(depth_mm(range.min)),
+            f64::from(depth_mm(range.max)),
+        );
+        // The frames are PNG-encoded (the raw archetype only where encoding fails); the style
+        // is logged for both, since each archetype reads its own components.
         let r = self.rec.log_static(
             paths::DEPTH,
             &DepthImage::update_fields()
-                .with_depth_range(rerun::components::ValueRange::new(
-                    f64::from(depth_mm(range.min)),
-                    f64::from(depth_mm(range.max)),
-                ))
+                .with_depth_range(depth_range)
                 .with_colormap(rerun::components::Colormap::Turbo),
+        );
+        self.note(r);
+        let r = self.rec.log_static(
+            paths::DEPTH,
+            &EncodedDepthImage::update_fields()
+                .with_depth_range(depth_range)
+                .with_colormap(rerun::components::Colormap::Turbo),
+        );
+        self.note(r);
+        // Score layers are 8-bit classes (1 byte a cell, where RGBA took 4): coloured on the
+        // fixed scale by the map's annotation context, and the FMM field by its own (distance
+        // to the goal).
+        let r = self
+            .rec
+            .log_static(paths::MAP, &score_classes(|v| format!("score {v:.3}")));
+        self.note(r);
+        let r = self
+            .rec
+            .log_static(paths::MAP_OBSTACLE, &obstacle_classes());
+        self.note(r);
+        let max = self.options.fmm_max_m;
+        let r = self.rec.log_static(
+            paths::MAP_FMM,
+            &score_classes(|v| format!("{:.2} m to the goal", (1.0 - v) * max)),
         );
         self.note(r);
         for (path, order) in [
@@ -297,17 +360,29 @@ impl RerunRecorder {
             (paths::MAP_GAMAP_MEAN, MAP_DRAW_ORDER_SCORES),
             (paths::MAP_OBSTACLE, MAP_DRAW_ORDER_OBSTACLE),
         ] {
-            self.log_layer_style(path.to_string(), order);
+            self.log_layer_style(path.to_string(), order, is_image_layer(path));
         }
     }
 
-    fn log_layer_style(&mut self, path: String, order: f32) {
-        let r = self.rec.log_static(
-            path,
-            &Image::update_fields()
-                .with_opacity(1.0)
-                .with_draw_order(order),
-        );
+    /// A layer's stacking, logged for the archetype the layer is stored as (explored as an
+    /// image, obstacles and scores as class images): components of an archetype an entity
+    /// never logs would only make the viewer run that visualizer on it too.
+    fn log_layer_style(&mut self, path: String, order: f32, image: bool) {
+        let r = if image {
+            self.rec.log_static(
+                path,
+                &Image::update_fields()
+                    .with_opacity(1.0)
+                    .with_draw_order(order),
+            )
+        } else {
+            self.rec.log_static(
+                path,
+                &SegmentationImage::update_fields()
+                    .with_opacity(1.0)
+                    .with_draw_order(order),
+            )
+        };
         self.note(r);
     }
 
@@ -315,7 +390,7 @@ impl RerunRecorder {
         let channels = agent.attributes().channels();
         self.segments = paths::attribute_segments(&channels);
         for s in self.segments.clone() {
-            self.log_layer_style(paths::map_gamap(&s), MAP_DRAW_ORDER_SCORES);
+            self.log_layer_style(paths::map_gamap(&s), MAP_DRAW_ORDER_SCORES, false);
         }
         self.send_blueprint();
         let mut text = String::from("| channel | attribute | path |\n|---|---|---|\n");
@@ -328,6 +403,14 @@ impl RerunRecorder {
         );
         self.note(r);
         if self.options.ground_truth {
+            // Scaled back to the camera's pixel size, so hovering reads camera pixels.
+            let s = self.options.gt_stride as f32;
+            for path in [paths::GT_INSTANCE, paths::GT_PART] {
+                let r = self
+                    .rec
+                    .log_static(path, &Transform3D::from_scale([s, s, 1.0]));
+                self.note(r);
+            }
             let pts: Vec<[f32; 3]> = truth
                 .view_points()
                 .iter()
@@ -369,8 +452,13 @@ impl RerunRecorder {
                 (paths::MAP_GAMAP_MEAN, MAP_DRAW_ORDER_SCORES),
                 (paths::MAP_OBSTACLE, MAP_DRAW_ORDER_OBSTACLE),
             ] {
-                self.log_layer_style(paths::on_storey(path, k), order);
+                self.log_layer_style(paths::on_storey(path, k), order, is_image_layer(path));
             }
+            let r = self.rec.log_static(
+                paths::on_storey(paths::MAP_OBSTACLE, k),
+                &obstacle_classes(),
+            );
+            self.note(r);
         }
         self.storeys_set_up = storey + 1;
         self.send_blueprint();
@@ -428,29 +516,36 @@ impl RerunRecorder {
             .with_principal_point([k.cx as f32 + 0.5, k.cy as f32 + 0.5])
             .with_image_plane_distance(0.5),
         );
-        match self
-            .options
-            .rgb_png
-            .then(|| png_rgb(&obs.rgb, w, h))
-            .flatten()
-        {
-            Some(png) => self.log(
-                paths::RGB,
-                &EncodedImage::new(png).with_media_type(MediaType::png()),
-            ),
+        let encoded = match self.options.rgb {
+            FrameEncoding::Jpeg { quality } => {
+                jpeg_rgb(&obs.rgb, w, h, quality).map(|b| (b, MediaType::jpeg()))
+            }
+            FrameEncoding::Png => png_rgb(&obs.rgb, w, h).map(|b| (b, MediaType::png())),
+            FrameEncoding::Raw => None,
+        };
+        match encoded {
+            Some((bytes, media)) => {
+                self.log(paths::RGB, &EncodedImage::new(bytes).with_media_type(media))
+            }
             None => self.log(paths::RGB, &Image::from_rgb24(obs.rgb.clone(), [w, h])),
         }
-        // Millimetres in 16 bits: half the size of f32 metres, finer than the sensor's noise.
-        let bytes: Vec<u8> = obs
-            .depth
-            .iter()
-            .flat_map(|&d| depth_mm(d).to_le_bytes())
-            .collect();
-        self.log(
-            paths::DEPTH,
-            &DepthImage::from_data_type_and_bytes(bytes, [w, h], ChannelDatatype::U16)
-                .with_meter(1000.0),
-        );
+        // Millimetres in 16 bits (finer than the sensor's noise), as a 16-bit PNG: a fifth of
+        // the raw frame.
+        let mm: Vec<u16> = obs.depth.iter().map(|&d| depth_mm(d)).collect();
+        match png_depth_mm(&mm, w, h) {
+            Some(png) => self.log(
+                paths::DEPTH,
+                &EncodedDepthImage::new(png).with_media_type(MediaType::png()),
+            ),
+            None => {
+                let bytes: Vec<u8> = mm.iter().flat_map(|v| v.to_le_bytes()).collect();
+                self.log(
+                    paths::DEPTH,
+                    &DepthImage::from_data_type_and_bytes(bytes, [w, h], ChannelDatatype::U16)
+                        .with_meter(1000.0),
+                );
+            }
+        }
 
         // Back-projected points, coloured by this frame's GA score (mean over channels), or by
         // their RGB before anything is scored.
@@ -566,107 +661,53 @@ impl RerunRecorder {
             .unwrap_or_else(|| format!("channel_{c}"))
     }
 
-    /// One map layer: its placement and its pixels (`rgba`, else grey levels). Raw, not PNG:
-    /// the viewer sizes a 2D view from its images' sizes, which it does not know for encoded
-    /// images before decoding them (a PNG map then sits in a corner of an oversized view).
-    fn log_map_image(
-        &mut self,
-        path: String,
-        at: [f32; 3],
-        data: Vec<u8>,
-        size: [u32; 2],
-        rgba: bool,
-    ) {
-        let image = if rgba {
-            Image::from_rgba32(data, size)
-        } else {
-            Image::new(data, ImageFormat::l8(size))
-        };
-        let placement = Transform3D::from_translation(at);
-        if let Some(copy) = self.storey_copy(&path) {
-            self.log(copy.clone(), &placement);
-            self.log(copy, &image);
+    /// Logs one map layer (and its storey copy) unless it shows exactly what the same path
+    /// showed last: a map layer changes only where the agent sees something new, and the
+    /// viewer shows the latest image at any step, so an unchanged layer costs nothing.
+    fn log_map_layer(&mut self, layer: &MapLayer) {
+        let digest = layer.digest();
+        let mut targets = vec![layer.path.clone()];
+        targets.extend(self.storey_copy(&layer.path));
+        for path in targets {
+            if self.last_layer.get(&path) == Some(&digest) {
+                continue;
+            }
+            self.last_layer.insert(path.clone(), digest);
+            self.log(
+                path.clone(),
+                &Transform3D::from_translation([layer.at[0] as f32, layer.at[1] as f32, 0.0]),
+            );
+            // Raw images, not PNG: a 2D view with an encoded image in it is sized far larger
+            // than its content (the map a small patch in a corner: tried with the web viewer
+            // 0.36.3). Score layers are 8-bit classes that the annotation context colours.
+            match &layer.pixels {
+                LayerPixels::Grey(data) => {
+                    self.log(path, &Image::new(data.clone(), ImageFormat::l8(layer.size)))
+                }
+                LayerPixels::Classes(data) => self.log(
+                    path,
+                    &SegmentationImage::new(
+                        data.clone(),
+                        ImageFormat::segmentation(layer.size, ChannelDatatype::U8),
+                    ),
+                ),
+            }
         }
-        self.log(path.clone(), &placement);
-        self.log(path, &image);
     }
 
     fn log_map_layers(&mut self, trace: &StepTrace, maps: &Maps) {
-        let grid = *maps.grid();
-        if let Some(b) = maps.explored_box() {
-            let b = grow(b, self.options.map_margin_cells, &grid);
-            let (w, h) = (b.width(), b.height());
-            let at = map_translation(&grid, b.row_max, b.col_min);
-            // Explored: grey on black (the bottom layer). Obstacles: white, transparent
-            // elsewhere, so they stay visible on top of any score layer.
-            let mut explored = Vec::with_capacity(w * h);
-            let mut obstacle = Vec::with_capacity(w * h * 4);
-            for row in (b.row_min..=b.row_max).rev() {
-                let cells = row * grid.cols + b.col_min..=row * grid.cols + b.col_max;
-                explored.extend(
-                    maps.explored()[cells.clone()]
-                        .iter()
-                        .map(|&e| if e { 160 } else { 0 }),
-                );
-                for &o in &maps.obstacles()[cells] {
-                    obstacle.extend_from_slice(if o { &[255; 4] } else { &[0; 4] });
-                }
-            }
-            let size = [w as u32, h as u32];
-            self.log_map_image(paths::MAP_EXPLORED.into(), at, explored, size, false);
-            self.log_map_image(paths::MAP_OBSTACLE.into(), at, obstacle, size, true);
-            let score_image = |values: &[f32]| -> Vec<u8> {
-                let mut out = Vec::with_capacity(w * h * 4);
-                for row in (b.row_min..=b.row_max).rev() {
-                    for &v in &values[row * grid.cols + b.col_min..=row * grid.cols + b.col_max] {
-                        // Never scored: transparent, so the layers beneath show through.
-                        if v.is_finite() {
-                            let [cr, cg, cb] = score_color(v);
-                            out.extend_from_slice(&[cr, cg, cb, 255]);
-                        } else {
-                            out.extend_from_slice(&[0, 0, 0, 0]);
-                        }
-                    }
-                }
-                out
-            };
-            for c in 0..maps.channels() {
-                let Some(values) = maps.channel(c) else {
-                    continue;
-                };
-                let data = score_image(values);
-                let path = paths::map_gamap(&self.segment(c));
-                self.log_map_image(path, at, data, size, true);
-            }
-            let data = score_image(maps.ga_scores());
-            self.log_map_image(paths::MAP_GAMAP_MEAN.into(), at, data, size, true);
+        let segments: Vec<String> = (0..maps.channels()).map(|c| self.segment(c)).collect();
+        let layers = map_layers(maps, trace, &segments, &self.options);
+        for layer in &layers {
+            self.log_map_layer(layer);
         }
-        match &trace.plan {
-            Some(plan) => {
-                let field = &plan.field;
-                let win = field.window();
-                let values = field.values();
-                let max = self.options.fmm_max_m;
-                let mut data = Vec::with_capacity(win.rows * win.cols * 4);
-                for r in (0..win.rows).rev() {
-                    for &v in values.get(r * win.cols..(r + 1) * win.cols).unwrap_or(&[]) {
-                        if v.is_finite() {
-                            // Near the goal is bright, far is dark.
-                            let [cr, cg, cb] = score_color(1.0 - (v / max).clamp(0.0, 1.0));
-                            data.extend_from_slice(&[cr, cg, cb, 255]);
-                        } else {
-                            data.extend_from_slice(&[0, 0, 0, 0]);
-                        }
-                    }
-                }
-                if data.len() == win.rows * win.cols * 4 && !data.is_empty() {
-                    let at = map_translation(&grid, win.row0 + win.rows - 1, win.col0);
-                    let size = [win.cols as u32, win.rows as u32];
-                    self.log_map_image(paths::MAP_FMM.into(), at, data, size, true);
-                }
+        if trace.plan.is_none() {
+            self.last_layer.remove(paths::MAP_FMM);
+            if !self.fmm_cleared {
+                self.log(paths::MAP_FMM, &Clear::flat());
             }
-            None => self.log(paths::MAP_FMM, &Clear::flat()),
         }
+        self.fmm_cleared = trace.plan.is_none();
     }
 
     fn log_overlays(&mut self, obs: &Observation, trace: &StepTrace, grid: &GridSpec) {
@@ -740,25 +781,36 @@ impl RerunRecorder {
     }
 
     fn log_ground_truth(&mut self, obs: &Observation, truth: &Privileged<'_>) {
-        let size = [obs.intrinsics.width, obs.intrinsics.height];
+        let (w, h) = (
+            obs.intrinsics.width as usize,
+            obs.intrinsics.height as usize,
+        );
+        let s = self.options.gt_stride;
+        let (sw, sh) = (w.div_ceil(s), h.div_ceil(s));
         for (path, mask) in [
             (paths::GT_INSTANCE, truth.instance_mask()),
             (paths::GT_PART, truth.part_mask()),
         ] {
-            if mask.len() != (size[0] * size[1]) as usize {
+            if mask.len() != w * h {
                 continue;
             }
+            let kept: Vec<u16> = (0..sh)
+                .flat_map(|v| (0..sw).map(move |u| mask[v * s * w + u * s]))
+                .collect();
             // One byte per pixel when every id fits (usual for parts, often for instances).
-            let (bytes, datatype) = if mask.iter().all(|&v| v <= u16::from(u8::MAX)) {
-                let bytes: Vec<u8> = mask.iter().map(|&v| v as u8).collect();
+            let (bytes, datatype) = if kept.iter().all(|&v| v <= u16::from(u8::MAX)) {
+                let bytes: Vec<u8> = kept.iter().map(|&v| v as u8).collect();
                 (bytes, ChannelDatatype::U8)
             } else {
-                let bytes: Vec<u8> = mask.iter().flat_map(|v| v.to_le_bytes()).collect();
+                let bytes: Vec<u8> = kept.iter().flat_map(|v| v.to_le_bytes()).collect();
                 (bytes, ChannelDatatype::U16)
             };
             self.log(
                 path,
-                &SegmentationImage::new(bytes, ImageFormat::segmentation(size, datatype)),
+                &SegmentationImage::new(
+                    bytes,
+                    ImageFormat::segmentation([sw as u32, sh as u32], datatype),
+                ),
             );
         }
     }
@@ -895,6 +947,182 @@ impl RerunRecorder {
     }
 }
 
+/// A map layer's pixels: grey levels, or RGBA with transparency where nothing is drawn.
+#[derive(Clone, Debug, PartialEq, Eq, Hash)]
+pub(crate) enum LayerPixels {
+    /// One byte per cell.
+    Grey(Vec<u8>),
+    /// A class per cell (a score class, [`score_class`], or obstacle / none), coloured by the
+    /// layer's annotation context.
+    Classes(Vec<u8>),
+}
+
+/// One map layer as the recorder logs it: its entity path, placement (map pixels) and pixels
+/// (rows north to south).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub(crate) struct MapLayer {
+    pub path: String,
+    pub at: [u32; 2],
+    pub size: [u32; 2],
+    pub pixels: LayerPixels,
+}
+
+impl MapLayer {
+    fn digest(&self) -> u64 {
+        use std::hash::{Hash, Hasher};
+        let mut h = std::collections::hash_map::DefaultHasher::new();
+        (self.at, self.size, &self.pixels).hash(&mut h);
+        h.finish()
+    }
+}
+
+/// The map layers of a step (explored, obstacles, each GAMap channel, their mean, the FMM
+/// field when there is a plan), cropped to the explored box (the FMM field to its window).
+pub(crate) fn map_layers(
+    maps: &Maps,
+    trace: &StepTrace,
+    segments: &[String],
+    options: &RecorderOptions,
+) -> Vec<MapLayer> {
+    let grid = *maps.grid();
+    let mut layers = Vec::new();
+    if let Some(b) = maps.explored_box() {
+        let b = grow(b, options.map_margin_cells, &grid);
+        let (w, h) = (b.width(), b.height());
+        let at = map_translation(&grid, b.row_max, b.col_min);
+        let size = [w as u32, h as u32];
+        // Explored: grey on black (the bottom layer). Obstacles: class 1 (white) where there is
+        // one, class 0 (transparent) elsewhere, so they stay visible on top of any score layer.
+        let mut explored = Vec::with_capacity(w * h);
+        let mut obstacle = Vec::with_capacity(w * h);
+        for row in (b.row_min..=b.row_max).rev() {
+            let cells = row * grid.cols + b.col_min..=row * grid.cols + b.col_max;
+            explored.extend(
+                maps.explored()[cells.clone()]
+                    .iter()
+                    .map(|&e| if e { 160 } else { 0 }),
+            );
+            for &o in &maps.obstacles()[cells] {
+                obstacle.push(u8::from(o));
+            }
+        }
+        let layer = |path: String, pixels: LayerPixels| MapLayer {
+            path,
+            at,
+            size,
+            pixels,
+        };
+        layers.push(layer(
+            paths::MAP_EXPLORED.into(),
+            LayerPixels::Grey(explored),
+        ));
+        layers.push(layer(
+            paths::MAP_OBSTACLE.into(),
+            LayerPixels::Classes(obstacle),
+        ));
+        let score_image = |values: &[f32]| -> Vec<u8> {
+            let mut out = Vec::with_capacity(w * h);
+            for row in (b.row_min..=b.row_max).rev() {
+                out.extend(
+                    values[row * grid.cols + b.col_min..=row * grid.cols + b.col_max]
+                        .iter()
+                        .map(|&v| score_class(v)),
+                );
+            }
+            out
+        };
+        for (c, segment) in segments.iter().enumerate() {
+            let Some(values) = maps.channel(c) else {
+                continue;
+            };
+            layers.push(layer(
+                paths::map_gamap(segment),
+                LayerPixels::Classes(score_image(values)),
+            ));
+        }
+        layers.push(layer(
+            paths::MAP_GAMAP_MEAN.into(),
+            LayerPixels::Classes(score_image(maps.ga_scores())),
+        ));
+    }
+    if let Some(plan) = &trace.plan {
+        let field = &plan.field;
+        let win = field.window();
+        let values = field.values();
+        let max = options.fmm_max_m;
+        let mut data = Vec::with_capacity(win.rows * win.cols);
+        for r in (0..win.rows).rev() {
+            for &v in values.get(r * win.cols..(r + 1) * win.cols).unwrap_or(&[]) {
+                // Near the goal is bright, far is dark (its own annotation context says how
+                // far each class is).
+                data.push(score_class(1.0 - (v / max).clamp(0.0, 1.0)));
+            }
+        }
+        if data.len() == win.rows * win.cols && !data.is_empty() {
+            layers.push(MapLayer {
+                path: paths::MAP_FMM.into(),
+                at: map_translation(&grid, win.row0 + win.rows - 1, win.col0),
+                size: [win.cols as u32, win.rows as u32],
+                pixels: LayerPixels::Classes(data),
+            });
+        }
+    }
+    layers
+}
+
+/// Whether a `map/` layer is stored as a plain image (explored) rather than a class image.
+fn is_image_layer(path: &str) -> bool {
+    path == paths::MAP_EXPLORED
+}
+
+/// The obstacle layer's classes: 1 is an obstacle (white), 0 none (transparent).
+fn obstacle_classes() -> rerun::AnnotationContext {
+    rerun::AnnotationContext::new([
+        (0u16, "free or unknown", Rgba32::TRANSPARENT),
+        (
+            1u16,
+            "obstacle",
+            Rgba32::from_unmultiplied_rgba(255, 255, 255, 255),
+        ),
+    ])
+}
+
+/// Score classes of the map layers: 0 for a cell never scored (transparent), else
+/// 1 + the score on [0, 1] in 254 steps.
+pub(crate) fn score_class(v: f32) -> u8 {
+    if v.is_finite() {
+        1 + (v.clamp(0.0, 1.0) * 254.0).round() as u8
+    } else {
+        0
+    }
+}
+
+/// The score a class stands for (the middle of its step).
+fn class_score(class: u8) -> f32 {
+    f32::from(class.saturating_sub(1)) / 254.0
+}
+
+/// Colours and labels of the score classes: the fixed score scale, each class labelled with
+/// the value shown on hover (`label` of its score).
+fn score_classes(label: impl Fn(f32) -> String) -> rerun::AnnotationContext {
+    let mut classes = vec![(0u16, "never scored".to_string(), Rgba32::TRANSPARENT)];
+    for class in 1..=u8::MAX {
+        let v = class_score(class);
+        let [r, g, b] = score_color(v);
+        classes.push((
+            u16::from(class),
+            label(v),
+            Rgba32::from_unmultiplied_rgba(r, g, b, 255),
+        ));
+    }
+    rerun::AnnotationContext::new(
+        classes
+            .iter()
+            .map(|(id, l, c)| (*id, l.as_str(), *c))
+            .collect::<Vec<_>>(),
+    )
+}
+
 /// Draw order of the explored layer (the viewer's default for images is -10).
 const MAP_DRAW_ORDER_EXPLORED: f32 = -12.0;
 /// Draw order of the score layers (GAMap channels, their mean, the FMM field).
@@ -933,10 +1161,10 @@ pub fn map_point(grid: &GridSpec, p: Point2<f64>) -> [f32; 2] {
     ]
 }
 
-/// Translation placing an image whose top row is grid row `top_row` and whose left column is
-/// grid column `left_col`.
-fn map_translation(grid: &GridSpec, top_row: usize, left_col: usize) -> [f32; 3] {
-    [left_col as f32, (grid.rows - 1 - top_row) as f32, 0.0]
+/// Placement (map pixels) of an image whose top row is grid row `top_row` and whose left
+/// column is grid column `left_col`.
+fn map_translation(grid: &GridSpec, top_row: usize, left_col: usize) -> [u32; 2] {
+    [left_col as u32, (grid.rows - 1 - top_row) as u32]
 }
 
 fn grow(b: CellBox, margin: usize, grid: &GridSpec) -> CellBox {
@@ -952,6 +1180,28 @@ fn grow(b: CellBox, margin: usize, grid: &GridSpec) -> CellBox {
 /// not match the size, which then goes raw.
 pub fn png_rgb(rgb: &[u8], w: u32, h: u32) -> Option<Vec<u8>> {
     encode_png(rgb, w, h, image::ExtendedColorType::Rgb8)
+}
+
+/// The frame as a baseline JPEG at `quality` (1–100); `None` if the buffer does not match the
+/// size.
+pub fn jpeg_rgb(rgb: &[u8], w: u32, h: u32, quality: u8) -> Option<Vec<u8>> {
+    use image::ImageEncoder as _;
+    if w == 0 || h == 0 || rgb.len() != w as usize * h as usize * 3 {
+        return None;
+    }
+    let mut out = Vec::with_capacity(rgb.len() / 10);
+    image::codecs::jpeg::JpegEncoder::new_with_quality(&mut out, quality.clamp(1, 100))
+        .write_image(rgb, w, h, image::ExtendedColorType::Rgb8)
+        .ok()?;
+    Some(out)
+}
+
+/// A depth frame in millimetres as a 16-bit grey PNG (what Rerun's encoded depth image reads,
+/// integer units being millimetres); `None` if the buffer does not match the size.
+pub fn png_depth_mm(mm: &[u16], w: u32, h: u32) -> Option<Vec<u8>> {
+    // The encoder takes 16-bit samples in native byte order.
+    let bytes: Vec<u8> = mm.iter().flat_map(|v| v.to_ne_bytes()).collect();
+    encode_png(&bytes, w, h, image::ExtendedColorType::L16)
 }
 
 /// `data` (rows top to bottom, `w × h` pixels of `color`) as a PNG with fast compression;

@@ -11,7 +11,10 @@ use rerun::log::{Chunk, LogMsg};
 
 use super::colour::score_color;
 use super::paths;
-use super::recorder::{RecorderOptions, RerunRecorder, Sink, depth_mm, frontier_label, map_point};
+use super::recorder::{
+    LayerPixels, MapLayer, RecorderOptions, RerunRecorder, Sink, depth_mm, frontier_label,
+    map_layers, map_point,
+};
 use gamap_agent::config::Config;
 use gamap_agent::mapping::GridSpec;
 use gamap_eval::runner::run_episode;
@@ -237,7 +240,6 @@ fn short_episode_recording_holds_every_entity_per_step() {
         paths::MAP_GOAL,
         paths::MAP_PATH,
         paths::MAP_AGENT,
-        paths::MAP_FMM,
         paths::PLOT_STEP_TIME,
         paths::PLOT_STOREY,
         paths::PLOT_DISTANCE_TO_GOAL,
@@ -250,25 +252,34 @@ fn short_episode_recording_holds_every_entity_per_step() {
     for p in &once {
         assert_eq!(steps_of(p), all_steps, "{p}");
         for s in 0..n as i64 {
-            // map/fmm holds a transform and an image when a plan exists, a clear otherwise.
-            let expected = if p == paths::MAP_FMM { 1..=2 } else { 1..=1 };
-            assert!(expected.contains(&rows_at(p, s).unwrap_or(0)), "{p} at {s}");
+            assert_eq!(rows_at(p, s), Some(1), "{p} at {s}");
         }
     }
     // A transform and an image (or pinhole) per step.
-    let mut twice: Vec<String> = [
-        paths::CAMERA,
-        paths::MAP_OBSTACLE,
-        paths::MAP_EXPLORED,
-        paths::MAP_GAMAP_MEAN,
-    ]
-    .map(String::from)
-    .to_vec();
-    twice.extend(segments.iter().map(|s| paths::map_gamap(s)));
+    let mut twice: Vec<String> = [paths::CAMERA].map(String::from).to_vec();
     twice.extend(segments.iter().map(|s| paths::scoring("oracle", s)));
     for p in &twice {
         assert_eq!(steps_of(p), all_steps, "{p}");
         assert!((0..n as i64).all(|s| rows_at(p, s) == Some(2)), "{p}");
+    }
+    // Map layers: a transform and an image at the first step and wherever the layer changed
+    // (which steps exactly: `map_layers_are_logged_when_they_change_...`); map/fmm also holds a
+    // clear where a step has no plan.
+    let mut layers: Vec<String> = [
+        paths::MAP_OBSTACLE,
+        paths::MAP_EXPLORED,
+        paths::MAP_GAMAP_MEAN,
+        paths::MAP_FMM,
+    ]
+    .map(String::from)
+    .to_vec();
+    layers.extend(segments.iter().map(|s| paths::map_gamap(s)));
+    for p in &layers {
+        let logged = steps_of(p);
+        assert!(logged.contains(&0) && logged.is_subset(&all_steps), "{p}");
+        for s in logged {
+            assert!((1..=2).contains(&rows_at(p, s).unwrap_or(0)), "{p} at {s}");
+        }
     }
     // Logged only where defined; the record-time plot starts at the second step.
     for p in [paths::PLOT_BEST_FRONTIER, paths::PLOT_RECORD_TIME] {
@@ -646,7 +657,11 @@ fn last_step_cuts_the_recording_but_not_the_episode() {
     let _ = std::fs::remove_file(&path);
     let steps = |p: &str| -> Vec<i64> { entities[p].steps.keys().copied().collect() };
     assert_eq!(steps(paths::RGB), (0..=4).collect::<Vec<_>>());
-    assert_eq!(steps(paths::MAP_OBSTACLE), (0..=4).collect::<Vec<_>>());
+    let obstacle = steps(paths::MAP_OBSTACLE);
+    assert!(
+        obstacle.first() == Some(&0) && obstacle.last() <= Some(&4),
+        "{obstacle:?}"
+    );
     // The outcome (of the whole episode) sits at the last recorded step.
     assert_eq!(steps(paths::EPISODE_OUTCOME), vec![4]);
 }
@@ -688,8 +703,8 @@ impl MapImage {
     }
 }
 
-/// What the file holds for `entity` at `step`: images with their translations, points, arrows.
-fn chunks_at(path: &Path, entity: &str, step: i64) -> Vec<Chunk> {
+/// The recording store's chunks of `entity`.
+fn entity_chunks(path: &Path, entity: &str) -> Vec<Chunk> {
     messages(path)
         .into_iter()
         .filter_map(|msg| match msg {
@@ -699,52 +714,66 @@ fn chunks_at(path: &Path, entity: &str, step: i64) -> Vec<Chunk> {
             _ => None,
         })
         .filter(|c| c.entity_path().to_string().trim_start_matches('/') == entity)
-        .filter(|c| {
-            c.timelines()
-                .iter()
-                .find(|(n, _)| n.as_str() == paths::STEP_TIMELINE)
-                .is_some_and(|(_, col)| col.times_raw().contains(&step))
-        })
         .collect()
 }
 
-fn map_image_at(path: &Path, entity: &str, step: i64) -> MapImage {
-    use rerun::components::{ImageBuffer, ImageFormat, Translation3D};
-    let chunks = chunks_at(path, entity, step);
-    let mut at = None;
-    let mut image = None;
-    for c in &chunks {
-        if let Some(t) = c
-            .iter_component::<Translation3D>("Transform3D:translation".into())
-            .flat_map(|b| b.iter().cloned().collect::<Vec<_>>())
-            .last()
-        {
-            at = Some([t.x(), t.y()]);
-        }
-        let formats: Vec<ImageFormat> = c
-            .iter_component::<ImageFormat>("Image:format".into())
-            .flat_map(|b| b.iter().cloned().collect::<Vec<_>>())
-            .collect();
-        let buffers: Vec<ImageBuffer> = c
-            .iter_component::<ImageBuffer>("Image:buffer".into())
-            .flat_map(|b| b.iter().cloned().collect::<Vec<_>>())
-            .collect();
-        if let (Some(f), Some(b)) = (formats.last(), buffers.last()) {
-            let pixels = b.0.0.to_vec();
-            let (width, height) = (f.0.width as usize, f.0.height as usize);
-            let channels = pixels.len() / (width * height);
-            image = Some(MapImage {
-                at: [0.0; 2],
-                width,
-                height,
-                channels,
-                pixels,
-            });
+/// What a viewer shows of `component` on `entity` at `step`: the latest row logged at or
+/// before it (with its step), as the viewer's latest-at query does.
+fn latest_at<C: rerun::Component>(
+    chunks: &[Chunk],
+    component: &'static str,
+    step: i64,
+) -> Option<(i64, Vec<C>)> {
+    let mut best: Option<(i64, Vec<C>)> = None;
+    for c in chunks.iter().filter(|c| !c.is_static()) {
+        let times = c.iter_component_indices(paths::STEP_TIMELINE.into(), component.into());
+        let values = c.iter_component::<C>(component.into());
+        for ((t, _), batch) in times.zip(values) {
+            let t = t.as_i64();
+            if t <= step && best.as_ref().is_none_or(|(b, _)| t >= *b) {
+                best = Some((t, batch.iter().cloned().collect()));
+            }
         }
     }
-    let mut image = image.unwrap_or_else(|| panic!("no image at {entity} step {step}"));
-    image.at = at.unwrap_or_else(|| panic!("no translation at {entity} step {step}"));
-    image
+    best
+}
+
+/// The map image a viewer shows on `entity` at `step`: a plain image (grey or RGBA) or a
+/// score class image (one class a cell).
+fn map_image_at(path: &Path, entity: &str, step: i64) -> MapImage {
+    use rerun::components::{ImageBuffer, ImageFormat, Translation3D};
+    let chunks = entity_chunks(path, entity);
+    let (_, t) = latest_at::<Translation3D>(&chunks, "Transform3D:translation", step)
+        .unwrap_or_else(|| panic!("no translation at {entity} step {step}"));
+    let at = [t[0].x(), t[0].y()];
+    let image = ["Image", "SegmentationImage"]
+        .into_iter()
+        .filter_map(|archetype| {
+            let buffer: &'static str = if archetype == "Image" {
+                "Image:buffer"
+            } else {
+                "SegmentationImage:buffer"
+            };
+            let format: &'static str = if archetype == "Image" {
+                "Image:format"
+            } else {
+                "SegmentationImage:format"
+            };
+            latest_at::<ImageBuffer>(&chunks, buffer, step)
+                .zip(latest_at::<ImageFormat>(&chunks, format, step))
+        })
+        .max_by_key(|((s, _), _)| *s);
+    let ((_, b), (_, f)) = image.unwrap_or_else(|| panic!("no image at {entity} step {step}"));
+    let pixels = b[0].0.0.to_vec();
+    let (width, height) = (f[0].0.width as usize, f[0].0.height as usize);
+    let channels = pixels.len() / (width * height);
+    MapImage {
+        at,
+        width,
+        height,
+        channels,
+        pixels,
+    }
 }
 
 #[test]
@@ -767,23 +796,18 @@ fn maps_are_north_up_like_the_world() {
 
     use rerun::components::{Position2D, Position3D, Translation3D};
     let first = |entity: &str, component: &'static str| -> Vec<[f32; 3]> {
-        chunks_at(&path, entity, last)
-            .iter()
-            .flat_map(|c| match component {
-                "Arrows2D:origins" => c
-                    .iter_component::<Position2D>(component.into())
-                    .flat_map(|b| b.iter().map(|p| [p.x(), p.y(), 0.0]).collect::<Vec<_>>())
-                    .collect::<Vec<_>>(),
-                "Points3D:positions" => c
-                    .iter_component::<Position3D>(component.into())
-                    .flat_map(|b| b.iter().map(|p| [p.x(), p.y(), p.z()]).collect::<Vec<_>>())
-                    .collect(),
-                _ => c
-                    .iter_component::<Translation3D>(component.into())
-                    .flat_map(|b| b.iter().map(|p| [p.x(), p.y(), p.z()]).collect::<Vec<_>>())
-                    .collect(),
-            })
-            .collect()
+        let chunks = entity_chunks(&path, entity);
+        match component {
+            "Arrows2D:origins" => latest_at::<Position2D>(&chunks, component, last)
+                .map(|(_, v)| v.iter().map(|p| [p.x(), p.y(), 0.0]).collect())
+                .unwrap_or_default(),
+            "Points3D:positions" => latest_at::<Position3D>(&chunks, component, last)
+                .map(|(_, v)| v.iter().map(|p| [p.x(), p.y(), p.z()]).collect())
+                .unwrap_or_default(),
+            _ => latest_at::<Translation3D>(&chunks, component, last)
+                .map(|(_, v)| v.iter().map(|p| [p.x(), p.y(), p.z()]).collect())
+                .unwrap_or_default(),
+        }
     };
     // The agent in both spaces, and the scale between them: that is all the mapping needs.
     let me_map = first(paths::MAP_AGENT, "Arrows2D:origins")[0];
@@ -830,11 +854,12 @@ fn maps_are_north_up_like_the_world() {
         walls.len(),
         floor.len()
     );
-    let on_walls = fraction(&obstacle, &walls, 255);
+    // Obstacle cells are class 1 (white in the viewer).
+    let on_walls = fraction(&obstacle, &walls, 1);
     let on_floor = fraction(&explored, &floor, 160);
     assert!(on_walls > 0.9, "{on_walls}");
     assert!(on_floor > 0.9, "{on_floor}");
-    assert!(fraction(&obstacle.flipped(), &walls, 255) < 0.6);
+    assert!(fraction(&obstacle.flipped(), &walls, 1) < 0.6);
     assert!(fraction(&explored.flipped(), &floor, 160) < on_floor);
 }
 
@@ -845,7 +870,7 @@ fn record_and_read(
     name: &str,
     config: &Config,
     options: RecorderOptions,
-    (set, episode): (
+    episode: (
         &gamap_sim::episode::EpisodeSet,
         &gamap_sim::episode::Episode,
     ),
@@ -855,6 +880,25 @@ fn record_and_read(
     BTreeMap<String, Entity>,
     BlueprintDump,
 ) {
+    let (run, path) = record_and_keep(name, config, options, episode, also);
+    let entities = read_back(&path);
+    let blueprint = read_blueprint(&path);
+    let _ = std::fs::remove_file(&path);
+    (run, entities, blueprint)
+}
+
+/// [`record_and_read`]'s run and check by the stock viewer, leaving the file (the caller
+/// removes it).
+fn record_and_keep(
+    name: &str,
+    config: &Config,
+    options: RecorderOptions,
+    (set, episode): (
+        &gamap_sim::episode::EpisodeSet,
+        &gamap_sim::episode::Episode,
+    ),
+    also: &mut dyn gamap_eval::runner::StepObserver,
+) -> (gamap_eval::runner::EpisodeRun, PathBuf) {
     let path = temp_rrd(name);
     let mut recorder = RerunRecorder::new(
         &Sink::File(path.clone()),
@@ -871,11 +915,93 @@ fn record_and_read(
     )
     .expect("the episode runs");
     recorder.finish().expect("no logging error");
-    let entities = read_back(&path);
-    let blueprint = read_blueprint(&path);
     viewer_verifies(&path);
+    (run, path)
+}
+
+/// The map layers of every step, rendered from the agent's maps as the recorder renders them.
+struct LayersOfStep {
+    options: RecorderOptions,
+    steps: Vec<Vec<MapLayer>>,
+}
+
+impl gamap_eval::runner::StepObserver for LayersOfStep {
+    fn on_step(
+        &mut self,
+        _o: &gamap_task::observation::Observation,
+        trace: &gamap_agent::agent::StepTrace,
+        agent: &gamap_agent::agent::Agent,
+        _truth: &gamap_sim::env::Privileged<'_>,
+    ) {
+        let segments = paths::attribute_segments(&agent.attributes().channels());
+        self.steps
+            .push(map_layers(agent.maps(), trace, &segments, &self.options));
+    }
+}
+
+#[test]
+fn map_layers_are_logged_when_they_change_and_show_every_steps_map() {
+    let set = load_split("val-mini").expect("val-mini is committed");
+    let episode = set.episode("1004-0").expect("the demo episode exists");
+    let mut config = Config::privileged_oracle();
+    config.sim.max_steps = 40;
+    let options = RecorderOptions {
+        ground_truth: false,
+        point_stride: 32,
+        ..RecorderOptions::default()
+    };
+    let mut layers = LayersOfStep {
+        options: options.clone(),
+        steps: Vec::new(),
+    };
+    let (run, path) = record_and_keep("changes", &config, options, (&set, episode), &mut layers);
+    let n = run.record.metrics.steps;
+    assert_eq!(layers.steps.len(), n);
+    let entities = read_back(&path);
+    // What the viewer shows at each step (the latest image logged) is that step's map, to the
+    // pixel and placement.
+    for (s, step_layers) in layers.steps.iter().enumerate() {
+        for layer in step_layers {
+            let shown = map_image_at(&path, &layer.path, s as i64);
+            let want = match &layer.pixels {
+                LayerPixels::Grey(p) | LayerPixels::Classes(p) => p,
+            };
+            assert_eq!(
+                (shown.at, shown.width as u32, shown.height as u32),
+                (
+                    [layer.at[0] as f32, layer.at[1] as f32],
+                    layer.size[0],
+                    layer.size[1]
+                ),
+                "{} at {s}",
+                layer.path
+            );
+            assert!(shown.pixels == *want, "{} at {s}: other pixels", layer.path);
+        }
+    }
     let _ = std::fs::remove_file(&path);
-    (run, entities, blueprint)
+    // Logged exactly where the layer differs from the step before (map/fmm: also cleared
+    // where a step has no plan after one that had).
+    let layer_of = |s: usize, p: &str| layers.steps[s].iter().find(|l| l.path == p);
+    let mut saved = 0;
+    for path in layers.steps[0].iter().map(|l| l.path.clone()) {
+        let expected: BTreeSet<i64> = (0..n)
+            .filter(|&s| {
+                let now = layer_of(s, &path);
+                let before = s.checked_sub(1).and_then(|b| layer_of(b, &path));
+                match now {
+                    Some(l) => before != Some(l),
+                    None => s == 0 || before.is_some(),
+                }
+            })
+            .map(|s| s as i64)
+            .collect();
+        let logged: BTreeSet<i64> = entities[&path].steps.keys().copied().collect();
+        assert_eq!(logged, expected, "{path}");
+        saved += n - logged.len();
+    }
+    // Some layer stays unchanged over some steps (turning in explored space, STOP).
+    assert!(saved > 0, "every layer changed at every step");
 }
 
 /// Each step's storey, as the agent said it.
@@ -932,20 +1058,36 @@ fn a_multi_storey_recording_keeps_each_storeys_maps_in_a_tree_of_its_own() {
             .map(|e| e.steps.keys().copied().collect())
             .unwrap_or_default()
     };
-    // Each storey's tree holds its layers and overlays at exactly the steps spent on it.
+    // Each storey's tree holds its overlays at exactly the steps spent on it, and its map
+    // layers at some of those (where they changed).
+    let images = [
+        paths::MAP_EXPLORED,
+        paths::MAP_OBSTACLE,
+        paths::MAP_GAMAP_MEAN,
+    ];
     for k in 0..2 {
         for layer in paths::STOREY_LAYERS {
-            assert_eq!(
-                steps_of(&paths::on_storey(layer, k)),
-                steps_on(k),
-                "{layer} of storey {k}"
-            );
+            let logged = steps_of(&paths::on_storey(layer, k));
+            if images.contains(&layer) {
+                assert!(
+                    !logged.is_empty() && logged.is_subset(&steps_on(k)),
+                    "{layer} of storey {k}"
+                );
+            } else {
+                assert_eq!(logged, steps_on(k), "{layer} of storey {k}");
+            }
         }
     }
     assert!(!entities.keys().any(|e| e.starts_with("map/storey_2")));
-    // `map/` follows the agent: every step.
-    let all: BTreeSet<i64> = (0..storeys.0.len() as i64).collect();
-    assert_eq!(steps_of(paths::MAP_GAMAP_MEAN), all);
+    // `map/` follows the agent: its layers change with the storey.
+    let changes: BTreeSet<i64> = (1..storeys.0.len())
+        .filter(|&s| storeys.0[s] != storeys.0[s - 1])
+        .map(|s| s as i64)
+        .collect();
+    assert!(!changes.is_empty());
+    for layer in images {
+        assert!(changes.is_subset(&steps_of(layer)), "{layer}");
+    }
     // The layout's last blueprint has a view per storey, each on its own tree.
     for k in 0..2 {
         let name = format!("Storey {k}: GA score map");
@@ -985,4 +1127,23 @@ fn a_one_storey_recording_has_no_storey_trees() {
             .iter()
             .any(|v| v.name.starts_with("Storey "))
     );
+}
+
+#[test]
+fn score_classes_cover_the_scale_in_254_steps_with_never_scored_transparent() {
+    use super::recorder::score_class;
+    assert_eq!(score_class(f32::NAN), 0);
+    assert_eq!(score_class(f32::NEG_INFINITY), 0);
+    assert_eq!(score_class(0.0), 1);
+    assert_eq!(score_class(-0.3), 1, "clamped like the colour scale");
+    assert_eq!(score_class(1.0), 255);
+    assert_eq!(score_class(7.0), 255);
+    // 0.5 · 254 = 127 steps above class 1.
+    assert_eq!(score_class(0.5), 128);
+    // A class stands for its score to within half a step.
+    for i in 0..=1000 {
+        let v = i as f32 / 1000.0;
+        let back = f32::from(score_class(v) - 1) / 254.0;
+        assert!((back - v).abs() <= 0.5 / 254.0 + 1e-6, "{v} -> {back}");
+    }
 }

@@ -124,6 +124,135 @@ pub fn last_log_line(log: &Path) -> Option<String> {
     Some(out)
 }
 
+/// The viewer binary itself. `.venv/bin/rerun` is pip's Python launcher, whose child (the
+/// binary in `rerun_cli/`) would outlive a kill of the launcher; any other `rerun` is taken as
+/// it is.
+fn rerun_binary() -> Option<PathBuf> {
+    let exe = rerun_executable()?;
+    let venv_lib = exe.parent()?.parent()?.join("lib");
+    let inner = std::fs::read_dir(&venv_lib).ok().and_then(|dirs| {
+        dirs.filter_map(Result::ok)
+            .map(|d| d.path().join("site-packages/rerun_cli/rerun"))
+            .find(|p| p.is_file())
+    });
+    Some(inner.unwrap_or(exe))
+}
+
+/// The stock web viewer, served by `rerun --serve-web` on 127.0.0.1: what gamap offers where
+/// the native viewer cannot start (no GPU-capable adapter, no display). The server keeps what
+/// is streamed to it, so a browser opened later sees it all. Stopped when dropped.
+pub struct WebViewer {
+    child: std::process::Child,
+    /// Where recordings are streamed: `rerun+http://127.0.0.1:PORT/proxy`.
+    pub grpc_url: String,
+    /// The page to open in a browser (it connects to [`Self::grpc_url`]).
+    pub page_url: String,
+}
+
+impl WebViewer {
+    /// Starts the web viewer on free ports of 127.0.0.1, serving `recording` if given (else
+    /// waiting for streams), with its output in `log`; waits up to `wait` for both ports.
+    pub fn serve(
+        recording: Option<&Path>,
+        log: &Path,
+        wait: std::time::Duration,
+    ) -> Result<Self, String> {
+        let exe = rerun_binary().ok_or_else(|| {
+            format!(
+                "no Rerun viewer found to serve the web viewer (.venv/bin/rerun or rerun on PATH): run scripts/venv.sh, or pip install rerun-sdk=={RERUN_VERSION}"
+            )
+        })?;
+        let free_port = || -> Result<u16, String> {
+            std::net::TcpListener::bind("127.0.0.1:0")
+                .and_then(|l| l.local_addr())
+                .map(|a| a.port())
+                .map_err(|e| format!("no free port on 127.0.0.1 for the web viewer: {e}"))
+        };
+        let grpc_port = free_port()?;
+        let mut web_port = free_port()?;
+        while web_port == grpc_port {
+            web_port = free_port()?;
+        }
+        if let Some(dir) = log.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir)
+                .map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+        }
+        let out = std::fs::File::create(log)
+            .map_err(|e| format!("cannot create {}: {e}", log.display()))?;
+        let err = out
+            .try_clone()
+            .map_err(|e| format!("cannot write {}: {e}", log.display()))?;
+        let mut command = std::process::Command::new(&exe);
+        command
+            .args(["--serve-web", "--bind", "127.0.0.1"])
+            .arg(format!("--port={grpc_port}"))
+            .arg(format!("--web-viewer-port={web_port}"))
+            .env("RERUN_ANALYTICS", "0")
+            .stdin(std::process::Stdio::null())
+            .stdout(out)
+            .stderr(err);
+        if let Some(file) = recording {
+            command.arg(file);
+        }
+        let child = command
+            .spawn()
+            .map_err(|e| format!("cannot start the Rerun web viewer {}: {e}", exe.display()))?;
+        let grpc_url = format!("rerun+http://127.0.0.1:{grpc_port}/proxy");
+        let page_url = format!(
+            "http://127.0.0.1:{web_port}/?url={}",
+            percent_encode(&grpc_url)
+        );
+        let mut viewer = Self {
+            child,
+            grpc_url,
+            page_url,
+        };
+        let web = format!("http://127.0.0.1:{web_port}");
+        let start = std::time::Instant::now();
+        loop {
+            if viewer_reachable(&web).is_ok() && viewer_reachable(&viewer.grpc_url).is_ok() {
+                return Ok(viewer);
+            }
+            let exited = matches!(viewer.child.try_wait(), Ok(Some(_)));
+            if exited || start.elapsed() >= wait {
+                let said = last_log_line(log).map_or_else(String::new, |l| format!(" ({l})"));
+                return Err(format!(
+                    "the Rerun web viewer did not start{said}; its output is in {}",
+                    log.display()
+                ));
+            }
+            std::thread::sleep(std::time::Duration::from_millis(100));
+        }
+    }
+
+    /// Blocks until the web viewer exits (Ctrl-C stops both).
+    pub fn wait(mut self) {
+        let _ = self.child.wait();
+    }
+}
+
+impl Drop for WebViewer {
+    fn drop(&mut self) {
+        if matches!(self.child.try_wait(), Ok(None)) {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+    }
+}
+
+/// `text` with every byte but ASCII letters, digits and `-._~` percent-encoded (a query value).
+fn percent_encode(text: &str) -> String {
+    text.bytes()
+        .map(|b| {
+            if b.is_ascii_alphanumeric() || b"-._~".contains(&b) {
+                (b as char).to_string()
+            } else {
+                format!("%{b:02X}")
+            }
+        })
+        .collect()
+}
+
 /// Checks that something listens at a Rerun URL's host and port (`rerun+http://HOST:PORT/...`),
 /// so a run is not streamed into the void (the SDK would buffer it and wait for ever).
 pub fn viewer_reachable(url: &str) -> Result<(), String> {
@@ -183,6 +312,15 @@ mod tests {
         let text = std::fs::read_to_string(&log).unwrap();
         assert!(text.contains(&format!("--port={port}")), "{text}");
         std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn the_web_viewers_page_carries_the_stream_url_percent_encoded() {
+        // As encodeURIComponent does it (and the viewer's own `?url=` links).
+        assert_eq!(
+            percent_encode("rerun+http://127.0.0.1:9876/proxy"),
+            "rerun%2Bhttp%3A%2F%2F127.0.0.1%3A9876%2Fproxy"
+        );
     }
 
     #[test]
