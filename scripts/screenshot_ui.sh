@@ -12,7 +12,8 @@
 # Env: GAMAP (default: the release binary under $CARGO_TARGET_DIR or target/), EVAL (a
 # `gamap eval --out` folder to open, so the episode list shows its outcomes), PREVIEW_STEP
 # (default 10), EDIT (default "geometric 1=screen"), PANEL_ONLY=1 (skip the viewer picture,
-# which needs headless Chromium).
+# which needs headless Chromium), SIZE (the screen and window, default 1400x1000), PANEL_OUT
+# (default docs/ui_panel.png).
 # Needs Xvfb (apt-get install xvfb) and Mesa's libGL (libgl1-mesa-dri).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -37,7 +38,8 @@ trap cleanup EXIT INT TERM
 # A free display number.
 D=99
 while [ -e "/tmp/.X11-unix/X$D" ] || [ -e "/tmp/.X$D-lock" ]; do D=$((D + 1)); done
-Xvfb ":$D" -screen 0 1400x1000x24 -nolisten tcp >"$SCRATCH/xvfb.log" 2>&1 &
+SIZE=${SIZE:-1400x1000}
+Xvfb ":$D" -screen 0 "${SIZE}x24" -nolisten tcp >"$SCRATCH/xvfb.log" 2>&1 &
 XVFB_PID=$!
 for _ in $(seq 50); do [ -e "/tmp/.X11-unix/X$D" ] && break; sleep 0.1; done
 
@@ -45,7 +47,8 @@ EVAL_ARGS=()
 [ -n "${EVAL:-}" ] && EVAL_ARGS=(--eval "$EVAL")
 DISPLAY=":$D" LIBGL_ALWAYS_SOFTWARE=1 "$GAMAP" ui --episode "$EPISODE" "${EVAL_ARGS[@]}" \
   --record-dir "$SCRATCH/recordings" --run --preview-step "${PREVIEW_STEP:-10}" \
-  --edit "${EDIT:-geometric 1=screen}" --screenshot docs/ui_panel.png | tee "$SCRATCH/ui.out"
+  --edit "${EDIT:-geometric 1=screen}" --window-size "$SIZE" --screenshot "${PANEL_OUT:-docs/ui_panel.png}" \
+  | tee "$SCRATCH/ui.out"
 [ "${PANEL_ONLY:-0}" = 1 ] && exit 0
 RRD=$(ls "$SCRATCH"/recordings/*.rrd | head -1)
 [ -f "$RRD" ] || { echo "screenshot_ui: the panel wrote no recording" >&2; exit 1; }

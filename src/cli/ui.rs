@@ -54,6 +54,23 @@ pub(crate) struct UiArgs {
     /// screenshots).
     #[arg(long, value_name = "LIST N=TEXT")]
     pub(crate) edit: Option<String>,
+    /// The window's size in points, e.g. 1280x800.
+    #[arg(long, value_name = "WxH", value_parser = parse_window_size)]
+    pub(crate) window_size: Option<[f32; 2]>,
+}
+
+/// `WxH` (e.g. `1280x800`) as a window size.
+fn parse_window_size(text: &str) -> Result<[f32; 2], String> {
+    let bad = || format!("--window-size {text}: give WIDTHxHEIGHT in points, e.g. 1280x800");
+    let (w, h) = text.split_once(['x', 'X']).ok_or_else(bad)?;
+    let (w, h): (f32, f32) = (
+        w.trim().parse().map_err(|_| bad())?,
+        h.trim().parse().map_err(|_| bad())?,
+    );
+    if !(w >= 200.0 && h >= 200.0 && w.is_finite() && h.is_finite()) {
+        return Err(bad());
+    }
+    Ok([w, h])
 }
 
 /// Where runs go when no viewer answers: a folder beside the project's other recordings.
@@ -186,6 +203,7 @@ pub(crate) fn main(args: &UiArgs) -> anyhow::Result<()> {
         preview_step: args.preview_step,
         preview_storey: args.preview_storey,
         edit: args.edit.clone(),
+        window_size: args.window_size,
     };
     gamap::ui::panel::run_window(options, script).map_err(anyhow::Error::msg)
 }
@@ -196,4 +214,26 @@ pub(crate) fn main(_args: &UiArgs) -> anyhow::Result<()> {
     anyhow::bail!(
         "this gamap was built without the \"ui\" feature: rebuild with `cargo build --release --features ui`"
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::parse_window_size;
+
+    #[test]
+    fn a_window_size_is_width_x_height_in_points() {
+        assert_eq!(parse_window_size("1280x800"), Ok([1280.0, 800.0]));
+        assert_eq!(parse_window_size("1920X1080"), Ok([1920.0, 1080.0]));
+        for bad in [
+            "1280",
+            "x800",
+            "1280x",
+            "wide x tall",
+            "100x100",
+            "1280x-800",
+        ] {
+            let e = parse_window_size(bad).unwrap_err();
+            assert!(e.contains("WIDTHxHEIGHT"), "{bad}: {e}");
+        }
+    }
 }

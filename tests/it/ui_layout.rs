@@ -1,21 +1,25 @@
 //! The panel's layout at a laptop's 1280×800 and a desktop's 1920×1080 (egui_kittest, no GPU):
-//! every labelled widget lies inside the window horizontally, and no two overlap.
+//! no widget runs past its column, its panel or the window, and no two overlap; fresh, and in
+//! use (an eval's outcomes, a run's row, an A/B table).
 
 use std::sync::Arc;
 
 use egui_kittest::Harness;
-use egui_kittest::kittest::NodeT;
+use egui_kittest::kittest::{NodeT, Queryable};
 use gamap::config::Config;
+use gamap::eval::results::ResultsFile;
+use gamap::eval::runner::run_episode;
+use gamap::sim::episode::load_split;
 use gamap::ui::{PanelOptions, PanelState, RecordTo};
 
-fn panel(size: [f32; 2]) -> Harness<'static, PanelState> {
+fn panel(size: [f32; 2], eval_dir: Option<std::path::PathBuf>) -> Harness<'static, PanelState> {
     let state = PanelState::new(
         PanelOptions {
             config: Config::privileged_oracle(),
             split: "val-mini".into(),
             dataset: None,
             scenes: Default::default(),
-            eval_dir: None,
+            eval_dir,
             episode: Some("1000-0".into()),
             record: RecordTo::Off,
             open_at_decisive: false,
@@ -99,9 +103,8 @@ fn widgets(h: &Harness<'_, PanelState>) -> (Vec<Widget>, Option<egui::Rect>) {
 
 /// The form's two columns and the preview beside them: nothing runs past its column or
 /// panel, or out of the window sideways, and no two widgets overlap.
-fn check_layout(size: [f32; 2]) {
-    let h = panel(size);
-    let (widgets, handle) = widgets(&h);
+fn check_layout(h: &Harness<'_, PanelState>, size: [f32; 2]) {
+    let (widgets, handle) = widgets(h);
     let handle = handle.expect("the preview panel's resize handle");
     let second_column = widgets
         .iter()
@@ -116,7 +119,8 @@ fn check_layout(size: [f32; 2]) {
     let mut problems = Vec::new();
     for w in &widgets {
         let r = w.rect;
-        let limit = if r.min.x >= handle.max.x {
+        // Above the panels (title, status, note) the whole width is the line's.
+        let limit = if r.min.x >= handle.max.x || r.max.y <= handle.min.y {
             width
         } else if r.min.x >= column_edge {
             handle.min.x
@@ -151,10 +155,55 @@ fn check_layout(size: [f32; 2]) {
 
 #[test]
 fn the_panel_fits_a_1280_by_800_laptop_screen() {
-    check_layout([1280.0, 800.0]);
+    check_layout(&panel([1280.0, 800.0], None), [1280.0, 800.0]);
 }
 
 #[test]
 fn the_panel_fits_a_1920_by_1080_screen() {
-    check_layout([1920.0, 1080.0]);
+    check_layout(&panel([1920.0, 1080.0], None), [1920.0, 1080.0]);
+}
+
+/// The panel as a user leaves it after a session: an eval folder's outcomes in the episode
+/// list, a run's row and an A/B table of two episodes (the widest rows there are).
+fn used_panel(size: [f32; 2]) -> Harness<'static, PanelState> {
+    let set = load_split("val-mini").expect("val-mini is committed");
+    let baseline = Config::privileged_oracle();
+    let eval = std::env::temp_dir().join(format!(
+        "gamap-ui-layout-{}-{}",
+        std::process::id(),
+        size[0]
+    ));
+    std::fs::remove_dir_all(&eval).ok();
+    std::fs::create_dir_all(&eval).expect("a temp folder");
+    std::fs::write(eval.join("config.toml"), baseline.to_toml()).expect("written");
+    let results = ResultsFile::open(&eval).expect("an eval folder");
+    for e in set.episodes.iter().take(2) {
+        let r = run_episode(&baseline, &set, e, None).expect("runs").record;
+        results.append(&r).expect("appended");
+    }
+    let mut h = panel(size, Some(eval));
+    h.get_by_label("L = 1").click();
+    h.state_mut().runs.ab_count = 2;
+    h.run_ok();
+    h.get_by_label("Run A/B").click();
+    h.run_ok();
+    h.state_mut().wait_idle();
+    h.run_ok();
+    h.get_by_label("Run").click();
+    h.run_ok();
+    h.state_mut().wait_idle();
+    h.run_ok();
+    assert_eq!(
+        h.state().runs.ab_lines().len(),
+        2,
+        "the A/B table has its rows"
+    );
+    h
+}
+
+#[test]
+fn the_panel_in_use_fits_both_screens() {
+    for size in [[1280.0, 800.0], [1920.0, 1080.0]] {
+        check_layout(&used_panel(size), size);
+    }
 }

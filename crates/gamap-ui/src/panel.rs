@@ -943,6 +943,8 @@ pub struct WindowScript {
     pub preview_storey: Option<usize>,
     /// After that: pin the preview ("Compare") and make this edit, e.g. `geometric 2=screen`.
     pub edit: Option<String>,
+    /// The window's inner size in points (default 1280×900, or 1400×1000 for a screenshot).
+    pub window_size: Option<[f32; 2]>,
 }
 
 /// Applies `"affordance N=TEXT"` or `"geometric N=TEXT"` to the shown target's set.
@@ -1074,12 +1076,17 @@ pub fn run_window(options: PanelOptions, script: WindowScript) -> Result<(), Str
     let native = eframe::NativeOptions {
         viewport: egui::ViewportBuilder::default()
             .with_title("gamap panel")
-            // Scripted screenshots fill the 1400×1000 Xvfb screen of scripts/screenshot_ui.sh.
-            .with_inner_size(if script.screenshot.is_some() {
-                [1400.0, 1000.0]
-            } else {
-                [1280.0, 900.0]
-            }),
+            // Scripted screenshots fill the 1400×1000 Xvfb screen of scripts/screenshot_ui.sh
+            // unless it asks for another size.
+            .with_inner_size(
+                script
+                    .window_size
+                    .unwrap_or(if script.screenshot.is_some() {
+                        [1400.0, 1000.0]
+                    } else {
+                        [1280.0, 900.0]
+                    }),
+            ),
         renderer: eframe::Renderer::Glow,
         ..Default::default()
     };
