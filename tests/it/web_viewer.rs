@@ -192,7 +192,7 @@ fn a_500_step_failure_shows_camera_and_maps_in_the_web_viewer_at_its_first_decis
             .into_rgb8();
         assert_eq!(img.dimensions(), (WIDTH, HEIGHT));
         assert_shows_camera(&img, step);
-        // A map: drawn small in a corner of its view (docs/recording.md), but there.
+        // A map: there (at step 0 only the start's surroundings are known).
         for r in [&OCCUPANCY, &GA_MAP] {
             let (drawn, colours) = content(&img, r);
             assert!(
