@@ -125,17 +125,27 @@ pub fn last_log_line(log: &Path) -> Option<String> {
 }
 
 /// The viewer binary itself. `.venv/bin/rerun` is pip's Python launcher, whose child (the
-/// binary in `rerun_cli/`) would outlive a kill of the launcher; any other `rerun` is taken as
-/// it is.
+/// binary in `rerun_sdk/rerun_cli/`) would outlive a kill of the launcher; any other `rerun`
+/// is taken as it is.
 fn rerun_binary() -> Option<PathBuf> {
     let exe = rerun_executable()?;
+    Some(venv_viewer_binary(&exe).unwrap_or(exe))
+}
+
+/// The binary pip's launcher `exe` (`VENV/bin/rerun`) runs, if it is there.
+fn venv_viewer_binary(exe: &Path) -> Option<PathBuf> {
     let venv_lib = exe.parent()?.parent()?.join("lib");
-    let inner = std::fs::read_dir(&venv_lib).ok().and_then(|dirs| {
+    std::fs::read_dir(&venv_lib).ok().and_then(|dirs| {
         dirs.filter_map(Result::ok)
-            .map(|d| d.path().join("site-packages/rerun_cli/rerun"))
+            .flat_map(|d| {
+                let site = d.path().join("site-packages");
+                [
+                    site.join("rerun_sdk/rerun_cli/rerun"),
+                    site.join("rerun_cli/rerun"),
+                ]
+            })
             .find(|p| p.is_file())
-    });
-    Some(inner.unwrap_or(exe))
+    })
 }
 
 /// The stock web viewer, served by `rerun --serve-web` on 127.0.0.1: what gamap offers where
@@ -312,6 +322,24 @@ mod tests {
         let text = std::fs::read_to_string(&log).unwrap();
         assert!(text.contains(&format!("--port={port}")), "{text}");
         std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn the_web_viewer_runs_the_binary_behind_pips_launcher() {
+        // The layout pip gives rerun-sdk 0.36: VENV/bin/rerun (a Python script) and the viewer
+        // binary in site-packages/rerun_sdk/rerun_cli/.
+        let venv = std::env::temp_dir().join(format!("gamap-fake-venv-{}", std::process::id()));
+        let inner = venv.join("lib/python3.11/site-packages/rerun_sdk/rerun_cli");
+        std::fs::create_dir_all(&inner).unwrap();
+        std::fs::create_dir_all(venv.join("bin")).unwrap();
+        std::fs::write(venv.join("bin/rerun"), "#!/usr/bin/env python3\n").unwrap();
+        assert_eq!(venv_viewer_binary(&venv.join("bin/rerun")), None);
+        std::fs::write(inner.join("rerun"), "").unwrap();
+        assert_eq!(
+            venv_viewer_binary(&venv.join("bin/rerun")),
+            Some(inner.join("rerun"))
+        );
+        std::fs::remove_dir_all(&venv).ok();
     }
 
     #[test]
