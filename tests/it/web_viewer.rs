@@ -44,6 +44,41 @@ fn missing_tools() -> Option<String> {
     None
 }
 
+/// The one browser test at a time may go on: `None` (after saying why) where the tools are
+/// missing, which fails instead once GAMAP_REQUIRE_CHROMIUM says they were installed.
+fn the_browser() -> Option<std::sync::MutexGuard<'static, ()>> {
+    if let Some(why) = missing_tools() {
+        assert!(
+            std::env::var_os("GAMAP_REQUIRE_CHROMIUM").is_none(),
+            "GAMAP_REQUIRE_CHROMIUM is set but {why}"
+        );
+        eprintln!("skipping the web viewer test: {why}");
+        return None;
+    }
+    Some(BROWSER.lock().unwrap_or_else(|e| e.into_inner()))
+}
+
+/// Shoots `source` (a recording, or a page already served) at `steps` (comma-separated) with
+/// `scripts/screenshot_recording.sh` into `out` (`out`'s stem + `_<step>` for several steps).
+fn screenshot(source: &std::ffi::OsStr, steps: &str, out: &Path, timeout_s: u32) {
+    let done = Command::new(root().join("scripts/screenshot_recording.sh"))
+        .current_dir(root())
+        .arg(source)
+        .arg(steps)
+        .arg(out)
+        .env("WIDTH", WIDTH.to_string())
+        .env("HEIGHT", HEIGHT.to_string())
+        .env("TIMEOUT_S", timeout_s.to_string())
+        .output()
+        .expect("the screenshot script runs");
+    assert!(
+        done.status.success(),
+        "the screenshot script failed: {}{}",
+        String::from_utf8_lossy(&done.stdout),
+        String::from_utf8_lossy(&done.stderr)
+    );
+}
+
 /// The steps the recording holds and the decisive steps it marks.
 fn steps_and_decisive(path: &Path) -> (BTreeSet<i64>, BTreeSet<i64>) {
     let file = std::fs::File::open(path).expect("the recording opens");
@@ -135,15 +170,9 @@ fn assert_shows_camera(img: &image::RgbImage, step: i64) {
 #[test]
 fn a_500_step_failure_shows_camera_and_maps_in_the_web_viewer_at_its_first_decisive_and_last_steps()
 {
-    if let Some(why) = missing_tools() {
-        assert!(
-            std::env::var_os("GAMAP_REQUIRE_CHROMIUM").is_none(),
-            "GAMAP_REQUIRE_CHROMIUM is set but {why}"
-        );
-        eprintln!("skipping the web viewer test: {why}");
+    let Some(_one) = the_browser() else {
         return;
-    }
-    let _one = BROWSER.lock().unwrap_or_else(|e| e.into_inner());
+    };
     let dir = std::env::temp_dir().join(format!("gamap-web-viewer-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("a temp folder");
     let rrd = dir.join(format!("{EPISODE}.rrd"));
@@ -167,24 +196,8 @@ fn a_500_step_failure_shows_camera_and_maps_in_the_web_viewer_at_its_first_decis
     let decisive = *decisive.first().expect("a failure has a decisive step");
     let shot_steps = [0, decisive, last];
 
-    let shot = dir.join("overview.png");
     let list = shot_steps.map(|s| s.to_string()).join(",");
-    let out = Command::new(root().join("scripts/screenshot_recording.sh"))
-        .current_dir(root())
-        .arg(&rrd)
-        .arg(&list)
-        .arg(&shot)
-        .env("WIDTH", WIDTH.to_string())
-        .env("HEIGHT", HEIGHT.to_string())
-        .env("TIMEOUT_S", "420")
-        .output()
-        .expect("the screenshot script runs");
-    assert!(
-        out.status.success(),
-        "the screenshot script failed: {}{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
+    screenshot(rrd.as_os_str(), &list, &dir.join("overview.png"), 420);
     for step in shot_steps {
         let path = dir.join(format!("overview_{step}.png"));
         let img = image::open(&path)
@@ -221,15 +234,9 @@ impl Drop for ServingDemo {
 fn the_demo_served_with_web_opens_in_chromium_on_its_overview_with_the_camera() {
     use std::io::BufRead as _;
     use std::os::unix::process::CommandExt as _;
-    if let Some(why) = missing_tools() {
-        assert!(
-            std::env::var_os("GAMAP_REQUIRE_CHROMIUM").is_none(),
-            "GAMAP_REQUIRE_CHROMIUM is set but {why}"
-        );
-        eprintln!("skipping the web viewer test: {why}");
+    let Some(_one) = the_browser() else {
         return;
-    }
-    let _one = BROWSER.lock().unwrap_or_else(|e| e.into_inner());
+    };
     let dir = std::env::temp_dir().join(format!("gamap-demo-web-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("a temp folder");
     let mut child = Command::new(env!("CARGO_BIN_EXE_gamap"))
@@ -266,22 +273,7 @@ fn the_demo_served_with_web_opens_in_chromium_on_its_overview_with_the_camera() 
     );
     // The demo's step 55 (of 67), as in docs/demo_viewer.png.
     let shot = dir.join("demo.png");
-    let out = Command::new(root().join("scripts/screenshot_recording.sh"))
-        .current_dir(root())
-        .arg(&page)
-        .arg("55")
-        .arg(&shot)
-        .env("WIDTH", WIDTH.to_string())
-        .env("HEIGHT", HEIGHT.to_string())
-        .env("TIMEOUT_S", "300")
-        .output()
-        .expect("the screenshot script runs");
-    assert!(
-        out.status.success(),
-        "the screenshot script failed: {}{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
+    screenshot(page.as_ref(), "55", &shot, 300);
     let img = image::open(&shot).expect("a screenshot").into_rgb8();
     assert_eq!(img.dimensions(), (WIDTH, HEIGHT));
     assert_shows_camera(&img, 55);
