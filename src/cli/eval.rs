@@ -114,6 +114,51 @@ pub(crate) enum EvalAction {
     /// Measure the zero-shot detector's precision and first-detection accuracy over a grid of
     /// thresholds on a tuning split (never on val), and print the model's [detection] section.
     CalibrateDetector(Box<CalibrateArgs>),
+    /// Measure the range the configured scorer's fused GA scores take on the agent's maps on a
+    /// tuning split (never on val), and print the model's [[score_scale]] section: the range
+    /// pictures, recordings and the panel colour scores on.
+    CalibrateScale(Box<CalibrateScaleArgs>),
+}
+
+#[derive(Args)]
+pub(crate) struct CalibrateScaleArgs {
+    /// Tuning split (houses unseen by training and by val).
+    #[arg(long, default_value = "calib")]
+    pub(crate) split: String,
+    /// Only the first N episodes.
+    #[arg(long)]
+    pub(crate) limit: Option<usize>,
+    /// Episodes run at once (default: all cores).
+    #[arg(long)]
+    pub(crate) jobs: Option<usize>,
+    /// The low and high percentile of the mapped scores that become the scale's ends.
+    #[arg(long, num_args = 2, value_names = ["LOW", "HIGH"], default_values = ["1", "99"])]
+    pub(crate) percentiles: Vec<f64>,
+    #[command(flatten)]
+    pub(crate) method: MethodArgs,
+}
+
+pub(crate) fn calibrate_scale(args: CalibrateScaleArgs) -> Result<()> {
+    use gamap::eval::score_scale::measure_score_scale;
+    let config = args.method.config()?;
+    let set = load_split(&args.split)?;
+    let episodes: Vec<_> = set
+        .episodes
+        .iter()
+        .take(args.limit.unwrap_or(usize::MAX))
+        .collect();
+    let jobs = args
+        .jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let m = measure_score_scale(
+        &config,
+        &set,
+        &episodes,
+        (args.percentiles[0], args.percentiles[1]),
+        jobs,
+    )?;
+    print!("{}", m.manifest_entry(&args.split));
+    Ok(())
 }
 
 #[derive(Args)]
@@ -305,6 +350,9 @@ fn compare(
 pub(crate) fn eval(args: EvalArgs) -> Result<()> {
     if let Some(EvalAction::CalibrateDetector(c)) = args.action {
         return calibrate_detector(*c);
+    }
+    if let Some(EvalAction::CalibrateScale(c)) = args.action {
+        return calibrate_scale(*c);
     }
     if let Some(EvalAction::Compare {
         base,

@@ -58,13 +58,31 @@ pub(crate) fn run(args: &RunArgs) -> Result<()> {
 }
 
 /// Collects what the demo shows: the trajectory, the first view, the view at detection and
-/// the final GA map.
-#[derive(Default)]
+/// the GA map figure of the last step (the panel preview's picture).
 pub(crate) struct DemoObserver {
     pub(crate) path: Vec<nalgebra::Point2<f64>>,
     pub(crate) first_view: Option<image::RgbImage>,
     pub(crate) detection_view: Option<image::RgbImage>,
     pub(crate) ga_map: Option<image::RgbImage>,
+    trails: gamap::viz::pictures::StoreyTrails,
+    scale: gamap::perception::ScoreScale,
+    /// A step chose a frontier.
+    explored: bool,
+}
+
+impl DemoObserver {
+    /// Pictures of a run under `config` (its model's score scale).
+    pub(crate) fn new(config: &Config) -> Self {
+        Self {
+            path: Vec::new(),
+            first_view: None,
+            detection_view: None,
+            ga_map: None,
+            trails: Default::default(),
+            scale: gamap::perception::scale::scale_for(&config.perception),
+            explored: false,
+        }
+    }
 }
 
 impl StepObserver for DemoObserver {
@@ -85,8 +103,17 @@ impl StepObserver for DemoObserver {
         if self.detection_view.is_none() && trace.detection.is_some() {
             self.detection_view = rgb();
         }
-        if trace.action == Action::Stop || self.path.len().is_multiple_of(25) {
-            self.ga_map = Some(gamap::viz::ga_map_image(agent.maps()));
+        let trail = self.trails.push(trace);
+        // The last step that chose among frontiers (its frontiers, the chosen one, the plan
+        // and goal are what the picture is for); the last step if none ever did.
+        if trace.chosen_frontier.is_some() || (trace.action == Action::Stop && !self.explored) {
+            self.explored |= trace.chosen_frontier.is_some();
+            self.ga_map = Some(gamap::viz::pictures::step_figure(
+                trace,
+                agent,
+                trail,
+                &self.scale,
+            ));
         }
     }
 }
@@ -138,7 +165,7 @@ pub(crate) fn demo(
         record.record = Some(PathBuf::from("recordings/demo.rrd"));
     }
     let mut recording = record.start(&episode.episode_id, &config)?;
-    let mut seen = DemoObserver::default();
+    let mut seen = DemoObserver::new(&config);
     let mut observers: Vec<&mut dyn StepObserver> = vec![&mut seen];
     if let Some(r) = recording.as_mut() {
         observers.push(&mut r.recorder);
@@ -147,7 +174,11 @@ pub(crate) fn demo(
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     let world = World::load(&set.scenes, &episode.scene_id, &config.sim)?;
     let map = world.episode_map(&set, episode, &seen.path, 40.0);
-    save(&map, &out.join("map.png"))?;
+    let legend = world.episode_map_legend(episode.category()?);
+    save(
+        &gamap::viz::pictures::with_legend(&map, &legend),
+        &out.join("map.png"),
+    )?;
     for (name, img) in [
         ("first_view.png", &seen.first_view),
         ("detection_view.png", &seen.detection_view),

@@ -511,3 +511,46 @@ fn the_readmes_failed_episode_is_a_failure_of_the_committed_default_run() {
         "the section records {episode}"
     );
 }
+
+#[test]
+fn calibrate_scale_prints_a_score_scale_section_the_manifest_reads() {
+    let (ok, out, err) = gamap(&[
+        "eval",
+        "calibrate-scale",
+        "--split",
+        "val-mini",
+        "--limit",
+        "1",
+        "--perception",
+        "oracle",
+        "--detector",
+        "oracle",
+    ]);
+    assert!(ok, "{err}");
+    assert!(
+        out.starts_with("[[score_scale]]\nscorer = \"oracle\"\n"),
+        "{out}"
+    );
+    let line = |key: &str| -> f32 {
+        out.lines()
+            .find_map(|l| l.strip_prefix(&format!("{key} = ")))
+            .unwrap_or_else(|| panic!("no {key} in {out}"))
+            .parse()
+            .unwrap()
+    };
+    // The oracle's scores lie in 0-1.
+    let (lo, hi) = (line("lo"), line("hi"));
+    assert!((0.0..hi).contains(&lo) && hi <= 1.0, "{lo} {hi}");
+    // Bad percentiles are one sentence.
+    let (ok, _, err) = gamap(&[
+        "eval",
+        "calibrate-scale",
+        "--split",
+        "val-mini",
+        "--percentiles",
+        "90",
+        "10",
+    ]);
+    assert!(!ok);
+    assert!(err.contains("percentiles must satisfy"), "{err}");
+}

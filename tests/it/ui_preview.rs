@@ -59,8 +59,14 @@ fn direct_heat_maps(config: &Config, affordances: &[&str], geometric: &[&str]) -
         })
         .unwrap();
     let out = scorer.score(&obs).unwrap();
+    // Coloured on the model's measured range, read from its model.toml.
+    let scale = gamap::perception::score_scale(&config.perception).unwrap();
+    assert!(
+        scale.lo < 0.0 && scale.hi < 1.0,
+        "sim-clip-2's range: {scale:?}"
+    );
     (0..out.image.channels)
-        .map(|c| heat_picture(&out.image, c).rgb)
+        .map(|c| heat_picture(&out.image, c, &scale).rgb)
         .collect()
 }
 

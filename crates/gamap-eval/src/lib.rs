@@ -9,5 +9,6 @@ pub mod manifest;
 pub mod paired;
 pub mod results;
 pub mod runner;
+pub mod score_scale;
 pub mod summary;
 pub mod sweep;

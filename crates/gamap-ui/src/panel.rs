@@ -16,8 +16,9 @@ use gamap_agent::config::{DetectorKind, Method};
 use gamap_agent::mapping::TemporalFusion;
 use gamap_eval::failure::FailureType;
 use gamap_perception::attributes::AttributeSource;
-use gamap_perception::perception::{LevelAggregation, PerceptionBackend, ScorerKind};
+use gamap_perception::perception::{LevelAggregation, PerceptionBackend, ScoreScale, ScorerKind};
 use gamap_task::task::Category;
+use gamap_viz::pictures::scale_color;
 
 const ERROR: Color32 = Color32::from_rgb(0xE0, 0x40, 0x40);
 
@@ -574,55 +575,50 @@ impl PanelState {
                 ));
                 let textures = view_textures(ui.ctx(), "live", &view);
                 let half = ((ui.available_width() - 16.0) / 2.0).clamp(160.0, 280.0);
-                ui.horizontal_wrapped(|ui| {
-                    ui.vertical(|ui| {
-                        ui.label("frame");
-                        image(ui, &textures.frame, half);
-                    });
-                    let storeys = view.storeys();
-                    let shown = self
-                        .preview
-                        .storey_shown
-                        .filter(|k| storeys.contains(k))
-                        .unwrap_or(view.storey);
-                    let map = if shown == view.storey {
-                        textures.ga_map.as_ref()
-                    } else {
-                        textures.other_storeys.iter().find(|(k, _)| *k == shown).map(|(_, t)| t)
-                    };
-                    if let Some(map) = map {
-                        ui.vertical(|ui| {
-                            if storeys.len() > 1 {
-                                ui.horizontal_wrapped(|ui| {
-                                    ui.label("storey:");
-                                    for &k in &storeys {
-                                        let name = if k == view.storey {
-                                            format!("{k} (the agent's)")
-                                        } else {
-                                            k.to_string()
-                                        };
-                                        if ui.selectable_label(k == shown, name).clicked() {
-                                            self.preview.storey_shown =
-                                                (k != view.storey).then_some(k);
-                                        }
-                                    }
-                                });
+                ui.vertical(|ui| {
+                    ui.label("frame");
+                    image(ui, &textures.frame, half);
+                });
+                let storeys = view.storeys();
+                let shown = self
+                    .preview
+                    .storey_shown
+                    .filter(|k| storeys.contains(k))
+                    .unwrap_or(view.storey);
+                let map = if shown == view.storey {
+                    textures.ga_map.as_ref()
+                } else {
+                    textures.other_storeys.iter().find(|(k, _)| *k == shown).map(|(_, t)| t)
+                };
+                if let Some(map) = map {
+                    if storeys.len() > 1 {
+                        ui.horizontal_wrapped(|ui| {
+                            ui.label("storey:");
+                            for &k in &storeys {
+                                let name = if k == view.storey {
+                                    format!("{k} (the agent's)")
+                                } else {
+                                    k.to_string()
+                                };
+                                if ui.selectable_label(k == shown, name).clicked() {
+                                    self.preview.storey_shown = (k != view.storey).then_some(k);
+                                }
                             }
-                            ui.label(if shown == view.storey {
-                                "GA map as of this step (frontiers cyan, chosen magenta)".to_string()
-                            } else {
-                                format!("GA map of storey {shown} as the agent last left it")
-                            });
-                            // Fitted into the frame's box: explored areas can be long and thin.
-                            let [w, h] = map.size();
-                            let scale = (half / w.max(1) as f32).min(half * 0.75 / h.max(1) as f32);
-                            ui.add(egui::Image::new((
-                                map.id(),
-                                egui::vec2(w as f32 * scale, h as f32 * scale),
-                            )));
                         });
                     }
-                });
+                    ui.label(if shown == view.storey {
+                        "GA map as of this step: the fused score with the colour bar and legend, each channel below (the demo's gamap.png)".to_string()
+                    } else {
+                        format!("GA map of storey {shown} as the agent last left it")
+                    });
+                    // The figure at its own size where it fits, else scaled to the column.
+                    let [w, h] = map.size();
+                    let fit = ((ui.available_width() - 12.0) / w.max(1) as f32).min(1.0);
+                    ui.add(egui::Image::new((
+                        map.id(),
+                        egui::vec2(w as f32 * fit, h as f32 * fit),
+                    )));
+                }
                 let pinned = self.preview.pinned.clone();
                 let before = pinned.as_ref().map(|p| (p, view_textures(ui.ctx(), "pinned", p)));
                 for (k, scorer) in view.scorers.iter().enumerate() {
@@ -640,14 +636,11 @@ impl PanelState {
                     };
                     ui.label(RichText::new(title).strong());
                     heat_row(ui, &view.channels, &scorer.max, &textures.heat[k]);
+                    scale_bar(ui, &scorer.scale);
                     if let Some(levels) = &scorer.pyramid {
-                        pyramid_ui(ui, &view.channels, levels);
+                        pyramid_ui(ui, &view.channels, levels, &scorer.scale);
                     }
                 }
-                ui.label(
-                    RichText::new("colour scale: score 0 to 1 (viridis, as in the recordings); grey: no score")
-                        .small(),
-                );
             });
     }
 
@@ -837,6 +830,30 @@ fn image(ui: &mut egui::Ui, texture: &egui::TextureHandle, width: f32) {
     ui.add(egui::Image::new((texture.id(), egui::vec2(width, height))));
 }
 
+/// The colour scale of the heat maps above it: a viridis strip from the scale's low to its
+/// high end, with both values and where the range comes from (as the recordings' legend).
+fn scale_bar(ui: &mut egui::Ui, scale: &ScoreScale) {
+    ui.horizontal(|ui| {
+        ui.label(RichText::new(format!("{:.2}", scale.lo)).small());
+        let (rect, _) = ui.allocate_exact_size(egui::vec2(160.0, 10.0), egui::Sense::hover());
+        let painter = ui.painter_at(rect);
+        let steps = 32;
+        for k in 0..steps {
+            let t = k as f32 / (steps - 1) as f32;
+            let [r, g, b] = gamap_viz::colour::viridis(t);
+            let x0 = rect.min.x + rect.width() * k as f32 / steps as f32;
+            let cell = egui::Rect::from_min_max(
+                egui::pos2(x0, rect.min.y),
+                egui::pos2(x0 + rect.width() / steps as f32 + 0.5, rect.max.y),
+            );
+            painter.rect_filled(cell, 0.0, Color32::from_rgb(r, g, b));
+        }
+        ui.label(RichText::new(format!("{:.2}", scale.hi)).small());
+    });
+    // On a line of its own: a wrapped label's box would span the row above.
+    ui.label(RichText::new(format!("score, clamped; grey: no score ({})", scale.source)).small());
+}
+
 /// One heat map per channel, each under its phrase and highest score, as wide as the row
 /// allows.
 fn heat_row(ui: &mut egui::Ui, channels: &[String], max: &[f32], heat: &[egui::TextureHandle]) {
@@ -866,7 +883,12 @@ fn heat_row(ui: &mut egui::Ui, channels: &[String], max: &[f32], heat: &[egui::T
 
 /// The patch pyramid of one channel (picked in a combo box), level by level, each patch in its
 /// score's colour with the score written on it.
-fn pyramid_ui(ui: &mut egui::Ui, channels: &[String], levels: &[Vec<Vec<f32>>]) {
+fn pyramid_ui(
+    ui: &mut egui::Ui,
+    channels: &[String],
+    levels: &[Vec<Vec<f32>>],
+    scale: &ScoreScale,
+) {
     let id = egui::Id::new("gamap preview pyramid channel");
     let mut channel: usize = ui.ctx().data(|d| d.get_temp(id)).unwrap_or(0);
     channel = channel.min(channels.len().saturating_sub(1));
@@ -897,13 +919,13 @@ fn pyramid_ui(ui: &mut egui::Ui, channels: &[String], levels: &[Vec<Vec<f32>>]) 
                 for (p, scores) in level.iter().enumerate() {
                     let (row, col) = (p / n, p % n);
                     let v = scores.get(channel).copied().unwrap_or(f32::NAN);
-                    let [r, g, b] = gamap_viz::score_color(v);
+                    let [r, g, b] = scale_color(scale, v);
                     let cell = egui::Rect::from_min_size(
                         rect.min + egui::vec2(col as f32 * pw, row as f32 * ph),
                         egui::vec2(pw, ph),
                     );
                     painter.rect_filled(cell.shrink(0.5), 0.0, Color32::from_rgb(r, g, b));
-                    let text = if v > 0.5 {
+                    let text = if scale.position(v) > 0.5 {
                         Color32::BLACK
                     } else {
                         Color32::WHITE

@@ -20,6 +20,8 @@ use std::time::Instant;
 use crate::Waker;
 use gamap_agent::agent::Mode;
 use gamap_perception::attributes::{AttributeSet, Provenance};
+use gamap_perception::perception::ScoreScale;
+use gamap_perception::perception::scale::scale_of_scorer;
 use gamap_perception::perception::{
     PerceptionBackend, PerceptionConfig, ScoreImage, ScoreOutput, compare_scorer_from_config,
     scorer_from_config,
@@ -79,9 +81,9 @@ pub struct StepSnapshot {
     pub frontiers: usize,
     /// The highest frontier value (`None`: no frontier had one).
     pub best_frontier_value: Option<f32>,
-    /// The agent's GA map after this step's update, with its frontiers (chosen one magenta)
-    /// and position, as a PNG (`viz::pictures::ga_map_picture`; ~10 kB a step): the map of
-    /// the storey it stands on.
+    /// The agent's GA map figure after this step's update (`viz::pictures::step_figure`, the
+    /// demo's `gamap.png`: fused map with frontiers, agent, path and goal, colour bar, legend,
+    /// each channel), as an indexed PNG (~25 kB a step): the map of the storey it stands on.
     pub ga_map_png: Arc<[u8]>,
     /// The storey the agent stands on (0 with `[agent] storeys = "single"`).
     pub storey: usize,
@@ -174,8 +176,10 @@ pub struct PreviewRequest {
 pub struct ScorerView {
     /// `patch` or `gradient`.
     pub scorer: String,
-    /// One heat map per channel ([`score_color`] over [0, 1], every [`HEAT_STRIDE`]-th pixel).
+    /// One heat map per channel (coloured on `scale`, every [`HEAT_STRIDE`]-th pixel).
     pub heat: Vec<Picture>,
+    /// The range the heat maps are coloured on (the model's, for this scorer).
+    pub scale: ScoreScale,
     /// The channels' highest score anywhere in the frame.
     pub max: Vec<f32>,
     /// The patch scores per level, `levels[k][patch][channel]` (patch scorer only).
@@ -430,7 +434,7 @@ fn compute(
     let t2 = Instant::now();
     let scorers = outputs
         .into_iter()
-        .map(|(name, out)| scorer_view(name, out))
+        .map(|(name, out)| scorer_view(name, out, &request.scoring.perception))
         .collect();
     let t3 = Instant::now();
     let view = PreviewView {
@@ -599,15 +603,23 @@ pub fn score_frame(
     Ok(out)
 }
 
-/// One channel of a score image as a heat map, every [`HEAT_STRIDE`]-th pixel.
-pub fn heat_picture(image: &ScoreImage, channel: usize) -> Picture {
-    let (rgb, width, height) = score_channel_rgb(image, channel, HEAT_STRIDE);
+/// One channel of a score image as a heat map on `scale`, every [`HEAT_STRIDE`]-th pixel.
+pub fn heat_picture(image: &ScoreImage, channel: usize, scale: &ScoreScale) -> Picture {
+    let (rgb, width, height) = score_channel_rgb(image, channel, HEAT_STRIDE, scale);
     Picture { width, height, rgb }
 }
 
-fn scorer_view(scorer: String, out: ScoreOutput) -> ScorerView {
+fn scorer_view(scorer: String, out: ScoreOutput, perception: &PerceptionConfig) -> ScorerView {
+    // Scored with the model whatever the run's backend (see [`score_frame`]).
+    let clip = PerceptionConfig {
+        backend: PerceptionBackend::Clip,
+        ..perception.clone()
+    };
+    let scale = scale_of_scorer(&clip, &scorer);
     let img = &out.image;
-    let heat = (0..img.channels).map(|c| heat_picture(img, c)).collect();
+    let heat = (0..img.channels)
+        .map(|c| heat_picture(img, c, &scale))
+        .collect();
     let max = (0..img.channels)
         .map(|c| {
             img.channel(c)
@@ -619,6 +631,7 @@ fn scorer_view(scorer: String, out: ScoreOutput) -> ScorerView {
     ScorerView {
         scorer,
         heat,
+        scale,
         max,
         pyramid: out.pyramid,
     }

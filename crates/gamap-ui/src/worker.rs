@@ -7,6 +7,8 @@ use std::sync::mpsc::{Receiver, Sender, channel};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 use std::thread::JoinHandle;
 
+use nalgebra::Point2;
+
 use crate::Waker;
 use crate::error::PanelError;
 use crate::preview::StepSnapshot;
@@ -16,11 +18,12 @@ use gamap_eval::failure::EpisodeFacts;
 use gamap_eval::results::EpisodeRecord;
 use gamap_eval::runner::{RunError, StepObserver, attributes_for, run_episode_with};
 use gamap_perception::attributes::AttributeSet;
+use gamap_perception::perception::ScoreScale;
+use gamap_perception::perception::scale::scale_for;
 use gamap_sim::env::Privileged;
 use gamap_sim::episode::{Episode, EpisodeSet};
 use gamap_task::observation::{Action, Observation};
-use gamap_viz::pictures::ga_map_picture;
-use gamap_viz::recorder::png_rgb;
+use gamap_viz::pictures::{StoreyTrails, png_indexed, step_figure};
 use gamap_viz::{RecorderOptions, RerunRecorder, Sink, recording_file_name};
 
 /// Where the panel's runs are recorded.
@@ -268,6 +271,10 @@ struct WorkerObserver<'a> {
     cancelled: bool,
     /// Each storey's GA map picture as of the agent's last step on it.
     storey_maps: Vec<Option<Arc<[u8]>>>,
+    /// Where the agent has been on each storey, for its pictures.
+    trails: StoreyTrails,
+    /// The range the pictures colour GA scores on.
+    score_scale: ScoreScale,
 }
 
 impl StepObserver for WorkerObserver<'_> {
@@ -292,7 +299,8 @@ impl StepObserver for WorkerObserver<'_> {
             .iter()
             .filter_map(|f| f.value)
             .fold(None, |m: Option<f32>, v| Some(m.map_or(v, |m| m.max(v))));
-        let mut snapshot = snapshot(trace, agent, truth, best);
+        let trail = self.trails.push(trace);
+        let mut snapshot = snapshot(trace, agent, truth, best, trail, &self.score_scale);
         let storey = snapshot.storey;
         if self.storey_maps.len() <= storey {
             self.storey_maps.resize(storey + 1, None);
@@ -352,23 +360,20 @@ impl StepObserver for WorkerObserver<'_> {
 }
 
 /// The preview's copy of a step: the simulator's pose (to render the frame again) and the
-/// agent's GA map with its frontiers as of this step.
+/// agent's GA map figure (the demo's picture) as of this step.
 fn snapshot(
     trace: &StepTrace,
     agent: &Agent,
     truth: &Privileged<'_>,
     best_frontier_value: Option<f32>,
+    trajectory: &[Point2<f64>],
+    scale: &ScoreScale,
 ) -> StepSnapshot {
     // The agent's map with the agent where it believes it is; the frame is rendered again
     // from the simulator's pose.
     let pose = truth.pose().unwrap_or(trace.pose);
-    let picture = ga_map_picture(
-        agent.maps(),
-        trace.frontiers.iter().map(|f| &f.frontier),
-        trace.chosen_frontier,
-        Some(trace.pose.position()),
-    );
-    let png = png_rgb(picture.as_raw(), picture.width(), picture.height()).unwrap_or_default();
+    let picture = step_figure(trace, agent, trajectory, scale);
+    let png = png_indexed(&picture).unwrap_or_default();
     StepSnapshot {
         step: trace.step,
         pose,
@@ -518,6 +523,8 @@ fn run_one(
         waker,
         cancelled: false,
         storey_maps: Vec::new(),
+        trails: StoreyTrails::default(),
+        score_scale: scale_for(&job.config.perception),
     };
     let run = run_episode_with(
         &job.config,

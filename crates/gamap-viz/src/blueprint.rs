@@ -84,6 +84,13 @@ fn map_view(name: &str, layers: &[&str]) -> Spatial2DView {
         .with_contents(contents)
 }
 
+/// The picture saying what the map colours mean (the GA score's range and the map legend).
+fn legend_view() -> Spatial2DView {
+    Spatial2DView::new("What the map colours mean")
+        .with_origin(paths::LEGEND_GA_SCORE)
+        .with_contents([entity(paths::LEGEND_GA_SCORE)])
+}
+
 fn camera_view(name: &str, image: &str) -> Spatial2DView {
     Spatial2DView::new(name)
         .with_origin(paths::CAMERA)
@@ -143,7 +150,9 @@ pub fn default_blueprint(spec: &LayoutSpec<'_>) -> Blueprint {
                 &[paths::MAP_EXPLORED, paths::MAP_GAMAP_MEAN],
             )
             .into(),
+            legend_view().into(),
         ])
+        .with_row_shares([1.0, 1.0, 0.45])
         .into(),
         Vertical::new([
             world_view("World", false).into(),
@@ -163,6 +172,7 @@ pub fn default_blueprint(spec: &LayoutSpec<'_>) -> Blueprint {
     .with_column_shares([1.0, 1.0, 1.0]);
 
     let mut maps: Vec<ContainerLike> = vec![
+        legend_view().into(),
         map_view("Explored", &[paths::MAP_EXPLORED]).into(),
         map_view("FMM distance", &[paths::MAP_EXPLORED, paths::MAP_FMM]).into(),
         map_view(
@@ -252,6 +262,7 @@ pub fn default_blueprint(spec: &LayoutSpec<'_>) -> Blueprint {
         let storeys = Horizontal::new(
             (0..spec.storeys)
                 .map(|k| storey_view(k).into())
+                .chain(std::iter::once(legend_view().into()))
                 .collect::<Vec<ContainerLike>>(),
         )
         .with_name("Storeys");

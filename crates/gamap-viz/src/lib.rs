@@ -5,6 +5,7 @@
 
 pub mod blueprint;
 pub mod colour;
+pub mod draw;
 pub mod failures;
 pub mod paths;
 pub mod pictures;
@@ -16,7 +17,7 @@ pub mod viewer;
 pub use blueprint::{LayoutSpec, default_blueprint};
 pub use colour::score_color;
 pub use failures::{FailureRecorder, recording_file_name, run_keeping_failed_recording};
-pub use pictures::ga_map_image;
+pub use pictures::{MapMarks, ga_map_figure, ga_map_picture};
 pub use recorder::{RecorderOptions, RecorderStats, RerunRecorder, Sink, VizError};
 
 #[cfg(test)]

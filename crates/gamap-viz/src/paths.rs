@@ -50,6 +50,10 @@ pub const MAP_FMM: &str = "map/fmm";
 /// The agent on the map (position and heading).
 pub const MAP_AGENT: &str = "map/agent";
 
+/// What the map colours mean: the GA score's colour bar with its values (the model's
+/// measured range) and the map legend, as a picture (static).
+pub const LEGEND_GA_SCORE: &str = "legend/ga_score";
+
 /// Parent of the patch-pyramid levels.
 pub const SCORING_PYRAMID: &str = "scoring/pyramid";
 

@@ -1,25 +1,132 @@
-//! Still pictures of the maps (the demo's `gamap.png`), drawn as the recorder draws its map
-//! layers: explored grey on black, GA scores in [`score_color`]'s fixed scale, obstacles white.
+//! Still pictures of the maps for people: the demo's `gamap.png` and the panel's map preview
+//! (one function draws both, [`ga_map_figure`]), the legend logged beside the recording's
+//! maps ([`score_legend_picture`]), and the trajectory map's legend ([`with_legend`]).
+//!
+//! Scores are coloured on the model's measured [`ScoreScale`] (viridis from its low to its
+//! high end), so that the differences that decide a frontier show and colours compare across
+//! steps and episodes; every picture says what its colours mean.
 
 use nalgebra::Point2;
 
-use crate::colour::score_color;
-use gamap_agent::mapping::{Cell, Frontier, Maps};
-use gamap_perception::perception::ScoreImage;
+use crate::colour::{score_color, viridis};
+use crate::draw::{self, GLYPH};
+use gamap_agent::agent::{Agent, StepTrace};
+use gamap_agent::mapping::{Cell, CellBox, Frontier, Maps};
+use gamap_perception::perception::{ScoreImage, ScoreScale};
 
-/// The GA score (mean over channels) over the explored area, north up, two pixels per cell:
-/// black = unknown, grey = explored but never scored, white = obstacle.
-pub fn ga_map_image(maps: &Maps) -> image::RgbImage {
-    ga_map_picture(maps, std::iter::empty(), None, None)
+/// Map colours: never seen.
+pub const UNKNOWN: [u8; 3] = [0, 0, 0];
+/// Seen, but no score projected there (floor the camera saw only below the scored band).
+pub const EXPLORED_UNSCORED: [u8; 3] = [160, 160, 160];
+/// An obstacle cell.
+pub const OBSTACLE: [u8; 3] = [255, 255, 255];
+/// Frontier cells.
+pub const FRONTIER: [u8; 3] = [0, 255, 255];
+/// The chosen frontier's cells.
+pub const CHOSEN_FRONTIER: [u8; 3] = [255, 0, 255];
+/// The agent: a disc.
+pub const AGENT: [u8; 3] = [255, 40, 40];
+/// The way the agent came (as it believes it moved).
+pub const TRAJECTORY: [u8; 3] = [255, 150, 200];
+/// The planned path to the goal.
+pub const PLAN: [u8; 3] = [255, 150, 0];
+/// The point the agent heads for (a frontier's goal cell or the detected target).
+pub const GOAL: [u8; 3] = [255, 230, 0];
+/// Background and text of the figures.
+const PAPER: [u8; 3] = [24, 24, 28];
+const INK: [u8; 3] = [235, 235, 235];
+const FAINT_INK: [u8; 3] = [170, 170, 175];
+
+/// Space between the parts of a figure, pixels.
+const GAP: u32 = 8;
+/// Pixels per map cell of the fused map in a figure (its panels scale down from there).
+const FUSED_PX: u32 = 2;
+/// The widest a figure's fused map is drawn, pixels (a 30 m map at 5 cm would be 1,200).
+const MAX_FUSED_SIDE: u32 = 640;
+
+/// What is drawn over the fused map: the step's frontiers (`chosen` indexes them), the
+/// agent, where it has been, its plan and its goal. Everything is the agent's own belief.
+#[derive(Clone, Copy, Default)]
+pub struct MapMarks<'a> {
+    /// The step's frontiers.
+    pub frontiers: &'a [&'a Frontier],
+    /// Index into `frontiers` of the chosen one.
+    pub chosen: Option<usize>,
+    /// The agent's position.
+    pub agent: Option<Point2<f64>>,
+    /// The positions it has been at, in order.
+    pub trajectory: &'a [Point2<f64>],
+    /// The planned path, map cells `(row, col)` from the agent to the goal.
+    pub plan: &'a [(usize, usize)],
+    /// The point headed for.
+    pub goal: Option<Point2<f64>>,
 }
 
-/// Channel `channel` of a score image in [`score_color`]'s fixed scale, every `stride`-th pixel
-/// in both directions: the RGB8 bytes and their width and height (the recorder's score images
-/// and the panel's heat maps).
+/// Steps of the colour scale in pictures: fine enough to look continuous, few enough that a
+/// figure's colours fit a 256-colour palette ([`png_indexed`]).
+pub const SCALE_STEPS: u32 = 200;
+
+/// The colour of the place `t` (0 to 1) on the colour scale, in [`SCALE_STEPS`] steps.
+fn stepped_color(t: f32) -> [u8; 3] {
+    if t.is_nan() {
+        return score_color(t);
+    }
+    let k = (t.clamp(0.0, 1.0) * (SCALE_STEPS - 1) as f32).round();
+    viridis(k / (SCALE_STEPS - 1) as f32)
+}
+
+/// The colour of a score on `scale` (NaN: grey).
+pub fn scale_color(scale: &ScoreScale, v: f32) -> [u8; 3] {
+    stepped_color(scale.position(v))
+}
+
+/// `img` as an indexed-colour PNG (a third of the RGB bytes, and it compresses better: the
+/// panel keeps one figure a step), or as an RGB PNG if it has more than 256 colours.
+pub fn png_indexed(img: &image::RgbImage) -> Option<Vec<u8>> {
+    let mut palette: Vec<[u8; 3]> = Vec::new();
+    let mut index = std::collections::HashMap::new();
+    let mut indices = Vec::with_capacity((img.width() * img.height()) as usize);
+    // Runs of one colour are the rule (paper, map areas): look the colour up once a run.
+    let mut last: Option<([u8; 3], u8)> = None;
+    for p in img.pixels() {
+        if let Some((colour, i)) = last
+            && colour == p.0
+        {
+            indices.push(i);
+            continue;
+        }
+        let next = palette.len();
+        let i = *index.entry(p.0).or_insert_with(|| {
+            palette.push(p.0);
+            next
+        });
+        if i > 255 {
+            return crate::recorder::png_rgb(img.as_raw(), img.width(), img.height());
+        }
+        last = Some((p.0, i as u8));
+        indices.push(i as u8);
+    }
+    let mut out = Vec::new();
+    let mut encoder = png::Encoder::new(&mut out, img.width(), img.height());
+    encoder.set_color(png::ColorType::Indexed);
+    encoder.set_depth(png::BitDepth::Eight);
+    encoder.set_palette(palette.concat());
+    // fdeflate: a fifth larger than zlib's default here, in two thirds of the time.
+    encoder.set_compression(png::Compression::Fast);
+    let mut writer = encoder.write_header().ok()?;
+    writer.write_image_data(&indices).ok()?;
+    writer.finish().ok()?;
+    Some(out)
+}
+
+/// Channel `channel` of a score image on `scale`, every `stride`-th pixel in both directions:
+/// the RGB8 bytes and their width and height (the recorder's score images and the panel's heat
+/// maps).
 pub fn score_channel_rgb(
     image: &ScoreImage,
     channel: usize,
     stride: usize,
+    scale: &ScoreScale,
 ) -> (Vec<u8>, usize, usize) {
     let s = stride.max(1);
     let (w, h) = (image.width.div_ceil(s), image.height.div_ceil(s));
@@ -31,87 +138,482 @@ pub fn score_channel_rgb(
                 .get(y * s * image.width + x * s)
                 .copied()
                 .unwrap_or(f32::NAN);
-            rgb.extend_from_slice(&score_color(v));
+            rgb.extend_from_slice(&scale_color(scale, v));
         }
     }
     (rgb, w, h)
 }
 
-/// Frontier cells in the map pictures: cyan, the chosen frontier's magenta.
-const FRONTIER: [u8; 3] = [0, 255, 255];
-const CHOSEN_FRONTIER: [u8; 3] = [255, 0, 255];
-/// The agent: a red disc.
-const AGENT: [u8; 3] = [255, 40, 40];
-
-/// [`ga_map_image`] with a step's frontiers (`chosen` indexes `frontiers`) and the agent's
-/// position drawn on it: the panel's GA map "as of that step".
-pub fn ga_map_picture<'a>(
+/// One map layer over the explored box, one pixel per cell, north up: obstacles white,
+/// unknown black, explored cells coloured by `values` on `scale` (grey where not scored).
+pub(crate) fn layer_image(
     maps: &Maps,
-    frontiers: impl IntoIterator<Item = &'a Frontier>,
-    chosen: Option<usize>,
-    agent: Option<Point2<f64>>,
+    b: CellBox,
+    values: &[f32],
+    scale: &ScoreScale,
 ) -> image::RgbImage {
     let grid = maps.grid();
-    let Some(b) = maps.explored_box() else {
-        return image::RgbImage::new(1, 1);
-    };
     let (h, w) = (
         (b.row_max - b.row_min + 1) as u32,
         (b.col_max - b.col_min + 1) as u32,
     );
-    let ga = maps.ga_scores();
     let mut img = image::RgbImage::new(w, h);
     for (x, y, px) in img.enumerate_pixels_mut() {
         let i = grid.index(Cell::new(b.row_max - y as usize, b.col_min + x as usize));
         px.0 = if maps.obstacles()[i] {
-            [255, 255, 255]
+            OBSTACLE
         } else if !maps.explored()[i] {
-            [0, 0, 0]
-        } else if ga[i].is_finite() {
-            score_color(ga[i])
+            UNKNOWN
+        } else if values[i].is_finite() {
+            scale_color(scale, values[i])
         } else {
-            [160, 160, 160]
+            EXPLORED_UNSCORED
         };
     }
-    // Image coordinates of a cell, if it lies in the picture.
-    let pixel = |c: Cell| -> Option<(u32, u32)> {
+    img
+}
+
+/// The fused GA score (mean over channels) over the explored area, north up, two pixels per
+/// cell, with `marks` drawn over it: the panel's and the demo's map "as of that step".
+pub fn ga_map_picture(maps: &Maps, marks: &MapMarks<'_>, scale: &ScoreScale) -> image::RgbImage {
+    let Some(b) = maps.explored_box() else {
+        return image::RgbImage::new(1, 1);
+    };
+    let px = fused_px(b);
+    let plain = layer_image(maps, b, maps.ga_scores(), scale);
+    let (w, h) = (plain.width(), plain.height());
+    let mut img =
+        image::imageops::resize(&plain, w * px, h * px, image::imageops::FilterType::Nearest);
+    draw_marks(&mut img, maps, b, px, marks);
+    img
+}
+
+/// Pixels per cell of the fused map: [`FUSED_PX`], fewer for a map that would be too large.
+pub(crate) fn fused_px(b: CellBox) -> u32 {
+    let side = (b.row_max - b.row_min + 1).max(b.col_max - b.col_min + 1) as u32;
+    FUSED_PX.min(MAX_FUSED_SIDE / side.max(1)).max(1)
+}
+
+/// Draws `marks` on a picture of box `b` at `px` pixels per cell.
+fn draw_marks(img: &mut image::RgbImage, maps: &Maps, b: CellBox, px: u32, marks: &MapMarks<'_>) {
+    let grid = *maps.grid();
+    let p = f64::from(px);
+    // A cell's top-left pixel, if it lies in the picture.
+    let cell_pixel = |c: Cell| -> Option<(i64, i64)> {
         (b.row_min..=b.row_max).contains(&c.row).then_some(())?;
         (b.col_min..=b.col_max).contains(&c.col).then_some(())?;
-        Some(((c.col - b.col_min) as u32, (b.row_max - c.row) as u32))
+        Some((
+            (c.col - b.col_min) as i64 * i64::from(px),
+            (b.row_max - c.row) as i64 * i64::from(px),
+        ))
     };
-    for (k, f) in frontiers.into_iter().enumerate() {
-        let colour = if Some(k) == chosen {
+    // A world point's position in the picture (the centre of its cell).
+    let point_pixel = |q: Point2<f64>| -> (f64, f64) {
+        let (row, col) = grid.world_to_cell_signed(q);
+        (
+            (col - b.col_min as i64) as f64 * p + p / 2.0,
+            (b.row_max as i64 - row) as f64 * p + p / 2.0,
+        )
+    };
+    for pair in marks.trajectory.windows(2) {
+        draw::line(
+            img,
+            point_pixel(pair[0]),
+            point_pixel(pair[1]),
+            p,
+            TRAJECTORY,
+        );
+    }
+    let plan: Vec<(f64, f64)> = marks
+        .plan
+        .iter()
+        .filter_map(|&(row, col)| cell_pixel(Cell::new(row, col)))
+        .map(|(x, y)| (x as f64 + p / 2.0, y as f64 + p / 2.0))
+        .collect();
+    for pair in plan.windows(2) {
+        draw::line(img, pair[0], pair[1], p, PLAN);
+    }
+    for (k, f) in marks.frontiers.iter().enumerate() {
+        let colour = if Some(k) == marks.chosen {
             CHOSEN_FRONTIER
         } else {
             FRONTIER
         };
         for &c in &f.cells {
-            if let Some((x, y)) = pixel(c) {
-                img.put_pixel(x, y, image::Rgb(colour));
+            if let Some((x, y)) = cell_pixel(c) {
+                draw::fill_rect(img, x, y, px, px, colour);
             }
         }
     }
-    if let Some(at) = agent.and_then(|p| grid.world_to_cell(p)).and_then(pixel) {
-        let (ax, ay) = (i64::from(at.0), i64::from(at.1));
-        for dy in -2i64..=2 {
-            for dx in -2i64..=2 {
-                let (x, y) = (ax + dx, ay + dy);
-                if dx * dx + dy * dy <= 5
-                    && (0..i64::from(w)).contains(&x)
-                    && (0..i64::from(h)).contains(&y)
-                {
-                    img.put_pixel(x as u32, y as u32, image::Rgb(AGENT));
-                }
-            }
-        }
+    if let Some(goal) = marks.goal {
+        let (x, y) = point_pixel(goal);
+        let r = 3.0 * p;
+        draw::line(img, (x - r, y - r), (x + r, y + r), p.max(2.0), GOAL);
+        draw::line(img, (x - r, y + r), (x + r, y - r), p.max(2.0), GOAL);
     }
-    image::imageops::resize(&img, w * 2, h * 2, image::imageops::FilterType::Nearest)
+    if let Some(agent) = marks.agent {
+        let (x, y) = point_pixel(agent);
+        draw::disc(img, x, y, 2.5 * p, AGENT);
+    }
+}
+
+/// A vertical colour bar `height` pixels tall for `scale`, with five labelled ticks (high end
+/// at the top): the bar and its labels, `width` pixels across in all.
+fn colour_bar(scale: &ScoreScale, height: u32) -> image::RgbImage {
+    const BAR: u32 = 14;
+    let labels: Vec<String> = (0..5)
+        .map(|k| format!("{:.2}", scale.value_at(k as f32 / 4.0)))
+        .collect();
+    let label_w = labels
+        .iter()
+        .map(|l| draw::text_width(l, 1))
+        .max()
+        .unwrap_or(0);
+    let height = height.max(5 * GLYPH + 8);
+    let mut img = image::RgbImage::from_pixel(BAR + 7 + label_w, height + GLYPH, image::Rgb(PAPER));
+    let top = GLYPH / 2;
+    for y in 0..height {
+        let t = 1.0 - y as f32 / (height - 1).max(1) as f32;
+        draw::fill_rect(&mut img, 0, i64::from(top + y), BAR, 1, stepped_color(t));
+    }
+    for (k, label) in labels.iter().enumerate() {
+        let y = top + (height - 1) - (k as u32 * (height - 1)) / 4;
+        draw::fill_rect(&mut img, i64::from(BAR), i64::from(y), 3, 1, INK);
+        // A gap between the tick and its value, so that the tick does not read as a minus.
+        draw::text(
+            &mut img,
+            i64::from(BAR + 7),
+            i64::from(y) - i64::from(GLYPH / 2),
+            label,
+            INK,
+            1,
+        );
+    }
+    img
+}
+
+/// The legend's entries for a map picture: colour and meaning.
+pub fn map_legend_entries() -> [([u8; 3], &'static str); 9] {
+    [
+        (UNKNOWN, "not seen yet"),
+        (EXPLORED_UNSCORED, "seen, not scored"),
+        (OBSTACLE, "obstacle"),
+        (FRONTIER, "frontier"),
+        (CHOSEN_FRONTIER, "chosen frontier"),
+        (AGENT, "agent"),
+        (TRAJECTORY, "where it went"),
+        (PLAN, "planned path"),
+        (GOAL, "goal it heads for"),
+    ]
+}
+
+/// The legend's entries for the recording's map views (its overlays: frontier dots in their
+/// value's colour, the agent an arrow; no trajectory, which the 3D view shows).
+pub fn recording_legend_entries() -> [([u8; 3], &'static str); 8] {
+    [
+        (UNKNOWN, "not seen yet"),
+        (EXPLORED_UNSCORED, "seen, not scored"),
+        (OBSTACLE, "obstacle"),
+        (viridis(0.5), "frontier: dot in its value's colour"),
+        (CHOSEN_FRONTIER, "chosen frontier"),
+        (AGENT, "agent (arrow: heading)"),
+        (PLAN, "planned path"),
+        (GOAL, "goal it heads for"),
+    ]
+}
+
+/// A column of legend swatches with their meanings, `GLYPH + 4` pixels a row.
+fn legend_column(entries: &[([u8; 3], &str)]) -> image::RgbImage {
+    let row = GLYPH + 4;
+    let w = entries
+        .iter()
+        .map(|(_, l)| draw::text_width(l, 1))
+        .max()
+        .unwrap_or(0)
+        + GLYPH
+        + 6;
+    let mut img = image::RgbImage::from_pixel(w, row * entries.len() as u32, image::Rgb(PAPER));
+    for (k, (colour, label)) in entries.iter().enumerate() {
+        let y = i64::from(k as u32 * row);
+        draw::fill_rect(&mut img, 0, y, GLYPH, GLYPH, *colour);
+        draw::outline_rect(&mut img, 0, y, GLYPH, GLYPH, FAINT_INK);
+        draw::text(&mut img, i64::from(GLYPH + 6), y, label, INK, 1);
+    }
+    img
+}
+
+/// Stacks pictures left to right (`horizontal`) or top to bottom, `GAP` apart, on the paper
+/// colour, aligned at the top or left.
+fn stack(parts: &[image::RgbImage], horizontal: bool) -> image::RgbImage {
+    let along = |p: &image::RgbImage| if horizontal { p.width() } else { p.height() };
+    let across = |p: &image::RgbImage| if horizontal { p.height() } else { p.width() };
+    let length = parts.iter().map(along).sum::<u32>() + GAP * parts.len().saturating_sub(1) as u32;
+    let breadth = parts.iter().map(across).max().unwrap_or(1);
+    let (w, h) = if horizontal {
+        (length, breadth)
+    } else {
+        (breadth, length)
+    };
+    let mut img = image::RgbImage::from_pixel(w.max(1), h.max(1), image::Rgb(PAPER));
+    let mut at = 0i64;
+    for p in parts {
+        let (x, y) = if horizontal { (at, 0) } else { (0, at) };
+        draw::blit(&mut img, p, x, y);
+        at += i64::from(along(p) + GAP);
+    }
+    img
+}
+
+/// A picture with its title above it, wrapped to the picture's width (at least
+/// [`MIN_TITLE_WIDTH`], so that a narrow map's name stays readable).
+fn titled(picture: image::RgbImage, title: &str, colour: [u8; 3]) -> image::RgbImage {
+    let w = picture.width().max(MIN_TITLE_WIDTH);
+    let lines = draw::wrap_text(title, w, 1);
+    let top = lines.len() as u32 * (GLYPH + 2) + 2;
+    let mut img = image::RgbImage::from_pixel(w, picture.height() + top, image::Rgb(PAPER));
+    for (k, line) in lines.iter().enumerate() {
+        draw::text(
+            &mut img,
+            0,
+            i64::from(k as u32 * (GLYPH + 2)),
+            line,
+            colour,
+            1,
+        );
+    }
+    draw::blit(&mut img, &picture, 0, i64::from(top));
+    img
+}
+
+/// The narrowest a titled picture is drawn, pixels (15 characters).
+const MIN_TITLE_WIDTH: u32 = 120;
+
+/// Lines of text, `width` pixels across (wrapped).
+fn caption(text: &str, width: u32, colour: [u8; 3]) -> image::RgbImage {
+    let lines = draw::wrap_text(text, width, 1);
+    let mut img = image::RgbImage::from_pixel(
+        width.max(1),
+        (lines.len() as u32 * (GLYPH + 2)).max(1),
+        image::Rgb(PAPER),
+    );
+    for (k, line) in lines.iter().enumerate() {
+        draw::text(
+            &mut img,
+            0,
+            i64::from(k as u32 * (GLYPH + 2)),
+            line,
+            colour,
+            1,
+        );
+    }
+    img
+}
+
+/// The GA map for people, as the demo writes it (`gamap.png`) and the panel's preview shows it
+/// each step: the fused score with `marks` over it, the colour bar of `scale` with its values
+/// and what it was measured on, the legend, and below, each channel's map on the same scale,
+/// named (`channels`, in the map's channel order). `step` names the step in the title.
+pub fn ga_map_figure(
+    maps: &Maps,
+    channels: &[&str],
+    marks: &MapMarks<'_>,
+    scale: &ScoreScale,
+    step: Option<usize>,
+) -> image::RgbImage {
+    let Some(b) = maps.explored_box() else {
+        return caption("nothing mapped yet", 160, INK);
+    };
+    let fused = ga_map_picture(maps, marks, scale);
+    let fused_h = fused.height();
+    let fused = titled(
+        fused,
+        &match step {
+            Some(n) => format!("GA score at step {n}: mean of {} channels", maps.channels()),
+            None => format!("GA score: mean of {} channels", maps.channels()),
+        },
+        INK,
+    );
+    let bar = titled(colour_bar(scale, fused_h.clamp(96, 240)), "score", INK);
+    let side = stack(&[bar, legend_column(&map_legend_entries())], false);
+    let top = stack(&[fused, side], true);
+    let scale_note = caption(
+        &format!(
+            "Colours: viridis from {:.2} (dark) to {:.2} (yellow), clamped; {}.",
+            scale.lo, scale.hi, scale.source
+        ),
+        top.width(),
+        FAINT_INK,
+    );
+    // The channels at half the fused map's resolution, as many to a row as fit its width.
+    let mut panels = Vec::new();
+    for c in 0..maps.channels() {
+        let Some(values) = maps.channel(c) else {
+            continue;
+        };
+        let img = layer_image(maps, b, values, scale);
+        let px = (fused_px(b) / 2).max(1);
+        let (w, h) = (img.width() * px, img.height() * px);
+        let img = image::imageops::resize(&img, w, h, image::imageops::FilterType::Nearest);
+        let name = channels.get(c).copied().unwrap_or("?");
+        panels.push(titled(img, &format!("{c}: {name}"), INK));
+    }
+    let mut rows = Vec::new();
+    let mut row: Vec<image::RgbImage> = Vec::new();
+    let mut row_w = 0;
+    for p in panels {
+        if !row.is_empty() && row_w + GAP + p.width() > top.width() {
+            rows.push(stack(&row, true));
+            row.clear();
+            row_w = 0;
+        }
+        row_w += p.width() + if row.is_empty() { 0 } else { GAP };
+        row.push(p);
+    }
+    if !row.is_empty() {
+        rows.push(stack(&row, true));
+    }
+    let mut parts = vec![top, scale_note];
+    parts.extend(rows);
+    let body = stack(&parts, false);
+    // A margin all round.
+    let mut out = image::RgbImage::from_pixel(
+        body.width() + 2 * GAP,
+        body.height() + 2 * GAP,
+        image::Rgb(PAPER),
+    );
+    draw::blit(&mut out, &body, i64::from(GAP), i64::from(GAP));
+    out
+}
+
+/// Where the agent has been on each storey, as it believes: the trajectories of its step
+/// figures.
+#[derive(Clone, Debug, Default)]
+pub struct StoreyTrails(Vec<Vec<Point2<f64>>>);
+
+impl StoreyTrails {
+    /// Adds the step's position to its storey's trail; that trail so far.
+    pub fn push(&mut self, trace: &StepTrace) -> &[Point2<f64>] {
+        if self.0.len() <= trace.storey {
+            self.0.resize(trace.storey + 1, Vec::new());
+        }
+        let trail = &mut self.0[trace.storey];
+        trail.push(trace.pose.position());
+        trail
+    }
+}
+
+/// [`ga_map_figure`] of the agent's map at a step: its frontiers (the chosen one marked), its
+/// position, `trajectory` (where it has been on this storey), its planned path and goal.
+pub fn step_figure(
+    trace: &StepTrace,
+    agent: &Agent,
+    trajectory: &[Point2<f64>],
+    scale: &ScoreScale,
+) -> image::RgbImage {
+    let frontiers: Vec<&Frontier> = trace.frontiers.iter().map(|f| &f.frontier).collect();
+    let marks = MapMarks {
+        frontiers: &frontiers,
+        chosen: trace.chosen_frontier,
+        agent: Some(trace.pose.position()),
+        trajectory,
+        plan: trace.plan.as_ref().map_or(&[], |p| p.path.as_slice()),
+        goal: trace.goal,
+    };
+    ga_map_figure(
+        agent.maps(),
+        &agent.attributes().channels(),
+        &marks,
+        scale,
+        Some(trace.step),
+    )
+}
+
+/// The legend logged beside the recording's maps: the colour bar of `scale` laid across, its
+/// values, what it was measured on, and the map colours.
+pub fn score_legend_picture(scale: &ScoreScale) -> image::RgbImage {
+    const WIDTH: u32 = 360;
+    const BAR_H: u32 = 14;
+    let mut bar = image::RgbImage::from_pixel(WIDTH, BAR_H + 4 + GLYPH, image::Rgb(PAPER));
+    for x in 0..WIDTH {
+        draw::fill_rect(
+            &mut bar,
+            i64::from(x),
+            0,
+            1,
+            BAR_H,
+            stepped_color(x as f32 / (WIDTH - 1) as f32),
+        );
+    }
+    for k in 0..5u32 {
+        let label = format!("{:.2}", scale.value_at(k as f32 / 4.0));
+        let x = (k * (WIDTH - 1)) / 4;
+        draw::fill_rect(&mut bar, i64::from(x), i64::from(BAR_H), 1, 3, INK);
+        let lx = i64::from(x) - i64::from(draw::text_width(&label, 1) / 2);
+        let lx = lx.clamp(0, i64::from(WIDTH - draw::text_width(&label, 1)));
+        draw::text(&mut bar, lx, i64::from(BAR_H + 4), &label, INK, 1);
+    }
+    let title = caption("GA score (viridis, clamped to this range)", WIDTH, INK);
+    let note = caption(&scale.source, WIDTH, FAINT_INK);
+    let entries = recording_legend_entries();
+    let (left, right) = entries.split_at(entries.len().div_ceil(2));
+    let legend = stack(&[legend_column(left), legend_column(right)], true);
+    let body = stack(&[title, bar, note, legend], false);
+    let mut out = image::RgbImage::from_pixel(
+        body.width() + 2 * GAP,
+        body.height() + 2 * GAP,
+        image::Rgb(PAPER),
+    );
+    draw::blit(&mut out, &body, i64::from(GAP), i64::from(GAP));
+    out
+}
+
+/// `picture` with a legend strip below it: a swatch and a meaning per entry, as many to a line
+/// as fit (the demo's trajectory map).
+pub fn with_legend(picture: &image::RgbImage, entries: &[([u8; 3], String)]) -> image::RgbImage {
+    let width = picture.width().max(200);
+    let items: Vec<image::RgbImage> = entries
+        .iter()
+        .map(|(c, l)| legend_column(&[(*c, l.as_str())]))
+        .collect();
+    let mut lines = Vec::new();
+    let mut line: Vec<image::RgbImage> = Vec::new();
+    let mut used = 0;
+    for item in items {
+        if !line.is_empty() && used + 2 * GAP + item.width() > width - 2 * GAP {
+            lines.push(stack(&line, true));
+            line.clear();
+            used = 0;
+        }
+        used += item.width() + if line.is_empty() { 0 } else { 2 * GAP };
+        line.push(item);
+    }
+    if !line.is_empty() {
+        lines.push(stack(&line, true));
+    }
+    let legend = stack(&lines, false);
+    let mut out = image::RgbImage::from_pixel(
+        width,
+        picture.height() + legend.height() + 2 * GAP,
+        image::Rgb(PAPER),
+    );
+    draw::blit(&mut out, picture, 0, 0);
+    draw::blit(
+        &mut out,
+        &legend,
+        i64::from(GAP),
+        i64::from(picture.height() + GAP),
+    );
+    out
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use gamap_agent::mapping::MapParams;
+
+    fn unit() -> ScoreScale {
+        ScoreScale::unit("test")
+    }
 
     #[test]
     fn a_step_picture_marks_the_frontiers_the_chosen_one_and_the_agent() {
@@ -132,8 +634,15 @@ mod tests {
         };
         let (left, right) = (Point2::new(-0.9, 0.0), Point2::new(0.9, 0.0));
         let frontiers = [frontier(left), frontier(right)];
-        let img = ga_map_picture(&maps, &frontiers, Some(1), Some(start));
-        let plain = ga_map_image(&maps);
+        let refs: Vec<&Frontier> = frontiers.iter().collect();
+        let marks = MapMarks {
+            frontiers: &refs,
+            chosen: Some(1),
+            agent: Some(start),
+            ..MapMarks::default()
+        };
+        let img = ga_map_picture(&maps, &marks, &unit());
+        let plain = ga_map_picture(&maps, &MapMarks::default(), &unit());
         assert_eq!(img.dimensions(), plain.dimensions());
         // The picture's pixel (two per cell, north up) of a world point.
         let at = |p: Point2<f64>| {
@@ -144,13 +653,108 @@ mod tests {
         assert_eq!(at(left), FRONTIER);
         assert_eq!(at(right), CHOSEN_FRONTIER);
         assert_eq!(at(start), AGENT);
-        // Everything else is the plain GA picture.
+        // Everything else is the plain picture: two frontier cells (4 pixels each) and the
+        // agent's disc of radius 5 px about its cell's centre.
         let changed = img
             .pixels()
             .zip(plain.pixels())
             .filter(|(a, b)| a != b)
             .count();
-        // Two frontier cells and the agent's 21-cell disc, 4 pixels each.
-        assert_eq!(changed, 4 * (2 + 21));
+        let disc = (-6i32..=6)
+            .flat_map(|dy| (-6i32..=6).map(move |dx| (dx, dy)))
+            .filter(|(dx, dy)| {
+                let (fx, fy) = (f64::from(*dx) - 0.0, f64::from(*dy) - 0.0);
+                fx * fx + fy * fy <= 25.0
+            })
+            .count();
+        assert_eq!(changed, 2 * 4 + disc);
+    }
+
+    #[test]
+    fn scores_take_the_whole_colour_scale_between_the_models_ends() {
+        let s = ScoreScale {
+            lo: -0.3,
+            hi: 0.25,
+            source: String::new(),
+        };
+        assert_eq!(scale_color(&s, -0.3), viridis(0.0));
+        assert_eq!(scale_color(&s, 0.25), viridis(1.0));
+        // The middle, to one of the scale's steps (the figures' palette).
+        assert_eq!(scale_color(&s, -0.025), stepped_color(0.5));
+        let (m, want) = (stepped_color(0.5), viridis(0.5));
+        assert!(
+            (0..3).all(|k| m[k].abs_diff(want[k]) <= 2),
+            "{m:?} vs {want:?}"
+        );
+        // Two frontier values a few hundredths apart: one colour on 0-1, two here.
+        assert_eq!(score_color(-0.05), score_color(-0.11));
+        assert_ne!(scale_color(&s, -0.05), scale_color(&s, -0.11));
+        assert_eq!(scale_color(&s, f32::NAN), [128, 128, 128]);
+    }
+
+    #[test]
+    fn the_figure_shows_every_channel_named_beside_the_fused_map_and_its_scale() {
+        let start = Point2::new(0.0, 0.0);
+        let mut maps = Maps::centered(start, MapParams::default()).unwrap();
+        maps.mark_explored_disc(start, 1.5);
+        let names = ["sitting", "backrest", "seat"];
+        let scale = ScoreScale {
+            lo: -0.3,
+            hi: 0.25,
+            source: "measured".into(),
+        };
+        let fig = ga_map_figure(&maps, &names, &MapMarks::default(), &scale, None);
+        let fused = ga_map_picture(&maps, &MapMarks::default(), &scale);
+        // Larger than the fused map: it holds the bar, the legend and the channel panels.
+        assert!(fig.width() > fused.width() + 50);
+        assert!(fig.height() > fused.height() + 40);
+        // The fused map is drawn whole at the left margin, below its title's lines.
+        let at = |oy: u32| {
+            fused
+                .enumerate_pixels()
+                .all(|(x, y, p)| fig.get_pixel(GAP + x, oy + y) == p)
+        };
+        let lines = draw::wrap_text("GA score: mean of 0 channels", fused.width().max(120), 1);
+        assert!(at(GAP + lines.len() as u32 * (GLYPH + 2) + 2));
+        // The bar's ends are viridis' ends.
+        let has = |c: [u8; 3]| fig.pixels().any(|p| p.0 == c);
+        assert!(has(viridis(0.0)) && has(viridis(1.0)));
+        // The legend's swatches are there.
+        for (c, _) in map_legend_entries() {
+            assert!(has(c), "legend colour {c:?}");
+        }
+        assert_eq!(maps.channels(), 0);
+        // Its colours fit a palette: the indexed PNG decodes to the same pixels, smaller than
+        // the RGB one.
+        let indexed = png_indexed(&fig).unwrap();
+        let back = image::load_from_memory(&indexed).unwrap().to_rgb8();
+        assert!(back == fig);
+        let rgb = crate::recorder::png_rgb(fig.as_raw(), fig.width(), fig.height()).unwrap();
+        assert!(
+            indexed.len() < rgb.len(),
+            "{} vs {}",
+            indexed.len(),
+            rgb.len()
+        );
+    }
+
+    #[test]
+    fn a_legend_strip_keeps_the_picture_and_adds_one_swatch_per_entry() {
+        let pic = image::RgbImage::from_pixel(300, 100, image::Rgb([10, 200, 30]));
+        let entries = vec![
+            ([255, 0, 0], "start".to_string()),
+            ([0, 0, 255], "trajectory".to_string()),
+        ];
+        let out = with_legend(&pic, &entries);
+        assert_eq!(out.width(), 300);
+        assert!(out.height() > 100 + GLYPH);
+        for (x, y, p) in pic.enumerate_pixels() {
+            assert_eq!(out.get_pixel(x, y), p);
+        }
+        for (c, _) in &entries {
+            let n = out.pixels().filter(|p| p.0 == *c).count() as u32;
+            // The 8×8 swatch less its outline: 6×6.
+            assert_eq!(n, 36, "swatch {c:?}");
+        }
     }
 }

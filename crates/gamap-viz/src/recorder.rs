@@ -4,7 +4,9 @@
 //! `(row, col)` covers `[col, col + 1] × [rows - 1 - row, rows - row]`. Each layer image is
 //! cropped (to the explored box, or the FMM window) and placed by a translation, so the layers
 //! and the frontier, goal and path overlays line up at every step while each frame stays small.
-//! Scores use one fixed colour scale (0 → dark purple, 1 → yellow, viridis) so frames compare.
+//! Scores use one fixed colour scale per model (viridis from the model's measured low end,
+//! dark purple, to its high end, yellow: [`ScoreScale`]) so frames compare; `legend/ga_score`
+//! shows it beside the maps.
 
 use crate::rerun;
 use std::path::PathBuf;
@@ -21,6 +23,7 @@ use rerun::{
 use crate::blueprint::{LayoutSpec, default_blueprint};
 use crate::colour::score_color;
 use crate::paths;
+use crate::pictures::{self, scale_color, score_legend_picture};
 use crate::viewer::spawn_options;
 use gamap_agent::agent::{Agent, StepTrace};
 use gamap_agent::config::{Config, StoreyMode};
@@ -28,7 +31,8 @@ use gamap_agent::mapping::{CellBox, GridSpec, Maps};
 use gamap_eval::failure::EpisodeFacts;
 use gamap_eval::results::EpisodeRecord;
 use gamap_eval::runner::StepObserver;
-use gamap_perception::perception::{ScoreOutput, compare_scorer_name, scorer_name};
+use gamap_perception::perception::scale::{scale_for, scale_of_scorer};
+use gamap_perception::perception::{ScoreOutput, ScoreScale, compare_scorer_name, scorer_name};
 use gamap_sim::env::Privileged;
 use gamap_task::observation::Observation;
 use rerun::datatypes::Rgba32;
@@ -171,6 +175,10 @@ pub struct RerunRecorder {
     last_layer: std::collections::HashMap<String, u64>,
     /// `map/fmm` is cleared (the last step had no plan).
     fmm_cleared: bool,
+    /// The range GA scores are coloured on (the model's, for the configured scorer).
+    score_scale: ScoreScale,
+    /// The compared scorer's own range (`scorer = "both"`).
+    compare_scale: Option<ScoreScale>,
     error: Option<String>,
 }
 
@@ -230,6 +238,10 @@ impl RerunRecorder {
         let enabled = rec.is_enabled();
         let method = scorer_name(&config.perception).to_string();
         let compare_method = compare_scorer_name(&config.perception).map(str::to_string);
+        let score_scale = scale_for(&config.perception);
+        let compare_scale = compare_method
+            .as_deref()
+            .map(|m| scale_of_scorer(&config.perception, m));
         let mut recorder = Self {
             rec,
             enabled,
@@ -254,6 +266,8 @@ impl RerunRecorder {
             storeys_set_up: 0,
             last_layer: std::collections::HashMap::new(),
             fmm_cleared: false,
+            score_scale,
+            compare_scale,
             error: None,
         };
         if enabled {
@@ -340,9 +354,18 @@ impl RerunRecorder {
         // Score layers are 8-bit classes (1 byte a cell, where RGBA took 4): coloured on the
         // fixed scale by the map's annotation context, and the FMM field by its own (distance
         // to the goal).
-        let r = self
-            .rec
-            .log_static(paths::MAP, &score_classes(|v| format!("score {v:.3}")));
+        let scale = self.score_scale.clone();
+        let r = self.rec.log_static(
+            paths::MAP,
+            &score_classes(|t| format!("score {:.3}", scale.value_at(t))),
+        );
+        self.note(r);
+        // What the colours mean, in a view beside the maps.
+        let legend = score_legend_picture(&scale);
+        let r = self.rec.log_static(
+            paths::LEGEND_GA_SCORE,
+            &Image::from_rgb24(legend.as_raw().clone(), [legend.width(), legend.height()]),
+        );
         self.note(r);
         let r = self
             .rec
@@ -566,7 +589,7 @@ impl RerunRecorder {
                         let img = &out.image;
                         let mean = (0..img.channels).map(|c| img.at(c, i)).sum::<f32>()
                             / img.channels as f32;
-                        score_color(mean)
+                        scale_color(&self.score_scale, mean)
                     }
                     _ => [
                         obs.rgb.get(3 * i).copied().unwrap_or(0),
@@ -624,7 +647,7 @@ impl RerunRecorder {
                 } else {
                     scores.iter().sum::<f32>() / scores.len() as f32
                 };
-                let [r, g, b] = score_color(mean);
+                let [r, g, b] = scale_color(&self.score_scale, mean);
                 colors.push(Color::from_rgb(r, g, b));
             }
             self.log(
@@ -640,8 +663,12 @@ impl RerunRecorder {
     fn log_score_images(&mut self, method: &str, out: &ScoreOutput) {
         let img = &out.image;
         let s = self.options.score_stride;
+        let scale = match &self.compare_scale {
+            Some(compare) if method != self.method => compare.clone(),
+            _ => self.score_scale.clone(),
+        };
         for c in 0..img.channels {
-            let (rgb, sw, sh) = crate::pictures::score_channel_rgb(img, c, s);
+            let (rgb, sw, sh) = crate::pictures::score_channel_rgb(img, c, s, &scale);
             let segment = self.segment(c);
             let path = paths::scoring(method, &segment);
             // Scaled back to the camera's pixel size, so hovering reads camera pixels and the
@@ -697,7 +724,7 @@ impl RerunRecorder {
 
     fn log_map_layers(&mut self, trace: &StepTrace, maps: &Maps) {
         let segments: Vec<String> = (0..maps.channels()).map(|c| self.segment(c)).collect();
-        let layers = map_layers(maps, trace, &segments, &self.options);
+        let layers = map_layers(maps, trace, &segments, &self.options, &self.score_scale);
         for layer in &layers {
             self.log_map_layer(layer);
         }
@@ -722,7 +749,13 @@ impl RerunRecorder {
                 f.distance_m,
                 Some(i) == trace.chosen_frontier,
             ));
-            let [r, g, b] = f.value.map_or([200, 200, 200], score_color);
+            // The chosen one in the pictures' colour; the others in their value's.
+            let [r, g, b] = if Some(i) == trace.chosen_frontier {
+                pictures::CHOSEN_FRONTIER
+            } else {
+                f.value
+                    .map_or([200, 200, 200], |v| scale_color(&self.score_scale, v))
+            };
             colors.push(Color::from_rgb(r, g, b));
             // Map pixels (5 cm): big enough to see against the black unknown area.
             radii.push(if Some(i) == trace.chosen_frontier {
@@ -745,7 +778,7 @@ impl RerunRecorder {
             paths::MAP_GOAL,
             &Points2D::new(goal)
                 .with_labels(goal_label)
-                .with_colors([Color::from_rgb(255, 0, 255)])
+                .with_colors([rgb(pictures::GOAL)])
                 .with_radii([5.0]),
         );
         let path: Vec<[f32; 2]> = trace
@@ -762,7 +795,7 @@ impl RerunRecorder {
         self.log_map(
             paths::MAP_PATH,
             &LineStrips2D::new(strips)
-                .with_colors([Color::from_rgb(255, 0, 255)])
+                .with_colors([rgb(pictures::PLAN)])
                 .with_radii([0.6]),
         );
         let me = map_point(grid, obs.pose.position());
@@ -776,7 +809,7 @@ impl RerunRecorder {
             &Arrows2D::from_vectors([heading])
                 .with_origins([me])
                 .with_radii([1.5])
-                .with_colors([Color::from_rgb(255, 120, 0)]),
+                .with_colors([rgb(pictures::AGENT)]),
         );
     }
 
@@ -977,12 +1010,14 @@ impl MapLayer {
 }
 
 /// The map layers of a step (explored, obstacles, each GAMap channel, their mean, the FMM
-/// field when there is a plan), cropped to the explored box (the FMM field to its window).
+/// field when there is a plan), cropped to the explored box (the FMM field to its window);
+/// scores as classes of their place on `scale`.
 pub(crate) fn map_layers(
     maps: &Maps,
     trace: &StepTrace,
     segments: &[String],
     options: &RecorderOptions,
+    scale: &ScoreScale,
 ) -> Vec<MapLayer> {
     let grid = *maps.grid();
     let mut layers = Vec::new();
@@ -1026,7 +1061,7 @@ pub(crate) fn map_layers(
                 out.extend(
                     values[row * grid.cols + b.col_min..=row * grid.cols + b.col_max]
                         .iter()
-                        .map(|&v| score_class(v)),
+                        .map(|&v| score_class(scale.position(v))),
                 );
             }
             out
@@ -1087,8 +1122,13 @@ fn obstacle_classes() -> rerun::AnnotationContext {
     ])
 }
 
+/// A picture colour as a Rerun colour.
+fn rgb([r, g, b]: [u8; 3]) -> Color {
+    Color::from_rgb(r, g, b)
+}
+
 /// Score classes of the map layers: 0 for a cell never scored (transparent), else
-/// 1 + the score on [0, 1] in 254 steps.
+/// 1 + its place on the colour scale ([`ScoreScale::position`], 0 to 1) in 254 steps.
 pub(crate) fn score_class(v: f32) -> u8 {
     if v.is_finite() {
         1 + (v.clamp(0.0, 1.0) * 254.0).round() as u8
@@ -1102,8 +1142,8 @@ fn class_score(class: u8) -> f32 {
     f32::from(class.saturating_sub(1)) / 254.0
 }
 
-/// Colours and labels of the score classes: the fixed score scale, each class labelled with
-/// the value shown on hover (`label` of its score).
+/// Colours and labels of the score classes: the fixed colour scale, each class labelled with
+/// the value shown on hover (`label` of its place on the scale, 0 to 1).
 fn score_classes(label: impl Fn(f32) -> String) -> rerun::AnnotationContext {
     let mut classes = vec![(0u16, "never scored".to_string(), Rgba32::TRANSPARENT)];
     for class in 1..=u8::MAX {

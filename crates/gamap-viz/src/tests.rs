@@ -18,6 +18,7 @@ use super::recorder::{
 use gamap_agent::config::Config;
 use gamap_agent::mapping::GridSpec;
 use gamap_eval::runner::run_episode;
+use gamap_perception::perception::ScoreScale;
 use gamap_sim::episode::load_split;
 
 /// What a recording holds per entity: rows per `step` value, and static rows.
@@ -934,8 +935,13 @@ impl gamap_eval::runner::StepObserver for LayersOfStep {
         _truth: &gamap_sim::env::Privileged<'_>,
     ) {
         let segments = paths::attribute_segments(&agent.attributes().channels());
-        self.steps
-            .push(map_layers(agent.maps(), trace, &segments, &self.options));
+        self.steps.push(map_layers(
+            agent.maps(),
+            trace,
+            &segments,
+            &self.options,
+            &ScoreScale::unit("test"),
+        ));
     }
 }
 
@@ -1146,4 +1152,163 @@ fn score_classes_cover_the_scale_in_254_steps_with_never_scored_transparent() {
         let back = f32::from(score_class(v) - 1) / 254.0;
         assert!((back - v).abs() <= 0.5 / 254.0 + 1e-6, "{v} -> {back}");
     }
+}
+
+/// The static rows of `component` on `entity`.
+fn static_component<C: rerun::Component>(
+    path: &Path,
+    entity: &str,
+    component: &'static str,
+) -> Vec<C> {
+    entity_chunks(path, entity)
+        .iter()
+        .filter(|c| c.is_static())
+        .flat_map(|c| {
+            c.iter_component::<C>(component.into())
+                .flat_map(|batch| batch.iter().cloned().collect::<Vec<_>>())
+                .collect::<Vec<_>>()
+        })
+        .collect()
+}
+
+#[test]
+fn score_layers_are_labelled_on_the_models_range_and_the_legend_is_logged() {
+    use rerun::components::{AnnotationContext, ImageBuffer, ImageFormat};
+    let config = Config::default();
+    let scale = gamap_perception::perception::score_scale(&config.perception)
+        .expect("the default model is committed");
+    // The default model's measured range, not 0 to 1 (its cosines are mostly below 0.4).
+    assert!(scale.lo < -0.1 && scale.hi < 0.6, "{scale:?}");
+    let path = temp_rrd("scale");
+    let recorder = RerunRecorder::new(
+        &Sink::File(path.clone()),
+        "scale",
+        &config,
+        RecorderOptions::default(),
+    )
+    .expect("a temp file can be created");
+    recorder.finish().expect("no logging error");
+    let contexts: Vec<AnnotationContext> =
+        static_component(&path, paths::MAP, "AnnotationContext:context");
+    let classes = &contexts.first().expect("map/ has its annotation context").0;
+    let label = |id: u16| -> String {
+        let c = classes
+            .iter()
+            .find(|c| c.class_id.0 == id)
+            .unwrap_or_else(|| panic!("class {id}"));
+        c.class_description
+            .info
+            .label
+            .as_ref()
+            .map(|l| l.as_str().to_string())
+            .unwrap_or_default()
+    };
+    // Class 1 is the low end, 255 the high end, 128 the middle: each says its score.
+    assert_eq!(label(1), format!("score {:.3}", scale.lo));
+    assert_eq!(label(255), format!("score {:.3}", scale.hi));
+    assert_eq!(
+        label(128),
+        format!("score {:.3}", (scale.lo + scale.hi) / 2.0)
+    );
+    assert_eq!(label(0), "never scored");
+    // A score a recording maps to a class is labelled with that score, to the class's width.
+    let v = scale.lo + 0.37 * (scale.hi - scale.lo);
+    let class = super::recorder::score_class(scale.position(v));
+    let shown: f32 = label(u16::from(class))
+        .trim_start_matches("score ")
+        .parse()
+        .unwrap();
+    assert!(
+        (shown - v).abs() <= (scale.hi - scale.lo) / 254.0,
+        "{shown} for {v}"
+    );
+    // The legend is the picture of this scale, logged once.
+    let want = crate::pictures::score_legend_picture(&scale);
+    let buffers: Vec<ImageBuffer> = static_component(&path, paths::LEGEND_GA_SCORE, "Image:buffer");
+    let formats: Vec<ImageFormat> = static_component(&path, paths::LEGEND_GA_SCORE, "Image:format");
+    assert_eq!(buffers.len(), 1);
+    assert_eq!(
+        (formats[0].0.width, formats[0].0.height),
+        (want.width(), want.height())
+    );
+    assert!(buffers[0].0.0.to_vec() == *want.as_raw());
+    let _ = std::fs::remove_file(&path);
+}
+
+/// Whether `small` appears in `big` pixel for pixel, somewhere.
+fn contains_picture(big: &image::RgbImage, small: &image::RgbImage) -> bool {
+    let (bw, bh, sw, sh) = (big.width(), big.height(), small.width(), small.height());
+    if sw > bw || sh > bh {
+        return false;
+    }
+    (0..=bh - sh).any(|y| {
+        (0..=bw - sw).any(|x| {
+            (0..sh).all(|dy| {
+                (0..sw).all(|dx| big.get_pixel(x + dx, y + dy) == small.get_pixel(dx, dy))
+            })
+        })
+    })
+}
+
+/// The step figure of a step partway through an episode, and what it is drawn from.
+struct FigureAt {
+    step: usize,
+    scale: ScoreScale,
+    seen: Option<(image::RgbImage, Vec<image::RgbImage>, usize)>,
+    trails: crate::pictures::StoreyTrails,
+}
+
+impl gamap_eval::runner::StepObserver for FigureAt {
+    fn on_step(
+        &mut self,
+        _o: &gamap_task::observation::Observation,
+        trace: &gamap_agent::agent::StepTrace,
+        agent: &gamap_agent::agent::Agent,
+        _truth: &gamap_sim::env::Privileged<'_>,
+    ) {
+        let trail = self.trails.push(trace).to_vec();
+        if trace.step != self.step {
+            return;
+        }
+        let maps = agent.maps();
+        let b = maps.explored_box().expect("explored by now");
+        let px = (crate::pictures::fused_px(b) / 2).max(1);
+        let channels = (0..maps.channels())
+            .map(|c| {
+                let img =
+                    crate::pictures::layer_image(maps, b, maps.channel(c).unwrap(), &self.scale);
+                let (w, h) = (img.width() * px, img.height() * px);
+                image::imageops::resize(&img, w, h, image::imageops::FilterType::Nearest)
+            })
+            .collect();
+        let figure = crate::pictures::step_figure(trace, agent, &trail, &self.scale);
+        self.seen = Some((figure, channels, trace.frontiers.len()));
+    }
+}
+
+#[test]
+fn the_step_figure_holds_each_channels_map_and_the_fused_map_on_one_scale() {
+    let set = load_split("val-mini").expect("val-mini is committed");
+    let episode = set.episode("1004-0").expect("the demo episode exists");
+    let mut config = Config::privileged_oracle();
+    config.sim.max_steps = 30;
+    let mut at = FigureAt {
+        step: 20,
+        scale: ScoreScale::unit("oracle"),
+        seen: None,
+        trails: Default::default(),
+    };
+    run_episode(&config, &set, episode, Some(&mut at)).expect("the episode runs");
+    let (figure, channels, _) = at.seen.expect("step 20 was reached");
+    assert!(channels.len() >= 2, "GAMap has several channels");
+    // Each channel's own map, drawn on the scale, is in the figure whole (its panel).
+    for (c, panel) in channels.iter().enumerate() {
+        assert!(
+            contains_picture(&figure, panel),
+            "channel {c}'s map is not in the figure"
+        );
+    }
+    // The colour bar runs through viridis' ends.
+    assert!(figure.pixels().any(|p| p.0 == crate::colour::viridis(1.0)));
+    assert!(figure.pixels().any(|p| p.0 == crate::colour::viridis(0.0)));
 }

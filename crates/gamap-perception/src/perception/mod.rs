@@ -12,6 +12,7 @@ pub mod patch;
 pub mod preprocess;
 pub mod pyramid;
 pub mod runtime;
+pub mod scale;
 pub mod scorer;
 
 use std::sync::Arc;
@@ -20,6 +21,7 @@ pub use clip::{ClipModel, ModelError};
 pub use gradient::GradientScorer;
 pub use oracle::PrivilegedOracleScorer;
 pub use patch::{CategoricalScorer, PatchScorer};
+pub use scale::{ScoreScale, ScoreScaleSection, score_scale};
 pub use scorer::{AnyScorer, NamedScores, PerceptionError, PrivilegedScorer, ScoreOutput, Scorer};
 
 pub use params::{

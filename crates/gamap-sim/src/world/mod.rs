@@ -28,7 +28,7 @@ use gamap_task::task::Category;
 use gamap_task::task::embodiment::{ForwardStepRule, SimConfig};
 
 pub use cache::{SceneCache, navmesh_params};
-pub use top_down::{episode_map, episode_map_with_path, navmesh_episode_map};
+pub use top_down::{episode_map, episode_map_legend, episode_map_with_path, navmesh_episode_map};
 
 /// One scene, ready for episodes.
 pub struct World {
@@ -157,6 +157,17 @@ impl World {
     /// Geodesic distance from `p` to the nearest goal view point, `None` if none is reachable.
     pub fn geodesic_distance(&self, goals: &GoalDistance, p: &Point3<f64>) -> Option<f64> {
         self.navigability.geodesic_distance(goals, p)
+    }
+
+    /// What the colours of [`Self::episode_map`] mean, for a legend beside it.
+    pub fn episode_map_legend(&self, target: Category) -> Vec<([u8; 3], String)> {
+        episode_map_legend(
+            matches!(
+                (&self.house, &self.navigability),
+                (Some(_), Navigability::Grid(_))
+            ),
+            target,
+        )
     }
 
     /// The top-down picture of an episode with its trajectory: the house plan for a built-in

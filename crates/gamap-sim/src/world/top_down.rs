@@ -5,8 +5,56 @@ use image::RgbImage;
 use nalgebra::Point2;
 
 use crate::episode::{Episode, EpisodeSet, habitat_to_world};
-use crate::house::House;
+use crate::house::{House, category_color};
 use crate::nav::{NavGrid, NavMesh};
+use gamap_task::task::Category;
+
+/// Goal view points.
+const VIEW_POINT: [u8; 3] = [230, 40, 200];
+/// The start pose's disc (its centre and heading line are [`START_MARK`]).
+const START: [u8; 3] = [255, 140, 0];
+const START_MARK: [u8; 3] = [20, 20, 20];
+/// The trajectory and the dot where it ended.
+const TRAJECTORY: [u8; 3] = [30, 60, 230];
+/// The tint of the navigable floor of a built-in house, and how strongly it is laid on.
+const NAVIGABLE_TINT: [u8; 3] = [120, 220, 120];
+const NAVIGABLE_ALPHA: f32 = 0.25;
+/// A navmesh's polygons: on the start's island, on another, and the background.
+const NAV_START_ISLAND: [u8; 3] = [190, 230, 190];
+const NAV_OTHER_ISLAND: [u8; 3] = [140, 140, 140];
+const NAV_OUTSIDE: [u8; 3] = [60, 60, 60];
+
+/// The colours of an episode map and what they mean, for its legend: a built-in house's plan
+/// (`house_plan`) or a navmesh; `target` names the goal category.
+pub fn episode_map_legend(house_plan: bool, target: Category) -> Vec<([u8; 3], String)> {
+    let mut entries = vec![
+        (START, "start (black line: heading)".to_string()),
+        (TRAJECTORY, "trajectory (dot: where it ended)".to_string()),
+        (VIEW_POINT, format!("{} goal view points", target.name())),
+    ];
+    if house_plan {
+        let tinted = [255u8, 255, 255].map(|c| c as f32);
+        let tinted = [0, 1, 2].map(|k| {
+            (tinted[k] * (1.0 - NAVIGABLE_ALPHA) + f32::from(NAVIGABLE_TINT[k]) * NAVIGABLE_ALPHA)
+                .round() as u8
+        });
+        entries.extend([
+            (
+                category_color(target),
+                format!("{} (goal objects)", target.name()),
+            ),
+            (tinted, "navigable floor (green tint)".to_string()),
+            (category_color(Category::Wall), "wall".to_string()),
+        ]);
+    } else {
+        entries.extend([
+            (NAV_START_ISLAND, "navmesh: the start's island".to_string()),
+            (NAV_OTHER_ISLAND, "navmesh: other islands".to_string()),
+            (NAV_OUTSIDE, "not navigable / other storeys".to_string()),
+        ]);
+    }
+    entries
+}
 
 fn blend(img: &mut RgbImage, x: u32, y: u32, color: [u8; 3], alpha: f32) {
     if x >= img.width() || y >= img.height() {
@@ -58,7 +106,7 @@ pub fn episode_map(
             if let Some((r, c)) = nav.cell_of(w)
                 && navigable[r * nav.cols() + c]
             {
-                blend(&mut img, x, y, [120, 220, 120], 0.25);
+                blend(&mut img, x, y, NAVIGABLE_TINT, NAVIGABLE_ALPHA);
             }
         }
     }
@@ -86,21 +134,15 @@ fn draw_goals_and_start(
             img,
             to_pixel(v),
             (pixels_per_metre * 0.03).max(1.0),
-            [230, 40, 200],
+            VIEW_POINT,
         );
     }
     let start = episode.start_pose();
     let p = to_pixel(start.position());
     let tip = to_pixel(start.position() + start.forward() * 0.6);
-    line(
-        img,
-        p,
-        tip,
-        (pixels_per_metre * 0.06).max(2.0),
-        [20, 20, 20],
-    );
-    disc(img, p, (pixels_per_metre * 0.15).max(3.0), [255, 140, 0]);
-    disc(img, p, (pixels_per_metre * 0.08).max(1.5), [20, 20, 20]);
+    line(img, p, tip, (pixels_per_metre * 0.06).max(2.0), START_MARK);
+    disc(img, p, (pixels_per_metre * 0.15).max(3.0), START);
+    disc(img, p, (pixels_per_metre * 0.08).max(1.5), START_MARK);
 }
 
 /// The agent's trajectory and where it ended.
@@ -112,20 +154,14 @@ fn draw_path(
 ) {
     let width = (pixels_per_metre * 0.05).max(1.5);
     for pair in path.windows(2) {
-        line(
-            img,
-            to_pixel(pair[0]),
-            to_pixel(pair[1]),
-            width,
-            [30, 60, 230],
-        );
+        line(img, to_pixel(pair[0]), to_pixel(pair[1]), width, TRAJECTORY);
     }
     if let Some(end) = path.last() {
         disc(
             img,
             to_pixel(*end),
             (pixels_per_metre * 0.1).max(2.5),
-            [30, 60, 230],
+            TRAJECTORY,
         );
     }
 }
@@ -187,13 +223,13 @@ pub fn navmesh_episode_map(
         ((hi.y - lo.y) * ppm).ceil().max(1.0) as u32,
     );
     let to_pixel = |p: Point2<f64>| Point2::new((p.x - lo.x) * ppm, (hi.y - p.y) * ppm);
-    let mut img = RgbImage::from_pixel(w, h, image::Rgb([60, 60, 60]));
+    let mut img = RgbImage::from_pixel(w, h, image::Rgb(NAV_OUTSIDE));
     for poly in &storey {
         let corners: Vec<Point2<f64>> = poly.vertices.iter().map(|v| to_pixel(v.xy())).collect();
         let color = if Some(poly.island) == start_island {
-            [190, 230, 190]
+            NAV_START_ISLAND
         } else {
-            [140, 140, 140]
+            NAV_OTHER_ISLAND
         };
         fill_convex(&mut img, &corners, color);
     }

@@ -9,6 +9,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::perception::clip::ModelError;
+use crate::perception::scale::ScoreScaleSection;
 use crate::perception::{DetectionLocalisation, DetectionQuery, LevelAggregation};
 
 /// The manifest file's name inside a model directory.
@@ -41,6 +42,10 @@ pub struct Manifest {
     /// The zero-shot detector's calibrations for this model (`[[detection]]`, one per query).
     #[serde(default)]
     pub detection: Vec<DetectionSection>,
+    /// The range each scorer's GA scores are shown on (`[[score_scale]]`, one per scorer;
+    /// `gamap eval calibrate-scale`).
+    #[serde(default)]
+    pub score_scale: Vec<ScoreScaleSection>,
     /// Who made the files and under which licence (free-form).
     #[serde(default)]
     pub provenance: BTreeMap<String, toml::Value>,
@@ -211,6 +216,12 @@ impl Manifest {
                 "[detection] needs a finite threshold and at least one level".into(),
             ));
         }
+        if let Some(s) = manifest.score_scale.iter().find(|s| !s.is_valid()) {
+            return Err(bad(format!(
+                "[[score_scale]] of scorer \"{}\" needs finite lo < hi, not {} and {}",
+                s.scorer, s.lo, s.hi
+            )));
+        }
         if manifest.gradient.as_ref().is_some_and(|g| g.grid == 0) {
             return Err(bad("[gradient] grid must be positive".into()));
         }
@@ -284,6 +295,39 @@ licence = "MIT"
         let zero = TINY.replace("embedding_dim = 64", "embedding_dim = 0");
         let err = Manifest::parse(&zero, Path::new("model.toml")).unwrap_err();
         assert!(err.to_string().contains("embedding_dim"), "{err}");
+    }
+
+    #[test]
+    fn score_scales_parse_per_scorer_fall_back_to_0_to_1_and_bad_ones_are_refused() {
+        use crate::perception::scale::scale_of;
+        let body = TINY.replace(
+            "[provenance]\nmade_by = \"scripts/clip/export_tiny.py\"\nlicence = \"MIT\"\n",
+            "",
+        );
+        let with = format!(
+            "{body}\n[[score_scale]]\nscorer = \"patch\"\nlo = -0.3\nhi = 0.4\ncalibrated_by = \"x\"\n"
+        );
+        let m = Manifest::parse(&with, Path::new("model.toml")).unwrap();
+        let patch = scale_of(&m, "patch");
+        assert_eq!((patch.lo, patch.hi), (-0.3, 0.4));
+        assert!(
+            patch.source.contains("clip-tiny-random"),
+            "{}",
+            patch.source
+        );
+        // No range for the gradient scorer: 0 to 1, and the legend says it is not measured.
+        let gradient = scale_of(&m, "gradient");
+        assert_eq!((gradient.lo, gradient.hi), (0.0, 1.0));
+        assert!(
+            gradient.source.contains("calibrate-scale"),
+            "{}",
+            gradient.source
+        );
+        for bad in ["lo = 0.5\nhi = 0.4", "lo = nan\nhi = 0.4"] {
+            let text = with.replace("lo = -0.3\nhi = 0.4", bad);
+            let err = Manifest::parse(&text, Path::new("model.toml")).unwrap_err();
+            assert!(err.to_string().contains("score_scale"), "{err}");
+        }
     }
 
     #[test]
