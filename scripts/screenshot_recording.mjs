@@ -3,7 +3,7 @@
 // which starts the viewer and installs playwright-core into a scratch folder (PLAYWRIGHT_DIR).
 //
 // node scripts/screenshot_recording.mjs --page URL --out FILE.png --step N[,N2,...]
-//      [--timeline step] [--width 1600] [--height 900] [--timeout-s 240]
+//      [--timeline step] [--width 1600] [--height 900] [--timeout-s 240] [--click X,Y]
 //
 // With several steps (one page load, the recording kept open), each picture goes to FILE_N.png.
 //
@@ -135,6 +135,14 @@ try {
     await sleep(500);
   }
   log(`recording ${rec} open`);
+  if (opts.click !== undefined) {
+    // A click on the viewer's canvas, e.g. a tab of the layout ("X,Y" in page pixels).
+    const [x, y] = String(opts.click).split(",").map(Number);
+    if (!Number.isFinite(x) || !Number.isFinite(y)) throw new Error(`--click ${opts.click}: give X,Y`);
+    await page.mouse.click(x, y);
+    log(`clicked at ${x},${y}`);
+    await sleep(1000);
+  }
 
   for (const step of steps) {
     // 2. Cursor at the step, paused; repeated until it sticks (data may still be streaming in).

@@ -2,7 +2,8 @@
 # A screenshot of a recording in the stock Rerun viewer (0.36.3, web mode) at a given step.
 #
 #   scripts/screenshot_recording.sh [RECORDING.rrd | demo | PAGE_URL] [STEP[,STEP2,...]] [OUT.png]
-#   (defaults: demo, step 95, docs/demo_viewer.png; WIDTH/HEIGHT, default 1600x900)
+#   (defaults: demo, step 95, docs/demo_viewer.png; WIDTH/HEIGHT, default 1600x900; CLICK=X,Y
+#   clicks there once the recording is open, e.g. on a tab of the layout)
 #
 # Several steps are shot in one page load, each to OUT_<step>.png. A PAGE_URL (http://…, e.g. the
 # page `gamap demo --web` prints) is a web viewer already serving: it is only opened.
@@ -101,7 +102,7 @@ fi
 mkdir -p "$(dirname "$OUT")"
 PLAYWRIGHT_DIR="$DEPS" CHROMIUM="$CHROMIUM" node scripts/screenshot_recording.mjs \
   --page "$PAGE" --out "$OUT" --step "$STEP" --width "$WIDTH" --height "$HEIGHT" \
-  --timeout-s "$TIMEOUT_S" &
+  --timeout-s "$TIMEOUT_S" ${CLICK:+--click "$CLICK"} &
 NODE_PID=$!
 wait "$NODE_PID"
 

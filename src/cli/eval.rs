@@ -157,7 +157,14 @@ pub(crate) fn calibrate_scale(args: CalibrateScaleArgs) -> Result<()> {
         (args.percentiles[0], args.percentiles[1]),
         jobs,
     )?;
-    print!("{}", m.manifest_entry(&args.split));
+    let mut invocation = format!(
+        "gamap eval calibrate-scale --split {} --model {}",
+        args.split, config.perception.model
+    );
+    if let Some(c) = &args.method.config {
+        invocation.push_str(&format!(" --config {}", c.display()));
+    }
+    print!("{}", m.manifest_entry(&invocation));
     Ok(())
 }
 

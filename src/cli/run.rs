@@ -9,7 +9,7 @@ use gamap::agent::{Agent, StepTrace};
 use gamap::config::{Config, DetectorKind};
 use gamap::eval::runner::run_episode;
 use gamap::eval::runner::{Fanout, StepObserver};
-use gamap::observation::{Action, Observation};
+use gamap::observation::Observation;
 use gamap::perception::PerceptionBackend;
 use gamap::sim::env::Privileged;
 use gamap::sim::world::World;
@@ -58,7 +58,7 @@ pub(crate) fn run(args: &RunArgs) -> Result<()> {
 }
 
 /// Collects what the demo shows: the trajectory, the first view, the view at detection and
-/// the GA map figure of the last step (the panel preview's picture).
+/// the GA map figure (the panel preview's picture) of the last step that chose a frontier.
 pub(crate) struct DemoObserver {
     pub(crate) path: Vec<nalgebra::Point2<f64>>,
     pub(crate) first_view: Option<image::RgbImage>,
@@ -105,8 +105,9 @@ impl StepObserver for DemoObserver {
         }
         let trail = self.trails.push(trace);
         // The last step that chose among frontiers (its frontiers, the chosen one, the plan
-        // and goal are what the picture is for); the last step if none ever did.
-        if trace.chosen_frontier.is_some() || (trace.action == Action::Stop && !self.explored) {
+        // and goal are what the picture is for); every step until one does, so an episode
+        // that never chose one still ends with its last step's picture.
+        if trace.chosen_frontier.is_some() || !self.explored {
             self.explored |= trace.chosen_frontier.is_some();
             self.ga_map = Some(gamap::viz::pictures::step_figure(
                 trace,

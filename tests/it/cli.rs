@@ -521,27 +521,34 @@ fn calibrate_scale_prints_a_score_scale_section_the_manifest_reads() {
         "val-mini",
         "--limit",
         "1",
-        "--perception",
-        "oracle",
-        "--detector",
-        "oracle",
     ]);
     assert!(ok, "{err}");
     assert!(
-        out.starts_with("[[score_scale]]\nscorer = \"oracle\"\n"),
+        out.starts_with("[[score_scale]]\nscorer = \"patch\"\n"),
         "{out}"
     );
-    let line = |key: &str| -> f32 {
-        out.lines()
-            .find_map(|l| l.strip_prefix(&format!("{key} = ")))
-            .unwrap_or_else(|| panic!("no {key} in {out}"))
-            .parse()
-            .unwrap()
-    };
-    // The oracle's scores lie in 0-1.
-    let (lo, hi) = (line("lo"), line("hi"));
-    assert!((0.0..hi).contains(&lo) && hi <= 1.0, "{lo} {hi}");
-    // Bad percentiles are one sentence.
+    assert!(
+        out.contains("--model sim-clip-2: 1 episodes"),
+        "the section names the model it was measured on: {out}"
+    );
+    // Pasted into a model.toml, the manifest reads it as the patch scorer's scale.
+    let tiny = std::fs::read_to_string("tests/fixtures/clip-tiny/model.toml").unwrap();
+    let manifest = gamap::perception::clip::Manifest::parse(
+        &format!("{tiny}\n{out}"),
+        std::path::Path::new("model.toml"),
+    )
+    .expect("the printed section parses");
+    let scale = gamap::perception::scale::scale_of(&manifest, "patch");
+    // The default model's cosines: a band inside -1..1, not 0..1.
+    assert!(
+        -1.0 < scale.lo && scale.lo < scale.hi && scale.hi < 1.0,
+        "{scale:?}"
+    );
+    assert!(
+        scale.lo < 0.0,
+        "sim-clip-2's mapped scores reach below 0: {scale:?}"
+    );
+    // Bad percentiles, and the oracle, are one sentence each.
     let (ok, _, err) = gamap(&[
         "eval",
         "calibrate-scale",
@@ -553,4 +560,7 @@ fn calibrate_scale_prints_a_score_scale_section_the_manifest_reads() {
     ]);
     assert!(!ok);
     assert!(err.contains("percentiles must satisfy"), "{err}");
+    let (ok, _, err) = gamap(&["eval", "calibrate-scale", "--perception", "oracle"]);
+    assert!(!ok);
+    assert!(err.contains("measure a CLIP model"), "{err}");
 }

@@ -14,7 +14,7 @@ use rayon::prelude::*;
 use crate::runner::{RunError, StepObserver, run_episode};
 use gamap_agent::agent::{Agent, StepTrace};
 use gamap_agent::config::Config;
-use gamap_perception::perception::scorer_name;
+use gamap_perception::perception::{PerceptionBackend, scorer_name};
 use gamap_sim::env::Privileged;
 use gamap_sim::episode::{Episode, EpisodeSet};
 use gamap_task::Observation;
@@ -47,6 +47,11 @@ pub enum ScaleError {
     /// Bad percentiles.
     #[error("the percentiles must satisfy 0 <= low < high <= 100, not {0} and {1}")]
     BadPercentiles(f64, f64),
+    /// The oracle has no scale to measure.
+    #[error(
+        "the oracle's scores are 0 to 1 by construction and are drawn so: measure a CLIP model (--perception clip)"
+    )]
+    Oracle,
 }
 
 /// A histogram of scores on [`HIST_LO`, `HIST_HI`] (values outside go to the end bins).
@@ -128,10 +133,13 @@ pub struct ScaleMeasurement {
 }
 
 impl ScaleMeasurement {
-    /// The `[[score_scale]]` section for the model's `model.toml`.
-    pub fn manifest_entry(&self, split: &str) -> String {
+    /// The `[[score_scale]]` section for the model's `model.toml`; `invocation` is the
+    /// command that measured it (with the model and config, so the section is not pasted into
+    /// another model's file unnoticed).
+    pub fn manifest_entry(&self, invocation: &str) -> String {
+        let invocation = invocation.replace('\\', "\\\\").replace('"', "\\\"");
         format!(
-            "[[score_scale]]\nscorer = \"{}\"\nlo = {:.3}\nhi = {:.3}\ncalibrated_by = \"gamap eval calibrate-scale --split {split}: {} episodes, {} map samples (every {SAMPLE_EVERY} steps and the last), {} scored cells; percentiles {} and {} of the fused GA score; median {:.3}\"\n",
+            "[[score_scale]]\nscorer = \"{}\"\nlo = {:.3}\nhi = {:.3}\ncalibrated_by = \"{invocation}: {} episodes, {} map samples (every {SAMPLE_EVERY} steps and the last), {} scored cells; percentiles {} and {} of the fused GA score; median {:.3}\"\n",
             self.scorer,
             self.lo,
             self.hi,
@@ -176,6 +184,20 @@ pub fn measure_score_scale(
     if !((0.0..100.0).contains(&plo) && plo < phi && phi <= 100.0) {
         return Err(ScaleError::BadPercentiles(plo, phi));
     }
+    if config.perception.backend == PerceptionBackend::Oracle {
+        return Err(ScaleError::Oracle);
+    }
+    measure_maps(config, set, episodes, percentiles, jobs)
+}
+
+/// [`measure_score_scale`] for any perception (the tests' oracle too).
+fn measure_maps(
+    config: &Config,
+    set: &EpisodeSet,
+    episodes: &[&Episode],
+    (plo, phi): (f64, f64),
+    jobs: usize,
+) -> Result<ScaleMeasurement, ScaleError> {
     let run_one = |episode: &Episode| -> Result<ScaleObserver, ScaleError> {
         let mut observer = ScaleObserver {
             histogram: ScoreHistogram::default(),
@@ -226,7 +248,7 @@ pub fn measure_score_scale(
     };
     Ok(ScaleMeasurement {
         scorer: scorer_name(&config.perception).to_string(),
-        percentiles,
+        percentiles: (plo, phi),
         // One bin apart at least, so that the scale is never empty.
         lo,
         hi: hi.max(lo + (HIST_HI - HIST_LO) / BINS as f32),
@@ -267,7 +289,8 @@ mod tests {
         let mut config = Config::privileged_oracle();
         config.sim.max_steps = 40;
         let episodes: Vec<&Episode> = set.episodes.iter().take(2).collect();
-        let m = measure_score_scale(&config, &set, &episodes, (5.0, 95.0), 1).unwrap();
+        // The oracle's map (fast, no model): the measurement itself is the same for any.
+        let m = measure_maps(&config, &set, &episodes, (5.0, 95.0), 1).unwrap();
         let mut all = Vec::new();
         for e in &episodes {
             let mut o = AllValues(Vec::new());
@@ -292,12 +315,17 @@ mod tests {
         );
         assert_eq!(m.scorer, "oracle");
         assert!(
-            m.manifest_entry("val-mini")
+            m.manifest_entry("gamap eval calibrate-scale --split val-mini")
                 .starts_with("[[score_scale]]\nscorer = \"oracle\"")
         );
         assert!(matches!(
             measure_score_scale(&config, &set, &episodes, (50.0, 10.0), 1),
             Err(ScaleError::BadPercentiles(..))
+        ));
+        // The oracle's scores are 0-1 by construction: nothing to measure for a model.
+        assert!(matches!(
+            measure_score_scale(&config, &set, &episodes, (1.0, 99.0), 1),
+            Err(ScaleError::Oracle)
         ));
     }
 

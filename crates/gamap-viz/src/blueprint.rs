@@ -215,6 +215,15 @@ pub fn default_blueprint(spec: &LayoutSpec<'_>) -> Blueprint {
             scoring.push(view.into());
         }
     }
+    for method in std::iter::once(spec.method).chain(spec.compare_method) {
+        let legend = paths::legend_scoring(method);
+        scoring.push(
+            Spatial2DView::new(format!("Colours of the {method} scores"))
+                .with_origin(legend.as_str())
+                .with_contents([entity(&legend)])
+                .into(),
+        );
+    }
     for k in 0..spec.pyramid_levels {
         scoring.push(
             Spatial2DView::new(format!(
@@ -264,6 +273,11 @@ pub fn default_blueprint(spec: &LayoutSpec<'_>) -> Blueprint {
                 .map(|k| storey_view(k).into())
                 .chain(std::iter::once(legend_view().into()))
                 .collect::<Vec<ContainerLike>>(),
+        )
+        .with_column_shares(
+            std::iter::repeat_n(1.0, spec.storeys)
+                .chain(std::iter::once(0.5))
+                .collect::<Vec<f32>>(),
         )
         .with_name("Storeys");
         tabs.push(storeys.into());

@@ -1,5 +1,7 @@
-//! The one colour scale of scores, everywhere gamap draws them (recordings, map pictures, the
-//! panel, `gamap score`'s pictures): viridis, so that frames and pictures compare.
+//! The one colour map of scores, everywhere gamap draws them (recordings, map pictures, the
+//! panel, `gamap score`'s pictures): viridis, so that frames and pictures compare. Where on it
+//! a score falls is the model's measured range (`ScoreScale`, [`crate::pictures::scale_color`])
+//! for runs, and `--scale` for `gamap score`.
 
 /// Viridis sampled at 0, ¼, ½, ¾ and 1 (sRGB), interpolated linearly between the stops.
 const VIRIDIS: [[f32; 3]; 5] = [
@@ -25,8 +27,8 @@ pub fn viridis(t: f32) -> [u8; 3] {
     [0, 1, 2].map(|k| (a[k] + (b[k] - a[k]) * f).round() as u8)
 }
 
-/// The fixed score colour scale of the recordings: viridis over `[0, 1]` (clamped, so an
-/// infinite score is an end of the scale); NaN is mid grey.
+/// Viridis of a place `t` on a score scale (0 to 1, clamped, so an infinite one is an end of
+/// the scale); NaN is mid grey.
 pub fn score_color(v: f32) -> [u8; 3] {
     viridis(v)
 }

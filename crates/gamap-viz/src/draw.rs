@@ -11,17 +11,6 @@ pub fn text_width(text: &str, scale: u32) -> u32 {
     text.chars().count() as u32 * GLYPH * scale
 }
 
-/// `text` cut to at most `max_px` across at `scale`, ending in "~" when cut.
-pub fn fit_text(text: &str, max_px: u32, scale: u32) -> String {
-    let room = (max_px / (GLYPH * scale)) as usize;
-    if text.chars().count() <= room {
-        return text.to_string();
-    }
-    let mut cut: String = text.chars().take(room.saturating_sub(1)).collect();
-    cut.push('~');
-    cut
-}
-
 /// `text` broken into lines of at most `max_px` across at `scale`, at spaces where it can be.
 pub fn wrap_text(text: &str, max_px: u32, scale: u32) -> Vec<String> {
     let room = ((max_px / (GLYPH * scale)) as usize).max(1);
@@ -158,10 +147,8 @@ mod tests {
     }
 
     #[test]
-    fn long_texts_are_cut_or_wrapped_to_the_room_they_have() {
+    fn long_texts_are_wrapped_to_the_room_they_have() {
         assert_eq!(text_width("abc", 2), 48);
-        assert_eq!(fit_text("backrest", 64, 1), "backrest");
-        assert_eq!(fit_text("backrest", 56, 1), "backre~");
         let lines = wrap_text("the model's range on calib", 80, 1);
         // Ten characters a line: "the model's" (11) does not fit.
         assert_eq!(lines, ["the", "model's", "range on", "calib"]);

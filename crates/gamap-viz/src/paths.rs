@@ -54,6 +54,11 @@ pub const MAP_AGENT: &str = "map/agent";
 /// measured range) and the map legend, as a picture (static).
 pub const LEGEND_GA_SCORE: &str = "legend/ga_score";
 
+/// The colour bar of one scorer's per-pixel score images (static).
+pub fn legend_scoring(method: &str) -> String {
+    format!("legend/scoring/{method}")
+}
+
 /// Parent of the patch-pyramid levels.
 pub const SCORING_PYRAMID: &str = "scoring/pyramid";
 

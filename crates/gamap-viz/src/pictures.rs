@@ -30,8 +30,11 @@ pub const AGENT: [u8; 3] = [255, 40, 40];
 pub const TRAJECTORY: [u8; 3] = [255, 150, 200];
 /// The planned path to the goal.
 pub const PLAN: [u8; 3] = [255, 150, 0];
-/// The point the agent heads for (a frontier's goal cell or the detected target).
-pub const GOAL: [u8; 3] = [255, 230, 0];
+/// The point the agent heads for (a frontier's goal cell or the detected target): azure, off
+/// the viridis path (a yellow goal vanished over the high scores it usually stands on).
+pub const GOAL: [u8; 3] = [0, 160, 255];
+/// The outline of marks that must show on any colour.
+const OUTLINE: [u8; 3] = [0, 0, 0];
 /// Background and text of the figures.
 const PAPER: [u8; 3] = [24, 24, 28];
 const INK: [u8; 3] = [235, 235, 235];
@@ -41,7 +44,8 @@ const FAINT_INK: [u8; 3] = [170, 170, 175];
 const GAP: u32 = 8;
 /// Pixels per map cell of the fused map in a figure (its panels scale down from there).
 const FUSED_PX: u32 = 2;
-/// The widest a figure's fused map is drawn, pixels (a 30 m map at 5 cm would be 1,200).
+/// A map wider or taller than this many pixels at [`FUSED_PX`] is drawn at one pixel a cell
+/// (a 30 m map at 5 cm would be 1,200 pixels at two).
 const MAX_FUSED_SIDE: u32 = 640;
 
 /// What is drawn over the fused map: the step's frontiers (`chosen` indexes them), the
@@ -248,8 +252,10 @@ fn draw_marks(img: &mut image::RgbImage, maps: &Maps, b: CellBox, px: u32, marks
     if let Some(goal) = marks.goal {
         let (x, y) = point_pixel(goal);
         let r = 3.0 * p;
-        draw::line(img, (x - r, y - r), (x + r, y + r), p.max(2.0), GOAL);
-        draw::line(img, (x - r, y + r), (x + r, y - r), p.max(2.0), GOAL);
+        for (colour, width) in [(OUTLINE, p.max(2.0) + 2.0), (GOAL, p.max(2.0))] {
+            draw::line(img, (x - r, y - r), (x + r, y + r), width, colour);
+            draw::line(img, (x - r, y + r), (x + r, y - r), width, colour);
+        }
     }
     if let Some(agent) = marks.agent {
         let (x, y) = point_pixel(agent);
@@ -258,7 +264,7 @@ fn draw_marks(img: &mut image::RgbImage, maps: &Maps, b: CellBox, px: u32, marks
 }
 
 /// A vertical colour bar `height` pixels tall for `scale`, with five labelled ticks (high end
-/// at the top): the bar and its labels, `width` pixels across in all.
+/// at the top), the labels to its right.
 fn colour_bar(scale: &ScoreScale, height: u32) -> image::RgbImage {
     const BAR: u32 = 14;
     let labels: Vec<String> = (0..5)
@@ -368,25 +374,21 @@ fn stack(parts: &[image::RgbImage], horizontal: bool) -> image::RgbImage {
 /// [`MIN_TITLE_WIDTH`], so that a narrow map's name stays readable).
 fn titled(picture: image::RgbImage, title: &str, colour: [u8; 3]) -> image::RgbImage {
     let w = picture.width().max(MIN_TITLE_WIDTH);
-    let lines = draw::wrap_text(title, w, 1);
-    let top = lines.len() as u32 * (GLYPH + 2) + 2;
-    let mut img = image::RgbImage::from_pixel(w, picture.height() + top, image::Rgb(PAPER));
-    for (k, line) in lines.iter().enumerate() {
-        draw::text(
-            &mut img,
-            0,
-            i64::from(k as u32 * (GLYPH + 2)),
-            line,
-            colour,
-            1,
-        );
-    }
-    draw::blit(&mut img, &picture, 0, i64::from(top));
-    img
+    stack_tight(&caption(title, w, colour), &picture)
 }
 
 /// The narrowest a titled picture is drawn, pixels (15 characters).
 const MIN_TITLE_WIDTH: u32 = 120;
+
+/// `top` above `bottom`, two pixels apart (a title and what it names).
+fn stack_tight(top: &image::RgbImage, bottom: &image::RgbImage) -> image::RgbImage {
+    let w = top.width().max(bottom.width());
+    let mut img =
+        image::RgbImage::from_pixel(w, top.height() + 2 + bottom.height(), image::Rgb(PAPER));
+    draw::blit(&mut img, top, 0, 0);
+    draw::blit(&mut img, bottom, 0, i64::from(top.height() + 2));
+    img
+}
 
 /// Lines of text, `width` pixels across (wrapped).
 fn caption(text: &str, width: u32, colour: [u8; 3]) -> image::RgbImage {
@@ -474,15 +476,7 @@ pub fn ga_map_figure(
     }
     let mut parts = vec![top, scale_note];
     parts.extend(rows);
-    let body = stack(&parts, false);
-    // A margin all round.
-    let mut out = image::RgbImage::from_pixel(
-        body.width() + 2 * GAP,
-        body.height() + 2 * GAP,
-        image::Rgb(PAPER),
-    );
-    draw::blit(&mut out, &body, i64::from(GAP), i64::from(GAP));
-    out
+    with_margin(&stack(&parts, false))
 }
 
 /// Where the agent has been on each storey, as it believes: the trajectories of its step
@@ -528,9 +522,9 @@ pub fn step_figure(
     )
 }
 
-/// The legend logged beside the recording's maps: the colour bar of `scale` laid across, its
-/// values, what it was measured on, and the map colours.
-pub fn score_legend_picture(scale: &ScoreScale) -> image::RgbImage {
+/// A colour bar of `scale` laid across under `title`, its five values below it and where the
+/// range comes from: the top of the recording's legends.
+fn scale_strip(scale: &ScoreScale, title: &str) -> image::RgbImage {
     const WIDTH: u32 = 360;
     const BAR_H: u32 = 14;
     let mut bar = image::RgbImage::from_pixel(WIDTH, BAR_H + 4 + GLYPH, image::Rgb(PAPER));
@@ -548,23 +542,47 @@ pub fn score_legend_picture(scale: &ScoreScale) -> image::RgbImage {
         let label = format!("{:.2}", scale.value_at(k as f32 / 4.0));
         let x = (k * (WIDTH - 1)) / 4;
         draw::fill_rect(&mut bar, i64::from(x), i64::from(BAR_H), 1, 3, INK);
-        let lx = i64::from(x) - i64::from(draw::text_width(&label, 1) / 2);
-        let lx = lx.clamp(0, i64::from(WIDTH - draw::text_width(&label, 1)));
+        let room = i64::from(WIDTH.saturating_sub(draw::text_width(&label, 1)));
+        let lx = (i64::from(x) - i64::from(draw::text_width(&label, 1) / 2)).clamp(0, room);
         draw::text(&mut bar, lx, i64::from(BAR_H + 4), &label, INK, 1);
     }
-    let title = caption("GA score (viridis, clamped to this range)", WIDTH, INK);
-    let note = caption(&scale.source, WIDTH, FAINT_INK);
-    let entries = recording_legend_entries();
-    let (left, right) = entries.split_at(entries.len().div_ceil(2));
-    let legend = stack(&[legend_column(left), legend_column(right)], true);
-    let body = stack(&[title, bar, note, legend], false);
+    stack(
+        &[
+            caption(title, WIDTH, INK),
+            bar,
+            caption(&scale.source, WIDTH, FAINT_INK),
+        ],
+        false,
+    )
+}
+
+/// `body` on the paper colour with a margin all round.
+fn with_margin(body: &image::RgbImage) -> image::RgbImage {
     let mut out = image::RgbImage::from_pixel(
         body.width() + 2 * GAP,
         body.height() + 2 * GAP,
         image::Rgb(PAPER),
     );
-    draw::blit(&mut out, &body, i64::from(GAP), i64::from(GAP));
+    draw::blit(&mut out, body, i64::from(GAP), i64::from(GAP));
     out
+}
+
+/// The legend logged beside the recording's maps: the colour bar of `scale` laid across, its
+/// values, what it was measured on, and the map colours.
+pub fn score_legend_picture(scale: &ScoreScale) -> image::RgbImage {
+    let strip = scale_strip(scale, "GA score (viridis, clamped to this range)");
+    let entries = recording_legend_entries();
+    let (left, right) = entries.split_at(entries.len().div_ceil(2));
+    let legend = stack(&[legend_column(left), legend_column(right)], true);
+    with_margin(&stack(&[strip, legend], false))
+}
+
+/// The legend of one scorer's per-pixel score images (the Scoring tab): its colour bar.
+pub fn scoring_legend_picture(scorer: &str, scale: &ScoreScale) -> image::RgbImage {
+    with_margin(&scale_strip(
+        scale,
+        &format!("{scorer} scores per pixel (viridis, clamped)"),
+    ))
 }
 
 /// `picture` with a legend strip below it: a swatch and a meaning per entry, as many to a line
@@ -693,7 +711,7 @@ mod tests {
     }
 
     #[test]
-    fn the_figure_shows_every_channel_named_beside_the_fused_map_and_its_scale() {
+    fn the_figure_shows_the_fused_map_its_colour_bar_and_legend() {
         let start = Point2::new(0.0, 0.0);
         let mut maps = Maps::centered(start, MapParams::default()).unwrap();
         maps.mark_explored_disc(start, 1.5);

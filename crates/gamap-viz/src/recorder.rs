@@ -23,10 +23,10 @@ use rerun::{
 use crate::blueprint::{LayoutSpec, default_blueprint};
 use crate::colour::score_color;
 use crate::paths;
-use crate::pictures::{self, scale_color, score_legend_picture};
+use crate::pictures::{self, scale_color, score_legend_picture, scoring_legend_picture};
 use crate::viewer::spawn_options;
 use gamap_agent::agent::{Agent, StepTrace};
-use gamap_agent::config::{Config, StoreyMode};
+use gamap_agent::config::{Config, Method, StoreyMode};
 use gamap_agent::mapping::{CellBox, GridSpec, Maps};
 use gamap_eval::failure::EpisodeFacts;
 use gamap_eval::results::EpisodeRecord;
@@ -179,6 +179,9 @@ pub struct RerunRecorder {
     score_scale: ScoreScale,
     /// The compared scorer's own range (`scorer = "both"`).
     compare_scale: Option<ScoreScale>,
+    /// The range frontier values are coloured on: GAMap's are GA scores (`score_scale`);
+    /// the value-map's are its own target scores, drawn on 0 to 1.
+    frontier_scale: ScoreScale,
     error: Option<String>,
 }
 
@@ -242,6 +245,11 @@ impl RerunRecorder {
         let compare_scale = compare_method
             .as_deref()
             .map(|m| scale_of_scorer(&config.perception, m));
+        let frontier_scale = if config.policy.method == Method::Gamap {
+            score_scale.clone()
+        } else {
+            ScoreScale::unit("policy values (0 to 1)")
+        };
         let mut recorder = Self {
             rec,
             enabled,
@@ -268,6 +276,7 @@ impl RerunRecorder {
             fmm_cleared: false,
             score_scale,
             compare_scale,
+            frontier_scale,
             error: None,
         };
         if enabled {
@@ -355,11 +364,32 @@ impl RerunRecorder {
         // fixed scale by the map's annotation context, and the FMM field by its own (distance
         // to the goal).
         let scale = self.score_scale.clone();
+        // The end classes also hold the clamped scores beyond the ends.
         let r = self.rec.log_static(
             paths::MAP,
-            &score_classes(|t| format!("score {:.3}", scale.value_at(t))),
+            &score_classes(|t| {
+                let v = scale.value_at(t);
+                match t {
+                    0.0 => format!("score <= {v:.3}"),
+                    1.0 => format!("score >= {v:.3}"),
+                    _ => format!("score {v:.3}"),
+                }
+            }),
         );
         self.note(r);
+        // Each scorer's per-pixel images (Scoring tab) on its own scale, said beside them.
+        let scorers: Vec<(String, ScoreScale)> =
+            std::iter::once((self.method.clone(), scale.clone()))
+                .chain(self.compare_method.clone().zip(self.compare_scale.clone()))
+                .collect();
+        for (method, s) in scorers {
+            let legend = scoring_legend_picture(&method, &s);
+            let r = self.rec.log_static(
+                paths::legend_scoring(&method),
+                &Image::from_rgb24(legend.as_raw().clone(), [legend.width(), legend.height()]),
+            );
+            self.note(r);
+        }
         // What the colours mean, in a view beside the maps.
         let legend = score_legend_picture(&scale);
         let r = self.rec.log_static(
@@ -754,7 +784,7 @@ impl RerunRecorder {
                 pictures::CHOSEN_FRONTIER
             } else {
                 f.value
-                    .map_or([200, 200, 200], |v| scale_color(&self.score_scale, v))
+                    .map_or([200, 200, 200], |v| scale_color(&self.frontier_scale, v))
             };
             colors.push(Color::from_rgb(r, g, b));
             // Map pixels (5 cm): big enough to see against the black unknown area.
@@ -1137,7 +1167,7 @@ pub(crate) fn score_class(v: f32) -> u8 {
     }
 }
 
-/// The score a class stands for (the middle of its step).
+/// The place on the colour scale (0 to 1) a class stands for (the middle of its step).
 fn class_score(class: u8) -> f32 {
     f32::from(class.saturating_sub(1)) / 254.0
 }

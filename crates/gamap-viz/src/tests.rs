@@ -1204,8 +1204,9 @@ fn score_layers_are_labelled_on_the_models_range_and_the_legend_is_logged() {
             .unwrap_or_default()
     };
     // Class 1 is the low end, 255 the high end, 128 the middle: each says its score.
-    assert_eq!(label(1), format!("score {:.3}", scale.lo));
-    assert_eq!(label(255), format!("score {:.3}", scale.hi));
+    // The ends also hold the scores clamped to them.
+    assert_eq!(label(1), format!("score <= {:.3}", scale.lo));
+    assert_eq!(label(255), format!("score >= {:.3}", scale.hi));
     assert_eq!(
         label(128),
         format!("score {:.3}", (scale.lo + scale.hi) / 2.0)
@@ -1213,6 +1214,13 @@ fn score_layers_are_labelled_on_the_models_range_and_the_legend_is_logged() {
     assert_eq!(label(0), "never scored");
     // A score a recording maps to a class is labelled with that score, to the class's width.
     let v = scale.lo + 0.37 * (scale.hi - scale.lo);
+    assert_eq!(
+        label(10),
+        format!(
+            "score {:.3}",
+            scale.lo + 9.0 / 254.0 * (scale.hi - scale.lo)
+        )
+    );
     let class = super::recorder::score_class(scale.position(v));
     let shown: f32 = label(u16::from(class))
         .trim_start_matches("score ")
@@ -1294,7 +1302,12 @@ fn the_step_figure_holds_each_channels_map_and_the_fused_map_on_one_scale() {
     config.sim.max_steps = 30;
     let mut at = FigureAt {
         step: 20,
-        scale: ScoreScale::unit("oracle"),
+        // Not the oracle's 0-1, so that a figure that ignored its scale would differ.
+        scale: ScoreScale {
+            lo: 0.2,
+            hi: 0.6,
+            source: "test".into(),
+        },
         seen: None,
         trails: Default::default(),
     };

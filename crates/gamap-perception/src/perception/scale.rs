@@ -34,9 +34,10 @@ impl ScoreScale {
         }
     }
 
-    /// A score's place on the scale, 0 at `lo` and 1 at `hi`, clamped; NaN stays NaN.
+    /// A score's place on the scale, 0 at `lo` and 1 at `hi`, clamped (infinities at the
+    /// ends); NaN stays NaN (no colour).
     pub fn position(&self, v: f32) -> f32 {
-        if !v.is_finite() {
+        if v.is_nan() {
             return f32::NAN;
         }
         ((v - self.lo) / (self.hi - self.lo).max(f32::EPSILON)).clamp(0.0, 1.0)
@@ -52,7 +53,7 @@ impl ScoreScale {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ScoreScaleSection {
-    /// The scorer measured ("patch" or "gradient", as [`scorer_name`] says).
+    /// The scorer measured ([`SCALED_SCORERS`]: as [`scorer_name`] names it).
     pub scorer: String,
     /// The low end (a low percentile of the mapped GA scores).
     pub lo: f32,
@@ -63,10 +64,28 @@ pub struct ScoreScaleSection {
     pub calibrated_by: String,
 }
 
+/// The scorers of a CLIP model that a `[[score_scale]]` can be for (the oracle's scores are
+/// 0 to 1 by construction).
+pub const SCALED_SCORERS: [&str; 2] = ["patch", "gradient"];
+
 impl ScoreScaleSection {
-    /// Whether the section is usable: finite ends, low below high.
-    pub fn is_valid(&self) -> bool {
-        self.lo.is_finite() && self.hi.is_finite() && self.lo < self.hi
+    /// Why the section cannot be used, if it cannot: a scorer a model does not have, or ends
+    /// that are not finite with low below high.
+    pub fn problem(&self) -> Option<String> {
+        if !SCALED_SCORERS.contains(&self.scorer.as_str()) {
+            return Some(format!(
+                "[[score_scale]] scorer \"{}\" is not one of {}",
+                self.scorer,
+                SCALED_SCORERS.join(", ")
+            ));
+        }
+        if !(self.lo.is_finite() && self.hi.is_finite() && self.lo < self.hi) {
+            return Some(format!(
+                "[[score_scale]] of scorer \"{}\" needs finite lo < hi, not {} and {}",
+                self.scorer, self.lo, self.hi
+            ));
+        }
+        None
     }
 }
 
@@ -77,10 +96,7 @@ pub fn score_scale(config: &PerceptionConfig) -> Result<ScoreScale, PerceptionEr
 }
 
 /// [`score_scale`] for the named scorer of the configured model ("patch", "gradient").
-pub fn score_scale_of(
-    config: &PerceptionConfig,
-    scorer: &str,
-) -> Result<ScoreScale, PerceptionError> {
+fn score_scale_of(config: &PerceptionConfig, scorer: &str) -> Result<ScoreScale, PerceptionError> {
     if config.backend == PerceptionBackend::Oracle {
         return Ok(ScoreScale::unit("oracle scores (0 to 1)"));
     }

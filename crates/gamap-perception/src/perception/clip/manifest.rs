@@ -216,11 +216,19 @@ impl Manifest {
                 "[detection] needs a finite threshold and at least one level".into(),
             ));
         }
-        if let Some(s) = manifest.score_scale.iter().find(|s| !s.is_valid()) {
-            return Err(bad(format!(
-                "[[score_scale]] of scorer \"{}\" needs finite lo < hi, not {} and {}",
-                s.scorer, s.lo, s.hi
-            )));
+        if let Some(problem) = manifest.score_scale.iter().find_map(|s| s.problem()) {
+            return Err(bad(problem));
+        }
+        for (k, s) in manifest.score_scale.iter().enumerate() {
+            if manifest.score_scale[..k]
+                .iter()
+                .any(|o| o.scorer == s.scorer)
+            {
+                return Err(bad(format!(
+                    "[[score_scale]] of scorer \"{}\" is given twice: keep one",
+                    s.scorer
+                )));
+            }
         }
         if manifest.gradient.as_ref().is_some_and(|g| g.grid == 0) {
             return Err(bad("[gradient] grid must be positive".into()));
@@ -326,8 +334,18 @@ licence = "MIT"
         for bad in ["lo = 0.5\nhi = 0.4", "lo = nan\nhi = 0.4"] {
             let text = with.replace("lo = -0.3\nhi = 0.4", bad);
             let err = Manifest::parse(&text, Path::new("model.toml")).unwrap_err();
-            assert!(err.to_string().contains("score_scale"), "{err}");
+            assert!(err.to_string().contains("finite lo < hi"), "{err}");
         }
+        // A misspelt scorer would silently fall back to 0-1; one given twice is ambiguous.
+        let typo = with.replace("scorer = \"patch\"", "scorer = \"Patch\"");
+        let err = Manifest::parse(&typo, Path::new("model.toml")).unwrap_err();
+        assert!(
+            err.to_string().contains("not one of patch, gradient"),
+            "{err}"
+        );
+        let twice = format!("{with}\n[[score_scale]]\nscorer = \"patch\"\nlo = 0\nhi = 1\n");
+        let err = Manifest::parse(&twice, Path::new("model.toml")).unwrap_err();
+        assert!(err.to_string().contains("given twice"), "{err}");
     }
 
     #[test]
