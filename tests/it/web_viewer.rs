@@ -230,15 +230,11 @@ impl Drop for ServingDemo {
     }
 }
 
-#[test]
-fn the_demo_served_with_web_opens_in_chromium_on_its_overview_with_the_camera() {
+/// Starts `gamap demo --web` in its own process group, recording into `dir`; returns it and
+/// the page it prints once its web viewer serves.
+fn serve_demo(dir: &Path) -> (ServingDemo, String) {
     use std::io::BufRead as _;
     use std::os::unix::process::CommandExt as _;
-    let Some(_one) = the_browser() else {
-        return;
-    };
-    let dir = std::env::temp_dir().join(format!("gamap-demo-web-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("a temp folder");
     let mut child = Command::new(env!("CARGO_BIN_EXE_gamap"))
         .current_dir(root())
         .args(["demo", "--web", "--out"])
@@ -251,7 +247,7 @@ fn the_demo_served_with_web_opens_in_chromium_on_its_overview_with_the_camera() 
         .spawn()
         .expect("gamap starts");
     let stdout = child.stdout.take().expect("piped");
-    let _serving = ServingDemo(child);
+    let serving = ServingDemo(child);
     // "the web viewer serves FILE at http://127.0.0.1:PORT/?url=… (Ctrl-C stops it)"
     let page = std::io::BufReader::new(stdout)
         .lines()
@@ -263,6 +259,78 @@ fn the_demo_served_with_web_opens_in_chromium_on_its_overview_with_the_camera() 
                 .map(str::to_string)
         })
         .expect("gamap demo --web prints the page it serves");
+    (serving, page)
+}
+
+/// The children of process `pid` (every thread's), from /proc.
+fn children(pid: u32) -> Vec<u32> {
+    let Ok(tasks) = std::fs::read_dir(format!("/proc/{pid}/task")) else {
+        return Vec::new();
+    };
+    tasks
+        .filter_map(Result::ok)
+        .filter_map(|t| std::fs::read_to_string(t.path().join("children")).ok())
+        .flat_map(|c| {
+            c.split_whitespace()
+                .filter_map(|p| p.parse().ok())
+                .collect::<Vec<u32>>()
+        })
+        .collect()
+}
+
+/// Whether process `pid` runs (a zombie waiting to be reaped does not).
+fn running(pid: u32) -> bool {
+    std::fs::read_to_string(format!("/proc/{pid}/stat"))
+        .ok()
+        .and_then(|s| {
+            s.rsplit(')')
+                .next()
+                .map(|rest| rest.trim_start().to_string())
+        })
+        .is_some_and(|rest| !rest.starts_with('Z') && !rest.starts_with('X'))
+}
+
+#[test]
+fn a_killed_gamap_leaves_no_web_viewer_serving() {
+    if !root().join(".venv/bin/rerun").is_file() {
+        eprintln!("skipping: no .venv/bin/rerun (scripts/venv.sh)");
+        return;
+    }
+    let dir = std::env::temp_dir().join(format!("gamap-demo-kill-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("a temp folder");
+    let (serving, page) = serve_demo(&dir);
+    let gamap = serving.0.id();
+    let viewers = children(gamap);
+    assert!(
+        !viewers.is_empty(),
+        "gamap serving {page} has a viewer child"
+    );
+    assert!(viewers.iter().all(|&v| running(v)));
+    // SIGKILL: no Drop runs in gamap, so only the kernel can stop the viewer.
+    let _ = Command::new("kill")
+        .args(["-KILL", &gamap.to_string()])
+        .status();
+    let start = std::time::Instant::now();
+    while viewers.iter().any(|&v| running(v)) && start.elapsed().as_secs() < 10 {
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+    let left: Vec<u32> = viewers.into_iter().filter(|&v| running(v)).collect();
+    assert!(
+        left.is_empty(),
+        "web viewer processes {left:?} outlived a killed gamap"
+    );
+    drop(serving);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn the_demo_served_with_web_opens_in_chromium_on_its_overview_with_the_camera() {
+    let Some(_one) = the_browser() else {
+        return;
+    };
+    let dir = std::env::temp_dir().join(format!("gamap-demo-web-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("a temp folder");
+    let (_serving, page) = serve_demo(&dir);
     assert!(
         page.starts_with("http://127.0.0.1:"),
         "{page}: bound to 127.0.0.1"

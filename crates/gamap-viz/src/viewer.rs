@@ -204,6 +204,7 @@ impl WebViewer {
         if let Some(file) = recording {
             command.arg(file);
         }
+        die_with_parent(&mut command);
         let child = command
             .spawn()
             .map_err(|e| format!("cannot start the Rerun web viewer {}: {e}", exe.display()))?;
@@ -239,6 +240,29 @@ impl WebViewer {
     pub fn wait(mut self) {
         let _ = self.child.wait();
     }
+}
+
+/// Makes `command`'s process receive SIGTERM when the thread that starts it exits, so that a
+/// gamap killed by a signal (where `Drop` never runs) leaves no web viewer serving. Callers
+/// start the viewer from the main thread, which lives as long as gamap does. Elsewhere than
+/// Linux, the viewer is stopped by `Drop` only.
+fn die_with_parent(command: &mut std::process::Command) {
+    #[cfg(target_os = "linux")]
+    {
+        use std::os::unix::process::CommandExt as _;
+        // SAFETY: only prctl, which is async-signal-safe, runs between fork and exec.
+        unsafe {
+            command.pre_exec(|| {
+                if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM, 0, 0, 0) == 0 {
+                    Ok(())
+                } else {
+                    Err(std::io::Error::last_os_error())
+                }
+            });
+        }
+    }
+    #[cfg(not(target_os = "linux"))]
+    let _ = command;
 }
 
 impl Drop for WebViewer {
