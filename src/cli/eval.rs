@@ -120,8 +120,9 @@ pub(crate) enum EvalAction {
     CalibrateScale(Box<CalibrateScaleArgs>),
 }
 
+/// The episodes a calibration runs: a tuning split, its first N, so many at once.
 #[derive(Args)]
-pub(crate) struct CalibrateScaleArgs {
+pub(crate) struct TuningEpisodes {
     /// Tuning split (houses unseen by training and by val).
     #[arg(long, default_value = "calib")]
     pub(crate) split: String,
@@ -131,6 +132,31 @@ pub(crate) struct CalibrateScaleArgs {
     /// Episodes run at once (default: all cores).
     #[arg(long)]
     pub(crate) jobs: Option<usize>,
+}
+
+impl TuningEpisodes {
+    /// The split's first `limit` episodes.
+    fn take<'a>(
+        &self,
+        set: &'a gamap::sim::episode::EpisodeSet,
+    ) -> Vec<&'a gamap::sim::episode::Episode> {
+        set.episodes
+            .iter()
+            .take(self.limit.unwrap_or(usize::MAX))
+            .collect()
+    }
+
+    /// Episodes at once: `--jobs`, else every core.
+    fn jobs(&self) -> usize {
+        self.jobs
+            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+    }
+}
+
+#[derive(Args)]
+pub(crate) struct CalibrateScaleArgs {
+    #[command(flatten)]
+    pub(crate) episodes: TuningEpisodes,
     /// The low and high percentile of the mapped scores that become the scale's ends.
     #[arg(long, num_args = 2, value_names = ["LOW", "HIGH"], default_values = ["1", "99"])]
     pub(crate) percentiles: Vec<f64>,
@@ -141,25 +167,17 @@ pub(crate) struct CalibrateScaleArgs {
 pub(crate) fn calibrate_scale(args: CalibrateScaleArgs) -> Result<()> {
     use gamap::eval::score_scale::measure_score_scale;
     let config = args.method.config()?;
-    let set = load_split(&args.split)?;
-    let episodes: Vec<_> = set
-        .episodes
-        .iter()
-        .take(args.limit.unwrap_or(usize::MAX))
-        .collect();
-    let jobs = args
-        .jobs
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let set = load_split(&args.episodes.split)?;
     let m = measure_score_scale(
         &config,
         &set,
-        &episodes,
+        &args.episodes.take(&set),
         (args.percentiles[0], args.percentiles[1]),
-        jobs,
+        args.episodes.jobs(),
     )?;
     let mut invocation = format!(
         "gamap eval calibrate-scale --split {} --model {}",
-        args.split, config.perception.model
+        args.episodes.split, config.perception.model
     );
     if let Some(c) = &args.method.config {
         invocation.push_str(&format!(" --config {}", c.display()));
@@ -170,15 +188,8 @@ pub(crate) fn calibrate_scale(args: CalibrateScaleArgs) -> Result<()> {
 
 #[derive(Args)]
 pub(crate) struct CalibrateArgs {
-    /// Tuning split (houses unseen by training and by val).
-    #[arg(long, default_value = "calib")]
-    pub(crate) split: String,
-    /// Only the first N episodes.
-    #[arg(long)]
-    pub(crate) limit: Option<usize>,
-    /// Episodes run at once (default: all cores).
-    #[arg(long)]
-    pub(crate) jobs: Option<usize>,
+    #[command(flatten)]
+    pub(crate) episodes: TuningEpisodes,
     /// Lowest, highest threshold and their count.
     #[arg(long, num_args = 3, value_names = ["LO", "HI", "N"], default_values = ["0.0", "0.8", "41"])]
     pub(crate) grid: Vec<f32>,
@@ -192,34 +203,30 @@ pub(crate) struct CalibrateArgs {
 pub(crate) fn calibrate_detector(args: CalibrateArgs) -> Result<()> {
     use gamap::eval::calibrate::{calibrate, threshold_grid};
     let config = args.method.config()?;
-    let set = load_split(&args.split)?;
-    let episodes: Vec<_> = set
-        .episodes
-        .iter()
-        .take(args.limit.unwrap_or(usize::MAX))
-        .collect();
+    let set = load_split(&args.episodes.split)?;
+    let episodes = args.episodes.take(&set);
     let count = args.grid[2];
     if !(count >= 1.0 && count.fract() == 0.0) {
         bail!("--grid LO HI N needs a whole number N of at least 1, not {count}");
     }
     let thresholds = threshold_grid(args.grid[0], args.grid[1], count as usize);
-    let jobs = args
-        .jobs
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     let result = calibrate(
         &config,
         &set,
         &episodes,
         gamap::perception::DetectionQuery::ALL,
         &thresholds,
-        jobs,
+        args.episodes.jobs(),
     )?;
     print!("{}", result.table());
     if let Some(path) = &args.out {
         std::fs::write(path, serde_json::to_string_pretty(&result)?)
             .with_context(|| format!("cannot write {}", path.display()))?;
     }
-    print!("\n{}", result.manifest_entries(&config, &args.split));
+    print!(
+        "\n{}",
+        result.manifest_entries(&config, &args.episodes.split)
+    );
     Ok(())
 }
 
