@@ -263,13 +263,17 @@ fn draw_marks(img: &mut image::RgbImage, maps: &Maps, b: CellBox, px: u32, marks
     }
 }
 
+/// The values at the five ticks of a colour bar of `scale`, low end first: its ends and
+/// quarters.
+fn tick_labels(scale: &ScoreScale) -> [String; 5] {
+    [0.0, 0.25, 0.5, 0.75, 1.0].map(|t| format!("{:.2}", scale.value_at(t)))
+}
+
 /// A vertical colour bar `height` pixels tall for `scale`, with five labelled ticks (high end
 /// at the top), the labels to its right.
 fn colour_bar(scale: &ScoreScale, height: u32) -> image::RgbImage {
     const BAR: u32 = 14;
-    let labels: Vec<String> = (0..5)
-        .map(|k| format!("{:.2}", scale.value_at(k as f32 / 4.0)))
-        .collect();
+    let labels = tick_labels(scale);
     let label_w = labels
         .iter()
         .map(|l| draw::text_width(l, 1))
@@ -370,6 +374,27 @@ fn stack(parts: &[image::RgbImage], horizontal: bool) -> image::RgbImage {
     img
 }
 
+/// `items` in rows left to right (each row [`stack`]ed), a new row when the next item, `gap`
+/// after the last, would pass `width`.
+fn flow(items: Vec<image::RgbImage>, width: u32, gap: u32) -> Vec<image::RgbImage> {
+    let mut rows = Vec::new();
+    let mut row: Vec<image::RgbImage> = Vec::new();
+    let mut used = 0;
+    for item in items {
+        if !row.is_empty() && used + gap + item.width() > width {
+            rows.push(stack(&row, true));
+            row.clear();
+            used = 0;
+        }
+        used += item.width() + if row.is_empty() { 0 } else { gap };
+        row.push(item);
+    }
+    if !row.is_empty() {
+        rows.push(stack(&row, true));
+    }
+    rows
+}
+
 /// A picture with its title above it, wrapped to the picture's width (at least
 /// [`MIN_TITLE_WIDTH`], so that a narrow map's name stays readable).
 fn titled(picture: image::RgbImage, title: &str, colour: [u8; 3]) -> image::RgbImage {
@@ -459,21 +484,7 @@ pub fn ga_map_figure(
         let name = channels.get(c).copied().unwrap_or("?");
         panels.push(titled(img, &format!("{c}: {name}"), INK));
     }
-    let mut rows = Vec::new();
-    let mut row: Vec<image::RgbImage> = Vec::new();
-    let mut row_w = 0;
-    for p in panels {
-        if !row.is_empty() && row_w + GAP + p.width() > top.width() {
-            rows.push(stack(&row, true));
-            row.clear();
-            row_w = 0;
-        }
-        row_w += p.width() + if row.is_empty() { 0 } else { GAP };
-        row.push(p);
-    }
-    if !row.is_empty() {
-        rows.push(stack(&row, true));
-    }
+    let rows = flow(panels, top.width(), GAP);
     let mut parts = vec![top, scale_note];
     parts.extend(rows);
     with_margin(&stack(&parts, false))
@@ -538,8 +549,7 @@ fn scale_strip(scale: &ScoreScale, title: &str) -> image::RgbImage {
             stepped_color(x as f32 / (WIDTH - 1) as f32),
         );
     }
-    for k in 0..5u32 {
-        let label = format!("{:.2}", scale.value_at(k as f32 / 4.0));
+    for (k, label) in (0u32..).zip(tick_labels(scale)) {
         let x = (k * (WIDTH - 1)) / 4;
         draw::fill_rect(&mut bar, i64::from(x), i64::from(BAR_H), 1, 3, INK);
         let room = i64::from(WIDTH.saturating_sub(draw::text_width(&label, 1)));
@@ -593,22 +603,8 @@ pub fn with_legend(picture: &image::RgbImage, entries: &[([u8; 3], String)]) -> 
         .iter()
         .map(|(c, l)| legend_column(&[(*c, l.as_str())]))
         .collect();
-    let mut lines = Vec::new();
-    let mut line: Vec<image::RgbImage> = Vec::new();
-    let mut used = 0;
-    for item in items {
-        if !line.is_empty() && used + 2 * GAP + item.width() > width - 2 * GAP {
-            lines.push(stack(&line, true));
-            line.clear();
-            used = 0;
-        }
-        used += item.width() + if line.is_empty() { 0 } else { 2 * GAP };
-        line.push(item);
-    }
-    if !line.is_empty() {
-        lines.push(stack(&line, true));
-    }
-    let legend = stack(&lines, false);
+    // Room between entries, so that a swatch reads with its own label.
+    let legend = stack(&flow(items, width - 2 * GAP, 2 * GAP), false);
     let mut out = image::RgbImage::from_pixel(
         width,
         picture.height() + legend.height() + 2 * GAP,

@@ -383,20 +383,13 @@ impl RerunRecorder {
                 .chain(self.compare_method.clone().zip(self.compare_scale.clone()))
                 .collect();
         for (method, s) in scorers {
-            let legend = scoring_legend_picture(&method, &s);
-            let r = self.rec.log_static(
+            self.log_static_picture(
                 paths::legend_scoring(&method),
-                &Image::from_rgb24(legend.as_raw().clone(), [legend.width(), legend.height()]),
+                &scoring_legend_picture(&method, &s),
             );
-            self.note(r);
         }
         // What the colours mean, in a view beside the maps.
-        let legend = score_legend_picture(&scale);
-        let r = self.rec.log_static(
-            paths::LEGEND_GA_SCORE,
-            &Image::from_rgb24(legend.as_raw().clone(), [legend.width(), legend.height()]),
-        );
-        self.note(r);
+        self.log_static_picture(paths::LEGEND_GA_SCORE.into(), &score_legend_picture(&scale));
         let r = self
             .rec
             .log_static(paths::MAP_OBSTACLE, &obstacle_classes());
@@ -415,6 +408,18 @@ impl RerunRecorder {
         ] {
             self.log_layer_style(path.to_string(), order, is_image_layer(path));
         }
+    }
+
+    /// A still picture (a legend), logged once.
+    fn log_static_picture(&mut self, path: String, picture: &image::RgbImage) {
+        let r = self.rec.log_static(
+            path,
+            &Image::from_rgb24(
+                picture.as_raw().clone(),
+                [picture.width(), picture.height()],
+            ),
+        );
+        self.note(r);
     }
 
     /// A layer's stacking, logged for the archetype the layer is stored as (explored as an

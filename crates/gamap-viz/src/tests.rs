@@ -1262,7 +1262,7 @@ fn contains_picture(big: &image::RgbImage, small: &image::RgbImage) -> bool {
 struct FigureAt {
     step: usize,
     scale: ScoreScale,
-    seen: Option<(image::RgbImage, Vec<image::RgbImage>, usize)>,
+    seen: Option<(image::RgbImage, Vec<image::RgbImage>)>,
     trails: crate::pictures::StoreyTrails,
 }
 
@@ -1290,7 +1290,7 @@ impl gamap_eval::runner::StepObserver for FigureAt {
             })
             .collect();
         let figure = crate::pictures::step_figure(trace, agent, &trail, &self.scale);
-        self.seen = Some((figure, channels, trace.frontiers.len()));
+        self.seen = Some((figure, channels));
     }
 }
 
@@ -1312,7 +1312,7 @@ fn the_step_figure_holds_each_channels_map_and_the_fused_map_on_one_scale() {
         trails: Default::default(),
     };
     run_episode(&config, &set, episode, Some(&mut at)).expect("the episode runs");
-    let (figure, channels, _) = at.seen.expect("step 20 was reached");
+    let (figure, channels) = at.seen.expect("step 20 was reached");
     assert!(channels.len() >= 2, "GAMap has several channels");
     // Each channel's own map, drawn on the scale, is in the figure whole (its panel).
     for (c, panel) in channels.iter().enumerate() {
