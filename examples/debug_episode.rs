@@ -6,7 +6,9 @@
 //! detection is then printed with what its pixels really show). `DUMP_STEP=N` also prints the
 //! map around the agent at step N (`DUMP_RADIUS` cells, 40 by default): `A` agent, `F` frontier
 //! or target point, `#` obstacle, `o` not traversible
-//! for the planner, `.` explored free, blank unknown.
+//! for the planner, `.` explored free, blank unknown. With `STOREYS=multi`, `HEIGHT_DUMP=N`
+//! prints the storey's stair height map around the agent at step N and the flights it finds
+//! (legend in the code), and every stair event lists the storey's known flights.
 
 use gamap::agent::{Agent, StepTrace};
 use gamap::config::Config;
@@ -101,6 +103,63 @@ impl StepObserver for Printer {
                         'o'
                     } else if maps.explored()[i] {
                         '.'
+                    } else {
+                        ' '
+                    });
+                }
+                println!("{line}");
+            }
+        }
+        if t.stair.is_some() {
+            for s in agent.known_stairs() {
+                println!(
+                    "    stair {:?} foot ({:.2}, {:.2}) exit ({:.2}, {:.2}) rise {:.2} to {:?} refused {}",
+                    s.direction, s.foot.x, s.foot.y, s.exit.x, s.exit.y, s.rise_m, s.to, s.refused
+                );
+            }
+        }
+        if std::env::var("HEIGHT_DUMP")
+            .ok()
+            .and_then(|v| v.parse::<usize>().ok())
+            == Some(t.step)
+            && let Some(hm) = agent.height_map()
+        {
+            // The storey's height map around the agent: `A` agent, `_` floor, `H` a hole (seen
+            // through, never floor), `d` seen through once or twice, `#` a cell spanning more
+            // than two risers, a digit the lowest point's height in 0.2 m (`-` below the floor),
+            // blank unseen.
+            println!("    height map's stairs: {:?}", hm.stairs());
+            let g = hm.grid();
+            let a = g.world_to_cell(t.pose.position()).unwrap();
+            let r: i64 = 15;
+            for dr in (-r..=r).rev() {
+                let mut line = String::new();
+                for dc in -r..=r {
+                    let (rr, cc) = (a.row as i64 + dr, a.col as i64 + dc);
+                    if !g.contains_signed(rr, cc) {
+                        line.push('~');
+                        continue;
+                    }
+                    let cell = gamap::mapping::Cell::new(rr as usize, cc as usize);
+                    let (drop, _) = hm.seen_through(cell);
+                    let range = hm.range_at(cell);
+                    let floor = range.is_some_and(|(lo, _)| lo.abs() <= 0.1);
+                    line.push(if cell == a {
+                        'A'
+                    } else if drop >= 3 && !floor {
+                        'H'
+                    } else if let Some((lo, hi)) = range {
+                        if hi - lo > 0.45 {
+                            '#'
+                        } else if floor {
+                            '_'
+                        } else if lo < 0.0 {
+                            '-'
+                        } else {
+                            char::from_digit(((lo / 0.2) as u32).min(9), 10).unwrap_or('9')
+                        }
+                    } else if drop > 0 {
+                        'd'
                     } else {
                         ' '
                     });

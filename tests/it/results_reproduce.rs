@@ -269,7 +269,8 @@ fn committed_hm3d_like_val_mini_oracle_records_reproduce() {
 #[test]
 fn committed_hm3d_like_val_oracle_records_reproduce() {
     // The whole split with and without the agent on every storey (nearest-frontier, oracle):
-    // a same-storey success, a start on a flight, a goal upstairs found, an early give-up.
+    // a same-storey success, a start on a flight, a goal upstairs found, one downstairs (the
+    // flight followed on its axis to the floor below), an early give-up.
     let folder = "docs/results/hm3d-like-val-oracle";
     reproduce_split(
         folder,
@@ -281,6 +282,6 @@ fn committed_hm3d_like_val_oracle_records_reproduce() {
         folder,
         "hm3d-like-val",
         "nearest-frontier-multi",
-        &["s20003-3", "s20016-1", "s20069-8"],
+        &["s20003-3", "s20016-1", "s20050-1", "s20087-8"],
     );
 }

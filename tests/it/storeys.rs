@@ -228,6 +228,49 @@ fn an_episode_started_on_a_flight_takes_the_floor_it_walks_onto_as_its_storey() 
 }
 
 #[test]
+fn a_start_on_a_flight_with_no_floor_in_view_walks_off_it() {
+    // s20002-1 starts 1.98 m up a flight (0.8 m below its head) between the walls of its hall: from there neither a
+    // tread nor a floor is in view (the treads fall away more steeply than the camera looks
+    // down), so its maps hold nothing reachable. The agent walks off the most open way it saw
+    // while looking around, takes the floor it settles on as the start's storey, and finds
+    // the tv there; without it, it gave up on the spot (41 steps, 0.07 m).
+    let set = load_split("hm3d-like-val").unwrap();
+    let episode = set.episode("s20002-1").unwrap();
+    let house = generate_storeyed_house(storeyed_seed(&episode.scene_id).unwrap());
+    let floors: Vec<f64> = house.storeys.iter().map(|s| s.floor_z).collect();
+    let start = habitat_to_world(episode.start_position).z;
+    assert!(
+        floors.iter().all(|f| (start - f).abs() > 0.5),
+        "s20002-1 starts at {start}, the floors are {floors:?}"
+    );
+    let mut seen = Storeys::default();
+    let run = run_episode(
+        &oracle(Method::NearestFrontier, StoreyMode::Multi),
+        &set,
+        episode,
+        Some(&mut seen),
+    )
+    .unwrap();
+    assert!(run.record.metrics.success, "{:?}", run.record.metrics);
+    // One storey, the ground floor's (the start's floor is set from the level surfaces seen
+    // at the flight's foot, within a riser and a half of it).
+    assert_eq!(seen.floors.len(), 1, "{:?}", seen.floors);
+    assert!(
+        seen.floors[0].abs() < 0.3,
+        "the start's storey at {:?}, the house's floors are {floors:?}",
+        seen.floors
+    );
+    // Off the flight within its first 80 steps (the look around takes 12; the navmesh runs
+    // on past the flight's foot 0.3 m above the floor).
+    let off = seen
+        .steps
+        .iter()
+        .position(|s| floors.iter().any(|f| (s.1 - f).abs() < 0.35))
+        .expect("never on a floor");
+    assert!(off < 80, "on a floor only at step {off}");
+}
+
+#[test]
 fn a_goal_on_another_storey_is_told_from_the_episode_alone() {
     let set = load_split("hm3d-like-val-mini").unwrap();
     // Every goal view point a storey above (s20001-2) or below (s20000-0) the start.

@@ -911,6 +911,10 @@ impl Agent {
             self.spins_without_frontier = 0;
             return Ok(());
         }
+        // Or, from a start that may lie on a flight, off it the most open way.
+        if self.spins_without_frontier >= 2 && self.walk_off_start(trace) {
+            return Ok(());
+        }
         if self.spins_without_frontier == 1 {
             self.planner.forget_collisions();
             self.blacklist.clear();

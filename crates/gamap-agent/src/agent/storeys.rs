@@ -34,8 +34,12 @@ const FOOT_PATIENCE: usize = 120;
 const CLIMB_PATIENCE: usize = 50;
 /// Steps at the flight's top (or past the highest step the storey's map shows, see
 /// [`crate::mapping::storeys::MAX_SURFACE_HEIGHT_M`]) without the height settling on a storey
-/// before it is refused.
-const TOP_PATIENCE: usize = 10;
+/// before it is refused: the navmesh runs on past a flight's foot as a ramp for a metre or
+/// more, and turning off the flight into its hall takes a few steps.
+const TOP_PATIENCE: usize = 20;
+/// Past a flight's exit the agent heads for the point this far ahead of it on the flight's
+/// axis, metres: back onto the axis when off it, without turning into a side wall.
+const STEER_LOOKAHEAD_M: f64 = 1.0;
 /// Half the width of the corridor kept passable along a flight the agent came by, metres (a
 /// flight is at least 0.8 m wide).
 const CORRIDOR_HALF_WIDTH_M: f64 = 0.35;
@@ -145,6 +149,21 @@ pub(super) struct Storeys {
     floor_seen: bool,
     /// This step's stair event (cleared each step).
     event: Option<StairEvent>,
+    /// Facing the open way off a start that may be a flight, and since which step.
+    walking_off: Option<WalkOff>,
+    /// The start's storey started again on the floor the agent walked onto (it started on a
+    /// flight).
+    refloored: bool,
+    /// Per heading seen while the start is unconfirmed (in 30° bins): the depth straight
+    /// ahead, metres (beyond the sensor's range counts as its range).
+    depth_ahead: Vec<(f64, f32)>,
+}
+
+/// Walking off a start that may be a flight: the heading chosen and when it began.
+#[derive(Clone, Copy, Debug)]
+struct WalkOff {
+    yaw: f64,
+    started: usize,
 }
 
 impl Storeys {
@@ -161,6 +180,9 @@ impl Storeys {
             foot_z: floor_z,
             floor_seen: false,
             event: None,
+            walking_off: None,
+            refloored: false,
+            depth_ahead: Vec::new(),
         })
     }
 }
@@ -168,6 +190,38 @@ impl Storeys {
 fn height_map(maps: &Maps, floor_z: f64) -> Result<HeightMap, AgentError> {
     HeightMap::covering(maps.grid(), floor_z)
         .map_err(|e| AgentError::Map(crate::mapping::MapError::Grid(e)))
+}
+
+/// Steps the agent walks off a start that may be a flight before it gives up on it.
+const WALK_OFF_PATIENCE: usize = 40;
+/// Straight ahead is the middle fifth of the frame's columns and rows.
+const AHEAD_FRACTION: usize = 5;
+
+/// The median depth of the middle of the frame, metres; readings beyond the sensor's range (or
+/// none) count as its range, so an open way reads deepest.
+fn depth_ahead(observation: &Observation) -> f32 {
+    let (w, h) = (
+        observation.intrinsics.width as usize,
+        observation.intrinsics.height as usize,
+    );
+    let far = observation.depth_clip.map_or(f32::INFINITY, |c| c.far);
+    let (cw, ch) = (w / AHEAD_FRACTION, h / AHEAD_FRACTION);
+    let mut values: Vec<f32> = Vec::with_capacity(cw * ch);
+    for v in (h - ch) / 2..(h + ch) / 2 {
+        for u in (w - cw) / 2..(w + cw) / 2 {
+            let d = observation.depth[v * w + u];
+            values.push(if d.is_finite() && d > 0.0 {
+                d.min(far)
+            } else {
+                far
+            });
+        }
+    }
+    if values.is_empty() {
+        return 0.0;
+    }
+    let mid = values.len() / 2;
+    *values.select_nth_unstable_by(mid, f32::total_cmp).1
 }
 
 /// Feet and eyes agree on a floor within this, metres (a bin of [`floor_height_seen`]).
@@ -270,7 +324,20 @@ impl Agent {
         let foot_z = observation.world_from_camera.translation.vector.z - camera_height;
         storeys.foot_z = foot_z;
         let position = observation.pose.position();
-        let Some(change) = storeys.tracker.observe(position, foot_z) else {
+        let change = storeys.tracker.observe(position, foot_z);
+        if storeys.tracker.start_unconfirmed() {
+            let yaw = observation.pose.yaw;
+            let ahead = depth_ahead(observation);
+            let same = |y: f64| gamap_task::geometry::wrap_angle(y - yaw).abs() < 0.26;
+            match storeys.depth_ahead.iter_mut().find(|(y, _)| same(*y)) {
+                Some(entry) => *entry = (yaw, ahead),
+                None => storeys.depth_ahead.push((yaw, ahead)),
+            }
+        } else {
+            storeys.walking_off = None;
+            storeys.depth_ahead.clear();
+        }
+        let Some(change) = change else {
             return self.see_floor(observation);
         };
         if change.from == change.to {
@@ -357,6 +424,8 @@ impl Agent {
         storeys.exhausted[current] = false;
         storeys.climb = None;
         storeys.floor_seen = false;
+        storeys.walking_off = None;
+        storeys.refloored = true;
         storeys.look_around_until = self.steps + self.config.policy.initial_turns;
         self.take_up_floor(floor_z);
         self.see_floor(observation)
@@ -391,12 +460,21 @@ impl Agent {
             return Ok(());
         }
         let current = storeys.tracker.current();
-        let feet = storeys.tracker.floors()[current];
+        let floor = storeys.tracker.floors()[current];
+        // A storey entered is looked for below the feet where they are now: it is entered
+        // where the height settles, which near a flight's foot can be a riser or two above
+        // the floor. (Not the start's while the agent may stand on a flight: the treads
+        // beside it are level surfaces too.)
+        let feet = if storeys.tracker.start_unconfirmed() && !storeys.refloored {
+            floor
+        } else {
+            storeys.foot_z.min(floor)
+        };
         let Some(seen) = floor_height_seen(observation, feet, &projection) else {
             return Ok(());
         };
         storeys.floor_seen = true;
-        if (seen - feet).abs() <= FLOOR_AGREEMENT_M {
+        if (seen - floor).abs() <= FLOOR_AGREEMENT_M {
             return Ok(());
         }
         storeys.tracker.set_floor(current, seen);
@@ -513,21 +591,100 @@ impl Agent {
         self.storeys.as_ref().is_some_and(|s| s.climb.is_some())
     }
 
-    /// On in the flight's direction, past its exit as seen: parallel to its axis (aiming at
-    /// a point would walk into its side wall from off the axis), turning away from whatever
-    /// blocks the way.
+    /// On in the flight's direction, past its exit as seen: toward the point
+    /// [`STEER_LOOKAHEAD_M`] ahead on its axis (aiming at the exit itself would walk into a
+    /// side wall from off the axis; heading parallel to the axis, in 30° turns, can run along
+    /// one), turning toward that point when something blocks the way.
     fn steer_past(&self, trace: &StepTrace, stair: &KnownStair) -> Action {
-        let along = stair.exit - stair.foot;
         let pose = trace.pose;
-        let bearing = gamap_task::geometry::wrap_angle(along.y.atan2(along.x) - pose.yaw);
+        let Some(axis) = (stair.exit - stair.foot).try_normalize(1e-9) else {
+            return if trace.collided {
+                Action::TurnLeft
+            } else {
+                Action::MoveForward
+            };
+        };
+        let along = (pose.position() - stair.foot).dot(&axis);
+        let aim = stair.foot + axis * (along + STEER_LOOKAHEAD_M) - pose.position();
+        let bearing = gamap_task::geometry::wrap_angle(aim.y.atan2(aim.x) - pose.yaw);
         let turn = self.config.planner.turn_threshold_deg.to_radians();
-        if trace.collided || bearing > turn {
+        if trace.collided {
+            if bearing < 0.0 {
+                Action::TurnRight
+            } else {
+                Action::TurnLeft
+            }
+        } else if bearing > turn {
             Action::TurnLeft
         } else if bearing < -turn {
             Action::TurnRight
         } else {
             Action::MoveForward
         }
+    }
+
+    /// With nothing reachable to explore from a start that may lie on a flight — its height
+    /// not yet walked level, no floor seen at it (from a flight neither its treads nor a floor
+    /// are in view: the treads fall away more steeply than the camera looks down, and the
+    /// floor it maps is the one under its feet) — walks the most open way seen while looking
+    /// around, turning to the next most open one when blocked, until its height settles on a
+    /// floor (the storey then starts again, see [`StoreyChange`]). Returns false (leaving
+    /// `trace` alone) when this does not apply or the walk ran out of patience.
+    ///
+    /// [`StoreyChange`]: crate::mapping::storeys::StoreyChange
+    pub(super) fn walk_off_start(&mut self, trace: &mut StepTrace) -> bool {
+        let steps = self.steps;
+        let turn = self.config.planner.turn_threshold_deg.to_radians();
+        let Some(storeys) = self.storeys.as_mut() else {
+            return false;
+        };
+        // Begun only where no floor was seen; once begun, on until the height settles (the
+        // treads beside a flight can pass for a floor in depth).
+        if !storeys.tracker.start_unconfirmed()
+            || storeys.refloored
+            || (storeys.walking_off.is_none() && storeys.floor_seen)
+        {
+            storeys.walking_off = None;
+            return false;
+        }
+        let pose = trace.pose;
+        if trace.collided {
+            // This way is blocked: forget it, and take the next most open one.
+            if let Some(w) = storeys.walking_off.take() {
+                storeys
+                    .depth_ahead
+                    .retain(|(y, _)| gamap_task::geometry::wrap_angle(y - w.yaw).abs() >= 0.26);
+                storeys.walking_off = Some(WalkOff { yaw: f64::NAN, ..w });
+            }
+        }
+        let started = storeys.walking_off.map_or(steps, |w| w.started);
+        if steps.saturating_sub(started) > WALK_OFF_PATIENCE {
+            return false;
+        }
+        let yaw = match storeys.walking_off {
+            Some(w) if w.yaw.is_finite() => w.yaw,
+            _ => {
+                let Some(&(yaw, _)) = storeys
+                    .depth_ahead
+                    .iter()
+                    .max_by(|a, b| a.1.total_cmp(&b.1))
+                else {
+                    return false;
+                };
+                yaw
+            }
+        };
+        storeys.walking_off = Some(WalkOff { yaw, started });
+        let bearing = gamap_task::geometry::wrap_angle(yaw - pose.yaw);
+        trace.mode = Mode::Explore;
+        trace.action = if bearing > turn {
+            Action::TurnLeft
+        } else if bearing < -turn {
+            Action::TurnRight
+        } else {
+            Action::MoveForward
+        };
+        true
     }
 
     /// Gives up the climb under way without refusing its flight (the target was seen here).

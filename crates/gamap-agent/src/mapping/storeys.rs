@@ -56,6 +56,9 @@ pub const HEIGHT_RANGE_M: f64 = 3.5;
 pub const MAX_SURFACE_HEIGHT_M: f64 = 1.9;
 /// A point this far below the floor was seen through a hole in it (a stairwell), metres.
 pub const DROP_BELOW_M: f64 = 0.5;
+/// A well this many cells (1.5 m) from the floor across cells never seen still meets it:
+/// the strip a level camera at 0.88 m cannot see (1.43 m at habitat's 79° by 4:3).
+const BLIND_STRIP_CELLS: usize = 5;
 /// Points seen through a cell before it counts as a hole.
 const DROP_EVIDENCE: u16 = 3;
 /// Cells within this of a flight's highest level count as its top, metres.
@@ -63,8 +66,16 @@ const TOP_LEVEL_M: f64 = 0.1;
 /// A forward step moves at least this far horizontally, metres (habitat's is 0.25).
 const MOVED_M: f64 = 0.1;
 /// A step that changes the foot height by less than this is level, metres (risers are 0.15 m
-/// or more; the navmesh's own unevenness is a few centimetres).
+/// or more; the navmesh's own unevenness is a few centimetres). The start's floor is found
+/// and confirmed by it: that floor may lie anywhere, so a looser rule would take a flight
+/// climbed across its treads for one (0.097 m a step at 56° off its axis, `s20050-2`).
 const LEVEL_M: f64 = 0.03;
+/// A step that changes the foot height by less than this settles a new storey, which is
+/// looked for only a storey's worth ([`MIN_STOREY_GAP_M`]) from every known floor, metres: a
+/// forward step along a flight changes the height by 0.15 m or more, diagonally by 0.12,
+/// while the navmesh's surface past a flight's foot runs on as a ramp and jitters by up to
+/// 0.1 m (Recast's detail mesh), which [`LEVEL_M`] would never see settle.
+const SETTLING_LEVEL_M: f64 = 0.1;
 /// Level forward steps that settle the agent on a new storey.
 const SETTLING_STEPS: usize = 2;
 /// Level forward steps at the start's height that confirm it as a floor: about a metre, more
@@ -112,6 +123,8 @@ pub struct HeightMap {
     /// Points far below the floor seen through the cell, and the lowest of them.
     drop: Vec<u16>,
     deepest: Vec<f32>,
+    /// Sum of the camera positions (world XY) the cell was seen through from.
+    seen_from: Vec<[f32; 2]>,
 }
 
 impl HeightMap {
@@ -131,6 +144,7 @@ impl HeightMap {
             floor_points: vec![0; n],
             drop: vec![0; n],
             deepest: vec![0.0; n],
+            seen_from: vec![[0.0; 2]; n],
         })
     }
 
@@ -178,8 +192,35 @@ impl HeightMap {
             floor_points,
             drop,
             deepest,
+            seen_from,
             ..
         } = self;
+        let eye = [camera.x as f32, camera.y as f32];
+        // Seen through the floor plane: no floor where the ray crossed it.
+        let see_through = |w: nalgebra::Point3<f64>,
+                           drop: &mut [u16],
+                           deepest: &mut [f32],
+                           seen_from: &mut [[f32; 2]]| {
+            let h = w.z - floor_z;
+            if h >= -DROP_BELOW_M || camera.z <= floor_z {
+                return;
+            }
+            let s = (floor_z - camera.z) / (w.z - camera.z);
+            let crossing = Point2::new(
+                camera.x + s * (w.x - camera.x),
+                camera.y + s * (w.y - camera.y),
+            );
+            if let Some(cell) = locator.world_to_cell(crossing) {
+                let i = grid.index(cell);
+                if drop[i] < u16::MAX {
+                    drop[i] += 1;
+                    seen_from[i][0] += eye[0];
+                    seen_from[i][1] += eye[1];
+                }
+                deepest[i] = deepest[i].min(h.max(-HEIGHT_RANGE_M) as f32);
+            }
+        };
+        let mut beyond_range = Vec::new();
         for_each_sample(
             &obs.depth,
             &obs.intrinsics,
@@ -199,22 +240,17 @@ impl HeightMap {
                         floor_points[i] = floor_points[i].saturating_add(1);
                     }
                 }
-                // Seen through the floor plane: no floor where the ray crossed it.
-                if h < -DROP_BELOW_M && camera.z > floor_z {
-                    let s = (floor_z - camera.z) / (w.z - camera.z);
-                    let crossing = Point2::new(
-                        camera.x + s * (w.x - camera.x),
-                        camera.y + s * (w.y - camera.y),
-                    );
-                    if let Some(cell) = locator.world_to_cell(crossing) {
-                        let i = grid.index(cell);
-                        drop[i] = drop[i].saturating_add(1);
-                        deepest[i] = deepest[i].min(h as f32);
-                    }
-                }
+                see_through(w, drop, deepest, seen_from);
             },
-            |_, _, _, _| {},
+            // A ray that met nothing within the sensor's range went through the floor plane
+            // where it crossed it, if it was below it by then. From a flight's head that is
+            // nearly every ray into the well: the flight's far end is beyond the range (a
+            // 2.8 m flight seen from 1.5 m back ends 6 m away, habitat's range is 5 m).
+            |_, _, _, w| beyond_range.push(w),
         )?;
+        for w in beyond_range {
+            see_through(w, drop, deepest, seen_from);
+        }
         Ok(())
     }
 
@@ -302,15 +338,37 @@ impl HeightMap {
                 }
             }
             // A flight's well is at least two cells; one cell is a glimpse through a gap.
-            if attached.is_empty() || cells.len() < 2 {
+            if cells.len() < 2 {
+                continue;
+            }
+            // Where it meets the floor: the cells next to floor, else the floor across a blind
+            // strip (an agent standing at a flight's head sees neither its first treads nor the
+            // floor at its feet: nothing nearer than 1.43 m at habitat's camera is in view).
+            let contact: Vec<usize> = if attached.is_empty() {
+                self.floor_across_blind_strip(&cells, is_floor)
+            } else {
+                attached
+            };
+            if contact.is_empty() {
                 continue;
             }
             // The well's axis (its cells' principal direction, through their centroid), from
-            // the end next to the floor to the far end: the flight runs along it.
-            let edge = attached
+            // the end it was seen into to the far end: the flight runs along it. Only its open
+            // end lets a level camera see in (its sides and far end have railings above the
+            // camera), so where it was seen from says which end that is; the floor it meets
+            // may lie at either end (beyond the far end's railing too).
+            let edge = contact
                 .iter()
                 .fold(nalgebra::Vector2::zeros(), |s, &i| s + centre(i).coords)
-                / attached.len() as f64;
+                / contact.len() as f64;
+            let (eyes, looks) = cells.iter().fold(([0.0f64; 2], 0.0f64), |(e, n), &i| {
+                let [x, y] = self.seen_from[i];
+                (
+                    [e[0] + f64::from(x), e[1] + f64::from(y)],
+                    n + f64::from(self.drop[i]),
+                )
+            });
+            let eye = nalgebra::Vector2::new(eyes[0], eyes[1]) / looks.max(1.0);
             let n = cells.len() as f64;
             let mean = cells
                 .iter()
@@ -325,7 +383,7 @@ impl HeightMap {
             }
             let angle = 0.5 * (2.0 * sxy).atan2(sxx - syy);
             let mut axis = nalgebra::Vector2::new(angle.cos(), angle.sin());
-            if (edge - mean).dot(&axis) > 0.0 {
+            if (eye - mean).dot(&axis) > 0.0 {
                 axis = -axis;
             }
             let (lo, hi) = cells
@@ -334,6 +392,9 @@ impl HeightMap {
                     let p = (centre(i).coords - mean).dot(&axis);
                     (a.min(p), b.max(p))
                 });
+            // Across a blind strip the foot is where the floor was seen, on the axis, when
+            // that is on the open end's side.
+            let lo = lo.min((edge - mean).dot(&axis));
             let foot = Point2::from(mean + axis * lo);
             let exit = Point2::from(mean + axis * hi);
             let deepest = cells
@@ -349,6 +410,43 @@ impl HeightMap {
             });
         }
         out
+    }
+
+    /// Floor cells within [`BLIND_STRIP_CELLS`] of the well `cells` through cells where
+    /// nothing was seen, or points below the floor (the flight's first treads, glimpsed at
+    /// the well's edge), in 4-neighbour steps; empty when there is none.
+    fn floor_across_blind_strip(
+        &self,
+        cells: &[usize],
+        is_floor: &dyn Fn(usize) -> bool,
+    ) -> Vec<usize> {
+        let g = self.grid;
+        let unseen = |i: usize| {
+            let below = self.low[i] < -(FLOOR_LEVEL_M as f32);
+            (!self.low[i].is_finite() || below) && self.drop[i] < DROP_EVIDENCE
+        };
+        let mut depth = std::collections::HashMap::new();
+        let mut queue: VecDeque<usize> = cells.iter().copied().collect();
+        for &i in cells {
+            depth.insert(i, 0usize);
+        }
+        let mut floor = Vec::new();
+        while let Some(i) = queue.pop_front() {
+            let d = depth[&i];
+            for j in neighbours_4(g, i) {
+                if depth.contains_key(&j) {
+                    continue;
+                }
+                if is_floor(j) && d > 0 {
+                    depth.insert(j, d + 1);
+                    floor.push(j);
+                } else if unseen(j) && d < BLIND_STRIP_CELLS {
+                    depth.insert(j, d + 1);
+                    queue.push_back(j);
+                }
+            }
+        }
+        floor
     }
 
     /// The component as a flight, when it leaves the floor and rises (or falls) far enough.
@@ -539,7 +637,9 @@ pub struct StoreyTracker {
     floors: Vec<f64>,
     current: usize,
     last: Option<(Point2<f64>, f64)>,
+    /// Level forward steps in a row, by [`LEVEL_M`] and by [`SETTLING_LEVEL_M`].
     level_steps: usize,
+    settling_steps: usize,
     /// The start's height was walked on level: it is a floor, not a point on a flight.
     start_confirmed: bool,
     /// The feet's height the start's floor was set from (its floor may since have been moved
@@ -557,6 +657,7 @@ impl StoreyTracker {
             current: 0,
             last: None,
             level_steps: 0,
+            settling_steps: 0,
             start_confirmed: false,
             start_feet_z: floor_z,
         }
@@ -569,6 +670,12 @@ impl StoreyTracker {
         {
             *f = floor_z;
         }
+    }
+
+    /// Whether the start's height is still unconfirmed as a floor: the agent has not walked
+    /// level there, nor found another storey.
+    pub fn start_unconfirmed(&self) -> bool {
+        !self.start_confirmed && self.floors.len() == 1
     }
 
     /// The storey stood on (0 = the start's; later ones numbered as found, not by height).
@@ -603,12 +710,16 @@ impl StoreyTracker {
             return None;
         }
         if let Some((p, z)) = self.last {
-            let level = (foot_z - z).abs() < LEVEL_M;
-            if !level {
-                self.level_steps = 0;
-            } else if (position - p).norm() >= MOVED_M {
-                self.level_steps += 1;
-            }
+            let moved = (position - p).norm() >= MOVED_M;
+            let count = |steps: &mut usize, level_m: f64| {
+                if (foot_z - z).abs() >= level_m {
+                    *steps = 0;
+                } else if moved {
+                    *steps += 1;
+                }
+            };
+            count(&mut self.level_steps, LEVEL_M);
+            count(&mut self.settling_steps, SETTLING_LEVEL_M);
         }
         self.last = Some((position, foot_z));
         let here = self.floors[self.current];
@@ -648,7 +759,7 @@ impl StoreyTracker {
             .iter()
             .all(|f| (foot_z - f).abs() >= MIN_STOREY_GAP_M);
         // Two level steps: one can be along a tread (the last riser is not the floor).
-        if far_enough && self.level_steps >= SETTLING_STEPS {
+        if far_enough && self.settling_steps >= SETTLING_STEPS {
             self.floors.push(foot_z);
             self.current = self.floors.len() - 1;
             return Some(StoreyChange {

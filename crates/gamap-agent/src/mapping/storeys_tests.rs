@@ -46,12 +46,24 @@ fn hit(o: &Vector3<f64>, d: &Vector3<f64>, b: &Block) -> Option<f64> {
 }
 
 /// z-depth image of a floor plane at `floor_z` (none when `None`) and boxes; outside 0.5–5 m
-/// reads 0, as habitat's sensor.
+/// reads 0.
 fn render(
     k: &Intrinsics,
     wfc: &Isometry3<f64>,
     floor_z: Option<f64>,
     blocks: &[Block],
+) -> Vec<f32> {
+    render_clipping(k, wfc, floor_z, blocks, false)
+}
+
+/// [`render`], or with `clip` as habitat's sensor: beyond 5 m (or nothing hit) reads 5,
+/// nearer than 0.5 m reads 0.5.
+fn render_clipping(
+    k: &Intrinsics,
+    wfc: &Isometry3<f64>,
+    floor_z: Option<f64>,
+    blocks: &[Block],
+    clip: bool,
 ) -> Vec<f32> {
     let o = wfc.translation.vector;
     let mut depth = Vec::with_capacity(k.width as usize * k.height as usize);
@@ -74,8 +86,12 @@ fn render(
             }
             depth.push(if (0.5..=5.0).contains(&t) {
                 t as f32
-            } else {
+            } else if !clip {
                 0.0
+            } else if t > 5.0 {
+                5.0
+            } else {
+                0.5
             });
         }
     }
@@ -94,6 +110,26 @@ fn frame(pose: Pose2, camera_z: f64, floor_z: Option<f64>, blocks: &[Block]) -> 
         intrinsics: k,
         pose,
         world_from_camera: wfc,
+    }
+}
+
+/// [`frame`] from a sensor that clips as habitat's (see [`render_clipping`]).
+fn clipped_frame(
+    pose: Pose2,
+    camera_z: f64,
+    floor_z: Option<f64>,
+    blocks: &[Block],
+) -> Observation {
+    let k = Intrinsics::habitat_default();
+    let wfc = camera_from_agent(&pose, camera_z, 0.0);
+    let depth = render_clipping(&k, &wfc, floor_z, blocks, true);
+    Observation {
+        depth,
+        depth_clip: Some(gamap_task::task::embodiment::DepthClip {
+            near: 0.5,
+            far: 5.0,
+        }),
+        ..frame(pose, camera_z, floor_z, &[])
     }
 }
 
@@ -207,12 +243,10 @@ fn furniture_and_clutter_are_not_stairs() {
     assert_eq!(stairs, vec![], "furniture taken for a stair");
 }
 
-#[test]
-fn a_stairwell_seen_from_the_floor_above_is_a_stair_down() {
-    // The first test's flight under an upper floor at 2.8 m with its well open above it: an
-    // exterior wall along one side, a railing (0.95 m, above the camera) along the other and
-    // across the foot end, open at the top. No tread is in a level camera's view from up
-    // here; the well's wall, seen far below the floor, is.
+/// The first test's flight under an upper floor at 2.8 m with its well open at the top: an
+/// exterior wall along one side, a railing (0.95 m, above the camera) along the other and
+/// across the foot end. Returns the blocks and the x of the flight's head.
+fn stairwell() -> (Vec<Block>, f64) {
     let mut blocks = flight(1.0, 16, 0.175, 0.27);
     // The last riser, where the landing at the upper floor's height begins.
     let top_x = 1.0 + 15.0 * 0.27;
@@ -222,6 +256,14 @@ fn a_stairwell_seen_from_the_floor_above_is_a_stair_down() {
     blocks.push(block([-3.0, -0.5, 2.6], [1.0, 0.5, 2.8]));
     blocks.push(block([1.0, 0.5, 2.8], [top_x, 0.55, 3.75]));
     blocks.push(block([0.95, -0.5, 2.8], [1.0, 0.5, 3.75]));
+    (blocks, top_x)
+}
+
+#[test]
+fn a_stairwell_seen_from_the_floor_above_is_a_stair_down() {
+    // The stairwell seen from 1–2 m back on the landing. No tread is in a level camera's
+    // view from up here; the well's wall, seen far below the floor, is.
+    let (mut blocks, top_x) = stairwell();
     let frames: Vec<Observation> = [top_x + 1.0, top_x + 1.5, top_x + 2.0]
         .iter()
         .flat_map(|&x| {
@@ -268,6 +310,61 @@ fn a_stairwell_seen_from_the_floor_above_is_a_stair_down() {
         })
         .collect();
     assert_eq!(heights_of(&frames, 2.8).stairs(), vec![]);
+}
+
+#[test]
+fn a_stairwell_seen_from_its_head_is_a_stair_down_that_starts_there() {
+    // The agent came along the landing from the side and stands at the flight's head: it saw
+    // the landing's floor up to the well's edge from the side, and looks down the well from
+    // its very edge, where neither the first treads nor the floor at its feet are in view
+    // (nothing nearer than 1.43 m is), and where every ray into the well ends beyond the
+    // sensor's 5 m. As habitat's sensor, those read its far bound.
+    let (blocks, top_x) = stairwell();
+    let frames = |see: fn(Pose2, f64, Option<f64>, &[Block]) -> Observation| -> Vec<Observation> {
+        let mut frames = vec![see(
+            Pose2::new(top_x + 0.3, 1.6, -std::f64::consts::FRAC_PI_2),
+            2.8 + CAM_H,
+            Some(0.0),
+            &blocks,
+        )];
+        for yaw in [-0.25, 0.0, 0.25] {
+            frames.push(see(
+                Pose2::new(top_x + 0.2, 0.0, std::f64::consts::PI + yaw),
+                2.8 + CAM_H,
+                Some(0.0),
+                &blocks,
+            ));
+        }
+        frames
+    };
+    let clipped = heights_of(&frames(clipped_frame), 2.8);
+    let stairs = clipped.stairs();
+    assert!(!stairs.is_empty(), "no flight down found from its head");
+    let s = &stairs[0];
+    assert_eq!(s.direction, StairDirection::Down);
+    // It leaves this floor at the head and runs along the well, toward −x.
+    assert!(
+        (s.foot.x - top_x).abs() <= 2.0 * STAIR_CELL_M && s.foot.y.abs() < 0.5,
+        "foot {:?}, head at x = {top_x}",
+        s.foot
+    );
+    assert!(s.exit.x < s.foot.x - 1.0, "exit {:?}", s.exit);
+    // Without the far bound's readings (a sensor that reads 0 beyond its range) the well is
+    // seen through in fewer cells: those rays are most of what the head shows of it.
+    let holes = |m: &HeightMap| {
+        let g = *m.grid();
+        (0..g.rows)
+            .flat_map(|r| (0..g.cols).map(move |c| Cell::new(r, c)))
+            .filter(|&c| m.seen_through(c).0 >= 3)
+            .count()
+    };
+    let unclipped = heights_of(&frames(frame), 2.8);
+    assert!(
+        holes(&clipped) > 2 * holes(&unclipped),
+        "seen through {} cells with the far bound, {} without",
+        holes(&clipped),
+        holes(&unclipped)
+    );
 }
 
 #[test]
@@ -387,6 +484,45 @@ fn the_tracker_follows_a_climb_and_ignores_a_landing() {
     // Heights that are not numbers change nothing.
     assert_eq!(t.observe(at(0.0), f64::NAN), None);
     assert_eq!(t.current(), 1);
+}
+
+#[test]
+fn a_storey_is_entered_where_the_navmesh_ramps_and_jitters_past_a_flights_foot() {
+    let at = |x: f64| Point2::new(x, 0.0);
+    let mut t = StoreyTracker::new(2.84);
+    for x in 0..5 {
+        assert_eq!(t.observe(at(0.25 * f64::from(x)), 2.84), None);
+    }
+    // Down a flight: 0.164 m a step is never level.
+    for i in 1..=15 {
+        let x = 1.25 + 0.25 * f64::from(i);
+        assert_eq!(
+            t.observe(at(x), 2.84 - 0.164 * f64::from(i)),
+            None,
+            "step {i}"
+        );
+    }
+    // Past the foot (0.38 m by then) the navmesh's surface runs on above the floor and
+    // jitters: 0.307, 0.285, 0.382 m on three forward steps (Recast's detail mesh at
+    // s20005-2's flight in hm3d-like-val). Two steps within 0.1 m settle the storey.
+    assert_eq!(t.observe(at(5.25), 0.307), None);
+    assert_eq!(
+        t.observe(at(5.5), 0.285),
+        Some(StoreyChange {
+            from: 0,
+            to: 1,
+            is_new: true
+        })
+    );
+    assert_eq!(t.floors(), &[2.84, 0.285]);
+    // A start on a flight climbed across its treads (0.097 and 0.099 m on two steps,
+    // `s20050-2`) is still no floor: the start's floor may lie at any height, so it keeps the
+    // strict rule.
+    let mut t = StoreyTracker::new(1.693);
+    assert_eq!(t.observe(at(0.0), 1.693), None);
+    assert_eq!(t.observe(at(0.25), 1.790), None);
+    assert_eq!(t.observe(at(0.5), 1.889), None);
+    assert_eq!(t.floors(), &[1.693]);
 }
 
 #[test]
