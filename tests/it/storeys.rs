@@ -197,18 +197,18 @@ fn on_one_storey_multi_gives_exactly_the_one_storey_records() {
     }
 }
 
-#[test]
-fn an_episode_started_on_a_flight_takes_the_floor_it_walks_onto_as_its_storey() {
-    // HM3D v1 draws starts anywhere navigable: s20003-3 starts halfway up a flight, its toilet
-    // on the floor below. The one-storey floor band of the start height left the toilet out.
+/// Runs `hm3d-like-val`'s episode `id`, which starts on a flight (more than half a metre from
+/// every floor of its house: checked), with nearest-frontier, oracle, `multi`. Returns the
+/// house's floor heights, the run and what was seen.
+fn run_flight_start(id: &str) -> (Vec<f64>, gamap::eval::runner::EpisodeRun, Storeys) {
     let set = load_split("hm3d-like-val").unwrap();
-    let episode = set.episode("s20003-3").unwrap();
+    let episode = set.episode(id).unwrap();
     let house = generate_storeyed_house(storeyed_seed(&episode.scene_id).unwrap());
     let floors: Vec<f64> = house.storeys.iter().map(|s| s.floor_z).collect();
     let start = habitat_to_world(episode.start_position).z;
     assert!(
         floors.iter().all(|f| (start - f).abs() > 0.5),
-        "s20003-3 starts at {start}, the floors are {floors:?}"
+        "{id} starts at {start}, the floors are {floors:?}"
     );
     let mut seen = Storeys::default();
     let run = run_episode(
@@ -218,6 +218,14 @@ fn an_episode_started_on_a_flight_takes_the_floor_it_walks_onto_as_its_storey() 
         Some(&mut seen),
     )
     .unwrap();
+    (floors, run, seen)
+}
+
+#[test]
+fn an_episode_started_on_a_flight_takes_the_floor_it_walks_onto_as_its_storey() {
+    // HM3D v1 draws starts anywhere navigable: s20003-3 starts halfway up a flight, its toilet
+    // on the floor below. The one-storey floor band of the start height left the toilet out.
+    let (floors, run, seen) = run_flight_start("s20003-3");
     assert!(run.record.metrics.success, "{:?}", run.record.metrics);
     assert_eq!(seen.floors.len(), 1, "{:?}", seen.floors);
     assert!(
@@ -234,23 +242,7 @@ fn a_start_on_a_flight_with_no_floor_in_view_walks_off_it() {
     // down), so its maps hold nothing reachable. The agent walks off the most open way it saw
     // while looking around, takes the floor it settles on as the start's storey, and finds
     // the tv there; without it, it gave up on the spot (41 steps, 0.07 m).
-    let set = load_split("hm3d-like-val").unwrap();
-    let episode = set.episode("s20002-1").unwrap();
-    let house = generate_storeyed_house(storeyed_seed(&episode.scene_id).unwrap());
-    let floors: Vec<f64> = house.storeys.iter().map(|s| s.floor_z).collect();
-    let start = habitat_to_world(episode.start_position).z;
-    assert!(
-        floors.iter().all(|f| (start - f).abs() > 0.5),
-        "s20002-1 starts at {start}, the floors are {floors:?}"
-    );
-    let mut seen = Storeys::default();
-    let run = run_episode(
-        &oracle(Method::NearestFrontier, StoreyMode::Multi),
-        &set,
-        episode,
-        Some(&mut seen),
-    )
-    .unwrap();
+    let (floors, run, seen) = run_flight_start("s20002-1");
     assert!(run.record.metrics.success, "{:?}", run.record.metrics);
     // One storey, the ground floor's (the start's floor is set from the level surfaces seen
     // at the flight's foot, within a riser and a half of it).

@@ -194,6 +194,15 @@ fn height_map(maps: &Maps, floor_z: f64) -> Result<HeightMap, AgentError> {
 
 /// Steps the agent walks off a start that may be a flight before it gives up on it.
 const WALK_OFF_PATIENCE: usize = 40;
+/// Headings closer than this share one entry of the depth seen ahead, radians (about 15°:
+/// half a 30° turn).
+const SAME_HEADING_RAD: f64 = 0.26;
+
+/// Whether headings `a` and `b` share one entry of the depth seen ahead.
+fn same_heading(a: f64, b: f64) -> bool {
+    gamap_task::geometry::wrap_angle(a - b).abs() < SAME_HEADING_RAD
+}
+
 /// Straight ahead is the middle fifth of the frame's columns and rows.
 const AHEAD_FRACTION: usize = 5;
 
@@ -328,8 +337,11 @@ impl Agent {
         if storeys.tracker.start_unconfirmed() {
             let yaw = observation.pose.yaw;
             let ahead = depth_ahead(observation);
-            let same = |y: f64| gamap_task::geometry::wrap_angle(y - yaw).abs() < 0.26;
-            match storeys.depth_ahead.iter_mut().find(|(y, _)| same(*y)) {
+            match storeys
+                .depth_ahead
+                .iter_mut()
+                .find(|(y, _)| same_heading(*y, yaw))
+            {
                 Some(entry) => *entry = (yaw, ahead),
                 None => storeys.depth_ahead.push((yaw, ahead)),
             }
@@ -653,7 +665,7 @@ impl Agent {
             if let Some(w) = storeys.walking_off.take() {
                 storeys
                     .depth_ahead
-                    .retain(|(y, _)| gamap_task::geometry::wrap_angle(y - w.yaw).abs() >= 0.26);
+                    .retain(|(y, _)| !same_heading(*y, w.yaw));
                 storeys.walking_off = Some(WalkOff { yaw: f64::NAN, ..w });
             }
         }
