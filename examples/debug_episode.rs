@@ -1,7 +1,7 @@
 //! Prints what the agent decides at each step of one episode (a debugging aid).
 //! `cargo run --release --example debug_episode -- SPLIT EPISODE [METHOD] [default]`
 //! (`STOREYS=multi` runs the agent on every storey; each line then names the storey and any
-//! stair event)
+//! stair event; `STAIR_CHOICE=when_explored` or `as_frontier` sets `[agent] stair_choice`)
 //! (`default` runs the built-in default perception instead of the privileged oracle; every
 //! detection is then printed with what its pixels really show). `DUMP_STEP=N` also prints the
 //! map around the agent at step N (`DUMP_RADIUS` cells, 40 by default): `A` agent, `F` frontier
@@ -108,6 +108,14 @@ impl StepObserver for Printer {
                     });
                 }
                 println!("{line}");
+            }
+        }
+        for (k, s) in agent.known_stairs().iter().enumerate() {
+            if s.target_beyond {
+                println!(
+                    "    the target was seen beyond stair {k} ({:?})",
+                    s.direction
+                );
             }
         }
         if t.stair.is_some() {
@@ -221,6 +229,9 @@ fn main() -> anyhow::Result<()> {
     }
     if std::env::var("STOREYS").is_ok_and(|s| s == "multi") {
         config.agent.storeys = gamap::config::StoreyMode::Multi;
+    }
+    if let Ok(choice) = std::env::var("STAIR_CHOICE") {
+        config.agent.stair_choice = choice.parse().map_err(anyhow::Error::msg)?;
     }
     if let Some(seed) = gamap::sim::house::storeyed::storeyed_seed(&episode.scene_id) {
         let house = gamap::sim::house::storeyed::generate_storeyed_house(seed);

@@ -367,7 +367,7 @@ fn eval_compare_pairs_the_committed_val_runs_episode_by_episode() {
 
     // By storey change, on the multi-storey houses: the one-storey agent against the one on
     // every storey (counted with Python from the episode file's heights and the records: 11
-    // goals on another storey, 0 and 9 solved; 19 on the start's, 18 and 18).
+    // goals on another storey, 0 and 8 solved; 19 on the start's, 18 and 18).
     let storeys =
         |k: &str| format!("{root}/docs/results/hm3d-like-val-mini-oracle{k}/nearest-frontier");
     let (ok, stdout, stderr) = gamap(&[
@@ -380,7 +380,7 @@ fn eval_compare_pairs_the_committed_val_runs_episode_by_episode() {
     ]);
     assert!(ok, "{stderr}");
     assert!(
-        stdout.contains("| goal on another storey | 11 | 0.0 | 81.8 | 0 | 9 | 0.004 |"),
+        stdout.contains("| goal on another storey | 11 | 0.0 | 72.7 | 0 | 8 | 0.008 |"),
         "{stdout}"
     );
     assert!(

@@ -264,6 +264,8 @@ fn committed_hm3d_like_val_mini_oracle_records_reproduce() {
         &["s20001-2", "s20000-0", "s20005-2"],
     );
     reproduce_split(multi, split, "gamap", &["s20004-1"]);
+    // VLFM-style, and a flight down refused at its foot (`s20005-0`, docs/storeys.md).
+    reproduce_split(multi, split, "value-map", &["s20001-2", "s20005-0"]);
 }
 
 #[test]

@@ -3,8 +3,8 @@
 //! there that the one-storey agent cannot reach; on the built-in one-storey houses it acts
 //! exactly as the one-storey agent.
 
-use gamap::agent::{Agent, Mode, StairEvent, StepTrace};
-use gamap::config::{Config, Method, StoreyMode};
+use gamap::agent::{Agent, Mode, StairEvent, StairReason, StepTrace};
+use gamap::config::{Config, Method, StairChoice, StoreyMode};
 use gamap::eval::runner::{StepObserver, run_episode};
 use gamap::mapping::StairDirection;
 use gamap::observation::{Action, Observation};
@@ -24,6 +24,8 @@ struct Storeys {
     actions: Vec<Action>,
     /// Per step: storeys with a map.
     storeys_known: Vec<usize>,
+    /// At each stair taken: the step, whether a frontier of the storey was reachable, why.
+    taken: Vec<(usize, bool, StairReason)>,
 }
 
 fn explored(agent: &Agent, storey: usize) -> usize {
@@ -49,6 +51,10 @@ impl StepObserver for Storeys {
         self.actions.push(t.action);
         self.storeys_known
             .push((0..4).filter(|&k| agent.storey_maps(k).is_some()).count());
+        if let Some(StairEvent::Taken { because, .. }) = t.stair {
+            let reachable = t.frontiers.iter().any(|f| f.distance_m.is_finite());
+            self.taken.push((t.step, reachable, because));
+        }
         self.floors = agent.storey_floors();
         self.explored_at_end = (0..self.floors.len()).map(|s| explored(agent, s)).collect();
     }
@@ -94,9 +100,9 @@ fn a_goal_on_another_storey_is_found_by_taking_the_stairs_and_that_storey_has_it
             StairDirection::Down
         };
         assert!(
-            seen.steps
-                .iter()
-                .any(|s| s.2 == Some(StairEvent::Taken { direction })),
+            seen.steps.iter().any(
+                |s| matches!(s.2, Some(StairEvent::Taken { direction: d, .. }) if d == direction)
+            ),
             "{id}"
         );
         assert!(seen.steps.iter().any(|s| s.3 == Mode::Stair), "{id}");
@@ -163,6 +169,82 @@ fn a_goal_on_another_storey_is_found_by_taking_the_stairs_and_that_storey_has_it
             single.record.metrics
         );
     }
+}
+
+#[test]
+fn a_stair_to_a_storey_not_visited_is_weighed_as_a_frontier_and_sooner_taken() {
+    // s20001-2's bed is a storey up. Weighed as a frontier (the default), the flight is taken
+    // while the ground floor still has reachable frontiers, once it is the nearest place left
+    // to explore (path to its foot plus its length); with `when_explored` only once nothing
+    // reachable is left there. Measured: taken at step 109 against 221, the bed found in 172
+    // steps against 334.
+    let set = load_split("hm3d-like-val-mini").unwrap();
+    let episode = set.episode("s20001-2").unwrap();
+    let mut taken = Vec::new();
+    for choice in [StairChoice::AsFrontier, StairChoice::WhenExplored] {
+        let mut config = oracle(Method::NearestFrontier, StoreyMode::Multi);
+        config.agent.stair_choice = choice;
+        let mut seen = Storeys::default();
+        let run = run_episode(&config, &set, episode, Some(&mut seen)).unwrap();
+        assert!(run.record.metrics.success, "{choice:?}");
+        taken.push((seen.taken[0], run.record.metrics.steps));
+    }
+    let [
+        (as_frontier, frontier_steps),
+        (when_explored, explored_steps),
+    ] = taken[..]
+    else {
+        unreachable!()
+    };
+    assert!(
+        as_frontier.1,
+        "taken with no frontier left: {as_frontier:?}"
+    );
+    assert!(
+        !when_explored.1,
+        "taken with a frontier left: {when_explored:?}"
+    );
+    assert_eq!(as_frontier.2, StairReason::AsFrontier);
+    assert_eq!(when_explored.2, StairReason::StoreyExplored);
+    assert!(as_frontier.0 < when_explored.0);
+    assert!(frontier_steps < explored_steps);
+    // The default is the frontier rule, and configs at it keep their hash (the committed
+    // records of `multi` name it).
+    assert_eq!(
+        Config::default().agent.stair_choice,
+        StairChoice::AsFrontier
+    );
+    assert_eq!(
+        oracle(Method::NearestFrontier, StoreyMode::Multi).hash(),
+        "a09ec36aa65909c4"
+    );
+}
+
+#[test]
+fn a_target_seen_up_a_stairwell_sends_the_agent_up_that_flight() {
+    // hm3d-like-calib's s21029-0: a plant stands on the ground floor and one upstairs, seen up
+    // the well from the ground floor at step 127 (measured) while frontiers were left there.
+    // The flight is taken for it, and the plant upstairs is the one found (without the rule,
+    // nearest-frontier found the ground floor's at step 179).
+    let set = load_split("hm3d-like-calib").unwrap();
+    let episode = set.episode("s21029-0").unwrap();
+    let mut seen = Storeys::default();
+    let run = run_episode(
+        &oracle(Method::NearestFrontier, StoreyMode::Multi),
+        &set,
+        episode,
+        Some(&mut seen),
+    )
+    .unwrap();
+    assert!(run.record.metrics.success, "{:?}", run.record.metrics);
+    let (step, _, because) = seen.taken[0];
+    assert_eq!(because, StairReason::TargetSeen, "{:?}", seen.taken);
+    // Taken from exploring on the ground floor, before its frontiers were weighed.
+    assert_eq!(seen.steps[step].0, 0);
+    assert_eq!(seen.steps[step - 1].3, Mode::Explore);
+    // Up, and the episode ends there.
+    assert_eq!(seen.steps.last().unwrap().0, 1);
+    assert!(seen.floors[1] - seen.floors[0] > 2.0, "{:?}", seen.floors);
 }
 
 #[test]

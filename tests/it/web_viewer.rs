@@ -156,15 +156,42 @@ fn content(img: &image::RgbImage, r: &Region) -> (usize, usize) {
 /// The Overview's camera RGB and depth views are drawn whole, in many colours (an evicted or
 /// missing frame leaves a view blank).
 fn assert_shows_camera(img: &image::RgbImage, step: i64) {
-    for r in [&CAMERA, &DEPTH] {
+    if let Some(problem) = camera_problem(img, step) {
+        panic!("{problem}");
+    }
+}
+
+/// What [`assert_shows_camera`] would fail on, if anything.
+fn camera_problem(img: &image::RgbImage, step: i64) -> Option<String> {
+    [&CAMERA, &DEPTH].into_iter().find_map(|r| {
         let (drawn, colours) = content(img, r);
         let area = r.x.len() * r.y.len();
-        assert!(
-            drawn * 10 > area * 9 && colours > 300,
-            "{} at step {step}: {drawn} of {area} pixels drawn, {colours} colours",
-            r.name
-        );
+        (drawn * 10 <= area * 9 || colours <= 300).then(|| {
+            format!(
+                "{} at step {step}: {drawn} of {area} pixels drawn, {colours} colours",
+                r.name
+            )
+        })
+    })
+}
+
+/// What an Overview at `step` lacks, if anything: the camera views drawn whole, and a map in
+/// the occupancy and GA views (at step 0 only the start's surroundings are known).
+fn overview_problem(img: &image::RgbImage, step: i64) -> Option<String> {
+    if img.dimensions() != (WIDTH, HEIGHT) {
+        return Some(format!("a {:?} picture at step {step}", img.dimensions()));
     }
+    camera_problem(img, step).or_else(|| {
+        [&OCCUPANCY, &GA_MAP].into_iter().find_map(|r| {
+            let (drawn, colours) = content(img, r);
+            (drawn < 100 || colours <= 3).then(|| {
+                format!(
+                    "{} at step {step}: {drawn} pixels drawn, {colours} colours",
+                    r.name
+                )
+            })
+        })
+    })
 }
 
 #[test]
@@ -198,22 +225,26 @@ fn a_500_step_failure_shows_camera_and_maps_in_the_web_viewer_at_its_first_decis
 
     let list = shot_steps.map(|s| s.to_string()).join(",");
     screenshot(rrd.as_os_str(), &list, &dir.join("overview.png"), 420);
-    for step in shot_steps {
-        let path = dir.join(format!("overview_{step}.png"));
-        let img = image::open(&path)
+    let open = |path: &Path| {
+        image::open(path)
             .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
-            .into_rgb8();
-        assert_eq!(img.dimensions(), (WIDTH, HEIGHT));
-        assert_shows_camera(&img, step);
-        // A map: there (at step 0 only the start's surroundings are known).
-        for r in [&OCCUPANCY, &GA_MAP] {
-            let (drawn, colours) = content(&img, r);
-            assert!(
-                drawn >= 100 && colours > 3,
-                "{} at step {step}: {drawn} pixels drawn, {colours} colours",
-                r.name
-            );
+            .into_rgb8()
+    };
+    for step in shot_steps {
+        let Some(problem) =
+            overview_problem(&open(&dir.join(format!("overview_{step}.png"))), step)
+        else {
+            continue;
+        };
+        // A loaded machine can leave a view blank in the first pass while the viewer still
+        // decodes its 500 steps (seen with a build beside it): shoot that step once more on
+        // its own. A view that is never drawn stays blank.
+        let again = dir.join(format!("again_{step}.png"));
+        screenshot(rrd.as_os_str(), &step.to_string(), &again, 420);
+        if let Some(still) = overview_problem(&open(&again), step) {
+            panic!("{still} (first pass: {problem})");
         }
+        eprintln!("web viewer: {problem} in the first pass, drawn when shot again");
     }
     let _ = std::fs::remove_dir_all(&dir);
 }

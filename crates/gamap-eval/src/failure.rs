@@ -173,7 +173,8 @@ pub enum DecisiveKind {
     Stuck,
     /// The step limit reached.
     OutOfSteps,
-    /// A stair taken (`[agent] storeys = "multi"`): the storey was explored, another chosen.
+    /// A stair taken (`[agent] storeys = "multi"`): another storey chosen (the trace's stair
+    /// event says why).
     StairTaken,
     /// A stair the agent could not follow, refused for the rest of the episode.
     StairRefused,
@@ -190,7 +191,7 @@ impl DecisiveKind {
             DecisiveKind::GoalDetected => "the goal detected, then not reached",
             DecisiveKind::Stuck => "no progress from here on: the planner gave up",
             DecisiveKind::OutOfSteps => "out of steps",
-            DecisiveKind::StairTaken => "a stair taken: this storey explored",
+            DecisiveKind::StairTaken => "a stair taken to another storey",
             DecisiveKind::StairRefused => "a stair that could not be followed, refused",
         }
     }

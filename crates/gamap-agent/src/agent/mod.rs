@@ -29,7 +29,7 @@ pub use detector::{
     Detection, Detector, PrivilegedOracleDetector, ZeroShotDetector, category_attribute,
 };
 pub use policy::{Policy, PolicyContext, select_frontier};
-pub use storeys::{KnownStair, StairEvent};
+pub use storeys::{KnownStair, StairEvent, StairReason};
 
 /// Why the agent could not take a step.
 #[derive(Debug, thiserror::Error)]
@@ -486,6 +486,9 @@ impl Agent {
                 )
             })
             .unwrap_or_default();
+        if let Some(d) = detection.as_ref() {
+            self.note_target_beyond(observation, &d.pixels);
+        }
         if !self.target_points.is_empty() {
             self.evidence
                 .observe(observation, &strong_points, &self.target_points);
@@ -829,6 +832,10 @@ impl Agent {
             return Ok(());
         }
 
+        // The target seen up or down a flight: that storey first.
+        if self.take_stair_to_target(trace)? {
+            return Ok(());
+        }
         let frontiers: Vec<Frontier> = self
             .maps
             .frontiers(&self.config.frontier)
@@ -839,7 +846,11 @@ impl Agent {
                     .all(|b| (f.goal - b).norm() > SAME_PLACE_M)
             })
             .collect();
-        let distances = self.frontier_distances(pose, &frontiers);
+        // Flights to storeys not visited yet, weighed beside the frontiers (after them, so
+        // the frontiers keep their indices): their distance is the path to the foot plus the
+        // flight, their value unscored.
+        let stairs = self.stair_frontiers();
+        let distances = self.frontier_distances(pose, &frontiers, &stairs);
         let ctx = PolicyContext {
             pose,
             maps: &self.maps,
@@ -847,7 +858,7 @@ impl Agent {
             max_depth: 0.0,
             frame_target_score: None,
         };
-        let values = self.policy.frontier_values(&ctx, &frontiers);
+        let mut values = self.policy.frontier_values(&ctx, &frontiers);
         trace.frontiers = frontiers
             .into_iter()
             .zip(values.iter().copied().zip(distances.iter().copied()))
@@ -860,6 +871,8 @@ impl Agent {
         if self.inspect(trace, &values)? {
             return Ok(());
         }
+        let frontier_count = values.len();
+        values.resize(frontier_count + stairs.len(), None);
         let mut distances = distances;
         for _attempt in 0..3 {
             let current = self.current_goal.and_then(|g| {
@@ -877,6 +890,15 @@ impl Agent {
             ) else {
                 break;
             };
+            if let Some(stair) = i.checked_sub(frontier_count).map(|k| stairs[k].stair) {
+                if self.begin_climb(stair, storeys::StairReason::AsFrontier, trace)? {
+                    self.current_goal = None;
+                    return Ok(());
+                }
+                // Refused at once: weigh the rest again.
+                distances[i] = f32::INFINITY;
+                continue;
+            }
             let f = &trace.frontiers[i].frontier;
             let goal = f.goal;
             let goals: Vec<(usize, usize)> = f.cells.iter().map(|c| (c.row, c.col)).collect();
@@ -1019,15 +1041,29 @@ impl Agent {
     /// Geodesic distance from the agent to each frontier over the known traversible map.
     /// Path length from the agent to each frontier's nearest cell on the current map
     /// (`+∞` where unreachable).
-    fn frontier_distances(&mut self, pose: Pose2, frontiers: &[Frontier]) -> Vec<f32> {
-        let cells: Vec<&[Cell]> = frontiers.iter().map(|f| f.cells.as_slice()).collect();
-        self.planner.distances_to(
+    /// Path lengths to each frontier, then to each stair's foot plus the flight's length.
+    fn frontier_distances(
+        &mut self,
+        pose: Pose2,
+        frontiers: &[Frontier],
+        stairs: &[storeys::StairFrontier],
+    ) -> Vec<f32> {
+        let cells: Vec<&[Cell]> = frontiers
+            .iter()
+            .map(|f| f.cells.as_slice())
+            .chain(stairs.iter().map(|s| s.cells.as_slice()))
+            .collect();
+        let mut distances = self.planner.distances_to(
             self.maps.obstacles(),
             self.maps.explored_box(),
             self.maps.grid(),
             pose,
             self.config.sim.forward_step,
             &cells,
-        )
+        );
+        for (d, s) in distances[frontiers.len()..].iter_mut().zip(stairs) {
+            *d += s.length_m as f32;
+        }
+        distances
     }
 }

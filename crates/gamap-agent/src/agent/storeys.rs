@@ -5,8 +5,11 @@
 //! its height, stairs from depth. Each storey keeps what a one-storey agent keeps — obstacle,
 //! explored and GA maps, planner, target points, places given up — and only the current one is
 //! updated; points above or below the current storey's band are left out of its maps. A stair
-//! is taken when the current storey has no reachable frontier left (every method alike: what is
-//! left to explore decides, as the frontier rule does on one storey); the agent follows the
+//! to a storey not visited yet is one more frontier, at its foot's path length plus its own,
+//! with nothing scored for it (`[agent] stair_choice = "as_frontier"`; `"when_explored"` takes
+//! it only once the storey is explored); a stair back to a storey visited, or any stair when
+//! the current storey has no reachable frontier left, is taken then (every method alike: what
+//! is left to explore decides, as the frontier rule does on one storey); the agent follows the
 //! flight to its top with the ordinary actions on the current storey's map, where the flight's
 //! cells are passable, and enters the other storey when its height settles there. A flight it
 //! cannot follow is refused and never chosen again. On a house of one storey no stair is ever
@@ -16,7 +19,7 @@ use nalgebra::{Point2, Vector2};
 use serde::Serialize;
 
 use super::{Agent, AgentError, Mode, StepTrace, confirm};
-use crate::config::Config;
+use crate::config::{Config, StairChoice};
 use crate::mapping::storeys::{
     HeightMap, MIN_STOREY_GAP_M, STOREY_TOLERANCE_M, StairDirection, StoreyTracker,
     floor_height_seen,
@@ -54,10 +57,12 @@ const FOOT_DILATION_M: f64 = 0.35;
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 #[serde(rename_all = "snake_case", tag = "event")]
 pub enum StairEvent {
-    /// A stair was chosen: nothing reachable was left to explore on this storey.
+    /// A stair was chosen.
     Taken {
         /// Up or down.
         direction: StairDirection,
+        /// Why it was chosen.
+        because: StairReason,
     },
     /// A stair could not be followed; it is not chosen again.
     Refused,
@@ -68,6 +73,19 @@ pub enum StairEvent {
         /// Whether it had not been on it before.
         is_new: bool,
     },
+}
+
+/// Why a stair was taken.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StairReason {
+    /// Weighed as a frontier to a storey not visited yet, it won (`stair_choice =
+    /// "as_frontier"`).
+    AsFrontier,
+    /// Nothing reachable was left to explore on this storey.
+    StoreyExplored,
+    /// The target was seen beyond it, up or down its well.
+    TargetSeen,
 }
 
 /// A flight the agent knows, on the storey it was seen from.
@@ -85,9 +103,21 @@ pub struct KnownStair {
     pub to: Option<usize>,
     /// It could not be followed.
     pub refused: bool,
+    /// The target was seen beyond it (up or down its well) since it was last taken.
+    pub target_beyond: bool,
     /// Cells of this storey's fine grid kept passable while following it (its obstacle points
     /// are the steps themselves).
     passable: Vec<usize>,
+}
+
+/// A flight to a storey not visited yet, weighed beside the frontiers.
+pub(super) struct StairFrontier {
+    /// Its index among the current storey's known stairs.
+    pub stair: usize,
+    /// The cells that count as its foot.
+    pub cells: Vec<Cell>,
+    /// Foot to exit as seen, metres: added to the path's length to the foot.
+    pub length_m: f64,
 }
 
 /// What one storey keeps while the agent is on another.
@@ -405,6 +435,7 @@ impl Agent {
                     rise_m,
                     to: Some(change.from),
                     refused: false,
+                    target_beyond: false,
                     passable: corridor(&grid, position, from, CORRIDOR_HALF_WIDTH_M),
                 });
             }
@@ -542,6 +573,7 @@ impl Agent {
                     rise_m: region.rise_m,
                     to: leads_to,
                     refused: false,
+                    target_beyond: false,
                     passable,
                 }),
             }
@@ -776,15 +808,139 @@ impl Agent {
         }) else {
             return Ok(false);
         };
+        self.begin_climb(chosen, StairReason::StoreyExplored, trace)
+    }
+
+    /// With `[agent] stair_choice = "as_frontier"`: the flights from this storey to one not
+    /// visited yet, to be weighed beside its frontiers (none while climbing, or otherwise).
+    pub(super) fn stair_frontiers(&self) -> Vec<StairFrontier> {
+        let Some(storeys) = self.storeys.as_ref() else {
+            return Vec::new();
+        };
+        if self.config.agent.stair_choice != StairChoice::AsFrontier || storeys.climb.is_some() {
+            return Vec::new();
+        }
+        let grid = self.maps.grid();
+        let reach = (FOOT_DILATION_M / grid.resolution).round() as i64;
+        storeys.stairs[storeys.tracker.current()]
+            .iter()
+            .enumerate()
+            .filter(|(_, s)| !s.refused && s.to.is_none())
+            .filter_map(|(stair, s)| {
+                let foot = grid.world_to_cell(s.foot)?;
+                // The cells the climb's first leg accepts as the foot (its goal dilation).
+                let cells = (-reach..=reach)
+                    .flat_map(|dr| (-reach..=reach).map(move |dc| (dr, dc)))
+                    .filter(|(dr, dc)| dr * dr + dc * dc <= reach * reach)
+                    .map(|(dr, dc)| (foot.row as i64 + dr, foot.col as i64 + dc))
+                    .filter(|&(r, c)| grid.contains_signed(r, c))
+                    .map(|(r, c)| Cell::new(r as usize, c as usize))
+                    .collect();
+                Some(StairFrontier {
+                    stair,
+                    cells,
+                    length_m: (s.exit - s.foot).norm(),
+                })
+            })
+            .collect()
+    }
+
+    /// A detection whose points lie mostly above (below) the current storey's band marks the
+    /// known flight up (down) whose foot is nearest to them: the target is on the storey that
+    /// flight leads to, where it may be stopped at, so the flight is taken next
+    /// ([`Agent::take_stair_to_target`]). Nothing is noted while climbing (the band is still
+    /// the storey left's).
+    pub(super) fn note_target_beyond(&mut self, obs: &Observation, pixels: &[u32]) {
+        let Some((low, high)) = self.storey_band() else {
+            return;
+        };
+        let Some(storeys) = self.storeys.as_mut() else {
+            return;
+        };
+        if storeys.climb.is_some() || pixels.is_empty() {
+            return;
+        }
+        let stride = (pixels.len() / super::TARGET_POINTS_PER_FRAME).max(1);
+        let (mut above, mut below, mut sampled) = (Vec::new(), Vec::new(), 0usize);
+        for p in pixels
+            .iter()
+            .step_by(stride)
+            .filter_map(|&i| obs.world_point(i as usize))
+        {
+            sampled += 1;
+            if p.z > high {
+                above.push(p.xy());
+            } else if p.z < low {
+                below.push(p.xy());
+            }
+        }
+        let current = storeys.tracker.current();
+        for (points, direction) in [(above, StairDirection::Up), (below, StairDirection::Down)] {
+            if 2 * points.len() <= sampled {
+                continue;
+            }
+            let centre =
+                points.iter().fold(Vector2::zeros(), |a, p| a + p.coords) / points.len() as f64;
+            let nearest = storeys.stairs[current]
+                .iter_mut()
+                .filter(|s| s.direction == direction && !s.refused)
+                .min_by(|a, b| {
+                    (a.foot.coords - centre)
+                        .norm()
+                        .total_cmp(&(b.foot.coords - centre).norm())
+                });
+            if let Some(stair) = nearest {
+                stair.target_beyond = true;
+            }
+        }
+    }
+
+    /// Takes the flight the target was seen beyond, if any (to a storey visited or not).
+    /// Returns false (leaving `trace` alone) when there is none.
+    pub(super) fn take_stair_to_target(
+        &mut self,
+        trace: &mut StepTrace,
+    ) -> Result<bool, AgentError> {
+        let Some(storeys) = self.storeys.as_ref() else {
+            return Ok(false);
+        };
+        let current = storeys.tracker.current();
+        let Some(stair) = storeys.stairs[current]
+            .iter()
+            .position(|s| s.target_beyond && !s.refused)
+        else {
+            return Ok(false);
+        };
+        self.begin_climb(stair, StairReason::TargetSeen, trace)
+    }
+
+    /// Starts the climb of the current storey's flight `stair` and takes its first step.
+    /// Returns false, refusing the flight, when it cannot be followed.
+    pub(super) fn begin_climb(
+        &mut self,
+        stair: usize,
+        because: StairReason,
+        trace: &mut StepTrace,
+    ) -> Result<bool, AgentError> {
+        let Some(storeys) = self.storeys.as_mut() else {
+            return Ok(false);
+        };
+        let current = storeys.tracker.current();
+        let Some(direction) = storeys.stairs[current].get(stair).map(|s| s.direction) else {
+            return Ok(false);
+        };
         storeys.climb = Some(Climb {
-            stair: chosen,
+            stair,
             started: self.steps,
             on_flight: false,
             at_top: 0,
         });
-        storeys.event = Some(StairEvent::Taken {
-            direction: stairs[chosen].direction,
-        });
+        // Whatever was seen beyond this storey's flights is looked for on the other side now
+        // (kept, it would bring the agent back up the flight it came down by).
+        for s in &mut storeys.stairs[current] {
+            s.target_beyond = false;
+        }
+        storeys.event = Some(StairEvent::Taken { direction, because });
         self.climb_step(trace)
     }
 

@@ -288,7 +288,7 @@ named_enum! {
         /// another storey's floor is never entered on purpose.
         Single => "single",
         /// A map per storey: the agent tells storeys apart by its own height, finds stairs in
-        /// depth, takes them when its storey is explored or the target was seen on another,
+        /// depth, takes them as `[agent] stair_choice` says or when the target was seen beyond,
         /// and stops only on the target's storey (`agent::storeys`). On a one-storey house it
         /// acts exactly as `single`.
         Multi => "multi",
@@ -303,12 +303,45 @@ impl Default for StoreyMode {
     }
 }
 
+named_enum! {
+    /// When the agent on every storey takes a stair to a storey it has not been on
+    /// (`[agent] stair_choice`; with `storeys = "single"` there are none).
+    StairChoice("stair choice") {
+        /// Only once nothing reachable is left to explore on the current storey.
+        WhenExplored => "when_explored",
+        /// As a frontier among the storey's own: the flight to a storey not yet visited counts
+        /// as one more frontier, at the path's length to its foot plus the flight's, with
+        /// nothing scored for it (the score beyond it lies on another storey's map), so each
+        /// method weighs it as it weighs an unscored frontier. A flight back to a storey
+        /// already visited is still taken only when this one is explored.
+        AsFrontier => "as_frontier",
+    }
+}
+
+// `named_enum!` derives no Default, so it cannot be derived here.
+#[allow(clippy::derivable_impls)]
+impl Default for StairChoice {
+    fn default() -> Self {
+        StairChoice::AsFrontier
+    }
+}
+
 /// The agent's own settings across methods (`[agent]`).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct AgentConfig {
     /// One storey or every storey (every method alike).
     pub storeys: StoreyMode,
+    /// When a stair to a new storey is taken (`storeys = "multi"` only).
+    #[serde(skip_serializing_if = "StairChoice::is_default")]
+    pub stair_choice: StairChoice,
+}
+
+impl StairChoice {
+    /// Whether this is the default (then it is not written, so configs keep their hash).
+    pub fn is_default(&self) -> bool {
+        *self == Self::default()
+    }
 }
 
 impl AgentConfig {
