@@ -896,6 +896,7 @@ impl Agent {
                     return Ok(());
                 }
                 // Refused at once: weigh the rest again.
+                trace.mode = Mode::Explore;
                 distances[i] = f32::INFINITY;
                 continue;
             }
@@ -1038,10 +1039,8 @@ impl Agent {
         best.map(|b| b.1)
     }
 
-    /// Geodesic distance from the agent to each frontier over the known traversible map.
-    /// Path length from the agent to each frontier's nearest cell on the current map
-    /// (`+∞` where unreachable).
-    /// Path lengths to each frontier, then to each stair's foot plus the flight's length.
+    /// Path length from the agent to each frontier's nearest cell on the current map, then to
+    /// each stair's foot plus the flight's length (`+∞` where unreachable).
     fn frontier_distances(
         &mut self,
         pose: Pose2,
