@@ -71,21 +71,12 @@ fn window_cells(
     }
     out.clear();
     let r = (radius_m / grid.resolution).round().max(0.0) as i64;
-    for c in &frontier.cells {
-        for dr in -r..=r {
-            for dc in -r..=r {
-                if dr * dr + dc * dc > r * r {
-                    continue;
-                }
-                let (row, col) = (c.row as i64 + dr, c.col as i64 + dc);
-                if !grid.contains_signed(row, col) {
-                    continue;
-                }
-                let i = grid.index(Cell::new(row as usize, col as usize));
-                if stamp[i] != tick {
-                    stamp[i] = tick;
-                    out.push(i);
-                }
+    for &c in &frontier.cells {
+        for cell in grid.disc(c, r) {
+            let i = grid.index(cell);
+            if stamp[i] != tick {
+                stamp[i] = tick;
+                out.push(i);
             }
         }
     }

@@ -829,13 +829,7 @@ impl Agent {
             .filter_map(|(stair, s)| {
                 let foot = grid.world_to_cell(s.foot)?;
                 // The cells the climb's first leg accepts as the foot (its goal dilation).
-                let cells = (-reach..=reach)
-                    .flat_map(|dr| (-reach..=reach).map(move |dc| (dr, dc)))
-                    .filter(|(dr, dc)| dr * dr + dc * dc <= reach * reach)
-                    .map(|(dr, dc)| (foot.row as i64 + dr, foot.col as i64 + dc))
-                    .filter(|&(r, c)| grid.contains_signed(r, c))
-                    .map(|(r, c)| Cell::new(r as usize, c as usize))
-                    .collect();
+                let cells = grid.disc(foot, reach).collect();
                 Some(StairFrontier {
                     stair,
                     cells,

@@ -155,6 +155,18 @@ impl GridSpec {
         Cell::new(index / self.cols, index % self.cols)
     }
 
+    /// The grid's cells within `radius` cells of `center` (squared offsets up to `radius²`),
+    /// row by row: a dilation kernel, a window, a goal's tolerance.
+    pub fn disc(&self, center: Cell, radius: i64) -> impl Iterator<Item = Cell> + '_ {
+        let (row, col) = (center.row as i64, center.col as i64);
+        (-radius..=radius)
+            .flat_map(move |dr| (-radius..=radius).map(move |dc| (dr, dc)))
+            .filter(move |(dr, dc)| dr * dr + dc * dc <= radius * radius)
+            .map(move |(dr, dc)| (row + dr, col + dc))
+            .filter(|&(r, c)| self.contains_signed(r, c))
+            .map(|(r, c)| Cell::new(r as usize, c as usize))
+    }
+
     /// Whether signed `(row, col)` lies inside the grid.
     pub fn contains_signed(&self, row: i64, col: i64) -> bool {
         row >= 0 && col >= 0 && (row as u64) < self.rows as u64 && (col as u64) < self.cols as u64
@@ -321,6 +333,30 @@ mod tests {
             g.world_to_cell(Point2::new(0.99, -2.01)),
             Some(Cell::new(239, 239))
         );
+    }
+
+    #[test]
+    fn a_disc_is_every_grid_cell_within_its_radius_row_by_row() {
+        // Against the plain scan of the whole grid, at a corner (clipped) and inside.
+        let g = GridSpec::new(0.5, Point2::new(0.0, 0.0), 7, 9).unwrap();
+        for (center, radius) in [
+            (Cell::new(0, 0), 2),
+            (Cell::new(3, 4), 3),
+            (Cell::new(6, 8), 0),
+        ] {
+            let scan: Vec<Cell> = (0..g.rows)
+                .flat_map(|r| (0..g.cols).map(move |c| Cell::new(r, c)))
+                .filter(|c| {
+                    let (dr, dc) = (
+                        c.row as i64 - center.row as i64,
+                        c.col as i64 - center.col as i64,
+                    );
+                    dr * dr + dc * dc <= radius * radius
+                })
+                .collect();
+            assert_eq!(g.disc(center, radius).collect::<Vec<_>>(), scan);
+        }
+        assert_eq!(g.disc(Cell::new(3, 4), 1).count(), 5);
     }
 
     #[test]

@@ -394,14 +394,9 @@ impl Planner {
             obstacles.iter().map(|o| !o).collect()
         };
         let reach = (step_reach_m / grid.resolution).ceil() as i64;
-        for dr in -reach..=reach {
-            for dc in -reach..=reach {
-                let (r, c) = (agent.row as i64 + dr, agent.col as i64 + dc);
-                if dr * dr + dc * dc <= reach * reach && grid.contains_signed(r, c) {
-                    let i = grid.index(Cell::new(r as usize, c as usize));
-                    traversible[i] |= !obstacles[i];
-                }
-            }
+        for cell in grid.disc(agent, reach) {
+            let i = grid.index(cell);
+            traversible[i] |= !obstacles[i];
         }
         traversible[grid.index(agent)] = true;
         let margin = (self.params.window_margin_m / grid.resolution).ceil() as usize;
